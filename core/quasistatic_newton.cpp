@@ -4,7 +4,7 @@
 //   Pi(x) = sum_t A0 Psi(Fe)                         membrane, eq 4.1-4.2
 //         + sum_v 1/2 k_r M_v (h0/2 - d(x_v))^2_+    mold contact, eq 4.8
 //         + sum_v mu lambda_v f0(|u_t,v|)            Coulomb friction, eq 4.9
-//         + p V(x)                                   air pressure, eq 4.10
+//         + p sum_t w_t V_t(x; x_start)                 air pressure, eq 4.10
 //
 // with a backtracking (Armijo) line search, each linear solve by conjugate
 // gradients or a sparse LDL^T factorisation (both kept: the faster one is
@@ -18,9 +18,17 @@
 // of the same minimisation: below eps the force is -f_t (stick), above it has
 // magnitude mu lambda (slide).
 //
-// Pressure: f = -p A n per triangle, split over its 3 vertices, is the gradient
-// of p V with V = sum_t x0.(x1 x x2)/6, because the sheet's boundary is fixed;
-// so the pressure load has an energy and the line search can use it.
+// Pressure: f = -p A n per triangle, split over its 3 vertices (eq 4.10). With
+// V_t the signed volume of the prism a triangle sweeps from its position at the
+// solve's start (closed by its three side walls, each split along a canonical
+// diagonal so the walls of a shared edge cancel), f is the gradient of
+// p sum_t w_t V_t: over a patch of loaded triangles only the walls on the
+// patch's rim remain, so a per-triangle load weight w_t (0 or 1) keeps the
+// pressure a potential the line search can use. With every w_t = 1 the sum is
+// the volume under the sheet (its clamped rim does not move) up to a constant.
+// w_t = 0 marks a triangle inside a fold (sheet_forming.py): the sheet has no
+// self-contact (thesis §4.7), and a folded-over layer, sandwiched between two
+// layers of sheet, carries no air pressure.
 #include "bindings.h"
 #include "sdf_grid.h"
 #include "sheet_membrane.h"
@@ -79,6 +87,7 @@ struct Problem {
   const double *fric_lambda = nullptr;   // (n,) lagged normal force magnitude
   const double *fric_normal = nullptr;   // (n,3) lagged unit normal
   const double *fric_anchor = nullptr;   // (n,3) position at the step start
+  const double *pressure_weight = nullptr;  // (m,) w_t of the pressure load; null: all 1
   int nh = 0;                            // bending hinges (sheet_bending.h)
   const int *hinges = nullptr;           // (nh,4): edge a-b, opposite c and d
   const double *hinge_k = nullptr;       // (nh,) k_e, N mm
@@ -247,6 +256,47 @@ void scatter_hessian(int n_elem, const std::vector<double> &eh, const std::vecto
   }
 }
 
+// Signed volume (1/6) sum p.(q x r) of the closed prism between a triangle at
+// the solve's start (a, from x_start) and now (b0, b1, b2), without the
+// constant bottom; gradient w.r.t. b in g (9). The side wall of edge i->j is
+// split along the diagonal from b of the larger vertex index to a of the
+// smaller, so the walls of the two triangles sharing an edge cancel exactly.
+inline double triple(const Eigen::Vector3d &p, const Eigen::Vector3d &q, const Eigen::Vector3d &r) {
+  return p.dot(q.cross(r));
+}
+
+double swept_prism_volume(const double *x_start, const int *f, const Eigen::Vector3d &b0, const Eigen::Vector3d &b1,
+                          const Eigen::Vector3d &b2, Vec9 *g) {
+  const Eigen::Vector3d *b[3] = {&b0, &b1, &b2};
+  Eigen::Vector3d a[3];
+  for (int k = 0; k < 3; ++k) a[k] = Eigen::Vector3d(x_start[3 * f[k]], x_start[3 * f[k] + 1], x_start[3 * f[k] + 2]);
+  double v = triple(b0, b1, b2);
+  if (g) {
+    g->segment<3>(0) = b1.cross(b2);
+    g->segment<3>(3) = b2.cross(b0);
+    g->segment<3>(6) = b0.cross(b1);
+  }
+  for (int k = 0; k < 3; ++k) {
+    const int i = k, j = (k + 1) % 3;
+    const Eigen::Vector3d &bi = *b[i], &bj = *b[j], &ai = a[i], &aj = a[j];
+    if (f[i] < f[j]) {  // wall (b_j, b_i, a_i, a_j) as (b_j, b_i, a_i) + (b_j, a_i, a_j)
+      v += triple(bj, bi, ai) + triple(bj, ai, aj);
+      if (g) {
+        g->segment<3>(3 * j) += bi.cross(ai) + ai.cross(aj);
+        g->segment<3>(3 * i) += ai.cross(bj);
+      }
+    } else {            // as (b_i, a_i, a_j) + (b_i, a_j, b_j)
+      v += triple(bi, ai, aj) + triple(bi, aj, bj);
+      if (g) {
+        g->segment<3>(3 * i) += ai.cross(aj) + aj.cross(bj);
+        g->segment<3>(3 * j) += bi.cross(aj);
+      }
+    }
+  }
+  if (g) *g /= 6.0;
+  return v / 6.0;
+}
+
 struct EvalOut {
   double energy = 0.0;
   double membrane = 0.0, contact = 0.0, friction = 0.0, pressure = 0.0;
@@ -272,15 +322,12 @@ EvalOut evaluate(const Problem &P, const std::vector<double> &x, std::vector<dou
     Mat9 he;
     e_mem += element_energy_grad_hess(x0, x1, x2, Bmat(P, t), P.area0[t], P.mat, want_g ? &ge : nullptr,
                                       want_h ? &he : nullptr);
-    if (P.s.pressure != 0.0) {
-      e_p += P.s.pressure * x0.dot(x1.cross(x2)) / 6.0;
-      if (want_g) {
-        // -(f = -p A n / 3 per vertex) = p (x1-x0)x(x2-x0)/6
-        Eigen::Vector3d an = (x1 - x0).cross(x2 - x0) * (P.s.pressure / 6.0);
-        ge.segment<3>(0) += an;
-        ge.segment<3>(3) += an;
-        ge.segment<3>(6) += an;
-      }
+    const double w_p = P.pressure_weight ? P.pressure_weight[t] : 1.0;
+    if (P.s.pressure != 0.0 && w_p != 0.0) {
+      const double pw = P.s.pressure * w_p;
+      Vec9 gp;
+      e_p += pw * swept_prism_volume(P.x0, f, x0, x1, x2, want_g ? &gp : nullptr);
+      if (want_g) ge += pw * gp;
     }
     if (want_g) { Eigen::Map<Vec9> dst(&elem_g[(size_t)t * 9]); dst = ge; }
     if (want_h) { Eigen::Map<Mat9> dst(&elem_h[(size_t)t * 81]); dst = he; }
@@ -593,7 +640,7 @@ Problem make_problem(const Arr<double, 2> &x, const Arr<int, 2> &faces, const Ar
                      const Arr<double, 1> &sdf_origin, double sdf_h, const Arr<double, 1> &fric_lambda,
                      const Arr<double, 2> &fric_normal, const Arr<double, 2> &fric_anchor,
                      const Arr<int, 2> &hinges, const Arr<double, 1> &hinge_k,
-                     const NewtonSettings &settings) {
+                     const Arr<double, 1> &pressure_weight, const NewtonSettings &settings) {
   Problem P;
   P.n = (int)x.shape(0);
   P.m = (int)faces.shape(0);
@@ -629,12 +676,24 @@ Problem make_problem(const Arr<double, 2> &x, const Arr<int, 2> &faces, const Ar
     P.hinges = hinges.data();
     P.hinge_k = hinge_k.data();
   }
+  if (pressure_weight.size() > 0) {
+    if (pressure_weight.shape(0) != (size_t)P.m)
+      throw std::invalid_argument("sheet_equilibrium: pressure_weight must be (m,) or empty");
+    P.pressure_weight = pressure_weight.data();
+  }
   P.s = settings;
   P.sdf.order = settings.sdf_order == 3 ? 3 : 1;
   return P;
 }
 
 }  // namespace
+
+// The arguments of sheet_equilibrium and sheet_energy (one problem, two uses).
+#define SHEET_PROBLEM_ARGS                                                                                     \
+  nb::arg("x"), nb::arg("faces"), nb::arg("B"), nb::arg("area0"), nb::arg("fixed"), nb::arg("ks"), nb::arg("nu"), \
+      nb::arg("vertex_area"), nb::arg("sdf_values"), nb::arg("sdf_origin"), nb::arg("sdf_h"),                   \
+      nb::arg("friction_lambda"), nb::arg("friction_normal"), nb::arg("friction_anchor"), nb::arg("hinges"),    \
+      nb::arg("hinge_stiffness"), nb::arg("pressure_weight"), nb::arg("settings")
 
 void bind_quasistatic(nb::module_ &m) {
   nb::class_<NewtonSettings>(m, "NewtonSettings", "Settings of one quasi-static Newton solve (units mm, N).")
@@ -661,9 +720,10 @@ void bind_quasistatic(nb::module_ &m) {
       [](Arr<double, 2> x, Arr<int, 2> faces, Arr<double, 3> B, Arr<double, 1> area0, Arr<bool, 1> fixed,
          double ks, double nu, Arr<double, 1> vertex_area, Arr<double, 3> sdf_values, Arr<double, 1> sdf_origin,
          double sdf_h, Arr<double, 1> fric_lambda, Arr<double, 2> fric_normal, Arr<double, 2> fric_anchor,
-         Arr<int, 2> hinges, Arr<double, 1> hinge_k, const NewtonSettings &settings) {
+         Arr<int, 2> hinges, Arr<double, 1> hinge_k, Arr<double, 1> pressure_weight,
+         const NewtonSettings &settings) {
         Problem P = make_problem(x, faces, B, area0, fixed, ks, nu, vertex_area, sdf_values, sdf_origin, sdf_h,
-                                 fric_lambda, fric_normal, fric_anchor, hinges, hinge_k, settings);
+                                 fric_lambda, fric_normal, fric_anchor, hinges, hinge_k, pressure_weight, settings);
         std::vector<double> xs(x.data(), x.data() + 3 * (size_t)P.n);
         NewtonInfo info;
         {
@@ -672,17 +732,16 @@ void bind_quasistatic(nb::module_ &m) {
         }
         return nb::make_tuple(numpy_n3(xs), info_dict(info));
       },
-      nb::arg("x"), nb::arg("faces"), nb::arg("B"), nb::arg("area0"), nb::arg("fixed"), nb::arg("ks"),
-      nb::arg("nu"), nb::arg("vertex_area"), nb::arg("sdf_values"), nb::arg("sdf_origin"), nb::arg("sdf_h"),
-      nb::arg("friction_lambda"), nb::arg("friction_normal"), nb::arg("friction_anchor"), nb::arg("hinges"),
-      nb::arg("hinge_stiffness"), nb::arg("settings"),
+      SHEET_PROBLEM_ARGS,
       "Quasi-static equilibrium of the sheet for one load step (thesis §4.3.2).\n\n"
       "x (n,3) mm start positions (fixed vertices stay where they are); faces (m,3) int32;\n"
       "B (m,2,2) = Dm^-1 Fp^-1 per triangle; area0 (m,) rest areas mm^2; fixed (n,) bool;\n"
       "ks = Y h0/(1-nu^2) N/mm; vertex_area (n,) the M of eq 4.8 (mm^2);\n"
       "sdf_values (nz,ny,nx) signed distance samples (empty: no contact), sdf_origin (3,), sdf_h mm;\n"
       "friction_lambda (n,), friction_normal (n,3), friction_anchor (n,3): the lagged normal force,\n"
-      "contact normal and step-start position for eq 4.9 (empty arrays: no friction).\n"
+      "contact normal and step-start position for eq 4.9 (empty arrays: no friction);\n"
+      "hinges (k,4), hinge_stiffness (k,) bending (empty: none); pressure_weight (m,) the load\n"
+      "weight w_t of each triangle's pressure, 0 or 1 (empty: all 1).\n"
       "Returns (x_new (n,3), info dict: converged, iterations, residuals, energy terms, timings).");
 
   m.def(
@@ -690,17 +749,21 @@ void bind_quasistatic(nb::module_ &m) {
       [](Arr<double, 2> x, Arr<int, 2> faces, Arr<double, 3> B, Arr<double, 1> area0, Arr<bool, 1> fixed,
          double ks, double nu, Arr<double, 1> vertex_area, Arr<double, 3> sdf_values, Arr<double, 1> sdf_origin,
          double sdf_h, Arr<double, 1> fric_lambda, Arr<double, 2> fric_normal, Arr<double, 2> fric_anchor,
-         Arr<int, 2> hinges, Arr<double, 1> hinge_k, const NewtonSettings &settings) {
+         Arr<int, 2> hinges, Arr<double, 1> hinge_k, Arr<double, 1> pressure_weight,
+         const NewtonSettings &settings, Arr<double, 2> x_start) {
         Problem P = make_problem(x, faces, B, area0, fixed, ks, nu, vertex_area, sdf_values, sdf_origin, sdf_h,
-                                 fric_lambda, fric_normal, fric_anchor, hinges, hinge_k, settings);
+                                 fric_lambda, fric_normal, fric_anchor, hinges, hinge_k, pressure_weight, settings);
+        if (x_start.size() > 0) {
+          if (x_start.shape(0) != (size_t)P.n || x_start.shape(1) != 3)
+            throw std::invalid_argument("sheet_energy: x_start must be (n,3) or empty");
+          P.x0 = x_start.data();
+        }
         std::vector<double> xs(x.data(), x.data() + 3 * (size_t)P.n), g, eg, eh;
         EvalOut ev = evaluate(P, xs, &g, nullptr, eg, eh);
         return nb::make_tuple(ev.energy, numpy_n3(g));
       },
-      nb::arg("x"), nb::arg("faces"), nb::arg("B"), nb::arg("area0"), nb::arg("fixed"), nb::arg("ks"),
-      nb::arg("nu"), nb::arg("vertex_area"), nb::arg("sdf_values"), nb::arg("sdf_origin"), nb::arg("sdf_h"),
-      nb::arg("friction_lambda"), nb::arg("friction_normal"), nb::arg("friction_anchor"), nb::arg("hinges"),
-      nb::arg("hinge_stiffness"), nb::arg("settings"),
+      SHEET_PROBLEM_ARGS, nb::arg("x_start"),
       "Total potential Pi(x) (N mm) and its gradient (n,3) over all vertices, same arguments as\n"
-      "sheet_equilibrium: for tests and diagnostics.");
+      "sheet_equilibrium plus x_start (n,3), the solve's start that the pressure's swept volume\n"
+      "is measured from (empty: x itself): for tests and diagnostics.");
 }

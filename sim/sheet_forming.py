@@ -177,6 +177,7 @@ class FormingRun:
     steps: list[StepLog] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     max_plastic_residual: float = 0.0
+    max_fold_faces: int = 0       # most triangles at once turned over in a fold (no pressure on them)
     yielded_ever: np.ndarray | None = None
 
 
@@ -262,7 +263,7 @@ class SheetFormer:
 
     # ---- one Newton solve ------------------------------------------------
     def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
-                contact: bool, friction_data) -> tuple[np.ndarray, dict]:
+                contact: bool, friction_data, pressure_weight: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
         s = _core.NewtonSettings()
         s.max_iterations = self.settings.newton_max_iterations
         s.rtol = self.settings.newton_rtol
@@ -293,10 +294,25 @@ class SheetFormer:
             np.ascontiguousarray(x0), self.faces, B, self.area0, np.ascontiguousarray(fixed),
             self.material.ks, self.material.poisson, M, vals, np.asarray(org, dtype=np.float64), h,
             np.ascontiguousarray(lam, dtype=np.float64), np.ascontiguousarray(nrm, dtype=np.float64),
-            np.ascontiguousarray(anchor, dtype=np.float64), self.hinges, self.hinge_k, s)
+            np.ascontiguousarray(anchor, dtype=np.float64), self.hinges, self.hinge_k,
+            np.zeros(0) if pressure_weight is None else np.ascontiguousarray(pressure_weight, dtype=np.float64), s)
         for key in ("time_assemble_s", "time_solve_s", "time_line_search_s"):
             self.newton_times[key] = self.newton_times.get(key, 0.0) + float(info[key])
         return np.asarray(x), dict(info)
+
+    def _fold_faces(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        """(m,) bool: free triangles whose outer side faces the solid. The sheet
+        has no self-contact (thesis §4.7), so where hoop compression at a
+        concave foot folds it, a layer turns over; in a real fold that layer is
+        sandwiched between two others and no air reaches it. Loaded with the
+        pressure it would be pushed away from the mold and, being yielded,
+        flow without bound (seen on the truncated cone at 2 mm²)."""
+        f = self.faces
+        e1 = x[f[:, 1]] - x[f[:, 0]]
+        e2 = x[f[:, 2]] - x[f[:, 0]]
+        n = np.cross(e1, e2)
+        _, g = self.sdf.eval(x[f].mean(axis=1))
+        return (np.einsum("ij,ij->i", n, g) < 0.0) & ~fixed[f].all(axis=1)
 
     def _contact_area(self, x: np.ndarray) -> np.ndarray:
         """M of eq 4.8: a third of the one-ring area, never below the rest area,
@@ -400,7 +416,14 @@ class SheetFormer:
         if self.sdf is None and p_to > 0 and np.ptp(guess[:, 2]) < 1e-9:
             guess = self._inflation_guess(guess, p_to)
         friction = self._friction_data(trial.x, fixed) if phase == "loading" else None
-        x_new, info = self._newton(guess, fixed, trial.Fp, p_to * PA_TO_MPA, contact, friction)
+        weight = None
+        if contact and p_to > 0:
+            folded = self._fold_faces(trial.x, fixed)
+            if self.run is not None:
+                self.run.max_fold_faces = max(self.run.max_fold_faces, int(folded.sum()))
+            if folded.any():
+                weight = (~folded).astype(np.float64)
+        x_new, info = self._newton(guess, fixed, trial.Fp, p_to * PA_TO_MPA, contact, friction, weight)
         # The thesis runs a fixed 50 Newton iterations per step (§4.3.2); a step
         # that reaches the limit while the line search still lowers the energy
         # is kept as an inexact step (logged) and the next step goes on from it.

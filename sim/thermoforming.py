@@ -214,7 +214,12 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
         "thickness_mm": _stats(thick_v[free]),
         "attached_fraction": float(state.attached[free].mean()),
         "yielded_triangle_fraction": float(run.yielded_ever.mean()) if run.yielded_ever is not None else 0.0,
+        "fold_triangles_max": int(run.max_fold_faces),
     })
+    if run.max_fold_faces:
+        rep.warn(f"up to {run.max_fold_faces} sheet triangles folded over during the vacuum phase (hoop compression, "
+                 f"e.g. at a concave foot); with no self-contact (thesis §4.7) they carried no air pressure, as a "
+                 f"layer inside a real fold does; the final sheet may show a web there")
     if bvh is not None:
         with rep.stage("error_estimates"):
             _mold_error_estimates(rep, sheet, x, state.attached, mold, bvh, sdf, inputs)

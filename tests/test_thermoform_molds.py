@@ -23,7 +23,6 @@ import numpy as np
 import pytest
 
 import molds
-from fabsim.sim.errors import SolverError
 from fabsim.sim.thermoform_pattern import pattern_difference_mm
 from fabsim.sim.thermoforming import thermoform
 from fabsim.sim.thermoforming_inputs import ThermoformInputs
@@ -107,14 +106,7 @@ def test_hemisphere_covered_without_penetration(hemisphere_runs):
     _check_coverage_and_penetration("hemisphere", res, elapsed)
 
 
-CONE_2MM2_KNOWN_FAILURE = pytest.mark.xfail(
-    strict=True, raises=SolverError,
-    reason="known defect (issue 2 note): at 2 mm² the yielded, bending-free sheet folds at the cone's foot in "
-           "the hold phase and runs away; the run stops with 'the sheet found no support'. It forms at 4 mm² "
-           "and with --bending. strict: this test starts failing the day the defect is fixed.")
-
-
-@pytest.mark.parametrize("max_area", [4.0, pytest.param(2.0, marks=CONE_2MM2_KNOWN_FAILURE)])
+@pytest.mark.parametrize("max_area", [4.0, 2.0])
 def test_truncated_cone_covered_without_penetration(workdir, max_area):
     res, elapsed = _cone_run(workdir, max_area)
     _check_coverage_and_penetration("truncated_cone", res, elapsed)
