@@ -1,353 +1,50 @@
-"""`fabsim bench`: error against run time for the thermoforming pipeline.
+"""`fabsim bench`: error against run time, for every pipeline.
 
 The user's demand (SPEC.md): every simulation reports its error beside its run
-time. This module runs fixed sweeps and writes, atomically into one folder:
+time. Each pipeline has a bench module with the same two functions:
 
-- `bench.json`  a list of points; each has `pipeline`, `case`, `parameters`,
-  `runtime_s` (the run's report `timings_s.total`), `error`, `error_kind`,
-  `reference` and `details` (per-stage timings, mesh size, coverage, ...).
-- `bench.md`    one Markdown table per case, run time beside each error, and a
-  "what dominates" line from the per-stage timings.
-- `<case>.png`  error against run time, log-log, for every case with at least
-  one positive error.
+    run(quick, scene_dir, threads, progress) -> list[point]
+    markdown(points) -> str            (optional: its own tables; else a generic one)
 
-Cases (the quick variant in brackets):
+and a point is a dict with `pipeline`, `case`, `case_title`, `label`,
+`parameters`, `runtime_s`, `error` (None where there is none), `error_kind`,
+`reference` and `details` (per-stage `timings_s`, mesh size, ...).
 
-a. `free_inflation_hencky`  clamped circular elastic sheet, max area
-   16/8/4/2 mm² [16/8/4]; error = relative apex deflection vs Hencky's
-   analytic solution at the last pressure.
-b. `hemisphere_refinement`  a closed r 25 mm hemisphere with a projected
-   checker texture, max area 8/4/2/1 mm² [8/4/2]; error = mean pattern
-   displacement (mm) against the finest run.
-c. `linear_solver`  the 2 mm² [4 mm²] hemisphere with cg and ldlt; error =
-   pattern displacement between the two; the faster one is named.
-d. `speed_10k`  a ~10k-triangle sheet (2 mm² over the 110 mm work area) over
-   a 60×60×25 mm ellipsoidal dome, thesis defaults (300 DPI); total wall time
-   against the 20 s target and the per-stage split.
-e. `operators_left_out`  the 2 mm² [4 mm²] hemisphere with friction μ = 0.8
-   (default) vs stick_on_contact (friction operator left out) vs μ = 0; error = pattern
-   displacement to the default; the report's `operators.left_out` says why.
+`run_bench` runs the chosen pipelines and writes, atomically into one folder:
 
-Runs with identical inputs are simulated once and shared between cases (the
-hemisphere at the solver-case resolution with cg and μ = 0.8 is the same run
-in b, c and e).
+- `bench.json`  the list of points of all pipelines;
+- `bench.md`    one section per pipeline, one table per case, run time beside
+  each error;
+- `<pipeline>_<case>.png`  error against run time, log-log, for every case
+  with at least one positive error.
 """
 from __future__ import annotations
 
+import importlib
 import json
-import math
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from .outputs import atomic_output_dir
-from .thermoforming_inputs import ThermoformInputs
+from .report import _plain as plain
 
 Progress = Callable[[float, str], None]
 
-PIPELINE = "thermoform"
-# Stages that are bookkeeping, not work, in the "what dominates" line.
+# pipeline -> (bench module, section title), in the order of the issues
+PIPELINES: dict[str, tuple[str, str]] = {
+    "thermoform": ("bench_thermoform", "Thermoforming"),
+    "droplets": ("bench_droplets", "Water drops"),
+    "hydrographics": ("bench_hydrographics", "Hydrographic printing"),
+}
+# Stages that are bookkeeping, not work, in the "what dominates" lines.
 _NOT_STAGES = ("total",)
 
-# Print resolution of the pattern in the hemisphere sweeps: the displacement
-# metric is a mean over pixels, 150 DPI (0.17 mm pixels) resolves it well below
-# the differences measured, and keeps the pattern stage from dominating the
-# sweeps. The speed benchmark (d) uses the thesis' 300 DPI.
-SWEEP_DPI = 150
 
+# --------------------------------------------------------------------------- shared formatting
 
-# --------------------------------------------------------------------------- scenes
-
-def write_hemisphere_stl(path: Path, radius_mm: float = 25.0, segments: int = 128) -> Path:
-    """Closed hemisphere (flat base at z = 0) built with manifold3d."""
-    from manifold3d import Manifold
-
-    side = 2.4 * radius_mm
-    m = Manifold.sphere(radius_mm, segments) ^ Manifold.cube([side, side, radius_mm + 5.0]).translate(
-        [-side / 2, -side / 2, 0.0])
-    return _write_manifold(m, path)
-
-
-def write_dome_stl(path: Path, size_xy_mm: float = 60.0, height_mm: float = 25.0, segments: int = 96) -> Path:
-    """Closed ellipsoidal cap, footprint size_xy × size_xy, height height_mm."""
-    from manifold3d import Manifold
-
-    a = 0.5 * size_xy_mm
-    side = 2.4 * a
-    m = Manifold.sphere(1.0, segments).scale([a, a, height_mm]) ^ Manifold.cube(
-        [side, side, height_mm + 5.0]).translate([-side / 2, -side / 2, 0.0])
-    return _write_manifold(m, path)
-
-
-def _write_manifold(m, path: Path) -> Path:
-    import trimesh
-
-    mesh = m.to_mesh()
-    v = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
-    f = np.asarray(mesh.tri_verts, dtype=np.int64)
-    trimesh.Trimesh(v, f, process=False).export(path)
-    return path
-
-
-def write_checker_texture(path: Path, size_px: int = 512, cells: int = 16) -> Path:
-    """Procedural texture: a red/dark checker with x (green) and y (blue) gradients."""
-    from PIL import Image
-
-    y, x = np.mgrid[0:size_px, 0:size_px]
-    cell = max(1, size_px // cells)
-    chk = ((x // cell + y // cell) % 2) == 0
-    img = np.zeros((size_px, size_px, 3), np.uint8)
-    img[..., 0] = np.where(chk, 230, 30)
-    img[..., 1] = (x * 255 // max(1, size_px - 1)).astype(np.uint8)
-    img[..., 2] = (y * 255 // max(1, size_px - 1)).astype(np.uint8)
-    Image.fromarray(img).save(path)
-    return path
-
-
-# --------------------------------------------------------------------------- case definitions
-
-@dataclass
-class BenchCase:
-    """One sweep: runs (label -> inputs) and how a point's error is computed."""
-
-    name: str
-    title: str
-    error_kind: str
-    runs: dict[str, ThermoformInputs]
-    parameters: dict[str, dict]                  # label -> what varies, for the table
-    kind: str                                    # hencky | vs_reference | pair | speed
-    reference_label: str | None = None
-    notes: list[str] = field(default_factory=list)
-
-
-@dataclass
-class BenchConfig:
-    """Resolutions of every case; `quick` and `full` below, tests pass a tiny one."""
-
-    hencky_areas: tuple[float, ...]
-    hemisphere_areas: tuple[float, ...]          # coarse → fine; the last is the reference
-    solver_area: float
-    speed_area: float
-    operators_area: float
-    sweep_dpi: int = SWEEP_DPI
-    speed_dpi: int = 300
-    overrides: dict[str, Any] = field(default_factory=dict)   # applied to every run (tests: fewer steps)
-    cases: tuple[str, ...] = ("free_inflation_hencky", "hemisphere_refinement", "linear_solver",
-                              "speed_10k", "operators_left_out")
-
-
-FULL = BenchConfig(hencky_areas=(16.0, 8.0, 4.0, 2.0), hemisphere_areas=(8.0, 4.0, 2.0, 1.0),
-                   solver_area=2.0, speed_area=2.0, operators_area=2.0)
-# Quick: the issue's reduced levels. Measured on the 2-core machine while
-# other jobs ran: ~2 min with --threads 1; with 2 OpenMP threads on a loaded
-# machine the CG solves slow down up to ~9x (same iteration counts), see
-# benchmarks/README.md.
-QUICK = BenchConfig(hencky_areas=(16.0, 8.0, 4.0), hemisphere_areas=(8.0, 4.0, 2.0),
-                    solver_area=4.0, speed_area=2.0, operators_area=4.0)
-
-
-def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[BenchCase]:
-    hemi = scene_dir / "hemisphere_r25.stl"
-    dome = scene_dir / "dome_60x60x25.stl"
-    tex = scene_dir / "checker.png"
-    needs_mold = any(c != "free_inflation_hencky" for c in cfg.cases)
-    if needs_mold:
-        write_hemisphere_stl(hemi)
-        write_checker_texture(tex)
-    if "speed_10k" in cfg.cases:
-        write_dome_stl(dome)
-
-    base = dict(preview=False, threads=threads, **cfg.overrides)
-    hemi_base = ThermoformInputs(mold_path=str(hemi), texture_path=str(tex), projection="top",
-                                 dpi=cfg.sweep_dpi, **base)
-    cases: list[BenchCase] = []
-    for name in cfg.cases:
-        if name == "free_inflation_hencky":
-            fi = ThermoformInputs(no_mold=True, sheet_shape="circle", yield_stress_pa=math.inf, **base)
-            runs = {f"{a:g} mm²": replace(fi, max_area_mm2=a) for a in cfg.hencky_areas}
-            cases.append(BenchCase(
-                name, "a. Free inflation of a clamped elastic circle vs Hencky",
-                "relative apex deflection vs Hencky", runs,
-                {k: {"max_area_mm2": v.max_area_mm2, "clamp_diameter_mm": v.resolved_sheet_size_mm(),
-                     "pressure_pa": v.resolved_pressure_pa()} for k, v in runs.items()},
-                kind="hencky"))
-        elif name == "hemisphere_refinement":
-            runs = {f"{a:g} mm²": replace(hemi_base, max_area_mm2=a) for a in cfg.hemisphere_areas}
-            ref = f"{cfg.hemisphere_areas[-1]:g} mm²"
-            cases.append(BenchCase(
-                name, "b. Hemisphere (r 25 mm) mesh refinement", "pattern displacement vs finest (mm)", runs,
-                {k: {"max_area_mm2": v.max_area_mm2, "dpi": v.dpi} for k, v in runs.items()},
-                kind="vs_reference", reference_label=ref))
-        elif name == "linear_solver":
-            runs = {s: replace(hemi_base, max_area_mm2=cfg.solver_area, linear_solver=s) for s in ("cg", "ldlt")}
-            cases.append(BenchCase(
-                name, f"c. Linear solver, hemisphere at {cfg.solver_area:g} mm²",
-                "pattern displacement between cg and ldlt (mm)", runs,
-                {k: {"linear_solver": k, "max_area_mm2": cfg.solver_area, "dpi": cfg.sweep_dpi} for k in runs},
-                kind="pair"))
-        elif name == "speed_10k":
-            runs = {f"{cfg.speed_area:g} mm²": ThermoformInputs(
-                mold_path=str(dome), texture_path=str(tex), projection="top", max_area_mm2=cfg.speed_area,
-                dpi=cfg.speed_dpi, **base)}
-            cases.append(BenchCase(
-                name, "d. Speed: ~10k-triangle sheet over a 60×60×25 mm dome (target ≤ 20 s)",
-                "max penetration into the mold (mm), the method's own estimate", runs,
-                {k: {"max_area_mm2": v.max_area_mm2, "dpi": v.dpi, "mold": "ellipsoidal dome 60×60×25 mm"}
-                 for k, v in runs.items()},
-                kind="speed"))
-        elif name == "operators_left_out":
-            d = replace(hemi_base, max_area_mm2=cfg.operators_area)
-            runs = {"friction μ=0.8": d, "stick_on_contact": replace(d, stick_on_contact=True),
-                    "friction μ=0": replace(d, friction=0.0)}
-            cases.append(BenchCase(
-                name, f"e. Operators left out, hemisphere at {cfg.operators_area:g} mm²",
-                "pattern displacement vs default μ=0.8 (mm)", runs,
-                {k: {"friction": v.friction, "stick_on_contact": v.stick_on_contact,
-                     "max_area_mm2": v.max_area_mm2, "dpi": v.dpi} for k, v in runs.items()},
-                kind="vs_reference", reference_label="friction μ=0.8"))
-        else:
-            raise ValueError(f"unknown bench case {name!r}")
-    return cases
-
-
-# --------------------------------------------------------------------------- running
-
-@dataclass
-class _Run:
-    report: dict
-    pattern: Any                 # PatternResult | None
-    wall_s: float
-
-
-def _inputs_key(inp: ThermoformInputs) -> str:
-    return json.dumps(inp.as_dict(), sort_keys=True, default=str)
-
-
-def _run_one(inp: ThermoformInputs, progress: Progress) -> _Run:
-    from .thermoforming import thermoform
-
-    t = time.perf_counter()
-    res = thermoform(inp, progress=progress)
-    data = res.report.finish(ok=True)
-    return _Run(report=data, pattern=res.pattern, wall_s=time.perf_counter() - t)
-
-
-def _stage_split(timings: dict) -> dict:
-    return {k: float(v) for k, v in timings.items() if k not in _NOT_STAGES and v is not None}
-
-
-def _dominant(timings: dict) -> tuple[str, float, float]:
-    """(stage, seconds, share of total) of the largest stage."""
-    split = _stage_split(timings)
-    if not split:
-        return "n/a", 0.0, 0.0
-    k = max(split, key=split.get)
-    total = float(timings.get("total") or sum(split.values()))
-    return k, split[k], split[k] / total if total > 0 else 0.0
-
-
-def _details(rep: dict) -> dict:
-    err = rep.get("error", {})
-    mesh = rep.get("mesh", {})
-    d = {
-        "timings_s": rep.get("timings_s", {}),
-        "sheet_faces": mesh.get("sheet_faces"),
-        "sheet_vertices": mesh.get("sheet_vertices"),
-        "solver": rep.get("solver", {}),
-        "newton_residual_relative_max": err.get("newton_residual_relative_max"),
-        "threads": rep.get("threads"),
-        "warnings": rep.get("warnings", []),
-    }
-    if "mold_coverage_above_2mm" in err:
-        d["coverage"] = err.get("mold_coverage_above_2mm")
-        d["max_penetration_mm"] = err.get("max_penetration_mm")
-    left = rep.get("operators", {}).get("left_out", {})
-    if "friction" in left:
-        d["friction_left_out"] = left["friction"]
-    return d
-
-
-def _pattern_diff(a, b) -> dict | None:
-    from .thermoform_pattern import pattern_difference_mm
-
-    if a is None or b is None:
-        return None
-    return pattern_difference_mm(a, b)
-
-
-def _points_for_case(case: BenchCase, runs: dict[str, _Run]) -> list[dict]:
-    pts = []
-
-    def point(label: str, error, reference: str, extra: dict | None = None) -> dict:
-        r = runs[label]
-        det = _details(r.report)
-        if extra:
-            det.update(extra)
-        total = r.report.get("timings_s", {}).get("total")
-        return {"pipeline": PIPELINE, "case": case.name, "label": label, "parameters": case.parameters[label],
-                "runtime_s": float(total) if total is not None else float(r.wall_s),
-                "error": None if error is None else float(error), "error_kind": case.error_kind,
-                "reference": reference, "details": det}
-
-    if case.kind == "hencky":
-        for label, r in runs.items():
-            rel = (r.report.get("free_inflation") or {}).get("hencky_relative_error") or []
-            fi = r.report.get("free_inflation") or {}
-            extra = {"apex_mm": (fi.get("apex_height_mm") or [None])[-1],
-                     "hencky_apex_mm": (fi.get("hencky_apex_mm") or [None])[-1]}
-            pts.append(point(label, rel[-1] if rel else None, "Hencky (analytic membrane solution)", extra))
-    elif case.kind == "vs_reference":
-        ref = runs[case.reference_label]
-        for label, r in runs.items():
-            diff = _pattern_diff(r.pattern, ref.pattern)
-            err = 0.0 if label == case.reference_label else (diff or {}).get("mean_mm")
-            pts.append(point(label, err, f"run '{case.reference_label}'" + (" (itself)" if label ==
-                             case.reference_label else ""), {"pattern_difference": diff}))
-    elif case.kind == "pair":
-        a, b = list(runs)
-        diff = _pattern_diff(runs[a].pattern, runs[b].pattern)
-        err = (diff or {}).get("mean_mm")
-        pts.append(point(a, err, f"run '{b}'", {"pattern_difference": diff}))
-        pts.append(point(b, err, f"run '{a}'", {"pattern_difference": diff}))
-    elif case.kind == "speed":
-        for label, r in runs.items():
-            err = r.report.get("error", {}).get("max_penetration_mm")
-            pts.append(point(label, err, "exact mold distance (BVH)", {"target_s": 20.0}))
-    return pts
-
-
-def run_cases(cases: list[BenchCase], progress: Progress | None = None) -> list[dict]:
-    """Simulate every distinct run once (shared between cases) and build the points."""
-    progress = progress or (lambda f, m: None)
-    cache: dict[str, _Run] = {}
-    todo = []
-    for c in cases:
-        for label, inp in c.runs.items():
-            k = _inputs_key(inp)
-            if k not in [t[0] for t in todo]:
-                todo.append((k, c.name, label, inp))
-    n = max(1, len(todo))
-    t0 = time.perf_counter()
-    for i, (k, cname, label, inp) in enumerate(todo):
-        msg = f"bench {i + 1}/{n}: {cname} {label}"
-        progress(i / n, msg)
-        cache[k] = _run_one(inp, lambda f, m, i=i, msg=msg: progress((i + min(max(f, 0.0), 1.0)) / n,
-                                                                      f"{msg}: {m}"))
-        progress((i + 1) / n, f"{msg}: {cache[k].report['timings_s']['total']:.1f} s "
-                              f"(bench {time.perf_counter() - t0:.0f} s)")
-    points = []
-    for c in cases:
-        points += _points_for_case(c, {label: cache[_inputs_key(inp)] for label, inp in c.runs.items()})
-    return points
-
-
-# --------------------------------------------------------------------------- outputs
-
-def _fmt(v, digits: int = 3) -> str:
+def fmt_value(v, digits: int = 3) -> str:
     if v is None:
         return "–"
     if isinstance(v, float):
@@ -359,87 +56,45 @@ def _fmt(v, digits: int = 3) -> str:
     return str(v)
 
 
-def _secs(s: float) -> str:
+def fmt_secs(s: float) -> str:
     return f"{s:.2f}" if s < 10 else f"{s:.1f}"
 
 
-def render_markdown(points: list[dict], cases: list[BenchCase], meta: dict) -> str:
-    lines = ["# fabsim bench: error against run time", "",
-             f"Mode: {meta['mode']}; {_threads(meta.get('threads'))}; bench wall time "
-             f"{meta['wall_s']:.0f} s; fabsim {meta.get('version')}.",
-             "Run time = the run's report `timings_s.total` (simulation and pattern, no file writing, "
-             "no preview). Runs with identical inputs are shared between cases.", ""]
-    for c in cases:
-        pts = [p for p in points if p["case"] == c.name]
-        if not pts:
-            continue
-        lines += [f"## {c.title}", "", f"Error: {c.error_kind}.", ""]
-        hdr = ["run", "triangles", "run time (s)", "error", "reference", "dominant stage"]
-        extra_cols = []
-        if any("coverage" in p["details"] for p in pts):
-            extra_cols = ["coverage", "penetration (mm)"]
-        if c.kind == "hencky":
-            extra_cols = ["apex (mm)", "Hencky apex (mm)"]
-        lines.append("| " + " | ".join(hdr + extra_cols) + " |")
-        lines.append("|" + "---|" * (len(hdr) + len(extra_cols)))
+def stage_split(timings: dict) -> dict:
+    """Per-stage seconds of a report's `timings_s`, without the total."""
+    return {k: float(v) for k, v in timings.items() if k not in _NOT_STAGES and v is not None}
+
+
+def dominant_stage(timings: dict) -> tuple[str, float, float]:
+    """(stage, seconds, share of total) of the largest stage."""
+    split = stage_split(timings)
+    if not split:
+        return "n/a", 0.0, 0.0
+    k = max(split, key=split.get)
+    total = float(timings.get("total") or sum(split.values()))
+    return k, split[k], split[k] / total if total > 0 else 0.0
+
+
+def generic_markdown(points: list[dict]) -> str:
+    """One table per case for a pipeline without its own renderer."""
+    lines = []
+    for name in dict.fromkeys(p["case"] for p in points):
+        pts = [p for p in points if p["case"] == name]
+        lines += [f"### {pts[0].get('case_title', name)}", "", f"Error: {pts[0]['error_kind']}.", "",
+                  "| run | run time (s) | error | reference | dominant stage |", "|---|---|---|---|---|"]
         for p in pts:
-            d = p["details"]
-            st, s, share = _dominant(d["timings_s"])
-            row = [p["label"], _fmt(d.get("sheet_faces")), _secs(p["runtime_s"]), _fmt(p["error"]),
-                   p["reference"], f"{st} {_secs(s)} s ({100 * share:.0f} %)"]
-            if c.kind == "hencky":
-                row += [_fmt(d.get("apex_mm"), 4), _fmt(d.get("hencky_apex_mm"), 4)]
-            elif extra_cols:
-                row += [_fmt(d.get("coverage"), 4), _fmt(d.get("max_penetration_mm"))]
-            lines.append("| " + " | ".join(row) + " |")
-        lines.append("")
-        lines += _case_summary(c, pts)
+            st, s, share = dominant_stage(p.get("details", {}).get("timings_s", {}))
+            lines.append(f"| {p['label']} | {fmt_secs(p['runtime_s'])} | {fmt_value(p['error'])} | "
+                         f"{p['reference']} | {st} {fmt_secs(s)} s ({100 * share:.0f} %) |")
         lines.append("")
     return "\n".join(lines) + "\n"
 
 
-def _threads(n) -> str:
-    return f"{n} native thread{'' if n == 1 else 's'}"
+# --------------------------------------------------------------------------- plots
 
-
-def _case_summary(c: BenchCase, pts: list[dict]) -> list[str]:
-    out = []
-    tot: dict[str, float] = {}
-    for p in pts:
-        for k, v in _stage_split(p["details"]["timings_s"]).items():
-            tot[k] = tot.get(k, 0.0) + v
-    if tot:
-        s = sum(tot.values())
-        top = sorted(tot.items(), key=lambda kv: -kv[1])[:3]
-        out.append("What dominates: " + ", ".join(f"{k} {100 * v / s:.0f} %" for k, v in top)
-                   + " of the stage time in this case.")
-    if c.kind == "pair" and len(pts) == 2:
-        fast, slow = sorted(pts, key=lambda p: p["runtime_s"])
-        out.append(f"Faster: **{fast['label']}** ({fast['runtime_s']:.1f} s vs {slow['label']} "
-                   f"{slow['runtime_s']:.1f} s, ×{slow['runtime_s'] / max(fast['runtime_s'], 1e-9):.2f}); "
-                   f"results differ by {_fmt(fast['error'])} mm mean pattern displacement.")
-    if c.kind == "speed":
-        for p in pts:
-            ok = p["runtime_s"] <= p["details"].get("target_s", 20.0)
-            st, s, share = _dominant(p["details"]["timings_s"])
-            split = ", ".join(f"{k} {v:.1f} s" for k, v in sorted(_stage_split(p["details"]["timings_s"]).items(),
-                                                                  key=lambda kv: -kv[1]))
-            th = _threads(p["details"].get("threads"))
-            out.append(f"{p['details'].get('sheet_faces')} triangles: **{p['runtime_s']:.1f} s** total "
-                       f"({'meets' if ok else 'misses'} the 20 s target with {th}); "
-                       f"split: {split}. Dominant: {st} ({100 * share:.0f} %).")
-    if c.name == "operators_left_out":
-        for p in pts:
-            why = p["details"].get("friction_left_out")
-            if why:
-                out.append(f"- {p['label']}: friction left out — {why}")
-    return out
-
-
-def plot_case(points: list[dict], case: BenchCase, path: Path) -> bool:
-    """Log-log error against run time; False (no file) when no positive error exists."""
-    pts = [p for p in points if p["case"] == case.name and p["error"] is not None and p["error"] > 0
-           and p["runtime_s"] > 0]
+def plot_case(points: list[dict], path: Path) -> bool:
+    """Log-log error against run time of one case; False (no file) when no positive error exists."""
+    pts = [p for p in points if p["error"] is not None and p["error"] > 0 and p["runtime_s"] > 0]
     if not pts:
         return False
     import matplotlib
@@ -448,16 +103,13 @@ def plot_case(points: list[dict], case: BenchCase, path: Path) -> bool:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=110)
-    x = [p["runtime_s"] for p in pts]
-    y = [p["error"] for p in pts]
-    ax.loglog(x, y, "o-" if case.kind in ("hencky", "vs_reference") and case.name != "operators_left_out"
-              else "o", color="C0")
+    ax.loglog([p["runtime_s"] for p in pts], [p["error"] for p in pts], "o-", color="C0")
     for p in pts:
         ax.annotate(p["label"], (p["runtime_s"], p["error"]), textcoords="offset points", xytext=(5, 4),
                     fontsize=8)
     ax.set_xlabel("run time (s)")
-    ax.set_ylabel(case.error_kind)
-    ax.set_title(case.title, fontsize=9)
+    ax.set_ylabel(pts[0]["error_kind"])
+    ax.set_title(pts[0].get("case_title", pts[0]["case"]), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
@@ -465,40 +117,64 @@ def plot_case(points: list[dict], case: BenchCase, path: Path) -> bool:
     return True
 
 
+# --------------------------------------------------------------------------- driver
+
+def bench_module(pipeline: str):
+    if pipeline not in PIPELINES:
+        raise ValueError(f"unknown bench pipeline {pipeline!r} (known: {', '.join(PIPELINES)})")
+    return importlib.import_module(f".{PIPELINES[pipeline][0]}", __package__)
+
+
+def available_pipelines() -> list[str]:
+    """Pipelines whose bench module exists in this installation."""
+    import importlib.util
+
+    return [k for k, (mod, _) in PIPELINES.items() if importlib.util.find_spec(f"{__package__}.{mod}") is not None]
+
+
 def run_bench(out_dir, quick: bool = False, progress: Progress | None = None, threads: int | None = None,
-              _config: BenchConfig | None = None) -> list[dict]:
-    """Run the sweeps and write bench.json, bench.md and the plots into out_dir (atomically)."""
+              pipelines: list[str] | tuple[str, ...] | None = None,
+              configs: dict[str, Any] | None = None) -> list[dict]:
+    """Run the pipelines' sweeps and write bench.json, bench.md and the plots into out_dir (atomically).
+
+    configs: pipeline -> configuration passed to that module's `run` (tests use tiny ones)."""
     from fabsim import __version__
 
-    cfg = _config or (QUICK if quick else FULL)
+    progress = progress or (lambda f, m: None)
+    chosen = list(pipelines) if pipelines else available_pipelines()
+    modules = {p: bench_module(p) for p in chosen}
+    configs = configs or {}
     t0 = time.perf_counter()
+    points: list[dict] = []
+    sections: list[tuple[str, list[dict], Any]] = []
     with tempfile.TemporaryDirectory(prefix="fabsim-bench-") as scene:
-        cases = build_cases(cfg, Path(scene), threads)
-        points = run_cases(cases, progress)
+        for i, (name, mod) in enumerate(modules.items()):
+            sub = Path(scene) / name
+            sub.mkdir()
+            n = len(modules)
+
+            def prog(f, m, i=i, name=name):
+                progress(min(0.999, (i + min(max(f, 0.0), 1.0)) / n), f"{name}: {m}")
+
+            kw = {"config": configs[name]} if name in configs else {}
+            pts = mod.run(quick, sub, threads, prog, **kw)
+            points += pts
+            sections.append((name, pts, mod))
     wall = time.perf_counter() - t0
-    threads_used = next((p["details"].get("threads") for p in points), threads)
-    meta = {"mode": "custom" if _config else ("quick" if quick else "full"), "wall_s": wall,
-            "threads": threads_used, "version": __version__}
+    threads_used = next((p["details"].get("threads") for p in points if p.get("details", {}).get("threads")),
+                        threads)
+    mode = "custom" if configs else ("quick" if quick else "full")
+    md = [f"# fabsim bench: error against run time", "",
+          f"Mode: {mode}; {threads_used} native thread{'' if threads_used == 1 else 's'}; "
+          f"bench wall time {wall:.0f} s; fabsim {__version__}; pipelines: {', '.join(chosen)}.", ""]
+    for name, pts, mod in sections:
+        md += [f"## {PIPELINES[name][1]}", ""]
+        md.append(mod.markdown(pts) if hasattr(mod, "markdown") else generic_markdown(pts))
     with atomic_output_dir(out_dir) as tmp:
-        (tmp / "bench.json").write_text(json.dumps(_json_ready(points), indent=2, allow_nan=False))
-        (tmp / "bench.md").write_text(render_markdown(points, cases, meta))
-        for c in cases:
-            plot_case(points, c, tmp / f"{c.name}.png")
-    if progress:
-        progress(1.0, f"bench done in {wall:.0f} s")
+        (tmp / "bench.json").write_text(json.dumps(plain(points), indent=2, allow_nan=False))
+        (tmp / "bench.md").write_text("\n".join(md))
+        for name, pts, _ in sections:
+            for case in dict.fromkeys(p["case"] for p in pts):
+                plot_case([p for p in pts if p["case"] == case], tmp / f"{name}_{case}.png")
+    progress(1.0, f"bench done in {wall:.0f} s")
     return points
-
-
-def _json_ready(v):
-    if isinstance(v, dict):
-        return {str(k): _json_ready(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_ready(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v

@@ -202,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="error against run time tables")
     add_common(b)
     b.add_argument("--quick", action="store_true", help="a reduced sweep (a few minutes)")
+    b.add_argument("--pipeline", action="append", choices=("thermoform", "droplets", "hydrographics"),
+                   help="benchmark only this pipeline (repeatable; default: every pipeline)")
     b.set_defaults(func=cmd_bench)
     from .hydro_cli import add_hydrograph_command
 
@@ -216,7 +218,8 @@ def cmd_bench(args) -> int:
     from .bench import run_bench
 
     out_dir = Path(args.out or "out/bench")
-    run_bench(out_dir, quick=args.quick, progress=ProgressPrinter(args.quiet), threads=args.threads)
+    run_bench(out_dir, quick=args.quick, progress=ProgressPrinter(args.quiet), threads=args.threads,
+              pipelines=args.pipeline)
     if not args.quiet:
         sys.stderr.write(f"fabsim: bench done; results in {out_dir}\n")
     return 0

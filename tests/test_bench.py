@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from fabsim.sim.bench import BenchConfig, run_bench
+from fabsim.sim.bench import run_bench
+from fabsim.sim.bench_thermoform import BenchConfig
 
 KEYS = {"pipeline", "case", "parameters", "runtime_s", "error", "error_kind", "reference"}
 
@@ -22,7 +23,8 @@ TINY = BenchConfig(
 def bench_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "out"
     seen = []
-    points = run_bench(out, progress=lambda f, m: seen.append((f, m)), threads=1, _config=TINY)
+    points = run_bench(out, progress=lambda f, m: seen.append((f, m)), threads=1, pipelines=["thermoform"],
+                       configs={"thermoform": TINY})
     return out, points, seen
 
 
@@ -68,7 +70,22 @@ def test_bench_markdown_and_plots(bench_out):
     assert "Faster:" in md
     pngs = list(out.glob("*.png"))
     assert pngs, "no plot written"
-    assert (out / "free_inflation_hencky.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "thermoform_free_inflation_hencky.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert seen and seen[-1][0] == 1.0
     # atomic: no temporary siblings left
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".out.")]
+
+
+def test_generic_tables_and_plots_for_other_pipelines(tmp_path):
+    from fabsim.sim.bench import bench_module, generic_markdown, plot_case
+
+    pts = [{"pipeline": "x", "case": "refine", "case_title": "Refinement", "label": f"h={h}",
+            "parameters": {"h": h}, "runtime_s": 1.0 / h, "error": h ** 2, "error_kind": "L2 error",
+            "reference": "analytic", "details": {"timings_s": {"total": 1.0 / h, "solve": 0.8 / h}}}
+           for h in (0.5, 0.25)]
+    md = generic_markdown(pts)
+    assert "### Refinement" in md and "| h=0.25 | 4.00 | 0.0625 | analytic | solve 3.20 s (80 %) |" in md
+    assert plot_case(pts, tmp_path / "p.png") and (tmp_path / "p.png").stat().st_size > 1000
+    assert not plot_case([dict(pts[0], error=None)], tmp_path / "q.png")
+    with pytest.raises(ValueError, match="unknown bench pipeline"):
+        bench_module("nope")
