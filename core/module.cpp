@@ -12,6 +12,7 @@ NB_MODULE(_core, m) {
   bind_pattern_map(m);
   bind_film_stokes(m);
   bind_film_particles(m);
+  bind_film_pixel_map(m);
   bind_drop_mesh(m);
   bind_drop_solids(m);
   bind_external_forces(m);
@@ -19,4 +20,7 @@ NB_MODULE(_core, m) {
   bind_contact_angle(m);
   bind_volume_correction(m);
   bind_tangential_relaxation(m);
+  bind_drop_remesh(m);
+  bind_drop_intersect(m);
+  bind_drop_mesh_check(m);
 }

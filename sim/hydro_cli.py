@@ -26,19 +26,34 @@ def add_hydrograph_command(sub) -> None:
                    help="RX,RY,RZ,TX,TY,TZ: degrees about the model's bounding-box centre (x, then y, then z), "
                         "then footprint centre at TX,TY mm from the film centre and lowest point TZ mm above the "
                         "water (default 0,0,0,0,0,0)")
+    g.add_argument("--pose-file", help="calibration JSON instead of --pose: {\"matrix\": 4x4 rigid transform model->film "
+                   "(mm)} as measured by the depth camera/ICP (§3.4), or {\"rotation_deg\": [..], \"translation_mm\": [..]}")
+    g.add_argument("--travel", type=float, default=400.0, help="the vertical motor's stroke, mm (400)")
     g = p.add_argument_group("film and dipping (thesis §3.3, §3.6)")
     g.add_argument("--film-size", default="a4", help="a4 (210x297), a3, or WxH in mm (a4)")
     g.add_argument("--film-frame", default="rect", help="rect (taped film edge) or circle:RADIUS mm")
     g.add_argument("--dip-speed", type=float, default=5.0, help="v_d, mm/s (5)")
-    g.add_argument("--film-model", default="stokes", choices=["stokes"],
-                   help="film model: stokes (§3.3.2); the viscous sheet (§3.3.3) is not implemented yet")
+    g.add_argument("--film-model", default="stokes", choices=["stokes", "viscous", "auto"],
+                   help="stokes (§3.3.2, Laplace), viscous (§3.3.3, nonlinear viscous sheet after a Stokes pass "
+                        "for the ink thickness), auto (Stokes while the local stretch rate stays <= 0.3, else "
+                        "viscous; §3.3.5.2) (stokes)")
+    g.add_argument("--no-ink-thickness", action="store_true",
+                   help="viscous sheet with uniform thickness (no Δh = 0.05·t mm from the pattern, §3.3.4)")
+    g.add_argument("--youngs-modulus", type=float, default=1.82, help="Y of the viscous sheet, MPa (1.82)")
+    g.add_argument("--poisson", type=float, default=0.5, help="Poisson ratio ν (0.5)")
+    g.add_argument("--density", type=float, default=1300.0, help="film density, kg/m³ (1300)")
+    g.add_argument("--thickness", type=float, default=0.5, help="film thickness h0, mm (0.5)")
     g = p.add_argument_group("numerics")
     g.add_argument("--depth-step", type=float, default=0.5, help="object travel per time step, mm (0.5)")
     g.add_argument("--contour-edge", type=float, default=1.0, help="Γs edge length, mm (1)")
     g.add_argument("--max-area", type=float, default=100.0, help="max film triangle area, mm² (100)")
     g.add_argument("--theta-max", type=float, default=170.0, help="bound on eq 3.1's θ, degrees (170)")
     g = p.add_argument_group("print")
-    g.add_argument("--dpi", type=int, default=300, help="printer resolution: one particle per pixel (300)")
+    g.add_argument("--dpi", type=int, default=300, help="printer resolution (300)")
+    g.add_argument("--pixel-map", default="lattice", choices=["lattice", "particles"],
+                   help="lattice: track film particles every --track-spacing mm and interpolate to the pixels "
+                        "(own particles where a lattice triangle is torn); particles: one per pixel (§3.3.6) (lattice)")
+    g.add_argument("--track-spacing", type=float, default=0.5, help="lattice spacing, mm (0.5)")
     g.add_argument("--no-preview", action="store_true", help="skip preview.png")
     p.set_defaults(func=cmd_hydrograph)
 
@@ -52,8 +67,11 @@ def cmd_hydrograph(args: argparse.Namespace) -> int:
         raise InputError(None, "a MODEL file is needed: fabsim hydrograph MODEL --out DIR")
     inputs = HydrographInputs(
         model_path=args.model, texture_path=args.texture, units=args.units, scale=args.scale,
-        pose=_floats(args.pose, 6, "--pose"), film_size_mm=parse_film_size(args.film_size),
-        film_frame=args.film_frame, dip_speed_mm_s=args.dip_speed, film_model=args.film_model, dpi=args.dpi,
+        pose=_floats(args.pose, 6, "--pose"), pose_file=args.pose_file, travel_mm=args.travel,
+        film_size_mm=parse_film_size(args.film_size), film_frame=args.film_frame, dip_speed_mm_s=args.dip_speed,
+        film_model=args.film_model, ink_thickness=not args.no_ink_thickness,
+        youngs_modulus_mpa=args.youngs_modulus, poisson=args.poisson, density_kg_m3=args.density,
+        thickness_mm=args.thickness, dpi=args.dpi, pixel_map=args.pixel_map, track_spacing_mm=args.track_spacing,
         depth_step_mm=args.depth_step, contour_edge_mm=args.contour_edge, max_area_mm2=args.max_area,
         theta_max_deg=args.theta_max, preview=not args.no_preview, threads=args.threads)
     out_dir = Path(args.out or "out/hydrograph")

@@ -91,13 +91,16 @@ def _inside_even_odd(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
 
 
 def mesh_film_domain(frame_outline: np.ndarray, loops: list[np.ndarray], max_area_mm2: float = 100.0,
-                     min_angle_deg: float = 30.0) -> FilmMesh:
+                     min_angle_deg: float = 30.0, points: np.ndarray | None = None) -> FilmMesh:
     """Triangulate Ω = inside `frame_outline` minus the polygons `loops` (Γs).
 
     frame_outline (k,2) closed polygon; loops: list of (k_i,2) closed polygons
     (even-odd: a loop inside a loop bounds film again, e.g. inside a cup's rim).
     Quality flags 'q{min_angle}a{max_area}' as §3.3.5.1. Triangle may add
     points on segments; they inherit the segment's marker.
+    points (p,2), optional: interior vertices to keep (the previous step's film
+    vertices, §3.3.5.1); they come right after the boundary vertices in the
+    output, in order, marker 0. The caller keeps them inside Ω.
     """
     import triangle
 
@@ -113,12 +116,16 @@ def mesh_film_domain(frame_outline: np.ndarray, loops: list[np.ndarray], max_are
         off += k
     segs = np.concatenate(segs).astype(np.int32)
     vmark = np.concatenate(marks).astype(np.int32)
+    n_seg_v = len(verts)
+    if points is not None and len(points):
+        verts = np.concatenate([verts, np.asarray(points, dtype=np.float64).reshape(-1, 2)])
+        vmark = np.r_[vmark, np.zeros(len(points), dtype=np.int32)]
     pslg = {"vertices": verts, "segments": segs, "segment_markers": vmark[:, None].copy(),
             "vertex_markers": vmark[:, None].copy()}
     if loops:
         # hole seeds: centroids of the plain constrained triangulation's
         # triangles that lie inside the cross-section
-        cdt = triangle.triangulate({"vertices": verts, "segments": segs}, "pQ")
+        cdt = triangle.triangulate({"vertices": verts[:n_seg_v], "segments": segs}, "pQ")
         tv = np.asarray(cdt["vertices"])
         cen = tv[np.asarray(cdt["triangles"])].mean(axis=1)
         solid = _inside_even_odd(cen, list(loops))

@@ -103,7 +103,7 @@ def test_sphere_north_pole_first(sphere_run):
     rep = res.report.data
     assert REPORT_KEYS <= set(rep)
     assert rep["particles"]["landed"] == int(landed.sum())
-    assert rep["coverage"]["faces_reached_area_fraction"] > 0.95
+    assert rep["coverage"]["fraction"] > 0.95
     assert rep["error"]["laplace_relative_residual_max"] < 1e-10
     assert "viscous_sheet" in rep["operators"]["left_out"]
     assert rep["theta"]["max_deg"] > 170 and rep["theta"]["first_bounded_depth_mm"] > 70
@@ -160,8 +160,8 @@ def test_bad_input(tmp_path, plate_path):
         hydrograph(HydrographInputs(model_path=str(plate_path), pose=(0, 0, 0, 60, 0, 0)))
     with pytest.raises(InputError, match="above the water"):
         hydrograph(HydrographInputs(model_path=str(plate_path), pose=(0, 0, 0, 0, 0, -5)))
-    with pytest.raises(InputError, match="only 'stokes'"):
-        hydrograph(HydrographInputs(model_path=str(plate_path), film_model="viscous"))
+    with pytest.raises(InputError, match="--film-model must be one of"):
+        hydrograph(HydrographInputs(model_path=str(plate_path), film_model="elastic"))
     bad = tmp_path / "nan.obj"
     bad.write_text("v 0 0 0\nv 1 0 0\nv 0 nan 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
     with pytest.raises(InputError, match="NaN"):
