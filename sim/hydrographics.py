@@ -298,9 +298,10 @@ def _pose_model(inp: HydrographInputs, frame: FilmFrame) -> tuple["mold_io.MoldM
     # load_mold rotates about the bounding-box centre, centres the footprint at
     # the offset and puts the lowest point on z = 0: exactly the pose's meaning.
     # Its work-area check is the thermoformer's; the film check is below.
+    if Path(inp.model_path).is_file():  # (a missing file: load_mold says so)
+        _check_normals(inp.model_path)
     mold = mold_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
                              rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9)
-    _check_normals(inp.model_path)
     if matrix is None:
         mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
     else:
