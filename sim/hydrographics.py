@@ -254,8 +254,8 @@ def _check_normals(path: str) -> None:
         raw = trimesh.load(path, force="mesh", process=False)
     except Exception:  # load_mold reports unreadable files with its own message
         return
-    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
-        return
+    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0 or not np.all(np.isfinite(raw.vertices)):
+        return  # load_mold names these problems
     m = trimesh.Trimesh(vertices=np.asarray(raw.vertices), faces=np.asarray(raw.faces), process=False)
     m.merge_vertices(merge_tex=True, merge_norm=True)
     ext = float(np.ptp(m.vertices, axis=0).max()) if len(m.vertices) else 0.0
