@@ -14,6 +14,7 @@ void bind_pattern_map(nb::module_ &m);    // pattern_map.cpp (§4.3.3 per-pixel 
 void bind_film_stokes(nb::module_ &m);     // film_stokes.cpp (§3.3.2 Stokes film, eq 3.2)
 void bind_film_particles(nb::module_ &m);  // film_particles.cpp (§3.3.6 pixel particles)
 void bind_film_pixel_map(nb::module_ &m);  // film_pixel_map.cpp (§3.3.6 lattice -> pixel map φ)
+void bind_film_viscous(nb::module_ &m);    // film_viscous.cpp (§3.3.3 viscous sheet, eq 3.3-3.5)
 void bind_drop_mesh(nb::module_ &m);          // drop_mesh.cpp (§2.2 drop mesh, shared geometry)
 void bind_drop_solids(nb::module_ &m);        // drop_solids.cpp (planes, boxes, mesh solids)
 void bind_external_forces(nb::module_ &m);    // external_forces.cpp (§2.3.1, eq 2.1-2.3)

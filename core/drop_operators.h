@@ -29,6 +29,17 @@ void gravity_step(DropMesh &mesh, const Eigen::Vector3d &g, double dt);
 // Returns the number of attached vertices.
 int solid_contact(DropMesh &mesh, const DropSolids &solids, double dt, double friction, double tol);
 
+// Not in the thesis: the support a solid gives a drop resting on it. The drop
+// model has no interior to carry the solid's push from the contact patch to
+// the rest of the surface, so under gravity the free vertices would keep
+// falling and the drop would squash without bound (the instability seen with
+// g on). For each drop touching a solid, the component of its mean velocity
+// into the solid (along the mean contact normal) is removed from its free
+// vertices, x moved back by that part of this step's motion; a tangential
+// part (sliding down a tilted plate) is kept. Returns the largest normal
+// speed removed [mm/s].
+double rigid_support(DropMesh &mesh, double dt);
+
 // §2.3.1 eq 2.3: v = (1 - μ dt) v + η dt Δv with the cotangent Laplace-Beltrami
 // Δv = -M^-1 L v, then x += (v_new - v_old) dt. Attached vertices keep zero
 // normal velocity relative to their solid. μ [1/s], η [mm²/s].

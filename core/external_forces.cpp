@@ -84,6 +84,36 @@ double viscous_damping(DropMesh &mesh, double dt, double mu, double eta) {
   return eta_used;
 }
 
+double rigid_support(DropMesh &mesh, double dt) {
+  const int n = mesh.n_vertices(), k = mesh.n_drops;
+  std::vector<Vector3d> vbar(k, Vector3d::Zero()), nbar(k, Vector3d::Zero());
+  std::vector<int> cnt(k, 0);
+  for (int i = 0; i < n; ++i) {
+    const int d = mesh.drop_of_vertex[i];
+    if (d < 0) continue;
+    vbar[d] += Vector3d(mesh.vel.row(i));
+    ++cnt[d];
+    if (mesh.attached[i]) nbar[d] += Vector3d(mesh.solid_normal.row(i));
+  }
+  std::vector<Vector3d> dv(k, Vector3d::Zero());
+  double worst = 0;
+  for (int d = 0; d < k; ++d) {
+    const double l = nbar[d].norm();
+    if (!(l > 0) || cnt[d] == 0) continue;
+    const Vector3d nb = nbar[d] / l, vb = vbar[d] / cnt[d];
+    const double vn = vb.dot(nb);
+    if (vn < 0) dv[d] = -vn * nb;
+    worst = std::max(worst, -vn);
+  }
+  for (int i = 0; i < n; ++i) {
+    const int d = mesh.drop_of_vertex[i];
+    if (d < 0 || mesh.attached[i]) continue;
+    mesh.vel.row(i) += dv[d];
+    mesh.V.row(i) += dv[d] * dt;
+  }
+  return worst;
+}
+
 }  // namespace drops
 
 // ---------------------------------------------------------------- bindings
@@ -109,6 +139,16 @@ void bind_external_forces(nb::module_ &m) {
       nb::arg("mesh"), nb::arg("solids"), nb::arg("dt"), nb::arg("friction") = 0.0, nb::arg("tol") = 1e-6,
       "§2.3.1: project penetrating vertices, inelastic update (eq 2.1), mark attached, friction\n"
       "(eq 2.2, deceleration `friction` mm/s²). Returns the number of attached vertices.");
+  m.def(
+      "drop_rigid_support",
+      [](DropMesh &mesh, double dt) {
+        nb::gil_scoped_release r;
+        return rigid_support(mesh, dt);
+      },
+      nb::arg("mesh"), nb::arg("dt"),
+      "Support of a solid carried through the drop: for each drop touching a solid, the part of its\n"
+      "mean velocity that points into the solid (mean contact normal) is removed from its free\n"
+      "vertices (x moved back accordingly). Returns the largest speed removed [mm/s].");
   m.def(
       "drop_viscous_damping",
       [](DropMesh &mesh, double dt, double mu, double eta) {

@@ -13,6 +13,7 @@ NB_MODULE(_core, m) {
   bind_film_stokes(m);
   bind_film_particles(m);
   bind_film_pixel_map(m);
+  bind_film_viscous(m);
   bind_drop_mesh(m);
   bind_drop_solids(m);
   bind_external_forces(m);

@@ -4,26 +4,25 @@ One pipeline function, `droplets(inputs, progress, cancel)`, called the same way
 by the CLI and the tests; `run_droplets` also writes `report.json` (and, with
 `save_frames`, `frames/00000.ply` ...) into a folder atomically.
 
-A time step applies the deformation operators of §2.3 in the thesis order
-(Fig 2.2), each in the C++ core (`fabsim._core.drop_*`):
+A time step applies the operators in the thesis order (Fig 2.2), each in the C++
+core (`fabsim._core.drop_*`):
 
 1. external forces (§2.3.1): gravity and inertia, solid projection with the
-   inelastic update (eq 2.1) and friction (eq 2.2), viscous damping (eq 2.3);
+   inelastic update (eq 2.1) and friction (eq 2.2), the solid's support of a
+   resting drop (not in the thesis, see drop_operators.h), viscous damping (eq 2.3);
 2. implicit mean-curvature flow (§2.3.2, eq 2.5), IC-preconditioned CG;
 3. contact angle (§2.3.3, eq 2.8), with receding/advancing hysteresis;
 4. volume correction (§2.3.4): rigid velocity removed, local (eq 2.9-2.11)
    and/or global (d = ΔV/A) correction, rigid velocity added back;
-then, in place of the remeshing of §2.4 (not implemented yet), a tangential
-relaxation that keeps the triangles shaped.
+5. tangential relaxation (not in the thesis: keeps triangles shaped);
+6. merging (§2.4.3): boxes, edge–face tests, Boolean union (sim/droplets_merge.py);
+7. remeshing (§2.4.1) with the pinch-off split (§2.4.2) inside it.
 
-Scenes
-- `shrinking-sphere`: the verification of eq 2.4: pure curvature flow of a
-  sphere, no inertia, no volume correction; the radius is compared with
-  r² = r0² − 4γt until r = r0/2.
-- `sessile`: a drop on a horizontal plane (z = 0), started as a spherical cap
-  of `initial_angle` and relaxing to `contact_angle`; gravity off by default so
-  the rest shape is a spherical cap of the drop's volume, which the report
-  compares with the mesh (sphere fit, height, base radius).
+Scenes (sim/droplets_scenes.py): `shrinking-sphere` (eq 2.4 verification: pure
+curvature flow, r² = r0² − 4γt until r = r0/2), `sessile` (a drop relaxing to a
+spherical cap of its volume at the contact angle, gravity off by default),
+`two-drops`, `hydrophilic-impact`, `lotus-leaf`, `rain-on-glass`, `faucet`,
+`drop-on-model --model FILE`.
 
 Units: mm, s, mm/s², degrees at the interface. `surface_tension` is the
 curvature-flow coefficient γ of eq 2.4 [mm²/s].
@@ -45,7 +44,6 @@ from .outputs import atomic_output_dir
 from .report import Report, _plain
 
 Progress = Callable[[float, str], None]
-SCENES = ("shrinking-sphere", "sessile")
 
 
 @dataclass
@@ -55,22 +53,35 @@ class DropletInputs:
     steps_per_frame: int = 1             # time steps per saved/recorded frame
     dt: float = 1e-3                     # time step [s]
     surface_tension: float | None = None  # γ of eq 2.4 [mm²/s] (scene default)
-    contact_angle: float = 90.0          # equilibrium angle [deg] (sessile)
+    contact_angle: float = 90.0          # equilibrium angle [deg] (sessile; other scenes: their own default)
+    contact_angle_given: bool = False    # True when the user set --contact-angle (scenes with their own default)
     receding_angle: float | None = None  # θr [deg] (default: contact_angle)
     advancing_angle: float | None = None  # θa [deg] (default: contact_angle)
     initial_angle: float | None = None   # sessile start cap angle [deg] (default: contact_angle ± 25°)
-    contact_gain: float | None = None    # α of eq 2.8 [mm/s² per rad] (default from size and dt)
-    edge_length: float | None = None     # target edge length [mm] (scene default)
+    contact_gain: float | None = None    # α of eq 2.8 [mm/s² per rad] (default from size)
+    edge_length: float | None = None     # target edge length h [mm] (scene default); remesh in [h/2, 3h/2]
     radius: float = 1.0                  # sphere radius / sessile drop's equal-volume sphere radius [mm]
-    gravity: float | None = None         # |g| [mm/s²] along -z (scene default 0)
+    gravity: float | None = None         # |g| [mm/s²] along -z (scene default)
     damping: float | None = None         # μ of eq 2.3 [1/s] (scene default)
     viscosity: float = 0.05              # η of eq 2.3 [mm²/s]
     friction: float = 0.0                # ε of eq 2.2 as a deceleration [mm/s²]
     volume_correction: str = "global"    # none | global | local+global
     relaxation: float = 0.5              # tangential relaxation per step (0: off)
+    remesh: bool | None = None           # §2.4.1 (scene default: on, off for shrinking-sphere)
+    split: bool = True                   # §2.4.2 pinch-off inside the remeshing
+    merge: bool = True                   # §2.4.3
+    support: bool = True                 # rigid support of drops resting on solids (not in the thesis)
+    patch_weight: float = 0.5            # contact-patch edge-length weight (Fig 2.10; <1 coarser)
+    impact_speed: float | None = None    # two-drops: each drop's speed; impact/lotus: fall speed [mm/s]
+    drops: int | None = None             # lotus-leaf / rain-on-glass / drop-on-model: number of drops
+    tilt_deg: float | None = None        # lotus-leaf / rain-on-glass: plate tilt [deg]
+    column_radius: float | None = None   # faucet: column radius [mm]
+    column_length: float | None = None   # faucet: column length [mm]
+    model: str | None = None             # drop-on-model: mesh file (mm)
+    seed: int = 0                        # random placement of drops
     cg_tolerance: float = 1e-8
     cg_max_iterations: int = 200
-    check_mesh: bool = True              # NaN / inverted-triangle check after every step
+    check_mesh: bool = True              # manifold / inversion / NaN check after every step
     save_frames: bool = False
     threads: int | None = None
 
@@ -201,28 +212,46 @@ def inverted_faces(V: np.ndarray, F: np.ndarray, N_prev: np.ndarray) -> int:
 
 class DropSim:
     """One scene's drop mesh, solids and parameters; `step()` applies the operators in the
-    thesis order and accumulates their time in `timings` (seconds per operator)."""
+    thesis order (Fig 2.2: §2.3 deformation, then §2.4 topology: merge, then remesh with the
+    pinch-off split inside it) and accumulates their time in `timings` (s per operator)."""
 
-    def __init__(self, V, F, *, dt, gamma, solids=None, gravity=0.0, damping=0.4, viscosity=0.05,
-                 friction=0.0, theta_r=None, theta_a=None, contact_gain=0.0, volume_correction="global",
-                 relaxation=0.0, inertia=True, cg_tolerance=1e-8, cg_max_iterations=200):
+    def __init__(self, V, F, *, dt, gamma, solids=None, gravity=0.0, gravity_dir=(0.0, 0.0, -1.0),
+                 damping=0.4, viscosity=0.05, friction=0.0, theta_r=None, theta_a=None, contact_gain=0.0,
+                 volume_correction="global", relaxation=0.0, inertia=True, cg_tolerance=1e-8,
+                 cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True):
         self.mesh = _core.DropMesh(V, F)
-        self.F = self.mesh.F
         self.solids = solids
         self.dt, self.gamma = float(dt), float(gamma)
-        self.g = np.array([0.0, 0.0, -float(gravity)])
+        gd = np.asarray(gravity_dir, float)
+        self.g = float(gravity) * gd / np.linalg.norm(gd)
         self.mu, self.eta, self.friction = float(damping), float(viscosity), float(friction)
         self.theta_r, self.theta_a, self.alpha = theta_r, theta_a, float(contact_gain)
         self.volume_mode = volume_correction
         self.relaxation = float(relaxation)
         self.inertia = inertia
         self.cg_tolerance, self.cg_max_iterations = cg_tolerance, cg_max_iterations
+        # remesh: None (off) or dict(l_min, l_max, patch_weight, flips, split_necks)
+        self.remesh = remesh
+        self.merge = merge
+        self.support = support
+        self.check_mesh = check_mesh
         self.timings: dict[str, float] = {}
         self.t = 0.0
         self.steps = 0
         self.cg_worst = dict(iterations=0, residual=0.0, unconverged_steps=0)
         self.eta_capped = False
         self.last_angles = (np.zeros(0, np.int32), np.zeros(0))
+        self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, collapses=0,
+                             splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0)
+        self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
+                                 degenerate_faces=0, non_finite_vertices=0)
+        self.health_bad_steps = 0
+        self.min_angle_deg = 180.0
+        self.hooks = []   # callables(sim) run at the start of each step (spawning, wiper, removal)
+
+    @property
+    def F(self):
+        return self.mesh.F
 
     def _timed(self, name, fn, *args, **kw):
         t = time.perf_counter()
@@ -231,11 +260,19 @@ class DropSim:
         return out
 
     def step(self) -> None:
+        for h in self.hooks:
+            h(self)
         m, dt = self.mesh, self.dt
+        if m.n_faces == 0:
+            self.t += dt
+            self.steps += 1
+            return
         if self.inertia:  # §2.3.1
             self._timed("external_forces", _core.drop_gravity, m, self.g, dt)
             if self.solids is not None:
                 self._timed("external_forces", _core.drop_solid_contact, m, self.solids, dt, self.friction)
+                if self.support:
+                    self._timed("external_forces", _core.drop_rigid_support, m, dt)
             if self.mu > 0 or self.eta > 0:
                 eta = self._timed("external_forces", _core.drop_viscous_damping, m, dt, self.mu, self.eta)
                 self.eta_capped |= eta < self.eta
@@ -253,8 +290,35 @@ class DropSim:
                         self.volume_mode == "local+global", True)
         if self.relaxation > 0:
             self._timed("tangential_relaxation", _core.drop_tangential_relaxation, m, self.relaxation)
+        if self.merge and m.n_drops > 1:  # §2.4.3 before the remeshing
+            from .droplets_merge import merge_touching
+
+            new, merged, postponed = self._timed("merging", merge_touching, m)
+            self.topology["merges"] += merged
+            self.topology["merges_postponed"] += postponed
+            self.mesh = m = new
+        if self.remesh is not None:  # §2.4.1 with §2.4.2 inside
+            r = self.remesh
+            st = self._timed("remeshing", _core.drop_remesh, m, r["l_min"], r["l_max"], r.get("patch_weight", 1.0),
+                             r.get("flips", True), r.get("split_necks", True))
+            for k in ("pinch_offs", "tetrahedra_removed", "collapses", "splits", "flips", "refused_collapses"):
+                self.topology[k] += st[k]
+            self.topology["volume_removed_mm3"] += st["volume_removed"]
+        if self.check_mesh:
+            self._timed("mesh_check", self._check)
         self.t += dt
         self.steps += 1
+
+    def _check(self):
+        h = _core.drop_mesh_health(self.mesh)
+        bad = False
+        for k in self.health_worst:
+            self.health_worst[k] = max(self.health_worst[k], h[k])
+            bad |= h[k] > 0
+        self.health_bad_steps += bad
+        self.min_angle_deg = min(self.min_angle_deg, h["min_angle_deg"])
+        if h["non_finite_vertices"]:
+            raise SolverError(f"droplets: non-finite vertex position at step {self.steps + 1}")
 
     def contact_angles(self):
         """(vertex ids, angles in degrees) of the contact points, measured, nothing moved."""
@@ -266,107 +330,131 @@ class DropSim:
 # α of eq 2.8 per mm of drop radius [1/s² per rad]: the contact line of a 1 mm drop
 # accelerates at 1000 mm/s² per radian of angle error.
 CONTACT_GAIN_PER_MM = 1000.0
+G_MM_S2 = 9810.0
 
+# One place for each scene's defaults (the user's options override them).
+# damping μ: the thesis' 0.3-0.5 /s where the scene is dynamic; the verification drops use
+# μ = 50/s so they come to rest within the run (their shape modes ring at tens of rad/s).
 SCENE_DEFAULTS = {
     # frames: until r0/2 for the defaults (t = 3 r0² / 16 γ = 0.1875 s at dt 1 ms)
-    "shrinking-sphere": dict(frames=190, surface_tension=1.0, edge_length=0.08, gravity=0.0, damping=0.0),
-    # sessile: μ = 50/s instead of the thesis' 0.3-0.5 so that the verification drop comes to rest
-    # within the run (the shape modes oscillate at ω ≈ sqrt(γλ/dt), tens of rad/s).
+    # remesh off: the verification measures the flow's error alone (the icosphere stays uniform)
+    "shrinking-sphere": dict(frames=190, surface_tension=1.0, edge_length=0.08, gravity=0.0, damping=0.0,
+                             remesh=False),
     "sessile": dict(frames=600, surface_tension=1.0, edge_length=0.1, gravity=0.0, damping=50.0),
+    "two-drops": dict(frames=300, surface_tension=1.0, edge_length=0.1, gravity=0.0, damping=0.4,
+                      impact_speed=20.0),
+    "hydrophilic-impact": dict(frames=400, surface_tension=1.0, edge_length=0.1, gravity=G_MM_S2, damping=5.0,
+                               impact_speed=200.0),
+    "lotus-leaf": dict(frames=400, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
+                       impact_speed=100.0, drops=12, tilt_deg=10.0),
+    "rain-on-glass": dict(frames=600, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
+                          drops=40, tilt_deg=60.0),
+    "faucet": dict(frames=600, surface_tension=1.0, edge_length=0.06, gravity=0.0, damping=0.4,
+                   column_radius=0.3, column_length=8.0),
+    "drop-on-model": dict(frames=400, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
+                          drops=8),
 }
+SCENES = tuple(SCENE_DEFAULTS)
+
+
+def contact_base_radius(sim) -> float:
+    """Mean distance of the contact points from their centroid in the solid's plane (xy)."""
+    ids, _ = sim.contact_angles()
+    Vn = sim.mesh.V
+    if not len(ids):
+        return 0.0
+    return float(np.hypot(Vn[ids, 0] - Vn[ids, 0].mean(), Vn[ids, 1] - Vn[ids, 1].mean()).mean())
 
 
 def _validate(inp: DropletInputs) -> dict:
     if inp.scene not in SCENES:
         raise InputError(None, f"unknown scene '{inp.scene}' (known: {', '.join(SCENES)})")
     d = dict(SCENE_DEFAULTS[inp.scene])
-    p = {k: (getattr(inp, k) if getattr(inp, k) is not None else d[k]) for k in d}
+    keys = set(d) | {"impact_speed", "drops", "tilt_deg", "column_radius", "column_length", "remesh"}
+    p = {k: (getattr(inp, k) if getattr(inp, k, None) is not None else d.get(k)) for k in keys}
     checks = [("frames", p["frames"] >= 1), ("dt", inp.dt > 0 and math.isfinite(inp.dt)),
               ("surface_tension", p["surface_tension"] > 0 and math.isfinite(p["surface_tension"])),
-              ("edge_length", p["edge_length"] > 0), ("radius", inp.radius > 0),
+              ("edge_length", p["edge_length"] > 0 and math.isfinite(p["edge_length"])),
+              ("radius", inp.radius > 0 and math.isfinite(inp.radius)),
               ("steps_per_frame", inp.steps_per_frame >= 1), ("damping", p["damping"] >= 0),
+              ("gravity", p["gravity"] >= 0 and math.isfinite(p["gravity"])),
               ("viscosity", inp.viscosity >= 0), ("friction", inp.friction >= 0),
-              ("contact_angle", 0.0 <= inp.contact_angle <= 180.0)]
+              ("contact_angle", 0.0 <= inp.contact_angle <= 180.0),
+              ("patch_weight", inp.patch_weight > 0),
+              ("impact_speed", p["impact_speed"] is None or (p["impact_speed"] >= 0 and math.isfinite(p["impact_speed"]))),
+              ("drops", p["drops"] is None or 1 <= p["drops"] <= 2000),
+              ("tilt_deg", p["tilt_deg"] is None or 0 <= p["tilt_deg"] < 90),
+              ("column_radius", p["column_radius"] is None or p["column_radius"] > 0),
+              ("column_length", p["column_length"] is None or p["column_length"] > 0)]
     for name, ok in checks:
         if not ok:
             raise InputError(None, f"--{name.replace('_', '-')}: out of range")
     if inp.volume_correction not in ("none", "global", "local+global"):
         raise InputError(None, "--volume-correction must be none, global or local+global")
-    if p["edge_length"] > inp.radius:
-        raise InputError(None, f"--edge-length {p['edge_length']} mm is larger than the drop radius {inp.radius} mm")
+    size = p["column_radius"] if inp.scene == "faucet" else inp.radius
+    if p["edge_length"] > size:
+        raise InputError(None, f"--edge-length {p['edge_length']} mm is larger than the drop radius {size} mm")
+    th = inp.contact_angle
+    th_r = inp.receding_angle if inp.receding_angle is not None else th
+    th_a = inp.advancing_angle if inp.advancing_angle is not None else th
+    if not 0 <= th_r <= th_a <= 180:
+        raise InputError(None, "need 0 ≤ receding angle ≤ advancing angle ≤ 180°")
+    p["contact"] = (th_r, th_a)
+    if p["remesh"] is None:
+        p["remesh"] = True
     return p
 
 
 def droplets(inputs: DropletInputs, progress: Progress | None = None,
              cancel: Callable[[], bool] | None = None) -> DropletResult:
+    from .droplets_scenes import BUILDERS
+
     progress = progress or (lambda f, m: None)
     p = _validate(inputs)
     if inputs.threads:
         _core.set_num_threads(int(inputs.threads))
     gamma, dt, frames = float(p["surface_tension"]), float(inputs.dt), int(p["frames"])
-    used = dict(inputs=asdict(inputs), resolved=p)
-    report = Report("droplets", used)
-    history: dict[str, list] = {"t": [], "triangles": [], "drops": [], "volume": []}
+    report = Report("droplets", dict(inputs=asdict(inputs), resolved=p))
+    history: dict[str, list] = {"t": [], "triangles": [], "drops": [], "volume": [], "rest_volume": []}
     saved = []
-    warnings_inverted = 0
 
     with report.stage("setup"):
-        if inputs.scene == "shrinking-sphere":
-            V, F = sphere_mesh(inputs.radius, p["edge_length"])
-            sim = DropSim(V, F, dt=dt, gamma=gamma, inertia=False, volume_correction="none",
-                          cg_tolerance=inputs.cg_tolerance, cg_max_iterations=inputs.cg_max_iterations)
-            report.operator("mean_curvature_flow", True, "eq 2.5, the only operator of this verification scene")
-            for name in ("external_forces", "contact_angle", "volume_correction"):
-                report.operator(name, False, "pure curvature flow: the radius is compared with eq 2.4's "
-                                "r² = r0² − 4γt, which has no inertia, solid or volume constraint")
-            report.operator("tangential_relaxation", False, "the icosphere stays uniform under the flow")
-            r0 = float(np.linalg.norm(V - V.mean(0), axis=1).mean())
-            history.update(radius=[], radius_reference=[])
-        else:
-            theta = inputs.contact_angle
-            th_r = inputs.receding_angle if inputs.receding_angle is not None else theta
-            th_a = inputs.advancing_angle if inputs.advancing_angle is not None else theta
-            if not 0 <= th_r <= th_a <= 180:
-                raise InputError(None, "need 0 ≤ receding angle ≤ advancing angle ≤ 180°")
-            volume = 4 / 3 * math.pi * inputs.radius ** 3
-            init = inputs.initial_angle
-            if init is None:  # start away from the target so the contact line has to move
-                init = theta + 25.0 if theta <= 90.0 else theta - 25.0
-            init = float(np.clip(init, 20.0, 160.0))
-            V, F, cap0 = cap_mesh(volume, init, p["edge_length"])
-            solids = _core.DropSolids()
-            solids.add_plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])
-            alpha = inputs.contact_gain if inputs.contact_gain is not None else CONTACT_GAIN_PER_MM * inputs.radius
-            sim = DropSim(V, F, dt=dt, gamma=gamma, solids=solids, gravity=p["gravity"], damping=p["damping"],
-                          viscosity=inputs.viscosity, friction=inputs.friction, theta_r=th_r, theta_a=th_a,
-                          contact_gain=alpha, volume_correction=inputs.volume_correction,
-                          relaxation=inputs.relaxation, cg_tolerance=inputs.cg_tolerance,
-                          cg_max_iterations=inputs.cg_max_iterations)
-            sim.mesh.rest_volume = [volume]
-            report.update("inputs", dict(contact_gain=alpha, initial_angle=init, receding_angle=th_r,
-                                         advancing_angle=th_a, volume_mm3=volume))
-            report.operator("external_forces", True, "gravity/inertia, plane projection (eq 2.1), friction "
-                            "(eq 2.2), viscous damping (eq 2.3)" + ("" if p["gravity"] else
-                                                                    "; gravity is 0 so the rest shape is a spherical cap"))
-            report.operator("mean_curvature_flow", True, "eq 2.5, IC-preconditioned CG, attached vertices held")
-            report.operator("contact_angle", True, f"eq 2.8, θr = {th_r}°, θa = {th_a}°, α = {alpha:g} mm/s²/rad")
-            if inputs.volume_correction == "none":
-                report.operator("volume_correction", False, "switched off (--volume-correction none)")
-            else:
-                report.operator("volume_correction", True, f"{inputs.volume_correction} (§2.3.4)")
-            report.operator("tangential_relaxation", inputs.relaxation > 0,
-                            "stand-in for the §2.4.1 remeshing (not implemented yet) while the contact line moves")
-            history.update(contact_angle=[], height=[], base_radius=[])
-        report.operator("remeshing", False, "§2.4.1 collapse/split/flip: not implemented yet (phase 1)")
-        report.operator("splitting", False, "§2.4.2: not implemented yet (phase 1)")
-        report.operator("merging", False, "§2.4.3: not implemented yet (phase 1); the scene has one drop")
-        V0 = sim.mesh.volumes()
-        N_prev = face_normals(sim.mesh.V, sim.F)
+        scene = BUILDERS[inputs.scene](p, inputs)
+        from .droplets_merge import rebuild_mesh
 
-    frame_times = []
-    step_times = []
+        if not scene.pieces:
+            raise InputError(None, f"{inputs.scene}: no drop could be placed")
+        mesh0 = rebuild_mesh(scene.pieces, [0.0] * len(scene.pieces))
+        h = p["edge_length"]
+        remesh = None
+        if p["remesh"]:
+            remesh = dict(l_min=REMESH_L_MIN * h, l_max=REMESH_L_MAX * h,
+                          patch_weight=inputs.patch_weight if scene.solids is not None else 1.0,
+                          flips=True, split_necks=inputs.split)
+        alpha = inputs.contact_gain if inputs.contact_gain is not None else CONTACT_GAIN_PER_MM * inputs.radius
+        vmode = scene.volume_correction or inputs.volume_correction
+        sim = DropSim(mesh0.V, mesh0.F, dt=dt, gamma=gamma, solids=scene.solids, gravity=p["gravity"],
+                      gravity_dir=scene.gravity_dir, damping=p["damping"], viscosity=inputs.viscosity,
+                      friction=inputs.friction,
+                      theta_r=scene.contact[0] if scene.contact else None,
+                      theta_a=scene.contact[1] if scene.contact else None, contact_gain=alpha,
+                      volume_correction=vmode, relaxation=inputs.relaxation if scene.inertia else 0.0,
+                      inertia=scene.inertia, cg_tolerance=inputs.cg_tolerance,
+                      cg_max_iterations=inputs.cg_max_iterations, remesh=remesh,
+                      merge=inputs.merge, check_mesh=inputs.check_mesh, support=inputs.support)
+        sim.mesh.velocity = mesh0.velocity
+        if inputs.scene in ("sessile",):
+            sim.mesh.rest_volume = [scene.notes["volume_mm3"]]
+        sim.hooks = list(scene.hooks)
+        report.update("inputs", dict(contact_gain=alpha, scene=scene.notes,
+                                     receding_angle=scene.contact[0] if scene.contact else None,
+                                     advancing_angle=scene.contact[1] if scene.contact else None,
+                                     remesh=remesh, volume_correction_used=vmode))
+        _operators(report, inputs, p, scene, sim, remesh, vmode, alpha)
+        history["volume0"] = float(sum(sim.mesh.volumes()))
+
+    frame_times, step_times = [], []
     max_volume_drift = 0.0
-    worst_radius_error = 0.0
     with report.stage("simulate"):
         for frame in range(frames):
             if cancel is not None and cancel():
@@ -376,88 +464,133 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
                 ts = time.perf_counter()
                 sim.step()
                 step_times.append(time.perf_counter() - ts)
-                if inputs.check_mesh:
-                    Vn = sim.mesh.V
-                    if not np.isfinite(Vn).all():
-                        raise SolverError(f"droplets: non-finite vertex position at step {sim.steps}")
-                    warnings_inverted += inverted_faces(Vn, sim.F, N_prev)
-                    N_prev = face_normals(Vn, sim.F)
+                if not np.isfinite(sim.mesh.V).all():
+                    raise SolverError(f"droplets: non-finite vertex position at step {sim.steps}")
             frame_times.append(time.perf_counter() - tf)
-            Vn = sim.mesh.V
-            vols = sim.mesh.volumes()
+            m = sim.mesh
+            vols = m.volumes()
+            rest = float(sum(m.rest_volume))
             history["t"].append(sim.t)
-            history["triangles"].append(sim.mesh.n_faces)
-            history["drops"].append(sim.mesh.n_drops)
+            history["triangles"].append(m.n_faces)
+            history["drops"].append(m.n_drops)
             history["volume"].append(float(sum(vols)))
-            if inputs.scene == "shrinking-sphere":
-                r = float(np.linalg.norm(Vn - Vn.mean(0), axis=1).mean())
-                ref2 = r0 ** 2 - 4 * gamma * sim.t
-                history["radius"].append(r)
-                history["radius_reference"].append(math.sqrt(ref2) if ref2 > 0 else 0.0)
-                if ref2 > (r0 / 2) ** 2:  # the verification range of eq 2.4
-                    worst_radius_error = max(worst_radius_error, abs(r - math.sqrt(ref2)) / math.sqrt(ref2))
-            else:
-                max_volume_drift = max(max_volume_drift, abs(vols[0] - sim.mesh.rest_volume[0]) / sim.mesh.rest_volume[0])
-                _, ang = sim.last_angles
-                history["contact_angle"].append(float(np.mean(ang)) if len(ang) else float("nan"))
-                history["height"].append(float(Vn[:, 2].max()))
-                ids, _ = sim.contact_angles()
-                history["base_radius"].append(float(np.hypot(Vn[ids, 0] - Vn[ids, 0].mean(),
-                                                             Vn[ids, 1] - Vn[ids, 1].mean()).mean()) if len(ids) else 0.0)
+            history["rest_volume"].append(rest)
+            if rest > 0 and vmode != "none":
+                max_volume_drift = max(max_volume_drift, abs(float(sum(vols)) - rest) / rest)
+            if scene.frame_measure:
+                scene.frame_measure(sim, history)
             if inputs.save_frames:
-                saved.append((Vn.copy(), sim.F))
+                saved.append((m.V.copy(), m.F.copy()))
             progress((frame + 1) / frames, f"frame {frame + 1}/{frames}")
 
     with report.stage("measure"):
-        Vn = sim.mesh.V
-        report.set("mesh", dict(vertices=sim.mesh.n_vertices, triangles=sim.mesh.n_faces, drops=sim.mesh.n_drops,
-                                triangles_over_time=history["triangles"], drops_over_time=history["drops"]))
+        m = sim.mesh
+        report.set("mesh", dict(vertices=m.n_vertices, triangles=m.n_faces, drops=m.n_drops,
+                                triangles_over_time=history["triangles"], drops_over_time=history["drops"],
+                                min_angle_deg=sim.min_angle_deg if inputs.check_mesh else None))
         st = np.asarray(step_times) if step_times else np.zeros(1)
         ft = np.asarray(frame_times) if frame_times else np.zeros(1)
-        report.set("performance", dict(steps=sim.steps, frames=frames, steps_per_s=float(len(st) / st.sum()),
+        report.set("performance", dict(steps=sim.steps, frames=frames, steps_per_s=float(len(st) / max(st.sum(), 1e-12)),
                                        mean_step_s=float(st.mean()), worst_step_s=float(st.max()),
                                        mean_frame_s=float(ft.mean()), worst_frame_s=float(ft.max()),
-                                       cg=sim.cg_worst))
+                                       cg=sim.cg_worst, threads=_core.get_num_threads()))
         for name, t in sim.timings.items():
             report.data["timings_s"]["op_" + name] = t
-        err: dict = dict(inverted_triangles=warnings_inverted, simulated_time_s=sim.t)
-        if inputs.scene == "shrinking-sphere":
-            err.update(radius_relative_error_max=worst_radius_error, r0_mm=r0,
-                       radius_final_mm=history["radius"][-1], radius_reference_final_mm=history["radius_reference"][-1],
-                       volume_relative_change=float(history["volume"][-1] / float(sum(V0)) - 1.0))
-            if history["radius_reference"][-1] > r0 / 2 + 1e-9:
-                report.warn(f"the run stopped at r = {history['radius'][-1]:.3g} mm, before r0/2: "
-                            "the radius check covers only part of the range")
-        else:
-            vol = float(sim.mesh.volumes()[0])
-            ids, ang = sim.contact_angles()
-            free = sim.mesh.attached == 0
-            c, R = fit_sphere(Vn[free])
-            fit_angle = math.degrees(math.acos(float(np.clip(-c[2] / R, -1, 1))))
-            ref = spherical_cap(vol, inputs.contact_angle)
-            height = float(Vn[:, 2].max())
-            base = history["base_radius"][-1]
-            speed = float(np.linalg.norm(sim.mesh.velocity, axis=1).max())
+        report.set("topology", dict(sim.topology))
+        err: dict = dict(simulated_time_s=sim.t, mesh_health_worst=dict(sim.health_worst),
+                         mesh_bad_steps=sim.health_bad_steps,
+                         inverted_triangles=sim.health_worst["inverted_faces"],
+                         non_manifold_edges=sim.health_worst["non_manifold_edges"])
+        if vmode != "none":
+            rest = history["rest_volume"][-1]
             err.update(volume_relative_drift_max=max_volume_drift,
-                       volume_relative_drift_final=abs(vol / sim.mesh.rest_volume[0] - 1.0),
-                       contact_angle_target_deg=inputs.contact_angle,
-                       contact_angle_measured_deg=float(np.mean(ang)) if len(ang) else None,
-                       contact_angle_measured_spread_deg=float(np.ptp(ang)) if len(ang) else None,
-                       contact_angle_sphere_fit_deg=fit_angle,
-                       sphere_fit_radius_mm=R, cap_radius_reference_mm=ref["R"],
-                       height_mm=height, height_reference_mm=ref["h"], base_radius_mm=base,
-                       base_radius_reference_mm=ref["a"], contact_points=int(len(ids)), max_speed_mm_s=speed)
-            if speed > 0.05 * inputs.radius:
-                report.warn(f"the drop is still moving at the end (max speed {speed:.3g} mm/s): not at rest")
+                       volume_relative_drift_final=abs(history["volume"][-1] / rest - 1.0) if rest > 0 else None)
+        if scene.final_measure:
+            scene.final_measure(sim, history, err, report)
         report.set("error", err)
-        if warnings_inverted:
-            report.warn(f"{warnings_inverted} triangle inversions over the run")
+        if sim.health_bad_steps:
+            report.warn(f"mesh check failed after {sim.health_bad_steps} steps: {sim.health_worst}")
         if sim.cg_worst["unconverged_steps"]:
             report.warn(f"CG did not reach {inputs.cg_tolerance:g} in {sim.cg_worst['unconverged_steps']} steps")
         if sim.eta_capped:
             report.warn("η of eq 2.3 was capped for the explicit Laplacian's stability")
+        if sim.topology["merges_postponed"]:
+            report.warn(f"{sim.topology['merges_postponed']} merges postponed (the union failed, §2.4.3)")
+        report.set("bounded", _bounded(sim, inputs))
     report.finish(ok=True)
-    return DropletResult(inputs=inputs, report=report, V=Vn, F=sim.F, history=history, frames=saved)
+    history.pop("volume0", None)
+    return DropletResult(inputs=inputs, report=report, V=m.V, F=m.F, history=history, frames=saved)
+
+
+# Remeshing thresholds per target edge h: collapse below h/2, split above 3/2 h — the
+# thesis' ratio l_max = 3 l_min (§2.4.1) around the scene's edge length.
+REMESH_L_MIN = 0.5
+REMESH_L_MAX = 1.5
+
+
+def _bounded(sim, inputs) -> dict:
+    """What the run had to bound to stay finite (stiff cases name it here)."""
+    return dict(eta_capped_for_explicit_laplacian=bool(sim.eta_capped),
+                cotangent_clamp=float(_core.drop_cot_clamp()) if hasattr(_core, "drop_cot_clamp") else 1e3,
+                cg_unconverged_steps=int(sim.cg_worst["unconverged_steps"]),
+                collapses_refused=int(sim.topology["refused_collapses"]),
+                merges_postponed=int(sim.topology["merges_postponed"]),
+                tetrahedra_removed=int(sim.topology["tetrahedra_removed"]),
+                rigid_support=bool(sim.support and sim.solids is not None))
+
+
+def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
+    off = dict(scene.operators_off)
+    op = report.operator
+    if scene.inertia:
+        op("external_forces", True, "gravity/inertia (§2.3.1)" + ("" if p["gravity"] else "; gravity is 0 in this scene"))
+        if scene.solids is not None:
+            op("solid_contact", True, "projection with the inelastic update (eq 2.1), friction (eq 2.2)")
+            op("rigid_support", inputs.support, "not in the thesis: the solid's support carried through the drop "
+               "(the surface-only drop has no interior to carry it; without it a drop under gravity squashes "
+               "without bound)" if inputs.support else "switched off (--no-support)")
+        else:
+            op("solid_contact", False, off.pop("solid_contact", "no solid in the scene"))
+        op("viscous_damping", p["damping"] > 0 or inputs.viscosity > 0,
+           f"eq 2.3, μ = {p['damping']:g}/s, η = {inputs.viscosity:g} mm²/s")
+    else:
+        op("external_forces", False, off.pop("external_forces"))
+    off.pop("external_forces", None)
+    op("mean_curvature_flow", True, "eq 2.5, IC-preconditioned CG, attached vertices held")
+    if scene.contact is not None and scene.solids is not None:
+        op("contact_angle", True, f"eq 2.8, θr = {scene.contact[0]}°, θa = {scene.contact[1]}°, α = {alpha:g} mm/s²/rad")
+    else:
+        op("contact_angle", False, off.pop("contact_angle", "no solid in the scene"))
+    off.pop("contact_angle", None)
+    if vmode == "none":
+        op("volume_correction", False, off.pop("volume_correction", "switched off (--volume-correction none)"))
+    else:
+        op("volume_correction", True, f"{vmode} (§2.3.4) around the rigid velocity")
+    off.pop("volume_correction", None)
+    if remesh is not None:
+        op("remeshing", True, f"§2.4.1 heap-ordered collapse < {remesh['l_min']:.3g} mm, split > {remesh['l_max']:.3g} mm, "
+           f"Delaunay flips, contact line never flipped, contact-patch length weight {remesh['patch_weight']:g}")
+        if inputs.split:
+            op("splitting", True, "§2.4.2 A–B–E cut inside the short-edge removal, tetrahedra removed")
+        else:
+            op("splitting", False, "switched off (--no-split)")
+    else:
+        op("remeshing", False, "switched off (--no-remesh)" if inputs.remesh is False else
+           "off in this scene by default: the verification measures the curvature flow alone (--remesh turns it on)")
+        op("splitting", False, "part of the remeshing, which is off")
+    if "merging" in off:
+        op("merging", False, off.pop("merging"))
+    elif inputs.merge:
+        op("merging", True, "§2.4.3: per-drop boxes, edge–face tests where boxes overlap (no test when they are "
+           "apart), manifold3d Boolean union, postponed when it fails")
+    else:
+        op("merging", False, "switched off (--no-merge)")
+    op("tangential_relaxation", sim.relaxation > 0,
+       "not in the thesis: vertices slide in their tangent plane towards the one-ring centroid (contact "
+       "points fixed), keeping triangles shaped between remeshing passes" if sim.relaxation > 0 else "off")
+    op("self_intersection", False, "§2.4.3: not needed in real time, surface tension removes it")
+    for k, why in off.items():
+        op(k, False, why)
 
 
 def run_droplets(inputs: DropletInputs, out_dir: str | Path, progress: Progress | None = None,

@@ -50,7 +50,20 @@ def test_shrinking_sphere_follows_eq_2_4_until_half_radius():
     assert np.max(np.abs(rad[keep] - wrong) / wrong) > 0.1
     assert e["inverted_triangles"] == 0
     assert r.report.data["operators"]["left_out"]["volume_correction"]
-    assert r.report.data["mesh"]["triangles"] > 5000
+    assert r.report.data["mesh"]["triangles"] > 5000     # a fine mesh
+
+
+def test_shrinking_sphere_with_remeshing_still_follows_eq_2_4():
+    # the remesher (§2.4.1) coarsens the mesh as the sphere shrinks (edges below h/2 collapse)
+    # without spoiling eq 2.4, and the mesh stays a closed manifold after every step
+    t_half = 3 / 16
+    r = droplets(DropletInputs(scene="shrinking-sphere", dt=1e-3, edge_length=0.07, remesh=True,
+                               frames=int(math.ceil(t_half / 1e-3)) + 1))
+    e = r.report.data["error"]
+    assert r.report.data["topology"]["collapses"] > 1000
+    assert r.report.data["mesh"]["triangles"] < 0.6 * r.report.data["mesh"]["triangles_over_time"][0]
+    assert e["radius_relative_error_max"] < 0.02
+    assert e["non_manifold_edges"] == 0 and e["inverted_triangles"] == 0 and e["mesh_bad_steps"] == 0
 
 
 def test_shrinking_sphere_converges_first_order_in_dt_and_is_mesh_independent():

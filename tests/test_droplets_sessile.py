@@ -30,12 +30,12 @@ def sessile(angle, edge=0.1, frames=300, **kw):
 def test_sessile_drop_rests_as_spherical_cap(angle):
     r = sessile(angle)
     e = r.report.data["error"]
-    start = r.report.data["inputs"]["initial_angle"]
+    start = r.report.data["inputs"]["scene"]["initial_angle"]
     assert abs(start - angle) >= 20                        # the contact line had to move
     assert abs(e["contact_angle_sphere_fit_deg"] - angle) < 3.0
     assert abs(e["contact_angle_measured_deg"] - angle) < 3.0
     assert e["contact_angle_measured_spread_deg"] < 3.0
-    ref = spherical_cap(r.report.data["inputs"]["volume_mm3"], angle)
+    ref = spherical_cap(r.report.data["inputs"]["scene"]["volume_mm3"], angle)
     assert abs(e["height_mm"] / ref["h"] - 1) < 0.03
     assert abs(e["base_radius_mm"] / ref["a"] - 1) < 0.03
     assert e["volume_relative_drift_max"] < 1e-3

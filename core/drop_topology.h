@@ -1,0 +1,73 @@
+// The topology operators of the water-drop method (thesis §2.4), run after the
+// deformation operators of §2.3 in each step: merging first (§2.4.3), then the
+// remeshing (§2.4.1) with the pinch-off splitting (§2.4.2) inside its short-edge
+// removal. One concept per file:
+//   drop_remesh.cpp      §2.4.1 heap-ordered collapse/split, Delaunay flips, adaptive
+//                        sizing, protected contact line; §2.4.2 A–B–E cut, tetrahedron removal
+//   drop_intersect.cpp   §2.4.3 per-drop bounding boxes and edge–face intersection tests
+//                        (the Boolean union itself is done by manifold3d in sim/droplets_merge.py)
+//   drop_mesh_check.cpp  mesh health: non-manifold edges, orientation, inverted and
+//                        degenerate triangles (what the tests check after every step)
+// Units: mm.
+#pragma once
+#include <utility>
+#include <vector>
+
+#include "drop_mesh.h"
+
+namespace drops {
+
+// §2.4.1. Edge lengths are weighted (Fig 2.10): an edge lying in a contact
+// patch (both ends attached, not both contact points) counts as
+// patch_weight × its length, so with patch_weight < 1 the patch is meshed
+// coarser. Short edges (weighted length < l_min) are removed shortest first
+// (min-heap), then long ones (> l_max) are split longest first (max-heap);
+// both heaps are updated as neighbouring edges change. Then edges whose
+// opposite-angle cotangent sum is negative (non-Delaunay, Fig 2.4) are flipped.
+// Contact line (edges between two contact points) is never flipped; a collapse
+// that touches it keeps the contact point where it is (or the midpoint of two).
+// A collapse is refused when it would turn a face over or make an edge longer
+// than l_max. With split_necks, a collapse of A–B blocked by a third common
+// neighbour E (a neck, Fig 2.11a) cuts the mesh along A–B–E and caps both sides;
+// a component that has shrunk to a tetrahedron is deleted (Fig 2.11b).
+// After the pass the mesh is compacted, drops are recomputed, and a drop that
+// split shares its rest volume among its parts in proportion to their volumes.
+struct RemeshParams {
+  double l_min = 0.4;          // collapse below [mm] (thesis 0.04 cm)
+  double l_max = 1.2;          // split above [mm] (thesis 3 l_min)
+  double patch_weight = 1.0;   // length weight in the contact patch (<1: coarser patch)
+  bool flips = true;
+  bool split_necks = true;     // §2.4.2 pinch-off
+  int max_operations = 1 << 22;  // bound on collapses + splits + flips per call
+};
+
+struct RemeshStats {
+  int collapses = 0, splits = 0, flips = 0;
+  int pinch_offs = 0;            // A–B–E cuts (§2.4.2)
+  int tetrahedra_removed = 0;    // components deleted as tetrahedra
+  int refused_collapses = 0;     // blocked by geometry (would invert / over-stretch) or topology
+  int drops_before = 0, drops_after = 0;
+  double volume_removed = 0;     // rest volume of deleted components [mm³]
+};
+
+RemeshStats remesh(DropMesh &mesh, const RemeshParams &p);
+
+// §2.4.3 detection: pairs of drops (a < b) whose bounding boxes overlap and
+// whose surfaces cross (some edge of one passes through a face of the other).
+std::vector<std::pair<int, int>> intersecting_drops(const DropMesh &mesh);
+
+// Axis-aligned bounding box of each drop: (k,3) lo and hi [mm].
+void drop_bounds(const DropMesh &mesh, RowMatX3d &lo, RowMatX3d &hi);
+
+struct MeshHealth {
+  int non_manifold_edges = 0;     // undirected edges with a face count other than 2
+  int inconsistent_edges = 0;     // directed edges used twice (orientation flipped)
+  int inverted_faces = 0;         // normal against its edge neighbours' mean normal
+  int degenerate_faces = 0;       // zero area or a repeated vertex
+  int non_finite_vertices = 0;
+  int unused_vertices = 0;
+  double min_angle_deg = 180;     // smallest triangle corner angle
+};
+MeshHealth mesh_health(const RowMatX3d &V, const RowMatX3i &F);
+
+}  // namespace drops
