@@ -211,6 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .droplets_cli import add_droplets_command
 
     add_droplets_command(sub)
+    from .fit_cli import add_fit_material_command
+
+    add_fit_material_command(sub)
     return p
 
 
