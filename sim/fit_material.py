@@ -215,14 +215,6 @@ def _fine_axis(axis: np.ndarray, i: int, n: int) -> np.ndarray:
     return np.geomspace(lo, hi, n)
 
 
-def _sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 # --------------------------------------------------------------------------- one run (worker side)
 
 
@@ -276,6 +268,7 @@ def evaluate_run(task: dict, mold_path: str | None = None) -> dict:
     except FabsimError as exc:   # SolverError and friends: this point of the grid does not form
         out.update(ok=False, failure=exc.one_line())
     out["seconds"] = time.perf_counter() - t0
+    out["threads"] = int(_core.get_num_threads())
     return out
 
 
@@ -730,7 +723,7 @@ def _grid(runner: _Runner, meas: Measurement, tf: dict, extra: dict, axes, stage
                 runner.sim_warnings.setdefault(w[:300], None)
         runs.append({"stage": stage, "params": res["params"], "error_mm": e if math.isfinite(e) else None,
                      "ok": bool(res["ok"]), "failure": res.get("failure"), "cached": bool(res.get("cached")),
-                     "seconds": res.get("seconds")})
+                     "seconds": res.get("seconds"), "threads": res.get("threads")})
     return err, runs
 
 
