@@ -218,12 +218,33 @@ def _fine_axis(axis: np.ndarray, i: int, n: int) -> np.ndarray:
 # --------------------------------------------------------------------------- one run (worker side)
 
 
+# the modules a forming run depends on: a change in any of them (or in the
+# native core) is a different simulation, so cached runs are not reused
+_RUN_MODULE_PREFIXES = ("thermo", "sheet_", "mold_", "air_", "vents", "hencky", "pattern_", "ply_io")
+_FINGERPRINT: str | None = None
+
+
+def code_fingerprint() -> str:
+    """Hash of the native core and the simulation's Python modules (cached per process)."""
+    global _FINGERPRINT
+    if _FINGERPRINT is None:
+        from fabsim import __version__, _core
+
+        h = hashlib.sha256(__version__.encode())
+        files = [Path(_core.__file__)]
+        here = Path(__file__).resolve().parent
+        files += sorted(p for p in here.glob("*.py") if p.name.startswith(_RUN_MODULE_PREFIXES))
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        _FINGERPRINT = h.hexdigest()[:16]
+    return _FINGERPRINT
+
+
 def _run_key(task: dict) -> str:
     """Hash of everything that determines a run's result (not the measured values)."""
-    from fabsim import __version__
-
     keyed = {k: v for k, v in task.items() if k not in ("mold_path",)}
-    keyed["fabsim"] = __version__
+    keyed["code"] = code_fingerprint()
     blob = json.dumps(_plain(keyed), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
@@ -370,6 +391,7 @@ class _Runner:
         self.planned_total = 0
         self.sim_warnings: dict[str, None] = {}   # distinct messages, in order
         self.warned_runs: set[str] = set()
+        self.memo: dict[str, dict] = {}            # this fit's runs (a fine grid repeats coarse points)
         self.sheet_vertices = None
 
     # cache -------------------------------------------------------------
@@ -447,9 +469,10 @@ class _Runner:
         todo = []
         for i, t in enumerate(tasks):
             key = _run_key(t)
-            hit = self._load_cached(key)
+            hit = self.memo.get(key) or self._load_cached(key)
             if hit is not None:
-                hit["cached"] = True
+                hit = {**hit, "cached": True}
+                self.memo[key] = hit
                 results[i] = hit
                 self.cached_runs += 1
                 self.done_total += 1
@@ -467,6 +490,7 @@ class _Runner:
     def _finish_one(self, i: int, key: str, res: dict, results: list, stage: str) -> None:
         res["cached"] = False
         self._store(key, res)
+        self.memo[key] = res
         results[i] = res
         self.new_runs += 1
         self.done_total += 1
@@ -490,11 +514,14 @@ class _Runner:
         try:
             while pending:
                 if self.cancel():
-                    raise Cancelled(f"cancelled during the {stage} grid ({self.done_total} runs done and cached)")
+                    raise self._cancelled(stage)
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 for f in done:
                     i, key = futs[f]
                     self._finish_one(i, key, f.result(), results, stage)
+        except KeyboardInterrupt:
+            self.close(abort=True)
+            raise self._cancelled(stage) from None
         except BaseException:
             self.close(abort=True)
             raise
@@ -512,7 +539,7 @@ class _Runner:
         try:
             while not ac.is_empty():
                 if self.cancel():
-                    raise Cancelled(f"cancelled during the {stage} grid ({self.done_total} runs done and cached)")
+                    raise self._cancelled(stage)
                 batch = ac.next_batch(block=False) if ac.has_ready() else []
                 if not batch:
                     time.sleep(0.1)
@@ -520,10 +547,20 @@ class _Runner:
                 for f in batch:
                     i, key = index[f.key]
                     self._finish_one(i, key, f.result(), results, stage)
+        except KeyboardInterrupt:
+            self.client.cancel(futs)
+            self.close(abort=True)
+            raise self._cancelled(stage) from None
         except BaseException:
             self.client.cancel(futs)
             self.close(abort=True)
             raise
+
+    def _cancelled(self, stage: str) -> Cancelled:
+        kept = (f"kept in {self.cache}: a rerun resumes there" if self.cache is not None
+                else "no --cache: they are lost")
+        return Cancelled(f"cancelled during the {stage} grid after {self.done_total} of {self.planned_total} runs "
+                         f"({kept})")
 
 
 def _cpu_count() -> int:
@@ -575,6 +612,11 @@ def _check_setup(inputs: FitInputs, meas: Measurement, tf: dict) -> tuple[bytes 
                                  k: (tuple(v) if isinstance(v, list) else v) for k, v in tf.items()})
     probe.validate()
     if meas.kind == "inflation":
+        top = float(meas.pressure_pa.max())
+        if tf["pressure_pa"] < top:
+            k = int(np.argmax(meas.pressure_pa))
+            raise InputError(meas.path, f"line {meas.lines[k]}: pressure {top:g} Pa is above --pressure "
+                                        f"{tf['pressure_pa']:g} Pa, the end of the simulated ramp")
         return None, None
     from . import mold_io
 
@@ -685,6 +727,7 @@ def fit_material(inputs: FitInputs, progress: Progress | None = None,
     rep.update("mesh", {"sheet_vertices": runner.sheet_vertices, "max_area_mm2": inputs.max_area_mm2,
                         "measured_points": meas.n})
     rep.update("runs", {"total": len(all_runs), "new": runner.new_runs, "from_cache": runner.cached_runs,
+                        "code_fingerprint": code_fingerprint(),
                         "failed": len(failed), "simulation_seconds": runner.run_seconds,
                         "executor": "dask" if inputs.scheduler else "process_pool", "workers": workers,
                         "scheduler": inputs.scheduler, "cache_dir": inputs.cache_dir})
@@ -804,6 +847,7 @@ def plot_error_surface(result: FitResult, path: Path) -> None:
     fig.colorbar(mesh, ax=ax, label="RMS error, mm")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.tick_params(axis="x", labelrotation=30)
     ax.set_xlabel("K (hardening), Pa")
     ax.set_ylabel("σ0 (yield stress), Pa")
     from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
@@ -811,7 +855,8 @@ def plot_error_surface(result: FitResult, path: Path) -> None:
     for axis, values in ((ax.xaxis, k), (ax.yaxis, s)):
         every = max(1, int(math.ceil(len(values) / 6)))
         axis.set_major_locator(FixedLocator(values[::every]))
-        axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:.3g}"))
+        axis.set_major_formatter(matplotlib.ticker.FuncFormatter(
+            lambda v, _: f"{v:.0f}" if v >= 100 else f"{v:.3g}"))
         axis.set_minor_locator(NullLocator())
         axis.set_minor_formatter(NullFormatter())
     if len(result.stages) > 1:
@@ -821,8 +866,8 @@ def plot_error_surface(result: FitResult, path: Path) -> None:
         fe = np.asarray(fine["error_mm"], dtype=np.float64)[jy]
         fs, fk = np.meshgrid(fine["sigma0_pa"], fine["hardening_pa"], indexing="ij")
         ok = np.isfinite(fe)
-        ax.scatter(fk[ok], fs[ok], c=fe[ok], cmap="viridis", norm=mesh.norm, marker="s", s=22,
-                   edgecolors="white", linewidths=0.5, label="fine grid")
+        ax.scatter(fk[ok], fs[ok], c=fe[ok], cmap="viridis", norm=mesh.norm, marker="s", s=36,
+                   edgecolors="0.85", linewidths=0.4, label="fine grid")
     b = result.best
     ax.plot([b["hardening_pa"]], [b["sigma0_pa"]], marker="*", markersize=16, color="red",
             markeredgecolor="white", linestyle="none",
