@@ -111,6 +111,16 @@ def add_thermoform_options(p: argparse.ArgumentParser) -> None:
                    help="final pressure difference, Pa (80000; --no-mold: 100)")
     g.add_argument("--pressure-steps", type=int, default=40, help="steps of the pressure ramp (40)")
     g.add_argument("--hold-steps", type=int, default=60, help="max steps at full pressure (60)")
+    g = p.add_argument_group("air pockets and vents (thesis §4.4)")
+    g.add_argument("--vents", default=None, metavar="FILE.json",
+                   help="vent positions to use (format in README); the run forms once with them open")
+    g.add_argument("--no-vents", action="store_true",
+                   help="form without vents: air trapped in pockets stays and keeps the sheet off")
+    g.add_argument("--pocket-threshold", type=float, default=1.0,
+                   help="air pockets below this volume are pruned, mm³ (1)")
+    g.add_argument("--vent-diameter", type=float, default=1.0, help="vent hole at the surface, mm (1)")
+    g.add_argument("--vent-depth", type=float, default=3.0, help="depth of the fine hole along the normal, mm (3)")
+    g.add_argument("--vent-channel", type=float, default=3.0, help="vertical channel through the base, mm (3)")
     g = p.add_argument_group("numerics")
     g.add_argument("--newton-iterations", type=int, default=50, help="Newton iterations per step (50)")
     g.add_argument("--linear-solver", default="cg", choices=["cg", "ldlt", "cg_ic"],
@@ -137,7 +147,10 @@ def thermoform_inputs_from_args(a: argparse.Namespace):
         clamp_start_mm=a.clamp_start, clamp_end_mm=a.clamp_end, load_step_mm=a.load_step,
         pressure_pa=a.pressure, pressure_steps=a.pressure_steps, hold_steps=a.hold_steps,
         newton_max_iterations=a.newton_iterations, linear_solver=a.linear_solver, dpi=a.dpi, icc_path=a.icc,
-        mirror=a.mirror, max_print_passes=a.max_passes, preview=not a.no_preview, threads=a.threads)
+        mirror=a.mirror, max_print_passes=a.max_passes, preview=not a.no_preview, threads=a.threads,
+        vents_path=a.vents, no_vents=a.no_vents, pocket_threshold_mm3=a.pocket_threshold,
+        vent_surface_diameter_mm=a.vent_diameter, vent_surface_depth_mm=a.vent_depth,
+        vent_channel_diameter_mm=a.vent_channel)
 
 
 def _finish(report: dict, out_dir: Path, args) -> int:

@@ -178,6 +178,7 @@ class FormingRun:
     timings: dict[str, float] = field(default_factory=dict)
     max_plastic_residual: float = 0.0
     max_fold_faces: int = 0       # most triangles at once turned over in a fold (no pressure on them)
+    loaded_state: FormingState | None = None  # the state at the end of the loading phase
     yielded_ever: np.ndarray | None = None
 
 
@@ -260,6 +261,7 @@ class SheetFormer:
         self.step_index = 0
         self.run = None
         self.newton_times: dict[str, float] = {}  # where Newton's time goes, summed over the run
+        self.air = None  # AirPocketForest of the current vacuum phase (sim/air_pockets.py)
 
     # ---- one Newton solve ------------------------------------------------
     def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
@@ -423,6 +425,10 @@ class SheetFormer:
                 self.run.max_fold_faces = max(self.run.max_fold_faces, int(folded.sum()))
             if folded.any():
                 weight = (~folded).astype(np.float64)
+            if self.air is not None:
+                w_air = self.air.pressure_weight(trial.x, p_to)
+                if w_air is not None:
+                    weight = w_air if weight is None else weight * w_air
         x_new, info = self._newton(guess, fixed, trial.Fp, p_to * PA_TO_MPA, contact, friction, weight)
         # The thesis runs a fixed 50 Newton iterations per step (§4.3.2); a step
         # that reaches the limit while the line search still lowers the energy
@@ -505,7 +511,12 @@ class SheetFormer:
 
     def form(self, z_start: float, z_end: float, load_step_mm: float, pressure_pa: float, pressure_steps: int,
              hold_steps: int, initial: FormingState | None = None,
-             on_step: Callable[[str, FormingState], None] | None = None) -> FormingRun:
+             on_step: Callable[[str, FormingState], None] | None = None, air=None) -> FormingRun:
+        """Loading from z_start to z_end, then the vacuum phase. `air`, an
+        AirPocketForest, tracks pockets after every vacuum step (and, in its
+        trapped-air mode, lowers the load over them); the caller finishes it.
+        `initial` (e.g. a previous run's `loaded_state`, with z_start = z_end)
+        re-runs only the vacuum phase."""
         import time
 
         state = initial if initial is not None else self.initial_state(z_start)
@@ -531,6 +542,8 @@ class SheetFormer:
             if on_step:
                 on_step("loading", state)
         self.run.timings["loading_phase"] = time.perf_counter() - t_phase
+        self.run.loaded_state = state.copy()
+        self.air = air
         # vacuum phase: contacts from loading stick now
         t_phase = time.perf_counter()
         if self.sdf is not None:
@@ -547,6 +560,9 @@ class SheetFormer:
             self._log("vacuum" if k < pressure_steps else "hold", z_end, p, info, nsub, state, before,
                       time.perf_counter() - t)
             self._check_in_chamber(state, "vacuum", z_end, p)
+            if air is not None:
+                air.update(self.step_index, state.x, state.attached, state.attach_step, p,
+                           self._fold_faces(state.x, self.boundary | state.attached))
             self.step_index += 1
             p_prev = p
             done += 1
@@ -569,4 +585,5 @@ class SheetFormer:
                     break
         self.run.timings["vacuum_phase"] = time.perf_counter() - t_phase
         self.run.state = state
+        self.air = None
         return self.run

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -30,6 +30,7 @@ from .report import Report
 from .sheet_forming import (FormingRun, FormingSettings, SheetFormer, SheetMaterial, N_M3_TO_N_MM3,
                             face_values_to_vertices, triangle_areas)
 from .sheet_mesh import SheetMesh, mesh_quality, mesh_sheet
+from .thermoform_air import form_with_air
 from .thermoform_pattern import PatternResult, compute_pattern
 from .thermoforming_inputs import ThermoformInputs
 
@@ -48,6 +49,7 @@ class ThermoformResult:
     mold: "mold_io.MoldMesh | None"
     pattern: PatternResult | None
     run: FormingRun
+    vents: list = field(default_factory=list)   # sim/vents.Vent, drilled into mold_vented.*
 
 
 def _vertex_average(values_per_face: np.ndarray, faces: np.ndarray, weights: np.ndarray, n: int) -> np.ndarray:
@@ -99,8 +101,8 @@ def _record_operators(rep: Report, inp: ThermoformInputs, material: SheetMateria
             rep.operator("print_pattern", False, "the mold has no texture, vertex colours or projection: "
                          "nothing to print")
             rep.operator("colour_correction", False, "no pattern to correct")
-    rep.operator("air_pocket_tracking", False, "not implemented yet (issue 3); the vacuum phase assumes every "
-                 "unattached point sees the full pressure difference")
+    if not has_mold:
+        rep.operator("air_pocket_tracking", False, "free inflation: no mold, nothing can trap air")
 
 
 def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
@@ -176,8 +178,17 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
             pressures.append(former.run.steps[-1].pressure_pa)
             apex.append(float(np.abs(state.x[:, 2] - z_end).max()))
 
-    run = former.form(z_start, z_end, inputs.load_step_mm, pressure, inputs.pressure_steps,
-                      0 if inputs.no_mold else inputs.hold_steps, on_step=on_step)
+    if mold is None:
+        run = former.form(z_start, z_end, inputs.load_step_mm, pressure, inputs.pressure_steps, 0, on_step=on_step)
+    else:
+        air = form_with_air(former, inputs, mold, bvh, z_start, z_end, pressure)
+        run = air.run
+        for k, v in air.sections.items():
+            rep.set(k, v)
+        for name, used, why in air.operators:
+            rep.operator(name, used, why)
+        for w in air.warnings:
+            rep.warn(w)
     for k, v in run.timings.items():
         rep.data["timings_s"][k] = v
     state = run.state
@@ -244,7 +255,8 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
                      f"than one print pass ({pattern.stats['print_passes']} passes; files pattern_pass*.png)")
     progress(0.9, "simulation done")
     return ThermoformResult(inputs=inputs, report=rep, sheet=sheet, x_formed=x, attached=state.attached,
-                            thickness_mm=thick_v, area_stretch=stretch_v, mold=mold, pattern=pattern, run=run)
+                            thickness_mm=thick_v, area_stretch=stretch_v, mold=mold, pattern=pattern, run=run,
+                            vents=air.vents if mold is not None else [])
 
 
 def _mold_error_estimates(rep: Report, sheet: SheetMesh, x: np.ndarray, attached: np.ndarray, mold, bvh, sdf,
@@ -338,6 +350,8 @@ def write_thermoform_outputs(result: ThermoformResult, out_dir: str | Path,
                     cmyk8 = np.clip(np.round(p * 255), 0, 255).astype(np.uint8)
                     pattern_image.write_pattern_tiff_cmyk(tmp / f"pattern_cmyk{suffix}.tif", cmyk8, inp.dpi)
                     files += [f"pattern{suffix}.png", f"pattern_cmyk{suffix}.tif"]
+            if result.mold is not None:
+                files += _write_vent_files(result, tmp, rep)
         if inp.preview:
             progress(0.93, "rendering the preview")
             with rep.stage("preview"):
@@ -351,6 +365,34 @@ def write_thermoform_outputs(result: ThermoformResult, out_dir: str | Path,
         (tmp / "report.json").write_text(rep.to_json())
     progress(1.0, "done")
     return data
+
+
+def _write_vent_files(result: ThermoformResult, tmp: Path, rep: Report) -> list[str]:
+    """vents.json always (the vent editor's format); with vents, the vented
+    mold as STL and 3MF, checked watertight by reading it back."""
+    import trimesh
+
+    from .vents import VentSizes, vented_mold, vents_json
+
+    inp = result.inputs
+    (tmp / "vents.json").write_text(vents_json(result.vents))
+    files = ["vents.json"]
+    if not any(v.drillable for v in result.vents):
+        return files
+    sizes = VentSizes(inp.vent_surface_diameter_mm, inp.vent_surface_depth_mm, inp.vent_channel_diameter_mm)
+    with rep.stage("vented_mold"):
+        v, f, stats = vented_mold(result.mold, result.vents, sizes)
+        mesh = trimesh.Trimesh(v, f, process=False)
+        mesh.export(tmp / "mold_vented.stl")
+        mesh.export(tmp / "mold_vented.3mf")
+        back = trimesh.load(tmp / "mold_vented.3mf", force="mesh")
+        stats["watertight"] = bool(back.is_watertight)
+        stats["volume_drop_over_vents_volume"] = ((stats["volume_mm3"] - stats["vented_volume_mm3"])
+                                                  / max(stats["vents_volume_estimate_mm3"], 1e-12))
+    rep.update("vents", {"vented_mold": stats})
+    if not stats["watertight"]:
+        rep.warn("mold_vented.3mf read back is not watertight: check it in the slicer")
+    return files + ["mold_vented.stl", "mold_vented.3mf"]
 
 
 def _render(result: ThermoformResult, path: Path) -> None:

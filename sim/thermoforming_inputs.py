@@ -50,6 +50,13 @@ class ThermoformInputs:
     pressure_pa: float | None = None       # final pressure difference (default 80 kPa; 100 Pa free inflation)
     pressure_steps: int = 40
     hold_steps: int = 60                   # extra steps at full pressure until the sheet settles
+    # air pockets and vents (§4.4)
+    vents_path: str | None = None          # user-edited vents (JSON, sim/vents.py); single pass with them open
+    no_vents: bool = False                 # form without vents: trapped air stays (what an unvented mold gives)
+    pocket_threshold_mm3: float = 1.0      # pockets below this are pruned into their parent
+    vent_surface_diameter_mm: float = 1.0  # Fig 4.11: fine hole along the surface normal ...
+    vent_surface_depth_mm: float = 3.0     # ... down to this depth
+    vent_channel_diameter_mm: float = 3.0  # then a vertical channel down through the base
     # numerics
     newton_max_iterations: int = 50
     newton_rtol: float = 1e-6
@@ -115,6 +122,12 @@ class ThermoformInputs:
             raise InputError(None, f"--dpi must be between 10 and 2400 (got {self.dpi})")
         if self.sdf_interpolation not in ("trilinear", "tricubic"):
             raise InputError(None, f"--sdf-interpolation must be trilinear or tricubic (got {self.sdf_interpolation})")
+        if self.vents_path is not None and self.no_vents:
+            raise InputError(None, "--vents and --no-vents exclude each other")
+        if not (self.pocket_threshold_mm3 >= 0 and math.isfinite(self.pocket_threshold_mm3)):
+            raise InputError(None, f"--pocket-threshold must be a finite volume >= 0 mm³ (got {self.pocket_threshold_mm3})")
+        if not (0 < self.vent_surface_diameter_mm <= self.vent_channel_diameter_mm and self.vent_surface_depth_mm > 0):
+            raise InputError(None, "vent sizes: need 0 < surface diameter <= channel diameter and a depth > 0")
         if not (1 <= self.max_print_passes <= 16):
             raise InputError(None, f"--max-passes must be between 1 and 16 (got {self.max_print_passes})")
         if self.max_substep_depth < 0:

@@ -44,6 +44,22 @@ def deep_bowl_solid(outer: float = 90.0, height: float = 45.0, r_cavity: float =
     return block - hole
 
 
+def dish_solid(radius: float = 30.0, height: float = 20.0, cavities: tuple = ((0.0, 0.0),),
+               cavity_radius: float = 12.0, cavity_depth: float = 8.0, segments: int = 96) -> Manifold:
+    """A round block with spherical-cap depressions in its top (centres in x, y):
+    the sheet seals the rim of each before it reaches the bottom, trapping air
+    (thesis Fig 4.8). The block is an elliptic cylinder when several cavities
+    sit side by side (radius stretched along x)."""
+    a = cavity_radius
+    R = (a * a + cavity_depth ** 2) / (2 * cavity_depth)
+    xs = [c[0] for c in cavities]
+    rx = radius + 0.5 * (max(xs) - min(xs))
+    block = Manifold.cylinder(height, radius, radius, segments).scale((rx / radius, 1.0, 1.0))
+    for cx, cy in cavities:
+        block = block - Manifold.sphere(R, segments).translate((cx, cy, height - cavity_depth + R))
+    return block
+
+
 def cube_solid(side: float) -> Manifold:
     return Manifold.cube((side, side, side)).translate((-side / 2, -side / 2, 0.0))
 
@@ -65,6 +81,10 @@ def truncated_cone(path: Path, height: float = 30.0, r_bottom: float = 20.0, r_t
 
 def deep_bowl(path: Path, **kw) -> Path:
     return write_stl(deep_bowl_solid(**kw), path)
+
+
+def dish(path: Path, **kw) -> Path:
+    return write_stl(dish_solid(**kw), path)
 
 
 def cube(path: Path, side: float) -> Path:

@@ -136,3 +136,11 @@ def test_pattern_refinement_converges(hemisphere_runs):
     assert d21["mean_mm"] < d42["mean_mm"], "the pattern does not converge under refinement"
     # and both are already small against the thesis' 1 mm accuracy target (§4.6)
     assert d42["mean_mm"] < 1.0
+
+
+def test_a_dome_needs_no_vents(hemisphere_runs):
+    """The thesis' turtle needs no vent (§4.6), nor does this dome: its only
+    sealed corner, at the foot, sits on the perforated bed."""
+    d = hemisphere_runs[2.0][0].report.data
+    assert d["vents"]["count"] == 0, d["air_pockets"]["first_pass"]["surviving_leaves"]
+    assert "second_vacuum_pass" in d["operators"]["left_out"]

@@ -1,0 +1,128 @@
+"""The vacuum phase with air pockets and vents (thesis §4.4), around SheetFormer.
+
+Three ways to run, from the inputs:
+
+- default: a first vacuum pass tracks the pockets under the thesis' assumption
+  (every free point sees the full pressure difference), prunes the forest and
+  drills a vent at each surviving leaf; when there are vents, a second vacuum
+  pass from the end of the loading phase runs with them open and with the air
+  of every other pocket trapped (isothermal). The formed sheet is the second
+  pass's. No vents needed: the second pass is left out (it would repeat the first).
+- `--vents FILE`: one pass with those vents open, trapped air elsewhere.
+- `--no-vents`: one pass with trapped air everywhere (what an unvented mold gives).
+
+`form_with_air(...)` returns the final FormingRun and the report sections
+`air_pockets` and `vents`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .air_pockets import AirPocketForest
+from .sheet_forming import FormingRun, SheetFormer
+from .vents import Vent, VentSizes, read_vents_json, vents_from_pockets
+
+
+@dataclass
+class AirOutcome:
+    run: FormingRun
+    vents: list[Vent]
+    sections: dict            # air_pockets, vents (report)
+    warnings: list[str]
+    operators: list[tuple[str, bool, str]]
+    passes: list[FormingRun]
+
+
+def _forest(former: SheetFormer, vents: list[Vent] | None, trapped: bool) -> AirPocketForest:
+    sdf = former.sdf
+
+    def over_bed(p: np.ndarray) -> np.ndarray:
+        d_mold, _ = sdf.eval_mold(p)
+        return (p[:, 2] - sdf.bed_z) < d_mold if sdf.bed_z is not None else np.zeros(len(p), bool)
+
+    def gap(p: np.ndarray) -> np.ndarray:
+        return sdf.exact(p) - former.delta
+
+    pos = None if not vents else np.array([v.position_mm for v in vents if v.drillable]).reshape(-1, 3)
+    return AirPocketForest(former.faces, former.boundary, over_bed, gap, vents=pos, trapped_air=trapped)
+
+
+def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, threshold: float) -> dict:
+    st = run.state
+    trapped_vol = forest.trapped_air_volumes(st.x, st.attached)
+    forest.finish(former.step_index, st.x, st.attached, st.attach_step)
+    forest.prune(threshold)
+    d = forest.as_dict()
+    d["trapped_at_end"] = [{"pocket": nid, "air_volume_mm3": float(v)} for nid, v in trapped_vol.items()]
+    d["trapped_volume_at_end_mm3"] = float(sum(trapped_vol.values()))
+    d["trapped_pockets_above_threshold"] = int(sum(v >= threshold for v in trapped_vol.values()))
+    return d
+
+
+def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end: float, pressure_pa: float,
+                  on_step=None) -> AirOutcome:
+    sizes = VentSizes(inputs.vent_surface_diameter_mm, inputs.vent_surface_depth_mm, inputs.vent_channel_diameter_mm)
+    thr = float(inputs.pocket_threshold_mm3)
+    warnings: list[str] = []
+    ops: list[tuple[str, bool, str]] = []
+    user = read_vents_json(inputs.vents_path, mold, bvh) if inputs.vents_path else None
+    mode = "vents_file" if user is not None else ("no_vents" if inputs.no_vents else "detect_then_vent")
+    first_trapped = mode != "detect_then_vent"
+    forest1 = _forest(former, user, first_trapped)
+    run1 = former.form(z_start, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps, inputs.hold_steps,
+                       on_step=on_step, air=forest1)
+    pass1 = _finish(forest1, former, run1, thr)
+    pass1["trapped_air"] = first_trapped
+    sections = {"air_pockets": {"mode": mode, "threshold_mm3": thr, "first_pass": pass1}}
+    ops.append(("air_pocket_tracking", True, "§4.4.1-4.4.2: weak dual graph each vacuum step, forest, pruning "
+                f"below {thr:g} mm³"))
+    passes = [run1]
+    final = run1
+    if mode == "detect_then_vent":
+        vents = vents_from_pockets(mold, bvh, forest1.surviving_leaves(), sizes)
+        ops.append(("trapped_air", False, "first pass: the thesis' assumption, every free point sees the full "
+                    "pressure difference"))
+        if vents and any(v.drillable for v in vents):
+            forest2 = _forest(former, vents, True)
+            run2 = former.form(z_end, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps,
+                               inputs.hold_steps, initial=run1.loaded_state, on_step=on_step, air=forest2)
+            run2.timings.pop("loading_phase", None)  # pass 2 starts from the loaded state
+            run2.timings["vacuum_phase_vented"] = run2.timings.pop("vacuum_phase")
+            run2.steps = run1.steps + [s.__class__(**{**s.__dict__, "phase": "vented " + s.phase})
+                                       for s in run2.steps]
+            run2.yielded_ever = run1.yielded_ever | run2.yielded_ever
+            run2.max_fold_faces = max(run1.max_fold_faces, run2.max_fold_faces)
+            run2.max_plastic_residual = max(run1.max_plastic_residual, run2.max_plastic_residual)
+            run2.timings = {**run1.timings, **run2.timings}
+            pass2 = _finish(forest2, former, run2, thr)
+            sections["air_pockets"]["second_pass"] = pass2
+            ops.append(("second_vacuum_pass", True, f"{len(vents)} vent(s) open, the air of any other pocket "
+                        "trapped (isothermal)"))
+            if pass2["trapped_pockets_above_threshold"]:
+                warnings.append(f"with the vents open, {pass2['trapped_pockets_above_threshold']} pocket(s) still "
+                                f"trap {pass2['trapped_volume_at_end_mm3']:.1f} mm³ of air (threshold {thr:g} mm³): "
+                                "move or add vents (--vents)")
+            final = run2
+            passes.append(run2)
+        else:
+            ops.append(("second_vacuum_pass", False, "no pocket above the threshold: no vent needed, a second "
+                        "pass would repeat the first"))
+    else:
+        vents = user or []
+        ops.append(("trapped_air", True, "--no-vents: every sealed pocket keeps its air" if mode == "no_vents"
+                    else "the vents file's vents are open; any other sealed pocket keeps its air"))
+        ops.append(("second_vacuum_pass", False, "vents are given (or none wanted): one pass"))
+        if pass1["trapped_pockets_above_threshold"]:
+            warnings.append(f"{pass1['trapped_pockets_above_threshold']} pocket(s) trap "
+                            f"{pass1['trapped_volume_at_end_mm3']:.1f} mm³ of air under the sheet at the end "
+                            f"(threshold {thr:g} mm³): the sheet does not reach the mold there")
+        if mode == "no_vents":
+            needed = vents_from_pockets(mold, bvh, forest1.surviving_leaves(), sizes)
+            sections["air_pockets"]["vents_that_would_help"] = [v.as_dict() for v in needed]
+    for v in vents:
+        if v.note:
+            warnings.append(f"vent ({v.source}): {v.note}")
+    sections["vents"] = {"count": len(vents), "sizes": sizes.__dict__, "vents": [v.as_dict() for v in vents]}
+    return AirOutcome(final, vents, sections, warnings, ops, passes)
