@@ -34,8 +34,10 @@ void drop_bounds(const DropMesh &mesh, RowMatX3d &lo, RowMatX3d &hi) {
 
 namespace {
 
-// Segment p->q against triangle (a,b,c): strictly inside both (no touching at
-// an end or an edge), so coincident cap triangles left by a pinch-off do not count.
+// Segment p->q against triangle (a,b,c). The crossing point may lie on the
+// triangle's boundary (two mirror-symmetric drops meet edge on edge), but not
+// at an end of the segment, and coplanar touching is no crossing: the
+// coincident cap triangles and shared points a pinch-off leaves do not count.
 bool segment_hits_triangle(const Vector3d &p, const Vector3d &q, const Vector3d &a, const Vector3d &b,
                            const Vector3d &c) {
   const Vector3d dir = q - p, e1 = b - a, e2 = c - a;
@@ -46,10 +48,10 @@ bool segment_hits_triangle(const Vector3d &p, const Vector3d &q, const Vector3d 
   const double inv = 1.0 / det;
   const Vector3d s = p - a;
   const double u = inv * s.dot(h);
-  if (u <= 1e-9 || u >= 1 - 1e-9) return false;
+  if (u < -1e-12 || u > 1 + 1e-12) return false;
   const Vector3d qv = s.cross(e1);
   const double v = inv * dir.dot(qv);
-  if (v <= 1e-9 || u + v >= 1 - 1e-9) return false;
+  if (v < -1e-12 || u + v > 1 + 1e-12) return false;
   const double t = inv * e2.dot(qv);
   return t > 1e-9 && t < 1 - 1e-9;
 }

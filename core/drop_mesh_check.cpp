@@ -16,7 +16,7 @@ namespace drops {
 
 using Eigen::Vector3d;
 
-MeshHealth mesh_health(const RowMatX3d &V, const RowMatX3i &F) {
+MeshHealth mesh_health(const RowMatX3d &V, const RowMatX3i &F, const std::vector<char> *attached) {
   MeshHealth h;
   const int n = int(V.rows()), m = int(F.rows());
   for (int i = 0; i < n; ++i)
@@ -59,8 +59,17 @@ MeshHealth mesh_health(const RowMatX3d &V, const RowMatX3i &F) {
       ++h.non_manifold_edges;
     } else {
       if (he[i].forward == he[i + 1].forward) ++h.inconsistent_edges;
-      nbr.row(he[i].f) += N.row(he[i + 1].f);
-      nbr.row(he[i + 1].f) += N.row(he[i].f);
+      // The contact line is a crease of the contact angle (a 20° wedge is legal):
+      // across it a patch face and a liquid face are not compared.
+      bool crease = false;
+      if (attached) {
+        auto patch = [&](int f) { return (*attached)[F(f, 0)] && (*attached)[F(f, 1)] && (*attached)[F(f, 2)]; };
+        crease = patch(he[i].f) != patch(he[i + 1].f);
+      }
+      if (!crease) {
+        nbr.row(he[i].f) += N.row(he[i + 1].f);
+        nbr.row(he[i + 1].f) += N.row(he[i].f);
+      }
     }
     i = j;
   }
@@ -79,7 +88,7 @@ void bind_drop_mesh_check(nb::module_ &m) {
         MeshHealth h;
         {
           nb::gil_scoped_release r;
-          h = mesh_health(mesh.V, mesh.F);
+          h = mesh_health(mesh.V, mesh.F, &mesh.attached);
         }
         nb::dict d;
         d["non_manifold_edges"] = h.non_manifold_edges;
@@ -93,6 +102,7 @@ void bind_drop_mesh_check(nb::module_ &m) {
       },
       nb::arg("mesh"),
       "Closed oriented 2-manifold check: non_manifold_edges (face count != 2), inconsistent_edges,\n"
-      "inverted_faces (normal against the mean of its edge neighbours), degenerate_faces,\n"
+      "inverted_faces (normal against the sum of its edge neighbours' normals; the contact line, a\n"
+      "crease of the contact angle, is not compared across), degenerate_faces,\n"
       "non_finite_vertices, unused_vertices, min_angle_deg.");
 }

@@ -33,8 +33,8 @@ int solid_contact(DropMesh &mesh, const DropSolids &solids, double dt, double fr
 // model has no interior to carry the solid's push from the contact patch to
 // the rest of the surface, so under gravity the free vertices would keep
 // falling and the drop would squash without bound (the instability seen with
-// g on). For each drop touching a solid, the component of its mean velocity
-// into the solid (along the mean contact normal) is removed from its free
+// g on). For each drop touching a solid, the component of its free vertices'
+// mean velocity into the solid (along the mean contact normal) is removed from its free
 // vertices, x moved back by that part of this step's motion; a tangential
 // part (sliding down a tilted plate) is kept. Returns the largest normal
 // speed removed [mm/s].

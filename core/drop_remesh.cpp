@@ -265,11 +265,18 @@ class Remesher {
     const bool same = cls(a) == cls(b);
     const Vector3d p = same ? Vector3d(0.5 * (X_[a] + X_[b])) : X_[keep];
     // Geometry: no incident face may turn over, no new edge may exceed l_max.
+    // A sliver (left by a Boolean cut) has no trustworthy normal of its own:
+    // it is compared with the area-weighted normal of the whole neighbourhood.
+    Vector3d nref = Vector3d::Zero();
+    for (int v : {a, b})
+      for (int f : vf_[v]) nref += normal(F_[f]);
+    const double sliver = 1e-4 * p_.l_min * p_.l_min;
     for (int v : {a, b})
       for (int f : vf_[v]) {
         if (f == f1 || f == f2) continue;
         std::array<int, 3> t = F_[f];
-        const Vector3d n0 = normal(t);
+        const Vector3d nf = normal(t);
+        const Vector3d n0 = nf.norm() > sliver ? nf : nref;
         Vector3d q[3];
         for (int k = 0; k < 3; ++k) q[k] = (t[k] == a || t[k] == b) ? p : X_[t[k]];
         const Vector3d n1 = (q[1] - q[0]).cross(q[2] - q[0]);

@@ -91,9 +91,14 @@ double rigid_support(DropMesh &mesh, double dt) {
   for (int i = 0; i < n; ++i) {
     const int d = mesh.drop_of_vertex[i];
     if (d < 0) continue;
-    vbar[d] += Vector3d(mesh.vel.row(i));
-    ++cnt[d];
-    if (mesh.attached[i]) nbar[d] += Vector3d(mesh.solid_normal.row(i));
+    // The mean is over the free vertices: they are what the solid has to hold up
+    // (the attached ones already had their normal velocity removed by eq 2.1).
+    if (mesh.attached[i]) {
+      nbar[d] += Vector3d(mesh.solid_normal.row(i));
+    } else {
+      vbar[d] += Vector3d(mesh.vel.row(i));
+      ++cnt[d];
+    }
   }
   std::vector<Vector3d> dv(k, Vector3d::Zero());
   double worst = 0;

@@ -10,6 +10,7 @@ NB_MODULE(_core, m) {
   bind_mesh_bvh(m);
   bind_sdf_grid(m);
   bind_pattern_map(m);
+  bind_mold_depressions(m);
   bind_film_stokes(m);
   bind_film_particles(m);
   bind_film_pixel_map(m);
@@ -24,4 +25,5 @@ NB_MODULE(_core, m) {
   bind_drop_remesh(m);
   bind_drop_intersect(m);
   bind_drop_mesh_check(m);
+  bind_drop_fold_repair(m);
 }

@@ -11,6 +11,7 @@
 // contact points (attached with a free neighbour) stay: the contact line is
 // the contact-angle operator's to move (§2.3.3). Velocities are unchanged:
 // this is a re-sampling of the surface, not a motion of the liquid.
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -60,4 +61,5 @@ void bind_tangential_relaxation(nb::module_ &m) {
       "Slide vertices a fraction lam towards their one-ring centroid, in the tangent plane (free\n"
       "vertices) or the solid plane (contact patch); contact points stay. Stand-in for §2.4.1\n"
       "remeshing; positions only.");
+
 }

@@ -218,7 +218,8 @@ class DropSim:
     def __init__(self, V, F, *, dt, gamma, solids=None, gravity=0.0, gravity_dir=(0.0, 0.0, -1.0),
                  damping=0.4, viscosity=0.05, friction=0.0, theta_r=None, theta_a=None, contact_gain=0.0,
                  volume_correction="global", relaxation=0.0, inertia=True, cg_tolerance=1e-8,
-                 cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True):
+                 cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True,
+                 fold_repair=True):
         self.mesh = _core.DropMesh(V, F)
         self.solids = solids
         self.dt, self.gamma = float(dt), float(gamma)
@@ -234,6 +235,7 @@ class DropSim:
         self.remesh = remesh
         self.merge = merge
         self.support = support
+        self.fold_repair = fold_repair
         self.check_mesh = check_mesh
         self.timings: dict[str, float] = {}
         self.t = 0.0
@@ -242,7 +244,8 @@ class DropSim:
         self.eta_capped = False
         self.last_angles = (np.zeros(0, np.int32), np.zeros(0))
         self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, collapses=0,
-                             splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0)
+                             splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
+                             folds_repaired=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
         self.health_bad_steps = 0
@@ -304,6 +307,8 @@ class DropSim:
             for k in ("pinch_offs", "tetrahedra_removed", "collapses", "splits", "flips", "refused_collapses"):
                 self.topology[k] += st[k]
             self.topology["volume_removed_mm3"] += st["volume_removed"]
+        if self.fold_repair and self.inertia:
+            self.topology["folds_repaired"] += self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20)
         if self.check_mesh:
             self._timed("mesh_check", self._check)
         self.t += dt
@@ -536,6 +541,7 @@ def _bounded(sim, inputs) -> dict:
                 collapses_refused=int(sim.topology["refused_collapses"]),
                 merges_postponed=int(sim.topology["merges_postponed"]),
                 tetrahedra_removed=int(sim.topology["tetrahedra_removed"]),
+                folded_triangles_repaired=int(sim.topology["folds_repaired"]),
                 rigid_support=bool(sim.support and sim.solids is not None))
 
 

@@ -63,7 +63,46 @@ def union_of_drops(mesh, a: int, b: int):
     np.add.at(cnt, inv, 1.0)
     vel /= cnt[:, None]
     keep = (Fn[:, 0] != Fn[:, 1]) & (Fn[:, 1] != Fn[:, 2]) & (Fn[:, 0] != Fn[:, 2])
-    return Vn, Fn[keep].astype(np.int32), vel
+    Fn = Fn[keep].astype(np.int32)
+    originals = np.concatenate([_drop_arrays(mesh, d)[0] for d in (a, b)])
+    Vn = smooth_seam(Vn, Fn, originals)
+    return Vn, Fn, vel
+
+
+SEAM_RINGS = 2
+SEAM_ITERATIONS = 5
+
+
+def smooth_seam(V, F, originals, rings=SEAM_RINGS, iterations=SEAM_ITERATIONS, lam=0.5):
+    """Fill in the knife-sharp crease along the intersection curve of a fresh union.
+
+    Two drops are united a step after they first cross, when their surfaces meet at a
+    crease of a few tens of degrees; the faces on its two sides look at each other and the
+    first steps of the opening bridge fold them back to back. The thesis leaves the crease to
+    the surface tension (§2.4.3); here the vertices the cut created (not at an original
+    position) and `rings` rings around them are Laplacian-smoothed `iterations` times in
+    3D, which rounds the crease at the mesh scale. The volume this adds is removed by the
+    global correction against the summed rest volume."""
+    from scipy import sparse
+
+    key = lambda P: np.round(P, 9).view([("x", float), ("y", float), ("z", float)]).ravel()
+    new = ~np.isin(key(np.ascontiguousarray(V)), key(np.ascontiguousarray(originals)))
+    if not new.any():
+        return V
+    n = len(V)
+    i = np.r_[F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0]]
+    j = np.r_[F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2]]
+    A = sparse.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    A.data[:] = 1.0
+    region = new.copy()
+    for _ in range(rings):
+        region |= (A @ region.astype(float)) > 0
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    V = V.copy()
+    for _ in range(iterations):
+        c = (A @ V) / np.maximum(deg, 1)[:, None]
+        V[region] += lam * (c[region] - V[region])
+    return V
 
 
 def rebuild_mesh(pieces, rest_volumes):

@@ -1,0 +1,156 @@
+// Local repair where the drop mesh folded (a triangle turned over against its
+// neighbours): the thesis' remedy for a local drop in mesh quality is to raise
+// the viscosity η there (§2.3.1, §2.4), i.e. to smooth the velocity locally;
+// here the corners of each folded triangle also move to their one-ring
+// centroid, so the fold itself is undone in the same step.
+//
+// A triangle is folded when its unit normal points against the sum of the
+// unit normals of its edge neighbours, not compared across the contact line
+// (the same test as drop_mesh_check.cpp). Free corners move in 3D; attached corners move in the
+// solid's tangent plane (they stay on the solid). Velocities of the moved
+// vertices become their one-ring mean (the local η → ∞ limit of eq 2.3).
+// Topology is untouched, so the edge adjacency is built once per call.
+#include <algorithm>
+#include <array>
+#include <vector>
+
+#include "bindings.h"
+#include "drop_mesh.h"
+
+namespace drops {
+
+using Eigen::Vector3d;
+
+int repair_folds(DropMesh &mesh, int passes) {
+  const int n = mesh.n_vertices(), m = mesh.n_faces();
+  if (m == 0) return 0;
+  // edge neighbours of every face (-1 where the edge is not shared by exactly two)
+  struct HalfEdge {
+    int lo, hi, f;
+  };
+  std::vector<HalfEdge> he;
+  he.reserve(3 * m);
+  for (int f = 0; f < m; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int x = mesh.F(f, k), y = mesh.F(f, (k + 1) % 3);
+      he.push_back({std::min(x, y), std::max(x, y), f});
+    }
+  std::sort(he.begin(), he.end(),
+            [](const HalfEdge &p, const HalfEdge &q) { return p.lo != q.lo ? p.lo < q.lo : p.hi < q.hi; });
+  std::vector<std::array<int, 3>> nbr(m, {-1, -1, -1});
+  std::vector<int> fill(m, 0);
+  for (size_t i = 0; i + 1 < he.size();) {
+    size_t j = i;
+    while (j < he.size() && he[j].lo == he[i].lo && he[j].hi == he[i].hi) ++j;
+    auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
+    // across the contact line (a crease of the contact angle) faces are not compared
+    if (j - i == 2 && patch(he[i].f) == patch(he[i + 1].f)) {
+      const int f = he[i].f, g = he[i + 1].f;
+      if (fill[f] < 3) nbr[f][fill[f]++] = g;
+      if (fill[g] < 3) nbr[g][fill[g]++] = f;
+    }
+    i = j;
+  }
+  int first = -1;
+  OneRing ring;
+  bool have_ring = false;
+  RowMatX3d N(m, 3);
+  for (int pass = 0; pass < passes; ++pass) {
+    for (int f = 0; f < m; ++f) {
+      const Vector3d a = mesh.V.row(mesh.F(f, 0)), b = mesh.V.row(mesh.F(f, 1)), c = mesh.V.row(mesh.F(f, 2));
+      Vector3d nf = (b - a).cross(c - a);
+      const double l = nf.norm();
+      N.row(f) = l > 0 ? Vector3d(nf / l) : Vector3d::Zero();
+    }
+    std::vector<int> move;
+    std::vector<char> corner(n, 0);
+    int folded = 0;
+    bool patch_fold = false;
+    for (int f = 0; f < m; ++f) {
+      Vector3d s = Vector3d::Zero();
+      for (int k = 0; k < 3; ++k)
+        if (nbr[f][k] >= 0) s += Vector3d(N.row(nbr[f][k]));
+      if (N.row(f).squaredNorm() > 0 && Vector3d(N.row(f)).dot(s) < 0) {
+        ++folded;
+        const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
+        if (mesh.attached[a] && mesh.attached[b] && mesh.attached[c]) patch_fold = true;
+        for (int k = 0; k < 3; ++k) {
+          move.push_back(mesh.F(f, k));
+          corner[mesh.F(f, k)] = 1;
+        }
+      }
+    }
+    if (first < 0) first = folded;
+    if (move.empty()) break;
+    if (!have_ring) {
+      ring = one_ring(n, mesh.F);
+      have_ring = true;
+    }
+    std::sort(move.begin(), move.end());
+    move.erase(std::unique(move.begin(), move.end()), move.end());
+    if (patch_fold) {
+      // A contact patch turned over in the solid's plane: one Jacobi sweep of
+      // planar Laplacian smoothing over the attached vertices (neighbours on
+      // the solid only), with the contact line fixed except where it is itself
+      // a corner of a folded triangle (Tutte: the patch untangles inside its line).
+      RowMatX3d out = mesh.V;
+      for (int i = 0; i < n; ++i) {
+        if (!mesh.attached[i]) continue;
+        bool contact = false;
+        Vector3d c = Vector3d::Zero();
+        int deg = 0;
+        for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
+          const int j = ring.nbr[q];
+          if (!mesh.attached[j]) {
+            contact = true;
+            continue;
+          }
+          c += Vector3d(mesh.V.row(j));
+          ++deg;
+        }
+        if (deg == 0 || (contact && !corner[i])) continue;
+        Vector3d d = c / deg - Vector3d(mesh.V.row(i));
+        const Vector3d ns = mesh.solid_normal.row(i);
+        d -= d.dot(ns) * ns;
+        out.row(i) += d;
+      }
+      mesh.V = out;
+    }
+    for (int i : move) {
+      if (patch_fold && mesh.attached[i]) continue;  // done by the patch sweep
+      const int deg = ring.off[i + 1] - ring.off[i];
+      if (deg == 0) continue;
+      Vector3d c = Vector3d::Zero(), u = Vector3d::Zero();
+      for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
+        c += Vector3d(mesh.V.row(ring.nbr[q]));
+        u += Vector3d(mesh.vel.row(ring.nbr[q]));
+      }
+      c /= deg;
+      u /= deg;
+      Vector3d d = c - Vector3d(mesh.V.row(i));
+      if (mesh.attached[i]) {
+        const Vector3d ns = mesh.solid_normal.row(i);
+        d -= d.dot(ns) * ns;
+        u -= (u - Vector3d(mesh.solid_velocity.row(i))).dot(ns) * ns;
+      }
+      mesh.V.row(i) += d;
+      mesh.vel.row(i) = u;
+    }
+  }
+  return std::max(first, 0);
+}
+
+}  // namespace drops
+
+void bind_drop_fold_repair(nb::module_ &m) {
+  m.def(
+      "drop_repair_folds",
+      [](drops::DropMesh &mesh, int passes) {
+        nb::gil_scoped_release r;
+        return drops::repair_folds(mesh, passes);
+      },
+      nb::arg("mesh"), nb::arg("passes") = 5,
+      "Triangles turned over against their edge neighbours: their corners move to the one-ring\n"
+      "centroid (attached ones within the solid plane) and take the one-ring mean velocity (local\n"
+      "η, §2.3.1), up to `passes` times. Returns the folded triangles found in the first pass.");
+}
