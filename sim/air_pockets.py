@@ -321,3 +321,27 @@ class AirPocketForest:
                 "roots": [n.id for n in self.nodes if n.parent is None],
                 "surviving_leaves": [n.id for n in self.surviving_leaves()],
                 "max_simultaneous_pockets": int(self.max_pockets), "steps_tracked": int(self.steps_tracked)}
+
+
+def mold_depressions(vertices: np.ndarray, faces: np.ndarray, work_area_mm: float, bed_z: float = 0.0,
+                     cell_mm: float = 0.5, min_depth_mm: float = 0.05) -> dict:
+    """Depressions of the mold's top surface seen from above (core/mold_depressions.cpp):
+    where water poured on the mold would stand. The sheet comes from above onto a
+    perforated bed, so these are the only places it can seal air in. Returns
+    `count`, `max_depth_mm`, `volumes_mm3` (largest first) of the connected
+    regions deeper than min_depth_mm, and the grid's `cell_mm`."""
+    from scipy.ndimage import label as nd_label
+
+    from fabsim import _core
+
+    half = 0.5 * float(work_area_mm)
+    n = int(np.ceil(2 * half / cell_mm))
+    H = np.asarray(_core.mold_height_map(np.ascontiguousarray(vertices, dtype=np.float64),
+                                         np.ascontiguousarray(faces, dtype=np.int32), -half, -half, cell_mm,
+                                         n, n, bed_z))
+    depth = np.asarray(_core.fill_depressions(H)) - H
+    wet = depth > min_depth_mm
+    lab, k = nd_label(wet, structure=np.ones((3, 3)))
+    vols = np.bincount(lab.ravel(), weights=depth.ravel() * cell_mm ** 2, minlength=k + 1)[1:]
+    return {"count": int(k), "max_depth_mm": float(depth.max()) if depth.size else 0.0,
+            "volumes_mm3": sorted((float(v) for v in vols), reverse=True), "cell_mm": float(cell_mm)}

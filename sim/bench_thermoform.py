@@ -19,8 +19,10 @@ d. `speed_10k`  a ~10k-triangle sheet (2 mm² over the 110 mm work area) over
    a 60×60×25 mm ellipsoidal dome, thesis defaults (300 DPI); total wall time
    against the 20 s target and the per-stage split.
 e. `operators_left_out`  the 2 mm² [4 mm²] hemisphere with friction μ = 0.8
-   (default) vs stick_on_contact (friction operator left out) vs μ = 0; error = pattern
-   displacement to the default; the report's `operators.left_out` says why.
+   (default) vs stick_on_contact (friction operator left out) vs μ = 0 vs
+   --all-operators (air-pocket tracking forced on a mold that cannot trap air);
+   error = pattern displacement to the default; the report's `operators.left_out`
+   says why.
 
 Runs with identical inputs are simulated once and shared between cases (the
 hemisphere at the solver-case resolution with cg and μ = 0.8 is the same run
@@ -195,12 +197,13 @@ def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[
         elif name == "operators_left_out":
             d = replace(hemi_base, max_area_mm2=cfg.operators_area)
             runs = {"friction μ=0.8": d, "stick_on_contact": replace(d, stick_on_contact=True),
-                    "friction μ=0": replace(d, friction=0.0)}
+                    "friction μ=0": replace(d, friction=0.0), "--all-operators": replace(d, all_operators=True)}
             cases.append(BenchCase(
                 name, f"e. Operators left out, hemisphere at {cfg.operators_area:g} mm²",
                 "pattern displacement vs default μ=0.8 (mm)", runs,
                 {k: {"friction": v.friction, "stick_on_contact": v.stick_on_contact,
-                     "max_area_mm2": v.max_area_mm2, "dpi": v.dpi} for k, v in runs.items()},
+                     "all_operators": v.all_operators, "max_area_mm2": v.max_area_mm2, "dpi": v.dpi}
+                 for k, v in runs.items()},
                 kind="vs_reference", reference_label="friction μ=0.8"))
         else:
             raise ValueError(f"unknown bench case {name!r}")
@@ -247,6 +250,8 @@ def _details(rep: dict) -> dict:
     left = rep.get("operators", {}).get("left_out", {})
     if "friction" in left:
         d["friction_left_out"] = left["friction"]
+    if "air_pocket_tracking" in left:
+        d["air_pocket_tracking_left_out"] = left["air_pocket_tracking"]
     return d
 
 
@@ -396,6 +401,14 @@ def _case_summary(name: str, kind: str, pts: list[dict]) -> list[str]:
             why = p["details"].get("friction_left_out")
             if why:
                 out.append(f"- {p['label']}: friction left out — {why}")
+        forced = [p for p in pts if p["parameters"].get("all_operators")]
+        base = [p for p in pts if p["label"] == "friction μ=0.8"]
+        if forced and base:
+            f, b = forced[0], base[0]
+            why = b["details"].get("air_pocket_tracking_left_out", "–")
+            out.append(f"- air-pocket tracking left out on this dome ({why}): {b['runtime_s']:.2f} s against "
+                       f"{f['runtime_s']:.2f} s with --all-operators; the patterns differ by "
+                       f"{fmt_value(f['error'])} mm.")
     return out
 
 

@@ -122,6 +122,9 @@ def add_thermoform_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--vent-depth", type=float, default=3.0, help="depth of the fine hole along the normal, mm (3)")
     g.add_argument("--vent-channel", type=float, default=3.0, help="vertical channel through the base, mm (3)")
     g = p.add_argument_group("numerics")
+    g.add_argument("--all-operators", action="store_true",
+                   help="switch on operators this scene does not need (air-pocket tracking on a mold without "
+                        "depressions): for benchmarks, the result must not change")
     g.add_argument("--newton-iterations", type=int, default=50, help="Newton iterations per step (50)")
     g.add_argument("--linear-solver", default="cg", choices=["cg", "ldlt", "cg_ic"],
                    help="cg: Jacobi PCG (default, fastest here), ldlt: sparse LDLᵀ, cg_ic: IC-PCG")
@@ -150,7 +153,7 @@ def thermoform_inputs_from_args(a: argparse.Namespace):
         mirror=a.mirror, max_print_passes=a.max_passes, preview=not a.no_preview, threads=a.threads,
         vents_path=a.vents, no_vents=a.no_vents, pocket_threshold_mm3=a.pocket_threshold,
         vent_surface_diameter_mm=a.vent_diameter, vent_surface_depth_mm=a.vent_depth,
-        vent_channel_diameter_mm=a.vent_channel)
+        vent_channel_diameter_mm=a.vent_channel, all_operators=a.all_operators)
 
 
 def _finish(report: dict, out_dir: Path, args) -> int:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .air_pockets import AirPocketForest
+from .air_pockets import AirPocketForest, mold_depressions
 from .sheet_forming import FormingRun, SheetFormer
 from .vents import Vent, VentSizes, read_vents_json, vents_from_pockets
 
@@ -68,6 +68,19 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
     warnings: list[str] = []
     ops: list[tuple[str, bool, str]] = []
     user = read_vents_json(inputs.vents_path, mold, bvh) if inputs.vents_path else None
+    dep = mold_depressions(mold.vertices, mold.faces, inputs.work_area_mm)
+    trap = [v for v in dep["volumes_mm3"] if v >= thr]
+    if not trap and user is None and not inputs.all_operators:
+        # nothing can seal air above the threshold: the thesis' turtle case
+        why = (f"the mold's top surface has no depression holding {thr:g} mm³ or more "
+               f"({dep['count']} depression(s), largest {max(dep['volumes_mm3'], default=0.0):.2g} mm³, deepest "
+               f"{dep['max_depth_mm']:.2g} mm): the sheet cannot trap air on a perforated bed")
+        run = former.form(z_start, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps,
+                          inputs.hold_steps, on_step=on_step)
+        ops += [("air_pocket_tracking", False, why), ("trapped_air", False, why), ("second_vacuum_pass", False, why)]
+        sections = {"air_pockets": {"mode": "not_needed", "threshold_mm3": thr, "depressions": dep},
+                    "vents": {"count": 0, "sizes": sizes.__dict__, "vents": []}}
+        return AirOutcome(run, [], sections, warnings, ops, [run])
     mode = "vents_file" if user is not None else ("no_vents" if inputs.no_vents else "detect_then_vent")
     first_trapped = mode != "detect_then_vent"
     forest1 = _forest(former, user, first_trapped)
@@ -75,9 +88,10 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
                        on_step=on_step, air=forest1)
     pass1 = _finish(forest1, former, run1, thr)
     pass1["trapped_air"] = first_trapped
-    sections = {"air_pockets": {"mode": mode, "threshold_mm3": thr, "first_pass": pass1}}
+    sections = {"air_pockets": {"mode": mode, "threshold_mm3": thr, "depressions": dep, "first_pass": pass1}}
     ops.append(("air_pocket_tracking", True, "§4.4.1-4.4.2: weak dual graph each vacuum step, forest, pruning "
-                f"below {thr:g} mm³"))
+                f"below {thr:g} mm³; " + (f"{len(trap)} depression(s) of the mold can hold {thr:g} mm³ or more"
+                                           if trap else "forced (--vents or --all-operators)")))
     passes = [run1]
     final = run1
     if mode == "detect_then_vent":

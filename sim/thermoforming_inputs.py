@@ -57,6 +57,7 @@ class ThermoformInputs:
     vent_surface_diameter_mm: float = 1.0  # Fig 4.11: fine hole along the surface normal ...
     vent_surface_depth_mm: float = 3.0     # ... down to this depth
     vent_channel_diameter_mm: float = 3.0  # then a vertical channel down through the base
+    all_operators: bool = False            # switch on operators the scene does not need (benchmarks)
     # numerics
     newton_max_iterations: int = 50
     newton_rtol: float = 1e-6

@@ -122,6 +122,24 @@ def test_open_to_the_bed_is_not_a_pocket():
     assert forest.nodes == []
 
 
+def test_depressions_of_the_top_surface():
+    """Standing water on the mold seen from above: the dish's spherical cap holds
+    pi h^2 (3R - h) / 3; a dome and a cone hold none."""
+    from fabsim.sim.air_pockets import mold_depressions
+
+    a, h = 12.0, 8.0
+    R = (a * a + h * h) / (2 * h)
+    cap = np.pi * h * h * (3 * R - h) / 3
+    for solid, count, vol in ((molds.dish_solid(cavity_radius=a, cavity_depth=h), 1, cap),
+                              (molds.hemisphere_solid(), 0, 0.0), (molds.truncated_cone_solid(), 0, 0.0)):
+        tm = molds.to_trimesh(solid)
+        d = mold_depressions(tm.vertices, tm.faces, 110.0, cell_mm=0.25)
+        assert d["count"] == count
+        if count:
+            assert d["volumes_mm3"][0] == pytest.approx(vol, rel=0.01)
+            assert d["max_depth_mm"] == pytest.approx(h, abs=0.05)
+
+
 # --------------------------------------------------------------------------- forming
 
 @pytest.fixture(scope="module")
@@ -147,7 +165,7 @@ def test_a_cavity_gets_a_vent_and_with_it_no_air_stays(dish):
     _, res, _ = dish
     d = res.report.data
     first = d["air_pockets"]["first_pass"]
-    assert d["air_pockets"]["mode"] == "detect_then_vent"
+    assert d["air_pockets"]["mode"] == "detect_then_vent" and d["air_pockets"]["depressions"]["count"] == 1
     assert len(first["surviving_leaves"]) == 1 and d["vents"]["count"] == 1
     leaf = first["nodes"][first["surviving_leaves"][0]]
     assert leaf["volume_with_pruned_mm3"] > 100.0          # the cavity: ~1.8 cm³ under the draped sheet

@@ -138,9 +138,12 @@ def test_pattern_refinement_converges(hemisphere_runs):
     assert d42["mean_mm"] < 1.0
 
 
-def test_a_dome_needs_no_vents(hemisphere_runs):
-    """The thesis' turtle needs no vent (§4.6), nor does this dome: its only
-    sealed corner, at the foot, sits on the perforated bed."""
-    d = hemisphere_runs[2.0][0].report.data
-    assert d["vents"]["count"] == 0, d["air_pockets"]["first_pass"]["surviving_leaves"]
-    assert "second_vacuum_pass" in d["operators"]["left_out"]
+def test_convex_molds_need_no_vents(hemisphere_runs, workdir):
+    """The thesis' turtle needs no vent (§4.6), nor do the dome and the cone: their
+    tops hold no standing water, so the sheet cannot seal air (the bed is
+    perforated) and pocket tracking is left out, with the reason."""
+    for res in (hemisphere_runs[2.0][0], _cone_run(workdir, 2.0)[0]):
+        d = res.report.data
+        assert d["vents"]["count"] == 0
+        assert d["air_pockets"]["mode"] == "not_needed" and d["air_pockets"]["depressions"]["count"] == 0
+        assert "no depression" in d["operators"]["left_out"]["air_pocket_tracking"]
