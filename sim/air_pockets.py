@@ -238,7 +238,12 @@ class AirPocketForest:
             last = attach_step[verts]
             cand = verts[last == last.max()]
         else:
+            # still open: where the air is thickest
             cand = verts[~attached[verts]]
+            if self.gap is not None:
+                v = int(cand[np.argmax(self.gap(x[cand]))])
+                node.last_vertex, node.last_position = v, x[v].copy()
+                return
         travel = np.linalg.norm(x[cand] - node.x_start[cand], axis=1)
         v = int(cand[np.argmax(travel)])
         node.last_vertex = v

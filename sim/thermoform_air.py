@@ -61,6 +61,55 @@ def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, thres
     return d
 
 
+MAX_VENTED_PASSES = 3
+
+
+def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pressure_pa, on_step, sections,
+                   warnings, ops, passes):
+    """Vacuum passes from the end of loading with the vents open and trapped air
+    elsewhere; where a pocket still traps air above the threshold, a vent is
+    added at it and the pass repeated (at most MAX_VENTED_PASSES)."""
+    history = []
+    for k in range(MAX_VENTED_PASSES):
+        forest = _forest(former, vents, True)
+        run = former.form(z_end, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps, inputs.hold_steps,
+                          initial=run1.loaded_state, on_step=on_step, air=forest)
+        run.timings.pop("loading_phase", None)  # it starts from the loaded state
+        t_vac = run.timings.pop("vacuum_phase")
+        info = _finish(forest, former, run, thr)
+        history.append({"vents": len(vents), "trapped_volume_at_end_mm3": info["trapped_volume_at_end_mm3"],
+                        "trapped_pockets_above_threshold": info["trapped_pockets_above_threshold"],
+                        "time_s": t_vac})
+        passes.append(run)
+        still = [forest.nodes[t["pocket"]] for t in info["trapped_at_end"] if t["air_volume_mm3"] >= thr]
+        if not still or k == MAX_VENTED_PASSES - 1:
+            break
+        extra = [v for v in vents_from_pockets(mold, bvh, still, sizes) if v.drillable]
+        if not extra:
+            break
+        for v in extra:
+            v.source += f" (added after vented pass {k + 1})"
+        vents = vents + extra
+    # the formed sheet is the last pass's; its log and counters cover every pass
+    run.timings = {**run1.timings, "vacuum_phase_vented": sum(h["time_s"] for h in history)}
+    run.steps = run1.steps + [s for i, r in enumerate(passes[1:])
+                              for s in (s.__class__(**{**s.__dict__, "phase": f"vented{i + 1} " + s.phase})
+                                        for s in r.steps)]
+    for r in passes[:-1]:
+        run.yielded_ever = run.yielded_ever | r.yielded_ever
+        run.max_fold_faces = max(run.max_fold_faces, r.max_fold_faces)
+        run.max_plastic_residual = max(run.max_plastic_residual, r.max_plastic_residual)
+    info["passes"] = history
+    sections["air_pockets"]["second_pass"] = info
+    ops.append(("second_vacuum_pass", True, f"{len(history)} vented pass(es), finally {len(vents)} vent(s) open, the "
+                "air of any other pocket trapped (isothermal)"))
+    if info["trapped_pockets_above_threshold"]:
+        warnings.append(f"with the vents open, {info['trapped_pockets_above_threshold']} pocket(s) still trap "
+                        f"{info['trapped_volume_at_end_mm3']:.1f} mm³ of air (threshold {thr:g} mm³) after "
+                        f"{len(history)} vented pass(es): move or add vents (--vents)")
+    return run, vents
+
+
 def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end: float, pressure_pa: float,
                   on_step=None) -> AirOutcome:
     sizes = VentSizes(inputs.vent_surface_diameter_mm, inputs.vent_surface_depth_mm, inputs.vent_channel_diameter_mm)
@@ -99,27 +148,8 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
         ops.append(("trapped_air", False, "first pass: the thesis' assumption, every free point sees the full "
                     "pressure difference"))
         if vents and any(v.drillable for v in vents):
-            forest2 = _forest(former, vents, True)
-            run2 = former.form(z_end, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps,
-                               inputs.hold_steps, initial=run1.loaded_state, on_step=on_step, air=forest2)
-            run2.timings.pop("loading_phase", None)  # pass 2 starts from the loaded state
-            run2.timings["vacuum_phase_vented"] = run2.timings.pop("vacuum_phase")
-            run2.steps = run1.steps + [s.__class__(**{**s.__dict__, "phase": "vented " + s.phase})
-                                       for s in run2.steps]
-            run2.yielded_ever = run1.yielded_ever | run2.yielded_ever
-            run2.max_fold_faces = max(run1.max_fold_faces, run2.max_fold_faces)
-            run2.max_plastic_residual = max(run1.max_plastic_residual, run2.max_plastic_residual)
-            run2.timings = {**run1.timings, **run2.timings}
-            pass2 = _finish(forest2, former, run2, thr)
-            sections["air_pockets"]["second_pass"] = pass2
-            ops.append(("second_vacuum_pass", True, f"{len(vents)} vent(s) open, the air of any other pocket "
-                        "trapped (isothermal)"))
-            if pass2["trapped_pockets_above_threshold"]:
-                warnings.append(f"with the vents open, {pass2['trapped_pockets_above_threshold']} pocket(s) still "
-                                f"trap {pass2['trapped_volume_at_end_mm3']:.1f} mm³ of air (threshold {thr:g} mm³): "
-                                "move or add vents (--vents)")
-            final = run2
-            passes.append(run2)
+            final, vents = _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pressure_pa,
+                                          on_step, sections, warnings, ops, passes)
         else:
             ops.append(("second_vacuum_pass", False, "no pocket above the threshold: no vent needed, a second "
                         "pass would repeat the first"))

@@ -67,8 +67,9 @@ def surface_points(mold, bvh, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def channel_clear(bvh, p: np.ndarray, n: np.ndarray, sizes: VentSizes, base_z: float) -> tuple[bool, str]:
     """Whether the vent at p (normal n) can be drilled: the fine hole's axis
-    below the surface and the vertical channel's axis stay inside the solid,
-    at least a hole radius from any other surface, down to the base."""
+    stays inside the solid (near a concave corner its mouth may open onto both
+    faces: it still vents), and the vertical channel's axis stays inside, at
+    least a channel radius from any surface, down to the base."""
     r1, r2 = 0.5 * sizes.surface_diameter_mm, 0.5 * sizes.channel_diameter_mm
     d1 = sizes.surface_depth_mm
     t = np.linspace(r1 + 0.25, d1, max(4, int(d1 / 0.25)))
@@ -79,7 +80,7 @@ def channel_clear(bvh, p: np.ndarray, n: np.ndarray, sizes: VentSizes, base_z: f
     zs = np.arange(end[2], base_z + r2, -0.5)
     chan = np.c_[np.full(len(zs), end[0]), np.full(len(zs), end[1]), zs]
     sd_f = np.asarray(bvh.signed_distance(np.ascontiguousarray(fine)))
-    if np.any(sd_f > -0.5 * r1):
+    if np.any(sd_f > 0.0):
         return False, "the fine hole leaves the solid (wall thinner than its depth)"
     if len(chan):
         sd_c = np.asarray(bvh.signed_distance(np.ascontiguousarray(chan)))
@@ -91,29 +92,32 @@ def channel_clear(bvh, p: np.ndarray, n: np.ndarray, sizes: VentSizes, base_z: f
 
 
 def make_drillable(mold, bvh, vent: Vent, sizes: VentSizes, search_mm: float = 15.0) -> Vent:
-    """Keep the vent if its channel is clear, else move it to the nearest mold
-    vertex (visible surface only) whose channel is, within search_mm."""
-    ok, why = channel_clear(bvh, vent.position_mm, vent.normal, sizes, float(mold.vertices[:, 2].min()))
+    """Keep the vent if its channel is clear, else move it to the nearest point
+    of the visible surface whose channel is, searching rings of points around it
+    (in its tangent plane, projected back onto the mold) up to search_mm."""
+    base_z = float(mold.vertices[:, 2].min())
+    ok, why = channel_clear(bvh, vent.position_mm, vent.normal, sizes, base_z)
     if ok:
         return vent
-    v = mold.vertices
-    keep_faces = mold.faces[~np.asarray(mold.capped_faces, bool)]
-    cand = np.unique(keep_faces)
-    d = np.linalg.norm(v[cand] - vent.position_mm, axis=1)
-    order = np.argsort(d)
-    vn = np.zeros_like(v)
-    fn = _face_normals(v, mold.faces)
-    for k in range(3):
-        np.add.at(vn, mold.faces[:, k], fn)
-    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
-    for i in order:
-        if d[i] > search_mm:
-            break
-        c = cand[i]
-        ok2, _ = channel_clear(bvh, v[c], vn[c], sizes, float(v[:, 2].min()))
-        if ok2:
-            return Vent(v[c].copy(), vn[c].copy(), vent.source, moved_mm=float(d[i]),
-                        note=f"moved {d[i]:.1f} mm: at the pocket's point {why}")
+    n = vent.normal / max(np.linalg.norm(vent.normal), 1e-300)
+    t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    ang = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    capped = np.asarray(mold.capped_faces, bool)
+    for r in np.arange(0.5, search_mm + 1e-9, 0.5):
+        ring = vent.position_mm + r * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
+        dist, face, _, cp = bvh.closest_points(np.ascontiguousarray(ring))
+        cp, face = np.asarray(cp), np.asarray(face)
+        order = np.argsort(np.linalg.norm(cp - vent.position_mm, axis=1))
+        normals = _face_normals(mold.vertices, mold.faces)[face]
+        for i in order:
+            if capped[face[i]] or (normals[i][2] < -0.9 and cp[i][2] < base_z + 1e-6):
+                continue  # not on the base the mold stands on
+            if channel_clear(bvh, cp[i], normals[i], sizes, base_z)[0]:
+                moved = float(np.linalg.norm(cp[i] - vent.position_mm))
+                return Vent(cp[i].copy(), normals[i].copy(), vent.source, moved_mm=moved,
+                            note=f"moved {moved:.1f} mm: at the pocket's point {why}")
     vent.drillable = False
     vent.note = f"{why}; no drillable point within {search_mm:g} mm: place this vent by hand"
     return vent

@@ -201,6 +201,23 @@ def test_two_separate_cavities_get_one_vent_each(workdir):
     assert d["air_pockets"]["second_pass"]["trapped_pockets_above_threshold"] == 0
 
 
+def test_a_deep_vertical_walled_bowl_is_vented_until_no_air_stays(workdir):
+    """A block with a cylindrical cavity (r 15, 10 mm deep, vertical walls): the
+    sheet seals the rim, then the floor and wall meet in a ring that splits into
+    several pockets. Vents at the leaves, plus any vented pass's leftovers, leave
+    less than the threshold of air."""
+    path = molds.deep_bowl(workdir / "bowl.stl", outer=80.0, height=25.0, r_cavity=15.0, depth=10.0)
+    d = _form(path).report.data
+    ap = d["air_pockets"]
+    assert ap["depressions"]["count"] == 1
+    assert ap["depressions"]["volumes_mm3"][0] == pytest.approx(np.pi * 15.0 ** 2 * 10.0, rel=0.02)
+    assert d["vents"]["count"] >= 1
+    inside = [v for v in d["vents"]["vents"] if np.hypot(*v["position_mm"][:2]) < 15.5]
+    assert inside, "a vent must be in the cavity"
+    assert ap["second_pass"]["trapped_volume_at_end_mm3"] < ap["threshold_mm3"]
+    assert all(v["drillable"] for v in d["vents"]["vents"])
+
+
 def test_vented_mold_is_watertight_and_loses_the_vents_volume(dish):
     path, res, out = dish
     files = json.loads((out / "report.json").read_text())["files"]
