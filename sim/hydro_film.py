@@ -116,11 +116,12 @@ def mesh_film_domain(frame_outline: np.ndarray, loops: list[np.ndarray], max_are
         off += k
     segs = np.concatenate(segs).astype(np.int32)
     vmark = np.concatenate(marks).astype(np.int32)
+    smark = vmark.copy()  # segment i starts at vertex i
     n_seg_v = len(verts)
     if points is not None and len(points):
         verts = np.concatenate([verts, np.asarray(points, dtype=np.float64).reshape(-1, 2)])
         vmark = np.r_[vmark, np.zeros(len(points), dtype=np.int32)]
-    pslg = {"vertices": verts, "segments": segs, "segment_markers": vmark[:, None].copy(),
+    pslg = {"vertices": verts, "segments": segs, "segment_markers": smark[:, None].copy(),
             "vertex_markers": vmark[:, None].copy()}
     if loops:
         # hole seeds: centroids of the plain constrained triangulation's

@@ -458,7 +458,7 @@ def _immerse(inp, slicer, frame, film, P0, status0, bvh, rep, progress, cancel, 
         dt = (levels[k + 1] - h) / inp.dip_speed_mm_s if k + 1 < len(levels) else 0.0
         with rep.stage("film_mesh"):
             mesh = mesh_film_domain(outline, sec.loops, inp.max_area_mm2, inp.min_angle_deg,
-                                    points=film.steiner_points(sec) if sec.loops else None)
+                                    points=film.steiner_points(sec))
         with rep.stage(f"{film.name}_solve"):
             if sec.loops:
                 fixed, values = boundary_values(mesh, len(outline), sec.loops, sec.velocity(inp.dip_speed_mm_s))
@@ -515,14 +515,14 @@ def _pixel_grid(frame: FilmFrame, dpi: int) -> PixelGrid:
     return PixelGrid(rows, cols, px, (-0.5 * cols * px, -0.5 * rows * px))
 
 
-def _make_film(model: str, inp: HydrographInputs, h0_at=None):
+def _make_film(model: str, inp: HydrographInputs, h0_at=None, frame=None):
     if model == "stokes":
         return StokesFilm()
     from .hydro_viscous import ViscousFilm
 
     return ViscousFilm(youngs_modulus_mpa=inp.youngs_modulus_mpa, poisson=inp.poisson,
                        density_kg_m3=inp.density_kg_m3, thickness_mm=inp.thickness_mm, h0_at=h0_at,
-                       contour_edge_mm=inp.contour_edge_mm)
+                       contour_edge_mm=inp.contour_edge_mm, frame=frame)
 
 
 @dataclass
@@ -545,7 +545,7 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
                    frac=(0.05, 0.85), label=""):
     """One immersion with `model` and the pixel map φ for every printer pixel."""
     max_edge = inp.lattice_max_stretch * inp.track_spacing_mm
-    film = _make_film(model, inp, h0_at)
+    film = _make_film(model, inp, h0_at, frame)
     n_px = grid.rows * grid.cols
     map_info = {"method": inp.pixel_map}
     if inp.pixel_map == "particles":
