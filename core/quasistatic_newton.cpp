@@ -33,6 +33,7 @@
 #include "sdf_grid.h"
 #include "sheet_membrane.h"
 #include "sheet_bending.h"
+#include "ndarray_args.h"
 
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/Sparse>
@@ -766,4 +767,40 @@ void bind_quasistatic(nb::module_ &m) {
       "Total potential Pi(x) (N mm) and its gradient (n,3) over all vertices, same arguments as\n"
       "sheet_equilibrium plus x_start (n,3), the solve's start that the pressure's swept volume\n"
       "is measured from (empty: x itself): for tests and diagnostics.");
+
+  m.def(
+      "swept_volume",
+      [](nb::handle faces_, nb::handle a_, nb::handle b_) {
+        const auto F = fabsim_args::array_arg<int32_t>(faces_, "faces", {-1, 3});
+        const auto A = fabsim_args::array_arg<double>(a_, "a", {-1, 3});
+        const auto Bx = fabsim_args::array_arg<double>(b_, "b", {-1, 3});
+        if (A.shape(0) != Bx.shape(0)) throw std::invalid_argument("swept_volume: a and b must both be (n,3)");
+        const size_t m = F.shape(0), n = A.shape(0);
+        for (size_t k = 0; k < 3 * m; ++k)
+          if (F.data()[k] < 0 || (size_t)F.data()[k] >= n) throw std::invalid_argument("swept_volume: face index out of range");
+        double v = 0.0;
+        {
+          nb::gil_scoped_release release;
+          const double *b = Bx.data();
+#pragma omp parallel for reduction(+ : v) schedule(static)
+          for (long t = 0; t < (long)m; ++t) {
+            const int *f = F.data() + 3 * t;
+            const double *a = A.data();
+            const Eigen::Vector3d a0(a[3 * f[0]], a[3 * f[0] + 1], a[3 * f[0] + 2]);
+            const Eigen::Vector3d a1(a[3 * f[1]], a[3 * f[1] + 1], a[3 * f[1] + 2]);
+            const Eigen::Vector3d a2(a[3 * f[2]], a[3 * f[2] + 1], a[3 * f[2] + 2]);
+            const Eigen::Vector3d b0(b[3 * f[0]], b[3 * f[0] + 1], b[3 * f[0] + 2]);
+            const Eigen::Vector3d b1(b[3 * f[1]], b[3 * f[1] + 1], b[3 * f[1] + 2]);
+            const Eigen::Vector3d b2(b[3 * f[2]], b[3 * f[2] + 1], b[3 * f[2] + 2]);
+            // the closed prism: top minus the bottom swept_prism_volume leaves out
+            v += swept_prism_volume(A.data(), f, b0, b1, b2, nullptr) - triple(a0, a1, a2) / 6.0;
+          }
+        }
+        return v;
+      },
+      nb::arg("faces"), nb::arg("a"), nb::arg("b"),
+      "Signed volume swept by the triangles faces (m,3) int32 moving from positions a (n,3)\n"
+      "to b (n,3), mm^3: the sum of each triangle's closed prism (the pressure potential's\n"
+      "construction; shared side walls cancel). Negative when the triangles move against\n"
+      "their normals.");
 }

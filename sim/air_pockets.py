@@ -37,6 +37,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from fabsim import _core
+
 P_ATM_PA = 101325.0
 
 
@@ -74,26 +76,15 @@ class PocketNode:
 
 
 def swept_volume(faces: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Signed volume swept by the triangles `faces` moving from positions a to b
-    ((n,3) each): the sum of each triangle's closed prism (top b, bottom a, side
-    walls split along a canonical diagonal so shared walls cancel; the same
-    construction as the pressure potential in core/quasistatic_newton.cpp)."""
+    """Signed volume (mm³) swept by the triangles `faces` (k,3) moving from
+    positions a to b ((n,3) each): each triangle's closed prism, side walls
+    split so shared ones cancel (the construction of the pressure potential,
+    core/quasistatic_newton.cpp). Negative when they move against their normals."""
     if len(faces) == 0:
         return 0.0
-    f = np.asarray(faces)
-    ta, tb = a[f], b[f]
-
-    def triple(p, q, r):
-        return np.einsum("ij,ij->i", p, np.cross(q, r))
-
-    v = triple(tb[:, 0], tb[:, 1], tb[:, 2]) - triple(ta[:, 0], ta[:, 1], ta[:, 2])
-    for i, j in ((0, 1), (1, 2), (2, 0)):
-        bi, bj, ai, aj = tb[:, i], tb[:, j], ta[:, i], ta[:, j]
-        lo = f[:, i] < f[:, j]
-        w1 = triple(bj, bi, ai) + triple(bj, ai, aj)
-        w2 = triple(bi, ai, aj) + triple(bi, aj, bj)
-        v = v + np.where(lo, w1, w2)
-    return float(v.sum() / 6.0)
+    return float(_core.swept_volume(np.ascontiguousarray(faces, dtype=np.int32),
+                                    np.ascontiguousarray(a, dtype=np.float64),
+                                    np.ascontiguousarray(b, dtype=np.float64)))
 
 
 class AirPocketForest:
@@ -336,8 +327,6 @@ def mold_depressions(vertices: np.ndarray, faces: np.ndarray, work_area_mm: floa
     `count`, `max_depth_mm`, `volumes_mm3` (largest first) of the connected
     regions deeper than min_depth_mm, and the grid's `cell_mm`."""
     from scipy.ndimage import label as nd_label
-
-    from fabsim import _core
 
     half = 0.5 * float(work_area_mm)
     n = int(np.ceil(2 * half / cell_mm))

@@ -16,25 +16,9 @@ import numpy as np
 import pytest
 
 from fabsim import _core
+from sheet_grids import flat_grid
 
 P_MPA = 0.08  # 80 kPa
-
-
-def grid_sheet(n: int = 9, size: float = 20.0):
-    """Flat square sheet in z = 0, (n x n) vertices, rim fixed."""
-    t = np.linspace(-size / 2, size / 2, n)
-    X, Y = np.meshgrid(t, t)
-    x = np.c_[X.ravel(), Y.ravel(), np.zeros(n * n)]
-    faces = []
-    for j in range(n - 1):
-        for i in range(n - 1):
-            a, b, c, d = j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i
-            faces += [(a, b, c), (a, c, d)]
-    faces = np.array(faces, np.int32)
-    rim = np.zeros(n * n, bool)
-    rim[:n] = rim[-n:] = True
-    rim[::n] = rim[n - 1::n] = True
-    return x, faces, rim
 
 
 def rest_data(x, faces):
@@ -57,7 +41,7 @@ def energy(x, x_start, faces, fixed, pressure, weight=None):
     return e, np.asarray(g)
 
 
-x_start_flat, FACES, RIM = grid_sheet()
+x_start_flat, FACES, RIM = flat_grid(9, 20.0)  # flat square sheet in z = 0, rim fixed
 
 
 def pressure_energy(x, x_start, weight=None):

@@ -22,6 +22,7 @@ import pytest
 import trimesh
 
 import molds
+from sheet_grids import flat_grid
 from fabsim.sim.air_pockets import AirPocketForest, swept_volume
 from fabsim.sim.thermoforming import thermoform, write_thermoform_outputs
 from fabsim.sim.thermoforming_inputs import ThermoformInputs
@@ -32,17 +33,7 @@ AREA = 4.0
 # --------------------------------------------------------------------------- the forest, scripted
 
 def grid(n=21, size=40.0):
-    t = np.linspace(-size / 2, size / 2, n)
-    X, Y = np.meshgrid(t, t)
-    x = np.c_[X.ravel(), Y.ravel(), np.zeros(n * n)]
-    f = []
-    for j in range(n - 1):
-        for i in range(n - 1):
-            a, b, c, d = j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i
-            f += [(a, b, c), (a, c, d)]
-    rim = np.zeros(n * n, bool)
-    rim[:n] = rim[-n:] = rim[::n] = rim[n - 1::n] = True
-    return x, np.array(f), rim
+    return flat_grid(n, size)
 
 
 def test_swept_volume_of_a_translated_patch_is_area_times_height():
