@@ -37,6 +37,8 @@ def add_hydrograph_command(sub) -> None:
                    help="stokes (§3.3.2, Laplace), viscous (§3.3.3, nonlinear viscous sheet after a Stokes pass "
                         "for the ink thickness), auto (Stokes while the local stretch rate stays <= 0.3, else "
                         "viscous; §3.3.5.2) (stokes)")
+    g.add_argument("--stokes-stretch-limit", type=float, default=0.3,
+                   help="auto: largest local stretch rate σ1-1 the Stokes result is kept with (0.3, §3.3.5.2)")
     g.add_argument("--no-ink-thickness", action="store_true",
                    help="viscous sheet with uniform thickness (no Δh = 0.05·t mm from the pattern, §3.3.4)")
     g.add_argument("--youngs-modulus", type=float, default=1.82, help="Y of the viscous sheet, MPa (1.82)")
@@ -70,6 +72,7 @@ def cmd_hydrograph(args: argparse.Namespace) -> int:
         pose=_floats(args.pose, 6, "--pose"), pose_file=args.pose_file, travel_mm=args.travel,
         film_size_mm=parse_film_size(args.film_size), film_frame=args.film_frame, dip_speed_mm_s=args.dip_speed,
         film_model=args.film_model, ink_thickness=not args.no_ink_thickness,
+        stokes_stretch_limit=args.stokes_stretch_limit,
         youngs_modulus_mpa=args.youngs_modulus, poisson=args.poisson, density_kg_m3=args.density,
         thickness_mm=args.thickness, dpi=args.dpi, pixel_map=args.pixel_map, track_spacing_mm=args.track_spacing,
         depth_step_mm=args.depth_step, contour_edge_mm=args.contour_edge, max_area_mm2=args.max_area,

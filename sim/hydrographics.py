@@ -81,6 +81,7 @@ class HydrographInputs:
     travel_mm: float = 400.0                        # the vertical motor's stroke
     film_model: str = "stokes"                      # 'stokes' | 'viscous' | 'auto'
     ink_thickness: bool = True                      # §3.3.4 second pass for the viscous sheet
+    stokes_stretch_limit: float = STOKES_STRETCH_LIMIT  # 'auto': largest stretch rate Stokes is trusted with
     dpi: int = 300
     pixel_map: str = "lattice"                      # 'lattice' | 'particles' (one per pixel)
     track_spacing_mm: float = 0.5                   # lattice spacing of the tracked film particles
@@ -131,7 +132,8 @@ class HydrographInputs:
                         ("--contour-edge", self.contour_edge_mm), ("--max-area", self.max_area_mm2),
                         ("--scale", self.scale), ("--thickness", self.thickness_mm), ("--travel", self.travel_mm),
                         ("--track-spacing", self.track_spacing_mm), ("--youngs-modulus", self.youngs_modulus_mpa),
-                        ("--density", self.density_kg_m3), ("lattice max stretch", self.lattice_max_stretch)):
+                        ("--density", self.density_kg_m3), ("--stokes-stretch-limit", self.stokes_stretch_limit),
+                        ("lattice max stretch", self.lattice_max_stretch)):
             pos(name, float(v) if isinstance(v, (int, float)) else v)
         if not (isinstance(self.dpi, int) and 1 <= self.dpi <= 2400):
             raise InputError(None, f"--dpi must be an integer in 1..2400 (got {self.dpi})")
@@ -700,11 +702,11 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
     passes.append(res)
     rate1 = _stretch_rate(res)
     need_viscous = (inp.film_model == "viscous" and first == "stokes") or \
-                   (inp.film_model == "auto" and rate1 > STOKES_STRETCH_LIMIT)
+                   (inp.film_model == "auto" and rate1 > inp.stokes_stretch_limit)
     if inp.film_model == "auto":
         chosen = "viscous" if need_viscous else "stokes"
         reason = (f"Stokes pass: largest local stretch rate {rate1:.3f} "
-                  f"{'>' if need_viscous else '<='} {STOKES_STRETCH_LIMIT} (thesis §3.3.5.2)")
+                  f"{'>' if need_viscous else '<='} {inp.stokes_stretch_limit:g} (thesis §3.3.5.2)")
     if need_viscous:
         h0_at = None
         if inp.ink_thickness and not blank:
@@ -764,7 +766,7 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
     rep.set("film_model", {"requested": inp.film_model, "used": used, "reason": reason,
                            "stokes_stretch_rate_max": rate1 if passes[0].model == "stokes" else None,
                            "passes": [p.model for p in passes],
-                           "rule": f"auto: Stokes while the local stretch rate stays <= {STOKES_STRETCH_LIMIT}"})
+                           "rule": f"auto: Stokes while the local stretch rate stays <= {inp.stokes_stretch_limit:g}"})
     if ink is not None:
         rep.set("ink", ink)
     rep.set("film", {"frame": frame.describe(), "area_mm2": frame.area_mm2,
@@ -826,7 +828,7 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
         rep.warn(f"the viscous step's Newton solve stopped short of its tolerance in {summ['newton_not_converged']} "
                  "steps (kept; see error.newton_*)")
     if summ["thickness_min_mm"] is not None and summ["thickness_min_mm"] < 0.1 * inp.thickness_mm:
-        rep.warn(f"the film thinned to {summ['thickness_min_mm']:.3g} mm (< 10 % of {inp.thickness_mm:g} mm): "
+        rep.warn(f"the film thinned to {summ['thickness_min_mm']:.2g} mm (< 10 % of {inp.thickness_mm:g} mm): "
                  "it would likely tear there")
     if not landed.any():
         rep.warn("no particle landed on the object")
