@@ -178,6 +178,8 @@ class FormingRun:
     timings: dict[str, float] = field(default_factory=dict)
     max_plastic_residual: float = 0.0
     max_fold_faces: int = 0       # most triangles at once turned over in a fold (no pressure on them)
+    stalled_steps: int = 0        # steps kept after the line search stalled at the deepest sub-step
+    stalled_residual_max: float = 0.0
     loaded_state: FormingState | None = None  # the state at the end of the loading phase
     yielded_ever: np.ndarray | None = None
 
@@ -438,6 +440,17 @@ class SheetFormer:
         inexact = info["reason"] == "iteration limit"
         ok = (info["converged"] or inexact) and np.all(np.isfinite(x_new))
         info["inexact"] = bool(inexact and not info["converged"])
+        if not ok and depth >= self.settings.max_substep_depth and info["reason"] == "line search stalled" \
+                and np.all(np.isfinite(x_new)):
+            # Even 2^depth sub-steps stall on a kink of the trilinear SDF (its
+            # gradient jumps across voxel faces; seen on vertical walls): the
+            # energy went down and nothing is non-finite, so, as the thesis'
+            # fixed 50 iterations would, the step is kept as inexact and counted.
+            ok = True
+            info["inexact"] = True
+            if self.run is not None:
+                self.run.stalled_steps += 1
+                self.run.stalled_residual_max = max(self.run.stalled_residual_max, float(info["grad_norm"]))
         if not ok:
             if depth >= self.settings.max_substep_depth:
                 raise SolverError(

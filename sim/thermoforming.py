@@ -226,7 +226,12 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
         "attached_fraction": float(state.attached[free].mean()),
         "yielded_triangle_fraction": float(run.yielded_ever.mean()) if run.yielded_ever is not None else 0.0,
         "fold_triangles_max": int(run.max_fold_faces),
+        "stalled_steps": int(run.stalled_steps),
     })
+    if run.stalled_steps:
+        rep.warn(f"{run.stalled_steps} step(s) ended with a stalled line search even at the smallest sub-step "
+                 f"(residual up to {run.stalled_residual_max:.3g} N), typically on a kink of the trilinear SDF; they "
+                 f"were kept as inexact steps. --sdf-interpolation tricubic (C1) avoids the kinks")
     if run.max_fold_faces:
         rep.warn(f"up to {run.max_fold_faces} sheet triangles folded over during the vacuum phase (hoop compression, "
                  f"e.g. at a concave foot); with no self-contact (thesis §4.7) they carried no air pressure, as a "
