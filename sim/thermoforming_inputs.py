@@ -123,6 +123,8 @@ class ThermoformInputs:
             raise InputError(None, f"--dpi must be between 10 and 2400 (got {self.dpi})")
         if self.sdf_interpolation not in ("trilinear", "tricubic"):
             raise InputError(None, f"--sdf-interpolation must be trilinear or tricubic (got {self.sdf_interpolation})")
+        if self.no_mold and (self.vents_path is not None or self.no_vents):
+            raise InputError(self.vents_path, "--vents and --no-vents need a mold (free inflation traps no air)")
         if self.vents_path is not None and self.no_vents:
             raise InputError(None, "--vents and --no-vents exclude each other")
         if not (self.pocket_threshold_mm3 >= 0 and math.isfinite(self.pocket_threshold_mm3)):
