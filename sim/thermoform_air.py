@@ -64,6 +64,22 @@ def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, thres
 MAX_VENTED_PASSES = 3
 
 
+class _ProgressRange:
+    """Maps the former's 0..1 progress of one pass into [lo, hi] of the run's, so
+    the bar moves forward through several passes."""
+
+    def __init__(self, former: SheetFormer, lo: float, hi: float, label: str = ""):
+        self.former, self.lo, self.hi, self.label = former, lo, hi, label
+
+    def __enter__(self):
+        self.orig = self.former.progress
+        self.former.progress = lambda f, m: self.orig(self.lo + (self.hi - self.lo) * f, self.label + m)
+        return self
+
+    def __exit__(self, *exc):
+        self.former.progress = self.orig
+
+
 def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pressure_pa, on_step, sections,
                    warnings, ops, passes):
     """Vacuum passes from the end of loading with the vents open and trapped air
@@ -72,8 +88,10 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
     history = []
     for k in range(MAX_VENTED_PASSES):
         forest = _forest(former, vents, True)
-        run = former.form(z_end, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps, inputs.hold_steps,
-                          initial=run1.loaded_state, on_step=on_step, air=forest)
+        # pass k fills [1 - 2^-(k+1), 1 - 2^-(k+2)] of the run's bar: 0.5-0.75, then 0.75-0.875, ...
+        with _ProgressRange(former, 1 - 0.5 ** (k + 1), 1 - 0.5 ** (k + 2), f"vented pass {k + 1}: "):
+            run = former.form(z_end, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps,
+                              inputs.hold_steps, initial=run1.loaded_state, on_step=on_step, air=forest)
         run.timings.pop("loading_phase", None)  # it starts from the loaded state
         t_vac = run.timings.pop("vacuum_phase")
         info = _finish(forest, former, run, thr)
@@ -135,8 +153,10 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
     mode = "vents_file" if user is not None else ("no_vents" if inputs.no_vents else "detect_then_vent")
     first_trapped = mode != "detect_then_vent"
     forest1 = _forest(former, user, first_trapped)
-    run1 = former.form(z_start, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps, inputs.hold_steps,
-                       on_step=on_step, air=forest1)
+    # with depressions to vent, the vented passes will take the second half of the bar
+    with _ProgressRange(former, 0.0, 0.5 if mode == "detect_then_vent" and trap else 1.0):
+        run1 = former.form(z_start, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps,
+                           inputs.hold_steps, on_step=on_step, air=forest1)
     pass1 = _finish(forest1, former, run1, thr)
     pass1["trapped_air"] = first_trapped
     sections = {"air_pockets": {"mode": mode, "threshold_mm3": thr, "depressions": dep, "first_pass": pass1}}
