@@ -382,7 +382,6 @@ class _Runner:
         self.cache = Path(inputs.cache_dir) if inputs.cache_dir else None
         self.new_runs = 0
         self.cached_runs = 0
-        self.failed = 0
         self.run_seconds = 0.0
         self.pool = None
         self.client = None
