@@ -177,7 +177,9 @@ void bind_film_viscous(nb::module_ &m) {
           for (int v = 0; v < n; ++v)
             for (int c = 0; c < 2; ++c) {
               target[2 * v + c] = dt * U0.data()[2 * v + c];
-              d[2 * v + c] = fix[v] >= 0 ? dt * ub.data()[2 * fix[v] + c] : (used[v] ? target[2 * v + c] : 0.0);
+              // interior starts at rest (F = I): the first Newton step is then the
+              // linear viscous-sheet solve, a close guess for a small step
+              d[2 * v + c] = fix[v] >= 0 ? dt * ub.data()[2 * fix[v] + c] : 0.0;
             }
           std::vector<int> dof(2 * n, -1);
           int nfree = 0;
@@ -269,7 +271,11 @@ void bind_film_viscous(nb::module_ &m) {
             }
             d = trial;
             E_cur = E_new;
-            if (alpha * step.cwiseAbs().maxCoeff() <= 1e-13 * (1.0 + d.cwiseAbs().maxCoeff())) {
+            // the update is below 1e-6 of the step's displacement: the rest is
+            // far below anything the film mesh resolves (with strongly varying
+            // thickness and PSD-projected compressed triangles Newton converges
+            // only linearly at the end)
+            if (alpha * step.cwiseAbs().maxCoeff() <= 1e-6 * d.cwiseAbs().maxCoeff()) {
               converged = true;
               ++iters;
               break;

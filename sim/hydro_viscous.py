@@ -71,7 +71,7 @@ class ViscousFilm:
     name = "viscous"
 
     def __init__(self, youngs_modulus_mpa=1.82, poisson=0.5, density_kg_m3=1300.0, thickness_mm=0.5,
-                 h0_at=None, contour_edge_mm=1.0, newton_tol=1e-9, newton_max_iter=30,
+                 h0_at=None, contour_edge_mm=1.0, newton_tol=1e-5, newton_max_iter=15,
                  reference_dt_s=REFERENCE_DT_S, frame=None):
         self.Y = float(youngs_modulus_mpa)
         self.dt_ref = float(reference_dt_s)

@@ -87,7 +87,7 @@ def inverted_u(tmp_path_factory):
     u.apply_transform(trimesh.transformations.rotation_matrix(np.pi, (1, 0, 0)))
     p = tmp_path_factory.mktemp("u") / "inverted_u.stl"
     u.export(p)
-    runs = {fm: hydrograph(HydrographInputs(model_path=str(p), dpi=25, film_model=fm, depth_step_mm=1.0,
+    runs = {fm: hydrograph(HydrographInputs(model_path=str(p), dpi=25, film_model=fm, depth_step_mm=2.0,
                                             ink_thickness=False, preview=False))
             for fm in ("stokes", "viscous")}
     return runs
@@ -118,7 +118,7 @@ def test_auto_applies_the_stretch_rule():
     The Ø80 mm sphere stretches far beyond 0.3 (its southern half); a raised
     limit keeps the Stokes result."""
     common = dict(model_path=str(model_path("earth", "earth_sphere.obj")), scale=40.0, pose=(180, 0, 0, 0, 0, 0),
-                  dpi=10, depth_step_mm=2.0, film_model="auto", preview=False)
+                  dpi=10, depth_step_mm=2.0, contour_edge_mm=2.0, film_model="auto", preview=False)
     r = hydrograph(HydrographInputs(**common))
     fm = r.report.data["film_model"]
     assert fm["used"] == "viscous" and fm["stokes_stretch_rate_max"] > 0.3 and fm["passes"] == ["stokes", "viscous"]
