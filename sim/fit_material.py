@@ -425,7 +425,7 @@ class _Runner:
                 except ImportError as exc:  # pragma: no cover - a dependency
                     raise InputError(None, f"--scheduler needs the 'distributed' package ({exc})") from None
                 try:
-                    self.client = Client(self.inputs.scheduler, timeout=30)
+                    self.client = Client(self.inputs.scheduler, timeout=15)
                 except (OSError, TimeoutError, ValueError) as exc:
                     raise InputError(None, f"--scheduler {self.inputs.scheduler}: cannot connect ({exc})") from None
                 if self.mold_bytes is not None:

@@ -230,6 +230,9 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
                           cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "out" / "fit.json").is_file()
+    runs = json.loads(done.stdout)["runs"]
+    # σ0 22 and 2200 Pa are on both grids: the 3 x 3 grid reuses what the 12 x 12 grid finished there
+    assert runs["total"] == 9 and runs["new"] + runs["from_cache"] == 9
 
 
 BAD = {
