@@ -230,6 +230,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .fit_cli import add_fit_material_command
 
     add_fit_material_command(sub)
+    from fabsim.app.main import add_gui_arguments, run as run_gui  # no Qt imported until `fabsim gui` runs
+
+    add_gui_arguments(gui := sub.add_parser("gui", help="the desktop application; --screenshot FILE renders it"))
+    gui.set_defaults(func=run_gui)
     return p
 
 

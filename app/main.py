@@ -1,0 +1,136 @@
+"""`fabsim gui [--project P] [--screenshot FILE]`: the desktop application.
+
+--screenshot FILE opens the window (with --project P when given), renders it,
+saves FILE (PNG) and exits; it prints one JSON line on stdout with the image
+size, the viewport's rectangle and where the camera puts the model
+(`model_rect`, the projected bounding box, image pixels, x/y from top-left).
+Without a display it starts a private Xvfb when one is installed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fabsim gui", description="The fabsim desktop application (PySide6 + VTK).")
+    add_gui_arguments(p)
+    return p
+
+
+def add_gui_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("project_file", nargs="?", help="a .fabsim project to open")
+    p.add_argument("--project", default=None, help="a .fabsim project to open (same as the positional argument)")
+    p.add_argument("--model", default=None, help="a model file to import at start")
+    p.add_argument("--screenshot", default=None, metavar="FILE", help="render the window to FILE (PNG) and exit")
+    p.add_argument("--size", default="1400x900", help="window size WxH (screenshots)")
+    p.add_argument("--theme", choices=["dark", "light"], default=None, help="colour theme")
+
+
+def run(args) -> int:
+    xvfb = None
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and not os.environ.get("QT_QPA_PLATFORM"):
+        from .xvfb import start_xvfb, xvfb_available
+
+        if args.screenshot and xvfb_available():
+            # it ends by itself when this process (its only client) disconnects at exit
+            xvfb, display = start_xvfb(exit_with_last_client=True)
+            os.environ["DISPLAY"] = display
+        else:
+            sys.stderr.write("fabsim gui: error: no display (set DISPLAY, or run under xvfb-run -a)\n")
+            return 2
+    try:
+        return _run(args)
+    except BaseException:
+        if xvfb is not None:
+            from .xvfb import stop_xvfb
+
+            stop_xvfb(xvfb)
+        raise
+
+
+def _run(args) -> int:
+    from PySide6.QtWidgets import QApplication
+
+    from .window import MainWindow
+
+    app = QApplication.instance() or QApplication([sys.argv[0]])
+    app.setApplicationName("fabsim")
+    app.setOrganizationName("fabsim")
+    shot = args.screenshot
+    win = MainWindow(restore_layout=shot is None)
+    if args.theme:
+        win.set_theme(args.theme == "dark")
+    if shot:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        win.resize(w, h)
+    proj = args.project or args.project_file
+    if proj and not win.open_project(proj):
+        sys.stderr.write(f"fabsim gui: error: {win.messages[-1][1]}\n")
+        if shot:
+            return 2
+    if args.model and not win.import_model(args.model):
+        sys.stderr.write(f"fabsim gui: error: {win.messages[-1][1]}\n")
+        if shot:
+            return 2
+    win.show()
+    if shot:
+        info = take_screenshot(win, shot)
+        print(json.dumps(info), flush=True)
+        win.project.dirty = False
+        win.close()
+        return 0
+    win.offer_recovery()
+    return app.exec()
+
+
+def _settle(app, n=10):
+    import time
+
+    for _ in range(n):
+        app.processEvents()
+        time.sleep(0.02)
+
+
+def take_screenshot(win, path) -> dict:
+    """Render `win` to a PNG (screen.grabWindow, the VTK area included under
+    X/Xvfb) and say where the viewport and the model are in it."""
+    from PySide6.QtCore import QPoint
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    _settle(app)
+    win.viewport.reset_camera()
+    win.viewport.render()
+    _settle(app)
+    screen = win.screen() or app.primaryScreen()
+    pix = screen.grabWindow(win.winId())
+    if not pix.save(str(path), "PNG"):
+        raise OSError(f"cannot write {path}")
+    vp = win.viewport
+    tl = vp.mapTo(win, QPoint(0, 0))
+    dpr = pix.devicePixelRatio() or 1.0
+    info = {"file": str(path), "image_size": [pix.width(), pix.height()],
+            "viewport_rect": [int(tl.x() * dpr), int(tl.y() * dpr), int(vp.width() * dpr), int(vp.height() * dpr)],
+            "model_rect": None, "platform": app.platformName()}
+    mold = win.project.mold
+    if mold is not None and hasattr(vp, "world_to_display"):
+        b = mold.bounds
+        corners = [(b[i][0], b[j][1], b[k][2]) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+        pts = [vp.world_to_display(c) for c in corners]
+        rw, rh = vp.render_window.GetSize()
+        sx, sy = vp.width() * dpr / max(rw, 1), vp.height() * dpr / max(rh, 1)
+        xs = [info["viewport_rect"][0] + x * sx for x, _ in pts]
+        ys = [info["viewport_rect"][1] + (rh - y) * sy for _, y in pts]
+        info["model_rect"] = [int(min(xs)), int(min(ys)), int(max(xs) - min(xs)), int(max(ys) - min(ys))]
+    return info
+
+
+def main(argv=None) -> int:
+    return run(build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,491 @@
+"""Dockable panels. Each is thin: it shows the project and calls the window's
+actions (which make undoable edits or start workers). No physics here."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QImage, QPixmap
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGroupBox,
+                               QHBoxLayout, QLabel, QLineEdit, QListWidget, QPlainTextEdit, QPushButton,
+                               QSpinBox, QVBoxLayout, QWidget)
+
+from .project import Placement
+
+MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
+IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp);;All files (*)"
+
+
+def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
+    s = QDoubleSpinBox()
+    s.setRange(lo, hi)
+    s.setDecimals(decimals)
+    s.setSingleStep(step)
+    s.setValue(val)
+    if suffix:
+        s.setSuffix(suffix)
+    return s
+
+
+def mold_findings(mold) -> str:
+    """The mesh check's findings as text (what load_mold did and noticed)."""
+    if mold is None:
+        return "no model loaded"
+    ext = mold.vertices.max(0) - mold.vertices.min(0)
+    lines = [f"source: {Path(mold.source).name}",
+             f"{len(mold.vertices)} vertices, {len(mold.faces)} faces",
+             f"extent: {ext[0]:.1f} × {ext[1]:.1f} × {ext[2]:.1f} mm (placed on the bed, centred)",
+             f"colour: {mold.colour_source}",
+             f"genus: {mold.genus}" + ("  ⚠ the thesis' method assumes genus 0" if mold.genus else ""),
+             f"open base loops capped: {mold.open_base_loops}"]
+    if mold.degenerate_faces_removed:
+        lines.append(f"degenerate faces removed: {mold.degenerate_faces_removed}")
+    lines += [f"note: {n}" for n in mold.notes]
+    return "\n".join(lines)
+
+
+class ImportPanel(QWidget):
+    """Model import: mesh, texture, units/scale, placement, mesh-check findings."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.model_edit = QLineEdit()
+        b = QPushButton("…")
+        b.clicked.connect(self._browse_model)
+        row = QHBoxLayout()
+        row.addWidget(self.model_edit)
+        row.addWidget(b)
+        form.addRow("Model", row)
+        self.texture_edit = QLineEdit()
+        self.texture_edit.setPlaceholderText("(the model's own texture)")
+        bt = QPushButton("…")
+        bt.clicked.connect(self._browse_texture)
+        row = QHBoxLayout()
+        row.addWidget(self.texture_edit)
+        row.addWidget(bt)
+        form.addRow("Texture", row)
+        self.units = QComboBox()
+        self.units.addItems(["mm", "cm", "m", "in"])
+        form.addRow("Units", self.units)
+        self.scale = _spin(1e-4, 1e5, 1.0, 0.1, 4)
+        form.addRow("Scale", self.scale)
+        self.rot = [_spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
+        row = QHBoxLayout()
+        for s in self.rot:
+            row.addWidget(s)
+        form.addRow("Rotate X,Y,Z", row)
+        self.off = [_spin(-200, 200, 0, 1, 1, " mm") for _ in range(2)]
+        row = QHBoxLayout()
+        for s in self.off:
+            row.addWidget(s)
+        form.addRow("Offset X,Y", row)
+        lay.addLayout(form)
+        row = QHBoxLayout()
+        self.load_button = QPushButton("Load model")
+        self.load_button.clicked.connect(self.load_clicked)
+        self.place_button = QPushButton("Apply placement")
+        self.place_button.clicked.connect(self.apply_placement)
+        row.addWidget(self.load_button)
+        row.addWidget(self.place_button)
+        lay.addLayout(row)
+        lay.addWidget(QLabel("Mesh check"))
+        self.findings = QPlainTextEdit()
+        self.findings.setReadOnly(True)
+        lay.addWidget(self.findings, 1)
+        window.project.model_changed.connect(self.refresh)
+        self.refresh()
+
+    def placement(self) -> Placement:
+        return Placement(self.units.currentText(), self.scale.value(), tuple(s.value() for s in self.rot),
+                         tuple(s.value() for s in self.off))
+
+    def refresh(self):
+        p = self.w.project
+        self.model_edit.setText(p.model_path or "")
+        self.texture_edit.setText(p.texture_path or "")
+        pl = p.placement
+        self.units.setCurrentText(pl.units)
+        self.scale.setValue(pl.scale)
+        for s, v in zip(self.rot, pl.rotate_deg):
+            s.setValue(v)
+        for s, v in zip(self.off, pl.offset_mm):
+            s.setValue(v)
+        self.findings.setPlainText(mold_findings(p.mold))
+
+    def _browse_model(self):
+        f, _ = QFileDialog.getOpenFileName(self, "Import model", "", MESH_FILTER)
+        if f:
+            self.model_edit.setText(f)
+            self.load_clicked()
+
+    def _browse_texture(self):
+        f, _ = QFileDialog.getOpenFileName(self, "Texture", "", IMAGE_FILTER)
+        if f:
+            self.texture_edit.setText(f)
+
+    def load_clicked(self):
+        tex = self.texture_edit.text().strip() or None
+        self.w.import_model(self.model_edit.text().strip(), tex, self.placement())
+
+    def apply_placement(self):
+        self.w.change_placement(self.placement())
+
+
+SETTINGS = [  # (ThermoformInputs field, label, lo, hi, step, decimals, int?)
+    ("max_area_mm2", "Max triangle area (mm²)", 0.1, 100, 1, 2, False),
+    ("thickness_mm", "Sheet thickness h0 (mm)", 0.05, 10, 0.1, 2, False),
+    ("youngs_modulus_mpa", "Young's modulus (MPa)", 0.01, 1000, 0.1, 3, False),
+    ("yield_stress_pa", "Yield stress σ0 (Pa)", 1, 1e6, 10, 1, False),
+    ("hardening_pa", "Hardening K (Pa)", 0, 1e7, 100, 1, False),
+    ("friction", "Friction μ", 0, 5, 0.1, 2, False),
+    ("pressure_steps", "Pressure steps", 1, 1000, 1, 0, True),
+    ("hold_steps", "Hold steps", 0, 1000, 1, 0, True),
+    ("sdf_voxel_mm", "SDF voxel (mm)", 0.25, 10, 0.25, 2, False),
+    ("dpi", "Print DPI", 10, 2400, 25, 0, True),
+]
+
+
+class ThermoformPanel(QWidget):
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.edits = {}
+        for name, label, lo, hi, step, dec, is_int in SETTINGS:
+            if is_int:
+                s = QSpinBox()
+                s.setRange(int(lo), int(hi))
+                s.setSingleStep(int(step))
+            else:
+                s = _spin(lo, hi, 0.0, step, dec)
+            s.setKeyboardTracking(False)
+            s.valueChanged.connect(lambda v, n=name, i=is_int: self._changed(n, int(v) if i else float(v)))
+            form.addRow(label, s)
+            self.edits[name] = s
+        self.preview_box = QCheckBox("Render preview.png")
+        self.preview_box.toggled.connect(lambda on: self._changed("preview", bool(on)))
+        form.addRow(self.preview_box)
+        lay.addLayout(form)
+        row = QHBoxLayout()
+        self.run_button = QPushButton("Run thermoforming (F5)")
+        self.run_button.clicked.connect(lambda: self.w.run_thermoforming())
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.clicked.connect(self.w.cancel_job)
+        self.cancel_button.setEnabled(False)
+        row.addWidget(self.run_button)
+        row.addWidget(self.cancel_button)
+        lay.addLayout(row)
+        g = QGroupBox("Colour map on the formed sheet")
+        gl = QHBoxLayout(g)
+        self.field = QComboBox()
+        self.field.addItem("Area stretch", "area_stretch")
+        self.field.addItem("Thickness", "thickness_mm")
+        self.field.addItem("Attached", "attached")
+        self.field.currentIndexChanged.connect(lambda i: self.w.viewport.set_field(self.field.itemData(i)))
+        self.show_sheet = QCheckBox("show sheet")
+        self.show_sheet.setChecked(True)
+        self.show_sheet.toggled.connect(lambda on: self.w.viewport.set_sheet_visible(on))
+        gl.addWidget(self.field)
+        gl.addWidget(self.show_sheet)
+        lay.addWidget(g)
+        self.summary = QLabel("")
+        self.summary.setWordWrap(True)
+        self.summary.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        lay.addWidget(self.summary)
+        lay.addStretch(1)
+        self._syncing = False
+        window.project.settings_changed.connect(lambda n: self.refresh())
+        window.project.results_changed.connect(self.refresh)
+        self.refresh()
+
+    def _changed(self, name, value):
+        if not self._syncing and value != self.w.project.setting(name):
+            self.w.set_setting(name, value)
+
+    def refresh(self):
+        self._syncing = True
+        try:
+            for name, s in self.edits.items():
+                s.setValue(self.w.project.setting(name))
+            self.preview_box.setChecked(bool(self.w.project.setting("preview")))
+        finally:
+            self._syncing = False
+        r = self.w.project.report
+        if r is None:
+            self.summary.setText("no results yet")
+        else:
+            sh = r.get("sheet", {})
+            st = sh.get("area_stretch", {})
+            th = sh.get("thickness_mm", {})
+            pat = r.get("pattern", {})
+            txt = (f"{'done' if r.get('ok') else 'failed'} in {r.get('timings_s', {}).get('total', 0):.1f} s, "
+                   f"{len(r.get('steps', []))} steps; attached {100 * sh.get('attached_fraction', 0):.0f} %; "
+                   f"stretch {st.get('min', 0):.2f}–{st.get('max', 0):.2f}; thickness "
+                   f"{th.get('min', 0):.2f}–{th.get('max', 0):.2f} mm")
+            if pat:
+                txt += f"; pattern {pat.get('physical_size_mm')} mm at {pat.get('dpi')} dpi"
+            for wmsg in r.get("warnings", [])[:3]:
+                txt += f"\n⚠ {wmsg}"
+            self.summary.setText(txt)
+
+    def set_running(self, running: bool):
+        self.run_button.setEnabled(not running)
+        self.cancel_button.setEnabled(running)
+
+
+class VentPanel(QWidget):
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        self.edit_mode = QPushButton("Edit vents (V): click to add, drag to move")
+        self.edit_mode.setCheckable(True)
+        self.edit_mode.toggled.connect(window.viewport.set_vent_mode)
+        lay.addWidget(self.edit_mode)
+        self.list = QListWidget()
+        self.list.currentRowChanged.connect(self._selected)
+        lay.addWidget(self.list, 1)
+        row = QHBoxLayout()
+        d = QPushButton("Delete")
+        d.clicked.connect(self._delete)
+        row.addWidget(d)
+        self.check_button = QPushButton("Re-run vacuum check")
+        self.check_button.clicked.connect(lambda: self.w.run_vacuum_check())
+        row.addWidget(self.check_button)
+        lay.addLayout(row)
+        e = QPushButton("Export vented mold…")
+        e.clicked.connect(lambda: self.w.export_vented_mold())
+        lay.addWidget(e)
+        self.status = QLabel("")
+        self.status.setWordWrap(True)
+        lay.addWidget(self.status)
+        window.project.vents_changed.connect(self.refresh)
+        window.project.results_changed.connect(self._results)
+        self.refresh()
+
+    def refresh(self):
+        row = self.list.currentRow()
+        self.list.blockSignals(True)
+        self.list.clear()
+        for i, p in enumerate(self.w.project.vents):
+            self.list.addItem(f"vent {i + 1}: ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm")
+        if 0 <= row < self.list.count():
+            self.list.setCurrentRow(row)
+        self.list.blockSignals(False)
+        self.w.viewport.set_vents(self.w.project.vents, self.list.currentRow())
+
+    def _selected(self, row):
+        self.w.viewport.set_vents(self.w.project.vents, row)
+
+    def select(self, row):
+        self.list.setCurrentRow(row)
+
+    def _delete(self):
+        self.w.delete_vent(self.list.currentRow())
+
+    def _results(self):
+        r = self.w.project.report
+        if not r:
+            self.status.setText("")
+            return
+        ap = r.get("air_pockets", {})
+        sec = ap.get("second_pass") or ap.get("first_pass") or {}
+        self.status.setText(f"air pockets: mode {ap.get('mode')}; trapped at end "
+                            f"{sec.get('trapped_volume_at_end_mm3', 0) or 0:.2f} mm³; vents in the run: "
+                            f"{r.get('vents', {}).get('count', 0)}")
+
+
+class DirectionsPanel(QWidget):
+    """Multi-immersion dipping directions (arrows in the viewport). The
+    multi-immersion pipeline does not exist yet in fabsim.sim: the directions
+    are kept in the project for it."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        note = QLabel("Multi-immersion segmentation: the pipeline does not exist yet (issue 5); "
+                      "directions are edited and saved with the project.")
+        note.setWordWrap(True)
+        lay.addWidget(note)
+        self.list = QListWidget()
+        self.list.currentRowChanged.connect(self._row)
+        lay.addWidget(self.list, 1)
+        row = QHBoxLayout()
+        self.comp = [_spin(-1, 1, v, 0.1, 3) for v in (0.0, 0.0, -1.0)]
+        for s in self.comp:
+            row.addWidget(s)
+        lay.addLayout(row)
+        row = QHBoxLayout()
+        for text, fn in (("Add", self._add), ("Set", self._set), ("Delete", self._delete)):
+            b = QPushButton(text)
+            b.clicked.connect(fn)
+            row.addWidget(b)
+        lay.addLayout(row)
+        window.project.directions_changed.connect(self.refresh)
+        window.project.model_changed.connect(self.refresh)
+        self.refresh()
+
+    def _vec(self):
+        return np.array([s.value() for s in self.comp])
+
+    def _add(self):
+        v = self._vec()
+        if np.linalg.norm(v) > 1e-9:
+            self.w.add_direction(v)
+
+    def _set(self):
+        i = self.list.currentRow()
+        v = self._vec()
+        if i >= 0 and np.linalg.norm(v) > 1e-9:
+            self.w.set_direction(i, v)
+
+    def _delete(self):
+        i = self.list.currentRow()
+        if i >= 0:
+            self.w.delete_direction(i)
+
+    def _row(self, i):
+        if 0 <= i < len(self.w.project.directions):
+            for s, v in zip(self.comp, self.w.project.directions[i]):
+                s.setValue(float(v))
+
+    def refresh(self):
+        self.list.clear()
+        for i, d in enumerate(self.w.project.directions):
+            self.list.addItem(f"direction {i + 1}: ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f})")
+        self.w.viewport.set_directions(self.w.project.directions)
+
+
+class HydroPanel(QWidget):
+    """Single-immersion hydrographics through fabsim.sim.hydrographics.hydrograph."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.dpi = QSpinBox()
+        self.dpi.setRange(10, 1200)
+        self.dpi.setValue(50)
+        form.addRow("Print DPI", self.dpi)
+        self.model = QComboBox()
+        self.model.addItems(["stokes", "viscous", "auto"])
+        form.addRow("Film model", self.model)
+        lay.addLayout(form)
+        self.run_button = QPushButton("Run hydrographic printing")
+        self.run_button.clicked.connect(lambda: self.w.run_hydrographics())
+        lay.addWidget(self.run_button)
+        self.summary = QLabel("")
+        self.summary.setWordWrap(True)
+        lay.addWidget(self.summary)
+        lay.addStretch(1)
+
+
+class DropsPanel(QWidget):
+    """Water drops through fabsim.sim.droplets.droplets (a run to the end; the
+    droplets module offers no live view or mouse wiper to embed yet)."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.scene = QComboBox()
+        self.scene.addItems(["sessile", "shrinking-sphere", "two-drops", "lotus-leaf", "rain-on-glass"])
+        form.addRow("Scene", self.scene)
+        self.frames = QSpinBox()
+        self.frames.setRange(1, 100000)
+        self.frames.setValue(40)
+        form.addRow("Frames", self.frames)
+        lay.addLayout(form)
+        self.run_button = QPushButton("Run drops")
+        self.run_button.clicked.connect(lambda: self.w.run_drops())
+        lay.addWidget(self.run_button)
+        self.summary = QLabel("The droplets module offers no live view to embed yet; the final mesh is shown.")
+        self.summary.setWordWrap(True)
+        lay.addWidget(self.summary)
+        lay.addStretch(1)
+
+
+class PatternPanel(QWidget):
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        self.image = QLabel("no pattern yet")
+        self.image.setAlignment(Qt.AlignCenter)
+        self.image.setMinimumSize(160, 160)
+        lay.addWidget(self.image, 1)
+        self.info = QLabel("")
+        lay.addWidget(self.info)
+        row = QHBoxLayout()
+        p = QPushButton("Print at 100 %…")
+        p.clicked.connect(lambda: self.w.print_pattern())
+        e = QPushButton("Export PDF…")
+        e.clicked.connect(lambda: self.w.export_pdf())
+        row.addWidget(p)
+        row.addWidget(e)
+        lay.addLayout(row)
+        self.pixmap = None
+
+    def show_image(self, path):
+        if path is None or not Path(path).is_file():
+            self.pixmap = None
+            self.image.setText("no pattern yet")
+            self.image.setPixmap(QPixmap())
+            self.info.setText("")
+            return
+        img = QImage(str(path))
+        self.pixmap = QPixmap.fromImage(img)
+        dpm = img.dotsPerMeterX()
+        size = f"{img.width() / dpm * 1000:.1f} × {img.height() / dpm * 1000:.1f} mm" if dpm > 0 else ""
+        self.info.setText(f"{Path(path).name}: {img.width()}×{img.height()} px {size}")
+        self._rescale()
+
+    def _rescale(self):
+        if self.pixmap is not None:
+            self.image.setPixmap(self.pixmap.scaled(self.image.size(), Qt.KeepAspectRatio, Qt.SmoothTransformation))
+
+    def resizeEvent(self, ev):
+        super().resizeEvent(ev)
+        self._rescale()
+
+
+class PlotPanel(QWidget):
+    """Residual per step from report['steps'] (pyqtgraph)."""
+
+    def __init__(self, window):
+        super().__init__()
+        import pyqtgraph as pg
+
+        lay = QVBoxLayout(self)
+        self.plot = pg.PlotWidget()
+        self.plot.setLogMode(y=True)
+        self.plot.setLabel("bottom", "step")
+        self.plot.setLabel("left", "relative Newton residual")
+        self.curve = self.plot.plot([], [], pen=pg.mkPen((80, 170, 255), width=2), symbol="o", symbolSize=4)
+        lay.addWidget(self.plot)
+        self.w = window
+        window.project.results_changed.connect(self.refresh)
+
+    def refresh(self):
+        r = self.w.project.report
+        steps = (r or {}).get("steps", [])
+        y = np.array([max(float(s.get("residual_relative") or 0.0), 1e-16) for s in steps])
+        self.curve.setData(np.arange(len(y), dtype=float), y)
+
+
+class LogPanel(QPlainTextEdit):
+    def __init__(self):
+        super().__init__()
+        self.setReadOnly(True)
+        self.setMaximumBlockCount(5000)
+
+    def log(self, text: str):
+        self.appendPlainText(text)

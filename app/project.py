@@ -1,0 +1,422 @@
+"""The GUI's document: a plain-Python `Project` with signals (no Qt here).
+
+Views are thin: they read the project and call its methods; the project emits
+`Signal`s when something changed. Everything here is testable without a screen.
+
+The `.fabsim` file (one zip archive, written to a temporary file in the same
+folder and renamed into place, so a crash during save never loses the previous
+file):
+
+    manifest.json        {"format": "fabsim-project", "version": 1, ...} (below)
+    assets/model/...     the model file and what it references (OBJ: its MTL
+                         files and their texture maps), copied as they were
+    assets/texture/...   the texture override, when one was chosen
+    assets/results/...   the last thermoforming run's outputs (report.json,
+                         formed_sheet.ply, pattern.png, vents.json, ...)
+
+manifest.json keys:
+    format, version         "fabsim-project", 1
+    name                    project name (the file's stem when saved)
+    workflow                "thermoforming" | "hydrographics" | "drops"
+    model                   {"file": "assets/model/NAME", "original_path": ...,
+                             "texture": "assets/texture/NAME" | null,
+                             "original_texture": ..., "units": "mm",
+                             "scale": 1.0, "rotate_deg": [rx, ry, rz],
+                             "offset_mm": [dx, dy]} or null
+    thermoform              the ThermoformInputs fields the user changed
+                            (name -> value; units in the names)
+    vents                   [{"position_mm": [x, y, z]}, ...] (placed mold frame)
+    directions              [[dx, dy, dz], ...] dipping directions (multi-immersion)
+    results                 {"folder": "assets/results", "files": [...]} or null
+    saved_utc               ISO time of the save
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+FORMAT = "fabsim-project"
+VERSION = 1
+WORKFLOWS = ("thermoforming", "hydrographics", "drops")
+
+
+class Signal:
+    """A minimal synchronous signal: connect(callable), emit(*args)."""
+
+    def __init__(self) -> None:
+        self._slots: list[Callable] = []
+
+    def connect(self, slot: Callable) -> None:
+        self._slots.append(slot)
+
+    def disconnect(self, slot: Callable) -> None:
+        self._slots = [s for s in self._slots if s is not slot]
+
+    def emit(self, *args) -> None:
+        for s in list(self._slots):
+            s(*args)
+
+
+class ProjectError(Exception):
+    """A project file that cannot be read or written (one clear message)."""
+
+
+@dataclass
+class Placement:
+    units: str = "mm"
+    scale: float = 1.0
+    rotate_deg: tuple = (0.0, 0.0, 0.0)
+    offset_mm: tuple = (0.0, 0.0)
+
+    def as_dict(self) -> dict:
+        return {"units": self.units, "scale": float(self.scale), "rotate_deg": [float(v) for v in self.rotate_deg],
+                "offset_mm": [float(v) for v in self.offset_mm]}
+
+
+def model_assets(path: str | Path) -> list[Path]:
+    """The model file and the files it references (OBJ: mtllib files and their
+    map_* textures), relative to the model's folder, as absolute paths."""
+    path = Path(path)
+    out = [path]
+    if path.suffix.lower() != ".obj":
+        return out
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return out
+    for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
+        mtl = path.parent / m.group(1)
+        if mtl.is_file():
+            out.append(mtl)
+            for t in re.finditer(r"^\s*map_\w+\s+(?:-\S+\s+\S+\s+)*(.+?)\s*$", mtl.read_text(errors="replace"), re.M):
+                tex = mtl.parent / t.group(1)
+                if tex.is_file():
+                    out.append(tex)
+    return out
+
+
+class Project:
+    """What the user is working on. Signals:
+
+    changed()                 anything changed (dirty flag, title)
+    model_changed()           the model or its placement changed (viewport reloads)
+    vents_changed()           the vent list changed
+    directions_changed()      the dipping directions changed
+    results_changed()         a run finished (or results were loaded / cleared)
+    settings_changed(name)    a simulation setting changed
+    workflow_changed(name)
+    """
+
+    def __init__(self) -> None:
+        self.changed = Signal()
+        self.model_changed = Signal()
+        self.vents_changed = Signal()
+        self.directions_changed = Signal()
+        self.results_changed = Signal()
+        self.settings_changed = Signal()
+        self.workflow_changed = Signal()
+        self._reset()
+
+    def _reset(self) -> None:
+        self.path: Path | None = None
+        self.name = "untitled"
+        self.workflow = "thermoforming"
+        self.model_path: str | None = None
+        self.texture_path: str | None = None
+        self.placement = Placement()
+        self.mold = None                      # sim.mold_io.MoldMesh of the placed model (runtime)
+        self.thermoform_settings: dict[str, Any] = {}
+        self.vents: list[np.ndarray] = []
+        self.directions: list[np.ndarray] = []
+        self.results_dir: Path | None = None  # folder holding the last run's outputs
+        self.report: dict | None = None
+        self.dirty = False
+        self._workdir: Path | None = None     # where an opened project's assets live
+
+    # ------------------------------------------------------------------ edits
+    def _touch(self) -> None:
+        self.dirty = True
+        self.changed.emit()
+
+    def set_workflow(self, name: str) -> None:
+        if name not in WORKFLOWS:
+            raise ValueError(f"unknown workflow {name!r}")
+        if name != self.workflow:
+            self.workflow = name
+            self.workflow_changed.emit(name)
+            self._touch()
+
+    def load_model(self, path: str | None, texture: str | None = None, placement: Placement | None = None) -> None:
+        """Load and validate a model (sim.mold_io.load_mold). On any InputError
+        the project is left exactly as it was and the error propagates."""
+        from fabsim.sim import mold_io
+
+        placement = placement or self.placement
+        if path is None:
+            raise ValueError("no model file")
+        mold = mold_io.load_mold(path, texture=texture, units=placement.units, scale=placement.scale,
+                                 rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
+                                 work_area_mm=float(self.thermoform_settings.get("work_area_mm", 110.0)))
+        same_model = path == self.model_path and texture == self.texture_path
+        self.model_path, self.texture_path, self.placement, self.mold = str(path), texture, placement, mold
+        if not same_model:
+            self.vents = []
+            self.vents_changed.emit()
+        self.clear_results()
+        self.model_changed.emit()
+        self._touch()
+
+    def set_placement(self, placement: Placement) -> None:
+        self.load_model(self.model_path, self.texture_path, placement)
+
+    def set_setting(self, name: str, value) -> None:
+        from fabsim.sim.thermoforming_inputs import ThermoformInputs
+
+        if name not in {f.name for f in fields(ThermoformInputs)}:
+            raise KeyError(name)
+        default = getattr(ThermoformInputs(), name)
+        if value == default:
+            self.thermoform_settings.pop(name, None)
+        else:
+            self.thermoform_settings[name] = value
+        self.settings_changed.emit(name)
+        self._touch()
+
+    def setting(self, name: str):
+        from fabsim.sim.thermoforming_inputs import ThermoformInputs
+
+        return self.thermoform_settings.get(name, getattr(ThermoformInputs(), name))
+
+    # vents (positions in the placed mold's frame, mm)
+    def insert_vent(self, index: int, position) -> None:
+        self.vents.insert(index, np.asarray(position, float).copy())
+        self.vents_changed.emit()
+        self._touch()
+
+    def move_vent(self, index: int, position) -> None:
+        self.vents[index] = np.asarray(position, float).copy()
+        self.vents_changed.emit()
+        self._touch()
+
+    def remove_vent(self, index: int) -> np.ndarray:
+        p = self.vents.pop(index)
+        self.vents_changed.emit()
+        self._touch()
+        return p
+
+    def vents_json_text(self) -> str:
+        return json.dumps({"units": "mm", "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents]},
+                          indent=2)
+
+    def write_vents_file(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.write_text(self.vents_json_text())
+        return path
+
+    # dipping directions (unit vectors, model frame)
+    def insert_direction(self, index: int, d) -> None:
+        d = np.asarray(d, float)
+        self.directions.insert(index, d / max(np.linalg.norm(d), 1e-12))
+        self.directions_changed.emit()
+        self._touch()
+
+    def set_direction(self, index: int, d) -> None:
+        d = np.asarray(d, float)
+        self.directions[index] = d / max(np.linalg.norm(d), 1e-12)
+        self.directions_changed.emit()
+        self._touch()
+
+    def remove_direction(self, index: int) -> np.ndarray:
+        d = self.directions.pop(index)
+        self.directions_changed.emit()
+        self._touch()
+        return d
+
+    # results
+    def set_results(self, folder: str | Path, report: dict) -> None:
+        self.results_dir = Path(folder)
+        self.report = report
+        self.results_changed.emit()
+        self._touch()
+
+    def clear_results(self) -> None:
+        if self.results_dir is not None or self.report is not None:
+            self.results_dir = None
+            self.report = None
+            self.results_changed.emit()
+
+    def thermoform_inputs(self, **overrides):
+        """The pipeline's input record for this project (settings + overrides)."""
+        from fabsim.sim.thermoforming_inputs import ThermoformInputs
+
+        kw = dict(self.thermoform_settings)
+        kw.update(mold_path=self.model_path, texture_path=self.texture_path, units=self.placement.units,
+                  scale=self.placement.scale, rotate_deg=tuple(self.placement.rotate_deg),
+                  offset_mm=tuple(self.placement.offset_mm))
+        kw.update(overrides)
+        return ThermoformInputs(**kw)
+
+    # ------------------------------------------------------------------ files
+    def manifest(self, model_file: str | None, texture_file: str | None, results_files: list[str] | None) -> dict:
+        model = None
+        if self.model_path is not None:
+            model = {"file": model_file, "original_path": self.model_path, "texture": texture_file,
+                     "original_texture": self.texture_path, **self.placement.as_dict()}
+        return {"format": FORMAT, "version": VERSION, "name": self.name, "workflow": self.workflow,
+                "model": model, "thermoform": _plain(self.thermoform_settings),
+                "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents],
+                "directions": [[float(c) for c in d] for d in self.directions],
+                "results": None if results_files is None else {"folder": "assets/results", "files": results_files},
+                "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+    def save(self, path: str | Path, as_autosave: bool = False) -> Path:
+        """Write the project atomically (temp file in the same folder + rename).
+        An autosave does not change the project's path, name or dirty flag."""
+        path = Path(path)
+        if path.suffix != ".fabsim":
+            path = path.with_suffix(".fabsim")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".fabsim.tmp", dir=path.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
+        name = self.name if as_autosave else path.stem
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+                model_file = texture_file = None
+                if self.model_path is not None:
+                    files = model_assets(self.model_path)
+                    base = files[0].parent
+                    for f in files:
+                        rel = f.relative_to(base) if f.is_relative_to(base) else Path(f.name)
+                        z.write(f, f"assets/model/{rel.as_posix()}")
+                    model_file = f"assets/model/{files[0].name}"
+                    if self.texture_path is not None:
+                        texture_file = f"assets/texture/{Path(self.texture_path).name}"
+                        z.write(self.texture_path, texture_file)
+                results_files = None
+                if self.results_dir is not None and Path(self.results_dir).is_dir():
+                    results_files = []
+                    for f in sorted(Path(self.results_dir).iterdir()):
+                        if f.is_file():
+                            z.write(f, f"assets/results/{f.name}")
+                            results_files.append(f.name)
+                old_name, self.name = self.name, name
+                try:
+                    m = self.manifest(model_file, texture_file, results_files)
+                finally:
+                    self.name = old_name
+                z.writestr("manifest.json", json.dumps(m, indent=2))
+                z.writestr("README.txt", __doc__ or "")
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        if not as_autosave:
+            self.path, self.name = path, path.stem
+            self.dirty = False
+            self.changed.emit()
+        return path
+
+    def open(self, path: str | Path) -> None:
+        """Replace this project by the one in `path`. On any error the project
+        stays as it was and ProjectError (or the model's InputError) propagates."""
+        path = Path(path)
+        try:
+            z = zipfile.ZipFile(path)
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise ProjectError(f"{path}: not a fabsim project ({exc})") from None
+        with z:
+            try:
+                m = json.loads(z.read("manifest.json"))
+            except (KeyError, json.JSONDecodeError) as exc:
+                raise ProjectError(f"{path}: manifest.json missing or malformed ({exc})") from None
+            if m.get("format") != FORMAT:
+                raise ProjectError(f"{path}: not a fabsim project (format {m.get('format')!r})")
+            if int(m.get("version", 0)) > VERSION:
+                raise ProjectError(f"{path}: made by a newer fabsim (version {m.get('version')})")
+            work = Path(tempfile.mkdtemp(prefix=f"fabsim-{path.stem}-"))
+            for n in z.namelist():
+                if n.startswith("assets/") and ".." not in Path(n).parts:
+                    z.extract(n, work)
+        mold = None
+        model = m.get("model")
+        placement = Placement()
+        model_path = texture_path = None
+        if model:
+            placement = Placement(model.get("units", "mm"), float(model.get("scale", 1.0)),
+                                  tuple(model.get("rotate_deg", (0, 0, 0))), tuple(model.get("offset_mm", (0, 0))))
+            model_path = str(work / model["file"])
+            texture_path = str(work / model["texture"]) if model.get("texture") else None
+            from fabsim.sim import mold_io
+
+            try:
+                mold = mold_io.load_mold(model_path, texture=texture_path, units=placement.units,
+                                         scale=placement.scale, rotate_deg=placement.rotate_deg,
+                                         offset_mm=placement.offset_mm,
+                                         work_area_mm=float(m.get("thermoform", {}).get("work_area_mm", 110.0)))
+            except Exception:
+                shutil.rmtree(work, ignore_errors=True)
+                raise
+        report = None
+        results_dir = None
+        if m.get("results"):
+            results_dir = work / m["results"]["folder"]
+            rp = results_dir / "report.json"
+            report = json.loads(rp.read_text()) if rp.is_file() else None
+        # everything read: now replace the state
+        self._reset()
+        self.path, self.name = path, path.stem
+        self.workflow = m.get("workflow", "thermoforming")
+        self.model_path, self.texture_path, self.placement, self.mold = model_path, texture_path, placement, mold
+        self.thermoform_settings = {k: (tuple(v) if isinstance(v, list) else v)
+                                    for k, v in (m.get("thermoform") or {}).items()}
+        self.vents = [np.asarray(v["position_mm"], float) for v in m.get("vents", [])]
+        self.directions = [np.asarray(d, float) for d in m.get("directions", [])]
+        self.results_dir, self.report = results_dir, report
+        self._workdir = work
+        for s in (self.workflow_changed,):
+            s.emit(self.workflow)
+        for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
+            s.emit()
+        self.settings_changed.emit("*")
+        self.changed.emit()
+
+    def new(self) -> None:
+        self._reset()
+        self.workflow_changed.emit(self.workflow)
+        for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
+            s.emit()
+        self.settings_changed.emit("*")
+        self.changed.emit()
+
+    def state(self) -> dict:
+        """Everything the user would miss if lost (for comparing save/reopen)."""
+        return {"workflow": self.workflow, "model": None if self.model_path is None else Path(self.model_path).name,
+                "texture": None if self.texture_path is None else Path(self.texture_path).name,
+                "placement": self.placement.as_dict(), "thermoform": _plain(self.thermoform_settings),
+                "vents": [[round(float(c), 9) for c in p] for p in self.vents],
+                "directions": [[round(float(c), 9) for c in d] for d in self.directions],
+                "report_ok": None if self.report is None else self.report.get("ok"),
+                "mold_vertices": None if self.mold is None else int(len(self.mold.vertices))}
+
+
+def _plain(v):
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v

@@ -1,0 +1,452 @@
+"""The central 3D viewport (VTK in Qt): the placed mold with its texture, the
+bed and work-area frame, the formed sheet with a colour map, vents as spheres
+and dipping directions as arrows.
+
+`make_viewport()` gives a `Viewport` (QVTKRenderWindowInteractor) where VTK can
+render in a Qt window (a real display or Xvfb) and a `NullViewport` (same
+methods, a plain label) under QT_QPA_PLATFORM=offscreen, where VTK in Qt cannot
+render (see STACK.md). The viewport only draws and picks; it emits what the
+user did (`surface_clicked`, `vent_drag_*`) and the window turns that into
+undoable project edits.
+"""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtGui import QGuiApplication
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
+
+FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached"}
+BACKGROUND_DARK = (0.16, 0.17, 0.19)
+BACKGROUND_LIGHT = (0.86, 0.87, 0.89)
+VENT_COLOUR = (1.0, 0.25, 0.1)
+VENT_SELECTED = (1.0, 0.9, 0.1)
+
+
+def vtk_can_render() -> bool:
+    return QGuiApplication.platformName() not in ("offscreen", "minimal")
+
+
+class ViewportSignals(QObject):
+    surface_clicked = Signal(object)            # (3,) mm point on the mold
+    vent_drag_started = Signal(int)
+    vent_dragged = Signal(int, object)          # index, (3,) mm on the mold
+    vent_drag_finished = Signal(int, object, object)   # index, old, new
+    vent_selected = Signal(int)                 # -1: none
+
+
+class _Base:
+    def _init_state(self):
+        self.signals = ViewportSignals()
+        self.mold = None
+        self.sheet = None            # (x, faces, fields)
+        self.field = "area_stretch"
+        self.vents: list[np.ndarray] = []
+        self.directions: list[np.ndarray] = []
+        self.selected_vent = -1
+        self.vent_mode = False
+        self.show_sheet = True
+        self.dark = True
+
+
+class NullViewport(QLabel, _Base):
+    """Stand-in where VTK cannot render in a Qt window (offscreen tests)."""
+
+    def __init__(self, parent=None):
+        QLabel.__init__(self, "3D viewport: not available on this display platform\n"
+                              "(VTK renders in Qt under a real display or Xvfb)", parent)
+        self.setAlignment(Qt.AlignCenter)
+        self._init_state()
+
+    def set_mold(self, mold): self.mold = mold
+    def set_sheet(self, x, faces, fields): self.sheet = None if x is None else (x, faces, fields)
+    def set_field(self, name): self.field = name
+    def set_vents(self, vents, selected=-1): self.vents, self.selected_vent = [np.asarray(v) for v in vents], selected
+    def set_directions(self, dirs): self.directions = list(dirs)
+    def set_theme(self, dark): self.dark = dark
+    def set_vent_mode(self, on): self.vent_mode = on
+    def set_sheet_visible(self, on): self.show_sheet = on
+    def reset_camera(self): pass
+    def render(self): pass
+    def grab_image(self): return None
+
+
+def make_viewport(parent=None):
+    if vtk_can_render():
+        try:
+            return Viewport(parent)
+        except Exception:  # no OpenGL: keep the application usable
+            pass
+    return NullViewport(parent)
+
+
+class Viewport(QWidget, _Base):
+    def __init__(self, parent=None):
+        QWidget.__init__(self, parent)
+        self._init_state()
+        import vtkmodules.vtkInteractionStyle  # noqa: F401
+        import vtkmodules.vtkRenderingOpenGL2  # noqa: F401
+        import vtkmodules.vtkRenderingCore as rc
+        from vtkmodules.qt.QVTKRenderWindowInteractor import QVTKRenderWindowInteractor
+        from vtkmodules.vtkInteractionStyle import vtkInteractorStyleTrackballCamera
+
+        self.rc = rc
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        self.vtk_widget = QVTKRenderWindowInteractor(self)
+        lay.addWidget(self.vtk_widget)
+        self.ren = rc.vtkRenderer()
+        self.ren.SetBackground(*BACKGROUND_DARK)
+        self.render_window = self.vtk_widget.GetRenderWindow()
+        self.render_window.AddRenderer(self.ren)
+        self.iren = self.render_window.GetInteractor()
+        self.style = vtkInteractorStyleTrackballCamera()
+        self.iren.SetInteractorStyle(self.style)
+        # observers on the style replace its default handling (we forward when not editing)
+        self.style.AddObserver("LeftButtonPressEvent", self._on_press)
+        self.style.AddObserver("MouseMoveEvent", self._on_move)
+        self.style.AddObserver("LeftButtonReleaseEvent", self._on_release)
+        self.picker = rc.vtkCellPicker()
+        self.picker.SetTolerance(0.0005)
+        self.picker.PickFromListOn()
+        self.mold_actor = None
+        self.sheet_actor = None
+        self.bar = None
+        self.vent_actors: list = []
+        self.dir_actors: list = []
+        self.frame_actors: list = []
+        self._drag = None
+        self._add_bed(110.0)
+        self.vtk_widget.Initialize()
+
+    # ---------------------------------------------------------------- scene
+    def _add_bed(self, work_area: float):
+        import vtkmodules.vtkFiltersSources as fs
+
+        for a in self.frame_actors:
+            self.ren.RemoveActor(a)
+        self.frame_actors = []
+        h = 0.5 * work_area
+        plane = fs.vtkPlaneSource()
+        plane.SetOrigin(-h - 10, -h - 10, -0.05)
+        plane.SetPoint1(h + 10, -h - 10, -0.05)
+        plane.SetPoint2(-h - 10, h + 10, -0.05)
+        m = self.rc.vtkPolyDataMapper()
+        m.SetInputConnection(plane.GetOutputPort())
+        a = self.rc.vtkActor()
+        a.SetMapper(m)
+        a.GetProperty().SetColor(0.35, 0.37, 0.4)
+        a.GetProperty().SetOpacity(0.6)
+        a.PickableOff()
+        self.frame_actors.append(a)
+        line = fs.vtkRegularPolygonSource()
+        line.SetNumberOfSides(4)
+        line.SetRadius(h * np.sqrt(2))
+        line.GeneratePolygonOff()
+        m2 = self.rc.vtkPolyDataMapper()
+        m2.SetInputConnection(line.GetOutputPort())
+        a2 = self.rc.vtkActor()
+        a2.SetMapper(m2)
+        a2.RotateZ(45)
+        a2.GetProperty().SetColor(0.95, 0.75, 0.2)
+        a2.GetProperty().SetLineWidth(2)
+        a2.PickableOff()
+        self.frame_actors.append(a2)
+        for a in self.frame_actors:
+            self.ren.AddActor(a)
+
+    def set_mold(self, mold):
+        from fabsim.sim.preview import _polydata, _texture, vertex_normals
+        from vtkmodules.util import numpy_support as ns
+
+        self.mold = mold
+        if self.mold_actor is not None:
+            self.ren.RemoveActor(self.mold_actor)
+            self.mold_actor = None
+        self.picker.InitializePickList()
+        if mold is not None:
+            v, f = np.asarray(mold.vertices, float), np.asarray(mold.faces, np.int64)
+            normals = vertex_normals(v, f)
+            tex = None
+            if mold.corner_uv is not None and mold.texture is not None:
+                # one vertex per face corner, so UV seams stay sharp
+                vv = v[f].reshape(-1, 3)
+                poly = _polydata(vv, np.arange(len(vv)).reshape(-1, 3))
+                uv = np.asarray(mold.corner_uv, float).reshape(-1, 2) % 1.0
+                tc = ns.numpy_to_vtk(np.ascontiguousarray(uv), deep=True)
+                poly.GetPointData().SetTCoords(tc)
+                nn = ns.numpy_to_vtk(np.ascontiguousarray(normals[f].reshape(-1, 3)), deep=True)
+                poly.GetPointData().SetNormals(nn)
+                img = mold.texture
+                step = max(1, int(np.ceil(max(img.shape[:2]) / 2048)))
+                tex = _texture(np.ascontiguousarray(img[::step, ::step]))
+            else:
+                poly = _polydata(v, f)
+                poly.GetPointData().SetNormals(ns.numpy_to_vtk(np.ascontiguousarray(normals), deep=True))
+                if mold.vertex_colors is not None:
+                    c = ns.numpy_to_vtk(np.ascontiguousarray(mold.vertex_colors[:, :3], dtype=np.uint8), deep=True)
+                    c.SetName("rgb")
+                    poly.GetPointData().SetScalars(c)
+            m = self.rc.vtkPolyDataMapper()
+            m.SetInputData(poly)
+            if mold.vertex_colors is None or tex is not None:
+                m.ScalarVisibilityOff()
+            a = self.rc.vtkActor()
+            a.SetMapper(m)
+            if tex is not None:
+                a.SetTexture(tex)
+            else:
+                a.GetProperty().SetColor(0.8, 0.8, 0.78)
+            a.GetProperty().SetAmbient(0.25)
+            self.ren.AddActor(a)
+            self.mold_actor = a
+            self.picker.AddPickList(a)
+        self.reset_camera()
+
+    def set_sheet(self, x, faces, fields):
+        if self.sheet_actor is not None:
+            self.ren.RemoveActor(self.sheet_actor)
+            self.sheet_actor = None
+        if self.bar is not None:
+            self.ren.RemoveActor2D(self.bar)
+            self.bar = None
+        self.sheet = None if x is None else (np.asarray(x, float), np.asarray(faces, np.int64), fields)
+        if self.sheet is not None:
+            self._build_sheet()
+        self.render()
+
+    def _build_sheet(self):
+        from fabsim.sim.preview import _polydata, vertex_normals
+        from vtkmodules.util import numpy_support as ns
+        from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
+
+        x, f, flds = self.sheet
+        n = vertex_normals(x, f)
+        if n[:, 2].sum() < 0:
+            n = -n
+        poly = _polydata(x + 0.3 * n, f)
+        vals = np.asarray(flds.get(self.field, np.zeros(len(x))), float)
+        arr = ns.numpy_to_vtk(np.ascontiguousarray(vals), deep=True)
+        arr.SetName(self.field)
+        poly.GetPointData().SetScalars(arr)
+        import vtkmodules.vtkCommonCore as cc
+
+        lut = cc.vtkLookupTable()
+        lo, hi = float(np.nanmin(vals)), float(np.nanmax(vals))
+        if hi - lo < 1e-9:
+            hi = lo + 1.0
+        lut.SetTableRange(lo, hi)
+        lut.SetHueRange(0.66, 0.0)
+        lut.Build()
+        m = self.rc.vtkPolyDataMapper()
+        m.SetInputData(poly)
+        m.SetLookupTable(lut)
+        m.SetScalarRange(lo, hi)
+        m.SetResolveCoincidentTopologyToPolygonOffset()
+        a = self.rc.vtkActor()
+        a.SetMapper(m)
+        a.PickableOff()
+        a.SetVisibility(self.show_sheet)
+        self.ren.AddActor(a)
+        self.sheet_actor = a
+        bar = vtkScalarBarActor()
+        bar.SetLookupTable(lut)
+        bar.SetTitle(FIELDS.get(self.field, self.field))
+        bar.SetNumberOfLabels(4)
+        bar.SetWidth(0.08)
+        bar.SetHeight(0.5)
+        bar.SetVisibility(self.show_sheet)
+        self.ren.AddActor2D(bar)
+        self.bar = bar
+
+    def set_field(self, name):
+        self.field = name
+        if self.sheet is not None:
+            self.set_sheet(*self.sheet)
+
+    def set_sheet_visible(self, on):
+        self.show_sheet = bool(on)
+        for a in (self.sheet_actor, self.bar):
+            if a is not None:
+                a.SetVisibility(self.show_sheet)
+        self.render()
+
+    def _sphere(self, p, r, colour):
+        import vtkmodules.vtkFiltersSources as fs
+
+        s = fs.vtkSphereSource()
+        s.SetCenter(*p)
+        s.SetRadius(r)
+        s.SetThetaResolution(16)
+        s.SetPhiResolution(12)
+        m = self.rc.vtkPolyDataMapper()
+        m.SetInputConnection(s.GetOutputPort())
+        a = self.rc.vtkActor()
+        a.SetMapper(m)
+        a.GetProperty().SetColor(*colour)
+        return a
+
+    def _vent_radius(self):
+        if self.mold is None:
+            return 1.5
+        ext = np.ptp(np.asarray(self.mold.vertices), axis=0).max()
+        return max(1.0, 0.025 * ext)
+
+    def set_vents(self, vents, selected=-1):
+        self.vents = [np.asarray(v, float) for v in vents]
+        self.selected_vent = selected
+        for a in self.vent_actors:
+            self.ren.RemoveActor(a)
+        self.vent_actors = []
+        r = self._vent_radius()
+        for i, p in enumerate(self.vents):
+            a = self._sphere(p, r, VENT_SELECTED if i == selected else VENT_COLOUR)
+            self.ren.AddActor(a)
+            self.vent_actors.append(a)
+        self.render()
+
+    def set_directions(self, dirs):
+        import vtkmodules.vtkFiltersSources as fs
+
+        self.directions = [np.asarray(d, float) for d in dirs]
+        for a in self.dir_actors:
+            self.ren.RemoveActor(a)
+        self.dir_actors = []
+        if self.mold is None:
+            self.render()
+            return
+        b = self.mold.bounds
+        c = b.mean(axis=0)
+        length = 0.7 * float(np.ptp(b, axis=0).max())
+        for d in self.directions:
+            src = fs.vtkArrowSource()
+            a = self.rc.vtkActor()
+            m = self.rc.vtkPolyDataMapper()
+            m.SetInputConnection(src.GetOutputPort())
+            a.SetMapper(m)
+            # the arrow points along the dipping direction, ending at the model's centre
+            d = d / max(np.linalg.norm(d), 1e-12)
+            start = c - d * length
+            a.SetPosition(*start)
+            a.SetScale(length)
+            x = np.array([1.0, 0, 0])
+            axis = np.cross(x, d)
+            ang = np.degrees(np.arccos(np.clip(np.dot(x, d), -1, 1)))
+            if np.linalg.norm(axis) < 1e-9:
+                axis = np.array([0, 0, 1.0])
+            a.RotateWXYZ(ang, *axis)
+            a.GetProperty().SetColor(0.2, 0.8, 1.0)
+            a.PickableOff()
+            self.ren.AddActor(a)
+            self.dir_actors.append(a)
+        self.render()
+
+    def set_theme(self, dark):
+        self.dark = dark
+        self.ren.SetBackground(*(BACKGROUND_DARK if dark else BACKGROUND_LIGHT))
+        self.render()
+
+    def set_vent_mode(self, on):
+        self.vent_mode = bool(on)
+        self.vtk_widget.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
+
+    def reset_camera(self):
+        """Fixed view: from the front-left, 35° above the horizon, framing the
+        mold (or the work area when there is none)."""
+        if self.mold is not None:
+            b = np.asarray(self.mold.bounds, float)
+        else:
+            b = np.array([[-55, -55, 0], [55, 55, 20]], float)
+        c = b.mean(axis=0)
+        r = 0.5 * float(np.linalg.norm(b[1] - b[0])) or 1.0
+        t, az = np.radians(55.0), np.radians(-60.0)
+        d = np.array([np.sin(t) * np.cos(az), np.sin(t) * np.sin(az), np.cos(t)])
+        cam = self.ren.GetActiveCamera()
+        cam.SetFocalPoint(*c)
+        cam.SetPosition(*(c + d * r * 4))
+        cam.SetViewUp(0, 0, 1)
+        cam.SetViewAngle(30)
+        self.ren.ResetCamera(*np.column_stack([b[0], b[1]]).ravel())
+        self.ren.ResetCameraClippingRange()
+        self.render()
+
+    def render(self):
+        self.render_window.Render()
+
+    # ---------------------------------------------------------------- picking
+    def _event_xy(self):
+        return self.iren.GetEventPosition()
+
+    def pick_surface(self, x, y):
+        """Point on the mold under display pixel (x, y) (VTK: origin bottom-left), or None."""
+        if self.mold_actor is None:
+            return None
+        if self.picker.Pick(x, y, 0, self.ren) and self.picker.GetActor() is self.mold_actor:
+            return np.array(self.picker.GetPickPosition())
+        return None
+
+    def pick_vent(self, x, y):
+        """Index of the vent whose sphere is within a few pixels of (x, y), or -1."""
+        best, best_d = -1, 12.0
+        for i, p in enumerate(self.vents):
+            dx, dy = self.world_to_display(p)
+            d = np.hypot(dx - x, dy - y)
+            if d < best_d:
+                best, best_d = i, d
+        return best
+
+    def world_to_display(self, p):
+        self.ren.SetWorldPoint(float(p[0]), float(p[1]), float(p[2]), 1.0)
+        self.ren.WorldToDisplay()
+        q = self.ren.GetDisplayPoint()
+        return q[0], q[1]
+
+    def _on_press(self, obj, ev):
+        if not self.vent_mode:
+            self.style.OnLeftButtonDown()
+            return
+        x, y = self._event_xy()
+        i = self.pick_vent(x, y)
+        if i >= 0:
+            self._drag = (i, self.vents[i].copy(), self.vents[i].copy())
+            self.signals.vent_selected.emit(i)
+            self.signals.vent_drag_started.emit(i)
+            return
+        p = self.pick_surface(x, y)
+        if p is not None:
+            self.signals.surface_clicked.emit(p)
+
+    def _on_move(self, obj, ev):
+        if self._drag is None:
+            self.style.OnMouseMove()
+            return
+        x, y = self._event_xy()
+        p = self.pick_surface(x, y)
+        if p is not None:
+            i, old, _ = self._drag
+            self._drag = (i, old, p)
+            self.signals.vent_dragged.emit(i, p)
+
+    def _on_release(self, obj, ev):
+        if self._drag is None:
+            self.style.OnLeftButtonUp()
+            return
+        i, old, new = self._drag
+        self._drag = None
+        if np.linalg.norm(new - old) > 1e-9:
+            self.signals.vent_drag_finished.emit(i, old, new)
+
+    def grab_image(self):
+        """(H, W, 3) uint8 of the rendered view (vtkWindowToImageFilter)."""
+        from vtkmodules.util import numpy_support as ns
+        from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
+
+        self.render()
+        g = vtkWindowToImageFilter()
+        g.SetInput(self.render_window)
+        g.ReadFrontBufferOff()
+        g.Update()
+        img = g.GetOutput()
+        w, h, _ = img.GetDimensions()
+        a = ns.vtk_to_numpy(img.GetPointData().GetScalars()).reshape(h, w, -1)[::-1, :, :3]
+        return np.ascontiguousarray(a)

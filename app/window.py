@@ -1,0 +1,730 @@
+"""The main window, in the manner of Blender: 3D viewport in the centre,
+workflow panel (Thermoforming / Hydrographics / Drops) and properties on the
+sides, log and progress at the bottom; every panel is a dock; layout, theme
+and recent files are remembered (QSettings)."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QUndoStack
+from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
+                               QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar, QVBoxLayout,
+                               QWidget)
+
+from . import theme, undo
+from .panels import (DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
+                     ThermoformPanel, VentPanel)
+from .project import Placement, Project, ProjectError
+from .viewport import make_viewport
+from .worker import PipelineWorker
+
+AUTOSAVE_INTERVAL_MS = 120_000
+MAX_RECENT = 8
+_LIVE_SESSIONS: set[str] = set()
+
+
+def state_dir() -> Path:
+    """Settings and autosaves: $FABSIM_GUI_STATE_DIR, else the platform's app-data folder."""
+    env = os.environ.get("FABSIM_GUI_STATE_DIR")
+    if env:
+        d = Path(env)
+    else:
+        d = Path(QStandardPaths.writableLocation(QStandardPaths.AppDataLocation) or Path.home() / ".fabsim") / "fabsim"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def settings() -> QSettings:
+    return QSettings(str(state_dir() / "fabsim-gui.ini"), QSettings.IniFormat)
+
+
+def autosave_dir() -> Path:
+    d = state_dir() / "autosave"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def recovery_candidates() -> list[Path]:
+    """Autosaves left by sessions that did not end cleanly (their process is
+    gone, or in this process a session no longer alive)."""
+    out = []
+    for f in sorted(autosave_dir().glob("*.fabsim")):
+        meta = f.with_suffix(".json")
+        try:
+            info = json.loads(meta.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        pid, sid = int(info.get("pid", -1)), info.get("session")
+        if sid in _LIVE_SESSIONS:
+            continue
+        if pid == os.getpid() or not _pid_alive(pid):
+            out.append(f)
+    return out
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, restore_layout: bool = True):
+        super().__init__()
+        self.project = Project()
+        self.undo_stack = QUndoStack(self)
+        self.session_id = uuid.uuid4().hex
+        _LIVE_SESSIONS.add(self.session_id)
+        self.worker: PipelineWorker | None = None
+        self.job_kind = None
+        self.run_root = Path(tempfile.mkdtemp(prefix="fabsim-gui-runs-"))
+        self._run_counter = 0
+        self.messages: list[tuple[str, str]] = []   # (title, text) of every message shown
+        self.message_box: QMessageBox | None = None
+        self.dark = True
+        self.setWindowTitle("fabsim")
+        self.resize(1400, 900)
+        self.setDockNestingEnabled(True)
+
+        self.viewport = make_viewport(self)
+        self.setCentralWidget(self.viewport)
+        vs = self.viewport.signals
+        vs.surface_clicked.connect(self.add_vent)
+        vs.vent_dragged.connect(lambda i, p: self.project.move_vent(i, p))
+        vs.vent_drag_finished.connect(self._vent_moved)
+        vs.vent_selected.connect(lambda i: self.vent_panel.select(i))
+
+        self.log_panel = LogPanel()
+        self.import_panel = ImportPanel(self)
+        self.thermo_panel = ThermoformPanel(self)
+        self.vent_panel = VentPanel(self)
+        self.hydro_panel = HydroPanel(self)
+        self.directions_panel = DirectionsPanel(self)
+        self.drops_panel = DropsPanel(self)
+        self.pattern_panel = PatternPanel(self)
+        self.plot_panel = PlotPanel(self)
+
+        # workflow panel: one page per workflow
+        self.workflow_stack = QStackedWidget()
+        t = QTabWidget()
+        t.addTab(self.thermo_panel, "Simulation")
+        t.addTab(self.vent_panel, "Vents")
+        self.workflow_stack.addWidget(t)
+        h = QTabWidget()
+        h.addTab(self.hydro_panel, "Simulation")
+        h.addTab(self.directions_panel, "Directions")
+        self.workflow_stack.addWidget(h)
+        self.workflow_stack.addWidget(self.drops_panel)
+
+        self.docks = {}
+        self._dock("workflow", "Workflow", self.workflow_stack, Qt.LeftDockWidgetArea)
+        self._dock("properties", "Model", self.import_panel, Qt.RightDockWidgetArea)
+        self._dock("pattern", "Pattern", self.pattern_panel, Qt.RightDockWidgetArea)
+        self._dock("plots", "Residuals", self.plot_panel, Qt.BottomDockWidgetArea)
+        self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
+        self.tabifyDockWidget(self.docks["plots"], self.docks["log"])
+        self.resizeDocks([self.docks["log"]], [160], Qt.Vertical)
+        self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 330], Qt.Horizontal)
+
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 1000)
+        self.progress.setMaximumWidth(320)
+        self.progress_label = QLabel("ready")
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(self.cancel_job)
+        sb = self.statusBar()
+        sb.addWidget(self.progress_label, 1)
+        sb.addPermanentWidget(self.progress)
+        sb.addPermanentWidget(self.cancel_button)
+
+        self._make_actions()
+        p = self.project
+        p.changed.connect(self._update_title)
+        p.model_changed.connect(self._model_changed)
+        p.results_changed.connect(self._results_changed)
+        p.workflow_changed.connect(self._workflow_changed)
+        self.autosave_timer = QTimer(self)
+        self.autosave_timer.setInterval(AUTOSAVE_INTERVAL_MS)
+        self.autosave_timer.timeout.connect(self.autosave_now)
+        self.autosave_timer.start()
+        s = settings()
+        self.set_theme(s.value("theme", "dark") == "dark")
+        if restore_layout:
+            geo, st = s.value("geometry"), s.value("state")
+            if isinstance(geo, QByteArray):
+                self.restoreGeometry(geo)
+            if isinstance(st, QByteArray):
+                self.restoreState(st)
+        self._update_title()
+        self.log("fabsim ready")
+
+    # ------------------------------------------------------------------ setup
+    def _dock(self, key, title, widget, area):
+        d = QDockWidget(title, self)
+        d.setObjectName(f"dock_{key}")
+        d.setWidget(widget)
+        self.addDockWidget(area, d)
+        self.docks[key] = d
+        return d
+
+    def _action(self, menu, text, slot, shortcut=None, checkable=False):
+        a = QAction(text, self)
+        if shortcut:
+            a.setShortcut(QKeySequence(shortcut))
+        a.setCheckable(checkable)
+        a.triggered.connect(slot)
+        menu.addAction(a)
+        self.addAction(a)
+        return a
+
+    def _make_actions(self):
+        mb = self.menuBar()
+        f = mb.addMenu("&File")
+        self._action(f, "&New project", self.new_project, QKeySequence.New)
+        self._action(f, "&Open project…", self.open_dialog, QKeySequence.Open)
+        self.recent_menu = f.addMenu("Open &recent")
+        self._action(f, "&Save project", self.save, QKeySequence.Save)
+        self._action(f, "Save project &as…", self.save_as_dialog, QKeySequence.SaveAs)
+        f.addSeparator()
+        self._action(f, "&Import model…", self.import_panel._browse_model, "Ctrl+I")
+        self._action(f, "Export vented mold…", self.export_vented_mold)
+        self._action(f, "Export pattern &PDF…", self.export_pdf, "Ctrl+E")
+        self._action(f, "&Print pattern at 100 %…", self.print_pattern, QKeySequence.Print)
+        f.addSeparator()
+        self._action(f, "&Quit", self.close, QKeySequence.Quit)
+        e = mb.addMenu("&Edit")
+        ua = self.undo_stack.createUndoAction(self, "&Undo")
+        ua.setShortcut(QKeySequence.Undo)
+        ra = self.undo_stack.createRedoAction(self, "&Redo")
+        ra.setShortcuts([QKeySequence.Redo, QKeySequence("Ctrl+Shift+Z")])
+        e.addAction(ua)
+        e.addAction(ra)
+        self.addAction(ua)
+        self.addAction(ra)
+        self._action(e, "Toggle vent editing", lambda: self.vent_panel.edit_mode.toggle(), "V")
+        self._action(e, "Delete selected vent", lambda: self.delete_vent(self.vent_panel.list.currentRow()),
+                     QKeySequence.Delete)
+        v = mb.addMenu("&View")
+        self._action(v, "Reset camera", self.viewport.reset_camera, "Home")
+        self.theme_action = self._action(v, "Dark theme", lambda on: self.set_theme(on), "Ctrl+T", checkable=True)
+        v.addSeparator()
+        for d in self.docks.values():
+            v.addAction(d.toggleViewAction())
+        r = mb.addMenu("&Run")
+        self._action(r, "Run", self.run_current, "F5")
+        self._action(r, "Re-run vacuum check", self.run_vacuum_check, "F6")
+        self._action(r, "Cancel", self.cancel_job, "Esc")
+        # workflow selector
+        tb = QToolBar("Workflow")
+        tb.setObjectName("toolbar_workflow")
+        self.addToolBar(tb)
+        group = QActionGroup(self)
+        self.workflow_actions = {}
+        for i, (key, text) in enumerate((("thermoforming", "Thermoforming"), ("hydrographics", "Hydrographics"),
+                                         ("drops", "Drops"))):
+            a = QAction(text, self)
+            a.setCheckable(True)
+            a.setShortcut(QKeySequence(f"Ctrl+{i + 1}"))
+            a.triggered.connect(lambda _=False, k=key: self.project.set_workflow(k))
+            group.addAction(a)
+            tb.addAction(a)
+            self.workflow_actions[key] = a
+        self.workflow_actions["thermoforming"].setChecked(True)
+        self._refresh_recent()
+
+    # ------------------------------------------------------------------ messages and log
+    def log(self, text: str):
+        self.log_panel.log(f"[{time.strftime('%H:%M:%S')}] {text}")
+
+    def show_message(self, title: str, text: str, icon=QMessageBox.Warning):
+        """A window-modal, non-blocking message (tests read self.messages)."""
+        self.messages.append((title, text))
+        self.log(f"{title}: {text}")
+        box = QMessageBox(icon, title, text, QMessageBox.Ok, self)
+        box.setWindowModality(Qt.WindowModal)
+        box.open()
+        self.message_box = box
+
+    def set_theme(self, dark: bool):
+        self.dark = bool(dark)
+        theme.apply(QApplication.instance(), self.dark)
+        self.viewport.set_theme(self.dark)
+        if hasattr(self, "theme_action"):
+            self.theme_action.blockSignals(True)
+            self.theme_action.setChecked(self.dark)
+            self.theme_action.blockSignals(False)
+        settings().setValue("theme", "dark" if self.dark else "light")
+
+    def _update_title(self):
+        p = self.project
+        self.setWindowTitle(f"{p.name}{' *' if p.dirty else ''} — fabsim")
+
+    # ------------------------------------------------------------------ model
+    def import_model(self, path: str, texture: str | None = None, placement: Placement | None = None) -> bool:
+        if not path:
+            self.show_message("Import model", "Choose a model file first.")
+            return False
+        from fabsim.sim.errors import FabsimError
+
+        QApplication.setOverrideCursor(Qt.WaitCursor)
+        try:
+            self.project.load_model(path, texture, placement or Placement())
+        except FabsimError as exc:
+            self.show_message("Cannot load the model", exc.one_line())
+            self.import_panel.refresh()
+            return False
+        except Exception as exc:  # anything else the readers throw
+            self.show_message("Cannot load the model", f"{path}: {exc}")
+            self.import_panel.refresh()
+            return False
+        finally:
+            QApplication.restoreOverrideCursor()
+        self.undo_stack.clear()  # earlier edits referred to the previous model
+        self.log(f"model loaded: {path}")
+        return True
+
+    def change_placement(self, placement: Placement) -> bool:
+        from fabsim.sim.errors import FabsimError
+
+        if self.project.model_path is None:
+            return False
+        old = self.project.placement
+        try:
+            self.project.set_placement(placement)
+        except FabsimError as exc:
+            self.show_message("Cannot place the model", exc.one_line())
+            self.import_panel.refresh()
+            return False
+        self.undo_stack.push(undo.SetPlacement(self.project, old, placement, applied=True))
+        return True
+
+    def set_setting(self, name, value):
+        self.undo_stack.push(undo.SetSetting(self.project, name, value))
+
+    def _model_changed(self):
+        self.viewport.set_mold(self.project.mold)
+        self.viewport.set_vents(self.project.vents)
+        self.viewport.set_directions(self.project.directions)
+
+    # ------------------------------------------------------------------ vents
+    def add_vent(self, position):
+        self.undo_stack.push(undo.AddVent(self.project, position))
+        self.vent_panel.select(len(self.project.vents) - 1)
+
+    def move_vent(self, index: int, position):
+        old = self.project.vents[index].copy()
+        self.undo_stack.push(undo.MoveVent(self.project, index, old, position))
+
+    def _vent_moved(self, index, old, new):
+        self.undo_stack.push(undo.MoveVent(self.project, index, old, new))
+
+    def delete_vent(self, index: int):
+        if 0 <= index < len(self.project.vents):
+            self.undo_stack.push(undo.DeleteVent(self.project, index))
+
+    def add_direction(self, d):
+        self.undo_stack.push(undo.AddDirection(self.project, d))
+
+    def set_direction(self, i, d):
+        self.undo_stack.push(undo.SetDirection(self.project, i, d))
+
+    def delete_direction(self, i):
+        self.undo_stack.push(undo.DeleteDirection(self.project, i))
+
+    def export_vented_mold(self, path: str | None = None) -> Path | None:
+        """The placed mold with the project's vents drilled (sim.vents.vented_mold), as STL or 3MF."""
+        from fabsim.sim.errors import FabsimError
+        from fabsim.sim.mold_sdf import mold_bvh
+        from fabsim.sim.vents import VentSizes, read_vents_json, vented_mold
+
+        p = self.project
+        if p.mold is None or not p.vents:
+            self.show_message("Export vented mold", "Load a model and place at least one vent first.")
+            return None
+        if path is None:
+            path, _ = QFileDialog.getSaveFileName(self, "Export vented mold", "mold_vented.stl",
+                                                  "STL (*.stl);;3MF (*.3mf)")
+            if not path:
+                return None
+        import trimesh
+
+        try:
+            with tempfile.TemporaryDirectory() as d:
+                vf = p.write_vents_file(Path(d) / "vents.json")
+                vents = read_vents_json(vf, p.mold, mold_bvh(p.mold.vertices, p.mold.faces))
+            sizes = VentSizes(p.setting("vent_surface_diameter_mm"), p.setting("vent_surface_depth_mm"),
+                              p.setting("vent_channel_diameter_mm"))
+            v, f, stats = vented_mold(p.mold, vents, sizes)
+            trimesh.Trimesh(v, f, process=False).export(path)
+        except FabsimError as exc:
+            self.show_message("Cannot export the vented mold", exc.one_line())
+            return None
+        self.log(f"vented mold written: {path} ({stats['vents_cut']} vents, genus {stats['genus']})")
+        return Path(path)
+
+    # ------------------------------------------------------------------ jobs
+    def run_current(self):
+        wf = self.project.workflow
+        if wf == "thermoforming":
+            self.run_thermoforming()
+        elif wf == "hydrographics":
+            self.run_hydrographics()
+        else:
+            self.run_drops()
+
+    def _next_run_dir(self) -> Path:
+        self._run_counter += 1
+        return self.run_root / f"run-{self._run_counter:03d}"
+
+    def _start(self, kind: str, job) -> bool:
+        if self.worker is not None and self.worker.isRunning():
+            self.show_message("Busy", "A simulation is already running; cancel it first.")
+            return False
+        self.job_kind = kind
+        self.worker = w = PipelineWorker(job, kind, self)
+        w.progressed.connect(self._on_progress)
+        w.succeeded.connect(self._on_done)
+        w.failed.connect(self._on_failed)
+        w.cancelled.connect(self._on_cancelled)
+        w.finished.connect(lambda: self._set_running(False))
+        self._set_running(True)
+        self.progress.setValue(0)
+        self.progress_label.setText(f"{kind}: starting")
+        self.log(f"{kind}: started")
+        self._t_start = time.perf_counter()
+        w.start()
+        return True
+
+    def _set_running(self, running):
+        self.cancel_button.setEnabled(running)
+        self.thermo_panel.set_running(running)
+        for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button):
+            b.setEnabled(not running)
+
+    def is_running(self) -> bool:
+        return self.worker is not None and self.worker.isRunning()
+
+    def cancel_job(self):
+        if self.is_running():
+            self.worker.cancel()
+            self.progress_label.setText(f"{self.job_kind}: cancelling…")
+
+    def _on_progress(self, f, msg):
+        self.progress.setValue(int(1000 * max(0.0, min(1.0, f))))
+        self.progress_label.setText(f"{self.job_kind}: {msg}")
+
+    def _on_failed(self, msg):
+        self.progress_label.setText(f"{self.job_kind}: failed")
+        self.show_message(f"{self.job_kind} failed", msg)
+
+    def _on_cancelled(self):
+        self.progress.setValue(0)
+        self.progress_label.setText(f"{self.job_kind}: cancelled")
+        self.log(f"{self.job_kind}: cancelled after {time.perf_counter() - self._t_start:.1f} s; nothing kept")
+
+    def _on_done(self, out):
+        kind, folder, report, extra = out
+        self.progress.setValue(1000)
+        self.progress_label.setText(f"{kind}: done in {time.perf_counter() - self._t_start:.1f} s")
+        if kind in ("thermoforming", "vacuum check"):
+            self.project.set_results(folder, report)
+        else:
+            self.log(f"{kind}: results in {folder}")
+            if kind == "hydrographics":
+                self.pattern_panel.show_image(Path(folder) / "pattern.png")
+                pat = report.get("pattern", {})
+                self.hydro_panel.summary.setText(f"pattern {pat.get('pixels')} px, "
+                                                 f"{pat.get('physical_size_mm')} mm; results in {folder}")
+            elif kind == "drops" and extra is not None:
+                V, F = extra
+                self.viewport.set_sheet(V, F, {"area_stretch": V[:, 2]})
+                self.drops_panel.summary.setText(f"{len(V)} vertices at the end; results in {folder}")
+        for wmsg in report.get("warnings", [])[:5]:
+            self.log(f"warning: {wmsg}")
+        self.log(f"{kind}: done; results in {folder}")
+
+    def run_thermoforming(self, vents_file: str | None = None, kind: str = "thermoforming") -> bool:
+        from fabsim.sim.errors import FabsimError
+
+        p = self.project
+        if p.mold is None:
+            self.show_message("Run thermoforming", "Load a model first.")
+            return False
+        try:
+            inputs = p.thermoform_inputs(vents_path=vents_file)
+            inputs.validate()
+        except FabsimError as exc:
+            self.show_message("Bad settings", exc.one_line())
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            from fabsim.sim.thermoforming import thermoform, write_thermoform_outputs
+
+            result = thermoform(inputs, progress=progress, cancel=cancel)
+            report = write_thermoform_outputs(result, out, progress=progress)
+            return kind, out, report, None
+
+        return self._start(kind, job)
+
+    def run_vacuum_check(self) -> bool:
+        """Thermoform again with the edited vents open (vents_path = a temp vents JSON)."""
+        p = self.project
+        if p.mold is None:
+            self.show_message("Vacuum check", "Load a model first.")
+            return False
+        vf = p.write_vents_file(self.run_root / f"vents-{self._run_counter + 1:03d}.json")
+        return self.run_thermoforming(vents_file=str(vf), kind="vacuum check")
+
+    def run_hydrographics(self) -> bool:
+        p = self.project
+        if p.model_path is None:
+            self.show_message("Run hydrographics", "Load a model first.")
+            return False
+        from fabsim.sim.errors import FabsimError
+        from fabsim.sim.hydrographics import HydrographInputs
+
+        try:
+            inputs = HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
+                                      scale=p.placement.scale, dpi=self.hydro_panel.dpi.value(),
+                                      film_model=self.hydro_panel.model.currentText(), preview=False)
+            inputs.validate()
+        except (FabsimError, TypeError) as exc:
+            self.show_message("Bad settings", str(exc))
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            from fabsim.sim.hydrographics import hydrograph, write_hydrograph_outputs
+
+            res = hydrograph(inputs, progress, cancel)
+            return "hydrographics", out, write_hydrograph_outputs(res, out, progress), None
+
+        return self._start("hydrographics", job)
+
+    def run_drops(self) -> bool:
+        from fabsim.sim.droplets import DropletInputs
+
+        inputs = DropletInputs(scene=self.drops_panel.scene.currentText(), frames=self.drops_panel.frames.value())
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            from fabsim.sim.droplets import droplets, run_droplets  # noqa: F401
+
+            res = droplets(inputs, progress, cancel)
+            out.mkdir(parents=True, exist_ok=True)
+            data = res.report.finish(ok=True)
+            (out / "report.json").write_text(res.report.to_json())
+            return "drops", out, data, (np.asarray(res.V), np.asarray(res.F))
+
+        return self._start("drops", job)
+
+    def _results_changed(self):
+        p = self.project
+        folder = p.results_dir
+        if folder is None:
+            self.viewport.set_sheet(None, None, None)
+            self.pattern_panel.show_image(None)
+            return
+        ply = Path(folder) / "formed_sheet.ply"
+        if ply.is_file():
+            from fabsim.sim.ply_io import read_ply_fields
+
+            x, f, flds = read_ply_fields(ply)
+            self.viewport.set_sheet(x, f, flds)
+        self.pattern_panel.show_image(Path(folder) / "pattern.png")
+
+    # ------------------------------------------------------------------ printing
+    def pattern_path(self) -> Path | None:
+        p = self.project
+        if p.results_dir is not None and (Path(p.results_dir) / "pattern.png").is_file():
+            return Path(p.results_dir) / "pattern.png"
+        return None
+
+    def export_pdf(self, path: str | None = None) -> Path | None:
+        from .printing import export_pdf
+
+        src = self.pattern_path()
+        if src is None:
+            self.show_message("Export PDF", "Run a simulation first: there is no pattern to export.")
+            return None
+        if path is None:
+            path, _ = QFileDialog.getSaveFileName(self, "Export pattern as PDF", "pattern.pdf", "PDF (*.pdf)")
+            if not path:
+                return None
+        size = export_pdf(src, path)
+        self.log(f"PDF written at {size[0]:.1f} × {size[1]:.1f} mm: {path}")
+        return Path(path)
+
+    def print_pattern(self):
+        from .printing import print_dialog
+
+        src = self.pattern_path()
+        if src is None:
+            self.show_message("Print", "Run a simulation first: there is no pattern to print.")
+            return
+        print_dialog(self, src)
+
+    # ------------------------------------------------------------------ projects
+    def _confirm_discard(self) -> bool:
+        if not self.project.dirty or os.environ.get("FABSIM_GUI_NO_CONFIRM"):
+            return True
+        r = QMessageBox.question(self, "Unsaved changes", "Discard the unsaved changes of this project?",
+                                 QMessageBox.Discard | QMessageBox.Cancel)
+        return r == QMessageBox.Discard
+
+    def new_project(self):
+        if self._confirm_discard():
+            self.project.new()
+            self.undo_stack.clear()
+
+    def open_dialog(self):
+        if not self._confirm_discard():
+            return
+        f, _ = QFileDialog.getOpenFileName(self, "Open project", "", "fabsim projects (*.fabsim)")
+        if f:
+            self.open_project(f)
+
+    def open_project(self, path) -> bool:
+        from fabsim.sim.errors import FabsimError
+
+        try:
+            self.project.open(path)
+        except (ProjectError, FabsimError, OSError, ValueError, KeyError) as exc:
+            msg = exc.one_line() if isinstance(exc, FabsimError) else str(exc)
+            self.show_message("Cannot open the project", msg)
+            return False
+        self.undo_stack.clear()
+        self._add_recent(str(Path(path).resolve()))
+        self.log(f"project opened: {path}")
+        return True
+
+    def save(self) -> bool:
+        if self.project.path is None:
+            return self.save_as_dialog()
+        return self.save_as(self.project.path)
+
+    def save_as_dialog(self) -> bool:
+        f, _ = QFileDialog.getSaveFileName(self, "Save project", f"{self.project.name}.fabsim",
+                                           "fabsim projects (*.fabsim)")
+        return bool(f) and self.save_as(f)
+
+    def save_as(self, path) -> bool:
+        try:
+            out = self.project.save(path)
+        except OSError as exc:
+            self.show_message("Cannot save the project", f"{path}: {exc}")
+            return False
+        self._add_recent(str(out.resolve()))
+        self.log(f"project saved: {out}")
+        return True
+
+    def _add_recent(self, path: str):
+        s = settings()
+        rec = [r for r in (s.value("recent") or []) if r != path] if isinstance(s.value("recent"), list) else []
+        rec.insert(0, path)
+        s.setValue("recent", rec[:MAX_RECENT])
+        self._refresh_recent()
+
+    def recent_files(self) -> list[str]:
+        v = settings().value("recent")
+        return [v] if isinstance(v, str) else list(v or [])
+
+    def _refresh_recent(self):
+        self.recent_menu.clear()
+        for r in self.recent_files():
+            a = self.recent_menu.addAction(r)
+            a.triggered.connect(lambda _=False, f=r: self._confirm_discard() and self.open_project(f))
+
+    # autosave and recovery
+    def autosave_path(self) -> Path:
+        return autosave_dir() / f"{self.session_id}.fabsim"
+
+    def autosave_now(self) -> Path | None:
+        if not self.project.dirty:
+            return None
+        path = self.autosave_path()
+        try:
+            self.project.save(path, as_autosave=True)
+            path.with_suffix(".json").write_text(json.dumps({
+                "pid": os.getpid(), "session": self.session_id, "name": self.project.name,
+                "original": None if self.project.path is None else str(self.project.path),
+                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}))
+        except OSError as exc:
+            self.log(f"autosave failed: {exc}")
+            return None
+        return path
+
+    def remove_autosave(self):
+        for f in (self.autosave_path(), self.autosave_path().with_suffix(".json")):
+            f.unlink(missing_ok=True)
+
+    def recover(self, autosave: Path) -> bool:
+        """Open an autosave left by a crashed session; the project keeps its
+        original file name (from the autosave's note) and stays unsaved."""
+        info = {}
+        try:
+            info = json.loads(Path(autosave).with_suffix(".json").read_text())
+        except (OSError, json.JSONDecodeError):
+            pass
+        if not self.open_project(autosave):
+            return False
+        p = self.project
+        p.path = Path(info["original"]) if info.get("original") else None
+        p.name = info.get("name") or "recovered"
+        p.dirty = True
+        p.changed.emit()
+        for f in (Path(autosave), Path(autosave).with_suffix(".json")):
+            f.unlink(missing_ok=True)
+        self.log(f"recovered from {autosave}")
+        return True
+
+    def offer_recovery(self):
+        cands = recovery_candidates()
+        if not cands:
+            return
+        r = QMessageBox.question(self, "Recover", f"fabsim did not close cleanly. Recover the autosaved project "
+                                 f"from {time.ctime(cands[-1].stat().st_mtime)}?")
+        if r == QMessageBox.Yes:
+            self.recover(cands[-1])
+        else:
+            for c in cands:
+                c.unlink(missing_ok=True)
+                c.with_suffix(".json").unlink(missing_ok=True)
+
+    # ------------------------------------------------------------------ workflow
+    def _workflow_changed(self, name):
+        i = {"thermoforming": 0, "hydrographics": 1, "drops": 2}[name]
+        self.workflow_stack.setCurrentIndex(i)
+        self.workflow_actions[name].setChecked(True)
+
+    # ------------------------------------------------------------------ close
+    def closeEvent(self, ev):
+        if not self._confirm_discard():
+            ev.ignore()
+            return
+        if self.is_running():
+            self.worker.cancel()
+            self.worker.wait(5000)
+        s = settings()
+        s.setValue("geometry", self.saveGeometry())
+        s.setValue("state", self.saveState())
+        s.sync()
+        self.remove_autosave()
+        _LIVE_SESSIONS.discard(self.session_id)
+        self.autosave_timer.stop()
+        shutil.rmtree(self.run_root, ignore_errors=True)
+        ev.accept()
