@@ -832,6 +832,13 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
                  "it would likely tear there")
     if not landed.any():
         rep.warn("no particle landed on the object")
+    if not 1.0 <= inp.dip_speed_mm_s <= 10.0:
+        rep.warn(f"dip speed {inp.dip_speed_mm_s:g} mm/s is outside 1-10 mm/s (the thesis dips at 5 mm/s, its motor "
+                 "reaches 10): the Stokes map does not depend on the speed, and the viscous sheet's viscosity is "
+                 "fitted at 5 mm/s; the activated film's ageing over a slow dip is not modelled")
+    if inp.thickness_mm < 0.2 or inp.thickness_mm > 2.0:
+        rep.warn(f"film thickness {inp.thickness_mm:g} mm is far from the thesis' 0.5 mm PVA film; Y = "
+                 f"{inp.youngs_modulus_mpa:g} MPa was fitted for that film")
     progress(0.92, "pattern done")
     return HydrographResult(inputs=inp, report=rep, mold=mold, frame=frame, pixel_mm=grid.px,
                             shape=(grid.rows, grid.cols), origin_xy=grid.origin,
