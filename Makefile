@@ -28,7 +28,13 @@ build: $(STAMP)
 demo: build
 	$(VENV)/bin/fabsim demo --out out/demo
 
+# The GUI tests (tests/gui) start a private Xvfb for the VTK viewport: install it when missing.
+XVFB_PKGS := xvfb libxcb-icccm4 libxcb-keysyms1
 test: build
+	@command -v Xvfb >/dev/null 2>&1 || ! command -v apt-get >/dev/null 2>&1 || \
+	  apt-get install -y -q $(XVFB_PKGS) >/dev/null 2>&1 || \
+	  { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q $(XVFB_PKGS) >/dev/null 2>&1; } || \
+	  echo "make test: could not install Xvfb; the GUI tests that need a display will skip"
 	$(PY) -m pytest -q tests
 
 bench: build

@@ -3,7 +3,8 @@
 --screenshot FILE opens the window (with --project P when given), renders it,
 saves FILE (PNG) and exits; it prints one JSON line on stdout with the image
 size, the viewport's rectangle and where the camera puts the model
-(`model_rect`, the projected bounding box, image pixels, x/y from top-left).
+(`model_rect`: the bounding box of the model's projected vertices, image
+pixels, x right and y down from the top-left corner).
 Without a display it starts a private Xvfb when one is installed.
 """
 from __future__ import annotations
@@ -97,6 +98,7 @@ def _settle(app, n=10):
 def take_screenshot(win, path) -> dict:
     """Render `win` to a PNG (screen.grabWindow, the VTK area included under
     X/Xvfb) and say where the viewport and the model are in it."""
+    import numpy as np
     from PySide6.QtCore import QPoint
     from PySide6.QtWidgets import QApplication
 
@@ -117,9 +119,9 @@ def take_screenshot(win, path) -> dict:
             "model_rect": None, "platform": app.platformName()}
     mold = win.project.mold
     if mold is not None and hasattr(vp, "world_to_display"):
-        b = mold.bounds
-        corners = [(b[i][0], b[j][1], b[k][2]) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
-        pts = [vp.world_to_display(c) for c in corners]
+        v = np.asarray(mold.vertices)
+        v = v[:: max(1, len(v) // 5000)]  # the projected vertices' bounding box: the model's silhouette
+        pts = [vp.world_to_display(c) for c in v]
         rw, rh = vp.render_window.GetSize()
         sx, sy = vp.width() * dpr / max(rw, 1), vp.height() * dpr / max(rh, 1)
         xs = [info["viewport_rect"][0] + x * sx for x, _ in pts]

@@ -1,0 +1,66 @@
+"""VTK viewport cases: run by test_app_display.py in a child pytest on an X
+display (Xvfb), not collected directly (the name does not start with test_)."""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import QPoint, Qt
+from PySide6.QtTest import QTest
+
+from gui_helpers import earth_dome
+
+
+def _qt_point(vp, p):
+    x, y = vp.world_to_display(p)
+    dpr = vp.vtk_widget.devicePixelRatioF() or 1.0
+    return QPoint(int(round(x / dpr)), int(round(vp.vtk_widget.height() - y / dpr)))
+
+
+def test_vtk_viewport_click_adds_drag_moves_undo(qtbot, window):
+    from fabsim.app.project import Placement
+    from fabsim.app.viewport import Viewport
+
+    assert isinstance(window.viewport, Viewport), "the VTK viewport must be used on an X display"
+    window.resize(1200, 800)
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.import_model(earth_dome(), None, Placement(scale=30.0)), window.messages
+    vp = window.viewport
+    vp.render()
+    v = window.project.mold.vertices
+    top = v[np.argmax(v[:, 2])]
+    window.vent_panel.edit_mode.setChecked(True)
+    assert vp.vent_mode
+    pos = _qt_point(vp, top)
+    QTest.mouseClick(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, pos)
+    assert len(window.project.vents) == 1
+    added = window.project.vents[0].copy()
+    assert np.linalg.norm(added - top) < 2.0, added
+    # the vent is drawn where it is: vent-coloured pixels at its projection
+    img = vp.grab_image()
+    x, y = vp.world_to_display(added)
+    h = img.shape[0]
+    patch = img[int(h - y) - 2:int(h - y) + 3, int(x) - 2:int(x) + 3].reshape(-1, 3).astype(int)
+    assert (patch[:, 0] > patch[:, 2] + 60).mean() > 0.5, patch
+    # drag it 40 px to the left along the surface
+    target = QPoint(pos.x() - 40, pos.y() + 10)
+    QTest.mousePress(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, pos)
+    QTest.mouseMove(vp.vtk_widget, QPoint(pos.x() - 20, pos.y() + 5))
+    QTest.mouseMove(vp.vtk_widget, target)
+    QTest.mouseRelease(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, target)
+    moved = window.project.vents[0].copy()
+    assert np.linalg.norm(moved - added) > 3.0
+    # on the surface: within 0.5 mm of the mold (what the vents file needs)
+    from fabsim.sim.mold_sdf import mold_bvh
+    from fabsim.sim.vents import surface_points
+
+    _, _, dist = surface_points(window.project.mold, mold_bvh(v, window.project.mold.faces), moved[None])
+    assert dist[0] < 0.5
+    assert window.undo_stack.count() == 2
+    window.undo_stack.undo()
+    assert np.allclose(window.project.vents[0], added)
+    window.undo_stack.undo()
+    assert window.project.vents == []
+    # camera interaction still works when not editing (no vent added)
+    window.vent_panel.edit_mode.setChecked(False)
+    QTest.mouseClick(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, pos)
+    assert window.project.vents == []
