@@ -28,9 +28,15 @@ def _finite(res):
     return rep
 
 
+@pytest.fixture(scope="module")
+def reference():
+    """5 mm/s, 0.5 mm film, both models."""
+    return {m: _sphere(film_model=m, ink_thickness=False) for m in ("stokes", "viscous")}
+
+
 @pytest.mark.parametrize("model", ["stokes", "viscous"])
-def test_dip_speed_0p1_and_10(model):
-    ref = _sphere(film_model=model, ink_thickness=False)
+def test_dip_speed_0p1_and_10(model, reference):
+    ref = reference[model]
     for v in (0.1, 10.0):
         res = _sphere(film_model=model, ink_thickness=False, dip_speed_mm_s=v)
         rep = _finite(res)
@@ -51,7 +57,7 @@ def test_south_pole_theta_to_180():
     """North pole first: the last point (the south pole) has θ -> 180°, where eq 3.1
     is singular; the factor is bounded, counted and reported, nothing blows up."""
     for bound in (150.0, 170.0):
-        res = _sphere(theta_max_deg=bound, depth_step_mm=0.5, contour_edge_mm=1.0)
+        res = _sphere(theta_max_deg=bound, contour_edge_mm=1.0)
         rep = _finite(res)
         th = rep["theta"]
         assert th["max_deg"] > bound and th["bound_deg"] == bound
@@ -59,13 +65,14 @@ def test_south_pole_theta_to_180():
         assert th["first_bounded_depth_mm"] > 60.0
         assert any("θ exceeded" in w for w in rep["warnings"])
         assert max(s["max_speed_mm_s"] for s in rep["steps"]) < 5.0 * np.tan(np.radians(bound / 2)) * 1.01
-    rep = _sphere(film_model="viscous", ink_thickness=False, depth_step_mm=0.5, contour_edge_mm=1.0).report.data
+    # the viscous sheet under a bounded boundary speed (coarse steps see θ up to ~160°)
+    rep = _sphere(film_model="viscous", ink_thickness=False, theta_max_deg=150.0).report.data
     assert rep["theta"]["bounded_fraction_of_boundary_points"] > 0
     assert np.isfinite(rep["film"]["thickness_min_mm"])
 
 
-def test_film_ten_times_thinner():
-    thick = _sphere(film_model="viscous", ink_thickness=False)
+def test_film_ten_times_thinner(reference):
+    thick = reference["viscous"]
     thin = _sphere(film_model="viscous", ink_thickness=False, thickness_mm=0.05)
     rep = _finite(thin)
     assert any("thickness 0.05 mm" in w for w in rep["warnings"])
