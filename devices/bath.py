@@ -1,0 +1,220 @@
+"""Driver for the bath / vacuum-former controller (devices/PROTOCOL.md).
+
+One Arduino board runs resources/firmware/bath_controller: a heater (the bath's
+heating rod, thesis §3.4, 30 °C; or the former's sheet heater, §4.5, 5 min),
+a temperature sensor, the vacuum pump relay and a heating timer. The protocol is
+ASCII lines: each command gets exactly one `OK ...` or `ERR n text` line; lines
+starting with `!` are events (watchdog, over-temperature, sensor fault, timer
+done, boot). A line that is none of these is reported as malformed and ignored.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+from .common import DeviceError, SimClock
+
+ERRORS = {1: "unknown command", 2: "bad number", 3: "value out of range", 4: "sensor fault: heater refused",
+          5: "line too long", 6: "over-temperature latched: send STOP first"}
+
+
+def parse_fields(text: str) -> dict:
+    """'T=29.84 SP=30.00 HEAT=1' -> {'T': 29.84, 'SP': 30.0, 'HEAT': 1.0}; strings stay strings."""
+    out = {}
+    for tok in text.split():
+        k, sep, v = tok.partition("=")
+        if not sep or not k:
+            raise ValueError(f"bad field '{tok}'")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            out[k] = v
+    return out
+
+
+class BathController:
+    def __init__(self, port, baudrate: int = 115200, timeout_s: float = 2.0,
+                 on_event: Callable[[str, dict], None] | None = None, clock: SimClock | None = None):
+        self.port = port
+        self.baudrate = baudrate
+        self.timeout_s = float(timeout_s)
+        self.on_event = on_event or (lambda kind, data: None)
+        self.clock = clock or SimClock(1.0)
+        self.ser = None
+        self.ident: str | None = None
+        self.role: str | None = None
+        self.events: list[str] = []
+        self.malformed: list[str] = []
+        self.port_lost: str | None = None
+        self.last_status: dict | None = None
+        self._cv = threading.Condition()
+        self._lock = threading.Lock()
+        self._reply: str | None = None
+        self._waiting = False
+        self._closing = False
+        self._reader = None
+
+    def _name(self) -> str:
+        return self.port if isinstance(self.port, str) else "bath controller"
+
+    def connect(self) -> str:
+        import serial
+
+        if isinstance(self.port, str):
+            try:
+                self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
+            except (serial.SerialException, OSError, ValueError) as exc:
+                raise DeviceError("port_lost", f"cannot open {self.port}: {' '.join(str(exc).split())}") from None
+        else:
+            self.ser = self.port
+        self._reader = threading.Thread(target=self._read_loop, name="bath-reader", daemon=True)
+        self._reader.start()
+        reply = self.command("ID?")
+        f = reply.split()
+        if len(f) < 3 or f[0] != "ID":
+            raise DeviceError("protocol", f"{self._name()}: not a fabsim bath controller (ID? -> '{reply}')")
+        self.ident = " ".join(f[1:3])
+        self.role = parse_fields(" ".join(f[3:])).get("ROLE", "BATH") if len(f) > 3 else "BATH"
+        return self.ident
+
+    def close(self) -> None:
+        self._closing = True
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            except Exception:
+                pass
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)
+
+    def _read_loop(self) -> None:
+        buf = b""
+        while not self._closing:
+            try:
+                chunk = self.ser.read(256)
+            except Exception as exc:
+                if not self._closing:
+                    with self._cv:
+                        self.port_lost = f"read failed: {' '.join(str(exc).split()) or type(exc).__name__}"
+                        self._cv.notify_all()
+                    self.on_event("port_lost", {"device": "bath", "why": self.port_lost})
+                return
+            if not chunk:
+                continue
+            buf += chunk
+            while b"\n" in buf:
+                raw, buf = buf.split(b"\n", 1)
+                self._handle(raw.rstrip(b"\r"))
+            if len(buf) > 1024:
+                self._bad(buf[:80])
+                buf = b""
+
+    def _bad(self, raw: bytes) -> None:
+        text = raw.decode("ascii", "backslashreplace")
+        self.malformed.append(text)
+        self.on_event("malformed", {"device": "bath", "line": text})
+
+    def _handle(self, raw: bytes) -> None:
+        try:
+            line = raw.decode("ascii").strip()
+        except UnicodeDecodeError:
+            self._bad(raw)
+            return
+        if not line:
+            return
+        if not all(32 <= ord(c) < 127 for c in line):
+            self._bad(raw)
+            return
+        if line.startswith("!"):
+            self.events.append(line)
+            self.on_event("bath_event", {"line": line})
+            return
+        if line.startswith("OK") or line.startswith("ERR "):
+            with self._cv:
+                if not self._waiting:
+                    self._bad(raw)
+                    return
+                self._reply = line
+                self._cv.notify_all()
+            return
+        self._bad(raw)
+
+    def command(self, cmd: str, timeout_s: float | None = None) -> str:
+        """Send one command; returns the text after OK; DeviceError on ERR/timeout/port loss."""
+        timeout = self.timeout_s if timeout_s is None else timeout_s
+        with self._lock:
+            if self.port_lost:
+                raise DeviceError("port_lost", f"{self._name()}: port lost ({self.port_lost})")
+            with self._cv:
+                self._reply = None
+                self._waiting = True
+            try:
+                self.ser.write((cmd + "\n").encode("ascii"))
+                self.ser.flush()
+            except Exception as exc:
+                self.port_lost = f"write failed: {' '.join(str(exc).split()) or type(exc).__name__}"
+                self.on_event("port_lost", {"device": "bath", "why": self.port_lost})
+                raise DeviceError("port_lost", f"{self._name()}: port lost ({self.port_lost})") from None
+            end = time.perf_counter() + timeout
+            with self._cv:
+                while self._reply is None and not self.port_lost:
+                    left = end - time.perf_counter()
+                    if left <= 0:
+                        break
+                    self._cv.wait(min(left, 0.05))
+                reply, self._reply, self._waiting = self._reply, None, False
+            if reply is None:
+                if self.port_lost:
+                    raise DeviceError("port_lost", f"{self._name()}: port lost ({self.port_lost})")
+                raise DeviceError("timeout", f"{self._name()}: no answer to '{cmd}' within {timeout:g} s")
+            if reply.startswith("ERR"):
+                f = reply.split(maxsplit=2)
+                code = int(f[1]) if len(f) > 1 and f[1].isdigit() else 0
+                raise DeviceError("error", f"{self._name()}: '{cmd}' -> ERR {code} "
+                                  f"{ERRORS.get(code, f[2] if len(f) > 2 else 'unknown error')}")
+            return reply[2:].strip()
+
+    # ------------------------------------------------------------ commands
+    def status(self) -> dict:
+        """{'T': °C, 'SP': °C, 'HEAT': 0/1, 'VAC': 0/1, 'TIMER': s left, 'FAULT': 'NONE'|...}"""
+        reply = self.command("S?")
+        if not reply.startswith("S "):
+            raise DeviceError("protocol", f"{self._name()}: bad status reply '{reply}'")
+        try:
+            st = parse_fields(reply[2:])
+        except ValueError as exc:
+            raise DeviceError("protocol", f"{self._name()}: bad status reply '{reply}' ({exc})") from None
+        if not isinstance(st.get("T"), float):
+            raise DeviceError("protocol", f"{self._name()}: status without a temperature: '{reply}'")
+        self.last_status = st
+        return st
+
+    def temperature(self) -> float:
+        return float(self.status()["T"])
+
+    def set_point(self, celsius: float) -> None:
+        self.command(f"SP {celsius:.2f}")
+
+    def heater(self, on: bool) -> None:
+        self.command(f"HEAT {1 if on else 0}")
+
+    def vacuum(self, on: bool) -> None:
+        self.command(f"VAC {1 if on else 0}")
+
+    def timer(self, seconds: float) -> None:
+        self.command(f"TIMER {seconds:.1f}")
+
+    def watchdog(self, seconds: float) -> None:
+        self.command(f"WD {seconds:.1f}")
+
+    def stop(self) -> None:
+        self.command("STOP")
+
+    def safe_off(self) -> list[str]:
+        """Heater and pump off; never raises (for fault handling)."""
+        try:
+            self.stop()
+            return ["bath STOP (heater and pump off)"]
+        except DeviceError as exc:
+            return [f"bath STOP failed: {exc} (the firmware watchdog switches the outputs off)"]

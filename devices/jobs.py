@@ -1,0 +1,409 @@
+"""Device jobs: logged sequences the GUI and `fabsim device ...` both run.
+
+`DipJob` (thesis §3.4): home, go to the start height over the film, check the
+bath temperature, wait the activation time (§3.6.1: 20 s after spraying the
+activator), dip at the simulated speed v_d to the simulated depth, hold, raise.
+`ThermoformJob` (§4.5.3): heat the sheet for the set time, lower the clamp onto
+the mold, vacuum on, cool, vacuum off.
+
+Every step, command and fault goes into a JSON-lines log written as the job
+runs: `<log>.partial`, flushed and fsync'ed per line, renamed atomically to
+`<log>` when the job ends, however it ends (done, fault, stop). A process killed
+mid-job leaves the `.partial` file. On a fault (port lost, alarm, no answer in
+time, temperature out of range, stop pressed) the job stops motion (feed hold,
+then soft reset), switches heater and pump off, logs what happened and returns
+a JobResult saying so; it never raises for a device fault.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from fabsim.sim.errors import InputError
+
+from .bath import BathController
+from .common import DeviceError, SimClock, StopRequested
+from .grbl import GrblStage, GrblStatus
+
+
+class JobLog:
+    """JSON lines, one object per event: {"t_s": sim seconds since start, "wall": ISO time, "event": ...}."""
+
+    def __init__(self, path: str | Path, clock: SimClock):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.clock = clock
+        self.t0 = clock.now()
+        self._f = open(self.partial, "w", encoding="utf-8")
+        self._lock = threading.Lock()
+        self.closed = False
+        self.records: list[dict] = []
+
+    def write(self, event: str, **data) -> None:
+        rec = {"t_s": round(self.clock.now() - self.t0, 4),
+               "wall": time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime()) + f".{int(time.time() * 1000) % 1000:03d}Z",
+               "event": event}
+        rec.update(data)
+        with self._lock:
+            if self.closed:
+                return
+            self.records.append(rec)
+            self._f.write(json.dumps(rec, default=str) + "\n")
+            self._f.flush()
+            os.fsync(self._f.fileno())
+
+    def close(self) -> Path:
+        with self._lock:
+            if self.closed:
+                return self.path
+            self.closed = True
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+            os.replace(self.partial, self.path)
+        return self.path
+
+
+@dataclass
+class JobResult:
+    job: str
+    status: str                 # done | fault | stopped
+    message: str
+    log_path: str
+    fault_kind: str | None = None
+    safe_stop: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "done"
+
+
+@dataclass
+class DipParams:
+    """A dip (thesis §3.4). Machine Z in mm (GRBL: Z = -pull-off at home, down is negative)."""
+    speed_mm_s: float = 5.0          # v_d, the simulated dip speed (§3.4: 5 mm/s)
+    depth_mm: float = 60.0           # simulated immersion depth: first contact -> fully under
+    start_z_mm: float = -100.0       # stage Z at which the object is at the calibrated pose
+    start_gap_mm: float = 5.0        # object's lowest point above the water at start_z (pose / report)
+    overtravel_mm: float = 2.0       # go this much deeper than depth_mm, at the same speed, before stopping
+    activation_s: float = 20.0       # wait after the activator is sprayed (§3.6.1)
+    hold_s: float = 5.0              # stay down
+    approach_feed_mm_min: float = 600.0
+    raise_feed_mm_min: float = 600.0
+    bath_temp_c: float = 30.0        # §3.4: 30 °C
+    bath_tol_c: float = 2.0
+    home: bool = True
+    poll_s: float = 1.0              # simulated seconds between status polls while waiting
+
+    def validate(self) -> None:
+        for name in ("speed_mm_s", "depth_mm", "approach_feed_mm_min", "raise_feed_mm_min", "bath_tol_c"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(None, f"--{name.split('_mm')[0].split('_s')[0].replace('_', '-')} must be a "
+                                 f"positive number (got {v})")
+        for name in ("start_z_mm", "start_gap_mm", "overtravel_mm", "activation_s", "hold_s", "bath_temp_c"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise InputError(None, f"{name} must be a finite number (got {v})")
+        if self.start_gap_mm < 0:
+            raise InputError(None, f"start gap {self.start_gap_mm:g} mm: the object must start above the water")
+        if self.speed_mm_s > 10:
+            raise InputError(None, f"--speed {self.speed_mm_s:g} mm/s is outside the dipping motor's 0-10 mm/s "
+                             "(thesis §3.4)")
+        if self.activation_s < 0 or self.hold_s < 0 or self.overtravel_mm < 0:
+            raise InputError(None, "activation, hold and overtravel must be >= 0")
+
+    @property
+    def contact_z(self) -> float:
+        return self.start_z_mm - self.start_gap_mm
+
+    @property
+    def bottom_z(self) -> float:
+        return self.start_z_mm - self.start_gap_mm - self.depth_mm - self.overtravel_mm
+
+
+def dip_depth_profile(params: DipParams, accel_mm_s2: float, dt_s: float = 0.1):
+    """The commanded immersion depth against time after first contact, as the
+    stage executes `G1 Z<bottom> F<60 v>` from rest at start_z with acceleration
+    a (GRBL's trapezoid): returns (t, depth) arrays over the simulated dip."""
+    import numpy as np
+
+    v, a = params.speed_mm_s, accel_mm_s2
+    L = params.start_gap_mm + params.depth_mm + params.overtravel_mm
+    vp = min(v, math.sqrt(a * L))
+    ta = vp / a
+    def dist(t):
+        t = np.asarray(t, dtype=float)
+        tc = (L - vp * ta) / vp
+        d = np.where(t < ta, 0.5 * a * t * t, 0.5 * vp * ta + vp * (t - ta))
+        td = t - ta - tc
+        return np.where(td > 0, np.minimum(L, 0.5 * vp * ta + vp * tc + vp * td - 0.5 * a * td * td), d)
+    # time of contact: distance = gap
+    tt = np.linspace(0, 2 * ta + L / vp, 20001)
+    dd = dist(tt)
+    t_contact = float(np.interp(params.start_gap_mm, dd, tt))
+    t = np.arange(0.0, params.depth_mm / v + 1e-9, dt_s)
+    return t, dist(t_contact + t) - params.start_gap_mm
+
+
+class _Job:
+    name = "job"
+
+    def __init__(self, log_path, clock: SimClock, stage: GrblStage | None = None, bath: BathController | None = None,
+                 stop: threading.Event | None = None):
+        self.clock = clock
+        self.stage = stage
+        self.bath = bath
+        self.stop = stop or threading.Event()
+        self.log_path = Path(log_path)
+        self.log: JobLog | None = None
+        self.step = "start"
+
+    def _device_event(self, kind: str, data: dict) -> None:
+        if self.log is not None:
+            self.log.write("device", kind=kind, **data)
+
+    def _check_stop(self) -> None:
+        if self.stop.is_set():
+            raise StopRequested(f"stop pressed during {self.step}")
+
+    def _set_step(self, step: str, **data) -> None:
+        self._check_stop()
+        self.step = step
+        self.log.write("step", step=step, **data)
+
+    def _log_status(self, s: GrblStatus) -> None:
+        self.log.write("stage", state=s.state + (f":{s.substate}" if s.substate is not None else ""),
+                       z_mm=s.z, feed_mm_min=s.feed_mm_min)
+
+    def _wait(self, sim_s: float, check_bath=None) -> None:
+        """Wait sim_s simulated seconds, polling the devices (which also feeds
+        the bath controller's watchdog) and honouring stop."""
+        end = self.clock.now() + sim_s
+        poll = getattr(self.params, "poll_s", 1.0)
+        while True:
+            self._check_stop()
+            if self.stage is not None:
+                s = self.stage.query_status()
+                if s.state == "Alarm" or self.stage.alarm is not None:
+                    from .grbl import alarm_message
+                    raise DeviceError("alarm", f"stage: {alarm_message(self.stage.alarm or 0) if self.stage.alarm else 'Alarm state'}")
+            if self.bath is not None:
+                st = self.bath.status()
+                if check_bath is not None:
+                    check_bath(st)
+            left = end - self.clock.now()
+            if left <= 0:
+                return
+            if not self.clock.sleep(min(poll, left), self.stop):
+                self._check_stop()
+
+    def run(self) -> JobResult:
+        self.log = JobLog(self.log_path, self.clock)
+        self.log.write("job", job=self.name, params=asdict(self.params),
+                       devices={"stage": getattr(self.stage, "port", None) if self.stage else None,
+                                "bath": getattr(self.bath, "port", None) if self.bath else None})
+        for dev in (self.stage, self.bath):
+            if dev is not None:
+                dev.on_event = self._device_event
+        status, message, kind, safe = "done", "", None, []
+        try:
+            self._steps()
+            message = f"{self.name} done"
+        except StopRequested as exc:
+            status, message, kind = "stopped", str(exc), "stopped"
+        except DeviceError as exc:
+            status, message, kind = "fault", f"{exc.kind.replace('_', ' ')} during {self.step}: {exc}", exc.kind
+        except Exception as exc:  # a bug must still stop the machine and keep the log
+            status, message, kind = "fault", f"internal error during {self.step}: {type(exc).__name__}: {exc}", "internal"
+        if status != "done":
+            self.log.write("fault", kind=kind, step=self.step, message=message)
+            safe = self._safe_stop()
+            self.log.write("safe_stop", actions=safe)
+            if self.stage is not None and self.stage.port_lost:
+                message += ("; the stage's port is gone, so it could not be told to stop: check the machine "
+                            "(a controller that lost its USB power has stopped; one with its own supply may not)")
+        self.log.write("end", status=status, message=message)
+        path = self.log.close()
+        return JobResult(self.name, status, message, str(path), kind, safe)
+
+    def _safe_stop(self) -> list[str]:
+        done = []
+        if self.stage is not None:
+            if self.stage.port_lost:
+                done.append(f"stage: port lost ({self.stage.port_lost}); feed hold and reset not possible")
+            else:
+                done += [f"stage: {a}" for a in self.stage.stop_motion()]
+        if self.bath is not None:
+            done += self.bath.safe_off() if not self.bath.port_lost else [
+                "bath: port lost; the firmware watchdog switches heater and pump off"]
+        return done
+
+
+class DipJob(_Job):
+    name = "dip"
+
+    def __init__(self, params: DipParams, log_path, clock: SimClock, stage: GrblStage,
+                 bath: BathController | None = None, stop: threading.Event | None = None):
+        params.validate()
+        super().__init__(log_path, clock, stage, bath, stop)
+        self.params = params
+
+    def plan(self) -> dict:
+        """The moves the dip will issue, checked against the controller's settings."""
+        p, st = self.params, self.stage
+        a = st.setting(122, 10.0)
+        vmax = st.setting(112, 600.0) / 60.0
+        travel = st.setting(132, 400.0)
+        if p.speed_mm_s > vmax:
+            raise InputError(None, f"--speed {p.speed_mm_s:g} mm/s exceeds the stage's max rate $112 = "
+                             f"{vmax * 60:g} mm/min")
+        ramp = p.speed_mm_s ** 2 / (2 * a)
+        if p.start_gap_mm < ramp:
+            raise InputError(None, f"the object starts {p.start_gap_mm:g} mm above the water but the stage needs "
+                             f"{ramp:.2f} mm to reach {p.speed_mm_s:g} mm/s ($122 = {a:g} mm/s²): raise the start "
+                             "height so it enters the film at the simulated speed")
+        if p.overtravel_mm < ramp:
+            raise InputError(None, f"overtravel {p.overtravel_mm:g} mm is shorter than the stage's braking distance "
+                             f"{ramp:.2f} mm: it would slow down before the simulated depth")
+        if p.bottom_z < -travel or p.start_z_mm > 0:
+            raise InputError(None, f"the dip goes from Z {p.start_z_mm:g} to {p.bottom_z:g} mm but the stage "
+                             f"travels 0..-{travel:g} mm ($132)")
+        return {"start_z_mm": p.start_z_mm, "contact_z_mm": p.contact_z, "bottom_z_mm": p.bottom_z,
+                "dip_feed_mm_min": p.speed_mm_s * 60.0, "accel_mm_s2": a, "ramp_mm": ramp,
+                "dip_time_s": p.depth_mm / p.speed_mm_s,
+                "commands": [f"G21 G90 G1 Z{p.start_z_mm:.3f} F{p.approach_feed_mm_min:.1f}",
+                             f"G21 G90 G1 Z{p.bottom_z:.3f} F{p.speed_mm_s * 60.0:.1f}",
+                             f"G21 G90 G1 Z{p.start_z_mm:.3f} F{p.raise_feed_mm_min:.1f}"]}
+
+    def _check_bath(self, st: dict) -> None:
+        p = self.params
+        t = float(st["T"])
+        if st.get("FAULT", "NONE") != "NONE":
+            raise DeviceError("temperature", f"bath controller fault {st['FAULT']} (T = {t:.1f} °C)")
+        if abs(t - p.bath_temp_c) > p.bath_tol_c:
+            raise DeviceError("temperature", f"bath at {t:.1f} °C, outside {p.bath_temp_c:g} ± {p.bath_tol_c:g} °C")
+
+    def _move(self, z: float, feed: float, what: str) -> None:
+        s = self.stage.query_status()
+        dist = abs(z - (s.z or 0.0))
+        self.log.write("command", line=f"G21 G90 G1 Z{z:.3f} F{feed:.1f}", what=what)
+        self.stage.move_z(z, feed)
+        a = self.stage.setting(122, 10.0)
+        expect = dist / (feed / 60.0) + 2 * (feed / 60.0) / a
+        self.stage.wait_idle(1.5 * expect + 2.0, poll_s=max(0.01, self.clock.wall(min(0.25, self.params.poll_s))),
+                             stop=self.stop, on_status=self._log_status, doing=what)
+
+    def _steps(self) -> None:
+        p = self.params
+        plan = self.plan()
+        self.log.write("plan", **plan)
+        if p.home:
+            self._set_step("home")
+            self.log.write("command", line="$H")
+            self.stage.home()
+        else:
+            self._set_step("unlock")
+            if self.stage.status and self.stage.status.state == "Alarm":
+                self.stage.unlock()
+        self._set_step("go to start height", z_mm=p.start_z_mm)
+        self._move(p.start_z_mm, p.approach_feed_mm_min, "approach")
+        if self.bath is not None:
+            self._set_step("check bath temperature", target_c=p.bath_temp_c, tol_c=p.bath_tol_c)
+            st = self.bath.status()
+            self.log.write("bath", **st)
+            self._check_bath(st)
+        else:
+            self.log.write("warning", message="no bath controller: temperature not checked")
+        self._set_step("wait activation", seconds=p.activation_s)
+        self._wait(p.activation_s, self._check_bath if self.bath is not None else None)
+        self._set_step("dip", speed_mm_s=p.speed_mm_s, depth_mm=p.depth_mm, to_z_mm=p.bottom_z)
+        if self.bath is not None:
+            self._check_bath(self.bath.status())
+        self._move(p.bottom_z, p.speed_mm_s * 60.0, "dip")
+        self._set_step("hold", seconds=p.hold_s)
+        self._wait(p.hold_s, None)
+        self._set_step("raise", z_mm=p.start_z_mm)
+        self._move(p.start_z_mm, p.raise_feed_mm_min, "raise")
+
+
+@dataclass
+class ThermoformParams:
+    """Vacuum forming on the former (thesis §4.5.3)."""
+    heat_s: float = 300.0            # §4.5.3: 5 min, the same as when the material was measured
+    heater_c: float = 150.0          # heater set-point
+    min_sheet_c: float = 0.0         # the controller's reading must reach this before lowering (0: no check)
+    max_c: float = 250.0             # above this at any time: fault
+    up_z_mm: float = -10.0           # clamp while heating
+    work_z_mm: float = -120.0        # clamp on the mold (working position)
+    lower_feed_mm_min: float = 600.0
+    cool_s: float = 60.0             # vacuum on until the sheet is cool
+    home: bool = True
+    poll_s: float = 1.0
+
+    def validate(self) -> None:
+        for name, v in asdict(self).items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise InputError(None, f"{name} must be finite (got {v})")
+        if self.heat_s <= 0 or self.cool_s < 0 or self.lower_feed_mm_min <= 0:
+            raise InputError(None, "--heat-time must be > 0, --cool-time >= 0, --lower-feed > 0")
+
+
+class ThermoformJob(_Job):
+    name = "thermoform"
+
+    def __init__(self, params: ThermoformParams, log_path, clock: SimClock, former: BathController,
+                 stage: GrblStage | None = None, stop: threading.Event | None = None):
+        params.validate()
+        super().__init__(log_path, clock, stage, former, stop)
+        self.params = params
+
+    def _check_heater(self, st: dict) -> None:
+        if st.get("FAULT", "NONE") != "NONE":
+            raise DeviceError("temperature", f"former controller fault {st['FAULT']} (T = {st['T']:.1f} °C)")
+        if float(st["T"]) > self.params.max_c:
+            raise DeviceError("temperature", f"sheet heater at {st['T']:.1f} °C, above {self.params.max_c:g} °C")
+
+    def _steps(self) -> None:
+        p, b = self.params, self.bath
+        if self.stage is not None:
+            if p.home:
+                self._set_step("home")
+                self.stage.home()
+            self._set_step("clamp up", z_mm=p.up_z_mm)
+            self.log.write("command", line=f"G21 G90 G1 Z{p.up_z_mm:.3f} F{p.lower_feed_mm_min:.1f}")
+            self.stage.move_z(p.up_z_mm, p.lower_feed_mm_min)
+            self.stage.wait_idle(abs(p.work_z_mm - p.up_z_mm) * 60 / p.lower_feed_mm_min * 3 + 200, stop=self.stop,
+                                 on_status=self._log_status, doing="clamp up")
+        self._set_step("heat", seconds=p.heat_s, set_point_c=p.heater_c)
+        b.set_point(p.heater_c)
+        b.timer(p.heat_s)
+        self.log.write("command", device="former", line=f"SP {p.heater_c:.2f}; TIMER {p.heat_s:.1f}")
+        self._wait(p.heat_s, self._check_heater)
+        st = b.status()
+        self.log.write("former", **st)
+        if p.min_sheet_c > 0 and float(st["T"]) < p.min_sheet_c:
+            raise DeviceError("temperature", f"after {p.heat_s:g} s the heater reads {st['T']:.1f} °C, below "
+                              f"{p.min_sheet_c:g} °C")
+        b.heater(False)
+        self._set_step("lower", z_mm=p.work_z_mm)
+        if self.stage is not None:
+            self.log.write("command", line=f"G21 G90 G1 Z{p.work_z_mm:.3f} F{p.lower_feed_mm_min:.1f}")
+            self.stage.move_z(p.work_z_mm, p.lower_feed_mm_min)
+            t = abs(p.work_z_mm - p.up_z_mm) / (p.lower_feed_mm_min / 60.0)
+            self.stage.wait_idle(2 * t + 5, poll_s=max(0.01, self.clock.wall(0.25)), stop=self.stop,
+                                 on_status=self._log_status, doing="lower")
+        else:
+            self.log.write("operator", message="lower the clamp onto the mold now (handle)")
+        self._set_step("vacuum on")
+        b.vacuum(True)
+        self._set_step("cool", seconds=p.cool_s)
+        self._wait(p.cool_s, self._check_heater)
+        self._set_step("vacuum off")
+        b.vacuum(False)
