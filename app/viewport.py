@@ -11,6 +11,8 @@ undoable project edits.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QGuiApplication
@@ -68,6 +70,7 @@ class NullViewport(QLabel, _Base):
     def set_sheet_visible(self, on): self.show_sheet = on
     def reset_camera(self): pass
     def render(self): pass
+    def finalize(self): pass
     def grab_image(self): return None
 
 
@@ -93,7 +96,14 @@ class Viewport(QWidget, _Base):
         self.rc = rc
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
-        self.vtk_widget = QVTKRenderWindowInteractor(self)
+        # sim/preview.py sets VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow process-wide when
+        # imported (for headless preview.png); a Qt window needs the platform's own window
+        saved = os.environ.pop("VTK_DEFAULT_OPENGL_WINDOW", None)
+        try:
+            self.vtk_widget = QVTKRenderWindowInteractor(self)
+        finally:
+            if saved is not None:
+                os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = saved
         lay.addWidget(self.vtk_widget)
         self.ren = rc.vtkRenderer()
         self.ren.SetBackground(*BACKGROUND_DARK)
@@ -208,7 +218,7 @@ class Viewport(QWidget, _Base):
             self.ren.RemoveActor(self.sheet_actor)
             self.sheet_actor = None
         if self.bar is not None:
-            self.ren.RemoveActor2D(self.bar)
+            self.ren.RemoveViewProp(self.bar)
             self.bar = None
         self.sheet = None if x is None else (np.asarray(x, float), np.asarray(faces, np.int64), fields)
         if self.sheet is not None:
@@ -256,7 +266,7 @@ class Viewport(QWidget, _Base):
         bar.SetWidth(0.08)
         bar.SetHeight(0.5)
         bar.SetVisibility(self.show_sheet)
-        self.ren.AddActor2D(bar)
+        self.ren.AddViewProp(bar)
         self.bar = bar
 
     def set_field(self, name):
@@ -371,7 +381,15 @@ class Viewport(QWidget, _Base):
         self.render()
 
     def render(self):
-        self.render_window.Render()
+        if self.render_window is not None:
+            self.render_window.Render()
+
+    def finalize(self):
+        """Release the OpenGL context before the widget goes (else the next
+        VTK window in this process aborts)."""
+        if self.render_window is not None:
+            self.vtk_widget.Finalize()
+            self.render_window = None
 
     # ---------------------------------------------------------------- picking
     def _event_xy(self):
@@ -441,7 +459,7 @@ class Viewport(QWidget, _Base):
         from vtkmodules.util import numpy_support as ns
         from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
 
-        self.render()
+        self.render_window.Render()
         g = vtkWindowToImageFilter()
         g.SetInput(self.render_window)
         g.ReadFrontBufferOff()

@@ -724,6 +724,7 @@ class MainWindow(QMainWindow):
         s.setValue("state", self.saveState())
         s.sync()
         self.remove_autosave()
+        self.viewport.finalize()
         _LIVE_SESSIONS.discard(self.session_id)
         self.autosave_timer.stop()
         shutil.rmtree(self.run_root, ignore_errors=True)

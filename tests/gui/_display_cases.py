@@ -64,3 +64,31 @@ def test_vtk_viewport_click_adds_drag_moves_undo(qtbot, window):
     window.vent_panel.edit_mode.setChecked(False)
     QTest.mouseClick(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, pos)
     assert window.project.vents == []
+
+
+def test_vtk_viewport_sheet_colour_map(qtbot, window):
+    """The formed sheet's colour maps (stretch/thickness/attached) draw with a scalar bar."""
+    from fabsim.app.project import Placement
+
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.import_model(earth_dome(), None, Placement(scale=30.0))
+    vp = window.viewport
+    g = np.linspace(-50, 50, 21)
+    X, Y = np.meshgrid(g, g)
+    x = np.c_[X.ravel(), Y.ravel(), np.full(X.size, 35.0)]
+    idx = np.arange(X.size).reshape(21, 21)
+    f = np.r_[np.c_[idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()],
+              np.c_[idx[:-1, :-1].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()]]
+    fields = {"area_stretch": 1 + np.hypot(x[:, 0], x[:, 1]) / 50, "thickness_mm": np.ones(len(x)),
+              "attached": (x[:, 0] > 0).astype(float)}
+    before = vp.grab_image()
+    vp.set_sheet(x, f, fields)
+    assert vp.sheet_actor is not None and vp.bar is not None
+    for name in ("thickness_mm", "attached", "area_stretch"):
+        window.thermo_panel.field.setCurrentIndex(window.thermo_panel.field.findData(name))
+        assert vp.field == name and vp.bar.GetTitle()
+    after = vp.grab_image()
+    assert np.abs(after.astype(int) - before.astype(int)).sum(axis=2).__gt__(30).mean() > 0.1
+    window.thermo_panel.show_sheet.setChecked(False)
+    assert not vp.sheet_actor.GetVisibility()
