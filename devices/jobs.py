@@ -128,6 +128,26 @@ class DipParams:
         return self.start_z_mm - self.start_gap_mm - self.depth_mm - self.overtravel_mm
 
 
+def dip_params_from_report(path: str | Path, **overrides) -> DipParams:
+    """DipParams from `fabsim hydrograph`'s report.json: speed (dip.speed_mm_s),
+    depth (dip.depth_mm: first contact to fully under) and the start gap
+    (pose.start_gap_mm); `overrides` (not None) win."""
+    p = Path(path)
+    try:
+        rep = json.loads(p.read_text())
+        kw = {"speed_mm_s": float(rep["dip"]["speed_mm_s"]), "depth_mm": float(rep["dip"]["depth_mm"])}
+        gap = rep.get("pose", {}).get("start_gap_mm")
+        if gap is not None:
+            kw["start_gap_mm"] = float(gap)
+    except FileNotFoundError:
+        raise InputError(p, "report not found") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(p, f"not a hydrograph report.json with dip.speed_mm_s and dip.depth_mm "
+                         f"({type(exc).__name__}: {' '.join(str(exc).split())[:80]})") from None
+    kw.update({k: v for k, v in overrides.items() if v is not None})
+    return DipParams(**kw)
+
+
 def dip_depth_profile(params: DipParams, accel_mm_s2: float, dt_s: float = 0.1):
     """The commanded immersion depth against time after first contact, as the
     stage executes `G1 Z<bottom> F<60 v>` from rest at start_z with acceleration
@@ -204,7 +224,11 @@ class _Job:
             if not self.clock.sleep(min(poll, left), self.stop):
                 self._check_stop()
 
+    def preflight(self) -> None:
+        """Checks against the connected devices before anything is written (InputError)."""
+
     def run(self) -> JobResult:
+        self.preflight()
         self.log = JobLog(self.log_path, self.clock)
         self.log.write("job", job=self.name, params=asdict(self.params),
                        devices={"stage": getattr(self.stage, "port", None) if self.stage else None,
@@ -281,6 +305,9 @@ class DipJob(_Job):
                 "commands": [f"G21 G90 G1 Z{p.start_z_mm:.3f} F{p.approach_feed_mm_min:.1f}",
                              f"G21 G90 G1 Z{p.bottom_z:.3f} F{p.speed_mm_s * 60.0:.1f}",
                              f"G21 G90 G1 Z{p.start_z_mm:.3f} F{p.raise_feed_mm_min:.1f}"]}
+
+    def preflight(self) -> None:
+        self.plan()
 
     def _check_bath(self, st: dict) -> None:
         p = self.params

@@ -234,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_gui_arguments(gui := sub.add_parser("gui", help="the desktop application; --screenshot FILE renders it"))
     gui.set_defaults(func=run_gui)
+    from .device_cli import add_device_command
+
+    add_device_command(sub)
     return p
 
 
