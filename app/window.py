@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
-from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QUndoStack
+from PySide6.QtGui import QAction, QActionGroup, QIcon, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar, QVBoxLayout,
                                QWidget)
@@ -95,6 +95,9 @@ class MainWindow(QMainWindow):
         self.message_box: QMessageBox | None = None
         self.dark = True
         self.setWindowTitle("fabsim")
+        from fabsim.resources import RESOURCES_DIR
+
+        self.setWindowIcon(QIcon(str(RESOURCES_DIR / "icons" / "fabsim.svg")))
         self.resize(1400, 900)
         self.setDockNestingEnabled(True)
 
@@ -376,14 +379,13 @@ class MainWindow(QMainWindow):
         return Path(path)
 
     # ------------------------------------------------------------------ jobs
-    def run_current(self):
+    def run_current(self) -> bool:
         wf = self.project.workflow
         if wf == "thermoforming":
-            self.run_thermoforming()
-        elif wf == "hydrographics":
-            self.run_hydrographics()
-        else:
-            self.run_drops()
+            return self.run_thermoforming()
+        if wf == "hydrographics":
+            return self.run_hydrographics()
+        return self.run_drops()
 
     def _next_run_dir(self) -> Path:
         self._run_counter += 1
@@ -522,13 +524,14 @@ class MainWindow(QMainWindow):
         out = self._next_run_dir()
 
         def job(progress, cancel):
-            from fabsim.sim.droplets import droplets, run_droplets  # noqa: F401
+            from fabsim.sim.droplets import droplets
+            from fabsim.sim.outputs import atomic_output_dir
 
             res = droplets(inputs, progress, cancel)
-            out.mkdir(parents=True, exist_ok=True)
-            data = res.report.finish(ok=True)
-            (out / "report.json").write_text(res.report.to_json())
-            return "drops", out, data, (np.asarray(res.V), np.asarray(res.F))
+            res.report.set("history", res.history)  # as run_droplets writes it
+            with atomic_output_dir(out) as tmp:
+                (tmp / "report.json").write_text(res.report.to_json())
+            return "drops", out, res.report.data, (np.asarray(res.V), np.asarray(res.F))
 
         return self._start("drops", job)
 

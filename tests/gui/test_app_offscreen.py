@@ -54,6 +54,7 @@ def test_window_has_the_workbench_parts(window):
     assert window.workflow_stack.currentIndex() == 2
     shortcuts = {a.shortcut().toString() for a in window.actions()}
     assert {"Ctrl+S", "Ctrl+O", "Ctrl+Z", "F5", "Ctrl+T"} <= shortcuts
+    assert not window.windowIcon().isNull()
 
 
 def test_import_bundled_model_shows_findings(window):
@@ -130,6 +131,7 @@ def test_cancel_stops_within_a_second(qtbot, window):
     window.cancel_job()
     qtbot.waitUntil(lambda: not window.is_running(), timeout=10000)
     dt = time.perf_counter() - t0
+    print(f"cancel took effect after {dt:.3f} s")
     assert dt < 2.0, f"cancel took {dt:.2f} s"
     qtbot.wait(50)
     assert window.project.report is None and "cancelled" in window.progress_label.text()
@@ -281,3 +283,19 @@ def test_theme_and_layout_remembered(qtbot, window):
     assert w2.docks["pattern"].isHidden()
     w2.set_theme(True)
     w2.close()
+
+
+def test_hydrographics_panel_runs_the_pipeline(qtbot, window):
+    _load_dome(window)
+    window.workflow_actions["hydrographics"].trigger()
+    window.hydro_panel.dpi.setValue(50)
+    _run_to_end(qtbot, window, window.run_current)
+    assert window.pattern_panel.pixmap is not None and "pattern" in window.hydro_panel.summary.text()
+    assert window.progress.value() == 1000
+
+
+def test_drops_panel_runs_a_scene(qtbot, window):
+    window.workflow_actions["drops"].trigger()
+    window.drops_panel.frames.setValue(5)
+    _run_to_end(qtbot, window, window.run_current)
+    assert window.viewport.sheet is not None and "vertices" in window.drops_panel.summary.text()
