@@ -92,7 +92,7 @@ class BathController:
         buf = b""
         while not self._closing:
             try:
-                chunk = self.ser.read(256)
+                chunk = self.ser.read(self.ser.in_waiting or 1)
             except Exception as exc:
                 if not self._closing:
                     with self._cv:

@@ -268,7 +268,7 @@ class GrblStage:
         buf = b""
         while not self._closing:
             try:
-                chunk = self.ser.read(256)
+                chunk = self.ser.read(self.ser.in_waiting or 1)
             except Exception as exc:  # SerialException, OSError (EIO when the pty closes), TypeError on close
                 if not self._closing:
                     self._lost(f"read failed: {' '.join(str(exc).split()) or type(exc).__name__}")
@@ -503,11 +503,13 @@ class GrblStage:
         if self.alarm is not None:
             raise DeviceError("alarm", f"{self._name()}: {alarm_message(self.alarm)} (during {doing})")
 
-    def wait_idle(self, timeout_sim_s: float, poll_s: float = 0.05, stop: threading.Event | None = None,
+    def wait_idle(self, timeout_sim_s: float, poll_s: float | None = None, stop: threading.Event | None = None,
                   on_status: Callable[[GrblStatus], None] | None = None, doing: str = "motion") -> GrblStatus:
         """Poll `?` until Idle; raises on alarm, port loss, stop, a Hold nobody
         asked for, or after timeout_sim_s (simulated seconds) + the reply timeout."""
         end = time.perf_counter() + self.clock.wall(timeout_sim_s) + self.timeout_s
+        if poll_s is None:  # a poll every 0.1 simulated s, within 2..50 ms of wall time
+            poll_s = min(0.05, max(0.002, self.clock.wall(0.1)))
         while True:
             if stop is not None and stop.is_set():
                 raise StopRequested(f"stop pressed during {doing}")

@@ -1,0 +1,217 @@
+"""Dip and thermoform jobs against the emulators: the dip's commanded depth
+profile, every fault (port lost, alarm, no answer, temperature, stop, malformed
+lines) and the job log."""
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from fabsim.devices.jobs import (DipJob, DipParams, ThermoformJob, ThermoformParams, dip_depth_profile,
+                                 dip_params_from_report)
+from fabsim.sim.errors import InputError
+
+FAST = dict(activation_s=20.0, hold_s=5.0, poll_s=0.5)
+
+
+def read_log(path):
+    lines = open(path).read().splitlines()
+    return [json.loads(ln) for ln in lines]
+
+
+def contact_time(emu, z_contact):
+    """First time the simulated stage crosses z_contact going down."""
+    seg = next(s for s in emu.history if s.kind == "G1" and s.z1 < z_contact < s.z0)
+    ts = np.linspace(seg.t0, seg.t0 + seg.duration, 40001)
+    zs = np.array([seg.state(t)[0] for t in ts])
+    return float(np.interp(-z_contact, -zs, ts)), seg
+
+
+def test_dip_reproduces_simulated_depth_profile(grbl, bath, clock, tmp_path):
+    emu, st = grbl
+    bemu, bc = bath
+    # the simulation's report (fabsim hydrograph report.json: dip + pose)
+    rep = tmp_path / "report.json"
+    rep.write_text(json.dumps({"dip": {"speed_mm_s": 5.0, "depth_mm": 42.0, "dt_s": 0.1, "depth_step_mm": 0.5},
+                               "pose": {"start_gap_mm": 6.0}}))
+    p = dip_params_from_report(rep, start_z_mm=-80.0, **FAST)
+    assert (p.speed_mm_s, p.depth_mm, p.start_gap_mm) == (5.0, 42.0, 6.0)
+    log = tmp_path / "dip.jsonl"
+    r = DipJob(p, log, clock, st, bc).run()
+    assert r.ok, r.message
+    # the issued dip command: G1 at 300 mm/min to contact - depth - overtravel
+    cmds = [ln for _, ln in st.sent if ln.startswith("G21 G90 G1")]
+    assert cmds[1] == f"G21 G90 G1 Z{-80 - 6 - 42 - 2:.3f} F300.0"
+    # the stage's simulated motion, as immersion depth after first contact,
+    # against the simulation's d(t) = v_d t at its own time steps
+    tc, seg = contact_time(emu, p.contact_z)
+    t_sim = np.arange(0.0, p.depth_mm / p.speed_mm_s + 1e-9, 0.1)
+    depth = np.array([p.contact_z - emu.z_at(tc + t) for t in t_sim])
+    assert np.abs(depth - p.speed_mm_s * t_sim).max() < 1e-3
+    assert seg.vp == pytest.approx(5.0)
+    # and the planner's prediction agrees
+    tp, dp = dip_depth_profile(p, st.setting(122, 0))
+    assert np.abs(dp - p.speed_mm_s * tp).max() < 1e-6
+    # log: JSON lines, every step, stage states during the dip, kept under the final name
+    recs = read_log(log)
+    steps = [x["step"] for x in recs if x["event"] == "step"]
+    assert steps == ["home", "go to start height", "check bath temperature", "wait activation", "dip", "hold",
+                     "raise"]
+    assert recs[-1]["event"] == "end" and recs[-1]["status"] == "done"
+    assert any(x["event"] == "stage" and x["state"] == "Run" for x in recs)
+    assert not (tmp_path / "dip.jsonl.partial").exists()
+    # timing: the activation wait lasted 20 simulated seconds
+    t_act = [x["t_s"] for x in recs if x["event"] == "step"]
+    assert t_act[4] - t_act[3] == pytest.approx(20.0, abs=1.5)
+
+
+def test_dip_checks_inputs_before_writing(grbl, clock, tmp_path):
+    emu, st = grbl
+    log = tmp_path / "x" / "dip.jsonl"
+    with pytest.raises(InputError, match="needs 0.25 mm to reach 5 mm/s"):
+        DipJob(DipParams(depth_mm=30, start_gap_mm=0.1), log, clock, st).run()
+    with pytest.raises(InputError, match="travels 0..-400 mm"):
+        DipJob(DipParams(depth_mm=390, start_z_mm=-50), log, clock, st).run()
+    with pytest.raises(InputError, match="outside the dipping motor's 0-10 mm/s"):
+        DipJob(DipParams(depth_mm=30, speed_mm_s=12), log, clock, st)
+    assert not log.parent.exists() or not any(log.parent.iterdir())
+
+
+def run_dip_with_fault(grbl, bath, clock, tmp_path, fault, when="dip", **kw):
+    """Start a dip in a thread, inject `fault()` once the job reaches step `when`."""
+    emu, st = grbl
+    bemu, bc = bath
+    p = DipParams(depth_mm=60.0, start_z_mm=-60.0, **FAST, **kw)
+    log = tmp_path / "dip.jsonl"
+    job = DipJob(p, log, clock, st, bc)
+    out = {}
+    th = threading.Thread(target=lambda: out.setdefault("r", job.run()))
+    th.start()
+    t_end = time.perf_counter() + 5
+    while job.step != when and time.perf_counter() < t_end:
+        time.sleep(0.002)
+    assert job.step == when
+    time.sleep(0.03)                      # 3 s simulated into the step
+    partial = (tmp_path / "dip.jsonl.partial").read_text()
+    assert '"step": "%s"' % when in partial   # the log is on disk as the job goes
+    fault(job)
+    th.join(10)
+    assert not th.is_alive()
+    r = out["r"]
+    recs = read_log(log)                  # always kept, complete JSON lines
+    assert recs[-1]["event"] == "end" and recs[-1]["status"] == r.status
+    return r, recs, emu
+
+
+def test_fault_port_lost_mid_dip(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].vanish())
+    assert r.status == "fault" and r.fault_kind == "port_lost"
+    assert "port lost during dip" in r.message and "could not be told to stop" in r.message
+    assert not emu.moving() and emu.state == "Off"          # USB-powered board: stopped with its power
+    z = emu.z
+    time.sleep(0.05)
+    assert emu.z == z
+    assert any(x["event"] == "device" and x["kind"] == "port_lost" for x in recs)
+
+
+def test_fault_port_lost_board_keeps_power_is_said(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].vanish(keep_power=True))
+    assert r.fault_kind == "port_lost"
+    assert "one with its own supply may not" in r.message
+    assert any("feed hold and reset not possible" in a for a in r.safe_stop)
+
+
+def test_fault_no_answer_stops_with_hold_then_reset(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].hang(realtime=True))
+    assert r.fault_kind == "timeout" and "no status report" in r.message
+    got = [x for _, x in emu.received if x in ("!", "0x18")]
+    assert got[-2:] == ["!", "0x18"]                         # feed hold first, then soft reset
+    assert not emu.moving()
+    assert emu.state in ("Idle", "Alarm")
+
+
+def test_fault_alarm_mid_dip(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].trigger_limit())
+    assert r.fault_kind == "alarm" and "ALARM:1 Hard limit" in r.message
+    assert not emu.moving()
+
+
+def test_stop_pressed_mid_dip(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: job.stop.set())
+    assert r.status == "stopped" and "stop pressed during dip" in r.message
+    assert r.safe_stop[:2] == ["stage: feed hold", "stage: soft reset"]
+    assert not emu.moving() and emu.alarm is None            # held before the reset: position kept
+    assert not bath[0].vac and not bath[0].heat_enabled
+
+
+def test_bath_temperature_out_of_range(grbl, bath, clock, tmp_path):
+    bath[0].force_temperature(24.0)
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: None, when="go to start height")
+    assert r.fault_kind == "temperature" and "bath at 24.0 °C, outside 30 ± 2 °C" in r.message
+    assert not any(s.v == 5.0 for s in emu.history)           # never dipped
+    assert not emu.moving()
+
+
+def test_bath_cools_during_activation_wait(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: bath[0].force_temperature(35.0),
+                                      when="wait activation")
+    assert r.fault_kind == "temperature" and "35.0 °C" in r.message
+    assert not any(s.v == 5.0 for s in emu.history)
+
+
+def test_malformed_lines_during_dip_are_logged_not_fatal(grbl, bath, clock, tmp_path):
+    grbl[0].malformed_every = 7
+    bath[0].malformed_every = 3
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: None)
+    assert r.ok, r.message
+    bad = [x for x in recs if x["event"] == "device" and x["kind"] == "malformed"]
+    assert len(bad) >= 4 and any(x.get("device") == "bath" for x in bad)
+
+
+@pytest.mark.parametrize("clock", [400.0], indirect=True)
+def test_thermoform_sequence(grbl, clock, tmp_path):
+    from fabsim.devices.bath import BathController
+    from fabsim.devices.bath_emulator import BathEmulator
+
+    emu, st = grbl
+    with BathEmulator(clock=clock, role="FORMER") as fem:
+        fc = BathController(fem.port, clock=clock, timeout_s=0.5)
+        fc.connect()
+        p = ThermoformParams(heat_s=300.0, heater_c=150.0, min_sheet_c=120.0, cool_s=60.0, poll_s=2.0)
+        r = ThermoformJob(p, tmp_path / "tf.jsonl", clock, fc, st).run()
+        assert r.ok, r.message
+        recs = read_log(tmp_path / "tf.jsonl")
+        steps = {x["step"]: x["t_s"] for x in recs if x["event"] == "step"}
+        assert list(steps) == ["home", "clamp up", "heat", "lower", "vacuum on", "cool", "vacuum off"]
+        assert steps["lower"] - steps["heat"] == pytest.approx(300.0, abs=5.0)
+        assert steps["vacuum off"] - steps["cool"] == pytest.approx(60.0, abs=3.0)
+        assert [on for _, on in fem.vac_log] == [True, False]
+        assert emu.z == pytest.approx(-120.0)
+        fc.close()
+
+
+def test_thermoform_former_lost_while_heating(grbl, clock, tmp_path):
+    from fabsim.devices.bath import BathController
+    from fabsim.devices.bath_emulator import BathEmulator
+
+    emu, st = grbl
+    with BathEmulator(clock=clock, role="FORMER") as fem:
+        fc = BathController(fem.port, clock=clock, timeout_s=0.3)
+        fc.connect()
+        job = ThermoformJob(ThermoformParams(heat_s=300.0, poll_s=2.0), tmp_path / "tf.jsonl", clock, fc, st)
+        out = {}
+        th = threading.Thread(target=lambda: out.setdefault("r", job.run()))
+        th.start()
+        while job.step != "heat":
+            time.sleep(0.005)
+        time.sleep(0.2)
+        fem.vanish()
+        th.join(10)
+        r = out["r"]
+        assert r.fault_kind in ("port_lost", "timeout") and "during heat" in r.message
+        assert any("watchdog" in a for a in r.safe_stop)
+        time.sleep(0.15)                    # the firmware watchdog (10 s) switches the heater off
+        assert not fem.heat_enabled and fem.timer_end is None
+        assert read_log(tmp_path / "tf.jsonl")[-1]["event"] == "end"
+        fc.close()
