@@ -457,6 +457,63 @@ class PatternPanel(QWidget):
         self._rescale()
 
 
+class ArtistPanel(QWidget):
+    """Target texture | predicted result | ΔE map, from the run folder's artist_*.png."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        row = QHBoxLayout()
+        self.labels = {}
+        for key, title in (("target", "target"), ("predicted", "predicted"), ("delta_e", "ΔE*ab (0–20)")):
+            col = QVBoxLayout()
+            col.addWidget(QLabel(title))
+            im = QLabel("—")
+            im.setAlignment(Qt.AlignCenter)
+            im.setMinimumSize(120, 120)
+            col.addWidget(im, 1)
+            row.addLayout(col)
+            self.labels[key] = im
+        lay.addLayout(row, 1)
+        self.stats_label = QLabel("")
+        lay.addWidget(self.stats_label)
+        self.pixmaps = {}
+        self.stats = None
+
+    def show_folder(self, folder):
+        import json
+
+        self.pixmaps, self.stats = {}, None
+        for key, im in self.labels.items():
+            f = None if folder is None else Path(folder) / f"artist_{key}.png"
+            if f is not None and f.is_file():
+                self.pixmaps[key] = QPixmap(str(f))
+            else:
+                im.setPixmap(QPixmap())
+                im.setText("—")
+        sf = None if folder is None else Path(folder) / "artist_delta_e.json"
+        if sf is not None and sf.is_file():
+            self.stats = json.loads(sf.read_text())
+            s = self.stats
+            if s.get("delta_e_mean") is not None:
+                self.stats_label.setText(f"ΔE mean {s['delta_e_mean']:.1f}, 95 % {s['delta_e_p95']:.1f}, max "
+                                         f"{s['delta_e_max']:.1f}; {100 * s['noticeable_fraction']:.0f} % of the "
+                                         f"pixels differ noticeably (ΔE > 5)")
+        else:
+            self.stats_label.setText("")
+        self._rescale()
+
+    def _rescale(self):
+        for key, pm in self.pixmaps.items():
+            im = self.labels[key]
+            im.setPixmap(pm.scaled(im.size(), Qt.KeepAspectRatio, Qt.SmoothTransformation))
+
+    def resizeEvent(self, ev):
+        super().resizeEvent(ev)
+        self._rescale()
+
+
 class PlotPanel(QWidget):
     """Residual per step from report['steps'] (pyqtgraph)."""
 

@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, Q
                                QWidget)
 
 from . import theme, undo
-from .panels import (DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
+from .panels import (ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
                      ThermoformPanel, VentPanel)
 from .project import Placement, Project, ProjectError
 from .viewport import make_viewport
@@ -118,6 +118,7 @@ class MainWindow(QMainWindow):
         self.drops_panel = DropsPanel(self)
         self.pattern_panel = PatternPanel(self)
         self.plot_panel = PlotPanel(self)
+        self.artist_panel = ArtistPanel(self)
 
         # workflow panel: one page per workflow
         self.workflow_stack = QStackedWidget()
@@ -136,8 +137,10 @@ class MainWindow(QMainWindow):
         self._dock("properties", "Model", self.import_panel, Qt.RightDockWidgetArea)
         self._dock("pattern", "Pattern", self.pattern_panel, Qt.RightDockWidgetArea)
         self._dock("plots", "Residuals", self.plot_panel, Qt.BottomDockWidgetArea)
+        self._dock("artist", "Artist preview", self.artist_panel, Qt.BottomDockWidgetArea)
         self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
-        self.tabifyDockWidget(self.docks["plots"], self.docks["log"])
+        self.tabifyDockWidget(self.docks["plots"], self.docks["artist"])
+        self.tabifyDockWidget(self.docks["artist"], self.docks["log"])
         self.resizeDocks([self.docks["log"]], [160], Qt.Vertical)
         self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 330], Qt.Horizontal)
 
@@ -476,8 +479,13 @@ class MainWindow(QMainWindow):
         def job(progress, cancel):
             from fabsim.sim.thermoforming import thermoform, write_thermoform_outputs
 
+            from .artist import artist_images, write_artist_images
+
             result = thermoform(inputs, progress=progress, cancel=cancel)
             report = write_thermoform_outputs(result, out, progress=progress)
+            images = artist_images(result)
+            if images is not None:  # the artist's preview (the GUI's own files next to the run's)
+                write_artist_images(out, images)
             return kind, out, report, None
 
         return self._start(kind, job)
@@ -541,6 +549,7 @@ class MainWindow(QMainWindow):
         if folder is None:
             self.viewport.set_sheet(None, None, None)
             self.pattern_panel.show_image(None)
+            self.artist_panel.show_folder(None)
             return
         ply = Path(folder) / "formed_sheet.ply"
         if ply.is_file():
@@ -549,6 +558,7 @@ class MainWindow(QMainWindow):
             x, f, flds = read_ply_fields(ply)
             self.viewport.set_sheet(x, f, flds)
         self.pattern_panel.show_image(Path(folder) / "pattern.png")
+        self.artist_panel.show_folder(folder)
 
     # ------------------------------------------------------------------ printing
     def pattern_path(self) -> Path | None:

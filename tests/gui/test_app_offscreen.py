@@ -110,6 +110,10 @@ def test_thermoform_job_runs_to_the_end_with_progress(qtbot, window, tmp_path):
     assert window.pattern_panel.pixmap is not None and "mm" in window.pattern_panel.info.text()
     assert len(window.plot_panel.curve.getData()[0]) == len(rep["steps"])
     assert "done" in window.thermo_panel.summary.text()
+    # the artist's preview: target | predicted | ΔE
+    ap = window.artist_panel
+    assert set(ap.pixmaps) == {"target", "predicted", "delta_e"} and ap.stats["pixels"] > 100
+    assert 0 <= ap.stats["delta_e_mean"] <= ap.stats["delta_e_max"] and "ΔE mean" in ap.stats_label.text()
     # the pattern as a PDF page of exactly its physical size (pattern.png's DPI)
     import re
 
