@@ -515,11 +515,15 @@ class ArtistPanel(QWidget):
 
 
 class PlotPanel(QWidget):
-    """Residual per step from report['steps'] (pyqtgraph)."""
+    """Residual per step from report['steps'] (pyqtgraph), with a step scrubber
+    that shows the step's record (phase, clamp height, pressure, Newton
+    iterations, attached vertices). The pipelines keep no per-step sheet
+    states, so the scrubber moves over the report, not the 3D view."""
 
     def __init__(self, window):
         super().__init__()
         import pyqtgraph as pg
+        from PySide6.QtWidgets import QSlider
 
         lay = QVBoxLayout(self)
         self.plot = pg.PlotWidget()
@@ -527,15 +531,41 @@ class PlotPanel(QWidget):
         self.plot.setLabel("bottom", "step")
         self.plot.setLabel("left", "relative Newton residual")
         self.curve = self.plot.plot([], [], pen=pg.mkPen((80, 170, 255), width=2), symbol="o", symbolSize=4)
-        lay.addWidget(self.plot)
+        self.marker = pg.InfiniteLine(0, angle=90, pen=pg.mkPen((255, 200, 60), width=1))
+        self.plot.addItem(self.marker)
+        lay.addWidget(self.plot, 1)
+        row = QHBoxLayout()
+        self.slider = QSlider(Qt.Horizontal)
+        self.slider.setRange(0, 0)
+        self.slider.valueChanged.connect(self._scrub)
+        self.step_label = QLabel("")
+        row.addWidget(QLabel("step"))
+        row.addWidget(self.slider, 1)
+        row.addWidget(self.step_label, 2)
+        lay.addLayout(row)
         self.w = window
+        self.steps = []
         window.project.results_changed.connect(self.refresh)
 
     def refresh(self):
         r = self.w.project.report
-        steps = (r or {}).get("steps", [])
-        y = np.array([max(float(s.get("residual_relative") or 0.0), 1e-16) for s in steps])
+        self.steps = (r or {}).get("steps", [])
+        y = np.array([max(float(s.get("residual_relative") or 0.0), 1e-16) for s in self.steps])
         self.curve.setData(np.arange(len(y), dtype=float), y)
+        self.slider.setRange(0, max(0, len(self.steps) - 1))
+        self.slider.setValue(max(0, len(self.steps) - 1))
+        self._scrub(self.slider.value())
+
+    def _scrub(self, i):
+        self.marker.setValue(i)
+        if not (0 <= i < len(self.steps)):
+            self.step_label.setText("")
+            return
+        s = self.steps[i]
+        flags = "" if s.get("converged") else (" inexact" if s.get("inexact") else " not converged")
+        self.step_label.setText(f"{i}: {s.get('phase')}, clamp {s.get('clamp_z_mm', 0):.1f} mm, "
+                                f"Δp {s.get('pressure_pa', 0):.0f} Pa, {s.get('newton_iterations')} Newton it., "
+                                f"{s.get('attached')} attached{flags}")
 
 
 class LogPanel(QPlainTextEdit):

@@ -167,10 +167,14 @@ class Project:
         mold = mold_io.load_mold(path, texture=texture, units=placement.units, scale=placement.scale,
                                  rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
                                  work_area_mm=float(self.thermoform_settings.get("work_area_mm", 110.0)))
-        same_model = path == self.model_path and texture == self.texture_path
+        same_model = str(path) == self.model_path and texture == self.texture_path
+        old_mold = self.mold
         self.model_path, self.texture_path, self.placement, self.mold = str(path), texture, placement, mold
         if not same_model:
             self.vents = []
+            self.vents_changed.emit()
+        elif self.vents and old_mold is not None:
+            self.vents = _carry_points(old_mold, mold, self.vents)
             self.vents_changed.emit()
         self.clear_results()
         self.model_changed.emit()
@@ -410,6 +414,23 @@ class Project:
                 "directions": [[round(float(c), 9) for c in d] for d in self.directions],
                 "report_ok": None if self.report is None else self.report.get("ok"),
                 "mold_vertices": None if self.mold is None else int(len(self.mold.vertices))}
+
+
+def _carry_points(old_mold, new_mold, points):
+    """Points on the old placement's surface, carried to the new placement by
+    the face and barycentric coordinates of their closest point on the model's
+    own faces (the same file loads to the same faces whatever the placement;
+    only the cap of an open base, on the bed, is triangulated anew)."""
+    fo = old_mold.faces[~old_mold.capped_faces]
+    fn = new_mold.faces[~new_mold.capped_faces]
+    if fo.shape != fn.shape or not np.array_equal(fo, fn) or len(old_mold.vertices) != len(new_mold.vertices):
+        return []
+    from fabsim.sim.mold_sdf import mold_bvh
+
+    bvh = mold_bvh(old_mold.vertices, np.ascontiguousarray(fo))
+    _, face, bary, _ = (np.asarray(a) for a in bvh.closest_points(np.ascontiguousarray(points, dtype=np.float64)))
+    tri = new_mold.vertices[fn[face]]
+    return [p.copy() for p in np.einsum("kc,kcd->kd", bary, tri)]
 
 
 def _plain(v):

@@ -109,6 +109,8 @@ def test_thermoform_job_runs_to_the_end_with_progress(qtbot, window, tmp_path):
     assert window.viewport.field == "thickness_mm"
     assert window.pattern_panel.pixmap is not None and "mm" in window.pattern_panel.info.text()
     assert len(window.plot_panel.curve.getData()[0]) == len(rep["steps"])
+    window.plot_panel.slider.setValue(0)
+    assert window.plot_panel.step_label.text().startswith("0: loading")
     assert "done" in window.thermo_panel.summary.text()
     # the artist's preview: target | predicted | ΔE
     ap = window.artist_panel
@@ -165,6 +167,23 @@ def test_vent_move_undo_redo_delete(window):
     window.undo_stack.undo()
     assert np.allclose(window.project.vents[0], b)
     assert "vent 1" in window.vent_panel.list.item(0).text()
+
+
+def test_placement_change_carries_vents_and_undoes(window):
+    from fabsim.app.project import Placement
+
+    mold = _load_dome(window)
+    top = mold.vertices[np.argmax(mold.vertices[:, 2])].copy()
+    window.add_vent(top)
+    assert window.change_placement(Placement(scale=30.0, offset_mm=(10.0, -5.0)))
+    assert np.allclose(window.project.vents[0], top + [10.0, -5.0, 0.0], atol=1e-6)
+    assert window.project.mold.bounds[0][0] == pytest.approx(mold.bounds[0][0] + 10.0)
+    assert window.change_placement(Placement(scale=15.0, offset_mm=(10.0, -5.0)))
+    assert window.project.vents[0][2] == pytest.approx(15.0, abs=1e-6)
+    window.undo_stack.undo()
+    window.undo_stack.undo()
+    assert np.allclose(window.project.vents[0], top, atol=1e-6)
+    assert window.import_panel.off[0].value() == 0.0 and window.import_panel.scale.value() == 30.0
 
 
 def test_vacuum_check_with_edited_vents_and_vented_mold(qtbot, window, tmp_path):
