@@ -93,11 +93,13 @@ class AirPocketForest:
     faces (m,3) int; rim (n,) bool clamped vertices; over_bed(points (k,3)) ->
     (k,) bool, True where the bed is nearer than the mold; gap(points) -> (k,)
     distance to the mold minus the contact offset (for the trapped-air volume);
-    vents (v,3) mm positions on the mold that open the pocket over them."""
+    vents (v,3) mm positions on the mold that open the pocket over them (any
+    pocket with a sheet vertex within vent_reach_mm of the vent: about one edge
+    plus the sheet's offset)."""
 
     def __init__(self, faces: np.ndarray, rim: np.ndarray, over_bed: Callable[[np.ndarray], np.ndarray],
                  gap: Callable[[np.ndarray], np.ndarray] | None = None, vents: np.ndarray | None = None,
-                 trapped_air: bool = False):
+                 trapped_air: bool = False, vent_reach_mm: float = 2.0):
         self.faces = np.asarray(faces, dtype=np.int64)
         self.n = int(rim.shape[0])
         self.m = len(self.faces)
@@ -106,6 +108,7 @@ class AirPocketForest:
         self.gap = gap
         self.vents = np.zeros((0, 3)) if vents is None else np.asarray(vents, dtype=np.float64).reshape(-1, 3)
         self.trapped_air = trapped_air
+        self.vent_reach_mm = float(vent_reach_mm)
         # interior edges and their two triangles; triangles on the clamped rim
         e = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
         tri = np.tile(np.arange(self.m), 3)
@@ -152,10 +155,15 @@ class AirPocketForest:
         face_bed = bed[self.faces].any(axis=1)
         np.logical_or.at(open_, label, face_bed)
         if len(self.vents):
-            # a vent opens the component whose sheet lies over it: one holding the nearest sheet vertex
+            # a vent opens the components whose sheet lies over it: those with a
+            # vertex within one edge (plus the sheet's offset) of the vent
             for q in self.vents:
-                v = int(np.argmin(((x - q) ** 2).sum(axis=1)))
-                open_[label[self.vertex_faces(v)]] = True
+                d2 = ((x - q) ** 2).sum(axis=1)
+                near = np.nonzero(d2 <= self.vent_reach_mm ** 2)[0]
+                if len(near) == 0:
+                    near = [int(np.argmin(d2))]
+                for v in near:
+                    open_[label[self.vertex_faces(int(v))]] = True
         cand = np.nonzero(has_free & ~open_)[0]
         order = np.argsort(label, kind="stable")
         bounds = np.searchsorted(label[order], np.arange(ncomp + 1))

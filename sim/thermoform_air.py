@@ -46,7 +46,8 @@ def _forest(former: SheetFormer, vents: list[Vent] | None, trapped: bool) -> Air
         return sdf.exact(p) - former.delta
 
     pos = None if not vents else np.array([v.position_mm for v in vents if v.drillable]).reshape(-1, 3)
-    return AirPocketForest(former.faces, former.boundary, over_bed, gap, vents=pos, trapped_air=trapped)
+    return AirPocketForest(former.faces, former.boundary, over_bed, gap, vents=pos, trapped_air=trapped,
+                           vent_reach_mm=former.edge_mm + former.delta)
 
 
 def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, threshold: float) -> dict:
