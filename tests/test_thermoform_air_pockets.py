@@ -133,6 +133,18 @@ def test_depressions_of_the_top_surface():
 
 # --------------------------------------------------------------------------- forming
 
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Pockets come from element-scale wrinkles, which amplify round-off: one native
+    thread makes these runs bitwise repeatable (OpenMP teams vary with the load)."""
+    from fabsim import _core
+
+    before = _core.get_num_threads()
+    _core.set_num_threads(1)
+    yield
+    _core.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     return tmp_path_factory.mktemp("air")
