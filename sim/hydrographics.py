@@ -404,7 +404,7 @@ class Tracked:
     landing_gap_mm: float = 0.0
 
 
-def _track(history, h_all, P0, status0, bvh, lost_tol, on_step=None) -> Tracked:
+def _track(history, h_all, P0, status0, bvh, lost_tol, cancel=None) -> Tracked:
     """Move particles P0 through a recorded flow (list of (V2, F, U, dt)) and land them."""
     P = np.array(P0, dtype=np.float64, order="C")
     P_prev = P.copy()
@@ -413,8 +413,8 @@ def _track(history, h_all, P0, status0, bvh, lost_tol, on_step=None) -> Tracked:
     for k, (V2, F, U, dt) in enumerate(history):
         left = np.asarray(_core.advect_film_particles(V2, F, U, P, P_prev, status, dt))
         left_step[left] = k
-        if on_step:
-            on_step(k)
+        if cancel and cancel():
+            raise Cancelled("cancelled")
     return _land(P, P_prev, status, left_step, h_all, bvh, lost_tol, P0)
 
 
@@ -578,7 +578,7 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
             if len(need):
                 Pn = grid.centres(need)
                 stn = np.where(frame.contains(Pn), FLOATING, LOST).astype(np.uint8)
-                trn = _track(history, summ["h_all"], Pn, stn, bvh, summ["lost_tol"])
+                trn = _track(history, summ["h_all"], Pn, stn, bvh, summ["lost_tol"], cancel)
                 status[need] = trn.status
                 point[need] = trn.point
                 face[need] = trn.face
