@@ -164,7 +164,14 @@ class SurfaceModel:
 
     @property
     def diameter(self) -> float:
-        return float(np.linalg.norm(np.ptp(self.points, axis=0)))
+        return extent(self.points)
+
+
+def extent(p: np.ndarray) -> float:
+    """Diagonal of the box along the principal axes (independent of the frame)."""
+    c = p - p.mean(0)
+    _, _, Vt = np.linalg.svd(c[:: max(1, len(c) // 5000)], full_matrices=False)
+    return float(np.linalg.norm(np.ptp(c @ Vt.T, axis=0)))
 
 
 def sample_mesh(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -349,8 +356,9 @@ class IcpResult:
 
     @property
     def score(self) -> float:
-        c = self.inlier_fraction if self.coverage is None else min(self.inlier_fraction, self.coverage)
-        return c - 0.03 * self.rms_mm
+        # the scan must lie on the model (inliers); how much of the model's
+        # camera-facing side it shows only breaks ties (occlusion, crops)
+        return self.inlier_fraction + 0.3 * (self.coverage or 0.0) - 0.03 * self.rms_mm
 
 
 def robust_icp(scan: np.ndarray, model: SurfaceModel, T0: np.ndarray, iters: int = 40, max_dist: float = 10.0,
@@ -540,8 +548,16 @@ def register_object(points: np.ndarray, model: SurfaceModel, labels: np.ndarray,
         starts += list(rots)
         scored = []
         for R in starts:
-            T0 = rigid(R, mc - R @ cc)
-            res = robust_icp(sub, coarse, T0, iters=8, max_dist=0.25 * model.diameter + 5, inlier_mm=2 * inlier_mm,
+            m0 = mc
+            if eye is not None:
+                # a partial view shows the side facing the camera: start with
+                # its centroid on the centroid of the model's facing side
+                dirm = R @ (eye - cc)
+                facing = coarse.normals @ dirm > 0
+                if facing.sum() > 10:
+                    m0 = coarse.points[facing].mean(0)
+            T0 = rigid(R, m0 - R @ cc)
+            res = robust_icp(sub, coarse, T0, iters=10, max_dist=0.25 * model.diameter + 5, inlier_mm=2 * inlier_mm,
                              sigma_floor=0.5, eye=eye, scan_tree=tree, model_step=step_coarse)
             scored.append((res.score, res.T))
         scored.sort(key=lambda s: -s[0])
@@ -567,8 +583,7 @@ def register_markers(points: np.ndarray, labels: np.ndarray, pyramids: list[Pyra
         cl = points[labels == lab]
         if len(cl) < 15:
             continue
-        ext = float(np.linalg.norm(np.ptp(cl, axis=0)))
-        if ext <= 1.5 * size:
+        if extent(cl) <= 1.5 * size:
             labs.append(lab)
             cents.append(cl.mean(0))
     # visible part of a pyramid: its sides, centroid about h/3 above the base
@@ -649,8 +664,7 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
     for lab, cnt in zip(*np.unique(labels, return_counts=True)):
         if lab in used or cnt < 50:
             continue
-        ext = float(np.linalg.norm(np.ptp(p[labels == lab], axis=0)))
-        if ext <= 1.3 * diam + 5:
+        if extent(p[labels == lab]) <= 1.3 * diam + 5:
             cand.append((cnt, lab))
     cand = sorted(cand, reverse=True)[:3]
     cand = [lab for cnt, lab in cand if cnt >= 0.25 * cand[0][0]] if cand else []
@@ -662,12 +676,12 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
     f = fits[0]
     tm["object"] = time.perf_counter()
     cov = f.icp.coverage
-    if f.icp.inlier_fraction < min_inliers or f.icp.rms_mm > max_rms_mm or (cov is not None and cov < 0.5 * min_inliers):
+    if f.icp.inlier_fraction < min_inliers or f.icp.rms_mm > max_rms_mm or (cov is not None and cov < 0.25):
         extra = "" if cov is None else f", and {100 * cov:.0f} % of the model's camera-facing surface is in the scan"
         raise CalibrationError(where, f"the scan does not contain the object '{model.name}': the best match explains "
                                f"only {100 * f.icp.inlier_fraction:.0f} % of a {f.n_points}-point cluster within "
                                f"{inlier_mm:g} mm (RMS {f.icp.rms_mm:.2f} mm){extra}; need {100 * min_inliers:.0f} % "
-                               f"and <= {max_rms_mm:g} mm")
+                               f"and <= {max_rms_mm:g} mm" + ("" if cov is None else ", and 25 % of the surface"))
     T_m2s = f.T_model_to_scan
     T = T_s2f @ T_m2s                                         # model -> film
     # uncertainty by sampling both fits' Gauss-Newton covariances
@@ -690,8 +704,9 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
     w, V = np.linalg.eigh(f.icp.H[:3, :3] - f.icp.H[:3, 3:] @ np.linalg.pinv(f.icp.H[3:, 3:]) @ f.icp.H[3:, :3])
     ref = np.trace(f.icp.H[3:, 3:]) / 3 * (0.5 * model.diameter) ** 2
     unobs = []
+    stiffness = (w / ref).tolist()
     for k in range(3):
-        if w[k] < 1e-2 * ref:
+        if w[k] < 3e-2 * ref:
             axis_model = V[:, k]
             axis_film = T[:3, :3] @ axis_model
             unobs.append({"axis_film": axis_film.tolist(), "relative_stiffness": float(w[k] / ref)})
@@ -699,7 +714,13 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
                             "determined by the object's shape (it is symmetric about it): the scan cannot "
                             "measure it; mark the object or use the ArUco board")
     centre_film = apply(T, centre_model[None])[0]
-    rot_std = np.sqrt(np.trace(np.cov(sr.T)))
+    # rotation spread about the axes the shape determines (unobservable ones listed apart)
+    Csr = np.cov(sr.T)
+    if unobs:
+        A = np.array([u["axis_film"] for u in unobs])
+        Pp = np.eye(3) - A.T @ np.linalg.pinv(A @ A.T) @ A
+        Csr = Pp @ Csr @ Pp
+    rot_std = np.sqrt(max(np.trace(Csr), 0.0))
     return {
         "matrix": T.tolist(),
         "units": "mm",
@@ -722,7 +743,9 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
             "centre_std_mm": st.std(0).tolist(),
             "centre_std_norm_mm": float(np.sqrt(np.trace(np.cov(st.T)))),
             "rotation_std_deg": float(rot_std),
+            "rotation_std_about": "the axes the shape determines" if unobs else "all axes",
             "unobservable_rotation_axes": unobs,
+            "rotation_stiffness": stiffness,
         },
         "scan_points": {"raw": int(n_raw), "after_filtering": int(len(p)),
                         "plane_removed": None if plane is None else {"normal": plane[1].tolist(),
