@@ -23,6 +23,9 @@ e. `operators_left_out`  the 2 mm² [4 mm²] hemisphere with friction μ = 0.8
    --all-operators (air-pocket tracking forced on a mold that cannot trap air);
    error = pattern displacement to the default; the report's `operators.left_out`
    says why.
+f. `vent_placement`  a dish with a spherical-cap cavity, max area 8/4/2 [8/4] mm²;
+   error = distance of the nearest vent from the cavity's deepest point (analytic),
+   with the air still trapped after the vented passes beside it.
 
 Runs with identical inputs are simulated once and shared between cases (the
 hemisphere at the solver-case resolution with cg and μ = 0.8 is the same run
@@ -78,6 +81,21 @@ def write_dome_stl(path: Path, size_xy_mm: float = 60.0, height_mm: float = 25.0
     return _write_manifold(m, path)
 
 
+DISH_DEEPEST = np.array([0.0, 0.0, 12.0])
+
+
+def write_dish_stl(path: Path, radius_mm: float = 30.0, height_mm: float = 20.0, cavity_radius_mm: float = 12.0,
+                   cavity_depth_mm: float = 8.0, segments: int = 96) -> Path:
+    """A round block with a spherical-cap cavity in its top: its deepest point,
+    DISH_DEEPEST, is where the vent belongs."""
+    from manifold3d import Manifold
+
+    R = (cavity_radius_mm ** 2 + cavity_depth_mm ** 2) / (2 * cavity_depth_mm)
+    m = Manifold.cylinder(height_mm, radius_mm, radius_mm, segments) - Manifold.sphere(R, segments).translate(
+        [0.0, 0.0, height_mm - cavity_depth_mm + R])
+    return _write_manifold(m, path)
+
+
 def _write_manifold(m, path: Path) -> Path:
     import trimesh
 
@@ -128,15 +146,16 @@ class BenchConfig:
     solver_area: float
     speed_area: float
     operators_area: float
+    vent_areas: tuple[float, ...] = (8.0, 4.0)
     sweep_dpi: int = SWEEP_DPI
     speed_dpi: int = 300
     overrides: dict[str, Any] = field(default_factory=dict)   # applied to every run (tests: fewer steps)
     cases: tuple[str, ...] = ("free_inflation_hencky", "hemisphere_refinement", "linear_solver",
-                              "speed_10k", "operators_left_out")
+                              "speed_10k", "operators_left_out", "vent_placement")
 
 
 FULL = BenchConfig(hencky_areas=(16.0, 8.0, 4.0, 2.0), hemisphere_areas=(8.0, 4.0, 2.0, 1.0),
-                   solver_area=2.0, speed_area=2.0, operators_area=2.0)
+                   solver_area=2.0, speed_area=2.0, operators_area=2.0, vent_areas=(8.0, 4.0, 2.0))
 # Quick: the issue's reduced levels. Measured on the 2-core machine while
 # other jobs ran: ~2 min with --threads 1; with 2 OpenMP threads on a loaded
 # machine the CG solves slow down up to ~9x (same iteration counts), see
@@ -155,6 +174,9 @@ def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[
         write_checker_texture(tex)
     if "speed_10k" in cfg.cases:
         write_dome_stl(dome)
+    dish = scene_dir / "dish_cavity_r12_d8.stl"
+    if "vent_placement" in cfg.cases:
+        write_dish_stl(dish)
 
     base = dict(preview=False, threads=threads, **cfg.overrides)
     hemi_base = ThermoformInputs(mold_path=str(hemi), texture_path=str(tex), projection="top",
@@ -205,6 +227,15 @@ def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[
                      "all_operators": v.all_operators, "max_area_mm2": v.max_area_mm2, "dpi": v.dpi}
                  for k, v in runs.items()},
                 kind="vs_reference", reference_label="friction μ=0.8"))
+        elif name == "vent_placement":
+            runs = {f"{a:g} mm²": ThermoformInputs(mold_path=str(dish), max_area_mm2=a, **base)
+                    for a in cfg.vent_areas}
+            cases.append(BenchCase(
+                name, "f. Vent placement: a dish with a spherical-cap cavity (r 12 mm, 8 mm deep)",
+                "distance of the cavity's vent from its deepest point (mm)", runs,
+                {k: {"max_area_mm2": v.max_area_mm2, "pocket_threshold_mm3": v.pocket_threshold_mm3}
+                 for k, v in runs.items()},
+                kind="vent"))
         else:
             raise ValueError(f"unknown bench case {name!r}")
     return cases
@@ -299,6 +330,13 @@ def _points_for_case(case: BenchCase, runs: dict[str, _Run]) -> list[dict]:
         err = (diff or {}).get("mean_mm")
         pts.append(point(a, err, f"run '{b}'", {"pattern_difference": diff}))
         pts.append(point(b, err, f"run '{a}'", {"pattern_difference": diff}))
+    elif case.kind == "vent":
+        for label, r in runs.items():
+            vents = [np.asarray(v["position_mm"]) for v in r.report.get("vents", {}).get("vents", [])]
+            err = min((float(np.linalg.norm(v - DISH_DEEPEST)) for v in vents), default=None)
+            second = r.report.get("air_pockets", {}).get("second_pass", {})
+            pts.append(point(label, err, "the cavity's deepest point (0, 0, 12) mm, analytic",
+                             {"vents": len(vents), "trapped_volume_at_end_mm3": second.get("trapped_volume_at_end_mm3")}))
     elif case.kind == "speed":
         for label, r in runs.items():
             err = r.report.get("error", {}).get("max_penetration_mm")

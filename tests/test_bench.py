@@ -15,7 +15,7 @@ KEYS = {"pipeline", "case", "parameters", "runtime_s", "error", "error_kind", "r
 
 TINY = BenchConfig(
     hencky_areas=(80.0, 40.0), hemisphere_areas=(80.0, 40.0), solver_area=80.0, speed_area=80.0,
-    operators_area=80.0, sweep_dpi=25, speed_dpi=25,
+    operators_area=80.0, vent_areas=(16.0,), sweep_dpi=25, speed_dpi=25,
     overrides=dict(pressure_steps=4, hold_steps=2, load_step_mm=6.0, newton_max_iterations=20))
 
 
