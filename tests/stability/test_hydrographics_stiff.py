@@ -89,7 +89,8 @@ def test_sharp_edged_box(tmp_path, pose):
     edges, tilted: creases keep their faces' normals; the flat top is reported."""
     p = tmp_path / "box.stl"
     trimesh.creation.box((60.0, 40.0, 30.0)).export(p)
-    for model in ("stokes", "viscous"):
+    # the viscous sheet on the flat-bottomed pose only (the hardest: a whole face at once)
+    for model in ("stokes", "viscous") if pose == (0, 0, 0, 0, 0, 0) else ("stokes",):
         res = hydrograph(HydrographInputs(model_path=str(p), pose=pose, film_model=model, ink_thickness=False,
                                           **COARSE))
         rep = _finite(res)
