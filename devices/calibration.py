@@ -177,9 +177,7 @@ def extent(p: np.ndarray) -> float:
 def sample_mesh(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
-    pts, fi = trimesh.sample.sample_surface_even(mesh, n, seed=seed)
-    if len(pts) < n // 2:
-        pts, fi = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    pts, fi = trimesh.sample.sample_surface(mesh, n, seed=seed)
     return np.asarray(pts, dtype=np.float64), np.asarray(mesh.face_normals[fi], dtype=np.float64)
 
 

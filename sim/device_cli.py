@@ -265,8 +265,8 @@ def cmd_calibrate(args) -> int:
         raise InputError(None, f"--voxel must be > 0 (got {args.voxel})")
     view = _xyz(args.viewpoint)
     pyr = cal.load_markers(args.markers)
-    model = cal.load_model(args.model, units=args.units, scale=args.scale)
     pts = cal.load_scan(args.scan, units=args.scan_units)
+    model = cal.load_model(args.model, units=args.units, scale=args.scale)
     res = cal.calibrate(pts, model, pyr, voxel_mm=args.voxel, scan_name=args.scan, viewpoint=view)
     res["model_file"] = str(args.model)
     res["model_units"], res["model_scale"] = args.units, args.scale

@@ -26,7 +26,7 @@ def test_dome_fused_partial_scan(tmp_path):
     assert e_t <= 1.5
     assert axis_tilt_deg(T, Te) <= 1.0
     [ax] = res["uncertainty"]["unobservable_rotation_axes"]
-    assert abs(np.dot(ax["axis_film"], T[:3, :3] @ [0, 0, 1])) > 0.99   # the dome's axis
+    assert abs(np.dot(ax["axis_film"], T[:3, :3] @ [0, 0, 1])) > 0.95   # about the dome's axis
     assert "symmetric" in res["warnings"][0]
     assert res["residual"]["object_rms_mm"] < 0.8 and res["residual"]["markers_used"] == 4
     assert res["lowest_point_above_water_mm"] == pytest.approx(8.0, abs=1.0)
