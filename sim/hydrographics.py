@@ -62,6 +62,8 @@ STOKES_STRETCH_LIMIT = 0.3
 # ink thickness per unit of total ink t = C+M+Y+K (§3.3.4)
 INK_MM_PER_UNIT = 0.05
 FILM_MODELS = ("stokes", "viscous", "auto")
+# the lattice tracked during the simulation is this much coarser than the map's
+COARSE_FACTOR = 4
 PIXEL_MAPS = ("lattice", "particles")
 
 
@@ -565,8 +567,30 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
         lat = Lattice.over(grid, inp.track_spacing_mm)
         P0 = lat.points()
         st0 = np.where(frame.contains(P0), FLOATING, LOST).astype(np.uint8)
-        tr, history, steps, summ = _immerse(inp, slicer, frame, film, P0, st0, bvh, rep, progress, cancel, True,
-                                            frac, label)
+        # Most of the film never reaches the object. A coarse lattice (4x the
+        # spacing) rides along with the simulation; afterwards the fine lattice
+        # is replayed through the recorded flow only where the coarse one
+        # landed (dilated by two coarse cells): the same particles, a third
+        # of the work.
+        coarse = Lattice.over(grid, COARSE_FACTOR * inp.track_spacing_mm)
+        Pc = coarse.points()
+        stc = np.where(frame.contains(Pc), FLOATING, LOST).astype(np.uint8)
+        trc, history, steps, summ = _immerse(inp, slicer, frame, film, Pc, stc, bvh, rep, progress, cancel, True,
+                                             frac, label)
+        with rep.stage("particles"):
+            from scipy.ndimage import binary_dilation
+
+            reach = binary_dilation((trc.status == LANDED).reshape(coarse.ny, coarse.nx), iterations=2)
+            ci = np.clip(np.rint((P0[:, 0] - coarse.x0) / coarse.sx).astype(np.int64), 0, coarse.nx - 1)
+            cj = np.clip(np.rint((P0[:, 1] - coarse.y0) / coarse.sy).astype(np.int64), 0, coarse.ny - 1)
+            active = np.flatnonzero(reach[cj, ci] & (st0 == FLOATING))
+            tra = _track(history, summ["h_all"], P0[active], st0[active], bvh, summ["lost_tol"], cancel)
+            n0 = len(P0)
+            tr = Tracked(start=P0, status=st0.copy(), point=np.full((n0, 3), np.nan),
+                         face=np.full(n0, -1, dtype=np.int32), bary=np.zeros((n0, 3)), lost=tra.lost,
+                         landing_gap_mm=tra.landing_gap_mm)
+            tr.status[active], tr.point[active], tr.face[active], tr.bary[active] = (tra.status, tra.point,
+                                                                                    tra.face, tra.bary)
         with rep.stage("pixel_map"):
             t0 = time.perf_counter()
             status, point, face, bary = lattice_to_pixels(bvh, lat, tr.status, tr.point, tr.face, tr.bary, grid,
@@ -590,7 +614,8 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
         pt2 = tr.point.reshape(lat.ny, lat.nx, 3)
         gface = tr.face.reshape(lat.ny, lat.nx)
         map_info.update({"lattice": {"nx": lat.nx, "ny": lat.ny, "spacing_mm": [sx, sy],
-                                     "tracked_particles": int(np.count_nonzero(st0 == FLOATING)),
+                                     "tracked_particles": int(len(active)),
+                                     "coarse_spacing_mm": [coarse.sx, coarse.sy],
                                      "landed": int(np.count_nonzero(tr.status == LANDED)), "lost": tr.lost},
                          "max_edge_mm": max_edge,
                          "pixels_with_own_particle": int(len(need)),
