@@ -314,6 +314,8 @@ class DipJob(_Job):
         t = float(st["T"])
         if st.get("FAULT", "NONE") != "NONE":
             raise DeviceError("temperature", f"bath controller fault {st['FAULT']} (T = {t:.1f} °C)")
+        if not math.isfinite(t):
+            raise DeviceError("temperature", "the bath controller gives no temperature reading")
         if abs(t - p.bath_temp_c) > p.bath_tol_c:
             raise DeviceError("temperature", f"bath at {t:.1f} °C, outside {p.bath_temp_c:g} ± {p.bath_tol_c:g} °C")
 
@@ -394,6 +396,8 @@ class ThermoformJob(_Job):
     def _check_heater(self, st: dict) -> None:
         if st.get("FAULT", "NONE") != "NONE":
             raise DeviceError("temperature", f"former controller fault {st['FAULT']} (T = {st['T']:.1f} °C)")
+        if not math.isfinite(float(st["T"])):
+            raise DeviceError("temperature", "the former's controller gives no temperature reading")
         if float(st["T"]) > self.params.max_c:
             raise DeviceError("temperature", f"sheet heater at {st['T']:.1f} °C, above {self.params.max_c:g} °C")
 
