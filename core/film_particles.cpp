@@ -44,21 +44,25 @@ public:
     if (m == 0) return;
     lo_[0] = lo_[1] = std::numeric_limits<double>::infinity();
     double hi[2] = {-lo_[0], -lo_[1]};
-    double area = 0.0;
+    std::vector<double> areas(m);
     for (int f = 0; f < m; ++f) {
       const double *a = V2 + 2 * F[3 * f], *b = V2 + 2 * F[3 * f + 1], *c = V2 + 2 * F[3 * f + 2];
-      area += 0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]));
+      areas[f] = 0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]));
       for (const double *p : {a, b, c})
         for (int k = 0; k < 2; ++k) {
           lo_[k] = std::min(lo_[k], p[k]);
           hi[k] = std::max(hi[k], p[k]);
         }
     }
-    // about one mean triangle per cell; capped so a degenerate input cannot
-    // ask for an enormous grid
+    // Cells the size of the small triangles: the film mesh is graded from
+    // 1 mm edges at the contact line (where the particles that matter are) to
+    // 1 cm² far away, and a cell sized by the mean triangle held dozens of
+    // the small ones. Twice the 20th-percentile area; big triangles just span
+    // many cells. Capped so a degenerate input cannot ask for an enormous grid.
     const double w = std::max(hi[0] - lo_[0], 1e-9), h = std::max(hi[1] - lo_[1], 1e-9);
-    double cell = std::sqrt(std::max(area / m, 1e-18));
-    cell = std::max({cell, w / 2048.0, h / 2048.0});
+    std::nth_element(areas.begin(), areas.begin() + m / 5, areas.end());
+    double cell = std::sqrt(std::max(2.0 * areas[m / 5], 1e-18));
+    cell = std::max({cell, w / 2048.0, h / 2048.0, std::sqrt(w * h / 4e6)});
     inv_cell_ = 1.0 / cell;
     nx_ = std::max(1, (int)std::ceil(w * inv_cell_));
     ny_ = std::max(1, (int)std::ceil(h * inv_cell_));
