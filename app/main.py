@@ -79,6 +79,9 @@ def _run(args) -> int:
     win.show()
     if shot:
         info = take_screenshot(win, shot)
+        if info["platform"] in ("offscreen", "minimal"):
+            sys.stderr.write("fabsim gui: warning: QT_QPA_PLATFORM=offscreen: VTK cannot render in a Qt window "
+                             "there, the viewport is a placeholder (unset it; Xvfb is started when needed)\n")
         print(json.dumps(info), flush=True)
         win.project.dirty = False
         win.close()

@@ -243,7 +243,9 @@ class VentPanel(QWidget):
         super().__init__()
         self.w = window
         lay = QVBoxLayout(self)
-        self.edit_mode = QPushButton("Edit vents (V): click to add, drag to move")
+        self.edit_mode = QPushButton("Edit vents (V)")
+        self.edit_mode.setToolTip("Click the mold to add a vent, drag a vent to move it along the surface, "
+                                  "Delete removes the selected one")
         self.edit_mode.setCheckable(True)
         self.edit_mode.toggled.connect(window.viewport.set_vent_mode)
         lay.addWidget(self.edit_mode)
@@ -309,10 +311,16 @@ class DirectionsPanel(QWidget):
         super().__init__()
         self.w = window
         lay = QVBoxLayout(self)
-        note = QLabel("Multi-immersion segmentation: the pipeline does not exist yet (issue 5); "
-                      "directions are edited and saved with the project.")
+        note = QLabel("Multi-immersion: the pipeline does not exist yet (issue 5); the directions are kept in "
+                      "the project.")
         note.setWordWrap(True)
         lay.addWidget(note)
+        self.edit_mode = QPushButton("Edit in the viewport")
+        self.edit_mode.setToolTip("Click the model to add a direction (the arrow points from there to its centre); "
+                                  "drag to turn the selected one")
+        self.edit_mode.setCheckable(True)
+        self.edit_mode.toggled.connect(window.viewport.set_direction_mode)
+        lay.addWidget(self.edit_mode)
         self.list = QListWidget()
         self.list.currentRowChanged.connect(self._row)
         lay.addWidget(self.list, 1)
@@ -351,14 +359,21 @@ class DirectionsPanel(QWidget):
             self.w.delete_direction(i)
 
     def _row(self, i):
+        self.w.viewport.selected_direction = i
         if 0 <= i < len(self.w.project.directions):
             for s, v in zip(self.comp, self.w.project.directions[i]):
                 s.setValue(float(v))
 
     def refresh(self):
+        row = self.list.currentRow()
+        self.list.blockSignals(True)
         self.list.clear()
         for i, d in enumerate(self.w.project.directions):
             self.list.addItem(f"direction {i + 1}: ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f})")
+        if 0 <= row < self.list.count():
+            self.list.setCurrentRow(row)
+        self.list.blockSignals(False)
+        self.w.viewport.selected_direction = self.list.currentRow()
         self.w.viewport.set_directions(self.w.project.directions)
 
 

@@ -380,6 +380,7 @@ class Project:
             rp = results_dir / "report.json"
             report = json.loads(rp.read_text()) if rp.is_file() else None
         # everything read: now replace the state
+        previous = self._workdir
         self._reset()
         self.path, self.name = path, path.stem
         self.workflow = m.get("workflow", "thermoforming")
@@ -390,6 +391,8 @@ class Project:
         self.directions = [np.asarray(d, float) for d in m.get("directions", [])]
         self.results_dir, self.report = results_dir, report
         self._workdir = work
+        if previous is not None:
+            shutil.rmtree(previous, ignore_errors=True)
         for s in (self.workflow_changed,):
             s.emit(self.workflow)
         for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
@@ -397,7 +400,14 @@ class Project:
         self.settings_changed.emit("*")
         self.changed.emit()
 
+    def cleanup(self) -> None:
+        """Remove the folder an opened project's assets were unpacked to."""
+        if self._workdir is not None:
+            shutil.rmtree(self._workdir, ignore_errors=True)
+            self._workdir = None
+
     def new(self) -> None:
+        self.cleanup()
         self._reset()
         self.workflow_changed.emit(self.workflow)
         for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):

@@ -57,10 +57,11 @@ class AddDirection(QUndoCommand):
 
 
 class SetDirection(QUndoCommand):
-    def __init__(self, project, index: int, new):
+    def __init__(self, project, index: int, new, old=None):
         super().__init__("change direction")
         self.p, self.index = project, index
-        self.old, self.new = np.asarray(project.directions[index], float), np.asarray(new, float)
+        self.old = np.asarray(project.directions[index] if old is None else old, float)
+        self.new = np.asarray(new, float)
 
     def redo(self):
         self.p.set_direction(self.index, self.new)

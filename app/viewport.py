@@ -35,6 +35,9 @@ class ViewportSignals(QObject):
     vent_dragged = Signal(int, object)          # index, (3,) mm on the mold
     vent_drag_finished = Signal(int, object, object)   # index, old, new
     vent_selected = Signal(int)                 # -1: none
+    direction_added = Signal(object)            # (3,) unit vector
+    direction_dragged = Signal(int, object)
+    direction_drag_finished = Signal(int, object, object)
 
 
 class _Base:
@@ -47,6 +50,8 @@ class _Base:
         self.directions: list[np.ndarray] = []
         self.selected_vent = -1
         self.vent_mode = False
+        self.direction_mode = False
+        self.selected_direction = -1
         self.show_sheet = True
         self.dark = True
 
@@ -67,6 +72,7 @@ class NullViewport(QLabel, _Base):
     def set_directions(self, dirs): self.directions = list(dirs)
     def set_theme(self, dark): self.dark = dark
     def set_vent_mode(self, on): self.vent_mode = on
+    def set_direction_mode(self, on): self.direction_mode = on
     def set_sheet_visible(self, on): self.show_sheet = on
     def reset_camera(self): pass
     def render(self): pass
@@ -120,6 +126,7 @@ class Viewport(QWidget, _Base):
         self.picker.SetTolerance(0.0005)
         self.picker.PickFromListOn()
         self.mold_actor = None
+        self.cap_actor = None
         self.sheet_actor = None
         self.bar = None
         self.vent_actors: list = []
@@ -170,9 +177,10 @@ class Viewport(QWidget, _Base):
         from vtkmodules.util import numpy_support as ns
 
         self.mold = mold
-        if self.mold_actor is not None:
-            self.ren.RemoveActor(self.mold_actor)
-            self.mold_actor = None
+        for a in (self.mold_actor, self.cap_actor):
+            if a is not None:
+                self.ren.RemoveActor(a)
+        self.mold_actor = self.cap_actor = None
         self.picker.InitializePickList()
         if mold is not None:
             v, f = np.asarray(mold.vertices, float), np.asarray(mold.faces, np.int64)
@@ -211,6 +219,19 @@ class Viewport(QWidget, _Base):
             self.ren.AddActor(a)
             self.mold_actor = a
             self.picker.AddPickList(a)
+            if np.any(mold.capped_faces):
+                # the mesh check's finding made visible: the open base loops it capped (orange edges)
+                cap = _polydata(v, f[np.asarray(mold.capped_faces, bool)])
+                cm = self.rc.vtkPolyDataMapper()
+                cm.SetInputData(cap)
+                ca = self.rc.vtkActor()
+                ca.SetMapper(cm)
+                ca.GetProperty().SetRepresentationToWireframe()
+                ca.GetProperty().SetColor(1.0, 0.55, 0.1)
+                ca.GetProperty().SetLineWidth(2)
+                ca.PickableOff()
+                self.ren.AddActor(ca)
+                self.cap_actor = ca
         self.reset_camera()
 
     def set_sheet(self, x, faces, fields):
@@ -360,6 +381,10 @@ class Viewport(QWidget, _Base):
         self.vent_mode = bool(on)
         self.vtk_widget.setCursor(Qt.CrossCursor if on else Qt.ArrowCursor)
 
+    def set_direction_mode(self, on):
+        self.direction_mode = bool(on)
+        self.vtk_widget.setCursor(Qt.PointingHandCursor if on else Qt.ArrowCursor)
+
     def reset_camera(self):
         """Fixed view: from the front-left, 35° above the horizon, framing the
         mold (or the work area when there is none)."""
@@ -419,14 +444,34 @@ class Viewport(QWidget, _Base):
         q = self.ren.GetDisplayPoint()
         return q[0], q[1]
 
+    def direction_from_point(self, p):
+        """The dipping direction that points from surface point p to the model's centre."""
+        c = np.asarray(self.mold.bounds, float).mean(axis=0)
+        d = c - np.asarray(p, float)
+        n = np.linalg.norm(d)
+        return d / n if n > 1e-9 else np.array([0.0, 0.0, -1.0])
+
     def _on_press(self, obj, ev):
+        x, y = self._event_xy()
+        if self.direction_mode:
+            p = self.pick_surface(x, y)
+            if p is None:
+                self.style.OnLeftButtonDown()
+                return
+            d = self.direction_from_point(p)
+            i = self.selected_direction
+            if 0 <= i < len(self.directions):
+                self._drag = ("direction", i, self.directions[i].copy(), d)
+                self.signals.direction_dragged.emit(i, d)
+            else:
+                self.signals.direction_added.emit(d)
+            return
         if not self.vent_mode:
             self.style.OnLeftButtonDown()
             return
-        x, y = self._event_xy()
         i = self.pick_vent(x, y)
         if i >= 0:
-            self._drag = (i, self.vents[i].copy(), self.vents[i].copy())
+            self._drag = ("vent", i, self.vents[i].copy(), self.vents[i].copy())
             self.signals.vent_selected.emit(i)
             self.signals.vent_drag_started.emit(i)
             return
@@ -441,18 +486,24 @@ class Viewport(QWidget, _Base):
         x, y = self._event_xy()
         p = self.pick_surface(x, y)
         if p is not None:
-            i, old, _ = self._drag
-            self._drag = (i, old, p)
-            self.signals.vent_dragged.emit(i, p)
+            kind, i, old, _ = self._drag
+            if kind == "vent":
+                self._drag = (kind, i, old, p)
+                self.signals.vent_dragged.emit(i, p)
+            else:
+                d = self.direction_from_point(p)
+                self._drag = (kind, i, old, d)
+                self.signals.direction_dragged.emit(i, d)
 
     def _on_release(self, obj, ev):
         if self._drag is None:
             self.style.OnLeftButtonUp()
             return
-        i, old, new = self._drag
+        kind, i, old, new = self._drag
         self._drag = None
         if np.linalg.norm(new - old) > 1e-9:
-            self.signals.vent_drag_finished.emit(i, old, new)
+            (self.signals.vent_drag_finished if kind == "vent" else self.signals.direction_drag_finished).emit(
+                i, old, new)
 
     def grab_image(self):
         """(H, W, 3) uint8 of the rendered view (vtkWindowToImageFilter)."""

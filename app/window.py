@@ -100,6 +100,7 @@ class MainWindow(QMainWindow):
         self.setWindowIcon(QIcon(str(RESOURCES_DIR / "icons" / "fabsim.svg")))
         self.resize(1400, 900)
         self.setDockNestingEnabled(True)
+        self.setAcceptDrops(True)
 
         self.viewport = make_viewport(self)
         self.setCentralWidget(self.viewport)
@@ -108,6 +109,10 @@ class MainWindow(QMainWindow):
         vs.vent_dragged.connect(lambda i, p: self.project.move_vent(i, p))
         vs.vent_drag_finished.connect(self._vent_moved)
         vs.vent_selected.connect(lambda i: self.vent_panel.select(i))
+        vs.direction_added.connect(self.add_direction)
+        vs.direction_dragged.connect(lambda i, d: self.project.set_direction(i, d))
+        vs.direction_drag_finished.connect(
+            lambda i, old, new: self.undo_stack.push(undo.SetDirection(self.project, i, new, old=old)))
 
         self.log_panel = LogPanel()
         self.import_panel = ImportPanel(self)
@@ -741,4 +746,24 @@ class MainWindow(QMainWindow):
         _LIVE_SESSIONS.discard(self.session_id)
         self.autosave_timer.stop()
         shutil.rmtree(self.run_root, ignore_errors=True)
+        self.project.cleanup()
         ev.accept()
+
+    # ------------------------------------------------------------------ drag and drop
+    def dragEnterEvent(self, ev):
+        if ev.mimeData().hasUrls():
+            ev.acceptProposedAction()
+
+    def dropEvent(self, ev):
+        """A dropped .fabsim opens; a dropped mesh is imported with the current placement."""
+        from fabsim.sim.mold_io import MESH_SUFFIXES
+
+        for url in ev.mimeData().urls():
+            f = url.toLocalFile()
+            if f.endswith(".fabsim"):
+                if self._confirm_discard():
+                    self.open_project(f)
+                return
+            if Path(f).suffix.lower() in MESH_SUFFIXES:
+                self.import_model(f, None, self.import_panel.placement())
+                return

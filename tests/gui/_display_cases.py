@@ -92,3 +92,32 @@ def test_vtk_viewport_sheet_colour_map(qtbot, window):
     assert np.abs(after.astype(int) - before.astype(int)).sum(axis=2).__gt__(30).mean() > 0.1
     window.thermo_panel.show_sheet.setChecked(False)
     assert not vp.sheet_actor.GetVisibility()
+
+
+def test_vtk_viewport_direction_arrows_add_and_drag(qtbot, window):
+    from fabsim.app.project import Placement
+
+    window.resize(1200, 800)
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.import_model(earth_dome(), None, Placement(scale=30.0))
+    window.workflow_actions["hydrographics"].trigger()
+    vp = window.viewport
+    v = window.project.mold.vertices
+    top = v[np.argmax(v[:, 2])]
+    window.directions_panel.edit_mode.setChecked(True)
+    pos = _qt_point(vp, top)
+    QTest.mouseClick(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, pos)
+    assert len(window.project.directions) == 1 and len(vp.dir_actors) == 1
+    d0 = window.project.directions[0].copy()
+    assert d0[2] < -0.9  # from the top towards the centre: straight down
+    window.directions_panel.list.setCurrentRow(0)
+    target = QPoint(pos.x() - 60, pos.y() + 20)
+    QTest.mousePress(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, pos)
+    QTest.mouseMove(vp.vtk_widget, QPoint(pos.x() - 30, pos.y() + 10))
+    QTest.mouseMove(vp.vtk_widget, target)
+    QTest.mouseRelease(vp.vtk_widget, Qt.LeftButton, Qt.NoModifier, target)
+    d1 = window.project.directions[0].copy()
+    assert np.degrees(np.arccos(np.clip(d0 @ d1, -1, 1))) > 10
+    window.undo_stack.undo()
+    assert np.allclose(window.project.directions[0], d0)

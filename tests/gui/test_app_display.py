@@ -35,7 +35,7 @@ def test_screenshot_shows_the_model_where_the_camera_puts_it(xvfb_display, tmp_p
     proj = p.save(tmp_path / "dome.fabsim")
     png = tmp_path / "shot.png"
     r = subprocess.run([sys.executable, "-m", "fabsim", "gui", "--screenshot", str(png), "--project", str(proj),
-                        "--size", "1200x800"], env=_env(xvfb_display, tmp_path / "state"), capture_output=True,
+                        "--size", "1400x900"], env=_env(xvfb_display, tmp_path / "state"), capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
@@ -68,4 +68,4 @@ def test_vtk_viewport_vent_editing(xvfb_display, tmp_path):
                         str(HERE / "_display_cases.py")], env=env, capture_output=True, text=True, timeout=180,
                        cwd=HERE)
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
-    assert "2 passed" in r.stdout
+    assert "3 passed" in r.stdout
