@@ -284,7 +284,16 @@ class MainWindow(QMainWindow):
         self.setWindowTitle(f"{p.name}{' *' if p.dirty else ''} — fabsim")
 
     # ------------------------------------------------------------------ model
+    def _busy(self, what: str) -> bool:
+        """True (and a message) while a simulation runs: its results belong to the current model."""
+        if self.is_running():
+            self.show_message(what, "A simulation is running; wait for it or cancel it (Esc) first.")
+            return True
+        return False
+
     def import_model(self, path: str, texture: str | None = None, placement: Placement | None = None) -> bool:
+        if self._busy("Import model"):
+            return False
         if not path:
             self.show_message("Import model", "Choose a model file first.")
             return False
@@ -310,7 +319,7 @@ class MainWindow(QMainWindow):
     def change_placement(self, placement: Placement) -> bool:
         from fabsim.sim.errors import FabsimError
 
-        if self.project.model_path is None:
+        if self.project.model_path is None or self._busy("Placement"):
             return False
         old = self.project.placement
         try:
@@ -605,7 +614,7 @@ class MainWindow(QMainWindow):
         return r == QMessageBox.Discard
 
     def new_project(self):
-        if self._confirm_discard():
+        if not self._busy("New project") and self._confirm_discard():
             self.project.new()
             self.undo_stack.clear()
 
@@ -619,6 +628,8 @@ class MainWindow(QMainWindow):
     def open_project(self, path) -> bool:
         from fabsim.sim.errors import FabsimError
 
+        if self._busy("Open project"):
+            return False
         try:
             self.project.open(path)
         except (ProjectError, FabsimError, OSError, ValueError, KeyError) as exc:

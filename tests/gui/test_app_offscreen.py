@@ -133,6 +133,9 @@ def test_cancel_stops_within_a_second(qtbot, window):
     assert window.run_thermoforming()
     window.worker.progressed.connect(lambda f, m: seen.append(f))
     qtbot.waitUntil(lambda: any(f > 0.06 for f in seen), timeout=60000)  # inside the loading phase
+    before = window.project.state()
+    assert not window.import_model(earth_dome()) and "running" in window.messages.pop()[1]
+    assert window.project.state() == before
     t0 = time.perf_counter()
     window.cancel_job()
     qtbot.waitUntil(lambda: not window.is_running(), timeout=10000)
