@@ -250,6 +250,9 @@ class _Job:
             self.log.write("fault", kind=kind, step=self.step, message=message)
             safe = self._safe_stop()
             self.log.write("safe_stop", actions=safe)
+            if self.stage is not None and not self.stage.port_lost and any("failed" in a for a in safe
+                                                                            if a.startswith("stage")):
+                message += "; the stage did not confirm that it stopped: check the machine"
             if self.stage is not None and self.stage.port_lost:
                 message += ("; the stage's port is gone, so it could not be told to stop: check the machine "
                             "(a controller that lost its USB power has stopped; one with its own supply may not)")

@@ -131,6 +131,15 @@ def test_fault_no_answer_stops_with_hold_then_reset(grbl, bath, clock, tmp_path)
     assert emu.state in ("Idle", "Alarm")
 
 
+def test_fault_firmware_fully_hung_is_said(grbl, bath, clock, tmp_path):
+    """A controller that ignores even real-time characters cannot be stopped
+    over serial: the job says so instead of claiming a safe stop."""
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].hang(realtime=False))
+    assert r.fault_kind == "timeout"
+    assert "did not confirm that it stopped" in r.message
+    assert any("soft reset failed" in a for a in r.safe_stop)
+
+
 def test_fault_alarm_mid_dip(grbl, bath, clock, tmp_path):
     r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].trigger_limit())
     assert r.fault_kind == "alarm" and "ALARM:1 Hard limit" in r.message
