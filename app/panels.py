@@ -238,6 +238,97 @@ class ThermoformPanel(QWidget):
         self.cancel_button.setEnabled(running)
 
 
+PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "rotate_deg", "offset_mm"}
+
+
+def parse_setting(text: str, default):
+    """A table cell's text as the type of the field's default (None allowed)."""
+    t = text.strip()
+    if t.lower() in ("", "none", "default"):
+        return None
+    if isinstance(default, bool):
+        if t.lower() in ("true", "yes", "on", "1"):
+            return True
+        if t.lower() in ("false", "no", "off", "0"):
+            return False
+        raise ValueError(f"expected true or false, got {t!r}")
+    if isinstance(default, int):
+        return int(t)
+    if isinstance(default, float):
+        return float(t)
+    if default is None:  # optional number (pressure, sheet size, clamp start) or path (ICC, vents)
+        try:
+            return float(t)
+        except ValueError:
+            return t
+    if isinstance(default, tuple):
+        return tuple(float(v) for v in t.strip("()[]").split(","))
+    return t
+
+
+class AllSettingsPanel(QWidget):
+    """Every ThermoformInputs field (sim/thermoforming_inputs.py) as an editable
+    table: name, value (the default shown until changed). Edits are undoable;
+    values are checked by ThermoformInputs.validate() when a run starts."""
+
+    def __init__(self, window):
+        from dataclasses import fields as dc_fields
+
+        from PySide6.QtWidgets import QHeaderView, QTableWidget, QTableWidgetItem
+
+        from fabsim.sim.thermoforming_inputs import ThermoformInputs
+
+        super().__init__()
+        self.w = window
+        self._item = QTableWidgetItem
+        defaults = ThermoformInputs()
+        self.names = [f.name for f in dc_fields(ThermoformInputs) if f.name not in PLACEMENT_FIELDS]
+        self.defaults = {n: getattr(defaults, n) for n in self.names}
+        lay = QVBoxLayout(self)
+        self.table = QTableWidget(len(self.names), 2)
+        self.table.setHorizontalHeaderLabels(["input", "value"])
+        self.table.horizontalHeader().setSectionResizeMode(0, QHeaderView.ResizeToContents)
+        self.table.horizontalHeader().setStretchLastSection(True)
+        self.table.verticalHeader().hide()
+        lay.addWidget(self.table)
+        self._syncing = False
+        self.table.itemChanged.connect(self._edited)
+        window.project.settings_changed.connect(lambda n: self.refresh())
+        self.refresh()
+
+    def refresh(self):
+        self._syncing = True
+        try:
+            for r, n in enumerate(self.names):
+                name = self._item(n)
+                name.setFlags(Qt.ItemIsEnabled)
+                v = self.w.project.setting(n)
+                cell = self._item("none" if v is None else str(v))
+                if n in self.w.project.thermoform_settings:
+                    f = cell.font()
+                    f.setBold(True)
+                    cell.setFont(f)
+                self.table.setItem(r, 0, name)
+                self.table.setItem(r, 1, cell)
+        finally:
+            self._syncing = False
+
+    def _edited(self, item):
+        if self._syncing or item.column() != 1:
+            return
+        n = self.names[item.row()]
+        try:
+            v = parse_setting(item.text(), self.defaults[n])
+        except ValueError as exc:
+            self.w.show_message("Bad value", f"{n}: {exc}")
+            self.refresh()
+            return
+        if v != self.w.project.setting(n):
+            self.w.set_setting(n, v)
+        else:
+            self.refresh()
+
+
 class VentPanel(QWidget):
     def __init__(self, window):
         super().__init__()

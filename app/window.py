@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, Q
                                QWidget)
 
 from . import theme, undo
-from .panels import (ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
+from .panels import (AllSettingsPanel, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
                      ThermoformPanel, VentPanel)
 from .project import Placement, Project, ProjectError
 from .viewport import make_viewport
@@ -130,6 +130,8 @@ class MainWindow(QMainWindow):
         t = QTabWidget()
         t.addTab(self.thermo_panel, "Simulation")
         t.addTab(self.vent_panel, "Vents")
+        self.all_settings_panel = AllSettingsPanel(self)
+        t.addTab(self.all_settings_panel, "All inputs")
         self.workflow_stack.addWidget(t)
         h = QTabWidget()
         h.addTab(self.hydro_panel, "Simulation")

@@ -325,3 +325,22 @@ def test_drops_panel_runs_a_scene(qtbot, window):
     window.drops_panel.frames.setValue(5)
     _run_to_end(qtbot, window, window.run_current)
     assert window.viewport.sheet is not None and "vertices" in window.drops_panel.summary.text()
+
+
+def test_all_inputs_table_edits_and_bad_settings(window):
+    _load_dome(window)
+    t = window.all_settings_panel
+    row = t.names.index("pressure_pa")
+    assert t.table.item(row, 1).text() == "none"  # the pipeline's default (80 kPa)
+    t.table.item(row, 1).setText("60000")
+    assert window.project.setting("pressure_pa") == 60000.0
+    window.undo_stack.undo()
+    assert window.project.setting("pressure_pa") is None and t.table.item(row, 1).text() == "none"
+    r2 = t.names.index("mirror")
+    t.table.item(r2, 1).setText("maybe")
+    assert "mirror" in window.messages[-1][1] and window.project.setting("mirror") is False
+    t.table.item(t.names.index("dpi"), 1).setText("5")  # out of range: the pipeline's validate() says so
+    before = window.project.report
+    assert not window.run_thermoforming()
+    assert window.messages[-1][0] == "Bad settings" and "--dpi" in window.messages[-1][1]
+    assert window.project.report is before and not window.is_running()
