@@ -503,8 +503,9 @@ def _immerse(inp, slicer, frame, film, P0, status0, bvh, rep, progress, cancel, 
         step.update({key: v for key, v in info.items() if key in ("laplace_residual", "newton_iterations",
                                                                  "residual", "max_stretch_rate", "thickness_min_mm")})
         steps.append(step)
+        height = slicer.zmax - slicer.zmin
         progress(frac[0] + frac[1] * (k + 1) / len(levels),
-                 f"{label}{film.name}: depth {depth:.1f} of {slicer.zmax - slicer.zmin:.1f} mm")
+                 f"{label}{film.name}: depth {min(depth, height):.1f} of {height:.1f} mm")
     with rep.stage("landing"):
         tracked = _land(P, P_prev, status, left_step, h_all, bvh, lost_tol, P0)
     summ["h_all"] = h_all
