@@ -339,7 +339,9 @@ class Project:
         path = Path(path)
         try:
             z = zipfile.ZipFile(path)
-        except (OSError, zipfile.BadZipFile) as exc:
+        except OSError as exc:
+            raise ProjectError(f"{path}: cannot read the project ({exc.strerror or exc})") from None
+        except zipfile.BadZipFile as exc:
             raise ProjectError(f"{path}: not a fabsim project ({exc})") from None
         with z:
             try:

@@ -85,6 +85,8 @@ def test_bad_input_shows_message_and_leaves_project(window, tmp_path):
     bad_project.write_bytes(b"PK\x03\x04 truncated")
     assert not window.open_project(bad_project)
     assert "not a fabsim project" in window.messages[-1][1]
+    assert not window.open_project(tmp_path / "nowhere.fabsim")
+    assert "cannot read the project" in window.messages[-1][1]
     assert window.project.state() == before
     # a placement the loader rejects (too large for the work area): message, nothing changed
     from fabsim.app.project import Placement
@@ -132,7 +134,19 @@ def test_cancel_stops_within_a_second(qtbot, window):
     seen = []
     assert window.run_thermoforming()
     window.worker.progressed.connect(lambda f, m: seen.append(f))
+    # the UI thread keeps running while the pipeline works: a 20 ms timer's largest gap
+    from PySide6.QtCore import QTimer
+
+    ticks = []
+    timer = QTimer()
+    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    timer.start(20)
     qtbot.waitUntil(lambda: any(f > 0.06 for f in seen), timeout=60000)  # inside the loading phase
+    qtbot.wait(1500)
+    timer.stop()
+    gap = float(np.max(np.diff(ticks)))
+    print(f"largest UI-thread gap while running: {gap * 1000:.0f} ms over {len(ticks)} ticks")
+    assert len(ticks) > 20 and gap < 0.5, f"the UI thread stalled for {gap:.2f} s"
     before = window.project.state()
     assert not window.import_model(earth_dome()) and "running" in window.messages.pop()[1]
     assert window.project.state() == before
