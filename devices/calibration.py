@@ -614,9 +614,10 @@ def register_markers(points: np.ndarray, labels: np.ndarray, pyramids: list[Pyra
     results.sort(key=lambda r: -r[0])
     _, res, use = results[0]
     if res.inlier_fraction < 0.6:
-        raise CalibrationError(None, f"the pyramid markers do not fit the scan (best: {100 * res.inlier_fraction:.0f} % "
-                               f"of their points within {inlier_mm:g} mm, RMS {res.rms_mm:.2f} mm): check the markers "
-                               "file against the frame")
+        raise CalibrationError(None, f"the frame's pyramid markers are not found in the scan: the best match has "
+                               f"{100 * res.inlier_fraction:.0f} % of the scan's marker points within {inlier_mm:g} mm "
+                               "of a pyramid; check that the pyramids are in view and that the markers file matches "
+                               "the frame")
     return res.T, res, use
 
 

@@ -58,6 +58,24 @@ def test_scan_without_the_object(tmp_path):
         C.calibrate(pts, model, scan_name="scan.ply")
 
 
+def test_scan_without_markers(tmp_path):
+    model, _, _, T, _ = scene("spot", tmp_path)
+    from fabsim.devices.scan_synth import synthesize_scan
+    pts, _ = synthesize_scan(model.mesh, T, pyramids=[], eyes=ONE_VIEW, seed=1)
+    with pytest.raises(C.CalibrationError, match="pyramid markers are not found in the scan|need at least 3 of the frame's 4 pyramids"):
+        C.calibrate(pts, model)
+
+
+def test_markers_file(tmp_path):
+    f = tmp_path / "m.json"
+    f.write_text('{"units": "mm", "pyramids": [{"base_centre_mm": [0, 0, 10]}, {"base_centre_mm": [50, 0, 10]}]}')
+    with pytest.raises(InputError, match="need at least 3 pyramids"):
+        C.load_markers(f)
+    f.write_text('{"pyramids": [{"base": 1}]}')
+    with pytest.raises(InputError, match="not a markers file"):
+        C.load_markers(f)
+
+
 def test_scan_of_another_object(tmp_path):
     """A box in the scan, the dome as the model: no good fit, a clear message."""
     model_dome, *_ = scene("dome", tmp_path)
