@@ -175,22 +175,29 @@ def _log_path(args, job: str) -> Path:
 def _run_job(job, args) -> int:
     """Run in a worker thread so Ctrl-C becomes a stop request (the job stops the machine)."""
     out = {}
+    done = threading.Event()
 
     def work():
         try:
             out["result"] = job.run()
         except BaseException as exc:  # InputError from preflight, or a bug
             out["error"] = exc
+        finally:
+            done.set()
 
+    # (an Event, not Thread.join: a join interrupted by Ctrl-C can leave the
+    # thread looking finished in CPython 3.11)
     th = threading.Thread(target=work, name="device-job")
     th.start()
     interrupted = False
-    while th.is_alive():
+    while True:
         try:
-            th.join(0.1)
+            if done.wait(0.1):
+                break
         except KeyboardInterrupt:
             interrupted = True
             job.stop.set()
+    th.join()
     if "error" in out:
         raise out["error"]
     r = out["result"]

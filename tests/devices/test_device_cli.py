@@ -39,3 +39,45 @@ def test_bad_input_one_line_nothing_written(tmp_path):
         assert r.returncode == 2, (args, r.stderr)
         assert r.stderr.count("\n") == 1 and msg in r.stderr, (args, r.stderr)
         assert not (tmp_path / "out").exists()
+
+
+def _start_dip(tmp_path, log):
+    import os
+    return subprocess.Popen([sys.executable, "-m", "fabsim", "device", "dip", "--emulate", "--depth", "20",
+                             "--activation", "600", "--time-scale", "20", "--log", str(log)], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+
+
+def _wait_for(path, text, timeout=30):
+    import time
+    end = time.time() + timeout
+    while time.time() < end:
+        if path.exists() and text in path.read_text():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{text} never appeared in {path}")
+
+
+def test_ctrl_c_stops_the_job_and_keeps_the_log(tmp_path):
+    import signal
+    log = tmp_path / "dip.jsonl"
+    p = _start_dip(tmp_path, log)
+    _wait_for(tmp_path / "dip.jsonl.partial", '"wait activation"')
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err
+    recs = [json.loads(x) for x in log.read_text().splitlines()]
+    assert recs[-1]["status"] == "stopped" and "stop pressed during wait activation" in recs[-1]["message"]
+    assert any(x["event"] == "safe_stop" for x in recs)
+
+
+def test_killed_process_leaves_a_readable_partial_log(tmp_path):
+    log = tmp_path / "dip.jsonl"
+    p = _start_dip(tmp_path, log)
+    part = tmp_path / "dip.jsonl.partial"
+    _wait_for(part, '"wait activation"')
+    p.kill()
+    p.communicate(timeout=30)
+    recs = [json.loads(x) for x in part.read_text().splitlines()]     # every line complete
+    assert [x["step"] for x in recs if x["event"] == "step"][-1] == "wait activation"
+    assert not log.exists()
