@@ -182,7 +182,9 @@ class ViscousFilm:
         self.state = _State(Xn, F, U, R, h0, mesh.marker == 0)
         s = stretch_from_rest(R, Xn, F)
         An = _tri_area(Xn, F)
+        # (rest areas ~0 come from film next to Γs that the moved mesh did not
+        # cover and took its nearest vertex's state: no thickness to report)
         h_new = h0_t * A0 / np.maximum(np.abs(An), 1e-300)
         return U, {"newton_iterations": int(iters), "residual": float(g_rel), "converged": bool(conv),
                    "max_stretch_rate": float(np.nanmax(s) - 1.0) if np.isfinite(s).any() else 0.0,
-                   "thickness_min_mm": float(h_new.min()), "inverted_triangles": int(np.count_nonzero(An <= 0))}
+                   "thickness_min_mm": float(h_new[A0 > 1e-9 * max(float(A0.max()), 1e-300)].min()), "inverted_triangles": int(np.count_nonzero(An <= 0))}

@@ -450,7 +450,7 @@ def _immerse(inp, slicer, frame, film, P0, status0, bvh, rep, progress, cancel, 
     steps = []
     summ = {"max_residual": 0.0, "bounded_pts": 0, "total_pts": 0, "first_bound": None, "theta_max_seen": 0.0,
             "last_area": 0.0, "tri_counts": [], "newton_iterations": 0, "newton_not_converged": 0,
-            "max_local_stretch_rate": 0.0, "thickness_min_mm": None}
+            "max_local_stretch_rate": 0.0, "thickness_min_mm": None, "inverted_steps": 0, "boundary_move_max_mm": 0.0}
     lost_tol = 2.0 * inp.contour_edge_mm
     for k, h in enumerate(levels):
         if cancel and cancel():
@@ -476,6 +476,9 @@ def _immerse(inp, slicer, frame, film, P0, status0, bvh, rep, progress, cancel, 
         summ["newton_not_converged"] += int(not info.get("converged", True))
         if "max_stretch_rate" in info:
             summ["max_local_stretch_rate"] = max(summ["max_local_stretch_rate"], info["max_stretch_rate"])
+        summ["inverted_steps"] += int(info.get("inverted_triangles", 0) > 0)
+        if len(U) and dt > 0 and film.name == "viscous" and sec.loops:
+            summ["boundary_move_max_mm"] = max(summ["boundary_move_max_mm"], float(np.abs(values).max()) * dt)
         if "thickness_min_mm" in info:
             t = info["thickness_min_mm"]
             summ["thickness_min_mm"] = t if summ["thickness_min_mm"] is None else min(summ["thickness_min_mm"], t)
@@ -834,6 +837,8 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
     else:
         err["newton_iterations_total"] = summ["newton_iterations"]
         err["newton_steps_not_converged"] = summ["newton_not_converged"]
+        err["steps_with_inverted_triangles"] = summ["inverted_steps"]
+        err["boundary_move_per_step_max_mm"] = summ["boundary_move_max_mm"]
     rep.set("error", err)
     rep.update("timings_s", {"simulation_loop": sim_time})
     if summ["first_bound"] is not None:
@@ -850,6 +855,10 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
         rep.warn(f"max film stretch σ1 = {stretch_stats['max']:.2f} (stretch rate {stretch_stats['max_rate']:.2f}) "
                  f"exceeds the rate {STOKES_STRETCH_LIMIT} up to which the thesis trusts the Stokes model "
                  "(§3.3.5.2); --film-model viscous or auto would be more accurate there")
+    if summ["inverted_steps"] and summ["boundary_move_max_mm"] > inp.contour_edge_mm:
+        rep.warn(f"the contact line pulled the viscous film by up to {summ['boundary_move_max_mm']:.2f} mm in one "
+                 f"step, more than the {inp.contour_edge_mm:g} mm film triangles next to it: triangles inverted in "
+                 f"{summ['inverted_steps']} steps; a smaller --depth-step keeps the viscous sheet well resolved")
     if summ["newton_not_converged"]:
         rep.warn(f"the viscous step's Newton solve stopped short of its tolerance in {summ['newton_not_converged']} "
                  "steps (kept; see error.newton_*)")
