@@ -147,7 +147,10 @@ def meridian_shift(a, b) -> dict:
 
 
 def _details(rep: dict, threads) -> dict:
-    return {"timings_s": rep["timings_s"], "film_triangles": rep["mesh"]["film_triangles"],
+    # simulation_loop spans several stages: kept apart so the stage split adds up
+    t = {k: v for k, v in rep["timings_s"].items() if k != "simulation_loop"}
+    return {"timings_s": t, "simulation_loop_s": rep["timings_s"].get("simulation_loop"),
+            "film_triangles": rep["mesh"]["film_triangles"],
             "pixels": rep["mesh"]["pixels"], "steps": rep["dip"]["steps"], "threads": threads,
             "film_model": rep["film_model"], "pixel_map": rep.get("pixel_map")}
 
@@ -247,6 +250,7 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
     cfg = config or (QUICK if quick else FULL)
     if threads:
         _core.set_num_threads(int(threads))
+    threads = _core.get_num_threads()
     pts = []
     parts = [("annulus", lambda p: _annulus(cfg, threads)),
              ("sphere refinement", lambda p: _sphere_refinement(cfg, threads, p)),
