@@ -260,3 +260,45 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
         pts += fn(lambda f, m, i=i: progress((i + min(max(f, 0.0), 1.0)) / len(parts), m))
     progress(1.0, "hydrographics done")
     return pts
+
+
+def markdown(points: list[dict]) -> str:
+    """The generic tables (sim/bench.py) plus what they cannot show: the
+    southern half, the two finest levels, the pixel map's own cost, the targets."""
+    from .bench import generic_markdown
+
+    out = [generic_markdown(points)]
+    sph = [p for p in points if p["case"] == "sphere_refinement"]
+    if len(sph) >= 2:
+        out += ["", "Sphere refinement, meridional shift of the landing points (mm) against the finest level:", "",
+                "| level | north max | north p99 | south max | south p99 |", "|---|---|---|---|---|"]
+        for p in sph[:-1]:
+            s = p["details"]["meridian_shift_vs_finest"]
+            out.append(f"| {p['label']} | {s['north']['max_mm']:.2f} | {s['north']['p99_mm']:.2f} | "
+                       f"{s.get('south', {}).get('max_mm', float('nan')):.2f} | "
+                       f"{s.get('south', {}).get('p99_mm', float('nan')):.2f} |")
+        s = sph[-2]["details"]["meridian_shift_vs_finest"]
+        out += ["", f"Between the two finest levels the latitude lines move {s['north']['max_mm']:.2f} mm on the "
+                f"northern half (issue 4: < 0.5 mm) and {s['south']['max_mm']:.2f} mm on the southern half."]
+    lat = [p for p in points if p["case"] == "pixel_map" and p["label"] == "lattice"]
+    per = [p for p in points if p["case"] == "pixel_map" and p["label"] == "particles"]
+    if lat and per:
+        d = lat[0]["details"]
+        out += ["", f"Pixel map at {lat[0]['parameters']['dpi']} dpi: the lattice map costs "
+                f"{d['pixel_map_cost_s']:.2f} s on top of the film simulation, one particle per pixel "
+                f"{per[0]['details']['pixel_map_cost_s']:.2f} s; landing points differ by median "
+                f"{d['difference_mm']['median']:.4f} mm, p99 {d['difference_mm']['p99']:.3f} mm, max "
+                f"{d['difference_mm']['max']:.3f} mm ({d['pixels_landed_differently']} of {d['pixels_landed']} "
+                "pixels landed differently)."]
+    for p in (p for p in points if p["case"] == "speed_sphere"):
+        d = p["details"]
+        ok = "meets" if p["runtime_s"] <= d["target_s"] else "misses"
+        line = f"Sphere, {p['label']}: {p['runtime_s']:.1f} s ({ok} the {d['target_s']:g} s target"
+        line += f", {d['threads']} threads)."
+        if "meridian_shift_vs_stokes" in d:
+            m = d["meridian_shift_vs_stokes"]
+            line += (f" Against Stokes the landing points move {m['north']['median_mm']:.2f} mm (median; max "
+                     f"{m['north']['max_mm']:.2f}) on the northern half, {m['south']['median_mm']:.2f} mm (max "
+                     f"{m['south']['max_mm']:.2f}) on the southern half.")
+        out += ["", line]
+    return "\n".join(out)

@@ -36,3 +36,5 @@ def test_tiny_bench(tmp_path):
     vis = [p for p in pts if p["case"] == "speed_sphere" and p["parameters"]["film_model"] == "viscous"][0]
     assert vis["details"]["film_model"]["used"] == "viscous"
     assert "north" in vis["details"]["meridian_shift_vs_stokes"]
+    md = bh.markdown(pts)
+    assert "southern half" in md and "Pixel map at 10 dpi" in md and "target" in md
