@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGroupBox,
                                QHBoxLayout, QLabel, QLineEdit, QListWidget, QPlainTextEdit, QPushButton,
@@ -483,14 +483,25 @@ class HydroPanel(QWidget):
         self.model = QComboBox()
         self.model.addItems(["stokes", "viscous", "auto"])
         form.addRow("Film model", self.model)
+        # the model's pose in the film frame (HydrographInputs.pose: RX,RY,RZ deg, TX,TY,TZ mm)
+        self.rot = [_spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
+        self.tr = [_spin(-500, 500, 0, 1, 1, " mm") for _ in range(3)]
+        for label, spins in (("Pose rotate X,Y,Z", self.rot), ("Pose offset X,Y,Z", self.tr)):
+            row = QHBoxLayout()
+            for sp in spins:
+                row.addWidget(sp)
+            form.addRow(label, row)
         lay.addLayout(form)
-        self.run_button = QPushButton("Run hydrographic printing")
+        self.run_button = QPushButton("Run hydrographic printing (F5)")
         self.run_button.clicked.connect(lambda: self.w.run_hydrographics())
         lay.addWidget(self.run_button)
         self.summary = QLabel("")
         self.summary.setWordWrap(True)
         lay.addWidget(self.summary)
         lay.addStretch(1)
+
+    def pose(self) -> tuple:
+        return tuple(sp.value() for sp in self.rot + self.tr)
 
 
 class DropsPanel(QWidget):

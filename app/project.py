@@ -39,7 +39,7 @@ import shutil
 import tempfile
 import time
 import zipfile
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable
 

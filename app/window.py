@@ -16,8 +16,7 @@ import numpy as np
 from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QIcon, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
-                               QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar, QVBoxLayout,
-                               QWidget)
+                               QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar)
 
 from . import theme, undo
 from .panels import (AllSettingsPanel, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
@@ -526,6 +525,7 @@ class MainWindow(QMainWindow):
         try:
             inputs = HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
                                       scale=p.placement.scale, dpi=self.hydro_panel.dpi.value(),
+                                      pose=self.hydro_panel.pose(),
                                       film_model=self.hydro_panel.model.currentText(), preview=False)
             inputs.validate()
         except (FabsimError, TypeError) as exc:
@@ -664,10 +664,9 @@ class MainWindow(QMainWindow):
         return True
 
     def _add_recent(self, path: str):
-        s = settings()
-        rec = [r for r in (s.value("recent") or []) if r != path] if isinstance(s.value("recent"), list) else []
+        rec = [r for r in self.recent_files() if r != path]
         rec.insert(0, path)
-        s.setValue("recent", rec[:MAX_RECENT])
+        settings().setValue("recent", rec[:MAX_RECENT])
         self._refresh_recent()
 
     def recent_files(self) -> list[str]:
