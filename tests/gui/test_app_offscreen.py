@@ -67,6 +67,25 @@ def test_import_bundled_model_shows_findings(window):
     assert window.project.dirty and window.windowTitle().startswith("untitled *")
 
 
+def test_import_mesh_with_a_texture_file_and_units(window):
+    """Spot (OBJ with UVs, no MTL): the texture chosen in the panel, units cm, scale 5 → 50 mm units."""
+    from fabsim.resources import model_path
+
+    p = window.import_panel
+    p.model_edit.setText(str(model_path("spot", "spot_triangulated.obj")))
+    p.texture_edit.setText(str(model_path("spot", "spot_texture.png")))
+    p.units.setCurrentText("cm")
+    p.scale.setValue(5.0)
+    p.rot[2].setValue(90.0)
+    p.load_clicked()
+    m = window.project.mold
+    assert not window.messages and m is not None
+    assert m.colour_source == "uv-texture" and m.texture.shape == (1024, 1024, 3)
+    ext = m.vertices.max(0) - m.vertices.min(0)
+    assert ext[0] == pytest.approx(84.5, abs=0.5) and ext[1] == pytest.approx(47.2, abs=0.5)  # turned 90° about z
+    assert window.project.placement.units == "cm" and "spot_texture.png" in window.project.state()["texture"]
+
+
 def test_bad_input_shows_message_and_leaves_project(window, tmp_path):
     _load_dome(window)
     window.add_vent(window.project.mold.vertices[np.argmax(window.project.mold.vertices[:, 2])])
