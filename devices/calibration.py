@@ -524,7 +524,16 @@ def _remove_plane(p: np.ndarray, tol: float, min_share: float = 0.15, trials: in
 
 
 def register_object(points: np.ndarray, model: SurfaceModel, labels: np.ndarray, candidates: list[int],
-                    inlier_mm: float, eye: np.ndarray | None = None, n_coarse: int = 300) -> list[Fit]:
+                    inlier_mm: float, eye: np.ndarray | None = None, n_coarse: int = 300,
+                    good_inliers: float = 0.9, partial_inliers: float = 0.45) -> list[Fit]:
+    """Global search then fine ICP per candidate cluster. Round 1 starts each
+    rotation with the cluster's centroid on the model's (camera-facing)
+    centroid; when the best fit explains between `partial_inliers` and
+    `good_inliers` of the cluster (a part matches: a cropped or occluded view,
+    whose centroid is far from the model's; below that it is not the object,
+    measured: 0.40 for a box against the dome model), round 2 retries
+    every rotation from six shifted positions (on fewer points) (± a quarter of the model's size
+    along its principal axes)."""
     rng = np.random.default_rng(0)
     rots = rotation_candidates()
     fits = []
@@ -533,39 +542,48 @@ def register_object(points: np.ndarray, model: SurfaceModel, labels: np.ndarray,
     coarse = SurfaceModel(model.name, model.points[::k], model.normals[::k])
     step_coarse = max(1, len(coarse.points) // 400)
     step_full = max(1, len(model.points) // 4000)
+    Vm = pca_frame(model.points)
+    shifts = [np.zeros(3)] + [sg * 0.25 * model.diameter * Vm[:, a] for a in range(3) for sg in (1, -1)]
     for lab in candidates:
         cl = points[labels == lab]
         tree = cKDTree(cl)
         sub = cl[rng.choice(len(cl), min(len(cl), n_coarse), replace=False)]
         cc = cl.mean(0)
-        Vs, Vm = pca_frame(cl), pca_frame(model.points)
+        Vs = pca_frame(cl)
         starts = []
         for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
             Vs2 = Vs * np.array([sx, sy, sx * sy])
             starts.append(Vm @ Vs2.T)              # scan -> model rotation
         starts += list(rots)
-        scored = []
-        for R in starts:
-            m0 = mc
-            if eye is not None:
-                # a partial view shows the side facing the camera: start with
-                # its centroid on the centroid of the model's facing side
-                dirm = R @ (eye - cc)
-                facing = coarse.normals @ dirm > 0
-                if facing.sum() > 10:
-                    m0 = coarse.points[facing].mean(0)
-            T0 = rigid(R, m0 - R @ cc)
-            res = robust_icp(sub, coarse, T0, iters=10, max_dist=0.25 * model.diameter + 5, inlier_mm=2 * inlier_mm,
-                             sigma_floor=0.5, eye=eye, scan_tree=tree, model_step=step_coarse)
-            scored.append((res.score, res.T))
-        scored.sort(key=lambda s: -s[0])
         full = cl if len(cl) <= 4000 else cl[rng.choice(len(cl), 4000, replace=False)]
-        for _, T in scored[:2]:
-            res = robust_icp(full, model, T, iters=30, max_dist=10.0, inlier_mm=inlier_mm, eye=eye, scan_tree=tree,
-                             model_step=step_full)
-            res = robust_icp(full, model, res.T, iters=20, max_dist=4 * inlier_mm, inlier_mm=inlier_mm, eye=eye,
-                             scan_tree=tree, model_step=step_full)
-            fits.append(Fit(inv(res.T), res, lab, len(cl)))
+        for rnd, offs in enumerate((shifts[:1], shifts[1:])):
+            sub_r = sub if rnd == 0 else sub[:120]     # round 2: 6x the starts, cheaper each
+            scored = []
+            for R in starts:
+                m0 = mc
+                if eye is not None:
+                    # a partial view shows the side facing the camera: start with
+                    # its centroid on the centroid of the model's facing side
+                    dirm = R @ (eye - cc)
+                    facing = coarse.normals @ dirm > 0
+                    if facing.sum() > 10:
+                        m0 = coarse.points[facing].mean(0)
+                for off in offs:
+                    T0 = rigid(R, m0 + off - R @ cc)
+                    res = robust_icp(sub_r, coarse, T0, iters=10 if rnd == 0 else 6, max_dist=0.25 * model.diameter + 5,
+                                     inlier_mm=2 * inlier_mm, sigma_floor=0.5, eye=eye, scan_tree=tree,
+                                     model_step=step_coarse)
+                    scored.append((res.score, res.T))
+            scored.sort(key=lambda s: -s[0])
+            for _, T in scored[:2]:
+                res = robust_icp(full, model, T, iters=30, max_dist=10.0, inlier_mm=inlier_mm, eye=eye,
+                                 scan_tree=tree, model_step=step_full)
+                res = robust_icp(full, model, res.T, iters=20, max_dist=4 * inlier_mm, inlier_mm=inlier_mm, eye=eye,
+                                 scan_tree=tree, model_step=step_full)
+                fits.append(Fit(inv(res.T), res, lab, len(cl)))
+            best = max(f.icp.inlier_fraction for f in fits if f.cluster == lab)
+            if best >= good_inliers or best < partial_inliers:
+                break
     fits.sort(key=lambda f: -f.icp.score)
     return fits
 

@@ -41,6 +41,19 @@ def test_spot_single_view(tmp_path):
     assert not res["warnings"]
 
 
+def test_spot_cropped_partial_view(tmp_path):
+    """One view with the object's half x < 10 mm cut off (within 60 mm of its
+    axis): the first search round explains half the points, the second (shifted
+    starts) finds the pose."""
+    def crop(p):
+        near = np.linalg.norm(p[:, :2] - [10.0, -15.0], axis=1) < 60
+        return ~near | (p[:, 0] > 10.0)
+    model, _, _, T, pts = scene("spot", tmp_path, euler=(100.0, 15.0, -60.0), eyes=ONE_VIEW, seed=2, crop=crop)
+    res = C.calibrate(pts, model)
+    e_t, e_r = errors(model, T, np.array(res["matrix"]))
+    assert e_t <= 1.5 and e_r <= 1.0
+
+
 def test_box_cropped_partial_view(tmp_path):
     """One view and a third of the box cut off the scan (a clamp in the way)."""
     def crop(p):
