@@ -36,20 +36,29 @@ def run(args) -> int:
         from .xvfb import start_xvfb, xvfb_available
 
         if args.screenshot and xvfb_available():
-            # it ends by itself when this process (its only client) disconnects at exit
             xvfb, display = start_xvfb(exit_with_last_client=True)
             os.environ["DISPLAY"] = display
         else:
             sys.stderr.write("fabsim gui: error: no display (set DISPLAY, or run under xvfb-run -a)\n")
             return 2
     try:
-        return _run(args)
+        rc = _run(args)
     except BaseException:
         if xvfb is not None:
             from .xvfb import stop_xvfb
 
             stop_xvfb(xvfb)
         raise
+    if xvfb is not None:
+        # our own display: stop (and reap) it, then leave without Qt's teardown, which
+        # would report the closed X connection; the PNG and the settings are written
+        from .xvfb import stop_xvfb
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        stop_xvfb(xvfb)
+        os._exit(rc)
+    return rc
 
 
 def _run(args) -> int:

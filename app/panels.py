@@ -290,11 +290,17 @@ class AllSettingsPanel(QWidget):
         self.table.horizontalHeader().setSectionResizeMode(0, QHeaderView.ResizeToContents)
         self.table.horizontalHeader().setStretchLastSection(True)
         self.table.verticalHeader().hide()
+        self.table.setMinimumWidth(120)
         lay.addWidget(self.table)
         self._syncing = False
         self.table.itemChanged.connect(self._edited)
         window.project.settings_changed.connect(lambda n: self.refresh())
         self.refresh()
+
+    def sizeHint(self):
+        from PySide6.QtCore import QSize
+
+        return QSize(280, 400)  # the table scrolls; it must not widen the workflow dock
 
     def refresh(self):
         self._syncing = True
@@ -484,9 +490,9 @@ class HydroPanel(QWidget):
         self.model.addItems(["stokes", "viscous", "auto"])
         form.addRow("Film model", self.model)
         # the model's pose in the film frame (HydrographInputs.pose: RX,RY,RZ deg, TX,TY,TZ mm)
-        self.rot = [_spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
-        self.tr = [_spin(-500, 500, 0, 1, 1, " mm") for _ in range(3)]
-        for label, spins in (("Pose rotate X,Y,Z", self.rot), ("Pose offset X,Y,Z", self.tr)):
+        self.rot = [_spin(-360, 360, 0, 5, 0) for _ in range(3)]
+        self.tr = [_spin(-500, 500, 0, 1, 1) for _ in range(3)]
+        for label, spins in (("Pose R (°)", self.rot), ("Pose T (mm)", self.tr)):
             row = QHBoxLayout()
             for sp in spins:
                 row.addWidget(sp)

@@ -147,8 +147,7 @@ class MainWindow(QMainWindow):
         self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
         self.tabifyDockWidget(self.docks["plots"], self.docks["artist"])
         self.tabifyDockWidget(self.docks["artist"], self.docks["log"])
-        self.resizeDocks([self.docks["log"]], [160], Qt.Vertical)
-        self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 330], Qt.Horizontal)
+        self._default_sizes_pending = True
 
         self.progress = QProgressBar()
         self.progress.setRange(0, 1000)
@@ -180,8 +179,19 @@ class MainWindow(QMainWindow):
                 self.restoreGeometry(geo)
             if isinstance(st, QByteArray):
                 self.restoreState(st)
+                self._default_sizes_pending = False
         self._update_title()
         self.log("fabsim ready")
+
+    def showEvent(self, ev):
+        super().showEvent(ev)
+        if self._default_sizes_pending:  # first show without a remembered layout: the viewport gets the room
+            self._default_sizes_pending = False
+            QTimer.singleShot(0, self._default_dock_sizes)
+
+    def _default_dock_sizes(self):
+        self.resizeDocks([self.docks["log"]], [170], Qt.Vertical)
+        self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 320], Qt.Horizontal)
 
     # ------------------------------------------------------------------ setup
     def _dock(self, key, title, widget, area):
