@@ -202,7 +202,8 @@ def _pixel_map(cfg: BenchConfig, threads, progress) -> list[dict]:
         t = rep["timings_s"]
         det = _details(rep, threads)
         # what the map costs on top of the film simulation
-        det["pixel_map_cost_s"] = (t.get("pixel_map", 0.0) + t.get("pattern", 0.0) if method == "lattice"
+        det["pixel_map_cost_s"] = (t.get("lattice_replay", 0.0) + t.get("pixel_map", 0.0) + t.get("pattern", 0.0)
+                                   if method == "lattice"
                                    else t.get("particles", 0.0) + t.get("landing", 0.0) + t.get("pattern", 0.0))
         if method == "lattice":
             det.update({"difference_mm": {"median": float(np.median(d)), "p99": float(np.percentile(d, 99)),

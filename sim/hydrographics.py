@@ -64,6 +64,12 @@ INK_MM_PER_UNIT = 0.05
 FILM_MODELS = ("stokes", "viscous", "auto")
 # the lattice tracked during the simulation is this much coarser than the map's
 COARSE_FACTOR = 4
+# own particles of torn lattice triangles start from the lattice's state at the
+# last checkpoint (every LATTICE_CHECKPOINT steps) before the triangle deformed
+# by more than this edge ratio
+LATTICE_CHECKPOINT = 8
+LATTICE_START_DISTORTION = 1.5
+WAITING = 5  # particle status: not started yet (skipped by the core)
 PIXEL_MAPS = ("lattice", "particles")
 
 
@@ -404,20 +410,113 @@ class Tracked:
     bary: np.ndarray         # (k,3)
     lost: int = 0
     landing_gap_mm: float = 0.0
+    left_step: np.ndarray | None = None
+    checkpoints: dict | None = None
 
 
-def _track(history, h_all, P0, status0, bvh, lost_tol, cancel=None) -> Tracked:
-    """Move particles P0 through a recorded flow (list of (V2, F, U, dt)) and land them."""
+def _track(history, h_all, P0, status0, bvh, lost_tol, cancel=None, start=None, checkpoint_every=0) -> Tracked:
+    """Move particles through a recorded flow (list of (V2, F, U, dt)) and land them.
+
+    P0 (k,2): positions at each particle's start step `start` (k,) (default 0:
+    the film at rest). checkpoint_every K > 0: keep every particle's position at
+    the start of steps 0, K, 2K, ... in Tracked.checkpoints.
+    """
     P = np.array(P0, dtype=np.float64, order="C")
     P_prev = P.copy()
     status = np.array(status0, dtype=np.uint8)
+    waiting = None
+    if start is not None and np.any(start > 0):
+        start = np.asarray(start)
+        waiting = (start > 0) & (status == FLOATING)
+        status[waiting] = WAITING  # skipped by the core until their step comes
     left_step = np.full(len(P), -1, dtype=np.int32)
+    checkpoints = {}
+    # nothing moves before the earliest start (each step rebuilds a point-location grid)
+    k_first = int(start[status != LOST].min()) if start is not None and np.any(status != LOST) else 0
     for k, (V2, F, U, dt) in enumerate(history):
+        if k < k_first and not checkpoint_every:
+            continue
+        if waiting is not None:
+            go = waiting & (start == k)
+            if go.any():
+                status[go] = FLOATING
+                waiting &= ~go
+        if checkpoint_every and k % checkpoint_every == 0:
+            checkpoints[k] = P.copy()
         left = np.asarray(_core.advect_film_particles(V2, F, U, P, P_prev, status, dt))
         left_step[left] = k
         if cancel and cancel():
             raise Cancelled("cancelled")
-    return _land(P, P_prev, status, left_step, h_all, bvh, lost_tol, P0)
+    tr = _land(P, P_prev, status, left_step, h_all, bvh, lost_tol, P0)
+    tr.left_step = left_step
+    tr.checkpoints = checkpoints
+    return tr
+
+
+def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """z of the cross product of (k,2) vectors."""
+    return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+
+def _own_particle_starts(need, grid, lat, active, tra, n_nodes, every):
+    """Start step and position of the own particle of each flagged pixel.
+
+    Before the first corner of its lattice triangle reaches Γs the triangle is
+    still whole and moves smoothly: the pixel's particle is placed by its
+    barycentric weights in the corners' positions at the latest checkpoint at
+    which every corner was still floating and the triangle had not deformed by
+    more than LATTICE_START_DISTORTION (edge ratio, no flip), and moved on from
+    there; triangles with a corner that was not tracked start at rest.
+    """
+    cols = grid.cols
+    c, r = need % cols, need // cols
+    x = grid.origin[0] + (c + 0.5) * grid.px
+    y = grid.origin[1] + (r + 0.5) * grid.px
+    gx, gy = (x - lat.x0) / lat.sx, (y - lat.y0) / lat.sy
+    i = np.clip(np.floor(gx).astype(np.int64), 0, lat.nx - 2)
+    j = np.clip(np.floor(gy).astype(np.int64), 0, lat.ny - 2)
+    fx, fy = gx - i, gy - j
+    a = j * lat.nx + i
+    b, d = a + 1, a + lat.nx
+    e = d + 1
+    low = fx + fy <= 1.0
+    corners = np.stack([np.where(low, a, e), np.where(low, b, d), np.where(low, d, b)], axis=1)
+    w = np.stack([np.where(low, 1 - fx - fy, fx + fy - 1), np.where(low, fx, 1 - fx), np.where(low, fy, 1 - fy)],
+                 axis=1)
+    act = np.full(n_nodes, -1, dtype=np.int64)
+    act[active] = np.arange(len(active))
+    ca = act[corners]
+    known = np.all(ca >= 0, axis=1)
+    ls = np.where(ca >= 0, tra.left_step[np.maximum(ca, 0)], -1).astype(np.int64)
+    ls = np.where(ls < 0, np.iinfo(np.int64).max, ls)  # never left
+    first = ls.min(axis=1)
+    start = np.zeros(len(need), dtype=np.int64)
+    pos = grid.centres(need)
+    rest = lat.points()[corners]                      # (k,3,2)
+    r01 = np.linalg.norm(rest[:, 1] - rest[:, 0], axis=1)
+    r02 = np.linalg.norm(rest[:, 2] - rest[:, 0], axis=1)
+    r12 = np.linalg.norm(rest[:, 2] - rest[:, 1], axis=1)
+    rest_area = _cross2(rest[:, 1] - rest[:, 0], rest[:, 2] - rest[:, 0])
+    todo = known.copy()
+    for k in sorted(tra.checkpoints, reverse=True):
+        if k == 0 or not todo.any():
+            continue
+        cand = todo & (first > k)
+        if not cand.any():
+            continue
+        X = tra.checkpoints[k][ca[cand]]                 # (q,3,2)
+        e01 = np.linalg.norm(X[:, 1] - X[:, 0], axis=1) / r01[cand]
+        e02 = np.linalg.norm(X[:, 2] - X[:, 0], axis=1) / r02[cand]
+        e12 = np.linalg.norm(X[:, 2] - X[:, 1], axis=1) / r12[cand]
+        ar = _cross2(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]) / rest_area[cand]
+        lim = LATTICE_START_DISTORTION
+        ok = ((np.maximum.reduce([e01, e02, e12]) <= lim) & (np.minimum.reduce([e01, e02, e12]) >= 1 / lim)
+              & (ar > 0))
+        idx = np.flatnonzero(cand)[ok]
+        start[idx] = k
+        pos[idx] = np.einsum("qc,qcd->qd", w[idx], X[ok])
+        todo[idx] = False
+    return start, pos
 
 
 def _land(P, P_prev, status, left_step, h_all, bvh, lost_tol, P0) -> Tracked:
@@ -581,14 +680,15 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
         stc = np.where(frame.contains(Pc), FLOATING, LOST).astype(np.uint8)
         trc, history, steps, summ = _immerse(inp, slicer, frame, film, Pc, stc, bvh, rep, progress, cancel, True,
                                              frac, label)
-        with rep.stage("particles"):
+        with rep.stage("lattice_replay"):
             from scipy.ndimage import binary_dilation
 
             reach = binary_dilation((trc.status == LANDED).reshape(coarse.ny, coarse.nx), iterations=2)
             ci = np.clip(np.rint((P0[:, 0] - coarse.x0) / coarse.sx).astype(np.int64), 0, coarse.nx - 1)
             cj = np.clip(np.rint((P0[:, 1] - coarse.y0) / coarse.sy).astype(np.int64), 0, coarse.ny - 1)
             active = np.flatnonzero(reach[cj, ci] & (st0 == FLOATING))
-            tra = _track(history, summ["h_all"], P0[active], st0[active], bvh, summ["lost_tol"], cancel)
+            tra = _track(history, summ["h_all"], P0[active], st0[active], bvh, summ["lost_tol"], cancel,
+                         checkpoint_every=LATTICE_CHECKPOINT)
             n0 = len(P0)
             tr = Tracked(start=P0, status=st0.copy(), point=np.full((n0, 3), np.nan),
                          face=np.full(n0, -1, dtype=np.int32), bary=np.zeros((n0, 3)), lost=tra.lost,
@@ -604,9 +704,9 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
             t0 = time.perf_counter()
             lost_px, gap_px = 0, 0.0
             if len(need):
-                Pn = grid.centres(need)
-                stn = np.where(frame.contains(Pn), FLOATING, LOST).astype(np.uint8)
-                trn = _track(history, summ["h_all"], Pn, stn, bvh, summ["lost_tol"], cancel)
+                stn = np.where(frame.contains(grid.centres(need)), FLOATING, LOST).astype(np.uint8)
+                k0, Pn = _own_particle_starts(need, grid, lat, active, tra, len(P0), LATTICE_CHECKPOINT)
+                trn = _track(history, summ["h_all"], Pn, stn, bvh, summ["lost_tol"], cancel, start=k0)
                 status[need] = trn.status
                 point[need] = trn.point
                 face[need] = trn.face
