@@ -51,7 +51,10 @@ def test_watchdog_switches_outputs_off(bath):
     emu, ctl = bath
     ctl.heater(True)
     ctl.vacuum(True)
-    time.sleep(0.15)                        # 15 s simulated without a command (WD 10 s)
+    time.sleep(0.12)                        # 12 s simulated without a command (WD 10 s)
+    end = time.perf_counter() + 1.0
+    while (emu.vac or emu.heat_enabled) and time.perf_counter() < end:
+        time.sleep(0.01)
     assert not emu.vac and not emu.heat_enabled
     assert "! WATCHDOG" in ctl.events
 

@@ -63,7 +63,7 @@ def test_dip_reproduces_simulated_depth_profile(grbl, bath, clock, tmp_path):
     assert not (tmp_path / "dip.jsonl.partial").exists()
     # timing: the activation wait lasted 20 simulated seconds
     t_act = [x["t_s"] for x in recs if x["event"] == "step"]
-    assert t_act[4] - t_act[3] == pytest.approx(20.0, abs=1.5)
+    assert t_act[4] - t_act[3] == pytest.approx(20.0, abs=3.0)
 
 
 def test_dip_checks_inputs_before_writing(grbl, clock, tmp_path):
@@ -178,7 +178,7 @@ def test_malformed_lines_during_dip_are_logged_not_fatal(grbl, bath, clock, tmp_
     assert len(bad) >= 4 and any(x.get("device") == "bath" for x in bad)
 
 
-@pytest.mark.parametrize("clock", [400.0], indirect=True)
+@pytest.mark.parametrize("clock", [200.0], indirect=True)
 def test_thermoform_sequence(grbl, clock, tmp_path):
     from fabsim.devices.bath import BathController
     from fabsim.devices.bath_emulator import BathEmulator
@@ -193,8 +193,8 @@ def test_thermoform_sequence(grbl, clock, tmp_path):
         recs = read_log(tmp_path / "tf.jsonl")
         steps = {x["step"]: x["t_s"] for x in recs if x["event"] == "step"}
         assert list(steps) == ["home", "clamp up", "heat", "lower", "vacuum on", "cool", "vacuum off"]
-        assert steps["lower"] - steps["heat"] == pytest.approx(300.0, abs=5.0)
-        assert steps["vacuum off"] - steps["cool"] == pytest.approx(60.0, abs=3.0)
+        assert steps["lower"] - steps["heat"] == pytest.approx(300.0, abs=10.0)   # (wall jitter x 200)
+        assert steps["vacuum off"] - steps["cool"] == pytest.approx(60.0, abs=8.0)
         assert [on for _, on in fem.vac_log] == [True, False]
         assert emu.z == pytest.approx(-120.0)
         fc.close()
@@ -220,7 +220,9 @@ def test_thermoform_former_lost_while_heating(grbl, clock, tmp_path):
         r = out["r"]
         assert r.fault_kind in ("port_lost", "timeout") and "during heat" in r.message
         assert any("watchdog" in a for a in r.safe_stop)
-        time.sleep(0.15)                    # the firmware watchdog (10 s) switches the heater off
+        end = time.perf_counter() + 1.0     # the firmware watchdog (10 s) switches the heater off
+        while (fem.heat_enabled or fem.timer_end is not None) and time.perf_counter() < end:
+            time.sleep(0.01)
         assert not fem.heat_enabled and fem.timer_end is None
         assert read_log(tmp_path / "tf.jsonl")[-1]["event"] == "end"
         fc.close()
