@@ -59,9 +59,12 @@ struct CurvatureFlowStats {
   double residual = 0;    // largest relative residual over x, y, z
   bool converged = true;
   int free_vertices = 0;
+  int capped = 0;         // vertices whose displacement hit max_displacement
 };
+// max_displacement [mm] (<= 0: none) bounds |D| per vertex (stiff cases: a
+// sliver's clamped cotangents can make one vertex jump).
 CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, double tol, int max_iterations,
-                                       bool update_velocity);
+                                       bool update_velocity, double max_displacement = 0.0);
 
 // §2.3.3: contact points are attached vertices with a non-attached neighbour.
 // At each, the liquid normal n_L is the area-weighted normal of its incident
@@ -87,6 +90,7 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
 struct VolumeStats {
   std::vector<double> volume_before, volume_after;  // per drop [mm³]
   double max_global_step = 0;                       // largest |d| [mm]
+  int capped = 0;                                   // drops whose |d| hit 25 % of sqrt(area)
 };
 VolumeStats volume_correction(DropMesh &mesh, double dt, bool local, bool global);
 

@@ -72,6 +72,11 @@ class Remesher {
 
   RemeshStats run() {
     st_.drops_before = mesh_.n_drops;
+    // Bound the work of one pass: at most doubling the mesh by splits, and a
+    // few operations per face overall. A spike (one vertex thrown far out)
+    // would otherwise be split forever: each split leaves a long edge to it.
+    split_cap_ = std::max(64, int(F_.size()));
+    if (p_.max_operations <= 0) p_.max_operations = 8 * int(F_.size()) + 1000;
     collapse_short_edges();
     split_long_edges();
     if (p_.flips) flip_non_delaunay();
@@ -89,6 +94,7 @@ class Remesher {
   std::vector<std::array<int, 3>> F_;
   std::vector<std::vector<int>> vf_;
   int ops_ = 0;
+  int split_cap_ = 0;
 
   // 2 contact point, 1 attached (contact patch), 0 free: a collapse keeps the
   // higher class where it is, so the contact line and patch stay on the solid.
@@ -173,7 +179,11 @@ class Remesher {
         if (l < p_.l_min) minheap_.push({l, a, b});
       }
     std::vector<int> ef;
-    while (!minheap_.empty() && ops_ < p_.max_operations) {
+    while (!minheap_.empty()) {
+      if (ops_ >= p_.max_operations) {
+        st_.capped = true;
+        break;
+      }
       const HeapEdge e = minheap_.top();
       minheap_.pop();
       if (!alive_v_[e.a] || !alive_v_[e.b]) continue;
@@ -428,6 +438,10 @@ class Remesher {
     }
     std::vector<int> ef, nb;
     while (!heap.empty() && ops_ < p_.max_operations) {
+      if (st_.splits >= split_cap_) {
+        st_.capped = true;
+        break;
+      }
       const HeapEdge e = heap.top();
       heap.pop();
       const int a = e.a, b = e.b;
@@ -657,12 +671,14 @@ void bind_drop_remesh(nb::module_ &m) {
         d["drops_before"] = st.drops_before;
         d["drops_after"] = st.drops_after;
         d["volume_removed"] = st.volume_removed;
+        d["capped"] = st.capped;
         return d;
       },
       nb::arg("mesh"), nb::arg("l_min"), nb::arg("l_max"), nb::arg("patch_weight") = 1.0, nb::arg("flips") = true,
-      nb::arg("split_necks") = true, nb::arg("max_operations") = 1 << 22,
+      nb::arg("split_necks") = true, nb::arg("max_operations") = -1,
       "§2.4.1 remeshing: heap-ordered collapse of edges shorter than l_min and split of edges longer\n"
       "than l_max [mm] (lengths weighted by patch_weight inside contact patches, Fig 2.10), then\n"
       "Delaunay flips; the contact line is never flipped. With split_necks, §2.4.2 pinch-off (A-B-E\n"
-      "cut, tetrahedron removal). Returns operation counts and drops before/after.");
+      "cut, tetrahedron removal). max_operations <= 0: 8 per face + 1000; splits are capped at one per\n"
+      "face (capped = True when a cap stopped the pass). Returns operation counts and drops before/after.");
 }

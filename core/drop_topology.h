@@ -38,7 +38,7 @@ struct RemeshParams {
   double patch_weight = 1.0;   // length weight in the contact patch (<1: coarser patch)
   bool flips = true;
   bool split_necks = true;     // §2.4.2 pinch-off
-  int max_operations = 1 << 22;  // bound on collapses + splits + flips per call
+  int max_operations = -1;     // bound on collapses + splits + flips per call (<= 0: 8 per face + 1000)
 };
 
 struct RemeshStats {
@@ -48,6 +48,7 @@ struct RemeshStats {
   int refused_collapses = 0;     // blocked by geometry (would invert / over-stretch) or topology
   int drops_before = 0, drops_after = 0;
   double volume_removed = 0;     // rest volume of deleted components [mm³]
+  bool capped = false;           // the pass stopped at its operation or split cap
 };
 
 RemeshStats remesh(DropMesh &mesh, const RemeshParams &p);

@@ -21,7 +21,7 @@
 namespace drops {
 
 CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, double tol, int max_iterations,
-                                       bool update_velocity) {
+                                       bool update_velocity, double max_displacement) {
   CurvatureFlowStats st;
   const int n = mesh.n_vertices();
   if (n == 0 || !(gamma * dt > 0)) return st;
@@ -84,6 +84,15 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
   }
   for (int r = 0; r < nf; ++r) {
     const int i = vert[r];
+    // A sliver's clamped cotangents can make one vertex's solution jump; one
+    // bad step must not throw it out of the drop with the velocity D/dt.
+    if (max_displacement > 0) {
+      const double l = D.row(r).norm();
+      if (l > max_displacement) {
+        D.row(r) *= max_displacement / l;
+        ++st.capped;
+      }
+    }
     mesh.V.row(i) += D.row(r);
     if (update_velocity) mesh.vel.row(i) += D.row(r) / dt;
   }
@@ -96,22 +105,24 @@ void bind_mean_curvature_flow(nb::module_ &m) {
   using namespace drops;
   m.def(
       "drop_mean_curvature_flow",
-      [](DropMesh &mesh, double gamma, double dt, double tol, int max_iterations, bool update_velocity) {
+      [](DropMesh &mesh, double gamma, double dt, double tol, int max_iterations, bool update_velocity,
+         double max_displacement) {
         CurvatureFlowStats st;
         {
           nb::gil_scoped_release r;
-          st = mean_curvature_flow(mesh, gamma, dt, tol, max_iterations, update_velocity);
+          st = mean_curvature_flow(mesh, gamma, dt, tol, max_iterations, update_velocity, max_displacement);
         }
         nb::dict d;
         d["iterations"] = st.iterations;
         d["residual"] = st.residual;
         d["converged"] = st.converged;
         d["free_vertices"] = st.free_vertices;
+        d["capped"] = st.capped;
         return d;
       },
       nb::arg("mesh"), nb::arg("gamma"), nb::arg("dt"), nb::arg("tol") = 1e-8, nb::arg("max_iterations") = 200,
-      nb::arg("update_velocity") = true,
+      nb::arg("update_velocity") = true, nb::arg("max_displacement") = 0.0,
       "§2.3.2 eq 2.5: (M + gamma dt L) D = -gamma dt L X, IC-preconditioned CG, attached vertices\n"
-      "held; X += D, v += D/dt if update_velocity. gamma [mm²/s]: a sphere follows r² = r0² - 4 gamma t.\n"
+      "held; X += D, v += D/dt if update_velocity; |D| per vertex capped at max_displacement (> 0). gamma [mm²/s]: a sphere follows r² = r0² - 4 gamma t.\n"
       "Returns {iterations, residual, converged, free_vertices}.");
 }

@@ -47,9 +47,18 @@ VolumeStats volume_correction(DropMesh &mesh, double dt, bool local, bool global
   }
   std::vector<Vector3d> omega(k, Vector3d::Zero());
   for (int d = 0; d < k; ++d) {
-    // LDLT copes with a degenerate (flat, few-vertex) drop; a zero inertia
-    // gives no rotation.
-    if (I[d].norm() > 0) omega[d] = I[d].ldlt().solve(L[d]);
+    // Pseudo-inverse of the inertia: a degenerate (flat or needle-like, few-vertex)
+    // drop, such as a sliver a pinch-off leaves, has a nearly singular inertia
+    // about some axis, and a plain solve spun it up to absurd rates there; no
+    // rotation is taken about axes with less than 1e-3 of the largest inertia.
+    if (I[d].norm() > 0) {
+      Eigen::SelfAdjointEigenSolver<Matrix3d> es(I[d]);
+      const Vector3d ev = es.eigenvalues();
+      const double cut = 1e-3 * ev.cwiseAbs().maxCoeff();
+      Vector3d c = es.eigenvectors().transpose() * L[d];
+      for (int q = 0; q < 3; ++q) c[q] = ev[q] > cut ? c[q] / ev[q] : 0.0;
+      omega[d] = es.eigenvectors() * c;
+    }
     if (!omega[d].allFinite()) omega[d].setZero();
     mesh.rigid_linear.row(d) = vlin[d];
     mesh.rigid_angular.row(d) = omega[d];
@@ -93,6 +102,14 @@ VolumeStats volume_correction(DropMesh &mesh, double dt, bool local, bool global
     std::vector<double> dist(k, 0.0);
     for (int d = 0; d < k; ++d) {
       dist[d] = area[d] > 0 ? (mesh.rest_volume[d] - vol[d]) / area[d] : 0.0;
+      // A step never moves the surface by more than 25 % of the drop's size
+      // (sqrt of its area): a drop whose volume collapsed in one step (a bad
+      // cut) is brought back over several steps instead of exploding.
+      const double cap = 0.25 * std::sqrt(std::max(area[d], 0.0));
+      if (std::abs(dist[d]) > cap) {
+        dist[d] = std::copysign(cap, dist[d]);
+        ++st.capped;
+      }
       st.max_global_step = std::max(st.max_global_step, std::abs(dist[d]));
     }
     for (int i = 0; i < n; ++i) {
@@ -127,6 +144,7 @@ void bind_volume_correction(nb::module_ &m) {
         d["volume_before"] = st.volume_before;
         d["volume_after"] = st.volume_after;
         d["max_global_step"] = st.max_global_step;
+        d["capped"] = st.capped;
         return d;
       },
       nb::arg("mesh"), nb::arg("dt"), nb::arg("local") = false, nb::arg("global_") = true,

@@ -184,7 +184,10 @@ def cap_mesh(volume: float, theta_deg: float, edge_length: float):
 def spherical_cap(volume: float, theta_deg: float) -> dict:
     """Sphere radius R, base radius a and height h of the cap of `volume` with contact angle θ."""
     th = math.radians(theta_deg)
-    R = (3 * volume / (math.pi * (2 - 3 * math.cos(th) + math.cos(th) ** 3))) ** (1 / 3)
+    shape = 2 - 3 * math.cos(th) + math.cos(th) ** 3
+    if shape <= 0:  # θ = 0: complete wetting, an infinitely thin film
+        return dict(R=math.inf, a=math.inf, h=0.0)
+    R = (3 * volume / (math.pi * shape)) ** (1 / 3)
     return dict(R=R, a=R * math.sin(th), h=R * (1 - math.cos(th)))
 
 
@@ -236,6 +239,9 @@ class DropSim:
         self.merge = merge
         self.support = support
         self.fold_repair = fold_repair
+        # bound on one vertex's curvature-flow displacement per step: the longest edge
+        # the remesher allows (an honest step never moves a vertex by an edge)
+        self.max_displacement = float(remesh["l_max"]) if remesh else 0.0
         self.check_mesh = check_mesh
         self.timings: dict[str, float] = {}
         self.t = 0.0
@@ -245,7 +251,8 @@ class DropSim:
         self.last_angles = (np.zeros(0, np.int32), np.zeros(0))
         self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
-                             folds_repaired=0)
+                             folds_repaired=0, remesh_capped_steps=0, flow_displacements_capped=0,
+                             volume_steps_capped=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
         self.health_bad_steps = 0
@@ -280,7 +287,8 @@ class DropSim:
                 eta = self._timed("external_forces", _core.drop_viscous_damping, m, dt, self.mu, self.eta)
                 self.eta_capped |= eta < self.eta
         st = self._timed("mean_curvature_flow", _core.drop_mean_curvature_flow, m, self.gamma, dt,
-                         self.cg_tolerance, self.cg_max_iterations, self.inertia)
+                         self.cg_tolerance, self.cg_max_iterations, self.inertia, self.max_displacement)
+        self.topology["flow_displacements_capped"] += st["capped"]
         self.cg_worst["iterations"] = max(self.cg_worst["iterations"], st["iterations"])
         self.cg_worst["residual"] = max(self.cg_worst["residual"], st["residual"])
         if not st["converged"]:
@@ -289,8 +297,9 @@ class DropSim:
             self.last_angles = self._timed("contact_angle", _core.drop_contact_angle, m, self.theta_r,
                                            self.theta_a, self.alpha, dt, True)
         if self.volume_mode != "none":
-            self._timed("volume_correction", _core.drop_volume_correction, m, dt,
-                        self.volume_mode == "local+global", True)
+            vc = self._timed("volume_correction", _core.drop_volume_correction, m, dt,
+                             self.volume_mode == "local+global", True)
+            self.topology["volume_steps_capped"] += vc["capped"]
         if self.relaxation > 0:
             self._timed("tangential_relaxation", _core.drop_tangential_relaxation, m, self.relaxation)
         if self.merge and m.n_drops > 1:  # §2.4.3 before the remeshing
@@ -307,6 +316,7 @@ class DropSim:
             for k in ("pinch_offs", "tetrahedra_removed", "collapses", "splits", "flips", "refused_collapses"):
                 self.topology[k] += st[k]
             self.topology["volume_removed_mm3"] += st["volume_removed"]
+            self.topology["remesh_capped_steps"] += int(st["capped"])
         if self.fold_repair and self.inertia:
             self.topology["folds_repaired"] += self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20)
         if self.check_mesh:
@@ -542,6 +552,9 @@ def _bounded(sim, inputs) -> dict:
                 merges_postponed=int(sim.topology["merges_postponed"]),
                 tetrahedra_removed=int(sim.topology["tetrahedra_removed"]),
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
+                remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
+                flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),
+                global_volume_steps_capped=int(sim.topology["volume_steps_capped"]),
                 rigid_support=bool(sim.support and sim.solids is not None))
 
 

@@ -136,11 +136,15 @@ def _cap_final(theta, volume_fn):
         from .droplets import fit_sphere, spherical_cap
 
         Vn = sim.mesh.V
+        if len(Vn) == 0:
+            err.update(contact_angle_target_deg=theta, drop_vanished=True)
+            report.warn("the drop vanished")
+            return
         vol = float(sum(sim.mesh.volumes()))
         ids, ang = sim.contact_angles()
         free = sim.mesh.attached == 0
-        c, R = fit_sphere(Vn[free])
-        fit_angle = math.degrees(math.acos(float(np.clip(-c[2] / R, -1, 1))))
+        c, R = fit_sphere(Vn[free]) if free.sum() >= 4 else (np.zeros(3), 0.0)
+        fit_angle = math.degrees(math.acos(float(np.clip(-c[2] / R, -1, 1)))) if R > 0 else None
         ref = spherical_cap(vol, theta)
         speed = float(np.linalg.norm(sim.mesh.velocity, axis=1).max())
         err.update(contact_angle_target_deg=theta,
