@@ -1,0 +1,40 @@
+"""sim/bench_droplets.py keeps the bench contract of sim/bench.py (the lead's `fabsim bench`):
+one dict per point with the agreed keys, timings per stage and triangle counts; its errors
+are the analytic references' (eq 2.4), so they must fall with the time step. Speed is
+measured, never asserted."""
+import math
+
+from fabsim import _core
+from fabsim.sim import bench_droplets as B
+
+KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "error", "error_kind", "reference",
+        "details"}
+
+
+def check_point(p):
+    assert set(p) == KEYS
+    assert p["pipeline"] == "droplets"
+    assert isinstance(p["parameters"], dict) and isinstance(p["details"], dict)
+    assert isinstance(p["runtime_s"], float) and p["runtime_s"] > 0
+    assert p["error"] is None or (isinstance(p["error"], float) and math.isfinite(p["error"]))
+    assert isinstance(p["details"]["timings_s"], dict) and p["details"]["triangles"] > 0
+
+
+def test_shrinking_sphere_points_follow_eq_2_4_at_first_order():
+    _core.set_num_threads(1)
+    pts = B.shrinking_sphere(True, 1)
+    for p in pts:
+        check_point(p)
+        assert p["case"] == "shrinking_sphere_refinement" and p["error"] < 0.02
+    by = {(p["parameters"]["edge_length_mm"], p["parameters"]["dt_s"]): p["error"] for p in pts}
+    for h in (0.2, 0.1):
+        assert 1.6 < by[(h, 2e-3)] / by[(h, 1e-3)] < 2.4
+
+
+def test_speed_point_and_progress_contract():
+    _core.set_num_threads(1)
+    pts = B.speed(True, 1, sizes=(5000,), steps=2)
+    assert len(pts) == 1
+    check_point(pts[0])
+    assert pts[0]["error"] is None and pts[0]["details"]["steps_per_s"] > 0
+    assert {"mean_curvature_flow", "remeshing", "volume_correction"} <= set(pts[0]["details"]["timings_s"])
