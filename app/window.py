@@ -156,9 +156,14 @@ class MainWindow(QMainWindow):
         self.cancel_button = QPushButton("Cancel")
         self.cancel_button.setEnabled(False)
         self.cancel_button.clicked.connect(self.cancel_job)
+        self.pause_button = QPushButton("Pause")
+        self.pause_button.setCheckable(True)
+        self.pause_button.setEnabled(False)
+        self.pause_button.toggled.connect(self.pause_job)
         sb = self.statusBar()
         sb.addWidget(self.progress_label, 1)
         sb.addPermanentWidget(self.progress)
+        sb.addPermanentWidget(self.pause_button)
         sb.addPermanentWidget(self.cancel_button)
 
         self._make_actions()
@@ -248,6 +253,7 @@ class MainWindow(QMainWindow):
         r = mb.addMenu("&Run")
         self._action(r, "Run", self.run_current, "F5")
         self._action(r, "Re-run vacuum check", self.run_vacuum_check, "F6")
+        self._action(r, "Pause / resume", lambda: self.pause_button.toggle() if self.is_running() else None, "F7")
         self._action(r, "Cancel", self.cancel_job, "Esc")
         # workflow selector
         tb = QToolBar("Workflow")
@@ -440,12 +446,28 @@ class MainWindow(QMainWindow):
 
     def _set_running(self, running):
         self.cancel_button.setEnabled(running)
+        self.pause_button.setEnabled(running)
+        if not running:
+            self.pause_button.blockSignals(True)
+            self.pause_button.setChecked(False)
+            self.pause_button.blockSignals(False)
         self.thermo_panel.set_running(running)
         for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button):
             b.setEnabled(not running)
 
     def is_running(self) -> bool:
         return self.worker is not None and self.worker.isRunning()
+
+    def pause_job(self, paused: bool):
+        if not self.is_running():
+            return
+        if paused:
+            self.worker.pause()
+            self.progress_label.setText(f"{self.job_kind}: paused")
+            self.log(f"{self.job_kind}: paused")
+        else:
+            self.worker.resume()
+            self.log(f"{self.job_kind}: resumed")
 
     def cancel_job(self):
         if self.is_running():

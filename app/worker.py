@@ -1,7 +1,8 @@
 """Pipelines off the UI thread: a QThread that calls one pipeline function with
 progress and cancel callbacks and reports back through Qt signals (queued to
 the UI thread). The pipelines check `cancel()` every step, so Cancel takes
-effect within one step (well under a second on the GUI's job sizes)."""
+effect within one step (well under a second on the GUI's job sizes). Pause
+holds the worker inside its progress callback until resumed or cancelled."""
 from __future__ import annotations
 
 import threading
@@ -30,9 +31,28 @@ class PipelineWorker(QThread):
         self.job = job
         self.name = name
         self._cancel = threading.Event()
+        self._running = threading.Event()   # cleared while paused
+        self._running.set()
 
     def cancel(self) -> None:
         self._cancel.set()
+        self._running.set()  # a paused job wakes up to see the cancel
+
+    def pause(self) -> None:
+        """Hold the job at its next progress report (the pipelines report every
+        step), so a pause needs no support from the pipeline."""
+        self._running.clear()
+
+    def resume(self) -> None:
+        self._running.set()
+
+    def is_paused(self) -> bool:
+        return not self._running.is_set()
+
+    def _progress(self, f, m) -> None:
+        self.progressed.emit(float(f), str(m))
+        while not self._running.wait(0.05):
+            pass
 
     def is_cancelled(self) -> bool:
         return self._cancel.is_set()
@@ -41,7 +61,7 @@ class PipelineWorker(QThread):
         from fabsim.sim.errors import Cancelled, FabsimError
 
         try:
-            result = self.job(lambda f, m: self.progressed.emit(float(f), str(m)), self._cancel.is_set)
+            result = self.job(self._progress, self._cancel.is_set)
         except Cancelled:
             self.cancelled.emit()
             return

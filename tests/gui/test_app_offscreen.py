@@ -146,6 +146,25 @@ def test_thermoform_job_runs_to_the_end_with_progress(qtbot, window, tmp_path):
     assert abs(float(box.group(1)) / 72 * 25.4 - w_mm) < 0.3 and abs(float(box.group(2)) / 72 * 25.4 - h_mm) < 0.3
 
 
+def test_pause_holds_the_job_and_resume_finishes_it(qtbot, window):
+    _load_dome(window)
+    _coarse(window)
+    seen = []
+    assert window.run_thermoforming()
+    window.worker.progressed.connect(lambda f, m: seen.append(f))
+    qtbot.waitUntil(lambda: any(f > 0.06 for f in seen), timeout=60000)
+    window.pause_button.setChecked(True)
+    assert window.worker.is_paused() and "paused" in window.progress_label.text()
+    qtbot.wait(300)
+    n = len(seen)
+    qtbot.wait(700)
+    assert len(seen) == n and window.is_running()  # held: no step in 0.7 s
+    window.pause_button.setChecked(False)
+    qtbot.waitUntil(lambda: not window.is_running(), timeout=60000)
+    qtbot.wait(50)
+    assert window.project.report["ok"] and not window.pause_button.isChecked()
+
+
 def test_cancel_stops_within_a_second(qtbot, window):
     _load_dome(window)
     window.set_setting("max_area_mm2", 2.0)  # a long job
