@@ -33,9 +33,13 @@ def test_screenshot_shows_the_model_where_the_camera_puts_it(xvfb_display, tmp_p
     p.load_model(earth_dome(), None, Placement(scale=30.0))
     proj = p.save(tmp_path / "dome.fabsim")
     png = tmp_path / "shot.png"
+    env = _env(xvfb_display, tmp_path / "state")
+    from fabsim.app.xvfb import xvfb_available
+
+    if xvfb_available():
+        env.pop("DISPLAY")  # the headless path: `fabsim gui --screenshot` starts (and stops) its own Xvfb
     r = subprocess.run([sys.executable, "-m", "fabsim", "gui", "--screenshot", str(png), "--project", str(proj),
-                        "--size", "1400x900"], env=_env(xvfb_display, tmp_path / "state"), capture_output=True,
-                       text=True, timeout=120)
+                        "--size", "1400x900"], env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
     img = np.asarray(Image.open(png).convert("RGB")).astype(int)
