@@ -24,33 +24,13 @@ using Eigen::Vector3d;
 int repair_folds(DropMesh &mesh, int passes) {
   const int n = mesh.n_vertices(), m = mesh.n_faces();
   if (m == 0) return 0;
-  // edge neighbours of every face (-1 where the edge is not shared by exactly two)
-  struct HalfEdge {
-    int lo, hi, f;
-  };
-  std::vector<HalfEdge> he;
-  he.reserve(3 * m);
+  // edge neighbours of every face; across the contact line (a crease of the
+  // contact angle) faces are not compared
+  RowMatX3i nbr = face_neighbours(n, mesh.F);
+  auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
   for (int f = 0; f < m; ++f)
-    for (int k = 0; k < 3; ++k) {
-      const int x = mesh.F(f, k), y = mesh.F(f, (k + 1) % 3);
-      he.push_back({std::min(x, y), std::max(x, y), f});
-    }
-  std::sort(he.begin(), he.end(),
-            [](const HalfEdge &p, const HalfEdge &q) { return p.lo != q.lo ? p.lo < q.lo : p.hi < q.hi; });
-  std::vector<std::array<int, 3>> nbr(m, {-1, -1, -1});
-  std::vector<int> fill(m, 0);
-  for (size_t i = 0; i + 1 < he.size();) {
-    size_t j = i;
-    while (j < he.size() && he[j].lo == he[i].lo && he[j].hi == he[i].hi) ++j;
-    auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
-    // across the contact line (a crease of the contact angle) faces are not compared
-    if (j - i == 2 && patch(he[i].f) == patch(he[i + 1].f)) {
-      const int f = he[i].f, g = he[i + 1].f;
-      if (fill[f] < 3) nbr[f][fill[f]++] = g;
-      if (fill[g] < 3) nbr[g][fill[g]++] = f;
-    }
-    i = j;
-  }
+    for (int k = 0; k < 3; ++k)
+      if (nbr(f, k) >= 0 && patch(f) != patch(nbr(f, k))) nbr(f, k) = -1;
   int first = -1;
   OneRing ring;
   bool have_ring = false;
@@ -69,7 +49,7 @@ int repair_folds(DropMesh &mesh, int passes) {
     for (int f = 0; f < m; ++f) {
       Vector3d s = Vector3d::Zero();
       for (int k = 0; k < 3; ++k)
-        if (nbr[f][k] >= 0) s += Vector3d(N.row(nbr[f][k]));
+        if (nbr(f, k) >= 0) s += Vector3d(N.row(nbr(f, k)));
       if (N.row(f).squaredNorm() > 0 && Vector3d(N.row(f)).dot(s) < 0) {
         ++folded;
         const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);

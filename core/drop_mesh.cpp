@@ -150,23 +150,65 @@ std::vector<double> drop_volumes(const DropMesh &mesh) {
   return vol;
 }
 
-OneRing one_ring(int n, const RowMatX3i &F) {
-  std::vector<std::vector<int>> adj(n);
+VertexFaces vertex_faces(int n, const RowMatX3i &F) {
+  VertexFaces vf;
+  vf.off.assign(n + 1, 0);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) ++vf.off[F(f, k) + 1];
+  for (int i = 0; i < n; ++i) vf.off[i + 1] += vf.off[i];
+  vf.face.resize(vf.off[n]);
+  std::vector<int> fill(vf.off.begin(), vf.off.end() - 1);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) vf.face[fill[F(f, k)]++] = int(f);
+  return vf;
+}
+
+RowMatX3i face_neighbours(int n, const RowMatX3i &F) {
+  const VertexFaces vf = vertex_faces(n, F);
+  RowMatX3i N = RowMatX3i::Constant(F.rows(), 3, -1);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
-      adj[F(f, k)].push_back(F(f, (k + 1) % 3));
-      adj[F(f, k)].push_back(F(f, (k + 2) % 3));
+      const int a = F(f, k), b = F(f, (k + 1) % 3);
+      int other = -1, count = 0;
+      for (int q = vf.off[a]; q < vf.off[a + 1]; ++q) {
+        const int g = vf.face[q];
+        if (g == f) continue;
+        if (F(g, 0) == b || F(g, 1) == b || F(g, 2) == b) {
+          other = g;
+          ++count;
+        }
+      }
+      if (count == 1) N(f, k) = other;
     }
+  return N;
+}
+
+OneRing one_ring(int n, const RowMatX3i &F) {
+  // Neighbours from the faces around each vertex, deduplicated in place (valences
+  // are ~6, so a linear scan beats sorting per-vertex vectors).
+  const VertexFaces vf = vertex_faces(n, F);
   OneRing r;
   r.off.assign(n + 1, 0);
+  r.nbr.reserve(vf.face.size());
   for (int i = 0; i < n; ++i) {
-    auto &a = adj[i];
-    std::sort(a.begin(), a.end());
-    a.erase(std::unique(a.begin(), a.end()), a.end());
-    r.off[i + 1] = r.off[i] + int(a.size());
+    const size_t start = r.nbr.size();
+    for (int q = vf.off[i]; q < vf.off[i + 1]; ++q) {
+      const int f = vf.face[q];
+      for (int k = 0; k < 3; ++k) {
+        const int j = F(f, k);
+        if (j == i) continue;
+        bool seen = false;
+        for (size_t t = start; t < r.nbr.size(); ++t)
+          if (r.nbr[t] == j) {
+            seen = true;
+            break;
+          }
+        if (!seen) r.nbr.push_back(j);
+      }
+    }
+    std::sort(r.nbr.begin() + start, r.nbr.end());
+    r.off[i + 1] = int(r.nbr.size());
   }
-  r.nbr.reserve(r.off[n]);
-  for (int i = 0; i < n; ++i) r.nbr.insert(r.nbr.end(), adj[i].begin(), adj[i].end());
   return r;
 }
 

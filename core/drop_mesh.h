@@ -82,4 +82,16 @@ struct OneRing {
 };
 OneRing one_ring(int n_vertices, const RowMatX3i &F);
 
+// Faces around each vertex in CSR form: faces of i are face[off[i] .. off[i+1]).
+// Built by counting (O(faces), no per-vertex allocation): the per-step
+// operators use it instead of sorting edges.
+struct VertexFaces {
+  std::vector<int> off, face;
+};
+VertexFaces vertex_faces(int n_vertices, const RowMatX3i &F);
+
+// The face across each edge: nbr(f,k) is the other face of edge
+// (F(f,k), F(f,k+1)), -1 when that edge does not have exactly two faces.
+RowMatX3i face_neighbours(int n_vertices, const RowMatX3i &F);
+
 }  // namespace drops

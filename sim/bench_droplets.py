@@ -121,13 +121,14 @@ def volume_modes(quick: bool, threads):
 
 
 def speed(quick: bool, threads, sizes=(20000, 50000), steps=None):
-    """Whole steps per second with ~sizes triangles: sessile drops (5120 triangles each)
-    resting on a plane, gravity on, every operator active (merge tests run, boxes apart)."""
+    """Whole steps per second with ~sizes triangles: sessile drops (5120 triangles each at
+    the start, ~6200 once resting) on a plane, gravity on, every operator active (merge tests
+    run, boxes apart)."""
     steps = steps or (20 if quick else 60)
     out = []
     h = 0.066
     for target in sizes:
-        n = max(1, int(round(target / 5120)))
+        n = max(1, int(target / 6200))
         pieces = [sphere_piece(1.0, h, ((k % 5) * 3.2, (k // 5) * 3.2, 0.99)) for k in range(n)]
         m0 = rebuild_mesh(pieces, [0.0] * n)
         solids = _core.DropSolids()
