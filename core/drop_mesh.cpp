@@ -117,9 +117,35 @@ Eigen::VectorXd mixed_areas(const RowMatX3d &V, const RowMatX3i &F) {
 }
 
 SpMat cotan_laplacian(const RowMatX3d &V, const RowMatX3i &F) {
-  const Eigen::Index n = V.rows();
-  std::vector<Eigen::Triplet<double>> T;
-  T.reserve(F.rows() * 12);
+  // Assembled straight into compressed storage on the one-ring pattern (plus
+  // the diagonal): no triplet sort, which was most of the cost at 20k faces.
+  const int n = int(V.rows());
+  const OneRing ring = one_ring(n, F);
+  SpMat L(n, n);
+  L.resizeNonZeros(ring.off[n] + n);
+  int *outer = L.outerIndexPtr(), *inner = L.innerIndexPtr();
+  double *val = L.valuePtr();
+  int p = 0;
+  for (int j = 0; j < n; ++j) {  // column j: its neighbours and j itself, sorted
+    outer[j] = p;
+    bool diag = false;
+    for (int q = ring.off[j]; q < ring.off[j + 1]; ++q) {
+      const int i = ring.nbr[q];
+      if (!diag && i > j) {
+        inner[p++] = j;
+        diag = true;
+      }
+      inner[p++] = i;
+    }
+    if (!diag) inner[p++] = j;
+  }
+  outer[n] = p;
+  std::fill(val, val + p, 0.0);
+  auto at = [&](int i, int j) -> double & {
+    for (int q = outer[j]; q < outer[j + 1]; ++q)
+      if (inner[q] == i) return val[q];
+    return val[outer[j]];  // unreachable: (i, j) is on the one-ring pattern
+  };
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     for (int o = 0; o < 3; ++o) {  // corner o is opposite edge (i, j)
       const int i = F(f, (o + 1) % 3), j = F(f, (o + 2) % 3), c = F(f, o);
@@ -128,14 +154,12 @@ SpMat cotan_laplacian(const RowMatX3d &V, const RowMatX3i &F) {
       double cot = s > 0 ? u.dot(w) / s : kCotClamp;
       cot = std::clamp(cot, -kCotClamp, kCotClamp);
       const double h = 0.5 * cot;  // -l_ij contribution of this face
-      T.emplace_back(i, j, -h);
-      T.emplace_back(j, i, -h);
-      T.emplace_back(i, i, h);
-      T.emplace_back(j, j, h);
+      at(i, j) -= h;
+      at(j, i) -= h;
+      at(i, i) += h;
+      at(j, j) += h;
     }
   }
-  SpMat L(n, n);
-  L.setFromTriplets(T.begin(), T.end());
   return L;
 }
 

@@ -7,7 +7,6 @@
 // M: lumped mixed-area mass matrix, L: cotangent Laplacian (eq 2.6-2.7), both
 // evaluated on X_old. Solved by CG with an incomplete-Cholesky preconditioner
 // as in the thesis, one solve per coordinate, warm-started from zero motion.
-// Only the lower triangle of the system is assembled.
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -41,23 +40,36 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
   if (nf == 0) return st;
 
   const double s = gamma * dt;
-  std::vector<Eigen::Triplet<double>> T;
-  T.reserve(L.nonZeros() + nf);
-  for (int k = 0; k < L.outerSize(); ++k)
-    for (SpMat::InnerIterator it(L, k); it; ++it) {
-      const int r = free_of[it.row()], c = free_of[it.col()];
-      if (r >= 0 && c >= 0 && r >= c) T.emplace_back(r, c, s * it.value());
-    }
-  for (int r = 0; r < nf; ++r) T.emplace_back(r, r, std::max(A[vert[r]], 1e-300));
+  // K = M + s L restricted to the free vertices, both triangles, built by
+  // filtering L's columns (free_of is increasing, so rows stay sorted).
   SpMat K(nf, nf);
-  K.setFromTriplets(T.begin(), T.end());
+  K.resizeNonZeros(L.nonZeros());
+  {
+    int *outer = K.outerIndexPtr(), *inner = K.innerIndexPtr();
+    double *val = K.valuePtr();
+    int p = 0;
+    for (int c = 0; c < nf; ++c) {
+      outer[c] = p;
+      const int j = vert[c];
+      for (SpMat::InnerIterator it(L, j); it; ++it) {
+        const int r = free_of[it.row()];
+        if (r < 0) continue;
+        inner[p] = r;
+        val[p] = s * it.value() + (r == c ? std::max(A[j], 1e-300) : 0.0);
+        ++p;
+      }
+    }
+    outer[nf] = p;
+    K.resizeNonZeros(p);
+  }
 
   const RowMatX3d LX = L * mesh.V;
-  // Lower (selfadjoint product) rather than Lower|Upper: Eigen multithreads
-  // the full product, which on a busy 2-core machine made a 10k-vertex step
-  // 20x slower. Natural ordering: the mesh's vertex order is already local,
-  // and AMD cost more per step than it saved in CG iterations.
-  Eigen::ConjugateGradient<SpMat, Eigen::Lower,
+  // Lower|Upper: K is stored whole, so CG uses the plain product (Eigen's own
+  // threading is off, EIGEN_DONT_PARALLELIZE; it made a 10k-vertex step 20x
+  // slower on a busy 2-core machine). The incomplete Cholesky reads the lower
+  // triangle. Natural ordering: the mesh's vertex order is already local, and
+  // AMD cost more per step than it saved in CG iterations.
+  Eigen::ConjugateGradient<SpMat, Eigen::Lower | Eigen::Upper,
                            Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::NaturalOrdering<int>>>
       cg;
   cg.setTolerance(tol);
