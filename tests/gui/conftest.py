@@ -17,8 +17,6 @@ if not _DISPLAY_CASES:
 os.environ.setdefault("FABSIM_GUI_STATE_DIR", tempfile.mkdtemp(prefix="fabsim-gui-state-"))
 os.environ["FABSIM_GUI_NO_CONFIRM"] = "1"
 
-pytest.importorskip("PySide6", reason="PySide6 is not installed (pip install -e '.[gui]')")
-pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install -e '.[test]')")
 
 
 @pytest.fixture(scope="session")

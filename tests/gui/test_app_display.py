@@ -10,6 +10,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+pytest.importorskip("PySide6", reason="PySide6 is not installed (pip install -e '.[gui]')")
+pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install -e '.[test]')")
 
 from gui_helpers import earth_dome
 

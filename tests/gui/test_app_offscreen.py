@@ -8,6 +8,9 @@ import zipfile
 import numpy as np
 import pytest
 
+pytest.importorskip("PySide6", reason="PySide6 is not installed (pip install -e '.[gui]')")
+pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install -e '.[test]')")
+
 from gui_helpers import COARSE, earth_dome
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
