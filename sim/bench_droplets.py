@@ -155,10 +155,18 @@ def speed(quick: bool, threads, sizes=(20000, 50000), steps=None):
     return out
 
 
-def run(quick: bool, scene_dir: Path, threads: int | None, progress: Callable[[float, str], None]) -> list[dict]:
-    """All droplet cases; `scene_dir` is unused (the scenes are generated)."""
-    cases = [("shrinking sphere", shrinking_sphere), ("sessile", sessile), ("volume modes", volume_modes),
-             ("speed", speed)]
+CASES = {"shrinking_sphere_refinement": shrinking_sphere, "sessile_contact_angle": sessile,
+         "volume_correction_modes": volume_modes, "speed_20k_50k": speed}
+
+
+def run(quick: bool, scene_dir: Path, threads: int | None, progress: Callable[[float, str], None],
+        cases: list[str] | None = None) -> list[dict]:
+    """The droplet cases (all, or the named `cases`, a config for tests); `scene_dir` is
+    unused (the scenes are generated)."""
+    unknown = set(cases or ()) - set(CASES)
+    if unknown:
+        raise ValueError(f"unknown droplets bench case(s): {', '.join(sorted(unknown))}")
+    cases = [(name, CASES[name]) for name in (cases or CASES)]
     points: list[dict] = []
     for k, (name, fn) in enumerate(cases):
         progress(k / len(cases), f"droplets: {name}")

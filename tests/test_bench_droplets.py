@@ -38,3 +38,14 @@ def test_speed_point_and_progress_contract():
     check_point(pts[0])
     assert pts[0]["error"] is None and pts[0]["details"]["steps_per_s"] > 0
     assert {"mean_curvature_flow", "remeshing", "volume_correction"} <= set(pts[0]["details"]["timings_s"])
+
+
+def test_run_with_a_case_config_and_progress():
+    seen = []
+    pts = B.run(True, None, 1, lambda f, m: seen.append((f, m)), cases=["shrinking_sphere_refinement"])
+    assert {p["case"] for p in pts} == {"shrinking_sphere_refinement"}
+    assert seen[0][0] == 0.0 and seen[-1][0] == 1.0
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown droplets bench case"):
+        B.run(True, None, 1, lambda f, m: None, cases=["nope"])
