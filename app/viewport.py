@@ -11,8 +11,6 @@ undoable project edits.
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QGuiApplication
@@ -102,14 +100,7 @@ class Viewport(QWidget, _Base):
         self.rc = rc
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
-        # sim/preview.py sets VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow process-wide when
-        # imported (for headless preview.png); a Qt window needs the platform's own window
-        saved = os.environ.pop("VTK_DEFAULT_OPENGL_WINDOW", None)
-        try:
-            self.vtk_widget = QVTKRenderWindowInteractor(self)
-        finally:
-            if saved is not None:
-                os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = saved
+        self.vtk_widget = QVTKRenderWindowInteractor(self)
         lay.addWidget(self.vtk_widget)
         self.ren = rc.vtkRenderer()
         self.ren.SetBackground(*BACKGROUND_DARK)

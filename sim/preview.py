@@ -8,13 +8,9 @@ reason, and the caller turns it into a report warning.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
-
-# must be set before vtk is first imported, or VTK probes X11 and warns
-os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 # camera tilt from straight down (degrees) and azimuth about z
 CAMERA_TILT_DEG = 35.0
@@ -89,7 +85,11 @@ def _render(path_png, actors, bounds: np.ndarray, size, tilt_deg=CAMERA_TILT_DEG
         ren.SetBackground(1.0, 1.0, 1.0)
         for a in actors:
             ren.AddActor(a)
-        win = rc.vtkRenderWindow()
+        # EGL directly, not the process-wide VTK_DEFAULT_OPENGL_WINDOW switch:
+        # that would also make the GUI's Qt-embedded VTK windows EGL, and abort
+        import vtkmodules.vtkRenderingOpenGL2 as ogl
+
+        win = ogl.vtkEGLRenderWindow()
         win.SetOffScreenRendering(1)
         win.SetSize(int(size[0]), int(size[1]))
         win.AddRenderer(ren)
