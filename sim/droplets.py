@@ -77,6 +77,7 @@ class DropletInputs:
     tilt_deg: float | None = None        # lotus-leaf / rain-on-glass: plate tilt [deg]
     column_radius: float | None = None   # faucet: column radius [mm]
     column_length: float | None = None   # faucet: column length [mm]
+    stretch_rate: float | None = None    # faucet: extensional rate of the falling jet [1/s] (15)
     model: str | None = None             # drop-on-model: mesh file (mm)
     seed: int = 0                        # random placement of drops
     cg_tolerance: float = 1e-8
@@ -364,8 +365,9 @@ SCENE_DEFAULTS = {
                        impact_speed=100.0, drops=12, tilt_deg=10.0),
     "rain-on-glass": dict(frames=600, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
                           drops=40, tilt_deg=60.0),
-    "faucet": dict(frames=600, surface_tension=1.0, edge_length=0.06, gravity=0.0, damping=0.4,
-                   column_radius=0.3, column_length=8.0),
+    # faucet: gravity is in the moving frame's stretching (stretch_rate), not in g
+    "faucet": dict(frames=200, surface_tension=1.0, edge_length=0.06, gravity=0.0, damping=0.4,
+                   column_radius=0.3, column_length=8.0, stretch_rate=15.0),
     "drop-on-model": dict(frames=400, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
                           drops=8),
 }
@@ -385,7 +387,7 @@ def _validate(inp: DropletInputs) -> dict:
     if inp.scene not in SCENES:
         raise InputError(None, f"unknown scene '{inp.scene}' (known: {', '.join(SCENES)})")
     d = dict(SCENE_DEFAULTS[inp.scene])
-    keys = set(d) | {"impact_speed", "drops", "tilt_deg", "column_radius", "column_length", "remesh"}
+    keys = set(d) | {"impact_speed", "drops", "tilt_deg", "column_radius", "column_length", "remesh", "stretch_rate"}
     p = {k: (getattr(inp, k) if getattr(inp, k, None) is not None else d.get(k)) for k in keys}
     checks = [("frames", p["frames"] >= 1), ("dt", inp.dt > 0 and math.isfinite(inp.dt)),
               ("surface_tension", p["surface_tension"] > 0 and math.isfinite(p["surface_tension"])),
@@ -400,7 +402,8 @@ def _validate(inp: DropletInputs) -> dict:
               ("drops", p["drops"] is None or 1 <= p["drops"] <= 2000),
               ("tilt_deg", p["tilt_deg"] is None or 0 <= p["tilt_deg"] < 90),
               ("column_radius", p["column_radius"] is None or p["column_radius"] > 0),
-              ("column_length", p["column_length"] is None or p["column_length"] > 0)]
+              ("column_length", p["column_length"] is None or p["column_length"] > 0),
+              ("stretch_rate", p["stretch_rate"] is None or (p["stretch_rate"] >= 0 and math.isfinite(p["stretch_rate"])))]
     for name, ok in checks:
         if not ok:
             raise InputError(None, f"--{name.replace('_', '-')}: out of range")

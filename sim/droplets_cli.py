@@ -39,6 +39,8 @@ def add_droplets_command(sub) -> None:
     w.add_argument("--tilt", type=float, default=None, help="lotus-leaf/rain-on-glass: plate tilt, degrees")
     w.add_argument("--column-radius", type=float, default=None, help="faucet: column radius, mm (0.3)")
     w.add_argument("--column-length", type=float, default=None, help="faucet: column length, mm (8)")
+    w.add_argument("--stretch-rate", type=float, default=None,
+                   help="faucet: stretching of the falling jet in its own frame, 1/s (15)")
     w.add_argument("--patch-weight", type=float, default=0.5,
                    help="edge-length weight in contact patches (Fig 2.10; <1 coarser), (0.5)")
     w.add_argument("--relaxation", type=float, default=0.5, help="tangential relaxation per step, 0..1 (0.5)")
@@ -69,6 +71,7 @@ def cmd_droplets(args) -> int:
         friction=args.friction, volume_correction=args.volume_correction, save_frames=args.save_frames,
         threads=args.threads, model=args.model, drops=args.drops, impact_speed=args.impact_speed,
         tilt_deg=args.tilt, column_radius=args.column_radius, column_length=args.column_length,
+        stretch_rate=args.stretch_rate,
         patch_weight=args.patch_weight, relaxation=args.relaxation, remesh=args.remesh, split=args.split,
         merge=args.merge, support=args.support, check_mesh=args.check_mesh, seed=args.seed)
     out_dir = Path(args.out or "out/droplets")

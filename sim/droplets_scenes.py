@@ -331,10 +331,14 @@ def rain_on_glass(p, inp):
 
 
 def faucet(p, inp):
+    """A falling jet in its own frame: gravity stretches a falling column, which the frame
+    moving with its centre sees as an extensional velocity v_z = s z (s = stretch_rate);
+    surface tension then breaks the thinning column up (Rayleigh–Plateau)."""
     rng = np.random.default_rng(inp.seed)
     rc = p["column_radius"]
     length = p["column_length"]
     V, F, vel = capsule_piece(rc, length, p["edge_length"], rng, 0.02)
+    vel[:, 2] = p["stretch_rate"] * V[:, 2]
     wavelength = 9.01 * rc
 
     def final(sim, h, err, report):
@@ -344,16 +348,18 @@ def faucet(p, inp):
         vols = np.asarray(m.volumes())
         big = vols > 0.2 * np.median(vols) if len(vols) else np.zeros(0, bool)
         z = np.sort(cz[big])
-        spacing = float(np.mean(np.diff(z))) if len(z) > 1 else None
-        err.update(final_drops=int(m.n_drops), main_drops=int(big.sum()), drop_spacing_mm=spacing,
-                   rayleigh_plateau_wavelength_mm=wavelength,
+        gaps = np.diff(z)
+        spacing = float(np.median(gaps)) if len(gaps) else None
+        err.update(final_drops=int(m.n_drops), main_drops=int(big.sum()), drop_spacing_median_mm=spacing,
+                   drop_gaps_mm=gaps.tolist(), rayleigh_plateau_wavelength_mm=wavelength,
                    spacing_over_rayleigh_plateau=None if spacing is None else spacing / wavelength,
-                   column_radius_mm=rc)
+                   column_radius_mm=rc, drop_volumes_mm3=vols.tolist())
 
     return Scene(pieces=[(V, F, vel)], final_measure=final,
-                 notes=dict(column_radius_mm=rc, column_length_mm=length, rayleigh_plateau_wavelength_mm=wavelength),
-                 operators_off={"contact_angle": "no solid: the column is followed in its own frame (falling jet)",
-                                "merging": "one column; satellite drops rarely meet"})
+                 notes=dict(column_radius_mm=rc, column_length_mm=length, stretch_rate_1_s=p["stretch_rate"],
+                            rayleigh_plateau_wavelength_mm=wavelength),
+                 operators_off={"contact_angle": "no solid: the jet is followed in its own frame",
+                                "solid_contact": "no solid: the jet is followed in its own frame"})
 
 
 def drop_on_model(p, inp):

@@ -250,3 +250,17 @@ def test_two_drops_scene_merges_at_first_contact_and_stays_manifold():
     assert e["mesh_bad_steps"] == 0 and e["non_manifold_edges"] == 0 and e["inverted_triangles"] == 0
     assert e["volume_relative_drift_final"] < 1e-3
     assert r.report.data["operators"]["used"]["merging"].startswith("§2.4.3")
+
+
+def test_faucet_jet_pinches_off_into_separate_closed_drops():
+    r = droplets(DropletInputs(scene="faucet", frames=120))
+    e = r.report.data["error"]
+    t = r.report.data["topology"]
+    assert r.history["drops"][0] == 1 and e["final_drops"] >= 3 and e["main_drops"] >= 3
+    assert t["pinch_offs"] > t["tetrahedra_removed"]          # real cuts, not only corner removals
+    assert e["non_manifold_edges"] == 0
+    ok, bad = healthy(_core.DropMesh(r.V, r.F))
+    assert ok, bad
+    assert euler_per_drop(_core.DropMesh(r.V, r.F)) == [2] * e["final_drops"]
+    assert e["volume_relative_drift_final"] < 1e-2
+    assert e["drop_spacing_median_mm"] is not None           # reported against 9.01 r (not asserted)
