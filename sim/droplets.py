@@ -78,7 +78,9 @@ class DropletInputs:
     column_radius: float | None = None   # faucet: column radius [mm]
     column_length: float | None = None   # faucet: column length [mm]
     stretch_rate: float | None = None    # faucet: extensional rate of the falling jet [1/s] (15)
-    model: str | None = None             # drop-on-model: mesh file (mm)
+    model: str | None = None             # drop-on-model: mesh file
+    model_units: str = "mm"              # drop-on-model: units of the file (mm, cm, m, in)
+    model_scale: float = 1.0             # drop-on-model: extra uniform scale
     seed: int = 0                        # random placement of drops
     cg_tolerance: float = 1e-8
     cg_max_iterations: int = 200

@@ -33,7 +33,9 @@ def add_droplets_command(sub) -> None:
     w.add_argument("--friction", type=float, default=0.0, help="ε of eq 2.2 as a deceleration, mm/s² (0)")
     w.add_argument("--volume-correction", default="global", choices=["none", "global", "local+global"])
     w.add_argument("--save-frames", action="store_true", help="write DIR/frames/00000.ply, ... (mm)")
-    w.add_argument("--model", default=None, help="drop-on-model: closed mesh file (OBJ/PLY/STL/OFF/GLB, mm)")
+    w.add_argument("--model", default=None, help="drop-on-model: closed mesh file (OBJ/PLY/STL/OFF/GLB)")
+    w.add_argument("--units", default="mm", choices=["mm", "cm", "m", "in"], help="drop-on-model: units of the file")
+    w.add_argument("--scale", type=float, default=1.0, help="drop-on-model: extra uniform scale of the model")
     w.add_argument("--drops", type=int, default=None, help="lotus-leaf/rain-on-glass/drop-on-model: number of drops")
     w.add_argument("--impact-speed", type=float, default=None, help="two-drops: speed of each drop; impact: fall speed, mm/s")
     w.add_argument("--tilt", type=float, default=None, help="lotus-leaf/rain-on-glass: plate tilt, degrees")
@@ -71,7 +73,7 @@ def cmd_droplets(args) -> int:
         friction=args.friction, volume_correction=args.volume_correction, save_frames=args.save_frames,
         threads=args.threads, model=args.model, drops=args.drops, impact_speed=args.impact_speed,
         tilt_deg=args.tilt, column_radius=args.column_radius, column_length=args.column_length,
-        stretch_rate=args.stretch_rate,
+        stretch_rate=args.stretch_rate, model_units=args.units, model_scale=args.scale,
         patch_weight=args.patch_weight, relaxation=args.relaxation, remesh=args.remesh, split=args.split,
         merge=args.merge, support=args.support, check_mesh=args.check_mesh, seed=args.seed)
     out_dir = Path(args.out or "out/droplets")

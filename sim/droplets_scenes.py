@@ -367,7 +367,7 @@ def drop_on_model(p, inp):
 
     if not inp.model:
         raise InputError(None, "drop-on-model needs --model FILE")
-    mold = load_mold(inp.model, work_area_mm=1e6)
+    mold = load_mold(inp.model, units=inp.model_units, scale=inp.model_scale, work_area_mm=1e6)
     solids = _core.DropSolids()
     solids.add_mesh(mold.vertices, mold.faces)
     lo, hi = mold.bounds
