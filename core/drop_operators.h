@@ -63,8 +63,10 @@ struct CurvatureFlowStats {
 };
 // max_displacement [mm] (<= 0: none) bounds |D| per vertex (stiff cases: a
 // sliver's clamped cotangents can make one vertex jump).
+// jacobi: diagonal instead of incomplete-Cholesky preconditioning (an option;
+// the thesis uses IC).
 CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, double tol, int max_iterations,
-                                       bool update_velocity, double max_displacement = 0.0);
+                                       bool update_velocity, double max_displacement = 0.0, bool jacobi = false);
 
 // §2.3.3: contact points are attached vertices with a non-attached neighbour.
 // At each, the liquid normal n_L is the area-weighted normal of its incident

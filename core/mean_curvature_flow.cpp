@@ -10,6 +10,8 @@
 #include <algorithm>
 #include <cmath>
 #include <vector>
+#include <stdexcept>
+#include <string>
 
 #include <Eigen/IterativeLinearSolvers>
 #include <nanobind/stl/string.h>
@@ -20,7 +22,7 @@
 namespace drops {
 
 CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, double tol, int max_iterations,
-                                       bool update_velocity, double max_displacement) {
+                                       bool update_velocity, double max_displacement, bool jacobi) {
   CurvatureFlowStats st;
   const int n = mesh.n_vertices();
   if (n == 0 || !(gamma * dt > 0)) return st;
@@ -69,26 +71,45 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
   // slower on a busy 2-core machine). The incomplete Cholesky reads the lower
   // triangle. Natural ordering: the mesh's vertex order is already local, and
   // AMD cost more per step than it saved in CG iterations.
-  Eigen::ConjugateGradient<SpMat, Eigen::Lower | Eigen::Upper,
-                           Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::NaturalOrdering<int>>>
-      cg;
-  cg.setTolerance(tol);
-  cg.setMaxIterations(max_iterations);
-  cg.compute(K);
-  if (cg.info() != Eigen::Success) {
+  Eigen::MatrixX3d D(nf, 3);
+  auto solve_all = [&](auto &cg) {
+    cg.setTolerance(tol);
+    cg.setMaxIterations(max_iterations);
+    cg.compute(K);
+    if (cg.info() != Eigen::Success) return false;
+    for (int a = 0; a < 3; ++a) {
+      Eigen::VectorXd b(nf);
+      for (int r = 0; r < nf; ++r) b[r] = -s * LX(vert[r], a);
+      Eigen::VectorXd x = Eigen::VectorXd::Zero(nf);
+      x = cg.solveWithGuess(b, x);
+      st.iterations = std::max(st.iterations, int(cg.iterations()));
+      st.residual = std::max(st.residual, cg.error());
+      if (cg.info() != Eigen::Success) st.converged = false;
+      D.col(a) = x;
+    }
+    return true;
+  };
+  bool ok;
+  if (jacobi) {
+    // Option, not the thesis: the diagonal preconditioner. With γ dt of the
+    // order of the squared edge length K is strongly diagonally dominant and
+    // the incomplete factorisation each step costs more than it saves.
+    Eigen::ConjugateGradient<SpMat, Eigen::Lower | Eigen::Upper, Eigen::DiagonalPreconditioner<double>> cg;
+    ok = solve_all(cg);
+  } else {
+    // Lower|Upper: K is stored whole, so CG uses the plain product (Eigen's own
+    // threading is off, EIGEN_DONT_PARALLELIZE; it made a 10k-vertex step 20x
+    // slower on a busy 2-core machine). The incomplete Cholesky reads the lower
+    // triangle. Natural ordering: the mesh's vertex order is already local, and
+    // AMD cost more per step than it saved in CG iterations.
+    Eigen::ConjugateGradient<SpMat, Eigen::Lower | Eigen::Upper,
+                             Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::NaturalOrdering<int>>>
+        cg;
+    ok = solve_all(cg);
+  }
+  if (!ok) {
     st.converged = false;
     return st;
-  }
-  Eigen::MatrixX3d D(nf, 3);
-  for (int a = 0; a < 3; ++a) {
-    Eigen::VectorXd b(nf);
-    for (int r = 0; r < nf; ++r) b[r] = -s * LX(vert[r], a);
-    Eigen::VectorXd x = Eigen::VectorXd::Zero(nf);
-    x = cg.solveWithGuess(b, x);
-    st.iterations = std::max(st.iterations, int(cg.iterations()));
-    st.residual = std::max(st.residual, cg.error());
-    if (cg.info() != Eigen::Success) st.converged = false;
-    D.col(a) = x;
   }
   if (!D.allFinite()) {  // never write NaN into the mesh: leave it unmoved
     st.converged = false;
@@ -118,11 +139,14 @@ void bind_mean_curvature_flow(nb::module_ &m) {
   m.def(
       "drop_mean_curvature_flow",
       [](DropMesh &mesh, double gamma, double dt, double tol, int max_iterations, bool update_velocity,
-         double max_displacement) {
+         double max_displacement, const std::string &preconditioner) {
+        if (preconditioner != "ic" && preconditioner != "jacobi")
+          throw std::invalid_argument("preconditioner: 'ic' (incomplete Cholesky, the thesis) or 'jacobi'");
         CurvatureFlowStats st;
         {
           nb::gil_scoped_release r;
-          st = mean_curvature_flow(mesh, gamma, dt, tol, max_iterations, update_velocity, max_displacement);
+          st = mean_curvature_flow(mesh, gamma, dt, tol, max_iterations, update_velocity, max_displacement,
+                                   preconditioner == "jacobi");
         }
         nb::dict d;
         d["iterations"] = st.iterations;
@@ -133,7 +157,7 @@ void bind_mean_curvature_flow(nb::module_ &m) {
         return d;
       },
       nb::arg("mesh"), nb::arg("gamma"), nb::arg("dt"), nb::arg("tol") = 1e-8, nb::arg("max_iterations") = 200,
-      nb::arg("update_velocity") = true, nb::arg("max_displacement") = 0.0,
+      nb::arg("update_velocity") = true, nb::arg("max_displacement") = 0.0, nb::arg("preconditioner") = "ic",
       "§2.3.2 eq 2.5: (M + gamma dt L) D = -gamma dt L X, IC-preconditioned CG, attached vertices\n"
       "held; X += D, v += D/dt if update_velocity; |D| per vertex capped at max_displacement (> 0). gamma [mm²/s]: a sphere follows r² = r0² - 4 gamma t.\n"
       "Returns {iterations, residual, converged, free_vertices}.");

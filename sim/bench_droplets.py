@@ -120,14 +120,14 @@ def volume_modes(quick: bool, threads):
     return out
 
 
-def speed(quick: bool, threads, sizes=(20000, 50000), steps=None):
+def speed(quick: bool, threads, sizes=(20000, 50000), steps=None, preconditioners=("ic", "jacobi")):
     """Whole steps per second with ~sizes triangles: sessile drops (5120 triangles each at
     the start, ~6200 once resting) on a plane, gravity on, every operator active (merge tests
     run, boxes apart)."""
     steps = steps or (20 if quick else 60)
     out = []
     h = 0.066
-    for target in sizes:
+    for target, pc in [(t, p) for t in sizes for p in preconditioners]:
         n = max(1, int(target / 6200))
         pieces = [sphere_piece(1.0, h, ((k % 5) * 3.2, (k // 5) * 3.2, 0.99)) for k in range(n)]
         m0 = rebuild_mesh(pieces, [0.0] * n)
@@ -137,7 +137,7 @@ def speed(quick: bool, threads, sizes=(20000, 50000), steps=None):
             _core.set_num_threads(int(threads))
         sim = DropSim(m0.V, m0.F, dt=1e-3, gamma=1.0, solids=solids, gravity=9810.0, damping=5.0,
                       theta_r=90.0, theta_a=90.0, contact_gain=1000.0, relaxation=0.5,
-                      remesh=dict(l_min=h / 2, l_max=1.5 * h, patch_weight=0.5))
+                      remesh=dict(l_min=h / 2, l_max=1.5 * h, patch_weight=0.5), preconditioner=pc)
         for _ in range(5):            # settle the first contact
             sim.step()
         sim.timings.clear()
@@ -147,8 +147,9 @@ def speed(quick: bool, threads, sizes=(20000, 50000), steps=None):
         rt = time.perf_counter() - t0
         sps = steps / rt
         out.append(_point("speed_20k_50k", "Speed: whole steps per second (simulation only)",
-                          f"{sim.mesh.n_faces} triangles", dict(target_triangles=target, drops=n, steps=steps,
-                                                                 threads=_core.get_num_threads()),
+                          f"{sim.mesh.n_faces} triangles, {pc}", dict(target_triangles=target, drops=n, steps=steps,
+                                                                      threads=_core.get_num_threads(),
+                                                                      preconditioner=pc),
                           rt, None, "steps_per_s (no error)", "issue 6: 20k ≥ 60 steps/s, 50k ≥ 30",
                           dict(timings_s={k: v / steps for k, v in sim.timings.items()}, triangles=sim.mesh.n_faces,
                                steps_per_s=sps, timings_per_step=True)))

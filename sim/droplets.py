@@ -82,6 +82,7 @@ class DropletInputs:
     model_units: str = "mm"              # drop-on-model: units of the file (mm, cm, m, in)
     model_scale: float = 1.0             # drop-on-model: extra uniform scale
     seed: int = 0                        # random placement of drops
+    preconditioner: str = "ic"           # curvature-flow CG: ic (incomplete Cholesky, thesis) | jacobi
     cg_tolerance: float = 1e-8
     cg_max_iterations: int = 200
     check_mesh: bool = True              # manifold / inversion / NaN check after every step
@@ -225,7 +226,7 @@ class DropSim:
                  damping=0.4, viscosity=0.05, friction=0.0, theta_r=None, theta_a=None, contact_gain=0.0,
                  volume_correction="global", relaxation=0.0, inertia=True, cg_tolerance=1e-8,
                  cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True,
-                 fold_repair=True):
+                 fold_repair=True, preconditioner="ic"):
         self.mesh = _core.DropMesh(V, F)
         self.solids = solids
         self.dt, self.gamma = float(dt), float(gamma)
@@ -242,6 +243,7 @@ class DropSim:
         self.merge = merge
         self.support = support
         self.fold_repair = fold_repair
+        self.preconditioner = preconditioner
         # bound on one vertex's curvature-flow displacement per step: the longest edge
         # the remesher allows (an honest step never moves a vertex by an edge)
         self.max_displacement = float(remesh["l_max"]) if remesh else 0.0
@@ -290,7 +292,8 @@ class DropSim:
                 eta = self._timed("external_forces", _core.drop_viscous_damping, m, dt, self.mu, self.eta)
                 self.eta_capped |= eta < self.eta
         st = self._timed("mean_curvature_flow", _core.drop_mean_curvature_flow, m, self.gamma, dt,
-                         self.cg_tolerance, self.cg_max_iterations, self.inertia, self.max_displacement)
+                         self.cg_tolerance, self.cg_max_iterations, self.inertia, self.max_displacement,
+                         self.preconditioner)
         self.topology["flow_displacements_capped"] += st["capped"]
         self.cg_worst["iterations"] = max(self.cg_worst["iterations"], st["iterations"])
         self.cg_worst["residual"] = max(self.cg_worst["residual"], st["residual"])
@@ -461,7 +464,8 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
                       volume_correction=vmode, relaxation=inputs.relaxation if scene.inertia else 0.0,
                       inertia=scene.inertia, cg_tolerance=inputs.cg_tolerance,
                       cg_max_iterations=inputs.cg_max_iterations, remesh=remesh,
-                      merge=inputs.merge, check_mesh=inputs.check_mesh, support=inputs.support)
+                      merge=inputs.merge, check_mesh=inputs.check_mesh, support=inputs.support,
+                      preconditioner=inputs.preconditioner)
         sim.mesh.velocity = mesh0.velocity
         if inputs.scene in ("sessile",):
             sim.mesh.rest_volume = [scene.notes["volume_mm3"]]
@@ -580,7 +584,8 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
     else:
         op("external_forces", False, off.pop("external_forces"))
     off.pop("external_forces", None)
-    op("mean_curvature_flow", True, "eq 2.5, IC-preconditioned CG, attached vertices held")
+    op("mean_curvature_flow", True, "eq 2.5, CG with " + ("incomplete-Cholesky" if inputs.preconditioner == "ic"
+       else "diagonal (--preconditioner jacobi, not the thesis')") + " preconditioning, attached vertices held")
     if scene.contact is not None and scene.solids is not None:
         op("contact_angle", True, f"eq 2.8, θr = {scene.contact[0]}°, θa = {scene.contact[1]}°, α = {alpha:g} mm/s²/rad")
     else:

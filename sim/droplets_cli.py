@@ -55,6 +55,8 @@ def add_droplets_command(sub) -> None:
     w.add_argument("--no-check", dest="check_mesh", action="store_false",
                    help="skip the per-step manifold/inversion check (speed runs)")
     w.add_argument("--seed", type=int, default=0, help="random placement of drops (0)")
+    w.add_argument("--preconditioner", default="ic", choices=["ic", "jacobi"],
+                   help="curvature-flow CG preconditioner: ic (incomplete Cholesky, the thesis) or jacobi")
     w.set_defaults(func=cmd_droplets)
 
 
@@ -75,7 +77,8 @@ def cmd_droplets(args) -> int:
         tilt_deg=args.tilt, column_radius=args.column_radius, column_length=args.column_length,
         stretch_rate=args.stretch_rate, model_units=args.units, model_scale=args.scale,
         patch_weight=args.patch_weight, relaxation=args.relaxation, remesh=args.remesh, split=args.split,
-        merge=args.merge, support=args.support, check_mesh=args.check_mesh, seed=args.seed)
+        merge=args.merge, support=args.support, check_mesh=args.check_mesh, seed=args.seed,
+        preconditioner=args.preconditioner)
     out_dir = Path(args.out or "out/droplets")
     report = run_droplets(inputs, out_dir, progress=ProgressPrinter(args.quiet))
     return _finish(report, out_dir, args)

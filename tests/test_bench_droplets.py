@@ -33,7 +33,7 @@ def test_shrinking_sphere_points_follow_eq_2_4_at_first_order():
 
 def test_speed_point_and_progress_contract():
     _core.set_num_threads(1)
-    pts = B.speed(True, 1, sizes=(5000,), steps=2)
+    pts = B.speed(True, 1, sizes=(5000,), steps=2, preconditioners=("ic",))
     assert len(pts) == 1
     check_point(pts[0])
     assert pts[0]["error"] is None and pts[0]["details"]["steps_per_s"] > 0

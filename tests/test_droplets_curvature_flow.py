@@ -99,3 +99,15 @@ def test_bad_inputs_are_named():
         droplets(DropletInputs(scene="sessile", contact_angle=190))
     with pytest.raises(ValueError, match="F"):
         _core.DropMesh(np.zeros((3, 3)), np.array([[0, 1, 5]], dtype=np.int32))
+
+
+def test_jacobi_and_incomplete_cholesky_give_the_same_step():
+    V, F = sphere_mesh(1.0, 0.1)
+    a, b = _core.DropMesh(V, F), _core.DropMesh(V, F)
+    sa = _core.drop_mean_curvature_flow(a, 1.0, 1e-3, 1e-10, 200, True, 0.0, "ic")
+    sb = _core.drop_mean_curvature_flow(b, 1.0, 1e-3, 1e-10, 200, True, 0.0, "jacobi")
+    assert sa["converged"] and sb["converged"]
+    assert np.abs(a.V - b.V).max() < 1e-9 * np.abs(a.V - V).max() * 1e3
+    assert np.abs(a.V - V).max() > 1e-4                       # the step moved the surface
+    with pytest.raises(ValueError, match="preconditioner"):
+        _core.drop_mean_curvature_flow(a, 1.0, 1e-3, 1e-8, 200, True, 0.0, "lu")
