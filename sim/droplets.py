@@ -204,17 +204,6 @@ def fit_sphere(P: np.ndarray) -> tuple[np.ndarray, float]:
     return c, float(math.sqrt(max(sol[3] + c @ c, 0.0)))
 
 
-def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-
-
-def inverted_faces(V: np.ndarray, F: np.ndarray, N_prev: np.ndarray) -> int:
-    """Faces that turned over since the previous step (normal · previous normal ≤ 0) or
-    collapsed to zero area."""
-    N = face_normals(V, F)
-    return int(np.count_nonzero(np.einsum("ij,ij->i", N, N_prev) <= 0.0))
-
-
 # ---------------------------------------------------------------- the simulation
 
 class DropSim:

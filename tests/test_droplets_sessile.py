@@ -110,3 +110,20 @@ def test_cli_writes_report_and_frames(tmp_path):
     assert sorted(p.name for p in (out / "frames").iterdir()) == [f"{k:05d}.ply" for k in range(5)]
     assert main(["droplets", "sessile", "--dt", "-1", "--out", str(tmp_path / "bad"), "--quiet"]) == 2
     assert not (tmp_path / "bad").exists()
+
+
+def test_local_correction_removes_the_one_ring_mean_normal_rate():
+    # eq 2.9-2.11 on a sphere moving outwards at a uniform normal speed: the one-ring mean
+    # of a_i = u_i·n_i is a_i itself, so the local correction takes all of it away (the
+    # rigid velocity is zero); the global correction alone (d = ΔV/A against the rest
+    # volume) leaves the velocity as it is when the volume is already right
+    from fabsim.sim.droplets import sphere_mesh
+
+    V, F = sphere_mesh(1.0, 0.1)
+    for local, kept in ((True, 0.0), (False, 1.0)):
+        m = _core.DropMesh(V, F)
+        n = m.vertex_normals()
+        m.velocity = 3.0 * n
+        _core.drop_volume_correction(m, 1e-3, local, not local)
+        normal_speed = np.einsum("ij,ij->i", m.velocity, n)
+        assert np.allclose(normal_speed, 3.0 * kept, atol=1e-9)
