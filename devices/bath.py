@@ -13,7 +13,7 @@ import threading
 import time
 from typing import Callable
 
-from .common import DeviceError, SimClock
+from .common import DeviceError, SerialLink, SimClock
 
 ERRORS = {1: "unknown command", 2: "bad number", 3: "value out of range", 4: "sensor fault: heater refused",
           5: "line too long", 6: "over-temperature latched: send STOP first"}
@@ -52,24 +52,14 @@ class BathController:
         self._lock = threading.Lock()
         self._reply: str | None = None
         self._waiting = False
-        self._closing = False
-        self._reader = None
+        self._link: SerialLink | None = None
 
     def _name(self) -> str:
         return self.port if isinstance(self.port, str) else "bath controller"
 
     def connect(self) -> str:
-        import serial
-
-        if isinstance(self.port, str):
-            try:
-                self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
-            except (serial.SerialException, OSError, ValueError) as exc:
-                raise DeviceError("port_lost", f"cannot open {self.port}: {' '.join(str(exc).split())}") from None
-        else:
-            self.ser = self.port
-        self._reader = threading.Thread(target=self._read_loop, name="bath-reader", daemon=True)
-        self._reader.start()
+        self._link = SerialLink(self.port, self.baudrate, "bath-reader", self._handle, self._lost, self._bad)
+        self.ser = self._link.open()
         reply = self.command("ID?")
         f = reply.split()
         if len(f) < 3 or f[0] != "ID":
@@ -79,36 +69,14 @@ class BathController:
         return self.ident
 
     def close(self) -> None:
-        self._closing = True
-        if self.ser is not None:
-            try:
-                self.ser.close()
-            except Exception:
-                pass
-        if self._reader is not None:
-            self._reader.join(timeout=1.0)
+        if self._link is not None:
+            self._link.close()
 
-    def _read_loop(self) -> None:
-        buf = b""
-        while not self._closing:
-            try:
-                chunk = self.ser.read(self.ser.in_waiting or 1)
-            except Exception as exc:
-                if not self._closing:
-                    with self._cv:
-                        self.port_lost = f"read failed: {' '.join(str(exc).split()) or type(exc).__name__}"
-                        self._cv.notify_all()
-                    self.on_event("port_lost", {"device": "bath", "why": self.port_lost})
-                return
-            if not chunk:
-                continue
-            buf += chunk
-            while b"\n" in buf:
-                raw, buf = buf.split(b"\n", 1)
-                self._handle(raw.rstrip(b"\r"))
-            if len(buf) > 1024:
-                self._bad(buf[:80])
-                buf = b""
+    def _lost(self, why: str) -> None:
+        with self._cv:
+            self.port_lost = why
+            self._cv.notify_all()
+        self.on_event("port_lost", {"device": "bath", "why": why})
 
     def _bad(self, raw: bytes) -> None:
         text = raw.decode("ascii", "backslashreplace")

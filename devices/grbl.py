@@ -25,7 +25,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .common import DeviceError, SimClock, StopRequested
+from .common import DeviceError, SerialLink, SimClock, StopRequested
 
 RX_BUFFER_SIZE = 128
 
@@ -220,25 +220,16 @@ class GrblStage:
         self._banner_seen = 0
         self._status_seq = 0
         self._settings_buf: dict[int, float] = {}
-        self._reader: threading.Thread | None = None
-        self._closing = False
+        self._link: SerialLink | None = None
 
     # ---------------------------------------------------------------- connection
     def connect(self, banner_timeout_s: float = 3.0, banner_wait_s: float = 2.0) -> str:
         """Open the port, wait `banner_wait_s` for the welcome banner (an Arduino
         resets when the port opens and prints it after its boot loader), else ask
         for it with a soft reset; then read `$$` and one status report."""
-        import serial
-
-        if isinstance(self.port, str):
-            try:
-                self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
-            except (serial.SerialException, OSError, ValueError) as exc:
-                raise DeviceError("port_lost", f"cannot open {self.port}: {' '.join(str(exc).split())}") from None
-        else:
-            self.ser = self.port
-        self._reader = threading.Thread(target=self._read_loop, name="grbl-reader", daemon=True)
-        self._reader.start()
+        self._link = SerialLink(self.port, self.baudrate, "grbl-reader", self._handle_line, self._lost,
+                                self._malformed)
+        self.ser = self._link.open()
         if not self._wait(lambda: self._banner_seen > 0, banner_wait_s):
             # no banner (already running, or opened without a DTR reset): ask for one
             self._write(b"\x18", "0x18 (soft reset to get the banner)")
@@ -251,42 +242,13 @@ class GrblStage:
         return self.version or "?"
 
     def close(self) -> None:
-        self._closing = True
-        if self.ser is not None:
-            try:
-                self.ser.close()
-            except Exception:
-                pass
-        if self._reader is not None:
-            self._reader.join(timeout=1.0)
+        if self._link is not None:
+            self._link.close()
 
     def _name(self) -> str:
         return self.port if isinstance(self.port, str) else "GRBL"
 
     # ------------------------------------------------------------------- reader
-    def _read_loop(self) -> None:
-        buf = b""
-        while not self._closing:
-            try:
-                chunk = self.ser.read(self.ser.in_waiting or 1)
-            except Exception as exc:  # SerialException, OSError (EIO when the pty closes), TypeError on close
-                if not self._closing:
-                    self._lost(f"read failed: {' '.join(str(exc).split()) or type(exc).__name__}")
-                return
-            if not chunk:
-                # pyserial on a closed pty master can return b'' forever; check the fd
-                if getattr(self.ser, "is_open", True) is False and not self._closing:
-                    self._lost("port closed")
-                    return
-                continue
-            buf += chunk
-            while b"\n" in buf:
-                raw, buf = buf.split(b"\n", 1)
-                self._handle_line(raw.rstrip(b"\r"))
-            if len(buf) > 1024:  # a device streaming garbage without line ends
-                self._malformed(buf[:80])
-                buf = b""
-
     def _malformed(self, raw: bytes) -> None:
         text = raw.decode("ascii", "backslashreplace")
         self.malformed.append(text)
