@@ -7,12 +7,7 @@ watchdog and the over-temperature latch. Faults: `vanish`, `hang`,
 """
 from __future__ import annotations
 
-import os
-import select
-import threading
-import tty
-
-from .common import SimClock
+from .common import PtyEmulator, SimClock
 
 ROLES = {
     # heat rate °C/s with the heater on, cooling time constant s, max set-point, over-temperature
@@ -21,7 +16,11 @@ ROLES = {
 }
 
 
-class BathEmulator:
+class BathEmulator(PtyEmulator):
+    THREAD_NAME = "bath-emulator"
+    POLL_S = 0.005
+    MALFORMED = b"S T=2\xff\r\n#@!garbage\r\n"
+
     def __init__(self, clock: SimClock | None = None, role: str = "BATH", t_initial: float | None = None,
                  set_point: float = 30.0, watchdog_s: float = 10.0):
         self.clock = clock or SimClock(1.0)
@@ -35,51 +34,16 @@ class BathEmulator:
         self.timer_end: float | None = None
         self.wd_s = float(watchdog_s)
         self.fault = "NONE"
-        self.answering = True
-        self.malformed_every = 0
+        self._init_wire()
         self.received: list[tuple[float, str]] = []
         self.events: list[tuple[float, str]] = []
         self.vac_log: list[tuple[float, bool]] = []
-        self._n = 0
         self._t = self.clock.now()
         self._last_cmd = self._t
         self._buf = b""
-        self._stop = threading.Event()
-        self._lock = threading.RLock()
-        self.master = self.slave = None
-        self.port = None
-        self._thread = None
 
-    def start(self) -> "BathEmulator":
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        self.port = os.ttyname(self.slave)
-        self._thread = threading.Thread(target=self._run, name="bath-emulator", daemon=True)
-        self._thread.start()
+    def _on_start(self) -> None:
         self._line(f"! BOOT fabsim-bath 1 ROLE={self.role}")
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._close()
-
-    def __enter__(self):
-        return self.start()
-
-    def __exit__(self, *exc):
-        self.stop()
-
-    def _close(self) -> None:
-        for attr in ("slave", "master"):
-            fd = getattr(self, attr)
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-                setattr(self, attr, None)
 
     # faults
     def vanish(self) -> None:
@@ -92,9 +56,6 @@ class BathEmulator:
         with self._lock:
             self.answering = False
 
-    def inject(self, data: bytes) -> None:
-        self._out(data)
-
     def sensor_fault(self) -> None:
         with self._lock:
             self.fault = "SENSOR"
@@ -106,22 +67,6 @@ class BathEmulator:
             self.T = float(celsius)
 
     # internals
-    def _out(self, data: bytes) -> None:
-        if self.master is None:
-            return
-        try:
-            os.write(self.master, data)
-        except OSError:
-            pass
-
-    def _line(self, text: str) -> None:
-        if not self.answering:
-            return
-        self._n += 1
-        if self.malformed_every and self._n % self.malformed_every == 0:
-            self._out(b"S T=2\xff\r\n#@!garbage\r\n")
-        self._out(text.encode("ascii") + b"\r\n")
-
     def _outputs_off(self) -> None:
         self.heat_enabled = False
         self.heater_on = False
@@ -227,33 +172,16 @@ class BathEmulator:
             from .bath import ERRORS
             self._line(f"ERR {code} {ERRORS[code]}")
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            fd = self.master
-            data = b""
-            if fd is None:
-                with self._lock:
-                    self._physics(self.clock.now())
-                self._stop.wait(0.005)
+    def _tick(self, t: float) -> None:
+        self._physics(t)
+
+    def _receive(self, data: bytes, t: float) -> None:
+        self._buf += data
+        while b"\n" in self._buf:
+            raw, self._buf = self._buf.split(b"\n", 1)
+            if len(raw) > 64:
+                self._line("ERR 5 line too long")
                 continue
-            try:
-                r, _, _ = select.select([fd], [], [], 0.005)
-            except (OSError, ValueError):
-                r = []
-            if r:
-                try:
-                    data = os.read(fd, 1024)
-                except OSError:
-                    data = b""
-            with self._lock:
-                t = self.clock.now()
-                self._physics(t)
-                self._buf += data
-                while b"\n" in self._buf:
-                    raw, self._buf = self._buf.split(b"\n", 1)
-                    if len(raw) > 64:
-                        self._line("ERR 5 line too long")
-                        continue
-                    if not self.answering:
-                        continue
-                    self._execute(raw.decode("ascii", "replace").strip("\r"), t)
+            if not self.answering:
+                continue
+            self._execute(raw.decode("ascii", "replace").strip("\r"), t)

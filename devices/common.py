@@ -114,3 +114,115 @@ class SerialLink:
             if len(buf) > 1024:
                 self.on_malformed(buf[:80])
                 buf = b""
+
+
+class PtyEmulator:
+    """The wire side of a device emulator: a pseudo-terminal whose slave end the
+    drivers open like a serial port, and a thread that reads what the host
+    writes. Subclasses give `_tick(t)` (advance the simulated device to clock
+    time t), `_receive(data, t)` (bytes from the host) and `_on_start()` (what
+    the board prints after it boots); both run under `self._lock`.
+
+    Fault hooks shared by the emulators: `answering = False` (the firmware
+    hangs), `malformed_every = N` (every N-th line out is preceded by the
+    subclass' MALFORMED burst), `inject(data)` (raw bytes to the host), and
+    `_close()` (the cable is pulled)."""
+
+    THREAD_NAME = "emulator"
+    POLL_S = 0.005
+    MALFORMED = b"#@!garbage\r\n"
+
+    def _init_wire(self) -> None:
+        self.answering = True
+        self.malformed_every = 0
+        self._n_out = 0
+        self._stop = threading.Event()
+        self._lock = threading.RLock()
+        self.master = self.slave = None
+        self.port: str | None = None
+        self._thread: threading.Thread | None = None
+
+    def start(self):
+        import os
+        import tty
+
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.port = os.ttyname(self.slave)
+        self._thread = threading.Thread(target=self._run, name=self.THREAD_NAME, daemon=True)
+        self._thread.start()
+        self._on_start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._close()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def _close(self) -> None:
+        import os
+
+        for attr in ("slave", "master"):
+            fd = getattr(self, attr)
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+                setattr(self, attr, None)
+
+    def inject(self, data: bytes) -> None:
+        """Send raw bytes to the host (noise, a cut status report, ...)."""
+        self._out(data)
+
+    def _out(self, data: bytes) -> None:
+        import os
+
+        fd = self.master
+        if fd is None:
+            return
+        try:
+            os.write(fd, data)
+        except OSError:
+            pass
+
+    def _line(self, text: str) -> None:
+        if not self.answering:
+            return
+        self._n_out += 1
+        if self.malformed_every and self._n_out % self.malformed_every == 0:
+            self._out(self.MALFORMED)
+        self._out(text.encode("ascii") + b"\r\n")
+
+    def _run(self) -> None:
+        import os
+        import select
+
+        while not self._stop.is_set():
+            fd = self.master
+            if fd is None:  # the cable is pulled: the device itself goes on
+                with self._lock:
+                    self._tick(self.clock.now())
+                self._stop.wait(self.POLL_S)
+                continue
+            try:
+                r, _, _ = select.select([fd], [], [], self.POLL_S)
+            except (OSError, ValueError):
+                r = []
+            data = b""
+            if r:
+                try:
+                    data = os.read(fd, 1024)
+                except OSError:
+                    data = b""
+            with self._lock:
+                t = self.clock.now()
+                self._tick(t)
+                self._receive(data, t)

@@ -24,14 +24,10 @@ Faults for tests (`vanish`, `hang`, `inject`, `malformed_every`,
 from __future__ import annotations
 
 import math
-import os
 import re
-import select
-import threading
-import tty
 from dataclasses import dataclass
 
-from .common import SimClock
+from .common import PtyEmulator, SimClock
 
 DEFAULT_SETTINGS = {
     0: 10, 1: 25, 2: 0, 3: 0, 4: 0, 5: 0, 6: 0, 10: 1, 11: 0.010, 12: 0.002, 13: 0, 20: 1, 21: 1, 22: 1,
@@ -96,7 +92,10 @@ class Segment:
         return t >= self.t0 + self.duration or t >= self.t_end
 
 
-class GrblEmulator:
+class GrblEmulator(PtyEmulator):
+    THREAD_NAME = "grbl-emulator"
+    POLL_S = 0.002
+    MALFORMED = b"<Run|MPos:0.00\r\n\xff\xfegarbage\r\nokk\r\n"
     def __init__(self, clock: SimClock | None = None, settings: dict | None = None, z0_mm: float = -50.0,
                  limit_low_mm: float | None = None, homing_s: float = 2.0):
         self.clock = clock or SimClock(1.0)
@@ -116,10 +115,8 @@ class GrblEmulator:
         self.received: list[tuple[float, str]] = []  # every line and real-time byte received
         self.rx_overflow = 0
         self.powered = True
-        self.answering = True
+        self._init_wire()
         self.realtime_when_hung = True
-        self.malformed_every = 0
-        self._n_out = 0
         self._rxbuf = b""
         self._modal_abs = True
         self._mm = True
@@ -129,39 +126,10 @@ class GrblEmulator:
         self._pending_ok_after_home = False
         self._pending_ok_after_dwell = False
         self._status_n = 0
-        self._stop = threading.Event()
-        self._lock = threading.RLock()
-        self.master = self.slave = None
-        self.port: str | None = None
-        self._thread: threading.Thread | None = None
 
     # ---------------------------------------------------------------- lifecycle
-    def start(self) -> "GrblEmulator":
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        self.port = os.ttyname(self.slave)
-        self._thread = threading.Thread(target=self._run, name="grbl-emulator", daemon=True)
-        self._thread.start()
+    def _on_start(self) -> None:
         self._boot()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        for fd in (self.master, self.slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self.master = self.slave = None
-
-    def __enter__(self):
-        return self.start()
-
-    def __exit__(self, *exc):
-        self.stop()
 
     # ------------------------------------------------------------------ faults
     def vanish(self, keep_power: bool = False) -> None:
@@ -177,14 +145,7 @@ class GrblEmulator:
                 self.powered = False
                 self.state = "Off"
             self.events.append((t, "vanish" + (" (power kept)" if keep_power else "")))
-            for attr in ("slave", "master"):
-                fd = getattr(self, attr)
-                if fd is not None:
-                    try:
-                        os.close(fd)
-                    except OSError:
-                        pass
-                    setattr(self, attr, None)
+            self._close()
 
     def hang(self, realtime: bool = True) -> None:
         """The firmware's main loop stops answering (no ok, no status). With
@@ -194,10 +155,6 @@ class GrblEmulator:
             self.answering = False
             self.realtime_when_hung = realtime
             self.events.append((self.clock.now(), "hang"))
-
-    def inject(self, data: bytes) -> None:
-        """Send raw bytes to the host (noise, a cut status report, ...)."""
-        self._out(data)
 
     def trigger_limit(self) -> None:
         """A hard limit switch closes: immediate stop, ALARM:1."""
@@ -223,23 +180,6 @@ class GrblEmulator:
                 self.planner and self.powered and not self.hold and self.state not in ("Alarm", "Off"))
 
     # ------------------------------------------------------------------ output
-    def _out(self, data: bytes) -> None:
-        fd = self.master
-        if fd is None:
-            return
-        try:
-            os.write(fd, data)
-        except OSError:
-            pass
-
-    def _line(self, text: str) -> None:
-        if not self.answering:
-            return
-        self._n_out += 1
-        if self.malformed_every and self._n_out % self.malformed_every == 0:
-            self._out(b"<Run|MPos:0.00\r\n\xff\xfegarbage\r\nokk\r\n")
-        self._out(text.encode("ascii") + b"\r\n")
-
     def _boot(self) -> None:
         self._out(BANNER)
         if self.state == "Alarm":
@@ -579,37 +519,20 @@ class GrblEmulator:
         self._line("ok")
 
     # -------------------------------------------------------------------- loop
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            fd = self.master
-            if fd is None:  # vanished: keep simulating the motors (keep_power)
-                with self._lock:
-                    self._update(self.clock.now())
-                self._stop.wait(0.002)
+    def _tick(self, t: float) -> None:
+        self._update(t)
+
+    def _receive(self, data: bytes, t: float) -> None:
+        for b in data:
+            if not self.powered:
+                break
+            if self._realtime(b, t):
                 continue
-            try:
-                r, _, _ = select.select([fd], [], [], 0.002)
-            except (OSError, ValueError):
-                r = []
-            data = b""
-            if r:
-                try:
-                    data = os.read(fd, 1024)
-                except OSError:
-                    data = b""
-            with self._lock:
-                t = self.clock.now()
-                self._update(t)
-                for b in data:
-                    if not self.powered:
-                        break
-                    if self._realtime(b, t):
-                        continue
-                    if len(self._rxbuf) >= RX_BUFFER:
-                        self.rx_overflow += 1
-                        continue
-                    self._rxbuf += bytes([b])
-                self._process_lines(t)
+            if len(self._rxbuf) >= RX_BUFFER:
+                self.rx_overflow += 1
+                continue
+            self._rxbuf += bytes([b])
+        self._process_lines(t)
 
     def _process_lines(self, t: float) -> None:
         while b"\n" in self._rxbuf and self.answering and self.powered:
