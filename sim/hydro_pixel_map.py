@@ -79,6 +79,22 @@ class Lattice:
         return np.stack([np.tile(xs, self.ny), np.repeat(ys, self.nx)], axis=1)
 
 
+def _grid_triangles(pt: np.ndarray, landed: np.ndarray, sx: float, sy: float, max_edge_mm: float):
+    """The lower-left triangle (node, right, up) of every grid cell: (ok (ny-1,nx-1)
+    where all three landed and no 3D edge exceeds max_edge_mm, and the affine map's
+    columns dx = (p_right - p)/sx, dy = (p_up - p)/sy), or None on a grid too small."""
+    ny, nx = landed.shape
+    if ny < 2 or nx < 2:
+        return None
+    ok = landed[:-1, :-1] & landed[:-1, 1:] & landed[1:, :-1]
+    p0, pr, pu = pt[:-1, :-1], pt[:-1, 1:], pt[1:, :-1]
+    with np.errstate(invalid="ignore"):
+        e = np.maximum.reduce([np.linalg.norm(pr - p0, axis=2), np.linalg.norm(pu - p0, axis=2),
+                               np.linalg.norm(pu - pr, axis=2)])
+        ok &= e <= max_edge_mm
+    return ok, (pr - p0) / sx, (pu - p0) / sy
+
+
 def stretch_on_grid(pt: np.ndarray, landed: np.ndarray, sx: float, sy: float, max_edge_mm: float) -> np.ndarray:
     """Largest singular value σ1 of the film->surface Jacobian (eq 3.6) on a grid.
 
@@ -88,18 +104,11 @@ def stretch_on_grid(pt: np.ndarray, landed: np.ndarray, sx: float, sy: float, ma
     with a 3D edge longer than max_edge_mm are torn (a seam, not stretch) and
     left out. Returns (ny,nx) float64, NaN where undefined.
     """
-    ny, nx = landed.shape
-    out = np.full((ny, nx), np.nan)
-    if ny < 2 or nx < 2:
+    out = np.full(landed.shape, np.nan)
+    tri = _grid_triangles(pt, landed, sx, sy, max_edge_mm)
+    if tri is None:
         return out
-    ok = landed[:-1, :-1] & landed[:-1, 1:] & landed[1:, :-1]
-    p0, pr, pu = pt[:-1, :-1], pt[:-1, 1:], pt[1:, :-1]
-    with np.errstate(invalid="ignore"):
-        e = np.maximum.reduce([np.linalg.norm(pr - p0, axis=2), np.linalg.norm(pu - p0, axis=2),
-                               np.linalg.norm(pu - pr, axis=2)])
-        ok &= e <= max_edge_mm
-    dx = (pr - p0) / sx
-    dy = (pu - p0) / sy
+    ok, dx, dy = tri
     a = np.einsum("ijk,ijk->ij", dx, dx)
     b = np.einsum("ijk,ijk->ij", dx, dy)
     c = np.einsum("ijk,ijk->ij", dy, dy)
@@ -113,17 +122,12 @@ def stretch_on_grid(pt: np.ndarray, landed: np.ndarray, sx: float, sy: float, ma
 def area_ratio_on_grid(pt: np.ndarray, landed: np.ndarray, sx: float, sy: float, max_edge_mm: float) -> np.ndarray:
     """Area ratio A'/A = σ1·σ2 of the same triangles as `stretch_on_grid` (ink
     spreads over A'/A times its printed area: the colour fades by that factor)."""
-    ny, nx = landed.shape
-    out = np.full((ny, nx), np.nan)
-    if ny < 2 or nx < 2:
+    out = np.full(landed.shape, np.nan)
+    tri = _grid_triangles(pt, landed, sx, sy, max_edge_mm)
+    if tri is None:
         return out
-    ok = landed[:-1, :-1] & landed[:-1, 1:] & landed[1:, :-1]
-    p0, pr, pu = pt[:-1, :-1], pt[:-1, 1:], pt[1:, :-1]
-    with np.errstate(invalid="ignore"):
-        e = np.maximum.reduce([np.linalg.norm(pr - p0, axis=2), np.linalg.norm(pu - p0, axis=2),
-                               np.linalg.norm(pu - pr, axis=2)])
-        ok &= e <= max_edge_mm
-    cr = np.cross((pr - p0) / sx, (pu - p0) / sy)
+    ok, dx, dy = tri
+    cr = np.cross(dx, dy)
     out[:-1, :-1][ok] = np.linalg.norm(cr, axis=2)[ok]
     return out
 
