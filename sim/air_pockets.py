@@ -174,7 +174,6 @@ class AirPocketForest:
                pressure_pa: float, folded: np.ndarray | None = None) -> None:
         """Record the pockets after a vacuum step. folded (m,) bool: triangles
         turned over in a fold now (sheet_forming.SheetFormer._fold_faces)."""
-        self._folded = folded
         self.steps_tracked += 1
         comps = self.components(x, attached)
         self.max_pockets = max(self.max_pockets, len(comps))
@@ -200,10 +199,10 @@ class AirPocketForest:
             else:
                 self._end(node, step, x, attached, attach_step, "split")
                 for c in kids:
-                    child = self._new(step, c, x, attached, pressure_pa, parent=node)
+                    child = self._new(step, c, x, attached, pressure_pa, folded, parent=node)
                     new_face_node[c] = child.id
         for c in fresh:
-            node = self._new(step, c, x, attached, pressure_pa, parent=None)
+            node = self._new(step, c, x, attached, pressure_pa, folded, parent=None)
             new_face_node[c] = node.id
         self.face_node = new_face_node
 
@@ -212,15 +211,15 @@ class AirPocketForest:
             self._end(self.nodes[int(nid)], step, x, attached, attach_step, "end_of_run")
         self.face_node[:] = -1
 
-    def _new(self, step, faces, x, attached, pressure_pa, parent: PocketNode | None) -> PocketNode:
+    def _new(self, step, faces, x, attached, pressure_pa, folded, parent: PocketNode | None) -> PocketNode:
         node = PocketNode(id=len(self.nodes), parent=None if parent is None else parent.id, start_step=step,
                           faces=np.asarray(faces), x_start=x.copy(), start_pressure_pa=float(pressure_pa))
         if self.trapped_air:
             # sealed at the chamber pressure now (a child keeps its parent's air)
             node.air_pa = self.air_pressure(parent, x) if parent is not None else P_ATM_PA - pressure_pa
             node.gap_mm3 = self.gap_volume(node, x, attached)
-        if getattr(self, "_folded", None) is not None:
-            node.fold_fraction = float(self._folded[node.faces].mean())
+        if folded is not None:
+            node.fold_fraction = float(folded[node.faces].mean())
         if parent is not None:
             parent.children.append(node.id)
         self.nodes.append(node)
