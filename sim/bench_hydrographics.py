@@ -11,6 +11,11 @@ Cases (bench.json schema in sim/bench.py):
   against the finest level, max over the northern and the southern half.
 - ``pixel_map``: the lattice pixel map against one particle per pixel (the
   thesis' method) on the sphere; error = largest landing-point difference.
+- ``operators_left_out``: a blank (untextured) sphere with the viscous sheet: the
+  scene needs no ink pass, so the Stokes estimate pass before it is left out;
+  against ``--all-operators`` (Stokes pass + ink field + viscous pass), the time
+  saved and the largest landing-point difference (the same result: the ink field
+  of a blank pattern is uniform).
 - ``speed_sphere``: the sphere at 300 dpi (A4, 8.7 million pixels) with the
   Stokes model and with the viscous sheet; no error (timings; the difference
   between the two models is in details).
@@ -39,6 +44,8 @@ class BenchConfig:
     speed_dpi: int = 300
     speed_models: tuple = ("stokes",)
     viscous_speed_dpi: int = 100
+    left_out_dpi: int = 20
+    left_out_level: tuple = (2.0, 400.0, 1.0)                 # edge, max area, depth step
     speed_depth_step_mm: float = 0.5
     speed_contour_edge_mm: float = 1.0
 
@@ -46,7 +53,8 @@ class BenchConfig:
 QUICK = BenchConfig()
 FULL = BenchConfig(annulus_edges=(4.0, 2.0, 1.0, 0.5),
                    sphere_levels=((2.0, 400.0, 2.0), (1.0, 100.0, 1.0), (0.5, 25.0, 0.5), (0.25, 6.25, 0.25)),
-                   pixel_map_dpi=300, speed_models=("stokes", "viscous"), viscous_speed_dpi=300)
+                   pixel_map_dpi=300, speed_models=("stokes", "viscous"), viscous_speed_dpi=300,
+                   left_out_dpi=50, left_out_level=(1.0, 100.0, 0.5))
 
 
 def _point(case, title, label, params, runtime, error, kind, reference, details):
@@ -117,8 +125,8 @@ def _sphere_inputs(**kw):
 
     from .hydrographics import HydrographInputs
 
-    return HydrographInputs(model_path=str(model_path("earth", "earth_sphere.obj")), scale=SPHERE_RADIUS_MM,
-                            pose=(180, 0, 0, 0, 0, 0), preview=False, **kw)
+    kw = {"model_path": str(model_path("earth", "earth_sphere.obj")), "scale": SPHERE_RADIUS_MM, **kw}
+    return HydrographInputs(pose=(180, 0, 0, 0, 0, 0), preview=False, **kw)
 
 
 def _polar(res) -> np.ndarray:
@@ -217,6 +225,56 @@ def _pixel_map(cfg: BenchConfig, threads, progress) -> list[dict]:
     return pts
 
 
+def blank_sphere(scene_dir: Path) -> Path:
+    """The bundled Ø2 UV sphere without its texture (PLY, no colours): a blank pattern."""
+    import trimesh
+
+    from fabsim.resources import model_path
+
+    path = Path(scene_dir) / "blank_sphere.ply"
+    if not path.exists():
+        m = trimesh.load(str(model_path("earth", "earth_sphere.obj")), process=False, force="mesh")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        trimesh.Trimesh(m.vertices, m.faces, process=False).export(str(path))
+    return path
+
+
+def _left_out(cfg: BenchConfig, threads, progress, scene_dir: Path) -> list[dict]:
+    from .hydro_pixel_map import LANDED
+    from .hydrographics import hydrograph
+
+    edge, area, step = cfg.left_out_level
+    path = blank_sphere(scene_dir)
+    runs = {}
+    for j, forced in enumerate((False, True)):
+        t0 = time.perf_counter()
+        runs[forced] = (hydrograph(_sphere_inputs(dpi=cfg.left_out_dpi, film_model="viscous", threads=threads,
+                                                  contour_edge_mm=edge, max_area_mm2=area, depth_step_mm=step,
+                                                  all_operators=forced, model_path=str(path))),
+                        time.perf_counter() - t0)
+        progress((j + 1) / 2, f"blank sphere {'--all-operators' if forced else 'scene-driven'}: {runs[forced][1]:.1f} s")
+    a, b = runs[False][0], runs[True][0]
+    both = (a.status == LANDED) & (b.status == LANDED)
+    d = np.linalg.norm(a.landed_point[both] - b.landed_point[both], axis=1) if both.any() else np.zeros(1)
+    pts = []
+    for forced, (res, rt) in runs.items():
+        rep = res.report.data
+        det = _details(rep, threads)
+        det["operators_left_out"] = rep["operators"]["left_out"]
+        if forced:
+            det.update({"scene_driven_runtime_s": runs[False][1], "saving_s": rt - runs[False][1],
+                        "landed_differently": int(((a.status == LANDED) ^ (b.status == LANDED)).sum()),
+                        "difference_max_mm": float(d.max())})
+        pts.append(_point("operators_left_out", "Blank Ø80 mm sphere, viscous sheet: the ink pass the scene does not "
+                          "need left out, against --all-operators", "--all-operators" if forced else "scene-driven",
+                          {"all_operators": forced, "film_model": "viscous", "dpi": cfg.left_out_dpi,
+                           "contour_edge_mm": edge, "depth_step_mm": step}, rt,
+                          float(d.max()) if forced else None,
+                          "max landing-point difference against the scene-driven run (mm)",
+                          "the scene-driven run (no ink pass on a blank pattern)", det))
+    return pts
+
+
 def _speed(cfg: BenchConfig, threads, progress) -> list[dict]:
     from .hydrographics import hydrograph
 
@@ -255,7 +313,9 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
     pts = []
     parts = [("annulus", lambda p: _annulus(cfg, threads)),
              ("sphere refinement", lambda p: _sphere_refinement(cfg, threads, p)),
-             ("pixel map", lambda p: _pixel_map(cfg, threads, p)), ("speed", lambda p: _speed(cfg, threads, p))]
+             ("pixel map", lambda p: _pixel_map(cfg, threads, p)),
+             ("operators left out", lambda p: _left_out(cfg, threads, p, scene_dir)),
+             ("speed", lambda p: _speed(cfg, threads, p))]
     for i, (name, fn) in enumerate(parts):
         progress(i / len(parts), name)
         pts += fn(lambda f, m, i=i: progress((i + min(max(f, 0.0), 1.0)) / len(parts), m))
@@ -291,6 +351,13 @@ def markdown(points: list[dict]) -> str:
                 f"{d['difference_mm']['median']:.4f} mm, p99 {d['difference_mm']['p99']:.3f} mm, max "
                 f"{d['difference_mm']['max']:.3f} mm ({d['pixels_landed_differently']} of {d['pixels_landed']} "
                 "pixels landed differently)."]
+    forced = [p for p in points if p["case"] == "operators_left_out" and p["parameters"]["all_operators"]]
+    if forced:
+        d = forced[0]["details"]
+        out += ["", f"Blank sphere, viscous sheet: the scene-driven run (no ink pass) took "
+                f"{d['scene_driven_runtime_s']:.2f} s, --all-operators {forced[0]['runtime_s']:.2f} s "
+                f"({d['saving_s']:+.2f} s); landing points differ by at most {d['difference_max_mm']:.2g} mm "
+                f"({d['landed_differently']} pixels landed differently)."]
     for p in (p for p in points if p["case"] == "speed_sphere"):
         d = p["details"]
         ok = "meets" if p["runtime_s"] <= d["target_s"] else "misses"

@@ -45,6 +45,9 @@ def add_hydrograph_command(sub) -> None:
     g.add_argument("--poisson", type=float, default=0.5, help="Poisson ratio ν (0.5)")
     g.add_argument("--density", type=float, default=1300.0, help="film density, kg/m³ (1300)")
     g.add_argument("--thickness", type=float, default=0.5, help="film thickness h0, mm (0.5)")
+    g.add_argument("--all-operators", action="store_true",
+                   help="run what the scene does not need (benchmarks): the viscous sheet under --film-model auto "
+                        "where Stokes suffices, the ink pass on a blank pattern")
     g = p.add_argument_group("numerics")
     g.add_argument("--depth-step", type=float, default=0.5, help="object travel per time step, mm (0.5)")
     g.add_argument("--contour-edge", type=float, default=1.0, help="Γs edge length, mm (1)")
@@ -71,7 +74,7 @@ def cmd_hydrograph(args: argparse.Namespace) -> int:
         model_path=args.model, texture_path=args.texture, units=args.units, scale=args.scale,
         pose=_floats(args.pose, 6, "--pose"), pose_file=args.pose_file, travel_mm=args.travel,
         film_size_mm=parse_film_size(args.film_size), film_frame=args.film_frame, dip_speed_mm_s=args.dip_speed,
-        film_model=args.film_model, ink_thickness=not args.no_ink_thickness,
+        film_model=args.film_model, ink_thickness=not args.no_ink_thickness, all_operators=args.all_operators,
         stokes_stretch_limit=args.stokes_stretch_limit,
         youngs_modulus_mpa=args.youngs_modulus, poisson=args.poisson, density_kg_m3=args.density,
         thickness_mm=args.thickness, dpi=args.dpi, pixel_map=args.pixel_map, track_spacing_mm=args.track_spacing,

@@ -106,6 +106,9 @@ class HydrographInputs:
     thickness_mm: float = 0.5
     preview: bool = True
     threads: int | None = None
+    all_operators: bool = False                     # run what the scene does not need (benchmarks): the
+                                                    # viscous sheet where Stokes suffices, the ink pass on a
+                                                    # blank pattern
 
     def frame(self) -> FilmFrame:
         if self.film_frame == "rect":
@@ -823,8 +826,9 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
     t_start = time.perf_counter()
     first = "stokes" if inp.film_model in ("auto", "viscous") else inp.film_model
     blank = mold.colour_source == "none"
+    forced = inp.all_operators and inp.film_model != "stokes"
     # the viscous sheet without ink needs no Stokes pass first
-    if inp.film_model == "viscous" and (blank or not inp.ink_thickness):
+    if inp.film_model == "viscous" and (blank or not inp.ink_thickness) and not forced:
         first = "viscous"
     res = _simulate_pass(first, inp, mold, slicer, frame, grid, bvh, rep, progress, cancel,
                          frac=(0.05, 0.85 if first == inp.film_model else 0.3), label="pass 1, ")
@@ -836,13 +840,16 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
         chosen = "viscous" if need_viscous else "stokes"
         reason = (f"Stokes pass: largest local stretch rate {rate1:.3f} "
                   f"{'>' if need_viscous else '<='} {inp.stokes_stretch_limit:g} (thesis §3.3.5.2)")
+        if forced and not need_viscous:
+            reason += "; --all-operators: the viscous sheet runs anyway"
+    need_viscous |= forced
     if need_viscous:
         h0_at = None
-        if inp.ink_thickness and not blank:
+        if (inp.ink_thickness or forced) and (not blank or forced):
             with rep.stage("pattern"):
                 img1, _ = _colours(mold, res, grid)
             h0_at, ink = _ink_thickness_field(img1, grid, inp.thickness_mm)
-            if ink["blank"]:
+            if ink["blank"] and not forced:
                 h0_at, ink, ink_blank = None, None, True
         res = _simulate_pass("viscous", inp, mold, slicer, frame, grid, bvh, rep, progress, cancel, h0_at=h0_at,
                              frac=(0.35, 0.55), label="pass 2, ")
@@ -868,7 +875,8 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
                      "interpolate, so previous vertices need not be kept")
     if ink is not None:
         rep.operator("ink_thickness", True, f"§3.3.4 second pass: h0 = {inp.thickness_mm:g} + 0.05·t mm from the "
-                     f"Stokes pattern's CMYK (Δh up to {ink['delta_h_max_mm']:.3f} mm)")
+                     f"Stokes pattern's CMYK (Δh up to {ink['delta_h_max_mm']:.3f} mm)"
+                     + (" — forced by --all-operators on a blank pattern" if ink["blank"] else ""))
     elif used != "viscous":
         rep.operator("ink_thickness", False, "ink thickness feeds only the viscous sheet (the Stokes model has no "
                      "thickness term)")

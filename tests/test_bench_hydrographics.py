@@ -15,7 +15,8 @@ KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "e
 def test_tiny_bench(tmp_path):
     cfg = bh.BenchConfig(annulus_edges=(4.0, 2.0), sphere_levels=((4.0, 400.0, 4.0), (2.0, 100.0, 2.0)),
                          sphere_dpi=8, pixel_map_dpi=10, speed_dpi=10, speed_models=("stokes", "viscous"),
-                         viscous_speed_dpi=10, speed_depth_step_mm=4.0, speed_contour_edge_mm=4.0)
+                         viscous_speed_dpi=10, speed_depth_step_mm=4.0, speed_contour_edge_mm=4.0,
+                         left_out_dpi=10, left_out_level=(4.0, 400.0, 2.0))
     seen = []
     pts = bh.run(True, tmp_path, 1, lambda f, m: seen.append(f), config=cfg)
     assert seen and max(seen) == 1.0
@@ -24,7 +25,7 @@ def test_tiny_bench(tmp_path):
         assert KEYS <= set(p) and p["pipeline"] == "hydrographics"
         assert p["runtime_s"] >= 0 and "timings_s" in p["details"]
     cases = {p["case"] for p in pts}
-    assert cases == {"annulus_laplace", "sphere_refinement", "pixel_map", "speed_sphere"}
+    assert cases == {"annulus_laplace", "sphere_refinement", "pixel_map", "operators_left_out", "speed_sphere"}
     ann = [p for p in pts if p["case"] == "annulus_laplace" and p["parameters"]["model"] == "stokes"]
     rate = math.log(ann[0]["error"] / ann[1]["error"]) / math.log(2.0)
     assert rate > 1.7
@@ -36,5 +37,13 @@ def test_tiny_bench(tmp_path):
     vis = [p for p in pts if p["case"] == "speed_sphere" and p["parameters"]["film_model"] == "viscous"][0]
     assert vis["details"]["film_model"]["used"] == "viscous"
     assert "north" in vis["details"]["meridian_shift_vs_stokes"]
+    # the blank sphere needs no ink pass: left out and said why; forced on, the same landing points
+    lo = {p["parameters"]["all_operators"]: p for p in pts if p["case"] == "operators_left_out"}
+    assert "ink_thickness" in lo[False]["details"]["operators_left_out"]
+    assert lo[False]["details"]["film_model"]["passes"] == ["viscous"]
+    assert lo[True]["details"]["film_model"]["passes"] == ["stokes", "viscous"]
+    assert lo[True]["details"]["operators_left_out"] == {}
+    assert lo[True]["error"] < 1e-6 and lo[True]["details"]["landed_differently"] == 0
     md = bh.markdown(pts)
+    assert "--all-operators" in md
     assert "southern half" in md and "Pixel map at 10 dpi" in md and "target" in md
