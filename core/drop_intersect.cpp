@@ -74,7 +74,7 @@ bool triangles_cross(const DropMesh &m, int f, int g) {
 
 }  // namespace
 
-std::vector<std::pair<int, int>> intersecting_drops(const DropMesh &mesh) {
+std::vector<std::pair<int, int>> intersecting_drops(const DropMesh &mesh, bool cull_boxes) {
   std::vector<std::pair<int, int>> out;
   const int k = mesh.n_drops;
   if (k < 2) return out;
@@ -91,8 +91,9 @@ std::vector<std::pair<int, int>> intersecting_drops(const DropMesh &mesh) {
   for (int i = 0; i < k; ++i)
     for (int j = i + 1; j < k; ++j) {
       const int a = order[i], b = order[j];
-      if (lo(b, 0) > hi(a, 0)) break;
-      if ((lo.row(a).array() <= hi.row(b).array()).all() && (lo.row(b).array() <= hi.row(a).array()).all())
+      if (cull_boxes && lo(b, 0) > hi(a, 0)) break;
+      if (!cull_boxes ||
+          ((lo.row(a).array() <= hi.row(b).array()).all() && (lo.row(b).array() <= hi.row(a).array()).all()))
         candidates.emplace_back(std::min(a, b), std::max(a, b));
     }
   std::sort(candidates.begin(), candidates.end());
@@ -100,7 +101,9 @@ std::vector<std::pair<int, int>> intersecting_drops(const DropMesh &mesh) {
 #pragma omp parallel for schedule(dynamic) if (candidates.size() > 4)
   for (int c = 0; c < int(candidates.size()); ++c) {
     const auto [a, b] = candidates[c];
-    const Vector3d olo = lo.row(a).cwiseMax(lo.row(b)), ohi = hi.row(a).cwiseMin(hi.row(b));
+    const double inf = std::numeric_limits<double>::infinity();
+    const Vector3d olo = cull_boxes ? Vector3d(lo.row(a).cwiseMax(lo.row(b))) : Vector3d::Constant(-inf);
+    const Vector3d ohi = cull_boxes ? Vector3d(hi.row(a).cwiseMin(hi.row(b))) : Vector3d::Constant(inf);
     std::vector<Box> boxes;
     for (int side = 0; side < 2; ++side)
       for (int f : faces[side ? b : a]) {
@@ -138,13 +141,13 @@ void bind_drop_intersect(nb::module_ &m) {
   using namespace drops;
   m.def(
       "drop_intersecting_pairs",
-      [](const DropMesh &mesh) {
+      [](const DropMesh &mesh, bool cull_boxes) {
         nb::gil_scoped_release r;
-        return intersecting_drops(mesh);
+        return intersecting_drops(mesh, cull_boxes);
       },
-      nb::arg("mesh"),
+      nb::arg("mesh"), nb::arg("cull_boxes") = true,
       "§2.4.3: pairs (a, b), a < b, of drops whose boxes overlap and whose surfaces cross\n"
-      "(edge-face tests on the faces inside the overlap box).");
+      "(edge-face tests on the faces inside the overlap box). cull_boxes=False: every pair, all faces.");
   m.def(
       "drop_bounds",
       [](const DropMesh &mesh) {

@@ -12,7 +12,10 @@ Cases
 - volume_correction_modes: a bar-shaped drop relaxing (Fig 2.8) with global vs
   local+global correction: volume drift and how much surface motion (ripples) is kept.
 - speed_20k_50k: steps per second of whole steps (all operators, no rendering, no mesh
-  check) with ~20k and ~50k triangles of sessile drops on a plane.
+  check) with ~20k and ~50k triangles of sessile drops on a plane; error: the worst drop's
+  volume drift over the timed steps.
+- operators_left_out: rain on glass with merge tests only where drop boxes overlap against
+  --all-operators (every pair tested): time saved, and the same final mesh.
 The quick set runs in well under a minute on 2 cores.
 """
 from __future__ import annotations
@@ -146,18 +149,54 @@ def speed(quick: bool, threads, sizes=(20000, 50000), steps=None, preconditioner
             sim.step()
         rt = time.perf_counter() - t0
         sps = steps / rt
+        # the error these steps bought: each drop's volume against its rest volume (§2.3.4)
+        drift = float(np.max(np.abs(np.asarray(sim.mesh.volumes()) / np.asarray(sim.mesh.rest_volume) - 1.0)))
         out.append(_point("speed_20k_50k", "Speed: whole steps per second (simulation only)",
                           f"{sim.mesh.n_faces} triangles, {pc}", dict(target_triangles=target, drops=n, steps=steps,
                                                                       threads=_core.get_num_threads(),
                                                                       preconditioner=pc),
-                          rt, None, "steps_per_s (no error)", "issue 6: 20k ≥ 60 steps/s, 50k ≥ 30",
+                          rt, drift, "volume_relative_drift_max (end of the timed steps, worst drop)",
+                          "each drop's rest volume; speed target issue 6: 20k ≥ 60 steps/s, 50k ≥ 30",
                           dict(timings_s={k: v / steps for k, v in sim.timings.items()}, triangles=sim.mesh.n_faces,
                                steps_per_s=sps, timings_per_step=True)))
     return out
 
 
+def operators_left_out(quick: bool, threads, frames: int | None = None):
+    """Rain on glass: merge tests only where drop boxes overlap (scene-driven) against
+    --all-operators (every pair of drops tested on all faces). Same merges, same mesh:
+    the error is the largest vertex difference at the end (0 when the runs agree)."""
+    frames = frames or (60 if quick else 200)
+    runs = {}
+    for forced in (False, True):
+        t0 = time.perf_counter()
+        r = droplets(DropletInputs(scene="rain-on-glass", frames=frames, threads=threads, all_operators=forced,
+                                   check_mesh=False))
+        runs[forced] = (r, time.perf_counter() - t0)
+    a, b = runs[False][0], runs[True][0]
+    same_shape = a.V.shape == b.V.shape and a.F.shape == b.F.shape
+    diff = float(np.abs(a.V - b.V).max()) if same_shape else float("inf")
+    out = []
+    for forced, (r, rt) in runs.items():
+        d = r.report.data
+        det = dict(timings_s=_op_timings(r.report), triangles=d["mesh"]["triangles"],
+                   merges=d["topology"]["merges"], drops_end=d["topology"].get("drops_end"),
+                   operator_merging=d["operators"]["used"].get("merging"))
+        if forced:
+            det.update(scene_driven_runtime_s=runs[False][1], saving_s=rt - runs[False][1],
+                       merging_s=d["timings_s"].get("op_merging"),
+                       scene_driven_merging_s=a.report.data["timings_s"].get("op_merging"),
+                       same_mesh_size=same_shape)
+        out.append(_point("operators_left_out", "Rain on glass: merge tests only for drops whose boxes overlap, "
+                          "against --all-operators", "--all-operators" if forced else "scene-driven",
+                          dict(all_operators=forced, frames=frames, dt_s=1e-3), rt, diff if forced else None,
+                          "max vertex difference against the scene-driven run (mm)",
+                          "the scene-driven run (no merge test for drops whose boxes are apart)", det))
+    return out
+
+
 CASES = {"shrinking_sphere_refinement": shrinking_sphere, "sessile_contact_angle": sessile,
-         "volume_correction_modes": volume_modes, "speed_20k_50k": speed}
+         "volume_correction_modes": volume_modes, "speed_20k_50k": speed, "operators_left_out": operators_left_out}
 
 
 def run(quick: bool, scene_dir: Path, threads: int | None, progress: Callable[[float, str], None],

@@ -88,6 +88,8 @@ class DropletInputs:
     check_mesh: bool = True              # manifold / inversion / NaN check after every step
     save_frames: bool = False
     threads: int | None = None
+    all_operators: bool = False          # run what the scene does not need (benchmarks): merge tests on every
+                                         # pair of drops, boxes apart or not
 
 
 @dataclass
@@ -215,7 +217,7 @@ class DropSim:
                  damping=0.4, viscosity=0.05, friction=0.0, theta_r=None, theta_a=None, contact_gain=0.0,
                  volume_correction="global", relaxation=0.0, inertia=True, cg_tolerance=1e-8,
                  cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True,
-                 fold_repair=True, preconditioner="ic"):
+                 fold_repair=True, preconditioner="ic", merge_cull_boxes=True):
         self.mesh = _core.DropMesh(V, F)
         self.solids = solids
         self.dt, self.gamma = float(dt), float(gamma)
@@ -230,6 +232,7 @@ class DropSim:
         # remesh: None (off) or dict(l_min, l_max, patch_weight, flips, split_necks)
         self.remesh = remesh
         self.merge = merge
+        self.merge_cull_boxes = merge_cull_boxes
         self.support = support
         self.fold_repair = fold_repair
         self.preconditioner = preconditioner
@@ -300,7 +303,7 @@ class DropSim:
         if self.merge and m.n_drops > 1:  # §2.4.3 before the remeshing
             from .droplets_merge import merge_touching
 
-            new, merged, postponed = self._timed("merging", merge_touching, m)
+            new, merged, postponed = self._timed("merging", merge_touching, m, self.merge_cull_boxes)
             self.topology["merges"] += merged
             self.topology["merges_postponed"] += postponed
             self.mesh = m = new
@@ -454,7 +457,7 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
                       inertia=scene.inertia, cg_tolerance=inputs.cg_tolerance,
                       cg_max_iterations=inputs.cg_max_iterations, remesh=remesh,
                       merge=inputs.merge, check_mesh=inputs.check_mesh, support=inputs.support,
-                      preconditioner=inputs.preconditioner)
+                      preconditioner=inputs.preconditioner, merge_cull_boxes=not inputs.all_operators)
         sim.mesh.velocity = mesh0.velocity
         if inputs.scene in ("sessile",):
             sim.mesh.rest_volume = [scene.notes["volume_mm3"]]
@@ -598,6 +601,9 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
         op("splitting", False, "part of the remeshing, which is off")
     if "merging" in off:
         op("merging", False, off.pop("merging"))
+    elif inputs.merge and inputs.all_operators:
+        op("merging", True, "§2.4.3 forced by --all-operators: edge–face tests on every pair of drops, boxes apart "
+           "or not, manifold3d Boolean union, postponed when it fails")
     elif inputs.merge:
         op("merging", True, "§2.4.3: per-drop boxes, edge–face tests where boxes overlap (no test when they are "
            "apart), manifold3d Boolean union, postponed when it fails")

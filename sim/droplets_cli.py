@@ -50,6 +50,8 @@ def add_droplets_command(sub) -> None:
     w.add_argument("--no-remesh", dest="remesh", action="store_false", help="§2.4.1 remeshing off")
     w.add_argument("--no-split", dest="split", action="store_false", help="§2.4.2 pinch-off off")
     w.add_argument("--no-merge", dest="merge", action="store_false", help="§2.4.3 merging off")
+    w.add_argument("--all-operators", action="store_true",
+                   help="run what the scene does not need (benchmarks): merge tests on every pair of drops")
     w.add_argument("--no-support", dest="support", action="store_false",
                    help="no rigid support of resting drops (not a thesis operator)")
     w.add_argument("--no-check", dest="check_mesh", action="store_false",
@@ -78,7 +80,7 @@ def cmd_droplets(args) -> int:
         stretch_rate=args.stretch_rate, model_units=args.units, model_scale=args.scale,
         patch_weight=args.patch_weight, relaxation=args.relaxation, remesh=args.remesh, split=args.split,
         merge=args.merge, support=args.support, check_mesh=args.check_mesh, seed=args.seed,
-        preconditioner=args.preconditioner)
+        preconditioner=args.preconditioner, all_operators=args.all_operators)
     out_dir = Path(args.out or "out/droplets")
     report = run_droplets(inputs, out_dir, progress=ProgressPrinter(args.quiet))
     return _finish(report, out_dir, args)

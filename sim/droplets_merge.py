@@ -134,11 +134,12 @@ def split_into_drops(mesh):
     return [_drop_arrays(mesh, d) for d in range(mesh.n_drops)], list(mesh.rest_volume)
 
 
-def merge_touching(mesh):
+def merge_touching(mesh, cull_boxes: bool = True):
     """§2.4.3 on the whole scene: every pair of drops that touch is united (a drop touching
     several merges with one of them this step, the others next step). Returns
-    (mesh, merged pairs, postponed pairs); the same mesh object when nothing merged."""
-    pairs = _core.drop_intersecting_pairs(mesh)
+    (mesh, merged pairs, postponed pairs); the same mesh object when nothing merged.
+    cull_boxes=False tests every pair on all faces (--all-operators)."""
+    pairs = _core.drop_intersecting_pairs(mesh, cull_boxes)
     if not pairs:
         return mesh, 0, 0
     pieces, rest = split_into_drops(mesh)

@@ -36,7 +36,8 @@ def test_speed_point_and_progress_contract():
     pts = B.speed(True, 1, sizes=(5000,), steps=2, preconditioners=("ic",))
     assert len(pts) == 1
     check_point(pts[0])
-    assert pts[0]["error"] is None and pts[0]["details"]["steps_per_s"] > 0
+    # the error these steps bought: volume drift against the rest volume, small
+    assert pts[0]["error"] is not None and 0 <= pts[0]["error"] < 0.01 and pts[0]["details"]["steps_per_s"] > 0
     assert {"mean_curvature_flow", "remeshing", "volume_correction"} <= set(pts[0]["details"]["timings_s"])
 
 
@@ -49,3 +50,17 @@ def test_run_with_a_case_config_and_progress():
 
     with pytest.raises(ValueError, match="unknown droplets bench case"):
         B.run(True, None, 1, lambda f, m: None, cases=["nope"])
+
+
+def test_operators_left_out_same_mesh_as_all_operators():
+    """Rain on glass: the scene-driven merge tests (boxes apart: no test) and --all-operators
+    (every pair) give the same mesh; the report says which was used."""
+    pts = B.operators_left_out(True, 1, frames=15)
+    assert len(pts) == 2
+    for p in pts:
+        check_point(p)
+    by = {p["parameters"]["all_operators"]: p for p in pts}
+    assert "boxes overlap" in by[False]["details"]["operator_merging"]
+    assert "forced by --all-operators" in by[True]["details"]["operator_merging"]
+    assert by[True]["details"]["same_mesh_size"] and by[True]["error"] == 0.0
+    assert by[True]["details"]["merges"] == by[False]["details"]["merges"]
