@@ -30,6 +30,7 @@ Units: mm, mm³, Pa. Steps are the former's step indices.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -126,6 +127,7 @@ class AirPocketForest:
         self.face_node = np.full(self.m, -1, np.int64)  # node id of each triangle's current pocket
         self.steps_tracked = 0
         self.max_pockets = 0
+        self.time_s = 0.0   # spent in update/finish: what leaving the tracking out saves
 
     def vertex_faces(self, v: int) -> np.ndarray:
         """Triangles around vertex v."""
@@ -174,6 +176,13 @@ class AirPocketForest:
                pressure_pa: float, folded: np.ndarray | None = None) -> None:
         """Record the pockets after a vacuum step. folded (m,) bool: triangles
         turned over in a fold now (sheet_forming.SheetFormer._fold_faces)."""
+        t0 = time.perf_counter()
+        try:
+            self._update(step, x, attached, attach_step, pressure_pa, folded)
+        finally:
+            self.time_s += time.perf_counter() - t0
+
+    def _update(self, step, x, attached, attach_step, pressure_pa, folded) -> None:
         self.steps_tracked += 1
         comps = self.components(x, attached)
         self.max_pockets = max(self.max_pockets, len(comps))
@@ -207,9 +216,11 @@ class AirPocketForest:
         self.face_node = new_face_node
 
     def finish(self, step: int, x: np.ndarray, attached: np.ndarray, attach_step: np.ndarray) -> None:
+        t0 = time.perf_counter()
         for nid in np.unique(self.face_node[self.face_node >= 0]):
             self._end(self.nodes[int(nid)], step, x, attached, attach_step, "end_of_run")
         self.face_node[:] = -1
+        self.time_s += time.perf_counter() - t0
 
     def _new(self, step, faces, x, attached, pressure_pa, folded, parent: PocketNode | None) -> PocketNode:
         node = PocketNode(id=len(self.nodes), parent=None if parent is None else parent.id, start_step=step,
@@ -335,6 +346,7 @@ def mold_depressions(vertices: np.ndarray, faces: np.ndarray, work_area_mm: floa
     regions deeper than min_depth_mm, and the grid's `cell_mm`."""
     from scipy.ndimage import label as nd_label
 
+    t0 = time.perf_counter()
     half = 0.5 * float(work_area_mm)
     n = int(np.ceil(2 * half / cell_mm))
     H = np.asarray(_core.mold_height_map(np.ascontiguousarray(vertices, dtype=np.float64),
@@ -345,4 +357,5 @@ def mold_depressions(vertices: np.ndarray, faces: np.ndarray, work_area_mm: floa
     lab, k = nd_label(wet, structure=np.ones((3, 3)))
     vols = np.bincount(lab.ravel(), weights=depth.ravel() * cell_mm ** 2, minlength=k + 1)[1:]
     return {"count": int(k), "max_depth_mm": float(depth.max()) if depth.size else 0.0,
-            "volumes_mm3": sorted((float(v) for v in vols), reverse=True), "cell_mm": float(cell_mm)}
+            "volumes_mm3": sorted((float(v) for v in vols), reverse=True), "cell_mm": float(cell_mm),
+            "time_s": time.perf_counter() - t0}

@@ -283,6 +283,13 @@ def _details(rep: dict) -> dict:
         d["friction_left_out"] = left["friction"]
     if "air_pocket_tracking" in left:
         d["air_pocket_tracking_left_out"] = left["air_pocket_tracking"]
+    air = rep.get("air_pockets") or {}
+    # the two deterministic pieces of the saving: the tracking the forced run did, and
+    # the depression check that let the scene-driven run leave it out
+    if (air.get("depressions") or {}).get("time_s") is not None:
+        d["depression_check_s"] = air["depressions"]["time_s"]
+    if (air.get("first_pass") or {}).get("tracking_time_s") is not None:
+        d["air_pocket_tracking_s"] = air["first_pass"]["tracking_time_s"]
     return d
 
 
@@ -447,6 +454,11 @@ def _case_summary(name: str, kind: str, pts: list[dict]) -> list[str]:
             out.append(f"- air-pocket tracking left out on this dome ({why}): {b['runtime_s']:.2f} s against "
                        f"{f['runtime_s']:.2f} s with --all-operators; the patterns differ by "
                        f"{fmt_value(f['error'])} mm.")
+            trk, chk = f["details"].get("air_pocket_tracking_s"), b["details"].get("depression_check_s")
+            if trk is not None and chk is not None:
+                out.append(f"  Measured inside the runs (free of the machine's load on the totals): the tracking "
+                           f"the forced run did took {trk:.3f} s; the depression check that left it out "
+                           f"{chk:.3f} s.")
     return out
 
 

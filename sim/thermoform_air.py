@@ -59,6 +59,7 @@ def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, thres
     d["trapped_at_end"] = [{"pocket": nid, "air_volume_mm3": float(v)} for nid, v in trapped_vol.items()]
     d["trapped_volume_at_end_mm3"] = float(sum(trapped_vol.values()))
     d["trapped_pockets_above_threshold"] = int(sum(v >= threshold for v in trapped_vol.values()))
+    d["tracking_time_s"] = forest.time_s
     return d
 
 

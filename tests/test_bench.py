@@ -60,6 +60,11 @@ def test_bench_cases_content(bench_out):
     assert "stick" in ops["stick_on_contact"]["details"]["friction_left_out"]
     assert "0" in ops["friction μ=0"]["details"]["friction_left_out"]
     assert "friction_left_out" not in ops["friction μ=0.8"]["details"]
+    # tracking left out on the dome, said why; forced on, it ran and its cost is measured
+    assert "depression" in ops["friction μ=0.8"]["details"]["air_pocket_tracking_left_out"]
+    assert ops["friction μ=0.8"]["details"]["depression_check_s"] > 0
+    assert "air_pocket_tracking_left_out" not in ops["--all-operators"]["details"]
+    assert ops["--all-operators"]["details"]["air_pocket_tracking_s"] > 0
 
 
 def test_bench_markdown_and_plots(bench_out):
