@@ -1,4 +1,7 @@
-"""`fabsim gui [--project P] [--screenshot FILE]`: the desktop application.
+"""`fabsim gui [--project P] [--screenshot FILE] [--emulate]`: the desktop application.
+
+--emulate starts the device panel connected to the stage and bath emulators
+(pseudo-terminals in this process; --time-scale, 20 by default).
 
 --screenshot FILE opens the window (with --project P when given), renders it,
 saves FILE (PNG) and exits; it prints one JSON line on stdout with the image
@@ -28,6 +31,10 @@ def add_gui_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--screenshot", default=None, metavar="FILE", help="render the window to FILE (PNG) and exit")
     p.add_argument("--size", default="1400x900", help="window size WxH (screenshots)")
     p.add_argument("--theme", choices=["dark", "light"], default=None, help="colour theme")
+    p.add_argument("--emulate", action="store_true",
+                   help="start connected to the stage and bath emulators (pseudo-terminals, in this process)")
+    p.add_argument("--time-scale", type=float, default=20.0,
+                   help="with --emulate: emulated time runs this many times faster (20, as `fabsim device`)")
 
 
 def run(args) -> int:
@@ -86,6 +93,18 @@ def _run(args) -> int:
         if shot:
             return 2
     win.show()
+    if getattr(args, "emulate", False):
+        if not (args.time_scale > 0):
+            sys.stderr.write(f"fabsim gui: error: --time-scale must be > 0 (got {args.time_scale})\n")
+            return 2
+        win.device_panel.emulate(args.time_scale)
+        if shot:  # the screenshot shows the connected session
+            import time
+
+            end = time.perf_counter() + 10.0
+            while win.device_panel.snapshot["state"] != "ready" and time.perf_counter() < end:
+                app.processEvents()
+                time.sleep(0.02)
     if shot:
         info = take_screenshot(win, shot)
         if info["platform"] in ("offscreen", "minimal"):
@@ -128,7 +147,8 @@ def take_screenshot(win, path) -> dict:
     dpr = pix.devicePixelRatio() or 1.0
     info = {"file": str(path), "image_size": [pix.width(), pix.height()],
             "viewport_rect": [int(tl.x() * dpr), int(tl.y() * dpr), int(vp.width() * dpr), int(vp.height() * dpr)],
-            "model_rect": None, "platform": app.platformName()}
+            "model_rect": None, "platform": app.platformName(),
+            "devices": {k: win.device_panel.snapshot.get(k) for k in ("state", "emulated", "ports")}}
     mold = win.project.mold
     if mold is not None and hasattr(vp, "world_to_display"):
         v = np.asarray(mold.vertices)

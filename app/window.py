@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, Q
 from . import theme, undo
 from .panels import (AllSettingsPanel, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
                      ThermoformPanel, VentPanel)
+from .device_panel import ESTOP_STYLE, DevicePanel
 from .project import Placement, Project, ProjectError
 from .viewport import make_viewport
 from .worker import PipelineWorker
@@ -79,6 +80,16 @@ def recovery_candidates() -> list[Path]:
     return out
 
 
+def _scrolled(widget):
+    """A tall panel in a dock: it scrolls instead of stretching the dock."""
+    from PySide6.QtWidgets import QScrollArea
+
+    sa = QScrollArea()
+    sa.setWidget(widget)
+    sa.setWidgetResizable(True)
+    return sa
+
+
 class MainWindow(QMainWindow):
     def __init__(self, restore_layout: bool = True):
         super().__init__()
@@ -123,6 +134,7 @@ class MainWindow(QMainWindow):
         self.pattern_panel = PatternPanel(self)
         self.plot_panel = PlotPanel(self)
         self.artist_panel = ArtistPanel(self)
+        self.device_panel = DevicePanel(self)
 
         # workflow panel: one page per workflow
         self.workflow_stack = QStackedWidget()
@@ -145,6 +157,9 @@ class MainWindow(QMainWindow):
         self._dock("plots", "Residuals", self.plot_panel, Qt.BottomDockWidgetArea)
         self._dock("artist", "Artist preview", self.artist_panel, Qt.BottomDockWidgetArea)
         self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
+        self._dock("devices", "Devices", _scrolled(self.device_panel), Qt.RightDockWidgetArea)
+        self.tabifyDockWidget(self.docks["pattern"], self.docks["devices"])
+        self.docks["pattern"].raise_()
         self.tabifyDockWidget(self.docks["plots"], self.docks["artist"])
         self.tabifyDockWidget(self.docks["artist"], self.docks["log"])
         self._default_sizes_pending = True
@@ -271,6 +286,19 @@ class MainWindow(QMainWindow):
             tb.addAction(a)
             self.workflow_actions[key] = a
         self.workflow_actions["thermoforming"].setChecked(True)
+        # the emergency stop: always visible, whatever panel is shown (devices/jobs' safe stop)
+        stb = QToolBar("Safety")
+        stb.setObjectName("toolbar_safety")
+        self.addToolBar(stb)
+        self.estop_action = QAction("EMERGENCY STOP", self)
+        self.estop_action.setShortcuts([QKeySequence("F12"), QKeySequence("Ctrl+Space")])
+        self.estop_action.setShortcutContext(Qt.ApplicationShortcut)
+        self.estop_action.setToolTip("Feed hold and soft reset of the stage, heater and pump off (F12)")
+        self.estop_action.triggered.connect(self.emergency_stop)
+        stb.addAction(self.estop_action)
+        self.addAction(self.estop_action)
+        self.estop_button = stb.widgetForAction(self.estop_action)
+        self.estop_button.setStyleSheet(ESTOP_STYLE)
         self._refresh_recent()
 
     # ------------------------------------------------------------------ messages and log
@@ -285,6 +313,11 @@ class MainWindow(QMainWindow):
         box.setWindowModality(Qt.WindowModal)
         box.open()
         self.message_box = box
+
+    def emergency_stop(self):
+        """Stop the devices now (app/device_control.DeviceController.estop)."""
+        self.device_panel.controller.estop()
+        self.log("EMERGENCY STOP pressed")
 
     def set_theme(self, dark: bool):
         self.dark = bool(dark)
@@ -497,6 +530,7 @@ class MainWindow(QMainWindow):
             self.log(f"{kind}: results in {folder}")
             if kind == "hydrographics":
                 self.pattern_panel.show_image(Path(folder) / "pattern.png")
+                self.device_panel.set_report(Path(folder) / "report.json")  # the dip follows this run
                 pat = report.get("pattern", {})
                 self.hydro_panel.summary.setText(f"pattern {pat.get('pixels')} px, "
                                                  f"{pat.get('physical_size_mm')} mm; results in {folder}")
@@ -786,6 +820,7 @@ class MainWindow(QMainWindow):
         s.setValue("state", self.saveState())
         s.sync()
         self.remove_autosave()
+        self.device_panel.shutdown()
         self.viewport.finalize()
         _LIVE_SESSIONS.discard(self.session_id)
         self.autosave_timer.stop()
