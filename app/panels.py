@@ -497,6 +497,16 @@ class HydroPanel(QWidget):
             for sp in spins:
                 row.addWidget(sp)
             form.addRow(label, row)
+        # a measured pose (the calibration panel's pose.json) replaces the one typed above
+        self.pose_file_edit = QLineEdit()
+        self.pose_file_edit.setPlaceholderText("(none: the pose above)")
+        self.pose_file_edit.setToolTip("calibration JSON ({\"matrix\": 4x4 model -> film}), as --pose-file")
+        b = QPushButton("…")
+        b.clicked.connect(self._browse_pose)
+        row = QHBoxLayout()
+        row.addWidget(self.pose_file_edit)
+        row.addWidget(b)
+        form.addRow("Pose file", row)
         lay.addLayout(form)
         self.run_button = QPushButton("Run hydrographic printing (F5)")
         self.run_button.clicked.connect(lambda: self.w.run_hydrographics())
@@ -508,6 +518,17 @@ class HydroPanel(QWidget):
 
     def pose(self) -> tuple:
         return tuple(sp.value() for sp in self.rot + self.tr)
+
+    def pose_file(self) -> str | None:
+        return self.pose_file_edit.text().strip() or None
+
+    def set_pose_file(self, path: str | None) -> None:
+        self.pose_file_edit.setText(path or "")
+
+    def _browse_pose(self):
+        f, _ = QFileDialog.getOpenFileName(self, "Pose file", "", "JSON (*.json);;All files (*)")
+        if f:
+            self.pose_file_edit.setText(f)
 
 
 class DropsPanel(QWidget):

@@ -52,6 +52,7 @@ class _Base:
         self.selected_direction = -1
         self.show_sheet = True
         self.dark = True
+        self.scan = None             # (points (k,3), residual (k,), posed model (V, F) or None)
 
 
 class NullViewport(QLabel, _Base):
@@ -72,6 +73,7 @@ class NullViewport(QLabel, _Base):
     def set_vent_mode(self, on): self.vent_mode = on
     def set_direction_mode(self, on): self.direction_mode = on
     def set_sheet_visible(self, on): self.show_sheet = on
+    def set_scan(self, points, residual=None, model=None): self.scan = None if points is None else (points, residual, model)
     def reset_camera(self): pass
     def render(self): pass
     def finalize(self): pass
@@ -123,6 +125,7 @@ class Viewport(QWidget, _Base):
         self.vent_actors: list = []
         self.dir_actors: list = []
         self.frame_actors: list = []
+        self.scan_actors: list = []
         self._drag = None
         self._add_bed(110.0)
         self.vtk_widget.Initialize()
@@ -286,6 +289,71 @@ class Viewport(QWidget, _Base):
         if self.sheet is not None:
             self.set_sheet(*self.sheet)
 
+    def set_scan(self, points, residual=None, model=None, max_mm: float = 2.0):
+        """A depth scan in the film frame coloured by each point's residual (0 … max_mm,
+        blue → red; grey where NaN: neither object nor markers), and the model at
+        the found pose as a translucent surface. points None clears it."""
+        import vtkmodules.vtkCommonCore as cc
+        import vtkmodules.vtkCommonDataModel as dm
+        from fabsim.sim.preview import _polydata
+        from vtkmodules.util import numpy_support as ns
+        from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
+
+        for a in self.scan_actors:
+            self.ren.RemoveViewProp(a)
+        self.scan_actors = []
+        self.scan = None if points is None else (points, residual, model)
+        if points is None:
+            self.render()
+            return
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        poly = dm.vtkPolyData()
+        vp = cc.vtkPoints()
+        vp.SetData(ns.numpy_to_vtk(pts, deep=True))
+        poly.SetPoints(vp)
+        cells = dm.vtkCellArray()
+        ids = np.c_[np.ones(len(pts), np.int64), np.arange(len(pts), dtype=np.int64)].ravel()
+        cells.SetCells(len(pts), ns.numpy_to_vtkIdTypeArray(ids, deep=True))
+        poly.SetVerts(cells)
+        r = np.zeros(len(pts)) if residual is None else np.asarray(residual, float)
+        arr = ns.numpy_to_vtk(np.ascontiguousarray(r), deep=True)
+        arr.SetName("residual_mm")
+        poly.GetPointData().SetScalars(arr)
+        lut = cc.vtkLookupTable()
+        lut.SetTableRange(0.0, max_mm)
+        lut.SetHueRange(0.66, 0.0)
+        lut.SetNanColor(0.55, 0.55, 0.55, 1.0)
+        lut.Build()
+        m = self.rc.vtkPolyDataMapper()
+        m.SetInputData(poly)
+        m.SetLookupTable(lut)
+        m.SetScalarRange(0.0, max_mm)
+        a = self.rc.vtkActor()
+        a.SetMapper(m)
+        a.GetProperty().SetPointSize(3)
+        a.PickableOff()
+        self.scan_actors.append(a)
+        bar = vtkScalarBarActor()
+        bar.SetLookupTable(lut)
+        bar.SetTitle("scan residual (mm)")
+        bar.SetNumberOfLabels(3)
+        bar.SetWidth(0.08)
+        bar.SetHeight(0.4)
+        bar.SetPosition(0.02, 0.1)
+        self.scan_actors.append(bar)
+        if model is not None:
+            mm = self.rc.vtkPolyDataMapper()
+            mm.SetInputData(_polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)))
+            ma = self.rc.vtkActor()
+            ma.SetMapper(mm)
+            ma.GetProperty().SetColor(0.85, 0.85, 0.8)
+            ma.GetProperty().SetOpacity(0.35)
+            ma.PickableOff()
+            self.scan_actors.append(ma)
+        for x in self.scan_actors:
+            self.ren.AddViewProp(x)
+        self._frame(np.array([pts.min(0), pts.max(0)]))
+
     def set_sheet_visible(self, on):
         self.show_sheet = bool(on)
         for a in (self.sheet_actor, self.bar):
@@ -381,8 +449,14 @@ class Viewport(QWidget, _Base):
         mold (or the work area when there is none)."""
         if self.mold is not None:
             b = np.asarray(self.mold.bounds, float)
+        elif self.scan is not None:
+            b = np.array([np.min(self.scan[0], 0), np.max(self.scan[0], 0)])
         else:
             b = np.array([[-55, -55, 0], [55, 55, 20]], float)
+        self._frame(b)
+
+    def _frame(self, b):
+        """Camera on the box b (2,3): from the front-left, 35° above the horizon."""
         c = b.mean(axis=0)
         r = 0.5 * float(np.linalg.norm(b[1] - b[0])) or 1.0
         t, az = np.radians(55.0), np.radians(-60.0)

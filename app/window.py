@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, Q
 from . import theme, undo
 from .panels import (AllSettingsPanel, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
                      ThermoformPanel, VentPanel)
+from .calibration_panel import CalibrationPanel
 from .device_panel import ESTOP_STYLE, DevicePanel
 from .project import Placement, Project, ProjectError
 from .viewport import make_viewport
@@ -135,6 +136,7 @@ class MainWindow(QMainWindow):
         self.plot_panel = PlotPanel(self)
         self.artist_panel = ArtistPanel(self)
         self.device_panel = DevicePanel(self)
+        self.calibration_panel = CalibrationPanel(self)
 
         # workflow panel: one page per workflow
         self.workflow_stack = QStackedWidget()
@@ -158,7 +160,9 @@ class MainWindow(QMainWindow):
         self._dock("artist", "Artist preview", self.artist_panel, Qt.BottomDockWidgetArea)
         self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
         self._dock("devices", "Devices", _scrolled(self.device_panel), Qt.RightDockWidgetArea)
+        self._dock("calibration", "Calibration", _scrolled(self.calibration_panel), Qt.RightDockWidgetArea)
         self.tabifyDockWidget(self.docks["pattern"], self.docks["devices"])
+        self.tabifyDockWidget(self.docks["devices"], self.docks["calibration"])
         self.docks["pattern"].raise_()
         self.tabifyDockWidget(self.docks["plots"], self.docks["artist"])
         self.tabifyDockWidget(self.docks["artist"], self.docks["log"])
@@ -526,6 +530,8 @@ class MainWindow(QMainWindow):
         self.progress_label.setText(f"{kind}: done in {time.perf_counter() - self._t_start:.1f} s")
         if kind in ("thermoforming", "vacuum check"):
             self.project.set_results(folder, report)
+        elif kind == "calibration":
+            self.calibration_panel.show_outcome(extra, folder)
         else:
             self.log(f"{kind}: results in {folder}")
             if kind == "hydrographics":
@@ -591,7 +597,7 @@ class MainWindow(QMainWindow):
         try:
             inputs = HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
                                       scale=p.placement.scale, dpi=self.hydro_panel.dpi.value(),
-                                      pose=self.hydro_panel.pose(),
+                                      pose=self.hydro_panel.pose(), pose_file=self.hydro_panel.pose_file(),
                                       film_model=self.hydro_panel.model.currentText(), preview=False)
             inputs.validate()
         except (FabsimError, TypeError) as exc:

@@ -743,6 +743,7 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
         "units": "mm",
         "frame": "film: origin at the film centre, x along its width, y along its height, z up, water plane z = 0",
         "maps": "model file coordinates (mm after --units/--scale) -> film frame",
+        "scan_to_film": T_s2f.tolist(),   # the scan's frame -> film (from the markers; the GUI's residual map)
         "model": model.name,
         "scan": str(scan_name) if scan_name else None,
         "object_centre_film_mm": centre_film.tolist(),
