@@ -735,9 +735,12 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
     return _PassResult(model, status, point, face, bary, stretch, area, (sx, sy), gface, steps, summ, map_info)
 
 
-def _colours(mold, res: _PassResult, grid: PixelGrid) -> tuple[np.ndarray, np.ndarray]:
+def _colours(mold, res: _PassResult, grid: PixelGrid, colour_weight=None) -> tuple[np.ndarray, np.ndarray]:
     """The pattern: (rows,cols,3) uint8 RGB in image order (row 0 = largest y;
-    white where nothing lands) and the (n_px,) has-colour mask (core order)."""
+    white where nothing lands) and the (n_px,) has-colour mask (core order).
+    colour_weight(face (k,), bary (k,3)) -> (k,) in [0,1]: multi-immersion's
+    hook (sim/multi_immersion, eq 3.7): the colour printed is w·c + (1 - w)·white
+    in CMYK; None (single immersion): w = 1."""
     n = len(res.status)
     img = np.full((n, 3), 255, dtype=np.uint8)
     has = np.zeros(n, dtype=bool)
@@ -751,6 +754,12 @@ def _colours(mold, res: _PassResult, grid: PixelGrid) -> tuple[np.ndarray, np.nd
             c, hc2 = mold_io.mold_colors_at(mold, res.face[li], res.bary[li], res.point[li])
             hc &= hc2
             c = np.clip(np.round(c * 255), 0, 255).astype(np.uint8)
+        if colour_weight is not None:  # multi-immersion hook (additive; None leaves the pattern as it was)
+            from .pattern_image import cmyk_to_rgb, rgb_to_cmyk
+
+            w = np.clip(np.asarray(colour_weight(res.face[li], res.bary[li]), dtype=np.float64), 0.0, 1.0)
+            cm = rgb_to_cmyk(c.astype(np.float64) / 255.0) * w[:, None]
+            c = np.clip(np.round(cmyk_to_rgb(cm) * 255), 0, 255).astype(np.uint8)
         img[li[hc]] = c[hc]
         has[li] = hc
     return img.reshape(grid.rows, grid.cols, 3)[::-1].copy(), has
@@ -785,8 +794,12 @@ def _stretch_rate(res: _PassResult) -> float:
 
 
 def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
-               cancel: Callable[[], bool] | None = None) -> HydrographResult:
+               cancel: Callable[[], bool] | None = None, colour_weight=None) -> HydrographResult:
     """Simulate one immersion and build the pattern.
+
+    colour_weight: multi-immersion's hook (see _colours): the pattern, and so
+    the ink thickness of the viscous pass (§3.3.4), is the weighted print of
+    one dip; None (the default) for a single immersion.
 
     Raises InputError (bad model, pose, options), SolverError (the film solve
     failed), Cancelled (cancel() returned True). Writes nothing.
@@ -847,7 +860,7 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
         h0_at = None
         if (inp.ink_thickness or forced) and (not blank or forced):
             with rep.stage("pattern"):
-                img1, _ = _colours(mold, res, grid)
+                img1, _ = _colours(mold, res, grid, colour_weight)
             h0_at, ink = _ink_thickness_field(img1, grid, inp.thickness_mm)
             if ink["blank"] and not forced:
                 h0_at, ink, ink_blank = None, None, True
@@ -886,7 +899,7 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
         rep.operator("ink_thickness", False, "switched off (--no-ink-thickness): uniform film")
 
     with rep.stage("pattern"):
-        img, has = _colours(mold, res, grid)
+        img, has = _colours(mold, res, grid, colour_weight)
 
     st, summ = res.status, res.summ
     landed = st == LANDED
