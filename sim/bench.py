@@ -37,6 +37,7 @@ PIPELINES: dict[str, tuple[str, str]] = {
     "thermoform": ("bench_thermoform", "Thermoforming"),
     "droplets": ("bench_droplets", "Water drops"),
     "hydrographics": ("bench_hydrographics", "Hydrographic printing"),
+    "multi_immersion": ("bench_multi_immersion", "Multi-immersion hydrographics"),
 }
 # Stages that are bookkeeping, not work, in the "what dominates" lines.
 _NOT_STAGES = ("total",)

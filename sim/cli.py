@@ -218,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="error against run time tables")
     add_common(b)
     b.add_argument("--quick", action="store_true", help="a reduced sweep (a few minutes)")
-    b.add_argument("--pipeline", action="append", choices=("thermoform", "droplets", "hydrographics"),
+    b.add_argument("--pipeline", action="append",
+                   choices=("thermoform", "droplets", "hydrographics", "multi_immersion"),
                    help="benchmark only this pipeline (repeatable; default: every pipeline)")
     b.set_defaults(func=cmd_bench)
     from .hydro_cli import add_hydrograph_command
