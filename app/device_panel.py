@@ -64,8 +64,10 @@ class DevicePanel(QWidget):
         super().__init__()
         self.w = window
         self.bridge = _Bridge()
-        self.bridge.status.connect(self._show)
-        self.bridge.message.connect(self._message)
+        # always queued, also when emitted from the UI thread itself: snapshots are shown in the
+        # order the controller made them (a poll queued earlier must not overtake a direct one)
+        self.bridge.status.connect(self._show, Qt.QueuedConnection)
+        self.bridge.message.connect(self._message, Qt.QueuedConnection)
         self.controller = DeviceController(on_status=self.bridge.status.emit,
                                            on_message=lambda lv, t: self.bridge.message.emit(lv, t))
         self.snapshot = self.controller.snapshot()
