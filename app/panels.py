@@ -186,6 +186,8 @@ class ThermoformPanel(QWidget):
         self.field.addItem("Area stretch", "area_stretch")
         self.field.addItem("Thickness", "thickness_mm")
         self.field.addItem("Attached", "attached")
+        self.field.addItem("Air pockets", "air_pocket")
+        self.field.addItem("Trapped air", "trapped_air")
         self.field.currentIndexChanged.connect(lambda i: self.w.viewport.set_field(self.field.itemData(i)))
         self.show_sheet = QCheckBox("show sheet")
         self.show_sheet.setChecked(True)
@@ -394,9 +396,12 @@ class VentPanel(QWidget):
             return
         ap = r.get("air_pockets", {})
         sec = ap.get("second_pass") or ap.get("first_pass") or {}
+        p = self.w.project
+        used = ("vents file of the run: " + Path(p.results_vents_original or p.results_vents_file).name
+                if p.results_vents_file is not None else "the run placed its vents itself")
         self.status.setText(f"air pockets: mode {ap.get('mode')}; trapped at end "
                             f"{sec.get('trapped_volume_at_end_mm3', 0) or 0:.2f} mm³; vents in the run: "
-                            f"{r.get('vents', {}).get('count', 0)}")
+                            f"{r.get('vents', {}).get('count', 0)}; {used}")
 
 
 class DirectionsPanel(QWidget):
@@ -661,8 +666,8 @@ class ArtistPanel(QWidget):
 class PlotPanel(QWidget):
     """Residual per step from report['steps'] (pyqtgraph), with a step scrubber
     that shows the step's record (phase, clamp height, pressure, Newton
-    iterations, attached vertices). The pipelines keep no per-step sheet
-    states, so the scrubber moves over the report, not the 3D view."""
+    iterations, attached vertices) and, when the run kept its per-step
+    positions (app/scrubber.py), the sheet's shape at that step in the viewport."""
 
     def __init__(self, window):
         super().__init__()
@@ -705,6 +710,7 @@ class PlotPanel(QWidget):
         if not (0 <= i < len(self.steps)):
             self.step_label.setText("")
             return
+        self.w.show_step(i, last=i == len(self.steps) - 1)
         s = self.steps[i]
         flags = "" if s.get("converged") else (" inexact" if s.get("inexact") else " not converged")
         self.step_label.setText(f"{i}: {s.get('phase')}, clamp {s.get('clamp_z_mm', 0):.1f} mm, "

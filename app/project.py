@@ -27,7 +27,14 @@ manifest.json keys:
                             (name -> value; units in the names)
     vents                   [{"position_mm": [x, y, z]}, ...] (placed mold frame)
     directions              [[dx, dy, dz], ...] dipping directions (multi-immersion)
-    results                 {"folder": "assets/results", "files": [...]} or null
+    results                 {"folder": "assets/results", "files": [...],
+                             "vents_file": "assets/results/vents_input.json" | null,
+                             "vents_file_original": path | null} or null;
+                            vents_file is the vents JSON the last run read
+                            (ThermoformInputs.vents_path: the vent editor's
+                            file of a vacuum check, or one set in All inputs),
+                            copied beside the results; null when the run
+                            placed its vents itself (or had none)
     saved_utc               ISO time of the save
 """
 from __future__ import annotations
@@ -46,6 +53,7 @@ from typing import Any, Callable
 import numpy as np
 
 FORMAT = "fabsim-project"
+RUN_VENTS_FILE = "vents_input.json"   # the vents file a run read, copied into its results folder
 VERSION = 1
 WORKFLOWS = ("thermoforming", "hydrographics", "drops")
 
@@ -140,6 +148,8 @@ class Project:
         self.directions: list[np.ndarray] = []
         self.results_dir: Path | None = None  # folder holding the last run's outputs
         self.report: dict | None = None
+        self.results_vents_file: Path | None = None      # the vents JSON the last run read (in results_dir)
+        self.results_vents_original: str | None = None   # where it was when the run read it
         self.dirty = False
         self._workdir: Path | None = None     # where an opened project's assets live
 
@@ -247,9 +257,14 @@ class Project:
         return d
 
     # results
-    def set_results(self, folder: str | Path, report: dict) -> None:
+    def set_results(self, folder: str | Path, report: dict, vents_original: str | None = None) -> None:
+        """A finished run. vents_original: the vents file it read (its copy,
+        RUN_VENTS_FILE, is expected in the folder), or None."""
         self.results_dir = Path(folder)
         self.report = report
+        copy = self.results_dir / RUN_VENTS_FILE
+        self.results_vents_file = copy if vents_original is not None and copy.is_file() else None
+        self.results_vents_original = None if self.results_vents_file is None else str(vents_original)
         self.results_changed.emit()
         self._touch()
 
@@ -257,6 +272,7 @@ class Project:
         if self.results_dir is not None or self.report is not None:
             self.results_dir = None
             self.report = None
+            self.results_vents_file = self.results_vents_original = None
             self.results_changed.emit()
 
     def thermoform_inputs(self, **overrides):
@@ -280,7 +296,11 @@ class Project:
                 "model": model, "thermoform": _plain(self.thermoform_settings),
                 "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents],
                 "directions": [[float(c) for c in d] for d in self.directions],
-                "results": None if results_files is None else {"folder": "assets/results", "files": results_files},
+                "results": None if results_files is None else {
+                    "folder": "assets/results", "files": results_files,
+                    "vents_file": (f"assets/results/{RUN_VENTS_FILE}" if self.results_vents_file is not None
+                                   and RUN_VENTS_FILE in results_files else None),
+                    "vents_file_original": self.results_vents_original},
                 "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
     def save(self, path: str | Path, as_autosave: bool = False) -> Path:
@@ -377,10 +397,14 @@ class Project:
                 raise
         report = None
         results_dir = None
+        run_vents = run_vents_orig = None
         if m.get("results"):
             results_dir = work / m["results"]["folder"]
             rp = results_dir / "report.json"
             report = json.loads(rp.read_text()) if rp.is_file() else None
+            if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
+                run_vents = work / m["results"]["vents_file"]
+                run_vents_orig = m["results"].get("vents_file_original")
         # everything read: now replace the state
         previous = self._workdir
         self._reset()
@@ -392,6 +416,7 @@ class Project:
         self.vents = [np.asarray(v["position_mm"], float) for v in m.get("vents", [])]
         self.directions = [np.asarray(d, float) for d in m.get("directions", [])]
         self.results_dir, self.report = results_dir, report
+        self.results_vents_file, self.results_vents_original = run_vents, run_vents_orig
         self._workdir = work
         if previous is not None:
             shutil.rmtree(previous, ignore_errors=True)
@@ -425,6 +450,8 @@ class Project:
                 "vents": [[round(float(c), 9) for c in p] for p in self.vents],
                 "directions": [[round(float(c), 9) for c in d] for d in self.directions],
                 "report_ok": None if self.report is None else self.report.get("ok"),
+                "run_vents": None if self.results_vents_file is None else json.loads(
+                    Path(self.results_vents_file).read_text()),
                 "mold_vertices": None if self.mold is None else int(len(self.mold.vertices))}
 
 

@@ -16,7 +16,8 @@ from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
-FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached"}
+FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached",
+          "air_pocket": "air pocket (first pass)", "trapped_air": "trapped air at the end"}
 BACKGROUND_DARK = (0.16, 0.17, 0.19)
 BACKGROUND_LIGHT = (0.86, 0.87, 0.89)
 VENT_COLOUR = (1.0, 0.25, 0.1)
@@ -253,7 +254,8 @@ class Viewport(QWidget, _Base):
         vals = np.asarray(flds.get(self.field, np.zeros(len(x))), float)
         arr = ns.numpy_to_vtk(np.ascontiguousarray(vals), deep=True)
         arr.SetName(self.field)
-        poly.GetPointData().SetScalars(arr)
+        per_face = len(vals) == len(f) and len(vals) != len(x)   # per-triangle fields (air pockets, a step's stretch)
+        (poly.GetCellData() if per_face else poly.GetPointData()).SetScalars(arr)
         import vtkmodules.vtkCommonCore as cc
 
         lut = cc.vtkLookupTable()
@@ -267,6 +269,8 @@ class Viewport(QWidget, _Base):
         m.SetInputData(poly)
         m.SetLookupTable(lut)
         m.SetScalarRange(lo, hi)
+        if per_face:
+            m.SetScalarModeToUseCellData()
         m.SetResolveCoincidentTopologyToPolygonOffset()
         a = self.rc.vtkActor()
         a.SetMapper(m)

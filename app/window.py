@@ -23,7 +23,7 @@ from .panels import (AllSettingsPanel, ArtistPanel, DirectionsPanel, DropsPanel,
                      ThermoformPanel, VentPanel)
 from .calibration_panel import CalibrationPanel
 from .device_panel import ESTOP_STYLE, DevicePanel
-from .project import Placement, Project, ProjectError
+from .project import RUN_VENTS_FILE, Placement, Project, ProjectError
 from .viewport import make_viewport
 from .worker import PipelineWorker
 
@@ -103,6 +103,8 @@ class MainWindow(QMainWindow):
         self.run_root = Path(tempfile.mkdtemp(prefix="fabsim-gui-runs-"))
         self._run_counter = 0
         self.messages: list[tuple[str, str]] = []   # (title, text) of every message shown
+        self.scrubber = None       # app/scrubber.StepScrubber of the shown run (None: no per-step positions)
+        self.final_sheet = None    # (x, faces, fields) of the shown run's formed sheet
         self.message_box: QMessageBox | None = None
         self.dark = True
         self.setWindowTitle("fabsim")
@@ -137,6 +139,9 @@ class MainWindow(QMainWindow):
         self.artist_panel = ArtistPanel(self)
         self.device_panel = DevicePanel(self)
         self.calibration_panel = CalibrationPanel(self)
+        from .bench_plot import make_bench_panel
+
+        self.bench_panel = make_bench_panel(self)
 
         # workflow panel: one page per workflow
         self.workflow_stack = QStackedWidget()
@@ -166,6 +171,9 @@ class MainWindow(QMainWindow):
         self.docks["pattern"].raise_()
         self.tabifyDockWidget(self.docks["plots"], self.docks["artist"])
         self.tabifyDockWidget(self.docks["artist"], self.docks["log"])
+        self._dock("bench", "Error vs run time", self.bench_panel, Qt.BottomDockWidgetArea)
+        self.tabifyDockWidget(self.docks["log"], self.docks["bench"])
+        self.docks["plots"].raise_()
         self._default_sizes_pending = True
 
         self.progress = QProgressBar()
@@ -249,6 +257,7 @@ class MainWindow(QMainWindow):
         self._action(f, "Export vented mold…", self.export_vented_mold)
         self._action(f, "Export pattern &PDF…", self.export_pdf, "Ctrl+E")
         self._action(f, "&Print pattern at 100 %…", self.print_pattern, QKeySequence.Print)
+        self._action(f, "Load &bench.json…", lambda: self.load_bench())
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
         e = mb.addMenu("&Edit")
@@ -529,7 +538,7 @@ class MainWindow(QMainWindow):
         self.progress.setValue(1000)
         self.progress_label.setText(f"{kind}: done in {time.perf_counter() - self._t_start:.1f} s")
         if kind in ("thermoforming", "vacuum check"):
-            self.project.set_results(folder, report)
+            self.project.set_results(folder, report, vents_original=(extra or {}).get("vents_file"))
         elif kind == "calibration":
             self.calibration_panel.show_outcome(extra, folder)
         else:
@@ -568,12 +577,17 @@ class MainWindow(QMainWindow):
 
             from .artist import artist_images, write_artist_images
 
-            result = thermoform(inputs, progress=progress, cancel=cancel)
+            from .scrubber import write_run_extras
+
+            result = thermoform(inputs, progress=progress, cancel=cancel, keep_step_positions=True)
             report = write_thermoform_outputs(result, out, progress=progress)
+            write_run_extras(result, out)  # air-pocket labels, per-step positions (the GUI's own files)
+            if inputs.vents_path:  # the project records the vents file this run read (its copy)
+                shutil.copyfile(inputs.vents_path, Path(out) / RUN_VENTS_FILE)
             images = artist_images(result)
             if images is not None:  # the artist's preview (the GUI's own files next to the run's)
                 write_artist_images(out, images)
-            return kind, out, report, None
+            return kind, out, report, {"vents_file": inputs.vents_path}
 
         return self._start(kind, job)
 
@@ -631,19 +645,42 @@ class MainWindow(QMainWindow):
 
         return self._start("drops", job)
 
+    def show_step(self, i: int, last: bool = False) -> bool:
+        """The step scrubber: the sheet's shape after step i (its own area stretch
+        per triangle) in the viewport; the last step shows the final result with
+        every field. False when the run kept no per-step positions."""
+        if last and self.final_sheet is not None:
+            self.viewport.set_sheet(*self.final_sheet)
+            return True
+        if self.scrubber is None or not (0 <= i < len(self.scrubber)):
+            return False
+        x, f, flds = self.scrubber.frame(i)
+        if self.viewport.field not in flds:
+            self.viewport.field = "area_stretch"
+        self.viewport.set_sheet(x, f, flds)
+        return True
+
     def _results_changed(self):
         p = self.project
         folder = p.results_dir
+        self.scrubber = None
+        self.final_sheet = None
         if folder is None:
             self.viewport.set_sheet(None, None, None)
             self.pattern_panel.show_image(None)
             self.artist_panel.show_folder(None)
             return
         ply = Path(folder) / "formed_sheet.ply"
+        from .scrubber import StepScrubber, face_fields
+
+        self.scrubber = StepScrubber.open(folder, len((p.report or {}).get("steps", [])))
+        self.final_sheet = None
         if ply.is_file():
             from fabsim.sim.ply_io import read_ply_fields
 
             x, f, flds = read_ply_fields(ply)
+            flds = {**flds, **face_fields(folder)}
+            self.final_sheet = (x, f, flds)
             self.viewport.set_sheet(x, f, flds)
         self.pattern_panel.show_image(Path(folder) / "pattern.png")
         self.artist_panel.show_folder(folder)
@@ -654,6 +691,27 @@ class MainWindow(QMainWindow):
         if p.results_dir is not None and (Path(p.results_dir) / "pattern.png").is_file():
             return Path(p.results_dir) / "pattern.png"
         return None
+
+    def load_bench(self, path: str | None = None) -> bool:
+        """Plot error against run time from a `fabsim bench` bench.json (one series per case)."""
+        from fabsim.sim.errors import FabsimError
+
+        from .bench_plot import load_bench_series
+
+        if path is None:
+            path, _ = QFileDialog.getOpenFileName(self, "Load bench.json", "", "bench.json (*.json)")
+            if not path:
+                return False
+        try:
+            series = load_bench_series(path)
+        except FabsimError as exc:
+            self.show_message("Cannot load the bench results", exc.one_line())
+            return False
+        self.bench_panel.show_series(series, str(path))
+        self.docks["bench"].show()
+        self.docks["bench"].raise_()
+        self.log(f"bench results: {path} ({len(series)} cases)")
+        return True
 
     def export_pdf(self, path: str | None = None) -> Path | None:
         from .printing import export_pdf

@@ -16,7 +16,7 @@ Three ways to run, from the inputs:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,10 @@ class AirOutcome:
     warnings: list[str]
     operators: list[tuple[str, bool, str]]
     passes: list[FormingRun]
+    # per sheet triangle (m,) int32, -1 where none: `pocket` the first pass's forest node
+    # (not pruned; the latest holding the triangle at its start), `trapped` the final
+    # pass's pocket still holding air over it at the end; {} when tracking is left out
+    face_labels: dict = field(default_factory=dict)
 
 
 def _forest(former: SheetFormer, vents: list[Vent] | None, trapped: bool) -> AirPocketForest:
@@ -50,11 +54,22 @@ def _forest(former: SheetFormer, vents: list[Vent] | None, trapped: bool) -> Air
                            vent_reach_mm=former.edge_mm + former.delta)
 
 
-def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, threshold: float) -> dict:
+def _finish(forest: AirPocketForest, former: SheetFormer, run: FormingRun, threshold: float,
+            labels: dict | None = None) -> dict:
     st = run.state
     trapped_vol = forest.trapped_air_volumes(st.x, st.attached)
+    live = forest.face_node.copy()  # each triangle's pocket now (finish() clears it)
     forest.finish(former.step_index, st.x, st.attached, st.attach_step)
     forest.prune(threshold)
+    if labels is not None:  # AirOutcome.face_labels: the first pass's pockets, the last pass's trapped air
+        if "pocket" not in labels:
+            pocket = np.full(forest.m, -1, np.int32)
+            for n in forest.nodes:
+                if not n.pruned:
+                    pocket[n.faces] = n.id
+            labels["pocket"] = pocket
+        air = [nid for nid, v in trapped_vol.items() if v > 0]
+        labels["trapped"] = np.where(np.isin(live, air), live, -1).astype(np.int32)
     d = forest.as_dict()
     d["trapped_at_end"] = [{"pocket": nid, "air_volume_mm3": float(v)} for nid, v in trapped_vol.items()]
     d["trapped_volume_at_end_mm3"] = float(sum(trapped_vol.values()))
@@ -83,7 +98,7 @@ class _ProgressRange:
 
 
 def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pressure_pa, on_step, sections,
-                   warnings, ops, passes):
+                   warnings, ops, passes, labels=None):
     """Vacuum passes from the end of loading with the vents open and trapped air
     elsewhere; where a pocket still traps air above the threshold, a vent is
     added at it and the pass repeated (at most MAX_VENTED_PASSES)."""
@@ -96,7 +111,7 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
                               inputs.hold_steps, initial=run1.loaded_state, on_step=on_step, air=forest)
         run.timings.pop("loading_phase", None)  # it starts from the loaded state
         t_vac = run.timings.pop("vacuum_phase")
-        info = _finish(forest, former, run, thr)
+        info = _finish(forest, former, run, thr, labels)
         history.append({"vents": len(vents), "trapped_volume_at_end_mm3": info["trapped_volume_at_end_mm3"],
                         "trapped_pockets_above_threshold": info["trapped_pockets_above_threshold"],
                         "time_s": t_vac})
@@ -159,7 +174,8 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
     with _ProgressRange(former, 0.0, 0.5 if mode == "detect_then_vent" and trap else 1.0):
         run1 = former.form(z_start, z_end, inputs.load_step_mm, pressure_pa, inputs.pressure_steps,
                            inputs.hold_steps, on_step=on_step, air=forest1)
-    pass1 = _finish(forest1, former, run1, thr)
+    labels: dict = {}
+    pass1 = _finish(forest1, former, run1, thr, labels)
     pass1["trapped_air"] = first_trapped
     sections = {"air_pockets": {"mode": mode, "threshold_mm3": thr, "depressions": dep, "first_pass": pass1}}
     ops.append(("air_pocket_tracking", True, "§4.4.1-4.4.2: weak dual graph each vacuum step, forest, pruning "
@@ -173,7 +189,7 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
                     "pressure difference"))
         if vents and any(v.drillable for v in vents):
             final, vents = _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pressure_pa,
-                                          on_step, sections, warnings, ops, passes)
+                                          on_step, sections, warnings, ops, passes, labels)
         else:
             ops.append(("second_vacuum_pass", False, "no pocket above the threshold: no vent needed, a second "
                         "pass would repeat the first"))
@@ -193,4 +209,4 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
         if v.note:
             warnings.append(f"vent ({v.source}): {v.note}")
     sections["vents"] = {"count": len(vents), "sizes": sizes.__dict__, "vents": [v.as_dict() for v in vents]}
-    return AirOutcome(final, vents, sections, warnings, ops, passes)
+    return AirOutcome(final, vents, sections, warnings, ops, passes, labels)

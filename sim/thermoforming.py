@@ -50,6 +50,12 @@ class ThermoformResult:
     pattern: PatternResult | None
     run: FormingRun
     vents: list = field(default_factory=list)   # sim/vents.Vent, drilled into mold_vented.*
+    # per sheet triangle (m,) int32 labels, -1 none: 'pocket' (first pass's air-pocket forest node),
+    # 'trapped' (the final pass's pocket still holding air); {} when pocket tracking is left out
+    air_face_labels: dict = field(default_factory=dict)
+    # (k, n, 3) float32 mm: the sheet after each of the k steps of report['steps'], in their order;
+    # only with thermoform(..., keep_step_positions=True) (the GUI's step scrubber), else None
+    step_positions: np.ndarray | None = None
 
 
 def _vertex_average(values_per_face: np.ndarray, faces: np.ndarray, weights: np.ndarray, n: int) -> np.ndarray:
@@ -106,8 +112,10 @@ def _record_operators(rep: Report, inp: ThermoformInputs, material: SheetMateria
 
 
 def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
-               cancel: Callable[[], bool] | None = None) -> ThermoformResult:
-    """Simulate forming and compute the pattern. No files are written here."""
+               cancel: Callable[[], bool] | None = None, keep_step_positions: bool = False) -> ThermoformResult:
+    """Simulate forming and compute the pattern. No files are written here.
+    keep_step_positions: also return the sheet's vertex positions after every
+    step (float32, in the order of report['steps']; off by default: memory)."""
     inputs.validate()
     progress = progress or (lambda f, m: None)
     if inputs.threads:
@@ -172,8 +180,11 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
     pressure = inputs.resolved_pressure_pa()
     apex: list[float] = []
     pressures: list[float] = []
+    kept: list[np.ndarray] = []
 
     def on_step(phase, state):
+        if keep_step_positions:
+            kept.append(state.x.astype(np.float32))
         if inputs.no_mold:
             pressures.append(former.run.steps[-1].pressure_pa)
             apex.append(float(np.abs(state.x[:, 2] - z_end).max()))
@@ -181,7 +192,7 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
     if mold is None:
         run = former.form(z_start, z_end, inputs.load_step_mm, pressure, inputs.pressure_steps, 0, on_step=on_step)
     else:
-        air = form_with_air(former, inputs, mold, bvh, z_start, z_end, pressure)
+        air = form_with_air(former, inputs, mold, bvh, z_start, z_end, pressure, on_step=on_step)
         run = air.run
         for k, v in air.sections.items():
             rep.set(k, v)
@@ -261,7 +272,9 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
     progress(0.9, "simulation done")
     return ThermoformResult(inputs=inputs, report=rep, sheet=sheet, x_formed=x, attached=state.attached,
                             thickness_mm=thick_v, area_stretch=stretch_v, mold=mold, pattern=pattern, run=run,
-                            vents=air.vents if mold is not None else [])
+                            vents=air.vents if mold is not None else [],
+                            air_face_labels=air.face_labels if mold is not None else {},
+                            step_positions=np.stack(kept) if kept else None)
 
 
 def _mold_error_estimates(rep: Report, sheet: SheetMesh, x: np.ndarray, attached: np.ndarray, mold, bvh, sdf,
