@@ -121,3 +121,42 @@ def test_vtk_viewport_direction_arrows_add_and_drag(qtbot, window):
     assert np.degrees(np.arccos(np.clip(d0 @ d1, -1, 1))) > 10
     window.undo_stack.undo()
     assert np.allclose(window.project.directions[0], d0)
+
+
+def test_vtk_viewport_per_triangle_map_and_scan_residuals(qtbot, window):
+    """Per-triangle fields (air pockets, a scrubbed step's stretch) draw as cell
+    colours; a calibration scan draws as residual-coloured points with the posed model."""
+    window.show()
+    qtbot.waitExposed(window)
+    vp = window.viewport
+    g = np.linspace(-50, 50, 21)
+    X, Y = np.meshgrid(g, g)
+    x = np.c_[X.ravel(), Y.ravel(), np.full(X.size, 5.0)]
+    idx = np.arange(X.size).reshape(21, 21)
+    f = np.r_[np.c_[idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()],
+              np.c_[idx[:-1, :-1].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()]]
+    c = x[f].mean(axis=1)
+    fields = {"area_stretch": np.ones(len(x)), "trapped_air": (np.hypot(c[:, 0], c[:, 1]) < 20).astype(float)}
+    vp.set_sheet(x, f, fields)
+    blank = vp.grab_image()
+    window.thermo_panel.field.setCurrentIndex(window.thermo_panel.field.findData("trapped_air"))
+    assert vp.field == "trapped_air"
+    m = vp.sheet_actor.GetMapper()
+    assert m.GetScalarModeAsString() == "UseCellData"
+    img = vp.grab_image()
+    assert np.abs(img.astype(int) - blank.astype(int)).sum(axis=2).__gt__(30).mean() > 0.01
+    # the scan: red (large residual) and blue (small) points, grey where NaN
+    vp.set_sheet(None, None, None)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-30, 30, (4000, 3))
+    res = np.where(pts[:, 0] > 0, 2.0, 0.0)
+    res[:400] = np.nan
+    box = np.array([[-5, -5, -5], [5, -5, -5], [5, 5, -5], [-5, 5, -5], [0, 0, 5]], float)
+    vp.set_scan(pts, res, (box, np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])))
+    assert len(vp.scan_actors) == 3
+    img = vp.grab_image().astype(int)
+    red = (img[..., 0] > img[..., 2] + 80).mean()
+    blue = (img[..., 2] > img[..., 0] + 80).mean()
+    assert red > 0.002 and blue > 0.002, (red, blue)
+    vp.set_scan(None)
+    assert vp.scan_actors == []
