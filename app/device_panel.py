@@ -56,7 +56,7 @@ def guide_text(snap: dict) -> str:
         return "2. Home the stage ($H) before jogging or dipping."
     if stage is not None and stage.get("state") not in ("Idle", None):
         return f"Stage {stage.get('state')}: wait until it is Idle."
-    return "3. Ready: jog to the start height, heat the bath, dip."
+    return "3. Ready: heat the bath, choose the hydrographics report (a run sets it), dip."
 
 
 class DevicePanel(QWidget):
@@ -66,7 +66,7 @@ class DevicePanel(QWidget):
         self.bridge = _Bridge()
         # always queued, also when emitted from the UI thread itself: snapshots are shown in the
         # order the controller made them (a poll queued earlier must not overtake a direct one)
-        self.bridge.status.connect(self._show, Qt.QueuedConnection)
+        self.bridge.status.connect(self._on_status, Qt.QueuedConnection)
         self.bridge.message.connect(self._message, Qt.QueuedConnection)
         self.controller = DeviceController(on_status=self.bridge.status.emit,
                                            on_message=lambda lv, t: self.bridge.message.emit(lv, t))
@@ -133,6 +133,7 @@ class DevicePanel(QWidget):
         row = QHBoxLayout()
         self.report_edit = QLineEdit()
         self.report_edit.setPlaceholderText("report.json of a hydrographics run")
+        self.report_edit.textChanged.connect(lambda _t: self._show(self.snapshot))
         b = QPushButton("…")
         b.clicked.connect(self._browse_report)
         row.addWidget(self.report_edit)
@@ -223,9 +224,12 @@ class DevicePanel(QWidget):
             self.report_edit.setText(f)
 
     # ------------------------------------------------------------------- views
+    def _on_status(self, snap: dict) -> None:
+        self.status_updates += 1
+        self._show(snap)
+
     def _show(self, snap: dict) -> None:
         self.snapshot = snap
-        self.status_updates += 1
         st = snap["state"]
         extra = " (emulated)" if snap.get("emulated") else ""
         busy = f", running {snap['busy']}" if snap.get("busy") else ""
@@ -245,7 +249,8 @@ class DevicePanel(QWidget):
             self.bath_label.setText(f"T {b.get('T', float('nan')):.2f} °C (set {b.get('SP', 0):.1f}), heater "
                                     f"{'on' if b.get('EN') else 'off'}, vacuum {'on' if b.get('VAC') else 'off'}"
                                     + (f", FAULT {b['FAULT']}" if b.get("FAULT", "NONE") != "NONE" else ""))
-        allowed = snap["allowed"]
+        allowed = dict(snap["allowed"])
+        allowed["dip"] = allowed.get("dip") and bool(self.report_edit.text().strip())  # the dip needs its report
         for k, buttons in self._buttons.items():
             for btn in buttons:
                 btn.setEnabled(bool(allowed.get(k)))

@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -61,7 +62,9 @@ def test_connect_by_port_home_jog_guided(qtbot, window):
         z0 = p.snapshot["stage"]["z_mm"]
         assert z0 == pytest.approx(-1.0, abs=1e-3)  # homed: Z = -pull-off ($27)
         assert "Z -1.000 mm" in p.pos_label.text() and "30" in p.bath_label.text()
-        assert p.jog_down.isEnabled() and p.dip_button.isEnabled()
+        assert p.jog_down.isEnabled() and not p.dip_button.isEnabled()  # homed, but no report to dip from
+        p.report_edit.setText(str(Path(__file__)))
+        assert p.dip_button.isEnabled()
         p.jog_step.setValue(5.0)
         p.jog_down.click()
         qtbot.waitUntil(lambda: abs((p.snapshot["stage"] or {}).get("z_mm", 0) - (z0 - 5.0)) < 1e-3, timeout=10000)
@@ -106,7 +109,7 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     p.jog_feed.setValue(600.0)   # 10 mm/s: 10 s for the jog
     p.jog_down.click()
     qtbot.waitUntil(lambda: g.moving() and (p.snapshot["stage"] or {}).get("state") == "Jog", timeout=5000)
-    qtbot.wait(600)
+    qtbot.wait(2000)
     timer.stop()
     gap = float(np.max(np.diff(ticks)))
     rate = (p.status_updates - n0) / (ticks[-1] - ticks[0])
