@@ -33,10 +33,10 @@ def add_hydrograph_command(sub) -> None:
     g.add_argument("--film-size", default="a4", help="a4 (210x297), a3, or WxH in mm (a4)")
     g.add_argument("--film-frame", default="rect", help="rect (taped film edge) or circle:RADIUS mm")
     g.add_argument("--dip-speed", type=float, default=5.0, help="v_d, mm/s (5)")
-    g.add_argument("--film-model", default="stokes", choices=["stokes", "viscous", "auto"],
+    g.add_argument("--film-model", default=None, choices=["stokes", "viscous", "auto"],
                    help="stokes (§3.3.2, Laplace), viscous (§3.3.3, nonlinear viscous sheet after a Stokes pass "
                         "for the ink thickness), auto (Stokes while the local stretch rate stays <= 0.3, else "
-                        "viscous; §3.3.5.2) (stokes)")
+                        "viscous; §3.3.5.2) (stokes; with --directions: viscous, as the thesis' §3.5.2)")
     g.add_argument("--stokes-stretch-limit", type=float, default=0.3,
                    help="auto: largest local stretch rate σ1-1 the Stokes result is kept with (0.3, §3.3.5.2)")
     g.add_argument("--no-ink-thickness", action="store_true",
@@ -60,6 +60,14 @@ def add_hydrograph_command(sub) -> None:
                         "(own particles where a lattice triangle is torn); particles: one per pixel (§3.3.6) (lattice)")
     g.add_argument("--track-spacing", type=float, default=0.5, help="lattice spacing, mm (0.5)")
     g.add_argument("--no-preview", action="store_true", help="skip preview.png")
+    g = p.add_argument_group("multi-immersion (thesis §3.5)")
+    g.add_argument("--directions",
+                   help="dip several times: \"dx,dy,dz;dx,dy,dz;...\" (model frame, the way the object travels "
+                        "into the water, dz < 0: the mount holds the model from its +z side) or a JSON file "
+                        "[[dx,dy,dz], ...]; writes pattern_K.png, pattern_K_cmyk.tif, pose_K.json per dip K, "
+                        "segmentation.ply/.png, report.json")
+    g.add_argument("--seam-width", type=float, default=5.0,
+                   help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region (5)")
     p.set_defaults(func=cmd_hydrograph)
 
 
@@ -70,11 +78,14 @@ def cmd_hydrograph(args: argparse.Namespace) -> int:
 
     if args.model is None:
         raise InputError(None, "a MODEL file is needed: fabsim hydrograph MODEL --out DIR")
+    directions = _directions_from_args(args)
+    if directions is not None:
+        return cmd_multi_immersion(args, *directions)
     inputs = HydrographInputs(
         model_path=args.model, texture_path=args.texture, units=args.units, scale=args.scale,
         pose=_floats(args.pose, 6, "--pose"), pose_file=args.pose_file, travel_mm=args.travel,
         film_size_mm=parse_film_size(args.film_size), film_frame=args.film_frame, dip_speed_mm_s=args.dip_speed,
-        film_model=args.film_model, ink_thickness=not args.no_ink_thickness, all_operators=args.all_operators,
+        film_model=args.film_model or "stokes", ink_thickness=not args.no_ink_thickness, all_operators=args.all_operators,
         stokes_stretch_limit=args.stokes_stretch_limit,
         youngs_modulus_mpa=args.youngs_modulus, poisson=args.poisson, density_kg_m3=args.density,
         thickness_mm=args.thickness, dpi=args.dpi, pixel_map=args.pixel_map, track_spacing_mm=args.track_spacing,
@@ -82,4 +93,45 @@ def cmd_hydrograph(args: argparse.Namespace) -> int:
         theta_max_deg=args.theta_max, preview=not args.no_preview, threads=args.threads)
     out_dir = Path(args.out or "out/hydrograph")
     report = run_hydrograph(inputs, out_dir, progress=ProgressPrinter(args.quiet))
+    return _finish(report, out_dir, args)
+
+
+def _directions_from_args(args):
+    """(directions, source, info) for a multi-immersion run, or None for a single dip.
+
+    One list of directions feeds the pipeline; `--directions` gives it here
+    (a search for the directions would give it the same way, with its account
+    as `info`)."""
+    from .multi_immersion import parse_directions
+
+    if getattr(args, "directions", None) is None:
+        return None
+    if args.pose != "0,0,0,0,0,0" or args.pose_file:
+        from .errors import InputError
+
+        raise InputError(None, "--directions sets each dip's pose itself: drop --pose/--pose-file")
+    dirs, source = parse_directions(args.directions)
+    return dirs, source, None
+
+
+def cmd_multi_immersion(args: argparse.Namespace, directions: list, source: str, info: dict | None = None) -> int:
+    """`fabsim hydrograph MODEL --directions ...`: the multi-immersion pipeline (sim/multi_immersion)."""
+    from .cli import ProgressPrinter, _finish
+    from .hydrographics import parse_film_size
+    from .multi_immersion import MultiImmersionInputs, run_multi_immersion
+
+    film = {"film_size_mm": parse_film_size(args.film_size), "film_frame": args.film_frame,
+            "dip_speed_mm_s": args.dip_speed, "travel_mm": args.travel, "theta_max_deg": args.theta_max}
+    full = {"stokes_stretch_limit": args.stokes_stretch_limit, "youngs_modulus_mpa": args.youngs_modulus,
+            "poisson": args.poisson, "density_kg_m3": args.density, "thickness_mm": args.thickness,
+            "dpi": args.dpi, "pixel_map": args.pixel_map, "track_spacing_mm": args.track_spacing,
+            "depth_step_mm": args.depth_step, "contour_edge_mm": args.contour_edge, "max_area_mm2": args.max_area,
+            "all_operators": args.all_operators}
+    inputs = MultiImmersionInputs(
+        model_path=args.model, directions=directions, texture_path=args.texture, units=args.units,
+        scale=args.scale, seam_width_mm=args.seam_width, film_model=args.film_model or "viscous",
+        ink_thickness=not args.no_ink_thickness, film_settings=film, full_settings=full,
+        preview=not args.no_preview, threads=args.threads, directions_source=source, directions_info=info)
+    out_dir = Path(args.out or "out/hydrograph")
+    report = run_multi_immersion(inputs, out_dir, progress=ProgressPrinter(args.quiet))
     return _finish(report, out_dir, args)
