@@ -35,9 +35,12 @@ pointing the way the object travels into the water. Areas in mm².
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+import os
 import time
+from concurrent.futures import TimeoutError
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -53,7 +56,7 @@ COVERAGE_TARGET = 1.0        # as much of the reachable surface as the best n-su
 COVERAGE_SLACK = 0.002       # ... less this fraction of the reachable area (slivers only one odd dip reaches)
 EXACT_LIMIT = 250_000        # subsets enumerated exactly; above it a greedy start + swap search
 DUPLICATE_DEG = 5.0          # candidates closer than this are one candidate
-REFINE_ROUNDS = 1            # local refinement rounds around the chosen directions (choose_directions)
+REFINE_ROUNDS = 0            # local refinement rounds around the chosen directions (off: see README)
 REFINE_DEG = 15.0            # first round's step: about half the spiral's spacing (~29° at 24 points)
 HAND_TILT_DEG = 10.0         # the hand choice's ±x, ±y dips, tilted this far below the horizontal
 AXES = {"-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
@@ -453,11 +456,33 @@ def refine_candidates(chosen: np.ndarray, existing: np.ndarray, delta_deg: float
     return np.vstack(out) if out else np.zeros((0, 3))
 
 
+def _dip_worker(model_path, d, units, scale, threads, overrides):
+    """One candidate's fast run in a worker process (the report's per-step list dropped: not needed here)."""
+    from .dip_stretch import dip_stretch
+
+    ds = dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, **overrides)
+    ds.report = {k: v for k, v in ds.report.items() if k != "steps"}
+    return ds
+
+
+def _resolve_workers(workers, threads) -> int:
+    """Processes for the candidate runs: `workers` (None: 1, this process). A fast
+    run is half Python (slicing, Triangle, landing), so on idle cores two
+    processes with one native thread each can beat one with two; on this
+    2-core machine under load (~7) both took 60 s for 29 runs, so the default
+    stays 1 (no process start-up, live progress inside each run)."""
+    if workers is None:
+        return 1
+    if not (isinstance(workers, (int, np.integer)) and workers >= 1):
+        raise InputError(None, f"workers must be a whole number >= 1 (got {workers})")
+    return int(workers)
+
+
 def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = None, units: str = "mm",
                       scale: float = 1.0, threads: int | None = None, progress: Progress | None = None,
                       cancel: Callable[[], bool] | None = None, refine: int = REFINE_ROUNDS,
                       coverage_target: float = COVERAGE_TARGET, coverage_slack: float = COVERAGE_SLACK,
-                      runner_ups: int = 5, **dip_overrides) -> AutoChoice:
+                      runner_ups: int = 5, workers: int | None = None, **dip_overrides) -> AutoChoice:
     """Choose n dipping directions (and their order) for the model.
 
     model_path, units, scale: the model as for `fabsim hydrograph`.
@@ -468,6 +493,9 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     refine: rounds of local refinement: the 4 tangent neighbours of each
     chosen direction, REFINE_DEG away (halved each round), are evaluated and
     the exact search repeated over everything evaluated.
+    workers: processes for the candidate runs (None = 1: in this process, with
+    live progress inside each run; > 1: a spawned process pool, which like any
+    multiprocessing needs a script's top level under `if __name__ == "__main__"`).
     Raises InputError for a bad n or a candidate the mount cannot dip in.
     """
     from .dip_stretch import dip_stretch, parse_direction
@@ -505,7 +533,35 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     # progress: the candidates, then each refinement round (at most 4 n runs each), then the search
     budget = len(cand) + refine * 4 * n
 
+    def add(ds):
+        fs = np.asarray(ds.face_stretch, dtype=np.float64)
+        if fs.shape != (F,):
+            raise RuntimeError(f"dip_stretch returned {fs.shape} face values for a model with {F} faces")
+        rows_S.append(fs)
+        rows_cov.append(np.asarray(ds.face_covered, dtype=bool) & np.isfinite(fs))
+        dips.append(ds)
+        runtimes.append(float(ds.runtime_s))
+
     def evaluate(dirs, labs):
+        if pool is not None and len(dirs) > 1:
+            futures = [pool.submit(_dip_worker, model_path, d, units, scale, per_worker, dip_overrides) for d in dirs]
+            try:
+                for k, (fut, lab) in enumerate(zip(futures, labs)):   # in order: rows follow the candidates
+                    while True:
+                        try:
+                            ds = fut.result(timeout=0.2)
+                            break
+                        except TimeoutError:
+                            if cancel and cancel():
+                                raise Cancelled("cancelled") from None
+                    add(ds)
+                    progress(0.95 * min(1.0, len(dips) / budget), f"direction {len(dips)} ({lab}) done "
+                             f"in {ds.runtime_s:.1f} s")
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+            return
         for d, lab in zip(dirs, labs):
             if cancel and cancel():
                 raise Cancelled("cancelled")
@@ -514,78 +570,82 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
             def prog(f, m, i=i, lab=lab):
                 progress(0.95 * min(1.0, (i + min(max(f, 0.0), 1.0)) / budget), f"direction {i + 1} ({lab}): {m}")
 
-            ds = dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, progress=prog,
-                             cancel=cancel, **dip_overrides)
-            fs = np.asarray(ds.face_stretch, dtype=np.float64)
-            if fs.shape != (F,):
-                raise RuntimeError(f"dip_stretch returned {fs.shape} face values for a model with {F} faces")
-            rows_S.append(fs)
-            rows_cov.append(np.asarray(ds.face_covered, dtype=bool) & np.isfinite(fs))
-            dips.append(ds)
-            runtimes.append(float(ds.runtime_s))
+            add(dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, progress=prog,
+                            cancel=cancel, **dip_overrides))
 
-    t_eval = time.perf_counter()
-    evaluate(cand, labels)
-    t_eval = time.perf_counter() - t_eval
-    t_search = 0.0
-    rounds = []
+    workers = _resolve_workers(workers, threads)
+    per_worker = max(1, (threads or os.cpu_count() or 1) // workers) if workers > 1 else threads
+    pool = None
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-    def search():
-        S, cov = np.vstack(rows_S), np.vstack(rows_cov)
-        t = time.perf_counter()
-        ch = select(S, cov, area, n, coverage_target=coverage_target, coverage_slack=coverage_slack,
-                    hand_rows=[i for i, lab in enumerate(labels) if lab in hand], runner_ups=runner_ups)
-        return S, cov, ch, time.perf_counter() - t
+        # spawn, not fork: the parent's OpenMP thread pool does not survive a fork
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    with pool if pool is not None else contextlib.nullcontext():
+        t_eval = time.perf_counter()
+        evaluate(cand, labels)
+        t_eval = time.perf_counter() - t_eval
+        t_search = 0.0
+        rounds = []
 
-    S, cov, choice, dt = search()
-    t_search += dt
-    t_refine = 0.0
-    delta = REFINE_DEG
-    for r in range(refine):
-        t = time.perf_counter()
-        before = choice["stats"]
-        new = refine_candidates(cand[choice["subset"]], cand, delta)
-        labs = [f"r{r + 1}.{k}" for k in range(len(new))]
-        evaluate(new, labs)
-        cand = np.vstack([cand, new]) if len(new) else cand
-        labels += labs
-        sources += [f"refinement round {r + 1}"] * len(new)
+        def search():
+            S, cov = np.vstack(rows_S), np.vstack(rows_cov)
+            t = time.perf_counter()
+            ch = select(S, cov, area, n, coverage_target=coverage_target, coverage_slack=coverage_slack,
+                        hand_rows=[i for i, lab in enumerate(labels) if lab in hand], runner_ups=runner_ups)
+            return S, cov, ch, time.perf_counter() - t
+
         S, cov, choice, dt = search()
         t_search += dt
-        t_refine += time.perf_counter() - t - dt
-        after = choice["stats"]
-        rounds.append({"round": r + 1, "delta_deg": delta, "directions_added": len(new),
-                       "worst_stretch_before": before["worst_stretch"], "worst_stretch_after": after["worst_stretch"],
-                       "coverage_before": before["coverage"], "coverage_after": after["coverage"],
-                       "mean_stretch_before": before["mean_stretch"], "mean_stretch_after": after["mean_stretch"],
-                       "chosen_after": [labels[i] for i in choice["subset"]], "time_s": time.perf_counter() - t})
-        delta *= 0.5
-        if not len(new):
-            break
-    order = choice["order"]
-    chosen = [choice["subset"][k] for k in order]
-    rep = auto_report(cand, labels, S, cov, area, choice, runtimes, dips)
-    for c, src in zip(rep["candidates"], sources):
-        c["source"] = src
-    rep["refinement"] = {"rounds": rounds, "first_delta_deg": REFINE_DEG,
-                         "rule": "each round evaluates the 4 tangent neighbours of each chosen direction (delta "
-                                 "degrees away, halved every round) and repeats the exact search over everything "
-                                 "evaluated"}
-    rep["n"] = n
-    rep["timings_s"] = {"evaluate_candidates": t_eval, "refinement_runs": t_refine, "search": t_search,
-                        "total": time.perf_counter() - t_all}
-    rep["runs"] = len(dips)
-    rep["threads"] = threads
-    region_pos = choice["region"]          # position in the (unordered) subset
-    remap = np.full(len(order) + 1, -1)
-    for new_pos, old in enumerate(order):
-        remap[old] = new_pos
-    region = np.where(region_pos >= 0, remap[region_pos], -1)
-    progress(1.0, f"chose {', '.join(labels[c] for c in chosen)}")
-    return AutoChoice(directions=cand[chosen], candidate_indices=chosen, candidates=cand, labels=labels,
-                      stretch=S, covered=cov, face_area=area, reachable=choice["reachable"],
-                      unreachable=choice["unreachable"], uncovered=choice["uncovered"], region=region,
-                      dips=[dips[c] for c in chosen], report=rep)
+        t_refine = 0.0
+        delta = REFINE_DEG
+        for r in range(refine):
+            t = time.perf_counter()
+            before = choice["stats"]
+            new = refine_candidates(cand[choice["subset"]], cand, delta)
+            labs = [f"r{r + 1}.{k}" for k in range(len(new))]
+            evaluate(new, labs)
+            cand = np.vstack([cand, new]) if len(new) else cand
+            labels += labs
+            sources += [f"refinement round {r + 1}"] * len(new)
+            S, cov, choice, dt = search()
+            t_search += dt
+            t_refine += time.perf_counter() - t - dt
+            after = choice["stats"]
+            rounds.append({"round": r + 1, "delta_deg": delta, "directions_added": len(new),
+                           "worst_stretch_before": before["worst_stretch"], "worst_stretch_after": after["worst_stretch"],
+                           "coverage_before": before["coverage"], "coverage_after": after["coverage"],
+                           "mean_stretch_before": before["mean_stretch"], "mean_stretch_after": after["mean_stretch"],
+                           "chosen_after": [labels[i] for i in choice["subset"]], "time_s": time.perf_counter() - t})
+            delta *= 0.5
+            if not len(new):
+                break
+        order = choice["order"]
+        chosen = [choice["subset"][k] for k in order]
+        rep = auto_report(cand, labels, S, cov, area, choice, runtimes, dips)
+        for c, src in zip(rep["candidates"], sources):
+            c["source"] = src
+        rep["refinement"] = {"rounds": rounds, "first_delta_deg": REFINE_DEG,
+                             "rule": "each round evaluates the 4 tangent neighbours of each chosen direction (delta "
+                                     "degrees away, halved every round) and repeats the exact search over everything "
+                                     "evaluated"}
+        rep["n"] = n
+        rep["timings_s"] = {"evaluate_candidates": t_eval, "refinement_runs": t_refine, "search": t_search,
+                            "total": time.perf_counter() - t_all}
+        rep["runs"] = len(dips)
+        rep["threads"] = threads
+        rep["workers"] = workers
+        region_pos = choice["region"]          # position in the (unordered) subset
+        remap = np.full(len(order) + 1, -1)
+        for new_pos, old in enumerate(order):
+            remap[old] = new_pos
+        region = np.where(region_pos >= 0, remap[region_pos], -1)
+        progress(1.0, f"chose {', '.join(labels[c] for c in chosen)}")
+        return AutoChoice(directions=cand[chosen], candidate_indices=chosen, candidates=cand, labels=labels,
+                          stretch=S, covered=cov, face_area=area, reachable=choice["reachable"],
+                          unreachable=choice["unreachable"], uncovered=choice["uncovered"], region=region,
+                          dips=[dips[c] for c in chosen], report=rep)
 
 
 def select(S: np.ndarray, covered: np.ndarray, area: np.ndarray, n: int, *, hand_rows=(),
@@ -691,3 +751,53 @@ def auto_report(cand, labels, S, covered, area, choice, runtimes, dips) -> dict:
                                   "faces": int(choice["uncovered"].sum())},
         "surface_area_mm2": float(area.sum()),
     }
+
+
+# --------------------------------------------------------------------------- hand-over to the pipeline
+
+def directions_info(choice: AutoChoice) -> dict:
+    """What the multi-immersion pipeline puts in its report (`directions_choice`):
+    the search's account, the dip order's reason, and the unreachable surface as
+    face indices (sparse; the per-face mask is AutoChoice.unreachable)."""
+    rep = dict(choice.report)
+    rep["unreachable"] = {**rep["unreachable"], "face_indices": np.flatnonzero(choice.unreachable).tolist()}
+    rep["not_covered_by_chosen"] = {**rep["not_covered_by_chosen"],
+                                    "face_indices": np.flatnonzero(choice.uncovered).tolist()}
+    return {"auto_directions": rep,
+            "dip_order": "chosen by auto_directions.dip_order (K = 1 is dipped first): "
+                         + rep["order"]["rule"],
+            "directions_in_dip_order": [d.tolist() for d in choice.directions]}
+
+
+UNREACHABLE_COLOUR = np.array([0.85, 0.1, 0.1])     # no candidate reaches it
+UNCOVERED_COLOUR = np.array([0.95, 0.65, 0.1])      # reachable, but none of the chosen dips covers it
+REACHED_COLOUR = np.array([0.8, 0.8, 0.82])
+
+
+def unreachable_vertex_colours(faces: np.ndarray, n_vertices: int, unreachable: np.ndarray,
+                               uncovered: np.ndarray | None = None) -> np.ndarray:
+    """(V,3) colours of the unreachable-surface map: red on vertices of faces no
+    candidate direction reaches, orange where only the chosen set misses, grey elsewhere."""
+    col = np.tile(REACHED_COLOUR, (n_vertices, 1))
+    if uncovered is not None:
+        col[np.unique(faces[np.asarray(uncovered, dtype=bool)])] = UNCOVERED_COLOUR
+    col[np.unique(faces[np.asarray(unreachable, dtype=bool)])] = UNREACHABLE_COLOUR
+    return col
+
+
+def write_unreachable_map(path, vertices: np.ndarray, faces: np.ndarray, info: dict) -> None:
+    """unreachable.png: four views of the model, red where no candidate direction's
+    film lands, orange where the chosen dips miss reachable surface. info: the
+    `auto_directions` section of directions_info (face_indices lists)."""
+    from .multi_immersion import _atlas
+
+    un = np.zeros(len(faces), dtype=bool)
+    un[np.asarray(info["unreachable"]["face_indices"], dtype=np.int64)] = True
+    mc = np.zeros(len(faces), dtype=bool)
+    mc[np.asarray(info["not_covered_by_chosen"]["face_indices"], dtype=np.int64)] = True
+    lines = [f"surface no candidate direction reaches: {100 * info['unreachable']['area_fraction']:.2f} % "
+             f"of the area ({len(info['candidates'])} candidates)",
+             f"reachable but not covered by the chosen dips: {100 * info['not_covered_by_chosen']['area_fraction']:.2f} %"]
+    _atlas(path, vertices, faces, unreachable_vertex_colours(faces, len(vertices), un, mc), lines,
+           [(UNREACHABLE_COLOUR, "unreachable"), (UNCOVERED_COLOUR, "missed by the chosen dips"),
+            (REACHED_COLOUR, "covered")])

@@ -12,9 +12,10 @@ Cases (bench.json schema in sim/bench.py):
   the whole search (candidate runs + subset search), "error" = the chosen
   set's worst per-face stretch σ1 (the objective: lower is better), beside the
   axis-aligned hand choice and the best single dip evaluated the same way.
-  Quick: one candidate evaluation shared by the three N (refinement off); full:
-  each N its own search with the default local refinement (the ≤ 60 s claim
-  for N = 3 is the full point).
+  Quick: a 12-point spiral (17 candidates), one evaluation shared by the three
+  N; full: the default 24-point spiral (29 candidates), each N its own search
+  (the ≤ 60 s claim for N = 3 is that point), plus N = 3 with one round of
+  local refinement (what the refinement buys, and what it costs).
 
 The cow: resources/models/spot turned from its file's y-up to z-up (the
 mount holds the model from +z: hung by its back, feet first), scaled to
@@ -47,12 +48,14 @@ class BenchConfig:
     auto_ns: tuple = (1, 2, 3)
     spiral_count: int = 24                   # candidate spiral (auto_directions.SPIRAL_COUNT)
     refine: int = 0                          # local refinement rounds
+    refined_point: bool = False              # also the largest N with one refinement round (what it buys)
     shared_evaluation: bool = True           # quick: evaluate the candidates once for every N
     dip_overrides: dict = field(default_factory=dict)
 
 
 QUICK = BenchConfig(spiral_count=12)
-FULL = BenchConfig(sweep_levels=(3.0, 1.5, 0.75), sweep_reference_default=True, refine=1, shared_evaluation=False)
+FULL = BenchConfig(sweep_levels=(3.0, 1.5, 0.75), sweep_reference_default=True, shared_evaluation=False,
+                   refined_point=True)
 
 
 def _point(case, title, label, params, runtime, error, kind, reference, details):
@@ -137,8 +140,9 @@ def _sweep(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
     return pts
 
 
-def _auto_point(cfg, n, choice_report, runtime, shared_eval_s, threads, search_s):
+def _auto_point(cfg, n, choice_report, runtime, shared_eval_s, threads, search_s, refine=None):
     r = choice_report
+    refine = cfg.refine if refine is None else refine
     ch, single, hand = r["chosen"], r["best_single_dip"], r["hand_choice"]
     det = {"timings_s": {"evaluate_candidates": shared_eval_s if shared_eval_s is not None
                          else r["timings_s"]["evaluate_candidates"],
@@ -157,7 +161,8 @@ def _auto_point(cfg, n, choice_report, runtime, shared_eval_s, threads, search_s
            "order_rewet_fraction": r["order"]["rewet_fraction"],
            "shared_evaluation": shared_eval_s is not None, "target_s": 60.0 if n == 3 else None}
     return _point("auto_search", "Automatic directions on the cow: search time and the chosen set's worst stretch",
-                  f"N = {n}", {"n": n, "spiral_count": cfg.spiral_count, "refine": cfg.refine}, runtime,
+                  f"N = {n}" + (f", {refine} refinement round{'s' if refine > 1 else ''}" if refine else ""),
+                  {"n": n, "spiral_count": cfg.spiral_count, "refine": refine}, runtime,
                   ch["worst_stretch"], "worst per-face σ1 of the chosen set (the objective; lower is better)",
                   "hand choice (axis-aligned) and best single dip, same runs", det)
 
@@ -199,6 +204,14 @@ def _auto(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
             pts.append(_auto_point(cfg, n, ch.report, time.perf_counter() - t0, None, threads,
                                    ch.report["timings_s"]["search"]))
     pts.sort(key=lambda p: p["parameters"]["n"])
+    if cfg.refined_point:
+        n = max(ns)
+        t0 = time.perf_counter()
+        ch = choose_directions(model, n, candidates=cfg.spiral_count, scale=cfg.scale, threads=threads,
+                               refine=cfg.refine + 1, progress=lambda f, m: progress(f, f"N = {n} refined: {m}"),
+                               **cfg.dip_overrides)
+        pts.append(_auto_point(cfg, n, ch.report, time.perf_counter() - t0, None, threads,
+                               ch.report["timings_s"]["search"], refine=cfg.refine + 1))
     return pts
 
 
@@ -241,7 +254,7 @@ def markdown(points: list[dict]) -> str:
     au = [p for p in points if p["case"] == "auto_search"]
     if au:
         out += ["", "Automatic directions (coverage of the reachable surface; σ1 worst / p99 / mean):", "",
-                "| N | search (s) | chosen | coverage | σ1 | hand choice | hand coverage | hand σ1 | best single σ1 |",
+                "| run | search (s) | chosen | coverage | σ1 | hand choice | hand coverage | hand σ1 | best single σ1 |",
                 "|---|---|---|---|---|---|---|---|---|"]
         for p in au:
             d = p["details"]
@@ -250,12 +263,10 @@ def markdown(points: list[dict]) -> str:
             def trio(x):
                 return f"{x['worst_stretch']:.2f} / {x['p99_stretch']:.2f} / {x['mean_stretch']:.2f}"
 
-            out.append(f"| {p['parameters']['n']} | {fmt_secs(p['runtime_s'])} | {', '.join(d['chosen'])} | "
-                       f"{100 * d['coverage']:.2f} % | {trio(d)} | {', '.join(h['labels']) if h else '–'} | "
-                       f"{100 * h['coverage']:.2f} % | {trio(h)} | {trio(s)} |" if h else
-                       f"| {p['parameters']['n']} | {fmt_secs(p['runtime_s'])} | {', '.join(d['chosen'])} | "
-                       f"{100 * d['coverage']:.2f} % | {trio(d)} | – | – | – | {trio(s)} |")
-        n3 = [p for p in au if p["parameters"]["n"] == 3]
+            hand = (f"{', '.join(h['labels'])} | {100 * h['coverage']:.2f} % | {trio(h)}" if h else "– | – | –")
+            out.append(f"| {p['label']} | {fmt_secs(p['runtime_s'])} | {', '.join(d['chosen'])} | "
+                       f"{100 * d['coverage']:.2f} % | {trio(d)} | {hand} | {trio(s)} |")
+        n3 = [p for p in au if p["parameters"]["n"] == 3 and p["parameters"]["refine"] == 0]
         if n3:
             p = n3[0]
             ok = "meets" if p["runtime_s"] <= 60.0 else "misses"

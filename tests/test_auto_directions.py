@@ -217,3 +217,36 @@ def test_cow_auto_directions_beat_the_hand_choice(tmp_path):
     assert (ch.unreachable == (~ch.reachable & (ch.face_area > 0))).all()
     assert [d["dip"] for d in rep["chosen"]["dips"]] == [1, 2, 3]
     assert rep["timings_s"]["total"] > 0 and rep["why"]
+    # what the multi-immersion pipeline gets: JSON-ready, the mask as face indices, directions in dip order
+    import json
+
+    from fabsim.sim.report import _plain
+
+    info = ad.directions_info(ch)
+    json.dumps(_plain(info), allow_nan=False)
+    assert info["auto_directions"]["unreachable"]["face_indices"] == np.flatnonzero(ch.unreachable).tolist()
+    assert np.allclose(info["directions_in_dip_order"], ch.directions)
+
+
+def test_unreachable_map_colours():
+    faces = np.array([[0, 1, 2], [1, 3, 2], [3, 4, 2]])
+    col = ad.unreachable_vertex_colours(faces, 6, np.array([True, False, False]), np.array([False, False, True]))
+    assert np.allclose(col[[0, 1, 2]], ad.UNREACHABLE_COLOUR)     # every corner of the unreachable face
+    assert np.allclose(col[[3, 4]], ad.UNCOVERED_COLOUR)
+    assert np.allclose(col[5], ad.REACHED_COLOUR)                 # on no listed face
+
+
+def test_worker_processes_give_the_same_matrix(tmp_path):
+    """The process-pool path (workers=2) evaluates the same runs as the serial one."""
+    import trimesh
+
+    m = trimesh.creation.box((40.0, 30.0, 20.0))
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=5.0)
+    box = str(tmp_path / "box.obj")
+    trimesh.Trimesh(v, f, process=False).export(box)
+    kw = dict(candidates=3, refine=0, dpi=10, track_spacing_mm=2.0, depth_step_mm=2.0, contour_edge_mm=2.0)
+    a = ad.choose_directions(box, 2, workers=1, threads=1, **kw)
+    b = ad.choose_directions(box, 2, workers=2, threads=2, **kw)
+    assert np.array_equal(a.covered, b.covered)
+    assert np.allclose(a.stretch, b.stretch, equal_nan=True)
+    assert a.candidate_indices == b.candidate_indices and b.report["workers"] == 2
