@@ -325,3 +325,22 @@ def test_single_dip_cli_unchanged(box_path, tmp_path):
     rep = json.loads((out / "report.json").read_text())
     assert rep["pipeline"] == "hydrograph" and rep["film_model"]["used"] == "stokes"
     assert (out / "pattern.png").is_file()
+
+
+def test_cow_three_dips_cover_it_with_less_stretch_than_any_one(tmp_path):
+    """The bundled cow (scale 60, ~100 mm): three dips reach > 99 % of the surface, more
+    than any one of them, and the σ1 they print with (p95) is well below the best single dip's."""
+    from fabsim.resources import model_path
+
+    path = str(model_path("spot", "spot_triangulated.obj"))
+    dirs = [(1, 0, -1), (-1, 0, -1), (0, 1, -1)]
+    ref = load_reference(path, scale=60.0)
+    dips = [dip_stretch(path, d, scale=60.0) for d in dirs]
+    seg = segment(dips, ref.vertices, ref.faces, ref.capped_faces)
+    s = seg.summary()
+    assert s["reached_area_fraction"] > 0.99
+    assert s["reached_area_fraction"] > max(d["reached_area_fraction"] for d in s["single_dips"])
+    assert s["worst_stretch"]["p95"] < 0.7 * min(d["stretch"]["p95"] for d in s["single_dips"])
+    w, _, _ = seam_weights(ref.vertices, ref.faces, seg.region, seg.reached, H)
+    got = seg.region >= 0
+    assert np.abs(w[:, got].sum(axis=0) - 1).max() < 1e-12
