@@ -1,6 +1,7 @@
 // Solids for the drop method: planes, boxes, triangle meshes (drop_solids.h).
 #include "drop_solids.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -10,6 +11,7 @@
 #include <nanobind/stl/vector.h>
 
 #include "bindings.h"
+#include "drop_mesh.h"
 #include "ndarray_args.h"
 
 namespace drops {
@@ -65,7 +67,88 @@ bool DropSolids::contact(const Vector3d &x, double tol, SolidContact &out, int *
     n = l > 0 ? Vector3d(n / l) : Vector3d(0, 0, 1);
     take({d, d < 0 ? hit.point : x, n, m.velocity});
   }
+  for (const Blade &b : blades) {
+    SolidContact s;
+    s.distance = b.signed_distance(x, s.point, s.normal);
+    if (s.distance >= tol) continue;
+    if (s.distance >= 0) s.point = x;  // just outside: stay put (as for the other solids)
+    s.velocity = b.velocity;
+    take(s);
+  }
   return found;
+}
+
+double DropSolids::Blade::signed_distance(const Vector3d &x, Vector3d &point, Vector3d &normal) const {
+  const Vector3d local = axes.transpose() * (x - center);
+  const Vector3d q = local.cwiseAbs() - half;
+  const Vector3d qo = q.cwiseMax(0.0);
+  const double outside = qo.norm();
+  double d;
+  if (outside > 0) {
+    // Outside the core box: the normal points from the box's closest point to x.
+    Vector3d g;
+    for (int a = 0; a < 3; ++a) g[a] = local[a] >= 0 ? qo[a] : -qo[a];
+    normal = axes * (g / outside);
+    d = outside - rounding;
+  } else {
+    // Inside the core box: leave through the nearest face.
+    int a;
+    const double qa = q.maxCoeff(&a);
+    normal = axes.col(a) * (local[a] >= 0 ? 1.0 : -1.0);
+    d = qa - rounding;
+  }
+  point = x - d * normal;
+  return d;
+}
+
+double DropSolids::move_blade(int k, const Vector3d &target, double dt, double max_step) {
+  if (k < 0 || k >= (int)blades.size()) throw std::out_of_range("move_blade: no blade " + std::to_string(k));
+  if (!(dt > 0) || !std::isfinite(dt)) throw std::invalid_argument("move_blade: dt must be > 0");
+  if (!target.allFinite()) throw std::invalid_argument("move_blade: non-finite target");
+  Blade &b = blades[k];
+  const Vector3d delta = target - b.center;
+  const double len = delta.norm();
+  const double s = (max_step > 0 && len > max_step) ? max_step / len : 1.0;
+  b.center += s * delta;
+  b.velocity = s * delta / dt;
+  return s;
+}
+
+int blade_push(DropMesh &mesh, const DropSolids &solids, int k, double dt, double tol) {
+  if (k < 0 || k >= (int)solids.blades.size()) throw std::out_of_range("blade_push: no blade " + std::to_string(k));
+  const DropSolids::Blade &b = solids.blades[k];
+  const int n = mesh.n_vertices(), nd = mesh.n_drops;
+  std::vector<Vector3d> nsum(nd, Vector3d::Zero()), vsum(nd, Vector3d::Zero());
+  std::vector<int> touching(nd, 0), count(nd, 0);
+  for (int i = 0; i < n; ++i) {
+    const int d = mesh.drop_of_vertex[i];
+    if (d < 0) continue;
+    vsum[d] += Vector3d(mesh.vel.row(i));
+    ++count[d];
+    Vector3d p, nrm;
+    if (b.signed_distance(mesh.V.row(i).transpose(), p, nrm) < tol) {
+      nsum[d] += nrm;
+      ++touching[d];
+    }
+  }
+  std::vector<Vector3d> dv(nd, Vector3d::Zero());
+  int pushed = 0;
+  for (int d = 0; d < nd; ++d) {
+    const double l = nsum[d].norm();
+    if (touching[d] == 0 || !(l > 0)) continue;
+    const Vector3d nb = nsum[d] / l;
+    const double lack = (b.velocity - vsum[d] / count[d]).dot(nb);
+    if (lack > 0) {
+      dv[d] = lack * nb;
+      ++pushed;
+    }
+  }
+  if (pushed)
+    for (int i = 0; i < n; ++i) {
+      const int d = mesh.drop_of_vertex[i];
+      if (d >= 0) mesh.V.row(i) += dt * dv[d].transpose();
+    }
+  return pushed;
 }
 
 }  // namespace drops
@@ -116,8 +199,54 @@ void bind_drop_solids(nb::module_ &m) {
           },
           nb::arg("V"), nb::arg("F"), nb::arg("velocity") = std::vector<double>{0, 0, 0},
           "closed, outward-oriented triangle mesh solid (V mm, F int indices)")
+      .def(
+          "add_blade",
+          [](DropSolids &s, nb::handle center, nb::handle axes_, nb::handle half_, double rounding,
+             nb::handle velocity) {
+            auto A = array_arg<double>(axes_, "axes", {3, 3});
+            Eigen::Matrix3d R;
+            for (int r = 0; r < 3; ++r)
+              for (int c = 0; c < 3; ++c) R(r, c) = A.data()[3 * r + c];
+            if (!((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6))
+              throw std::invalid_argument("add_blade: axes must be orthonormal columns");
+            Eigen::Vector3d h = vec3_arg(half_, "half_extents");
+            if (!(h.minCoeff() >= 0) || !(rounding >= 0) || !(h.maxCoeff() + rounding > 0))
+              throw std::invalid_argument("add_blade: half-extents and rounding must be >= 0, not all 0");
+            s.blades.push_back({vec3_arg(center, "center"), R, h, rounding, vec3_arg(velocity, "velocity")});
+            return int(s.blades.size()) - 1;
+          },
+          nb::arg("center"), nb::arg("axes"), nb::arg("half_extents"), nb::arg("rounding") = 0.0,
+          nb::arg("velocity") = std::vector<double>{0, 0, 0},
+          "rounded oriented box solid: the points within `rounding` [mm] of the box centre + axes @ q,\n"
+          "|q_k| <= half_extents[k] [mm]; axes (3,3) orthonormal columns. A capsule of radius r and\n"
+          "length L along u: half_extents (L/2, 0, 0), rounding r. Returns its index k.")
+      .def(
+          "move_blade",
+          [](DropSolids &s, int k, nb::handle target, double dt, double max_step) {
+            return s.move_blade(k, vec3_arg(target, "target"), dt, max_step);
+          },
+          nb::arg("k"), nb::arg("target"), nb::arg("dt"), nb::arg("max_step") = 0.0,
+          "move blade k towards `target` (new centre, mm) by at most `max_step` mm (<= 0: no bound);\n"
+          "its velocity becomes Δcentre/dt (eq 2.1's v_s). Returns the fraction of the way taken (1: reached).")
+      .def(
+          "blade",
+          [](const DropSolids &s, int k) {
+            if (k < 0 || k >= (int)s.blades.size()) throw std::out_of_range("no blade " + std::to_string(k));
+            const auto &b = s.blades[k];
+            nb::dict d;
+            d["center"] = b.center;
+            d["axes"] = Eigen::Matrix3d(b.axes);
+            d["half_extents"] = b.half;
+            d["rounding"] = b.rounding;
+            d["velocity"] = b.velocity;
+            return d;
+          },
+          nb::arg("k"), "placement of blade k: center, axes (columns), half_extents, rounding [mm], velocity [mm/s]")
+      .def_prop_ro("n_blades", [](const DropSolids &s) { return int(s.blades.size()); })
       .def_prop_ro("n_solids",
-                   [](const DropSolids &s) { return int(s.planes.size() + s.boxes.size() + s.meshes.size()); })
+                   [](const DropSolids &s) {
+                     return int(s.planes.size() + s.boxes.size() + s.meshes.size() + s.blades.size());
+                   })
       .def(
           "signed_distance",
           [](const DropSolids &s, nb::handle P_) {
@@ -132,4 +261,16 @@ void bind_drop_solids(nb::module_ &m) {
             return d;
           },
           nb::arg("P"), "(k) signed distance to the nearest solid [mm], negative inside (inf: no solid)");
+  m.def(
+      "drop_blade_push",
+      [](drops::DropMesh &mesh, const DropSolids &solids, int k, double dt, double tol) {
+        if (!(dt > 0)) throw std::invalid_argument("drop_blade_push: dt must be > 0");
+        nb::gil_scoped_release r;
+        return drops::blade_push(mesh, solids, k, dt, tol);
+      },
+      nb::arg("mesh"), nb::arg("solids"), nb::arg("k"), nb::arg("dt"), nb::arg("tol") = 1e-6,
+      "Not in the thesis: the push of moving blade k carried through each drop it touches (the\n"
+      "drop is moved by dt times the blade's velocity along the mean contact normal that the drop's\n"
+      "mean velocity lacks; see drop_solids.h). Run after move_blade, before the external forces.\n"
+      "Returns the number of drops pushed.");
 }

@@ -420,6 +420,46 @@ def _validate(inp: DropletInputs) -> dict:
     return p
 
 
+def build_drop_sim(inputs: DropletInputs, p: dict | None = None):
+    """The scene's drops, solids and operators as a DropSim ready to step: what `droplets()`
+    runs, and what the live view (sim/droplets_view.py) steps interactively.
+    p: the resolved parameters of `_validate(inputs)` (computed when None).
+    Returns (sim, scene, setup) with setup = dict(remesh, volume_correction, contact_gain)."""
+    from .droplets_scenes import BUILDERS
+
+    p = _validate(inputs) if p is None else p
+    gamma, dt = float(p["surface_tension"]), float(inputs.dt)
+    scene = BUILDERS[inputs.scene](p, inputs)
+    from .droplets_merge import rebuild_mesh
+
+    if not scene.pieces:
+        raise InputError(None, f"{inputs.scene}: no drop could be placed")
+    mesh0 = rebuild_mesh(scene.pieces, [0.0] * len(scene.pieces))
+    h = p["edge_length"]
+    remesh = None
+    if p["remesh"]:
+        remesh = dict(l_min=REMESH_L_MIN * h, l_max=REMESH_L_MAX * h,
+                      patch_weight=inputs.patch_weight if scene.solids is not None else 1.0,
+                      flips=True, split_necks=inputs.split)
+    alpha = inputs.contact_gain if inputs.contact_gain is not None else CONTACT_GAIN_PER_MM * inputs.radius
+    vmode = scene.volume_correction or inputs.volume_correction
+    sim = DropSim(mesh0.V, mesh0.F, dt=dt, gamma=gamma, solids=scene.solids, gravity=p["gravity"],
+                  gravity_dir=scene.gravity_dir, damping=p["damping"], viscosity=inputs.viscosity,
+                  friction=inputs.friction,
+                  theta_r=scene.contact[0] if scene.contact else None,
+                  theta_a=scene.contact[1] if scene.contact else None, contact_gain=alpha,
+                  volume_correction=vmode, relaxation=inputs.relaxation if scene.inertia else 0.0,
+                  inertia=scene.inertia, cg_tolerance=inputs.cg_tolerance,
+                  cg_max_iterations=inputs.cg_max_iterations, remesh=remesh,
+                  merge=inputs.merge, check_mesh=inputs.check_mesh, support=inputs.support,
+                  preconditioner=inputs.preconditioner, merge_cull_boxes=not inputs.all_operators)
+    sim.mesh.velocity = mesh0.velocity
+    if inputs.scene in ("sessile",):
+        sim.mesh.rest_volume = [scene.notes["volume_mm3"]]
+    sim.hooks = list(scene.hooks)
+    return sim, scene, dict(remesh=remesh, volume_correction=vmode, contact_gain=alpha)
+
+
 def droplets(inputs: DropletInputs, progress: Progress | None = None,
              cancel: Callable[[], bool] | None = None) -> DropletResult:
     from .droplets_scenes import BUILDERS
@@ -434,34 +474,8 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
     saved = []
 
     with report.stage("setup"):
-        scene = BUILDERS[inputs.scene](p, inputs)
-        from .droplets_merge import rebuild_mesh
-
-        if not scene.pieces:
-            raise InputError(None, f"{inputs.scene}: no drop could be placed")
-        mesh0 = rebuild_mesh(scene.pieces, [0.0] * len(scene.pieces))
-        h = p["edge_length"]
-        remesh = None
-        if p["remesh"]:
-            remesh = dict(l_min=REMESH_L_MIN * h, l_max=REMESH_L_MAX * h,
-                          patch_weight=inputs.patch_weight if scene.solids is not None else 1.0,
-                          flips=True, split_necks=inputs.split)
-        alpha = inputs.contact_gain if inputs.contact_gain is not None else CONTACT_GAIN_PER_MM * inputs.radius
-        vmode = scene.volume_correction or inputs.volume_correction
-        sim = DropSim(mesh0.V, mesh0.F, dt=dt, gamma=gamma, solids=scene.solids, gravity=p["gravity"],
-                      gravity_dir=scene.gravity_dir, damping=p["damping"], viscosity=inputs.viscosity,
-                      friction=inputs.friction,
-                      theta_r=scene.contact[0] if scene.contact else None,
-                      theta_a=scene.contact[1] if scene.contact else None, contact_gain=alpha,
-                      volume_correction=vmode, relaxation=inputs.relaxation if scene.inertia else 0.0,
-                      inertia=scene.inertia, cg_tolerance=inputs.cg_tolerance,
-                      cg_max_iterations=inputs.cg_max_iterations, remesh=remesh,
-                      merge=inputs.merge, check_mesh=inputs.check_mesh, support=inputs.support,
-                      preconditioner=inputs.preconditioner, merge_cull_boxes=not inputs.all_operators)
-        sim.mesh.velocity = mesh0.velocity
-        if inputs.scene in ("sessile",):
-            sim.mesh.rest_volume = [scene.notes["volume_mm3"]]
-        sim.hooks = list(scene.hooks)
+        sim, scene, setup = build_drop_sim(inputs, p)
+        remesh, vmode, alpha = setup["remesh"], setup["volume_correction"], setup["contact_gain"]
         report.update("inputs", dict(contact_gain=alpha, scene=scene.notes,
                                      receding_angle=scene.contact[0] if scene.contact else None,
                                      advancing_angle=scene.contact[1] if scene.contact else None,
