@@ -212,6 +212,7 @@ class MainWindow(QMainWindow):
             if isinstance(st, QByteArray):
                 self.restoreState(st)
                 self._default_sizes_pending = False
+                self.safety_toolbar.show()  # whatever an older layout said
         self._update_title()
         self.log("fabsim ready")
 
@@ -302,7 +303,10 @@ class MainWindow(QMainWindow):
         # the emergency stop: always visible, whatever panel is shown (devices/jobs' safe stop)
         stb = QToolBar("Safety")
         stb.setObjectName("toolbar_safety")
+        stb.setMovable(False)
+        stb.toggleViewAction().setEnabled(False)  # it cannot be hidden
         self.addToolBar(stb)
+        self.safety_toolbar = stb
         self.estop_action = QAction("EMERGENCY STOP", self)
         self.estop_action.setShortcuts([QKeySequence("F12"), QKeySequence("Ctrl+Space")])
         self.estop_action.setShortcutContext(Qt.ApplicationShortcut)

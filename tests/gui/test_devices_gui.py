@@ -45,7 +45,14 @@ def test_connect_by_port_home_jog_guided(qtbot, window):
     clock = SimClock(50.0)
     with GrblEmulator(clock=clock) as g, BathEmulator(clock=clock, t_initial=30.0) as b:
         p = window.device_panel
-        assert window.estop_button.isVisible() or window.estop_button.parent() is not None
+        window.show()
+        qtbot.waitExposed(window)
+        # the emergency stop: in the main window's toolbar, visible whatever dock is shown, not hideable
+        assert window.estop_button.isVisible() and window.estop_action.isEnabled()
+        assert not window.safety_toolbar.toggleViewAction().isEnabled()
+        window.docks["devices"].hide()
+        assert window.estop_button.isVisible()
+        window.docks["devices"].show()
         # before connecting only Connect/Emulate (and the stop) can be pressed
         assert p.connect_button.isEnabled() and not p.home_button.isEnabled() and not p.jog_down.isEnabled()
         p.stage_port.setText(g.port)
