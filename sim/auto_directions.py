@@ -702,8 +702,8 @@ def auto_report(cand, labels, S, covered, area, choice, runtimes, dips) -> dict:
         st = subset_stats(s_inf, area, reachable, [i])
         st.pop("_region")
         st.pop("region_area_fraction")
-        cands.append({**name(i), **st, "runtime_s": runtimes[i] if i < len(runtimes) else None,
-                      "pose": getattr(dips[i], "pose", None) if i < len(dips) else None})
+        # (the mount pose only for the chosen dips: the candidates' would be most of the section)
+        cands.append({**name(i), **st, "runtime_s": runtimes[i] if i < len(runtimes) else None})
     sub = choice["subset"]
     ordered = [sub[k] for k in choice["order"]]
     st = choice["stats"]

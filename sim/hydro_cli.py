@@ -68,6 +68,18 @@ def add_hydrograph_command(sub) -> None:
                         "segmentation.ply/.png, report.json")
     g.add_argument("--seam-width", type=float, default=5.0,
                    help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region (5)")
+    # --auto-directions (sim/auto_directions.py): the search gives the pipeline its directions list
+    g.add_argument("--auto-directions", metavar="N",
+                   help="choose N dipping directions and their order automatically: every candidate direction "
+                        "(a spiral over the allowed hemisphere plus the axis-aligned hand choice) is one fast Stokes "
+                        "dip, then the N that cover the reachable surface with the least worst stretch σ1 are "
+                        "dipped (the report's directions_choice says what was tried and why; unreachable.png maps "
+                        "the surface no direction reaches)")
+    g.add_argument("--auto-candidates", type=int, default=24,
+                   help="--auto-directions: points of the candidate spiral (24; plus the 5 hand-choice directions)")
+    g.add_argument("--auto-refine", type=int, default=0,
+                   help="--auto-directions: rounds of local refinement around the chosen directions (0; each round "
+                        "4 more fast dips per direction, 15° then 7.5° ... away)")
     p.set_defaults(func=cmd_hydrograph)
 
 
@@ -104,6 +116,8 @@ def _directions_from_args(args):
     as `info`)."""
     from .multi_immersion import parse_directions
 
+    if getattr(args, "auto_directions", None) is not None:   # the search (sim/auto_directions.py)
+        return _auto_directions_from_args(args)
     if getattr(args, "directions", None) is None:
         return None
     if args.pose != "0,0,0,0,0,0" or args.pose_file:
@@ -135,3 +149,29 @@ def cmd_multi_immersion(args: argparse.Namespace, directions: list, source: str,
     out_dir = Path(args.out or "out/hydrograph")
     report = run_multi_immersion(inputs, out_dir, progress=ProgressPrinter(args.quiet))
     return _finish(report, out_dir, args)
+
+
+def _auto_directions_from_args(args):
+    """`--auto-directions N`: (directions in dip order, 'auto', the search's account)."""
+    from .auto_directions import check_n, choose_directions, directions_info
+    from .cli import ProgressPrinter
+    from .errors import InputError
+    from .hydrographics import parse_film_size
+
+    if getattr(args, "directions", None) is not None:
+        raise InputError(None, "give either --directions or --auto-directions N, not both")
+    if args.pose != "0,0,0,0,0,0" or args.pose_file:
+        raise InputError(None, "--auto-directions sets each dip's pose itself: drop --pose/--pose-file")
+    n = check_n(args.auto_directions)
+    if args.auto_candidates < 1:
+        raise InputError(None, f"--auto-candidates must be >= 1 (got {args.auto_candidates})")
+    if args.auto_refine < 0:
+        raise InputError(None, f"--auto-refine must be >= 0 (got {args.auto_refine})")
+    # the same film as cmd_multi_immersion's fast dips, so the search sees the dips the pipeline makes
+    film = {"film_size_mm": parse_film_size(args.film_size), "film_frame": args.film_frame,
+            "dip_speed_mm_s": args.dip_speed, "travel_mm": args.travel, "theta_max_deg": args.theta_max}
+    printer = ProgressPrinter(args.quiet)
+    choice = choose_directions(args.model, n, candidates=args.auto_candidates, units=args.units, scale=args.scale,
+                               threads=args.threads, refine=args.auto_refine,
+                               progress=lambda f, m: printer(f, f"auto directions: {m}"), **film)
+    return [d.tolist() for d in choice.directions], "auto", directions_info(choice)

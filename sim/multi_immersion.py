@@ -536,6 +536,13 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
                     col = np.where((res.segmentation.region >= 0)[:, None], col, 0.0)
                     render_mesh_preview(tmp / "preview.png", res.vertices, res.faces, col, size=(800, 600))
                     files.append("preview.png")
+                    # auto-directions hook (sim/auto_directions.py): the surface no candidate direction reaches
+                    auto = (res.inputs.directions_info or {}).get("auto_directions")
+                    if auto:
+                        from .auto_directions import write_unreachable_map
+
+                        write_unreachable_map(tmp / "unreachable.png", res.vertices, res.faces, auto)
+                        files.append("unreachable.png")
                 except Exception as exc:  # no OpenGL context: the run itself is fine
                     rep.warn(f"segmentation.png/preview.png not written: {' '.join(str(exc).split())[:200]}")
         rep.set("files", files + ["report.json"])

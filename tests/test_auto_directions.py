@@ -250,3 +250,59 @@ def test_worker_processes_give_the_same_matrix(tmp_path):
     assert np.array_equal(a.covered, b.covered)
     assert np.allclose(a.stretch, b.stretch, equal_nan=True)
     assert a.candidate_indices == b.candidate_indices and b.report["workers"] == 2
+
+
+# --------------------------------------------------------------------------- the command line
+
+@pytest.fixture(scope="module")
+def small_box(tmp_path_factory):
+    import trimesh
+
+    p = tmp_path_factory.mktemp("auto") / "box.obj"
+    m = trimesh.creation.box((40.0, 30.0, 20.0))
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=5.0)
+    trimesh.Trimesh(v, f, process=False).export(p)
+    return p
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--auto-directions", "0"], "at least one dip"),
+    (["--auto-directions", "1.5"], "whole number of dips"),
+    (["--auto-directions", "three"], "whole number of dips"),
+    (["--auto-directions", "9", "--auto-candidates", "2"], "more dips than the 7 candidate directions"),
+    (["--auto-directions", "2", "--directions", "0,0,-1"], "not both"),
+    (["--auto-directions", "2", "--pose", "10,0,0,0,0,0"], "drop --pose"),
+])
+def test_cli_bad_auto_directions_is_one_line(small_box, tmp_path, capsys, extra, words):
+    from fabsim.sim.cli import main as cli_main
+
+    out = tmp_path / "out"
+    rc = cli_main(["hydrograph", str(small_box), "--out", str(out), *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and words in err[0], err
+    assert not out.exists()
+
+
+def test_cli_auto_directions_feeds_the_pipeline(small_box, tmp_path):
+    """--auto-directions 2: the search's directions, in its dip order, are the
+    pipeline's dips; its account is in report.json; unreachable.png is written."""
+    import json
+
+    from fabsim.sim.cli import main as cli_main
+
+    out = tmp_path / "out"
+    rc = cli_main(["hydrograph", str(small_box), "--auto-directions", "2", "--auto-candidates", "3",
+                   "--film-model", "stokes", "--dpi", "20", "--quiet", "--out", str(out)])
+    assert rc == 0
+    rep = json.loads((out / "report.json").read_text())
+    choice = rep["directions_choice"]
+    auto = choice["auto_directions"]
+    assert choice["source"] == "auto" and auto["n"] == 2 and "least" in auto["why"]
+    assert len(auto["candidates"]) == 3 + len(ad.hand_directions())
+    dips = [d["direction"] for d in auto["chosen"]["dips"]]
+    assert np.allclose([d["direction_model"] for d in rep["directions"]], dips)
+    assert np.allclose(choice["directions_in_dip_order"], dips)
+    assert auto["hand_choice"]["worst_stretch"] >= auto["chosen"]["worst_stretch"] - 1e-9
+    assert (out / "unreachable.png").is_file() and "unreachable.png" in rep["files"]
+    for k in (1, 2):
+        assert (out / f"pose_{k}.json").is_file()
