@@ -7,7 +7,7 @@ BUILD_REQS := scikit-build-core nanobind cmeel-eigen ninja
 STAMP  := $(VENV)/.fabsim-installed
 CORE_SOURCES := $(wildcard core/*.cpp core/*.h) CMakeLists.txt pyproject.toml
 
-.PHONY: all demo test build bench clean venv
+.PHONY: all demo test build bench bundle clean venv
 
 all: build
 
@@ -40,5 +40,17 @@ test: build
 bench: build
 	$(VENV)/bin/fabsim bench --out out/bench
 
+# The desktop application as a self-contained folder (packaging/README.md): dist/fabsim-gui/.
+# PyInstaller cannot follow the development venv's editable redirect, so the bundle is made
+# from a regular install of the package in its own venv.
+BUNDLE_VENV := build/bundle-venv
+bundle:
+	test -x $(BUNDLE_VENV)/bin/python || $(PYTHON) -m venv $(BUNDLE_VENV)
+	$(BUNDLE_VENV)/bin/python -m pip install -q --upgrade pip pyinstaller
+	$(BUNDLE_VENV)/bin/python -m pip install -q --config-settings=build-dir=build/bundle-wheel ".[gui]"
+	$(BUNDLE_VENV)/bin/pyinstaller --noconfirm --log-level ERROR --distpath dist --workpath build/pyinstaller \
+	  packaging/pyinstaller/fabsim-gui.spec
+	@echo "bundle: dist/fabsim-gui/fabsim-gui (packaging/README.md: desktop entry)"
+
 clean:
-	rm -rf build out $(STAMP)
+	rm -rf build out dist $(STAMP)

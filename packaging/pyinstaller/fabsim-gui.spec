@@ -1,8 +1,7 @@
 # PyInstaller recipe for a self-contained fabsim desktop bundle (one folder).
-#   .venv/bin/pip install pyinstaller
-#   .venv/bin/pyinstaller --noconfirm packaging/pyinstaller/fabsim-gui.spec
+#   make bundle   (a regular install in build/bundle-venv, then this spec)
 # gives dist/fabsim-gui/fabsim-gui; packaging/README.md has the desktop entry steps.
-# Not built by the tests (it takes minutes and ~1.5 GB).
+# Not built by the tests (it takes minutes and ~1.1 GB).
 from PyInstaller.utils.hooks import collect_data_files, collect_dynamic_libs, collect_submodules
 
 hidden = (collect_submodules("vtkmodules") + collect_submodules("fabsim") + ["pyqtgraph", "trimesh", "manifold3d",
