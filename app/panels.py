@@ -413,8 +413,8 @@ class DirectionsPanel(QWidget):
         super().__init__()
         self.w = window
         lay = QVBoxLayout(self)
-        note = QLabel("Multi-immersion: the pipeline does not exist yet (issue 5); the directions are kept in "
-                      "the project.")
+        note = QLabel("Multi-immersion: the directions are kept in the project; \"Choose automatically\" picks "
+                      "them and colours each face by the dip that prints it (sim/auto_directions.py).")
         note.setWordWrap(True)
         lay.addWidget(note)
         self.edit_mode = QPushButton("Edit in the viewport")
@@ -437,6 +437,27 @@ class DirectionsPanel(QWidget):
             b.clicked.connect(fn)
             row.addWidget(b)
         lay.addLayout(row)
+        # automatic choice (sim/auto_directions.choose_directions): n dips from the candidates' fast Stokes runs
+        g = QGroupBox("Choose automatically")
+        gf = QFormLayout(g)
+        self.auto_n = QSpinBox()
+        self.auto_n.setRange(1, 4)
+        self.auto_n.setValue(2)
+        gf.addRow("Dips", self.auto_n)
+        self.auto_candidates = QSpinBox()
+        self.auto_candidates.setRange(0, 200)
+        self.auto_candidates.setValue(12)
+        self.auto_candidates.setToolTip("directions spread over the allowed hemisphere, besides the hand choice "
+                                        "(±x, ±y, -z); each is one fast Stokes dip")
+        gf.addRow("Spread candidates", self.auto_candidates)
+        self.auto_button = QPushButton("Choose automatically")
+        self.auto_button.clicked.connect(lambda: self.w.choose_directions_automatically(
+            self.auto_n.value(), self.auto_candidates.value()))
+        gf.addRow(self.auto_button)
+        self.auto_summary = QLabel("")
+        self.auto_summary.setWordWrap(True)
+        gf.addRow(self.auto_summary)
+        lay.addWidget(g)
         window.project.directions_changed.connect(self.refresh)
         window.project.model_changed.connect(self.refresh)
         self.refresh()

@@ -22,6 +22,9 @@ BACKGROUND_DARK = (0.16, 0.17, 0.19)
 BACKGROUND_LIGHT = (0.86, 0.87, 0.89)
 VENT_COLOUR = (1.0, 0.25, 0.1)
 VENT_SELECTED = (1.0, 0.9, 0.1)
+# multi-immersion region colours (sim/multi_immersion's palette), cycled beyond eight dips
+REGION_COLOURS = np.array([[0.90, 0.30, 0.25], [0.25, 0.55, 0.90], [0.30, 0.75, 0.35], [0.95, 0.70, 0.15],
+                           [0.60, 0.40, 0.80], [0.20, 0.75, 0.75], [0.85, 0.45, 0.65], [0.55, 0.55, 0.30]])
 
 
 def vtk_can_render() -> bool:
@@ -54,6 +57,7 @@ class _Base:
         self.show_sheet = True
         self.dark = True
         self.scan = None             # (points (k,3), residual (k,), posed model (V, F) or None)
+        self.regions = None          # (F,) int per mold face: the dip that prints it (-1: none), or None
 
 
 class NullViewport(QLabel, _Base):
@@ -65,7 +69,7 @@ class NullViewport(QLabel, _Base):
         self.setAlignment(Qt.AlignCenter)
         self._init_state()
 
-    def set_mold(self, mold): self.mold = mold
+    def set_mold(self, mold, reset_camera=True): self.mold, self.regions = mold, None
     def set_sheet(self, x, faces, fields): self.sheet = None if x is None else (x, faces, fields)
     def set_field(self, name): self.field = name
     def set_vents(self, vents, selected=-1): self.vents, self.selected_vent = [np.asarray(v) for v in vents], selected
@@ -75,6 +79,7 @@ class NullViewport(QLabel, _Base):
     def set_direction_mode(self, on): self.direction_mode = on
     def set_sheet_visible(self, on): self.show_sheet = on
     def set_scan(self, points, residual=None, model=None): self.scan = None if points is None else (points, residual, model)
+    def set_regions(self, region): self.regions = None if region is None else np.asarray(region)
     def reset_camera(self): pass
     def render(self): pass
     def finalize(self): pass
@@ -167,11 +172,12 @@ class Viewport(QWidget, _Base):
         for a in self.frame_actors:
             self.ren.AddActor(a)
 
-    def set_mold(self, mold):
+    def set_mold(self, mold, reset_camera: bool = True):
         from fabsim.sim.preview import _polydata, _texture, vertex_normals
         from vtkmodules.util import numpy_support as ns
 
         self.mold = mold
+        self.regions = None
         for a in (self.mold_actor, self.cap_actor):
             if a is not None:
                 self.ren.RemoveActor(a)
@@ -227,7 +233,10 @@ class Viewport(QWidget, _Base):
                 ca.PickableOff()
                 self.ren.AddActor(ca)
                 self.cap_actor = ca
-        self.reset_camera()
+        if reset_camera:
+            self.reset_camera()
+        else:
+            self.render()
 
     def set_sheet(self, x, faces, fields):
         if self.sheet_actor is not None:
@@ -292,6 +301,29 @@ class Viewport(QWidget, _Base):
         self.field = name
         if self.sheet is not None:
             self.set_sheet(*self.sheet)
+
+    def set_regions(self, region):
+        """Colour each mold face by its multi-immersion region (the position of the
+        dip that prints it; -1 black: no dip reaches it); None: the mold as loaded."""
+        from vtkmodules.util import numpy_support as ns
+
+        mold = self.mold
+        self.set_mold(mold, reset_camera=False)  # rebuilds the actor as loaded (texture back)
+        self.regions = None if region is None else np.asarray(region, np.int64)
+        if self.regions is None or self.mold_actor is None or len(self.regions) != len(mold.faces):
+            return
+        col = np.zeros((len(self.regions), 3), np.uint8)
+        ok = self.regions >= 0
+        col[ok] = (255 * REGION_COLOURS[self.regions[ok] % len(REGION_COLOURS)]).astype(np.uint8)
+        arr = ns.numpy_to_vtk(np.ascontiguousarray(col), deep=True)
+        arr.SetName("region")
+        m = self.mold_actor.GetMapper()
+        m.GetInput().GetCellData().SetScalars(arr)
+        m.ScalarVisibilityOn()
+        m.SetScalarModeToUseCellData()
+        m.SetColorModeToDirectScalars()
+        self.mold_actor.SetTexture(None)
+        self.render()
 
     def set_scan(self, points, residual=None, model=None, max_mm: float = 2.0):
         """A depth scan in the film frame coloured by each point's residual (0 … max_mm,

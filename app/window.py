@@ -199,6 +199,7 @@ class MainWindow(QMainWindow):
         p.model_changed.connect(self._model_changed)
         p.results_changed.connect(self._results_changed)
         p.workflow_changed.connect(self._workflow_changed)
+        p.directions_changed.connect(self._directions_edited)
         self.autosave_timer = QTimer(self)
         self.autosave_timer.setInterval(AUTOSAVE_INTERVAL_MS)
         self.autosave_timer.timeout.connect(self.autosave_now)
@@ -431,6 +432,63 @@ class MainWindow(QMainWindow):
     def delete_direction(self, i):
         self.undo_stack.push(undo.DeleteDirection(self.project, i))
 
+    def choose_directions_automatically(self, n: int, candidates: int = 12) -> bool:
+        """n dipping directions and their order from sim/auto_directions.choose_directions
+        (fast Stokes dips of the candidates, exact subset search), in the worker; the
+        result replaces the project's directions (one undoable step) and colours each
+        face of the model by the dip that prints it."""
+        p = self.project
+        if p.model_path is None or p.mold is None:
+            self.show_message("Choose directions", "Load a model first.")
+            return False
+        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
+            self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
+                              "model's rotation to 0 (the dip directions turn the model themselves).")
+            return False
+        path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
+
+        def job(progress, cancel):
+            from fabsim.sim.auto_directions import choose_directions
+
+            choice = choose_directions(path, int(n), candidates=int(candidates), units=units, scale=scale,
+                                       refine=0, workers=1, progress=progress, cancel=cancel)
+            return "direction choice", None, choice.report, choice
+
+        return self._start("direction choice", job)
+
+    def _apply_direction_choice(self, choice):
+        p = self.project
+        self._auto_directions = None
+        self.undo_stack.beginMacro("choose directions automatically")
+        for i in reversed(range(len(p.directions))):
+            self.undo_stack.push(undo.DeleteDirection(p, i))
+        for d in choice.directions:
+            self.undo_stack.push(undo.AddDirection(p, d))
+        self.undo_stack.endMacro()
+        self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
+        region = np.asarray(choice.region)
+        if p.mold is not None and len(region) == len(p.mold.faces):
+            self.viewport.set_regions(region)
+        labels = [choice.labels[i] for i in choice.candidate_indices]
+        ch = (choice.report or {}).get("chosen", {})
+        cov = ch.get("coverage")
+        worst = ch.get("worst_stretch")
+        self.directions_panel.auto_summary.setText(
+            f"dips in order: {', '.join(labels)}; " + (f"coverage {100 * cov:.1f} % of the reachable surface, "
+                                                       if cov is not None else "")
+            + (f"worst σ1 {worst:.3f}; " if worst is not None else "")
+            + f"{100 * float(np.mean(region < 0)):.1f} % of the faces no chosen dip prints (black)")
+
+    def _directions_edited(self):
+        """Regions belong to the automatic choice: a manual edit clears them."""
+        auto = getattr(self, "_auto_directions", None)
+        if auto is None:
+            return
+        cur = self.project.directions
+        if len(cur) != len(auto) or any(not np.allclose(a, b) for a, b in zip(cur, auto)):
+            self._auto_directions = None
+            self.viewport.set_regions(None)
+
     def export_vented_mold(self, path: str | None = None) -> Path | None:
         """The placed mold with the project's vents drilled (sim.vents.vented_mold), as STL or 3MF."""
         from fabsim.sim.errors import FabsimError
@@ -545,6 +603,8 @@ class MainWindow(QMainWindow):
             self.project.set_results(folder, report, vents_original=(extra or {}).get("vents_file"))
         elif kind == "calibration":
             self.calibration_panel.show_outcome(extra, folder)
+        elif kind == "direction choice":
+            self._apply_direction_choice(extra)
         else:
             self.log(f"{kind}: results in {folder}")
             if kind == "hydrographics":
@@ -559,7 +619,7 @@ class MainWindow(QMainWindow):
                 self.drops_panel.summary.setText(f"{len(V)} vertices at the end; results in {folder}")
         for wmsg in report.get("warnings", [])[:5]:
             self.log(f"warning: {wmsg}")
-        self.log(f"{kind}: done; results in {folder}")
+        self.log(f"{kind}: done" + (f"; results in {folder}" if folder is not None else ""))
 
     def run_thermoforming(self, vents_file: str | None = None, kind: str = "thermoforming") -> bool:
         from fabsim.sim.errors import FabsimError

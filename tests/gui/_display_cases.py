@@ -160,3 +160,27 @@ def test_vtk_viewport_per_triangle_map_and_scan_residuals(qtbot, window):
     assert red > 0.002 and blue > 0.002, (red, blue)
     vp.set_scan(None)
     assert vp.scan_actors == []
+
+
+def test_vtk_viewport_multi_immersion_regions(qtbot, window):
+    """Per-face region colours on the (textured) mold, and back to the texture."""
+    from fabsim.app.project import Placement
+    from fabsim.app.viewport import REGION_COLOURS
+
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.import_model(earth_dome(), None, Placement(scale=30.0))
+    vp = window.viewport
+    textured = vp.grab_image()
+    m = window.project.mold
+    c = m.vertices[m.faces].mean(axis=1)
+    region = np.where(c[:, 0] > 0, 0, 1)
+    vp.set_regions(region)
+    assert vp.mold_actor.GetTexture() is None and vp.mold_actor.GetMapper().GetScalarModeAsString() == "UseCellData"
+    img = vp.grab_image().astype(int)
+    red = np.abs(img - 255 * REGION_COLOURS[0]).sum(axis=2) < 90
+    blue = np.abs(img - 255 * REGION_COLOURS[1]).sum(axis=2) < 90
+    assert red.mean() > 0.01 and blue.mean() > 0.01, (red.mean(), blue.mean())
+    vp.set_regions(None)
+    assert vp.mold_actor.GetTexture() is not None
+    assert np.abs(vp.grab_image().astype(int) - textured.astype(int)).max() < 40
