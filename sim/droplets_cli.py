@@ -59,6 +59,9 @@ def add_droplets_command(sub) -> None:
     w.add_argument("--seed", type=int, default=0, help="random placement of drops (0)")
     w.add_argument("--preconditioner", default="ic", choices=["ic", "jacobi"],
                    help="curvature-flow CG preconditioner: ic (incomplete Cholesky, the thesis) or jacobi")
+    w.add_argument("--view", action="store_true",
+                   help="play the scene live in a VTK window (rain-on-glass: left-drag moves the wiper); "
+                        "with --frames N it closes itself after N frames; --out DIR writes the live run's report.json")
     w.set_defaults(func=cmd_droplets)
 
 
@@ -81,6 +84,16 @@ def cmd_droplets(args) -> int:
         patch_weight=args.patch_weight, relaxation=args.relaxation, remesh=args.remesh, split=args.split,
         merge=args.merge, support=args.support, check_mesh=args.check_mesh, seed=args.seed,
         preconditioner=args.preconditioner, all_operators=args.all_operators)
+    if args.view:
+        from .droplets_view import run_view
+
+        report = run_view(inputs, frames=args.frames, out_dir=args.out, steps_per_frame=args.steps_per_frame)
+        live = report["live"]
+        if not args.quiet:
+            print(f"live view: {live['frames']} frames, {live['steps_per_s_with_rendering'] or 0:.1f} steps/s with "
+                  f"rendering ({live['steps_per_s_simulation']:.1f} simulation only), {live['drops']} drops"
+                  + (f"; report: {Path(args.out) / 'report.json'}" if args.out else ""))
+        return 0
     out_dir = Path(args.out or "out/droplets")
     report = run_droplets(inputs, out_dir, progress=ProgressPrinter(args.quiet))
     return _finish(report, out_dir, args)
