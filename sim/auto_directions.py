@@ -482,14 +482,18 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
                       scale: float = 1.0, threads: int | None = None, progress: Progress | None = None,
                       cancel: Callable[[], bool] | None = None, refine: int = REFINE_ROUNDS,
                       coverage_target: float = COVERAGE_TARGET, coverage_slack: float = COVERAGE_SLACK,
-                      runner_ups: int = 5, workers: int | None = None, **dip_overrides) -> AutoChoice:
+                      runner_ups: int = 5, workers: int | None = None, settings: str = "search",
+                      **dip_overrides) -> AutoChoice:
     """Choose n dipping directions (and their order) for the model.
 
     model_path, units, scale: the model as for `fabsim hydrograph`.
     candidates: (C,3) directions (model frame; each must be allowed: d_z < 0),
     or an int = the spiral's count (default SPIRAL_COUNT), or None. The hand
     choice's directions are always evaluated too. Every candidate is one fast
-    Stokes run (`dip_stretch(..., fast=True)`; dip_overrides go to it).
+    Stokes run (`dip_stretch(..., fast=True)`), at settings = "search"
+    (dip_stretch.SEARCH_SETTINGS: 25 dpi, 1.5 mm; ~0.5 s a dip on the cow) or
+    "fast" (its FAST_SETTINGS, which the pipeline's segmentation uses: 50 dpi,
+    1 mm, 1-2 s); dip_overrides (any HydrographInputs field) go on top.
     refine: rounds of local refinement: the 4 tangent neighbours of each
     chosen direction, REFINE_DEG away (halved each round), are evaluated and
     the exact search repeated over everything evaluated.
@@ -498,10 +502,13 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     multiprocessing needs a script's top level under `if __name__ == "__main__"`).
     Raises InputError for a bad n or a candidate the mount cannot dip in.
     """
-    from .dip_stretch import dip_stretch, parse_direction
+    from .dip_stretch import FAST_SETTINGS, SEARCH_SETTINGS, dip_stretch, parse_direction
 
     progress = progress or (lambda f, m: None)
     t_all = time.perf_counter()
+    if settings not in ("search", "fast"):
+        raise InputError(None, f"settings must be 'search' or 'fast' (got '{settings}')")
+    dip_overrides = {**(SEARCH_SETTINGS if settings == "search" else {}), **dip_overrides}
     hand = hand_directions()
     if candidates is None or isinstance(candidates, (int, np.integer)):
         if candidates is not None and int(candidates) < 0:
@@ -636,6 +643,7 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
         rep["runs"] = len(dips)
         rep["threads"] = threads
         rep["workers"] = workers
+        rep["dip_settings"] = {"name": settings, **FAST_SETTINGS, **dip_overrides}
         region_pos = choice["region"]          # position in the (unordered) subset
         remap = np.full(len(order) + 1, -1)
         for new_pos, old in enumerate(order):

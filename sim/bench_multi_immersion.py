@@ -4,18 +4,21 @@ Cases (bench.json schema in sim/bench.py):
 
 - ``dip_stretch_resolution``: the fast per-direction stretch (sim/dip_stretch,
   Stokes, eq 3.6 per model triangle) of the cow dipped in one tilted direction
-  at a few resolutions (lattice spacing = depth step = Γs edge h) against the
-  finest run (quick) or the default-setting run (full: dpi 300, 0.5 mm lattice
-  and depth step, 1 mm Γs); error = area-weighted mean |σ1 − σ1_ref| over the
+  at a few resolutions (printer dpi, and h = lattice spacing = depth step = Γs
+  edge; among them dip_stretch's SEARCH_SETTINGS and FAST_SETTINGS) against the
+  finest of them (quick: 100 dpi, 0.5 mm) or the default-setting run (full: 300
+  dpi, 0.5 mm lattice and depth step, 1 mm Γs); error = area-weighted mean |σ1 − σ1_ref| over the
   triangles both runs cover (details: p95, max, coverage difference).
 - ``auto_search``: `choose_directions` on the cow for N = 1, 2, 3: run time of
   the whole search (candidate runs + subset search), "error" = the chosen
   set's worst per-face stretch σ1 (the objective: lower is better), beside the
   axis-aligned hand choice and the best single dip evaluated the same way.
-  Quick: a 12-point spiral (17 candidates), one evaluation shared by the three
-  N; full: the default 24-point spiral (29 candidates), each N its own search
-  (the ≤ 60 s claim for N = 3 is that point), plus N = 3 with one round of
-  local refinement (what the refinement buys, and what it costs).
+  The default search (24-point spiral + 5 hand directions = 29 candidates at
+  SEARCH_SETTINGS, no refinement). Quick: one evaluation shared by the three
+  N (the N = 3 point is the whole default search: the ≤ 60 s claim); full: each
+  N its own search, plus N = 3 with one round of local refinement (what it
+  buys and costs) and N = 3 searched at FAST_SETTINGS (what the coarser search
+  settings cost in the choice).
 
 The cow: resources/models/spot turned from its file's y-up to z-up (the
 mount holds the model from +z: hung by its back, feet first), scaled to
@@ -42,20 +45,22 @@ class BenchConfig:
     model: str | None = None                 # None: the upright cow (written to the scene folder)
     scale: float = SCALE
     sweep_direction: tuple = SWEEP_DIRECTION
-    sweep_levels: tuple = (3.0, 1.5, 0.75)   # h = lattice spacing = depth step = Γs edge (mm); 1.5 = FAST_SETTINGS
-    sweep_dpi: int = 25
+    # (label, dpi, h): h = lattice spacing = depth step = Γs edge (mm); the named ones are dip_stretch's
+    sweep_levels: tuple = (("3 mm, 25 dpi", 25, 3.0), ("SEARCH_SETTINGS: 1.5 mm, 25 dpi", 25, 1.5),
+                           ("FAST_SETTINGS: 1 mm, 50 dpi", 50, 1.0), ("0.5 mm, 100 dpi", 100, 0.5))
     sweep_reference_default: bool = False    # True: the reference is dip_stretch(fast=False) (default settings)
     auto_ns: tuple = (1, 2, 3)
     spiral_count: int = 24                   # candidate spiral (auto_directions.SPIRAL_COUNT)
     refine: int = 0                          # local refinement rounds
     refined_point: bool = False              # also the largest N with one refinement round (what it buys)
+    fast_settings_point: bool = False        # also the largest N searched at FAST_SETTINGS (what SEARCH_ costs)
     shared_evaluation: bool = True           # quick: evaluate the candidates once for every N
     dip_overrides: dict = field(default_factory=dict)
 
 
-QUICK = BenchConfig(spiral_count=12)
-FULL = BenchConfig(sweep_levels=(3.0, 1.5, 0.75), sweep_reference_default=True, shared_evaluation=False,
-                   refined_point=True)
+QUICK = BenchConfig()
+FULL = BenchConfig(sweep_reference_default=True, shared_evaluation=False, refined_point=True,
+                   fast_settings_point=True)
 
 
 def _point(case, title, label, params, runtime, error, kind, reference, details):
@@ -110,18 +115,18 @@ def _sweep(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
     runs = []
     levels = list(cfg.sweep_levels)
     n = len(levels) + int(cfg.sweep_reference_default)
-    for i, h in enumerate(levels):
-        ov = {"track_spacing_mm": h, "depth_step_mm": h, "contour_edge_mm": h, "dpi": cfg.sweep_dpi,
-              **cfg.dip_overrides}
+    for i, (label, dpi, h) in enumerate(levels):
+        ov = {"track_spacing_mm": h, "depth_step_mm": h, "contour_edge_mm": h, "dpi": dpi, **cfg.dip_overrides}
         t0 = time.perf_counter()
         ds = dip_stretch(model, cfg.sweep_direction, scale=cfg.scale, fast=True, threads=threads, **ov)
-        runs.append((f"h {h:g} mm", {"h_mm": h, "dpi": cfg.sweep_dpi, "fast": True}, ds, time.perf_counter() - t0))
-        progress((i + 1) / n, f"stretch at h {h:g} mm: {runs[-1][3]:.1f} s")
+        runs.append((label, {"h_mm": h, "dpi": dpi, "fast": True}, ds, time.perf_counter() - t0))
+        progress((i + 1) / n, f"stretch at {label}: {runs[-1][3]:.1f} s")
     if cfg.sweep_reference_default:
         t0 = time.perf_counter()
         ds = dip_stretch(model, cfg.sweep_direction, scale=cfg.scale, fast=False, threads=threads,
                          **cfg.dip_overrides)
-        runs.append(("default settings", {"fast": False, "h_mm": 0.5, "dpi": 300}, ds, time.perf_counter() - t0))
+        runs.append(("default settings: 300 dpi, 0.5 mm lattice and depth step, 1 mm Γs",
+                     {"fast": False, "h_mm": 0.5, "dpi": 300}, ds, time.perf_counter() - t0))
         progress(1.0, f"stretch at default settings: {runs[-1][3]:.1f} s")
     ref_label, _, ref, _ = runs[-1]
     pts = []
@@ -140,7 +145,7 @@ def _sweep(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
     return pts
 
 
-def _auto_point(cfg, n, choice_report, runtime, shared_eval_s, threads, search_s, refine=None):
+def _auto_point(cfg, n, choice_report, runtime, shared_eval_s, threads, search_s, refine=None, settings="search"):
     r = choice_report
     refine = cfg.refine if refine is None else refine
     ch, single, hand = r["chosen"], r["best_single_dip"], r["hand_choice"]
@@ -161,8 +166,9 @@ def _auto_point(cfg, n, choice_report, runtime, shared_eval_s, threads, search_s
            "order_rewet_fraction": r["order"]["rewet_fraction"],
            "shared_evaluation": shared_eval_s is not None, "target_s": 60.0 if n == 3 else None}
     return _point("auto_search", "Automatic directions on the cow: search time and the chosen set's worst stretch",
-                  f"N = {n}" + (f", {refine} refinement round{'s' if refine > 1 else ''}" if refine else ""),
-                  {"n": n, "spiral_count": cfg.spiral_count, "refine": refine}, runtime,
+                  f"N = {n}" + (f", {refine} refinement round{'s' if refine > 1 else ''}" if refine else "")
+                  + (", FAST_SETTINGS" if settings == "fast" else ""),
+                  {"n": n, "spiral_count": cfg.spiral_count, "refine": refine, "settings": settings}, runtime,
                   ch["worst_stretch"], "worst per-face σ1 of the chosen set (the objective; lower is better)",
                   "hand choice (axis-aligned) and best single dip, same runs", det)
 
@@ -212,6 +218,25 @@ def _auto(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
                                **cfg.dip_overrides)
         pts.append(_auto_point(cfg, n, ch.report, time.perf_counter() - t0, None, threads,
                                ch.report["timings_s"]["search"], refine=cfg.refine + 1))
+    if cfg.fast_settings_point:
+        # the same candidates at the pipeline's FAST_SETTINGS: does the coarser search pick a worse set?
+        n = max(ns)
+        base = next(p for p in pts if p["parameters"]["n"] == n and p["parameters"]["refine"] == cfg.refine)
+        t0 = time.perf_counter()
+        ch = choose_directions(model, n, candidates=cfg.spiral_count, scale=cfg.scale, threads=threads,
+                               refine=cfg.refine, settings="fast",
+                               progress=lambda f, m: progress(f, f"N = {n} at FAST_SETTINGS: {m}"), **cfg.dip_overrides)
+        p = _auto_point(cfg, n, ch.report, time.perf_counter() - t0, None, threads, ch.report["timings_s"]["search"],
+                        settings="fast")
+        idx = [ch.labels.index(lab) for lab in base["details"]["chosen"]] if all(
+            lab in ch.labels for lab in base["details"]["chosen"]) else None
+        if idx is not None:
+            from .auto_directions import subset_stats
+
+            st = subset_stats(ch.stretch, ch.face_area, ch.reachable, idx, ch.covered)
+            st.pop("_region")
+            p["details"]["search_settings_choice_at_fast_settings"] = {"labels": base["details"]["chosen"], **st}
+        pts.append(p)
     return pts
 
 
@@ -266,7 +291,8 @@ def markdown(points: list[dict]) -> str:
             hand = (f"{', '.join(h['labels'])} | {100 * h['coverage']:.2f} % | {trio(h)}" if h else "– | – | –")
             out.append(f"| {p['label']} | {fmt_secs(p['runtime_s'])} | {', '.join(d['chosen'])} | "
                        f"{100 * d['coverage']:.2f} % | {trio(d)} | {hand} | {trio(s)} |")
-        n3 = [p for p in au if p["parameters"]["n"] == 3 and p["parameters"]["refine"] == 0]
+        n3 = [p for p in au if p["parameters"]["n"] == 3 and p["parameters"]["refine"] == 0
+              and p["parameters"]["settings"] == "search"]
         if n3:
             p = n3[0]
             ok = "meets" if p["runtime_s"] <= 60.0 else "misses"
@@ -274,4 +300,12 @@ def markdown(points: list[dict]) -> str:
             out += ["", f"N = 3: {p['runtime_s']:.1f} s for {p['details']['runs']} fast runs and the exact search "
                     f"({ok} the 60 s target{shared}, {p['details']['threads']} threads); unreachable surface "
                     f"{100 * p['details']['unreachable_area_fraction']:.2f} % of the area."]
+        for p in au:
+            c = p["details"].get("search_settings_choice_at_fast_settings")
+            if c:
+                out += ["", f"Searched at FAST_SETTINGS ({p['runtime_s']:.1f} s) the search chooses "
+                        f"{', '.join(p['details']['chosen'])} (worst σ1 {p['details']['worst_stretch']:.2f}, p99 "
+                        f"{p['details']['p99_stretch']:.2f}); the SEARCH_SETTINGS choice {', '.join(c['labels'])} "
+                        f"has there worst σ1 {c['worst_stretch']:.2f}, p99 {c['p99_stretch']:.2f}, coverage "
+                        f"{100 * c['coverage']:.2f} %."]
     return "\n".join(out)

@@ -23,7 +23,7 @@ def _box(path):
 
 
 def test_tiny_bench(tmp_path):
-    cfg = bm.BenchConfig(model=_box(tmp_path / "box.obj"), scale=1.0, sweep_levels=(4.0, 2.0), sweep_dpi=10,
+    cfg = bm.BenchConfig(model=_box(tmp_path / "box.obj"), scale=1.0, sweep_levels=(("4 mm", 10, 4.0), ("2 mm", 10, 2.0)),
                          auto_ns=(1, 2), spiral_count=4, refine=0, shared_evaluation=True,
                          dip_overrides={"dpi": 10, "track_spacing_mm": 2.0, "depth_step_mm": 2.0,
                                         "contour_edge_mm": 2.0})
