@@ -62,6 +62,7 @@ class DeviceController:
         self._poll_stop = threading.Event()
         self._stop = threading.Event()    # the running action's / job's stop request
         self._missed = 0
+        self._estop_t = -1e9
         self.estop_log: list[dict] = []   # every emergency stop: time, what was done
 
     # ------------------------------------------------------------------ state
@@ -128,8 +129,8 @@ class DeviceController:
                 if msg:
                     self._say("info", msg)
             except DeviceError as exc:
-                if exc.kind == "stopped":
-                    self._say("warning", f"{name}: {exc}")
+                if exc.kind == "stopped" or (self._stop.is_set() and exc.kind in ("reset", "alarm", "error")):
+                    self._say("warning", f"{name} stopped: {exc}")   # the stop's own consequence, not a fault
                 elif exc.kind == "port_lost" or self._port_gone():
                     self._lost(str(exc))
                 else:
@@ -311,6 +312,7 @@ class DeviceController:
         stop the jobs use: feed hold → Hold:0 → soft reset, heater and pump off
         (bath STOP). Returns the record (also kept in estop_log)."""
         rec = {"t_wall": time.perf_counter(), "actions": []}
+        self._estop_t = rec["t_wall"]
         self._stop.set()
         st = self.stage
         if st is not None and not st.port_lost:
@@ -383,7 +385,8 @@ class DeviceController:
     def _device_event(self, kind: str, data: dict) -> None:
         if kind == "alarm":
             self.homed = False
-            self._say("error", f"stage: {data.get('message')}")
+            after_stop = time.perf_counter() - self._estop_t < 3.0   # e.g. ALARM:3/6 of the stop's reset
+            self._say("warning" if after_stop else "error", f"stage: {data.get('message')}")
         elif kind == "bath_event":
             self._say("warning", f"bath/vacuum controller: {data.get('line')}")
 

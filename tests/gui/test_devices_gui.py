@@ -221,3 +221,23 @@ def test_gui_emulate_flag_starts_connected(tmp_path):
     info = json.loads(r.stdout.strip().splitlines()[-1])
     assert info["devices"]["state"] == "ready" and info["devices"]["emulated"]
     assert info["devices"]["ports"]["stage"].startswith("/dev/")
+
+
+def test_estop_during_homing_needs_homing_again(qtbot, window):
+    """A stop during the homing cycle: soft reset → ALARM:6; the panel logs it (no
+    fault box: it is the stop's own consequence) and asks for homing again."""
+    p = window.device_panel
+    assert p.emulate(time_scale=1.0)
+    _ready(qtbot, p)
+    g = p.controller.emulators["stage"]
+    p.home_button.click()
+    qtbot.waitUntil(lambda: g.state == "Home", timeout=5000)
+    window.emergency_stop()
+    qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=5000)
+    qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("state") == "Alarm", timeout=5000)
+    assert g.alarm == 6 and not p.controller.homed and not g.moving()
+    assert p.home_button.isEnabled() and not p.jog_down.isEnabled() and not p.dip_button.isEnabled()
+    assert "Home the stage" in p.guide.text()
+    qtbot.wait(200)
+    assert not window.messages, window.messages
+    assert "ALARM:6" in window.log_panel.toPlainText()
