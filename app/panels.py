@@ -458,12 +458,42 @@ class DirectionsPanel(QWidget):
         self.auto_summary.setWordWrap(True)
         gf.addRow(self.auto_summary)
         lay.addWidget(g)
+        # the multi-immersion run (sim/multi_immersion.py): segmentation, seams, one pattern per dip
+        g = QGroupBox("Multi-immersion run")
+        gf = QFormLayout(g)
+        self.mi_model = QComboBox()
+        self.mi_model.addItems(["stokes", "viscous", "auto"])
+        gf.addRow("Film model", self.mi_model)
+        self.mi_run = QPushButton("Segment and print every dip")
+        self.mi_run.clicked.connect(lambda: self.w.run_multi_immersion())
+        gf.addRow(self.mi_run)
+        self.thumbs = QHBoxLayout()
+        gf.addRow(self.thumbs)
+        self.mi_summary = QLabel("")
+        self.mi_summary.setWordWrap(True)
+        gf.addRow(self.mi_summary)
+        lay.addWidget(g)
+        self.thumb_labels: list = []
         window.project.directions_changed.connect(self.refresh)
         window.project.model_changed.connect(self.refresh)
         self.refresh()
 
     def _vec(self):
         return np.array([s.value() for s in self.comp])
+
+    def show_patterns(self, files: list) -> None:
+        """Per-direction pattern thumbnails (pattern_K.png of the run, in dip order)."""
+        for lab in self.thumb_labels:
+            self.thumbs.removeWidget(lab)
+            lab.deleteLater()
+        self.thumb_labels = []
+        for k, f in files:
+            lab = QLabel()
+            pm = QPixmap(str(f))
+            lab.setPixmap(pm.scaled(96, 96, Qt.KeepAspectRatio, Qt.SmoothTransformation))
+            lab.setToolTip(f"dip {k}: {Path(f).name} ({pm.width()}×{pm.height()} px)")
+            self.thumbs.addWidget(lab)
+            self.thumb_labels.append(lab)
 
     def _add(self):
         v = self._vec()

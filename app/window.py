@@ -456,6 +456,59 @@ class MainWindow(QMainWindow):
 
         return self._start("direction choice", job)
 
+    def run_multi_immersion(self) -> bool:
+        """The project's directions through sim/multi_immersion (segmentation, seam
+        weights, one full run and pattern per dip) in the worker; regions coloured in
+        the viewport and one pattern thumbnail per dip."""
+        p = self.project
+        if p.model_path is None or p.mold is None:
+            self.show_message("Multi-immersion", "Load a model first.")
+            return False
+        if not p.directions:
+            self.show_message("Multi-immersion", "Add dipping directions first (or Choose automatically).")
+            return False
+        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
+            self.show_message("Multi-immersion", "The dips are given in the model file's frame: set the model's "
+                              "rotation to 0.")
+            return False
+        from fabsim.sim.errors import FabsimError
+        from fabsim.sim.multi_immersion import MultiImmersionInputs
+
+        dp = self.directions_panel
+        inputs = MultiImmersionInputs(model_path=p.model_path, directions=[list(map(float, d)) for d in p.directions],
+                                      texture_path=p.texture_path, units=p.placement.units,
+                                      scale=float(p.placement.scale), film_model=dp.mi_model.currentText(),
+                                      full_settings={"dpi": self.hydro_panel.dpi.value()}, preview=False,
+                                      directions_source="the GUI")
+        try:
+            inputs.validate()
+        except FabsimError as exc:
+            self.show_message("Bad settings", exc.one_line())
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            from fabsim.sim.multi_immersion import multi_immersion, write_multi_immersion_outputs
+
+            res = multi_immersion(inputs, progress, cancel)
+            report = write_multi_immersion_outputs(res, out, progress)
+            return "multi-immersion", out, report, (np.asarray(res.segmentation.face_region),
+                                                    [pr.k for pr in res.prints])
+
+        return self._start("multi-immersion", job)
+
+    def _show_multi_immersion(self, folder, report, extra):
+        face_region, ks = extra
+        p = self.project
+        if p.mold is not None and len(face_region) == len(p.mold.faces):
+            self.viewport.set_regions(face_region)
+            self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
+        files = [(k, Path(folder) / f"pattern_{k}.png") for k in ks if (Path(folder) / f"pattern_{k}.png").is_file()]
+        self.directions_panel.show_patterns(files)
+        self.directions_panel.mi_summary.setText(
+            f"{len(files)} pattern(s), one per dip with a region; {100 * float(np.mean(face_region < 0)):.1f} % of "
+            f"the faces no dip reaches (black); results in {folder}")
+
     def _apply_direction_choice(self, choice):
         p = self.project
         self._auto_directions = None
@@ -605,6 +658,8 @@ class MainWindow(QMainWindow):
             self.calibration_panel.show_outcome(extra, folder)
         elif kind == "direction choice":
             self._apply_direction_choice(extra)
+        elif kind == "multi-immersion":
+            self._show_multi_immersion(folder, report, extra)
         else:
             self.log(f"{kind}: results in {folder}")
             if kind == "hydrographics":
