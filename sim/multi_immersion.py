@@ -232,8 +232,8 @@ class MultiImmersionResult:
     colours: np.ndarray | None = None   # (V,3) model colours in [0,1] for the preview, or None
 
 
-def _sub(progress: Progress, a: float, b: float) -> Progress:
-    return lambda f, m: progress(a + (b - a) * min(max(f, 0.0), 1.0), m)
+def _sub(progress: Progress, a: float, b: float, label: str = "") -> Progress:
+    return lambda f, m: progress(a + (b - a) * min(max(f, 0.0), 1.0), label + m)
 
 
 def _weighted_print(res, weight_v: np.ndarray, faces: np.ndarray):
@@ -294,7 +294,8 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
             if cancel and cancel():
                 raise Cancelled("cancelled")
             ds = dip_stretch(inp.model_path, d, units=inp.units, scale=inp.scale, fast=True, threads=inp.threads,
-                             progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k), cancel=cancel, **fast)
+                             progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k, f"dip {i + 1}/{k} (fast Stokes), "),
+                             cancel=cancel, **fast)
             dips.append(ds)
     t_fast = time.perf_counter() - t0
 
@@ -329,8 +330,8 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
 
         t1 = time.perf_counter()
         with rep.stage("full_dips"):
-            res = hydrograph(hin, _sub(progress, 0.3 + 0.65 * n / len(live), 0.3 + 0.65 * (n + 1) / len(live)),
-                             cancel, colour_weight=colour_weight)
+            res = hydrograph(hin, _sub(progress, 0.3 + 0.65 * n / len(live), 0.3 + 0.65 * (n + 1) / len(live),
+                                       f"dip {i + 1}/{k} ({inp.film_model}), "), cancel, colour_weight=colour_weight)
         if not np.array_equal(res.mold.faces, F):
             raise InputError(inp.model_path, "the mesh loads with different triangles in this pose: multi-immersion "
                              "needs a closed model")
@@ -520,9 +521,11 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
             with rep.stage("preview"):
                 try:
                     summ = rep.data["segmentation"]
-                    lines = [f"{k} dips, seam H = {res.inputs.seam_width_mm:g} mm; worst stretch "
-                             f"{_num(summ['worst_stretch']['max'])} vs best single dip "
-                             f"{_num(summ['best_single_dip']['worst_stretch'])} (K={summ['best_single_dip']['k']})",
+                    cmp_ = summ["worst_stretch_vs_best_single_dip"]
+                    lines = [f"{k} dips, seam H = {res.inputs.seam_width_mm:g} mm; stretch max / p95 "
+                             f"{_num(cmp_['segmentation_max'])} / {_num(cmp_['segmentation_p95'])} vs best single dip "
+                             f"(K={cmp_['best_single_dip_k']}) {_num(cmp_['best_single_dip_max'])} / "
+                             f"{_num(cmp_['best_single_dip_p95'])}",
                              f"reached {100 * summ['reached_area_fraction']:.1f} %, unreached "
                              f"{100 * summ['uncovered']['area_fraction']:.1f} % (black); lighter = seam band"]
                     legend = [(REGION_COLOURS[i % len(REGION_COLOURS)],
