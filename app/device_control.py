@@ -35,6 +35,7 @@ ACTIONS = ("connect", "disconnect", "home", "jog", "dip", "heat", "vacuum", "est
 POLL_S = 0.1             # wall seconds between stage status polls
 BATH_EVERY = 5           # bath status every this many polls (also feeds its watchdog)
 MAX_MISSED_POLLS = 3     # consecutive unanswered polls before the device counts as gone
+BATH_WATCHDOG_FEED_S = 2.0   # device seconds between bath polls at most (its watchdog: 10 s)
 
 
 class DeviceController:
@@ -355,17 +356,26 @@ class DeviceController:
     def _poll_loop(self) -> None:
         from fabsim.devices.common import DeviceError
 
-        n = 0
-        while not self._poll_stop.wait(self.poll_s):
+        # the bath controller's watchdog (10 s of its own time) wants a command at least every
+        # second or two of device time: with an emulator's fast clock that is more often than
+        # BATH_EVERY stage polls (PROTOCOL.md §2)
+        bath_every = min(self.poll_s * BATH_EVERY, self.clock.wall(BATH_WATCHDOG_FEED_S) if self.clock else 1.0)
+        tick = min(self.poll_s, bath_every)
+        next_stage = next_bath = 0.0
+        while not self._poll_stop.wait(tick):
             if self._port_gone():
                 self._lost(None)
                 return
+            now = time.perf_counter()
+            polled_stage = self.stage is not None and now >= next_stage
             try:
-                if self.stage is not None:
+                if polled_stage:
+                    next_stage = now + self.poll_s - 0.5 * tick
                     self.stage_status = self.stage.query_status(timeout_s=min(0.5, self.stage.timeout_s))
                     if self.stage.alarm is not None and self.stage_status.state == "Alarm":
                         self.homed = False
-                if self.bath is not None and n % BATH_EVERY == 0:
+                if self.bath is not None and now >= next_bath:
+                    next_bath = now + bath_every - 0.5 * tick
                     self.bath_status = self.bath.status()
                 self._missed = 0
             except DeviceError as exc:
@@ -376,8 +386,8 @@ class DeviceController:
                 if self._missed >= MAX_MISSED_POLLS:
                     self._lost(f"no answer to {MAX_MISSED_POLLS} status polls in a row ({exc})")
                     return
-            n += 1
-            self._emit()
+            if polled_stage or self.stage is None:  # the view at the stage's poll rate
+                self._emit()
 
     def _port_gone(self) -> bool:
         return any(d is not None and d.port_lost for d in (self.stage, self.bath))

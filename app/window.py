@@ -615,6 +615,8 @@ class MainWindow(QMainWindow):
         self.thermo_panel.set_running(running)
         for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button):
             b.setEnabled(not running)
+        for b in (self.calibration_panel.run_button, self.directions_panel.auto_button, self.directions_panel.mi_run):
+            b.setEnabled(not running)
 
     def is_running(self) -> bool:
         return self.worker is not None and self.worker.isRunning()

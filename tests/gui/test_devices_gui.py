@@ -241,3 +241,17 @@ def test_estop_during_homing_needs_homing_again(qtbot, window):
     qtbot.wait(200)
     assert not window.messages, window.messages
     assert "ALARM:6" in window.log_panel.toPlainText()
+
+
+def test_heater_stays_on_past_the_controller_watchdog(qtbot, window):
+    """The poller feeds the bath controller's watchdog (10 s of device time) also on
+    a fast emulated clock: 150 s of emulated time with the heater on, no watchdog trip."""
+    p = window.device_panel
+    assert p.emulate(time_scale=100.0)
+    _ready(qtbot, p)
+    b = p.controller.emulators["bath"]
+    p.heat_on.click()
+    qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=5000)
+    qtbot.wait(1500)
+    assert b.heat_enabled and "WATCHDOG" not in window.log_panel.toPlainText()
+    assert not window.messages, window.messages

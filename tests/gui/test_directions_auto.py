@@ -25,6 +25,7 @@ def test_choose_directions_automatically_colours_the_regions(qtbot, window):
     progress = []
     assert window.choose_directions_automatically(dp.auto_n.value(), dp.auto_candidates.value())
     window.worker.progressed.connect(lambda f, m: progress.append(f))
+    assert not dp.auto_button.isEnabled() and not dp.mi_run.isEnabled()   # one job at a time
     qtbot.waitUntil(lambda: not window.is_running(), timeout=180000)
     qtbot.wait(50)
     assert not window.messages, window.messages
