@@ -344,3 +344,15 @@ def test_cow_three_dips_cover_it_with_less_stretch_than_any_one(tmp_path):
     w, _, _ = seam_weights(ref.vertices, ref.faces, seg.region, seg.reached, H)
     got = seg.region >= 0
     assert np.abs(w[:, got].sum(axis=0) - 1).max() < 1e-12
+
+
+def test_cancel_stops_and_writes_nothing(box_path, tmp_path):
+    from fabsim.sim.errors import Cancelled
+
+    seen = []
+    out = tmp_path / "cancelled"
+    inp = MultiImmersionInputs(model_path=str(box_path), directions=CHOSEN, film_model="stokes", full_settings=FULL)
+    with pytest.raises(Cancelled):
+        run_multi_immersion(inp, out, progress=lambda f, m: seen.append((f, m)), cancel=lambda: len(seen) > 3)
+    assert not out.exists()
+    assert seen and all(0.0 <= f <= 1.0 for f, _ in seen) and seen[0][1].startswith("dip 1/2")
