@@ -356,3 +356,28 @@ def test_cancel_stops_and_writes_nothing(box_path, tmp_path):
         run_multi_immersion(inp, out, progress=lambda f, m: seen.append((f, m)), cancel=lambda: len(seen) > 3)
     assert not out.exists()
     assert seen and all(0.0 <= f <= 1.0 for f, _ in seen) and seen[0][1].startswith("dip 1/2")
+
+
+def test_geodesic_distance_converges_with_steiner_points():
+    """Refining the Steiner-point graph brings the distance to the cap boundary of a
+    sphere towards the great-circle distance (plain edge Dijkstra, k = 0, is far off)."""
+    R = 20.0
+    s = trimesh.creation.icosphere(subdivisions=4, radius=R)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    inside = v[:, 2] > 0.5 * R
+    bp = _segment_points(v, f, inside)
+    bp = R * bp / np.linalg.norm(bp, axis=1, keepdims=True)
+    exact = R * np.arccos(np.clip((v @ bp.T) / (R * R), -1, 1).max(axis=1))
+    near = ~inside & (exact < 2 * H)
+    errs = []
+    for k in (0, 1, 2, 4):
+        d = GeodesicDistance(v, f, steiner_points=k).to_region_boundary(inside)
+        errs.append(np.abs(d[near] - exact[near]).max())
+    assert all(a > b for a, b in zip(errs, errs[1:])), errs
+    assert errs[0] > 1.0 and errs[-1] < 0.1
+
+
+def test_bad_seam_width(box_path, capsys):
+    rc = cli_main(["hydrograph", str(box_path), "--directions", "0,0,-1", "--seam-width", "-1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--seam-width" in err[0]
