@@ -44,7 +44,7 @@ from .dip_stretch import TEAR_STRETCH, DipStretch, dip_stretch, load_reference, 
 from .errors import Cancelled, InputError
 from .outputs import atomic_output_dir
 from .report import Report
-from .seam_weights import SEAM_WIDTH_MM, GeodesicDistance, seam_weights
+from .seam_weights import SEAM_WIDTH_MM, GeodesicDistance, seam_weights, steiner_points_for
 
 Progress = Callable[[float, str], None]
 # two directions closer than this are the same dip
@@ -304,7 +304,7 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
         seg = segment(dips, V, F, capped)
     progress(0.27, "segmentation done")
     with rep.stage("seam_weights"):
-        geo = GeodesicDistance(V, F)
+        geo = GeodesicDistance(V, F, steiner_points_for(len(F)))
         weights, raw, dist = seam_weights(V, F, seg.region, seg.reached, inp.seam_width_mm, geo)
     progress(0.3, "seam weights done")
     got = seg.region >= 0

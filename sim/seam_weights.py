@@ -36,8 +36,19 @@ from __future__ import annotations
 import numpy as np
 
 SEAM_WIDTH_MM = 5.0
-# Steiner points per mesh edge of the geodesic graph (see the module doc)
+# Steiner points per mesh edge of the geodesic graph (see the module doc); fewer
+# on large meshes, whose edges are short anyway: the graph has (3 + 3k)(2 + 3k)/2
+# segments per triangle
 STEINER_POINTS = 4
+STEINER_SEGMENT_BUDGET = 6_000_000
+
+
+def steiner_points_for(n_faces: int) -> int:
+    """k per edge: STEINER_POINTS, reduced so the graph stays within the segment budget."""
+    for k in range(STEINER_POINTS, 0, -1):
+        if n_faces * (3 + 3 * k) * (2 + 3 * k) // 2 <= STEINER_SEGMENT_BUDGET:
+            return k
+    return 1
 
 
 def boundary_segments(faces: np.ndarray, inside: np.ndarray) -> list:
@@ -153,7 +164,7 @@ def seam_weights(vertices: np.ndarray, faces: np.ndarray, region: np.ndarray, co
     k, n = covered.shape
     if not (np.isfinite(seam_width_mm) and seam_width_mm > 0):
         raise ValueError("seam width must be positive")
-    geo = geodesic or GeodesicDistance(vertices, faces)
+    geo = geodesic or GeodesicDistance(vertices, faces, steiner_points_for(len(faces)))
     raw = np.zeros((k, n))
     dist = np.full((k, n), np.inf)
     for i in range(k):
