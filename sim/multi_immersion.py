@@ -408,6 +408,11 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
     used = {p.info["film_model_used"] for p in prints}
     rep.operator("full_dip_per_direction", bool(prints), f"§3.5.2: each direction again with --film-model "
                  f"{inp.film_model} (used: {', '.join(sorted(used)) or '-'})")
+    rep.operator("region_smoothing", False, "§3.5.1 assigns each vertex its least-stretch direction as is; the "
+                 "regions are not smoothed (ragged where two dips stretch alike; the seam band blends them)")
+    if inp.film_model != "stokes":
+        rep.operator("ink_thickness", inp.ink_thickness, "§3.3.4 per dip from its own weighted print" if
+                     inp.ink_thickness else "--no-ink-thickness: uniform film in the viscous passes")
     if inp.film_model == "stokes":
         rep.operator("viscous_sheet", False, "--film-model stokes: the fast model for the full runs too (the thesis "
                      "runs the viscous sheet with ink thickness there)")
