@@ -80,6 +80,10 @@ def add_hydrograph_command(sub) -> None:
     g.add_argument("--auto-refine", type=int, default=0,
                    help="--auto-directions: rounds of local refinement around the chosen directions (0; each round "
                         "4 more fast dips per direction, 15° then 7.5° ... away)")
+    g.add_argument("--auto-settings", default="search", choices=["search", "fast"],
+                   help="--auto-directions: the candidates' fast dips at dip_stretch's SEARCH_SETTINGS (25 dpi, "
+                        "1.5 mm; ~0.5 s a dip on the cow) or FAST_SETTINGS (50 dpi, 1 mm, as the segmentation; "
+                        "~2 s) (search)")
     p.set_defaults(func=cmd_hydrograph)
 
 
@@ -172,6 +176,6 @@ def _auto_directions_from_args(args):
             "dip_speed_mm_s": args.dip_speed, "travel_mm": args.travel, "theta_max_deg": args.theta_max}
     printer = ProgressPrinter(args.quiet)
     choice = choose_directions(args.model, n, candidates=args.auto_candidates, units=args.units, scale=args.scale,
-                               threads=args.threads, refine=args.auto_refine,
+                               threads=args.threads, refine=args.auto_refine, settings=args.auto_settings,
                                progress=lambda f, m: printer(f, f"auto directions: {m}"), **film)
     return [d.tolist() for d in choice.directions], "auto", directions_info(choice)
