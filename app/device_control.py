@@ -409,10 +409,11 @@ class DeviceController:
             self.homed = False
             self._stop.set()
         self._poll_stop.set()
-        gone = [f"the stage ({self.ports['stage']}: {self.stage.port_lost})" for _ in [0]
-                if self.stage is not None and self.stage.port_lost]
-        gone += [f"the bath/vacuum controller ({self.ports['bath']}: {self.bath.port_lost})" for _ in [0]
-                 if self.bath is not None and self.bath.port_lost]
+        gone = []
+        if self.stage is not None and self.stage.port_lost:
+            gone.append(f"the stage ({self.ports['stage']}: {self.stage.port_lost})")
+        if self.bath is not None and self.bath.port_lost:
+            gone.append(f"the bath/vacuum controller ({self.ports['bath']}: {self.bath.port_lost})")
         what = " and ".join(gone) or f"a device ({why})"
         self.lost_why = what
         self._say("error", f"Lost {what}. The device controls are off: check the cable and the power, then "
