@@ -571,6 +571,32 @@ class HydroPanel(QWidget):
         self.summary.setWordWrap(True)
         lay.addWidget(self.summary)
         lay.addStretch(1)
+        # the inputs live in the project (saved with it): edits go there, opening a project comes back
+        self._syncing = False
+        self.dpi.valueChanged.connect(lambda v: self._to_project("dpi", int(v)))
+        self.model.currentTextChanged.connect(lambda t: self._to_project("film_model", t))
+        for sp in self.rot + self.tr:
+            sp.valueChanged.connect(lambda _v: self._to_project("pose", self.pose()))
+        self.pose_file_edit.editingFinished.connect(lambda: self._to_project("pose_file", self.pose_file()))
+        window.project.hydro_changed.connect(self.refresh)
+
+    DEFAULTS = {"dpi": 50, "film_model": "stokes", "pose": (0.0,) * 6, "pose_file": None}
+
+    def _to_project(self, name, value):
+        if not self._syncing:
+            self.w.project.set_hydro_setting(name, value)
+
+    def refresh(self):
+        h = {**self.DEFAULTS, **self.w.project.hydro_settings}
+        self._syncing = True
+        try:
+            self.dpi.setValue(int(h["dpi"]))
+            self.model.setCurrentText(str(h["film_model"]))
+            for sp, v in zip(self.rot + self.tr, h["pose"]):
+                sp.setValue(float(v))
+            self.pose_file_edit.setText(h["pose_file"] or "")
+        finally:
+            self._syncing = False
 
     def pose(self) -> tuple:
         return tuple(sp.value() for sp in self.rot + self.tr)
@@ -580,22 +606,32 @@ class HydroPanel(QWidget):
 
     def set_pose_file(self, path: str | None) -> None:
         self.pose_file_edit.setText(path or "")
+        self._to_project("pose_file", self.pose_file())
 
     def _browse_pose(self):
         f, _ = QFileDialog.getOpenFileName(self, "Pose file", "", "JSON (*.json);;All files (*)")
         if f:
-            self.pose_file_edit.setText(f)
+            self.set_pose_file(f)
 
 
 class DropsPanel(QWidget):
-    """Water drops through fabsim.sim.droplets.droplets (a run to the end; the
-    droplets module offers no live view or mouse wiper to embed yet)."""
+    """Water drops: the live view (app/drops_live.py: the scenes played with the mouse
+    wiper, stepping off the UI thread), and a run to the end through
+    fabsim.sim.droplets.droplets whose final mesh the viewport shows."""
 
     def __init__(self, window):
         super().__init__()
         self.w = window
         lay = QVBoxLayout(self)
-        form = QFormLayout()
+        self.live = None
+        self.live_button = QPushButton("Open the live view")
+        self.live_button.setToolTip("play a scene live; on rain-on-glass left-drag moves the wiper")
+        self.live_button.clicked.connect(lambda: self.open_live())
+        lay.addWidget(self.live_button)
+        self._live_slot = QVBoxLayout()
+        lay.addLayout(self._live_slot, 1)
+        box = QGroupBox("Run to the end")
+        form = QFormLayout(box)
         self.scene = QComboBox()
         self.scene.addItems(["sessile", "shrinking-sphere", "two-drops", "lotus-leaf", "rain-on-glass"])
         form.addRow("Scene", self.scene)
@@ -603,14 +639,28 @@ class DropsPanel(QWidget):
         self.frames.setRange(1, 100000)
         self.frames.setValue(40)
         form.addRow("Frames", self.frames)
-        lay.addLayout(form)
         self.run_button = QPushButton("Run drops")
         self.run_button.clicked.connect(lambda: self.w.run_drops())
-        lay.addWidget(self.run_button)
-        self.summary = QLabel("The droplets module offers no live view to embed yet; the final mesh is shown.")
+        form.addRow(self.run_button)
+        lay.addWidget(box)
+        self.summary = QLabel("The run writes report.json; the final mesh is shown in the viewport.")
         self.summary.setWordWrap(True)
         lay.addWidget(self.summary)
-        lay.addStretch(1)
+
+    def open_live(self, scene: str = "rain-on-glass"):
+        """Create the live view here (once) and return it."""
+        if self.live is None:
+            from .drops_live import DropsLive
+
+            self.live = DropsLive(self, scene=scene)
+            self.live.failed.connect(lambda msg: self.w.log(f"drops live view stopped: {msg}"))
+            self._live_slot.addWidget(self.live)
+            self.live_button.hide()
+        return self.live
+
+    def shutdown(self):
+        if self.live is not None:
+            self.live.shutdown()
 
 
 class PatternPanel(QWidget):

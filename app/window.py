@@ -1007,6 +1007,7 @@ class MainWindow(QMainWindow):
         self.remove_autosave()
         self.device_panel.shutdown()
         self.viewport.finalize()
+        self.drops_panel.shutdown()
         _LIVE_SESSIONS.discard(self.session_id)
         self.autosave_timer.stop()
         shutil.rmtree(self.run_root, ignore_errors=True)

@@ -243,6 +243,30 @@ void bind_drop_solids(nb::module_ &m) {
           },
           nb::arg("k"), "placement of blade k: center, axes (columns), half_extents, rounding [mm], velocity [mm/s]")
       .def_prop_ro("n_blades", [](const DropSolids &s) { return int(s.blades.size()); })
+      .def_prop_ro("n_planes", [](const DropSolids &s) { return int(s.planes.size()); })
+      .def_prop_ro("n_boxes", [](const DropSolids &s) { return int(s.boxes.size()); })
+      .def_prop_ro("n_meshes", [](const DropSolids &s) { return int(s.meshes.size()); })
+      .def(
+          "plane",
+          [](const DropSolids &s, int k) {
+            if (k < 0 || k >= (int)s.planes.size()) throw std::out_of_range("no plane " + std::to_string(k));
+            return nb::make_tuple(s.planes[k].point, s.planes[k].normal);
+          },
+          nb::arg("k"), "(point, unit outward normal) of plane k [mm] (for drawing)")
+      .def(
+          "box",
+          [](const DropSolids &s, int k) {
+            if (k < 0 || k >= (int)s.boxes.size()) throw std::out_of_range("no box " + std::to_string(k));
+            return nb::make_tuple(s.boxes[k].lo, s.boxes[k].hi);
+          },
+          nb::arg("k"), "(lo, hi) corners of box k [mm] (for drawing)")
+      .def(
+          "mesh",
+          [](const DropSolids &s, int k) {
+            if (k < 0 || k >= (int)s.meshes.size()) throw std::out_of_range("no mesh " + std::to_string(k));
+            return nb::make_tuple(MeshBVH::RowMatX3d(s.meshes[k].bvh->V()), MeshBVH::RowMatX3i(s.meshes[k].bvh->F()));
+          },
+          nb::arg("k"), "(V (n,3) mm, F (m,3)) of mesh solid k (for drawing)")
       .def_prop_ro("n_solids",
                    [](const DropSolids &s) {
                      return int(s.planes.size() + s.boxes.size() + s.meshes.size() + s.blades.size());
@@ -252,6 +276,7 @@ void bind_drop_solids(nb::module_ &m) {
           [](const DropSolids &s, nb::handle P_) {
             auto P = array_arg<double>(P_, "P", {-1, 3});
             Eigen::VectorXd d(P.shape(0));
+            nb::gil_scoped_release r;  // the live view contours the solids off its UI thread
             for (size_t i = 0; i < P.shape(0); ++i) {
               drops::SolidContact c;
               Eigen::Vector3d x(P.data()[3 * i], P.data()[3 * i + 1], P.data()[3 * i + 2]);

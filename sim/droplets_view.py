@@ -32,7 +32,6 @@ DROP_COLOUR = (0.25, 0.55, 0.95)
 SOLID_COLOUR = (0.75, 0.78, 0.8)
 WIPER_COLOUR = (0.95, 0.45, 0.1)
 BACKGROUND = (0.12, 0.13, 0.15)
-SOLID_VOXEL_MM = 0.25      # grid spacing of the static solids' contour (drawing only)
 
 
 @dataclass
@@ -77,6 +76,52 @@ def _polydata(V, F, N=None):
     return poly
 
 
+def _view_box(sim):
+    """A box around the drops, and the solids' neighbourhood (the scenes' plates and
+    models are around the origin)."""
+    V = sim.mesh.V
+    lo, hi = (V.min(0), V.max(0)) if len(V) else (-np.ones(3), np.ones(3))
+    pad = max(2.0, 0.75 * float((hi - lo).max()))
+    lo, hi = lo - pad, hi + pad
+    if sim.solids is not None:
+        lo, hi = np.minimum(lo, -7.0), np.maximum(hi, 7.0)
+    return lo, hi
+
+
+def _solids_surface(sim):
+    """vtkPolyData of the static solids for drawing: planes as squares over the view box,
+    boxes, and mesh solids as their triangles. None without solids."""
+    s = sim.solids
+    if s is None or s.n_solids == 0:
+        return None
+    import trimesh
+
+    lo, hi = _view_box(sim)
+    c0, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max())
+    Vs, Fs, off = [], [], 0
+
+    def add(V, F):
+        nonlocal off
+        Vs.append(np.asarray(V, float))
+        Fs.append(np.asarray(F, np.int64) + off)
+        off += len(V)
+
+    for k in range(s.n_planes):
+        p, n = (np.asarray(a, float) for a in s.plane(k))
+        c = c0 - ((c0 - p) @ n) * n
+        u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        add([c + half * (su * u + sv * v) for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))], [[0, 1, 2], [0, 2, 3]])
+    for k in range(s.n_boxes):
+        blo, bhi = (np.asarray(a, float) for a in s.box(k))
+        b = trimesh.creation.box(extents=bhi - blo)
+        add(np.asarray(b.vertices) + 0.5 * (blo + bhi), b.faces)
+    for k in range(s.n_meshes):
+        add(*s.mesh(k))
+    return _polydata(np.concatenate(Vs), np.concatenate(Fs))
+
+
 class DropsView:
     """A drop scene played in a VTK renderer.
 
@@ -84,10 +129,12 @@ class DropsView:
     renderer: vtkRenderer to draw into; interactor: its vtkRenderWindowInteractor (None: no
         mouse, e.g. offscreen). steps_per_frame: simulation steps per drawn frame.
     wiper: add the mouse wiper (default: on rain-on-glass).
+    build: build the scene now; False: nothing is shown until `install(prepare(inputs))`
+        (an embedding application prepares off its UI thread).
     """
 
     def __init__(self, inputs: DropletInputs, renderer, interactor=None, *, steps_per_frame: int = 1,
-                 wiper: bool | None = None):
+                 wiper: bool | None = None, build: bool = True):
         self.rc = _vtk()
         self.inputs = inputs
         self.ren = renderer
@@ -99,29 +146,49 @@ class DropsView:
         self._dragging = False
         self.drags = 0                 # mouse picks that reached the wiper
         self._observers: list = []
-        self.reset()
+        self.sim = self.wiper = self.plate = None
+        if build:
+            self.reset()
         if interactor is not None:
             self._attach_mouse(interactor)
 
     # ------------------------------------------------------------ scene
     def reset(self, inputs: DropletInputs | None = None) -> None:
         """(Re)build the simulation and its actors (scene change or the reset button)."""
+        self.install(self.prepare(inputs or self.inputs))
+
+    def prepare(self, inputs: DropletInputs) -> dict:
+        """The heavy part of a reset, touching no actor (may run off the UI thread): the
+        scene's DropSim, its wiper, and the static solids' surface."""
         from .droplets_wiper import rain_wiper
 
-        if inputs is not None:
-            self.inputs = inputs
-            self.want_wiper = inputs.scene == "rain-on-glass"
+        want_wiper = inputs.scene == "rain-on-glass" if inputs is not self.inputs else self.want_wiper
+        sim, scene, setup = build_drop_sim(inputs)
+        solids_surface = _solids_surface(sim)     # before the wiper: the static solids only
+        wiper = None
+        if want_wiper and sim.solids is not None:
+            wiper = rain_wiper(sim, float(scene.notes.get("tilt_deg", 0.0)))
+        return dict(inputs=inputs, sim=sim, scene=scene, setup=setup, wiper=wiper, solids_surface=solids_surface,
+                    want_wiper=want_wiper)
+
+    def install(self, prep: dict) -> None:
+        """Swap the prepared scene in and rebuild the actors (UI thread; fast)."""
         for a in self._actors:
             self.ren.RemoveViewProp(a)
         self._actors = []
-        self.sim, self.scene, self.setup = build_drop_sim(self.inputs)
-        self.wiper = None
-        self.plate = None
-        self._add_static_solids()     # before the wiper: the contour is of the static solids only
-        if self.want_wiper and self.sim.solids is not None:
-            tilt = float(self.scene.notes.get("tilt_deg", 0.0))
-            self.wiper = rain_wiper(self.sim, tilt)
-            self.plate = (np.zeros(3), self.wiper.n)
+        self.inputs, self.want_wiper = prep["inputs"], prep["want_wiper"]
+        self.sim, self.scene, self.setup, self.wiper = prep["sim"], prep["scene"], prep["setup"], prep["wiper"]
+        self.plate = (np.zeros(3), self.wiper.n) if self.wiper is not None else None
+        if prep["solids_surface"] is not None:
+            m = self.rc.vtkPolyDataMapper()
+            m.SetInputData(prep["solids_surface"])
+            m.ScalarVisibilityOff()
+            a = self.rc.vtkActor()
+            a.SetMapper(m)
+            a.GetProperty().SetColor(*SOLID_COLOUR)
+            # opaque: translucency makes VTK sort or peel every frame (3x slower in software GL)
+            a.PickableOff()
+            self._add(a)
         self.frame_times: list[float] = []    # wall time per shown frame (steps + draw) [s]
         self.step_times: list[float] = []     # wall time of the steps per frame [s]
         self._last_frame_end = None
@@ -161,48 +228,7 @@ class DropsView:
         self._actors.append(actor)
 
     def _view_box(self):
-        V = self.sim.mesh.V
-        lo, hi = (V.min(0), V.max(0)) if len(V) else (-np.ones(3), np.ones(3))
-        pad = max(2.0, 0.75 * float((hi - lo).max()))
-        lo, hi = lo - pad, hi + pad
-        if self.sim.solids is not None:   # the scenes' plates and models are around the origin
-            lo, hi = np.minimum(lo, -7.0), np.maximum(hi, 7.0)
-        return lo, hi
-
-    def _add_static_solids(self):
-        """The solids as the zero contour of their signed distance on a grid (any kind:
-        planes, boxes, meshes), clipped to the view box; drawn once per reset."""
-        s = self.sim.solids
-        if s is None or s.n_solids == 0:
-            return
-        import vtkmodules.vtkCommonDataModel as dm
-        import vtkmodules.vtkFiltersCore as fc
-        from vtkmodules.util import numpy_support as ns
-
-        lo, hi = self._view_box()
-        n = np.maximum(2, np.ceil((hi - lo) / SOLID_VOXEL_MM).astype(int) + 1)
-        axes = [np.linspace(lo[k], hi[k], n[k]) for k in range(3)]
-        Z, Y, X = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")   # x fastest (VTK order)
-        d = np.asarray(s.signed_distance(np.c_[X.ravel(), Y.ravel(), Z.ravel()]))
-        d = np.where(np.isfinite(d), d, 1e3)
-        img = dm.vtkImageData()
-        img.SetDimensions(*map(int, n))
-        img.SetOrigin(*lo)
-        img.SetSpacing(*((hi - lo) / (n - 1)))
-        img.GetPointData().SetScalars(ns.numpy_to_vtk(np.ascontiguousarray(d), deep=True))
-        c = fc.vtkContourFilter()
-        c.SetInputData(img)
-        c.SetValue(0, 0.0)
-        c.Update()
-        m = self.rc.vtkPolyDataMapper()
-        m.SetInputData(c.GetOutput())
-        m.ScalarVisibilityOff()
-        a = self.rc.vtkActor()
-        a.SetMapper(m)
-        a.GetProperty().SetColor(*SOLID_COLOUR)
-        # opaque: translucency makes VTK sort or peel every frame (3x slower in software GL)
-        a.PickableOff()
-        self._add(a)
+        return _view_box(self.sim)
 
     def _place_camera(self):
         lo, hi = self._view_box()
@@ -344,7 +370,7 @@ class DropsView:
 
     def _wiping(self):
         i = self.iren
-        return self.wiper is not None and not (i.GetControlKey() or i.GetShiftKey())
+        return self.wiper is not None and self.sim is not None and not (i.GetControlKey() or i.GetShiftKey())
 
     def _target(self):
         x, y = self.iren.GetEventPosition()

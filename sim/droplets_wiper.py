@@ -84,15 +84,16 @@ class Wiper:
             del self.targets[:-128]
 
     def target_at(self, t: float) -> np.ndarray | None:
-        if not self.targets:
+        targets = list(self.targets)   # a copy: the UI thread may append meanwhile
+        if not targets:
             return None
-        ts = [s for s, _ in self.targets]
+        ts = [s for s, _ in targets]
         j = int(np.searchsorted(ts, t, side="right"))
         if j == 0:
-            return self.targets[0][1]
+            return targets[0][1]
         if j >= len(ts):
-            return self.targets[-1][1]
-        (t0, c0), (t1, c1) = self.targets[j - 1], self.targets[j]
+            return targets[-1][1]
+        (t0, c0), (t1, c1) = targets[j - 1], targets[j]
         w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
         return (1 - w) * c0 + w * c1
 
