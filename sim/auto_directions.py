@@ -457,10 +457,14 @@ def refine_candidates(chosen: np.ndarray, existing: np.ndarray, delta_deg: float
 
 
 def _dip_worker(model_path, d, units, scale, threads, overrides):
-    """One candidate's fast run in a worker process (the report's per-step list dropped: not needed here)."""
+    """One candidate's fast run in a worker process (the report's per-step list dropped: not
+    needed here); the error line instead when this direction cannot be dipped."""
     from .dip_stretch import dip_stretch
 
-    ds = dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, **overrides)
+    try:
+        ds = dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, **overrides)
+    except InputError as exc:   # (InputError does not survive pickling: its one line does)
+        return exc.one_line()
     ds.report = {k: v for k, v in ds.report.items() if k != "steps"}
     return ds
 
@@ -503,6 +507,7 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     Raises InputError for a bad n or a candidate the mount cannot dip in.
     """
     from .dip_stretch import FAST_SETTINGS, SEARCH_SETTINGS, dip_stretch, parse_direction
+    from .hydrographics import _check_normals
 
     progress = progress or (lambda f, m: None)
     t_all = time.perf_counter()
@@ -533,7 +538,9 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     if not (isinstance(refine, (int, np.integer)) and refine >= 0):
         raise InputError(None, f"refine must be a whole number of rounds >= 0 (got {refine})")
     area, _ = _face_areas_of(model_path, units, scale)
+    _check_normals(model_path)   # the model's own faults once, not once per candidate
     F = len(area)
+    skipped: list[dict] = []
     rows_S: list[np.ndarray] = []
     rows_cov: list[np.ndarray] = []
     dips, runtimes = [], []
@@ -549,11 +556,18 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
         dips.append(ds)
         runtimes.append(float(ds.runtime_s))
 
-    def evaluate(dirs, labs):
+    def skip(d, lab, reason):
+        # a direction whose dip cannot be simulated (the footprint does not fit the film, the
+        # travel is too short, an open base): left out and said so, the others still count
+        skipped.append({"label": lab, "direction": [float(v) for v in d], "reason": reason})
+
+    def evaluate(dirs, labs) -> list[bool]:
+        """Dip each direction; returns which ones gave a result (the rest are in `skipped`)."""
+        kept = []
         if pool is not None and len(dirs) > 1:
             futures = [pool.submit(_dip_worker, model_path, d, units, scale, per_worker, dip_overrides) for d in dirs]
             try:
-                for k, (fut, lab) in enumerate(zip(futures, labs)):   # in order: rows follow the candidates
+                for fut, d, lab in zip(futures, dirs, labs):   # in order: rows follow the candidates
                     while True:
                         try:
                             ds = fut.result(timeout=0.2)
@@ -561,24 +575,41 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
                         except TimeoutError:
                             if cancel and cancel():
                                 raise Cancelled("cancelled") from None
+                    if isinstance(ds, str):
+                        skip(d, lab, ds)
+                        kept.append(False)
+                        continue
                     add(ds)
-                    progress(0.95 * min(1.0, len(dips) / budget), f"direction {len(dips)} ({lab}) done "
-                             f"in {ds.runtime_s:.1f} s")
+                    kept.append(True)
+                    progress(0.95 * min(1.0, (len(dips) + len(skipped)) / budget),
+                             f"direction {len(dips)} ({lab}) done in {ds.runtime_s:.1f} s")
             except BaseException:
                 for f in futures:
                     f.cancel()
                 raise
-            return
+            return kept
         for d, lab in zip(dirs, labs):
             if cancel and cancel():
                 raise Cancelled("cancelled")
-            i = len(dips)
+            i = len(dips) + len(skipped)
 
             def prog(f, m, i=i, lab=lab):
                 progress(0.95 * min(1.0, (i + min(max(f, 0.0), 1.0)) / budget), f"direction {i + 1} ({lab}): {m}")
 
-            add(dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, progress=prog,
-                            cancel=cancel, **dip_overrides))
+            try:
+                ds = dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, progress=prog,
+                                 cancel=cancel, **dip_overrides)
+            except InputError as exc:
+                skip(d, lab, exc.one_line())
+                kept.append(False)
+                continue
+            add(ds)
+            kept.append(True)
+        return kept
+
+    def usable(kept, what):
+        if not any(kept) and not dips:
+            raise InputError(model_path, f"no {what} direction can be dipped: {skipped[0]['reason']}")
 
     workers = _resolve_workers(workers, threads)
     per_worker = max(1, (threads or os.cpu_count() or 1) // workers) if workers > 1 else threads
@@ -591,7 +622,14 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     with pool if pool is not None else contextlib.nullcontext():
         t_eval = time.perf_counter()
-        evaluate(cand, labels)
+        kept = evaluate(cand, labels)
+        usable(kept, "candidate")
+        keep = np.asarray(kept)
+        cand, labels = cand[keep], [lab for lab, k in zip(labels, kept) if k]
+        sources = [src for src, k in zip(sources, kept) if k]
+        if n > len(cand):
+            raise InputError(model_path, f"--auto-directions {n}: only {len(cand)} candidate directions can be "
+                             f"dipped (first left out: {skipped[0]['reason']})")
         t_eval = time.perf_counter() - t_eval
         t_search = 0.0
         rounds = []
@@ -612,7 +650,9 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
             before = choice["stats"]
             new = refine_candidates(cand[choice["subset"]], cand, delta)
             labs = [f"r{r + 1}.{k}" for k in range(len(new))]
-            evaluate(new, labs)
+            kept = evaluate(new, labs)
+            new = new[np.asarray(kept, dtype=bool)] if len(new) else new
+            labs = [lab for lab, k in zip(labs, kept) if k]
             cand = np.vstack([cand, new]) if len(new) else cand
             labels += labs
             sources += [f"refinement round {r + 1}"] * len(new)
@@ -641,6 +681,10 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
         rep["timings_s"] = {"evaluate_candidates": t_eval, "refinement_runs": t_refine, "search": t_search,
                             "total": time.perf_counter() - t_all}
         rep["runs"] = len(dips)
+        rep["skipped"] = skipped
+        if skipped:
+            rep["why"] += (f"; {len(skipped)} candidate direction{'s' if len(skipped) > 1 else ''} could not be "
+                           f"dipped and were left out (skipped: e.g. {skipped[0]['reason']})")
         rep["threads"] = threads
         rep["workers"] = workers
         rep["dip_settings"] = {"name": settings, **FAST_SETTINGS, **dip_overrides}

@@ -306,3 +306,36 @@ def test_cli_auto_directions_feeds_the_pipeline(small_box, tmp_path):
     assert (out / "unreachable.png").is_file() and "unreachable.png" in rep["files"]
     for k in (1, 2):
         assert (out / f"pose_{k}.json").is_file()
+
+
+def _tall_box(path):
+    import trimesh
+
+    m = trimesh.creation.box((20.0, 20.0, 80.0))
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=5.0)
+    trimesh.Trimesh(v, f, process=False).export(path)
+    return str(path)
+
+
+def test_directions_that_do_not_fit_the_film_are_left_out_and_said_so(tmp_path):
+    """A 20x20x80 mm post on a 60x60 mm film: dipped near -z it fits, tipped
+    over it does not; those candidates are reported as skipped, the rest searched."""
+    box = _tall_box(tmp_path / "post.obj")
+    kw = dict(candidates=6, refine=0, film_size_mm=(60.0, 60.0))
+    ch = ad.choose_directions(box, 2, **kw)
+    sk = ch.report["skipped"]
+    assert sk and all("larger than the film" in s["reason"] for s in sk)
+    assert {"+x", "-x", "+y", "-y"} <= {s["label"] for s in sk}
+    assert len(ch.candidates) + len(sk) == 6 + len(ad.hand_directions())
+    assert ch.report["hand_choice"]["labels"] == ["-z"]            # the only hand direction that fits
+    assert np.all(ch.directions[:, 2] < -0.5)                       # only steep dips fit
+    with pytest.raises(InputError, match="only .* candidate directions can be dipped"):
+        ad.choose_directions(box, len(ch.candidates) + 1, **kw)
+
+
+def test_cancel_stops_the_search(tmp_path):
+    from fabsim.sim.errors import Cancelled
+
+    box = _tall_box(tmp_path / "post.obj")
+    with pytest.raises(Cancelled):
+        ad.choose_directions(box, 1, candidates=2, cancel=lambda: True)
