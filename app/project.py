@@ -27,6 +27,10 @@ manifest.json keys:
                             (name -> value; units in the names)
     vents                   [{"position_mm": [x, y, z]}, ...] (placed mold frame)
     directions              [[dx, dy, dz], ...] dipping directions (multi-immersion)
+    hydrographics           the Hydrographics panel's inputs the user set: "dpi",
+                            "film_model", "pose" [RX, RY, RZ, TX, TY, TZ], and
+                            "pose_file": "assets/pose/NAME" (a calibration JSON,
+                            copied into the project) | null, "original_pose_file"
     results                 {"folder": "assets/results", "files": [...],
                              "vents_file": "assets/results/vents_input.json" | null,
                              "vents_file_original": path | null} or null;
@@ -54,6 +58,7 @@ import numpy as np
 
 FORMAT = "fabsim-project"
 RUN_VENTS_FILE = "vents_input.json"   # the vents file a run read, copied into its results folder
+HYDRO_KEYS = ("dpi", "film_model", "pose", "pose_file")
 VERSION = 1
 WORKFLOWS = ("thermoforming", "hydrographics", "drops")
 
@@ -132,6 +137,7 @@ class Project:
         self.directions_changed = Signal()
         self.results_changed = Signal()
         self.settings_changed = Signal()
+        self.hydro_changed = Signal()
         self.workflow_changed = Signal()
         self._reset()
 
@@ -146,6 +152,7 @@ class Project:
         self.thermoform_settings: dict[str, Any] = {}
         self.vents: list[np.ndarray] = []
         self.directions: list[np.ndarray] = []
+        self.hydro_settings: dict[str, Any] = {}  # HYDRO_KEYS the user set (dpi, film_model, pose, pose_file)
         self.results_dir: Path | None = None  # folder holding the last run's outputs
         self.report: dict | None = None
         self.results_vents_file: Path | None = None      # the vents JSON the last run read (in results_dir)
@@ -205,6 +212,15 @@ class Project:
             self.thermoform_settings[name] = value
         self.settings_changed.emit(name)
         self._touch()
+
+    def set_hydro_setting(self, name: str, value) -> None:
+        """One of the Hydrographics panel's inputs (HYDRO_KEYS); pose_file: a path or None."""
+        if name not in HYDRO_KEYS:
+            raise KeyError(name)
+        if self.hydro_settings.get(name) != value:
+            self.hydro_settings[name] = value
+            self.hydro_changed.emit()
+            self._touch()
 
     def setting(self, name: str):
         from fabsim.sim.thermoforming_inputs import ThermoformInputs
@@ -287,7 +303,12 @@ class Project:
         return ThermoformInputs(**kw)
 
     # ------------------------------------------------------------------ files
-    def manifest(self, model_file: str | None, texture_file: str | None, results_files: list[str] | None) -> dict:
+    def manifest(self, model_file: str | None, texture_file: str | None, results_files: list[str] | None,
+                 pose_file: str | None = None) -> dict:
+        hydro = {k: _plain(v) for k, v in self.hydro_settings.items() if k != "pose_file"}
+        if self.hydro_settings.get("pose_file"):
+            hydro["pose_file"] = pose_file
+            hydro["original_pose_file"] = str(self.hydro_settings["pose_file"])
         model = None
         if self.model_path is not None:
             model = {"file": model_file, "original_path": self.model_path, "texture": texture_file,
@@ -296,6 +317,7 @@ class Project:
                 "model": model, "thermoform": _plain(self.thermoform_settings),
                 "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents],
                 "directions": [[float(c) for c in d] for d in self.directions],
+                "hydrographics": hydro,
                 "results": None if results_files is None else {
                     "folder": "assets/results", "files": results_files,
                     "vents_file": (f"assets/results/{RUN_VENTS_FILE}" if self.results_vents_file is not None
@@ -334,9 +356,14 @@ class Project:
                         if f.is_file():
                             z.write(f, f"assets/results/{f.name}")
                             results_files.append(f.name)
+                pose_file = None
+                pf = self.hydro_settings.get("pose_file")
+                if pf and Path(pf).is_file():
+                    pose_file = f"assets/pose/{Path(pf).name}"
+                    z.write(pf, pose_file)
                 old_name, self.name = self.name, name
                 try:
-                    m = self.manifest(model_file, texture_file, results_files)
+                    m = self.manifest(model_file, texture_file, results_files, pose_file)
                 finally:
                     self.name = old_name
                 z.writestr("manifest.json", json.dumps(m, indent=2))
@@ -415,6 +442,12 @@ class Project:
                                     for k, v in (m.get("thermoform") or {}).items()}
         self.vents = [np.asarray(v["position_mm"], float) for v in m.get("vents", [])]
         self.directions = [np.asarray(d, float) for d in m.get("directions", [])]
+        hy = dict(m.get("hydrographics") or {})
+        pf = hy.pop("pose_file", None)
+        hy.pop("original_pose_file", None)
+        self.hydro_settings = {k: (tuple(v) if isinstance(v, list) else v) for k, v in hy.items() if k in HYDRO_KEYS}
+        if pf:
+            self.hydro_settings["pose_file"] = str(work / pf)
         self.results_dir, self.report = results_dir, report
         self.results_vents_file, self.results_vents_original = run_vents, run_vents_orig
         self._workdir = work
@@ -425,6 +458,7 @@ class Project:
         for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
             s.emit()
         self.settings_changed.emit("*")
+        self.hydro_changed.emit()
         self.changed.emit()
 
     def cleanup(self) -> None:
@@ -440,6 +474,7 @@ class Project:
         for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
             s.emit()
         self.settings_changed.emit("*")
+        self.hydro_changed.emit()
         self.changed.emit()
 
     def state(self) -> dict:
@@ -449,6 +484,8 @@ class Project:
                 "placement": self.placement.as_dict(), "thermoform": _plain(self.thermoform_settings),
                 "vents": [[round(float(c), 9) for c in p] for p in self.vents],
                 "directions": [[round(float(c), 9) for c in d] for d in self.directions],
+                "hydrographics": {k: (Path(v).read_text() if k == "pose_file" and v and Path(v).is_file()
+                                      else _plain(v)) for k, v in self.hydro_settings.items()},
                 "report_ok": None if self.report is None else self.report.get("ok"),
                 "run_vents": None if self.results_vents_file is None else json.loads(
                     Path(self.results_vents_file).read_text()),

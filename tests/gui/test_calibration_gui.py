@@ -63,6 +63,23 @@ def test_register_a_scan_show_residuals_save_and_use_the_pose(qtbot, window, tmp
     assert json.loads(out.read_text())["residual"]["object_rms_mm"] == oc.result["residual"]["object_rms_mm"]
     assert not list((tmp_path / "saved").glob(".*.tmp"))
     assert p.use_pose() and window.hydro_panel.pose_file() == str(out)
+    # the project keeps the pose file (a copy in assets/pose/) and the panel's inputs
+    window.hydro_panel.dpi.setValue(75)
+    window.hydro_panel.model.setCurrentText("viscous")
+    proj = tmp_path / "posed.fabsim"
+    assert window.save_as(proj)
+    before = window.project.state()
+    out.unlink()   # the original may go: the project holds its copy
+    from fabsim.app.window import MainWindow
+
+    w2 = MainWindow(restore_layout=False)
+    qtbot.addWidget(w2)
+    assert w2.open_project(proj), w2.messages
+    hp = w2.hydro_panel
+    assert hp.dpi.value() == 75 and hp.model.currentText() == "viscous"
+    assert hp.pose_file() and np.allclose(read_pose_file(hp.pose_file())["matrix"], T)
+    assert w2.project.state() == before and not w2.project.dirty
+    w2.close()
 
 
 def test_scan_without_the_object_says_so(qtbot, window, tmp_path):
