@@ -14,10 +14,17 @@ synthetic matrices with a known optimum:
   evenly (a Fibonacci spiral) plus the axis-aligned ones a user would pick by
   hand;
 - `rank_subsets(stretch, area, n)`: exact enumeration of all n-subsets;
-- `dip_order(covered, regions, area)`: the order of the dips;
-- `auto_report(...)`: the report section.
+- `dip_order(covered, regions, area)`: the order of the dips (least area of
+  already coloured surface that later films land on again);
+- `select(...)`, `auto_report(...)`: the chosen set with the best single dip
+  and the hand choice beside it, and the report section;
+- `directions_info(choice)`, `write_unreachable_map(...)`: what the
+  multi-immersion pipeline (sim/multi_immersion.py) takes from the search.
 
-The objective (documented in README.md, "Automatic directions"): each face
+Candidates whose dip cannot be simulated (the footprint does not fit the film,
+the travel is too short) are left out and listed in the report's `skipped`.
+
+The objective (README.md, "Automatic dipping directions"): each face
 takes its best chosen direction (the thesis' segmentation, §3.5.1: least
 stretch), best_S(f) = min_{i in S} σ1_i(f), +inf where no chosen dip lands.
 A set's coverage is the area of the reachable faces it covers over the
@@ -50,7 +57,7 @@ from .errors import Cancelled, InputError
 
 Progress = Callable[[float, str], None]
 
-# defaults of the search (README.md, "Automatic directions")
+# defaults of the search (README.md, "Automatic dipping directions")
 SPIRAL_COUNT = 24            # evenly spread candidates on the allowed hemisphere (+ the axis-aligned ones)
 COVERAGE_TARGET = 1.0        # as much of the reachable surface as the best n-subset reaches ...
 COVERAGE_SLACK = 0.002       # ... less this fraction of the reachable area (slivers only one odd dip reaches)
@@ -263,13 +270,11 @@ class Ranking:
 
 
 def _ranking_keys(sc: SubsetScores, c_req: float):
-    """lexsort order: feasible first, then worst, then -coverage, then mean.
-    Returns (order, rank position of each subset) so keys compare as ints."""
+    """(order, feasible): the subsets sorted feasible first, then by worst
+    stretch, then by -coverage, then by mean stretch (the `_key` tuple, vectorised)."""
     feas = sc.coverage >= c_req - 1e-12
     order = np.lexsort((np.nan_to_num(sc.mean, nan=np.inf), -sc.coverage, sc.worst, ~feas))
-    pos = np.empty(len(order), dtype=np.int64)
-    pos[order] = np.arange(len(order))
-    return order, pos, feas
+    return order, feas
 
 
 def rank_subsets(stretch: np.ndarray, area: np.ndarray, n: int, *, covered: np.ndarray | None = None,
@@ -303,7 +308,7 @@ def rank_subsets(stretch: np.ndarray, area: np.ndarray, n: int, *, covered: np.n
         c_req = max(0.0, min(coverage_target, c_best) - coverage_slack)
         sub = rows[_swap_search(s_inf[rows], area, reachable, n, c_req)]
         sc = score_subsets(s_inf, area, reachable, sub[None, :])
-    order, _, feas = _ranking_keys(sc, c_req)
+    order, feas = _ranking_keys(sc, c_req)
     return Ranking(scores=sc, order=order, feasible=feas, coverage_required=c_req, coverage_best=c_best,
                    exact=exact)
 
