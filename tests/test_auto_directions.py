@@ -339,3 +339,40 @@ def test_cancel_stops_the_search(tmp_path):
     box = _tall_box(tmp_path / "post.obj")
     with pytest.raises(Cancelled):
         ad.choose_directions(box, 1, candidates=2, cancel=lambda: True)
+
+
+def test_a_pocket_opening_to_the_mount_is_reported_unreachable(tmp_path):
+    """A 40x40x30 mm block with a 16x16x10 mm pocket in its top (+z, the
+    mount's side: every allowed dip puts it in last, and the film closes over
+    it): the unreachable surface is the pocket's floor and the lower walls,
+    nothing outside the pocket, and it is drawn as a map."""
+    import manifold3d as m3d
+    import trimesh
+
+    from fabsim.sim.dip_stretch import load_reference
+
+    cup = m3d.Manifold.cube([40, 40, 30], True) - m3d.Manifold.cube([16, 16, 20], True).translate([0, 0, 15])
+    mesh = cup.to_mesh()
+    v, f = trimesh.remesh.subdivide_to_size(np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts),
+                                            max_edge=3.0)
+    path = str(tmp_path / "cup.obj")
+    trimesh.Trimesh(v, f).export(path)
+    ch = ad.choose_directions(path, 3, candidates=12)
+    ref = load_reference(path)
+    c = ref.vertices[ref.faces].mean(axis=1)
+    pocket = (np.abs(c[:, 0]) < 8.01) & (np.abs(c[:, 1]) < 8.01) & (c[:, 2] > 4.9)
+    floor = pocket & (np.abs(c[:, 2] - 5.0) < 0.01)
+    assert ch.unreachable.any() and not (ch.unreachable & ~pocket).any()
+    area = ch.face_area
+    assert area[ch.unreachable & floor].sum() >= 0.9 * area[floor].sum()
+    un = ch.report["unreachable"]
+    assert un["area_fraction"] == pytest.approx(area[ch.unreachable].sum() / area.sum())
+    assert un["area_fraction"] > area[floor].sum() / area.sum() - 1e-9
+    info = ad.directions_info(ch)["auto_directions"]
+    ad.write_unreachable_map(tmp_path / "unreachable.png", ref.vertices, ref.faces, info)
+    from PIL import Image
+
+    with Image.open(tmp_path / "unreachable.png") as im:
+        px = np.asarray(im.convert("RGB")).astype(int)[60:]   # below the title and legend (its red swatch)
+    red = (px[..., 0] > 120) & (px[..., 1] < 80) & (px[..., 2] < 80)
+    assert red.sum() > 50                                  # the pocket shows in the views
