@@ -7,7 +7,9 @@ The UI thread never waits on the simulation: a worker thread builds the scene
 UI timer installs a prepared scene (fast: actors only) and draws the newest snapshot. A
 5 ms heartbeat timer measures the UI thread's largest gap between two ticks
 (`ui_stats()["max_gap_s"]`, measured anew from each installed scene on: while it plays),
-the number the rule "the UI never blocks on a simulation for more than ~50 ms" is about;
+the number the rule "the UI never blocks on a simulation for more than ~50 ms" is about,
+and that gap less the drawing inside it (`max_gap_not_drawing_s`: what the simulation
+cost the UI thread; the software-GL render of tens of thousands of triangles is the rest);
 the largest gap while a scene was being built is kept apart (`max_gap_build_s`: the first
 build imports trimesh/scipy/manifold3d, whose module initialisation holds the GIL). Left-drag on the glass moves the wiper (rain-on-glass),
 Ctrl/Shift-drag turns the camera. Under QT_QPA_PLATFORM=offscreen (no OpenGL in Qt, see
@@ -111,6 +113,9 @@ class DropsLive(QWidget):
         self._last_beat = None
         self.max_gap_s = 0.0
         self.max_gap_build_s = 0.0
+        self.max_gap_not_drawing_s = 0.0
+        self.max_render_s = 0.0
+        self._drawing_s = 0.0
         self.beats = 0
         self._beat.start(HEARTBEAT_MS)
         self._built = False
@@ -138,11 +143,13 @@ class DropsLive(QWidget):
         return self.view.sim.steps if self.view.sim is not None else 0
 
     def ui_stats(self) -> dict:
-        return dict(max_gap_s=self.max_gap_s, max_gap_build_s=self.max_gap_build_s, heartbeats=self.beats,
+        return dict(max_gap_s=self.max_gap_s, max_gap_not_drawing_s=self.max_gap_not_drawing_s,
+                    max_render_s=self.max_render_s, max_gap_build_s=self.max_gap_build_s, heartbeats=self.beats,
                     heartbeat_interval_s=HEARTBEAT_MS / 1e3)
 
     def reset_gap(self) -> None:
         self.max_gap_s, self.beats, self._last_beat = 0.0, 0, None
+        self.max_gap_not_drawing_s = self.max_render_s = self._drawing_s = 0.0
 
     def shutdown(self) -> None:
         """Stop the worker (the window closes); idempotent."""
@@ -185,13 +192,21 @@ class DropsLive(QWidget):
     def _on_beat(self) -> None:
         now = time.perf_counter()
         if self._last_beat is not None:
-            self.max_gap_s = max(self.max_gap_s, now - self._last_beat)
+            gap = now - self._last_beat
+            self.max_gap_s = max(self.max_gap_s, gap)
+            # the part of the gap not spent drawing: what the simulation (GIL) cost the UI
+            self.max_gap_not_drawing_s = max(self.max_gap_not_drawing_s, gap - self._drawing_s)
         self._last_beat = now
+        self._drawing_s = 0.0
         self.beats += 1
 
     def _render(self) -> None:
         if self.render_window is not None and self.isVisible():
+            t = time.perf_counter()
             self.render_window.Render()
+            dt = time.perf_counter() - t
+            self.max_render_s = max(self.max_render_s, dt)
+            self._drawing_s += dt
 
     def _on_draw(self) -> None:
         if self.error is not None:
@@ -217,7 +232,9 @@ class DropsLive(QWidget):
         snap = self._latest
         if snap is None or snap is self._drawn:
             return
+        t = time.perf_counter()
         self.view.draw(snap)
+        self._drawing_s += time.perf_counter() - t
         self._drawn = snap
         self._render()
         st = snap.stats

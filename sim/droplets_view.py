@@ -318,7 +318,8 @@ class DropsView:
                    mean_frame_s=float(ft.mean()), worst_frame_s=float(ft.max()),
                    drops=m.n_drops, triangles=m.n_faces, mouse_picks=self.drags,
                    mesh_health_worst=dict(self.sim.health_worst), mesh_bad_steps=self.sim.health_bad_steps,
-                   topology=dict(self.sim.topology))
+                   topology=dict(self.sim.topology),
+                   op_time_s={k: float(v) for k, v in self.sim.timings.items()})
         if self.wiper is not None:
             out["wiper"] = self.wiper.stats()
         return out

@@ -91,6 +91,7 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
         assert hits >= 0.8 * m.n_drops, (hits, m.n_drops)
     stats = live.ui_stats()
     facts = dict(steps_per_s_with_rendering=steps_per_s, max_gap_s=stats["max_gap_s"],
+                 max_gap_not_drawing_s=stats["max_gap_not_drawing_s"], max_render_s=stats["max_render_s"],
                  max_gap_build_s=stats["max_gap_build_s"], drops=m.n_drops, triangles=m.n_faces,
                  drop_pushes=w.drop_pushes, wiper_steps_bounded=w.steps_bounded, steps=live.steps())
     out = os.environ.get("FABSIM_DROPS_LIVE_FACTS")
