@@ -272,7 +272,12 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
     inp = inputs
     dirs = inp.validate()
     k = len(dirs)
-    rep = Report("hydrograph-multi", asdict(inp))
+    # the search's account goes to `directions_choice` once, not again under `inputs`
+    rep = Report("hydrograph-multi", {**asdict(inp), "directions_info": "see directions_choice"
+                                      if inp.directions_info else None})
+    search_s = (((inp.directions_info or {}).get("auto_directions") or {}).get("timings_s") or {}).get("total")
+    if search_s:
+        rep.prior_stage("direction_search", search_s)
     with rep.stage("load"):
         ref = load_reference(inp.model_path, inp.units, inp.scale)
     V, F, capped = ref.vertices, ref.faces, ref.capped_faces

@@ -71,6 +71,12 @@ class Report:
             timings = self.data["timings_s"]
             timings[name] = timings.get(name, 0.0) + time.perf_counter() - t
 
+    def prior_stage(self, name: str, seconds: float) -> None:
+        """A stage run before this report began (e.g. the direction search the CLI ran
+        to choose the inputs): timed under `name` and counted in `total`."""
+        self.data["timings_s"][name] = self.data["timings_s"].get(name, 0.0) + float(seconds)
+        self._t0 -= float(seconds)
+
     def operator(self, name: str, used: bool, why: str) -> None:
         """Record that an operator (one thesis equation/step) is on or off, and why."""
         self.data["operators"]["used" if used else "left_out"][name] = why
