@@ -110,14 +110,17 @@ class DipParams:
         for name in ("start_z_mm", "start_gap_mm", "overtravel_mm", "activation_s", "hold_s", "bath_temp_c"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise InputError(None, f"{name} must be a finite number (got {v})")
+                opt = {"start_z_mm": "--start-z", "start_gap_mm": "--gap", "bath_temp_c": "--bath-temp"}.get(
+                    name, "--" + name.rsplit("_", 1)[0])
+                raise InputError(None, f"{opt} must be a finite number (got {v})")
         if self.start_gap_mm < 0:
             raise InputError(None, f"start gap {self.start_gap_mm:g} mm: the object must start above the water")
         if self.speed_mm_s > 10:
             raise InputError(None, f"--speed {self.speed_mm_s:g} mm/s is outside the dipping motor's 0-10 mm/s "
                              "(thesis §3.4)")
         if self.activation_s < 0 or self.hold_s < 0 or self.overtravel_mm < 0:
-            raise InputError(None, "activation, hold and overtravel must be >= 0")
+            raise InputError(None, f"--activation, --hold and --overtravel must be >= 0 (got {self.activation_s:g}, "
+                             f"{self.hold_s:g}, {self.overtravel_mm:g})")
 
     @property
     def contact_z(self) -> float:

@@ -30,6 +30,25 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return vals
 
 
+def _threads(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of threads >= 1, got '{text}'") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of threads >= 1, got '{text}'")
+    return n
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with the house rule for bad options: one line on stderr, exit 2
+    (argparse's own error prints the usage block first). Subcommands inherit it."""
+
+    def error(self, message: str):
+        cmd = self.prog[len("fabsim "):] if self.prog.startswith("fabsim ") else self.prog
+        self.exit(EXIT_BAD_INPUT, f"fabsim: error: {cmd}: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def _float_or_inf(text: str) -> float:
     try:
         return float(text)
@@ -67,7 +86,7 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="output folder (default: out/<command>)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true", help="print report.json to stdout too")
-    p.add_argument("--threads", type=int, default=None, help="cap the native threads (default: all cores)")
+    p.add_argument("--threads", type=_threads, default=None, help="cap the native threads (default: all cores)")
 
 
 def add_thermoform_options(p: argparse.ArgumentParser) -> None:
@@ -203,7 +222,7 @@ def cmd_demo(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from fabsim import __version__
 
-    p = argparse.ArgumentParser(prog="fabsim", description="Surface-mesh physics for computational "
+    p = OneLineParser(prog="fabsim", description="Surface-mesh physics for computational "
                                 "thermoforming, hydrographic printing and water drops (headless).")
     p.add_argument("--version", action="version", version=f"fabsim {__version__}")
     sub = p.add_subparsers(dest="command", required=True)

@@ -119,6 +119,10 @@ class _Session:
         scale = args.time_scale if args.time_scale is not None else (20.0 if args.emulate else 1.0)
         if not (scale > 0 and math.isfinite(scale)):
             raise InputError(None, f"--time-scale must be > 0 (got {scale})")
+        if not (args.timeout > 0 and math.isfinite(args.timeout)):
+            raise InputError(None, f"--timeout must be a positive number of seconds (got {args.timeout})")
+        if args.baud < 1:
+            raise InputError(None, f"--baud must be a positive baud rate (got {args.baud})")
         if not args.emulate and stage and not args.port:
             raise InputError(None, "give --port (the stage's serial port) or --emulate")
         self.clock = SimClock(scale)

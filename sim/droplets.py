@@ -394,7 +394,9 @@ def _validate(inp: DropletInputs) -> dict:
               ("gravity", p["gravity"] >= 0 and math.isfinite(p["gravity"])),
               ("viscosity", inp.viscosity >= 0), ("friction", inp.friction >= 0),
               ("contact_angle", 0.0 <= inp.contact_angle <= 180.0),
-              ("patch_weight", inp.patch_weight > 0),
+              ("patch_weight", inp.patch_weight > 0 and math.isfinite(inp.patch_weight)),
+              ("relaxation", 0.0 <= inp.relaxation <= 1.0),
+              ("contact_gain", inp.contact_gain is None or (inp.contact_gain >= 0 and math.isfinite(inp.contact_gain))),
               ("impact_speed", p["impact_speed"] is None or (p["impact_speed"] >= 0 and math.isfinite(p["impact_speed"]))),
               ("drops", p["drops"] is None or 1 <= p["drops"] <= 2000),
               ("tilt_deg", p["tilt_deg"] is None or 0 <= p["tilt_deg"] < 90),
@@ -413,7 +415,8 @@ def _validate(inp: DropletInputs) -> dict:
     th_r = inp.receding_angle if inp.receding_angle is not None else th
     th_a = inp.advancing_angle if inp.advancing_angle is not None else th
     if not 0 <= th_r <= th_a <= 180:
-        raise InputError(None, "need 0 ≤ receding angle ≤ advancing angle ≤ 180°")
+        raise InputError(None, f"--receding-angle {th_r:g}, --advancing-angle {th_a:g}: need 0 ≤ receding ≤ advancing "
+                               "≤ 180°")
     p["contact"] = (th_r, th_a)
     if p["remesh"] is None:
         p["remesh"] = True

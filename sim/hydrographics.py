@@ -119,7 +119,7 @@ class HydrographInputs:
             except ValueError:
                 raise InputError(None, f"--film-frame circle:RADIUS needs a number (got '{self.film_frame}')") from None
             if not (math.isfinite(r) and r > 0):
-                raise InputError(None, "circle frame radius must be positive")
+                raise InputError(None, f"--film-frame circle:RADIUS: the radius must be a positive number (got '{self.film_frame}')")
             return FilmFrame("circle", 2 * r, 2 * r, r)
         raise InputError(None, f"--film-frame must be 'rect' or 'circle:RADIUS' (got '{self.film_frame}')")
 
@@ -151,7 +151,7 @@ class HydrographInputs:
         if not (0 < self.min_angle_deg <= 34):
             raise InputError(None, f"min angle {self.min_angle_deg}° outside (0, 34]: Triangle cannot guarantee it")
         if not (90 < self.theta_max_deg < 180):
-            raise InputError(None, f"θ bound {self.theta_max_deg}° must lie in (90, 180)")
+            raise InputError(None, f"--theta-max (the θ bound) {self.theta_max_deg}° must lie in (90, 180)")
         if not (isinstance(self.poisson, (int, float)) and 0 <= self.poisson <= 0.5):
             raise InputError(None, f"--poisson must lie in [0, 0.5] (got {self.poisson})")
         if self.film_model not in FILM_MODELS:

@@ -108,7 +108,46 @@ def _material_image(visual) -> np.ndarray | None:
     return np.ascontiguousarray(np.asarray(img.convert("RGB"), dtype=np.uint8))
 
 
-def _load_trimesh(path: Path):
+def _check_obj_materials(path: Path) -> None:
+    """An OBJ's material libraries and their diffuse textures must be there and
+    readable: trimesh drops a missing one with a log message, and the mold would
+    be simulated blank (the pattern printed white) without a word.
+
+    Only `mtllib` and `map_Kd` matter (the colour source); other maps are not
+    read. Raises InputError naming the missing or broken file and who named it.
+    """
+    import re
+
+    try:
+        text = path.read_bytes()
+    except OSError:
+        return  # _load_trimesh says why it cannot be read
+    for m in re.finditer(rb"^[ \t]*mtllib[ \t]+(.+?)[ \t]*\r?$", text, re.M):
+        name = m.group(1).decode("utf-8", "replace")
+        mtl = path.parent / name
+        if not mtl.is_file():
+            raise InputError(mtl, f"material library not found (mtllib of {path.name})")
+        try:
+            mtext = mtl.read_text(errors="replace")
+        except OSError as exc:
+            raise InputError(mtl, f"cannot read material library ({exc.strerror or exc})") from None
+        material = "?"
+        for line in mtext.splitlines():
+            parts = line.split()
+            if len(parts) >= 2 and parts[0] == "newmtl":
+                material = parts[1]
+            elif len(parts) >= 2 and parts[0] == "map_Kd":
+                rest = line.split(None, 1)[1].strip()
+                # options (-s 1 1 1, -clamp on, ...) come first; the file name is the rest, or its last word
+                tex = mtl.parent / rest
+                if not tex.is_file():
+                    tex = mtl.parent / parts[-1]
+                if not tex.exists():
+                    raise InputError(tex, f"texture file not found (map_Kd of material '{material}' in {mtl.name})")
+                _read_texture(tex)
+
+
+def _load_trimesh(path: Path, check_materials: bool = True):
     """trimesh.Trimesh from a file (scenes concatenated), or InputError."""
     import trimesh
 
@@ -127,6 +166,8 @@ def _load_trimesh(path: Path):
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise InputError(path, f"unsupported mesh format '{suffix}'; use one of {', '.join(MESH_SUFFIXES)}")
+    if suffix == ".obj" and check_materials:
+        _check_obj_materials(path)
     try:
         mesh = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises anything from IndexError to struct.error on garbage
@@ -324,7 +365,8 @@ def load_mold(
     # the texture override is checked first: a missing texture is the user's typo,
     # cheaper to report than anything about the mesh
     tex_override = _read_texture(texture) if texture is not None else None
-    mesh = _load_trimesh(path)
+    # (with a texture given, the file's own material is not used: no need for it to be there)
+    mesh = _load_trimesh(path, check_materials=tex_override is None)
     notes: list[str] = []
 
     raw_v = np.asarray(mesh.vertices, dtype=np.float64)

@@ -93,13 +93,14 @@ class MultiImmersionInputs:
             try:
                 d.append(parse_direction(v, where))
             except InputError as exc:
-                raise InputError(where, f"direction {n + 1}: {exc.problem}") from None
+                raise InputError(where, f"{'' if where else '--directions: '}direction {n + 1}: {exc.problem}") from None
         d = np.array(d)
         for i in range(len(d)):
             for j in range(i):
                 ang = math.degrees(math.acos(max(-1.0, min(1.0, float(d[i] @ d[j])))))
                 if ang < SAME_DIRECTION_DEG:
-                    raise InputError(where, f"direction {i + 1} repeats direction {j + 1} ({ang:.2g}° apart): "
+                    raise InputError(where, f"{'' if where else '--directions: '}direction {i + 1} repeats direction "
+                                     f"{j + 1} ({ang:.2g}° apart): "
                                      "each dip needs its own direction")
         return d
 

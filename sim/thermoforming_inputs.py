@@ -117,6 +117,9 @@ class ThermoformInputs:
             raise InputError(None, f"--pressure must be >= 0 Pa (got {p})")
         if self.pressure_steps < 1 or self.hold_steps < 0 or self.newton_max_iterations < 1:
             raise InputError(None, "--pressure-steps and --newton-iterations must be >= 1, --hold-steps >= 0")
+        for name, value in (("--clamp-start", self.clamp_start_mm), ("--clamp-end", self.clamp_end_mm)):
+            if value is not None and not math.isfinite(value):
+                raise InputError(None, f"{name} must be a finite height in mm (got {value})")
         if self.linear_solver not in ("ldlt", "cg", "cg_ic"):
             raise InputError(None, f"--linear-solver must be ldlt, cg or cg_ic (got {self.linear_solver})")
         if not (10 <= self.dpi <= 2400):
@@ -129,8 +132,13 @@ class ThermoformInputs:
             raise InputError(None, "--vents and --no-vents exclude each other")
         if not (self.pocket_threshold_mm3 >= 0 and math.isfinite(self.pocket_threshold_mm3)):
             raise InputError(None, f"--pocket-threshold must be a finite volume >= 0 mm³ (got {self.pocket_threshold_mm3})")
-        if not (0 < self.vent_surface_diameter_mm <= self.vent_channel_diameter_mm and self.vent_surface_depth_mm > 0):
-            raise InputError(None, "vent sizes: need 0 < surface diameter <= channel diameter and a depth > 0")
+        for name, value in (("--vent-diameter", self.vent_surface_diameter_mm), ("--vent-depth", self.vent_surface_depth_mm),
+                            ("--vent-channel", self.vent_channel_diameter_mm)):
+            if not (value > 0 and math.isfinite(value)):
+                raise InputError(None, f"{name} must be a positive number of mm (got {value})")
+        if not (self.vent_surface_diameter_mm <= self.vent_channel_diameter_mm):
+            raise InputError(None, f"vent sizes: --vent-diameter {self.vent_surface_diameter_mm:g} mm must not exceed "
+                                   f"--vent-channel {self.vent_channel_diameter_mm:g} mm")
         if not (1 <= self.max_print_passes <= 16):
             raise InputError(None, f"--max-passes must be between 1 and 16 (got {self.max_print_passes})")
         if self.max_substep_depth < 0:

@@ -1,0 +1,523 @@
+"""The house rule on bad input, checked across every simulating command.
+
+Bad input (broken, open or non-manifold meshes, NaN, wrong units, missing or
+broken textures, unreadable files, devices that are not there, options out of
+range) must give exit code 2 and exactly ONE line on stderr, starting
+`fabsim: error: ` (`fabsim gui: error: ` for the GUI), naming the file (or the
+option) at fault; no traceback, and nothing written: no --out DIR, no temporary
+sibling of it, an existing DIR left as it was.
+
+Each case must fail before any simulation: the other inputs are the smallest
+valid ones (a 20 mm cube, an 8x8 texture, one grid node), so a case that is
+not caught runs a simulation and fails the test on its exit code.
+
+The commands run in this process through `fabsim.sim.cli.main(argv)` with the
+file descriptors captured (native output would show up too); `fabsim gui`
+runs as a child process (it may start its own Xvfb and leave by os._exit).
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ERROR_LINE = re.compile(r"^fabsim( gui)?: error: \S")
+
+# --------------------------------------------------------------------------- input files
+# OBJ text written by hand: independent of the loader, and each fault is exactly
+# the one named.
+
+_CUBE_V = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
+# outward, counter-clockwise seen from outside
+_CUBE_F = [(0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),
+           (3, 7, 6), (3, 6, 2), (0, 4, 7), (0, 7, 3), (1, 2, 6), (1, 6, 5)]
+
+
+def _obj(path: Path, vertices, faces, header: str = "", uv: bool = False) -> Path:
+    lines = [header] if header else []
+    lines += [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices]
+    if uv:
+        lines += [f"vt {x % 1.0!r} {y % 1.0!r}" for x, y, _ in vertices]
+        lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in f) for f in faces]
+    else:
+        lines += ["f " + " ".join(str(i + 1) for i in f) for f in faces]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _cube_v(side: float):
+    return [(side * (x - 0.5), side * (y - 0.5), side * z) for x, y, z in _CUBE_V]
+
+
+def cube_obj(path: Path, side: float = 20.0) -> Path:
+    return _obj(path, _cube_v(side), _CUBE_F)
+
+
+def make_empty(d: Path) -> Path:
+    p = d / "empty.obj"
+    p.write_bytes(b"")
+    return p
+
+
+def make_garbage_stl(d: Path) -> Path:
+    p = d / "garbage.stl"
+    p.write_bytes(np.random.default_rng(1).integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    return p
+
+
+def make_garbage_obj(d: Path) -> Path:
+    p = d / "garbage.obj"
+    p.write_bytes(b"\x00\xff\xfe" + np.random.default_rng(2).integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    return p
+
+
+def make_garbage_ply(d: Path) -> Path:
+    p = d / "garbage.ply"
+    p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000\nproperty float x\n"
+                  b"end_header\n" + bytes(range(256)) * 4)
+    return p
+
+
+def make_nan(d: Path) -> Path:
+    v = _cube_v(20.0)
+    v[6] = (float("nan"), 10.0, 20.0)
+    return _obj(d / "nan.obj", v, _CUBE_F)
+
+
+def make_inf(d: Path) -> Path:
+    v = _cube_v(20.0)
+    v[6] = (float("inf"), 10.0, 20.0)
+    return _obj(d / "inf.obj", v, _CUBE_F)
+
+
+def make_open(d: Path) -> Path:
+    """The cube without its top: a hole that is not an open base on the bed."""
+    return _obj(d / "open_top.obj", _cube_v(20.0), [f for f in _CUBE_F if f not in ((4, 5, 6), (4, 6, 7))])
+
+
+def make_nonmanifold(d: Path) -> Path:
+    """The cube with a fin: a third face on the edge 4-5."""
+    v = _cube_v(20.0) + [(0.0, -20.0, 30.0)]
+    return _obj(d / "nonmanifold.obj", v, _CUBE_F + [(4, 5, 8)])
+
+
+def make_degenerate(d: Path) -> Path:
+    """Zero-area faces only: collinear corners and repeated corners."""
+    v = [(0, 0, 0), (10, 0, 0), (20, 0, 0), (0, 10, 5)]
+    return _obj(d / "degenerate.obj", v, [(0, 1, 2), (0, 0, 3), (3, 3, 3), (1, 2, 0)])
+
+
+def make_duplicate(d: Path) -> Path:
+    """Every face of the cube twice: four faces on every edge."""
+    return _obj(d / "duplicate.obj", _cube_v(20.0), _CUBE_F + _CUBE_F)
+
+
+def make_huge(d: Path) -> Path:
+    """A 20 mm cube written in micrometres (read as mm): 1000x too large for the work area."""
+    return cube_obj(d / "huge.obj", side=20000.0)
+
+
+def make_dir(d: Path) -> Path:
+    p = d / "folder.obj"
+    p.mkdir()
+    return p
+
+
+def make_unreadable(d: Path) -> Path:
+    p = cube_obj(d / "unreadable.obj")
+    p.chmod(0)
+    return p
+
+
+def make_missing(d: Path) -> Path:
+    return d / "no_such_model.obj"
+
+
+def make_mtl_missing_texture(d: Path) -> Path:
+    """An OBJ with UVs whose material names a texture file that is not there."""
+    (d / "painted.mtl").write_text("newmtl paint\nKd 1 1 1\nmap_Kd painted_texture.png\n")
+    return _obj(d / "painted.obj", _cube_v(20.0), _CUBE_F, header="mtllib painted.mtl\nusemtl paint", uv=True)
+
+
+def make_mtl_missing(d: Path) -> Path:
+    """An OBJ naming a material library that is not there."""
+    return _obj(d / "unpainted.obj", _cube_v(20.0), _CUBE_F, header="mtllib unpainted.mtl\nusemtl paint", uv=True)
+
+
+def make_mtl_texture_not_image(d: Path) -> Path:
+    """An OBJ whose material's texture is a text file."""
+    (d / "scribbled_texture.png").write_text("not an image\n")
+    (d / "scribbled.mtl").write_text("newmtl paint\nmap_Kd scribbled_texture.png\n")
+    return _obj(d / "scribbled.obj", _cube_v(20.0), _CUBE_F, header="mtllib scribbled.mtl\nusemtl paint", uv=True)
+
+
+BAD_MESHES = {
+    "empty": make_empty, "garbage-stl": make_garbage_stl, "garbage-obj": make_garbage_obj,
+    "garbage-ply": make_garbage_ply, "nan": make_nan, "inf": make_inf, "open": make_open,
+    "non-manifold": make_nonmanifold, "degenerate-only": make_degenerate, "duplicate-faces": make_duplicate,
+    "huge-units": make_huge, "directory": make_dir, "unreadable": make_unreadable, "missing": make_missing,
+    "mtl-missing-texture": make_mtl_missing_texture, "mtl-missing": make_mtl_missing,
+    "mtl-texture-not-image": make_mtl_texture_not_image,
+}
+# the file the error must name, when it is not the model itself
+NAMED_FILE = {"mtl-missing-texture": "painted_texture.png", "mtl-missing": "unpainted.mtl",
+              "mtl-texture-not-image": "scribbled_texture.png"}
+# what must name the problem besides the file (a word of it; lower case)
+MESH_PROBLEM = {
+    "empty": "empty", "nan": "nan", "inf": "infinite", "open": "not closed", "non-manifold": "non-manifold",
+    "degenerate-only": "degenerate", "huge-units": "larger than", "directory": "not a file",
+    "unreadable": "cannot read", "missing": "not found", "mtl-missing-texture": "not found",
+    "mtl-missing": "not found", "mtl-texture-not-image": "cannot read",
+}
+
+
+def good_texture(d: Path) -> Path:
+    from PIL import Image
+
+    p = d / "tex.png"
+    Image.fromarray(np.full((8, 8, 3), 200, np.uint8)).save(p)
+    return p
+
+
+def bad_textures(d: Path) -> dict:
+    text = d / "notes.png"
+    text.write_text("this is not an image\n")
+    trunc = d / "truncated.png"
+    good = good_texture(d).read_bytes()
+    trunc.write_bytes(good[: len(good) // 2])
+    folder = d / "texdir.png"
+    folder.mkdir()
+    return {"missing-texture": d / "no_such_texture.png", "text-as-png": text, "truncated-png": trunc,
+            "texture-directory": folder}
+
+
+def grid_node_csv(d: Path) -> Path:
+    p = d / "nodes.csv"
+    p.write_text("u_mm,v_mm,x_mm,y_mm,z_mm\n0,0,0,0,20\n")
+    return p
+
+
+def inflation_csv(d: Path) -> Path:
+    p = d / "inflation.csv"
+    p.write_text("pressure_pa,apex_height_mm\n50,4\n100,9\n")
+    return p
+
+
+# --------------------------------------------------------------------------- commands
+
+# every simulating command with the smallest valid options around the model
+def _argv(command: str, model: Path, out: Path, d: Path) -> list[str]:
+    m, o = str(model), str(out)
+    if command == "thermoform":
+        return ["thermoform", m, "--out", o, "--max-area", "8", "--dpi", "10", "--no-preview", "--quiet"]
+    if command == "hydrograph":
+        return ["hydrograph", m, "--out", o, "--dpi", "20", "--no-preview"]
+    if command == "hydrograph-directions":
+        return ["hydrograph", m, "--out", o, "--dpi", "20", "--no-preview", "--directions", "0,0,-1;1,0,-1"]
+    if command == "hydrograph-auto":
+        return ["hydrograph", m, "--out", o, "--dpi", "20", "--no-preview", "--auto-directions", "2",
+                "--auto-candidates", "2"]
+    if command == "droplets":
+        return ["droplets", "drop-on-model", "--model", m, "--out", o, "--frames", "1", "--drops", "1"]
+    if command == "fit-material":
+        return ["fit-material", str(grid_node_csv(d)), "--mold", m, "--out", o, "--grid", "1", "--refine", "0",
+                "--workers", "1", "--max-area", "50"]
+    raise AssertionError(command)
+
+
+MESH_COMMANDS = ["thermoform", "hydrograph", "hydrograph-directions", "hydrograph-auto", "droplets", "fit-material"]
+TEXTURE_COMMANDS = ["thermoform", "hydrograph", "hydrograph-directions"]
+
+
+def run_cli(argv: list[str], capfd) -> tuple[int, str]:
+    from fabsim.sim.cli import main
+
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse leaves this way
+        rc = exc.code if isinstance(exc.code, int) else 2
+    out, err = capfd.readouterr()
+    return rc, err
+
+
+def check_one_error_line(rc: int, err: str, names: list[str], problem: str | None = None) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert "Traceback" not in err, err
+    assert rc == 2, f"exit code {rc}, stderr:\n{err}"
+    assert len(lines) == 1, f"expected one line on stderr, got {len(lines)}:\n{err}"
+    line = lines[0]
+    assert ERROR_LINE.match(line), line
+    assert any(n in line for n in names), f"{line!r} names none of {names}"
+    if problem is not None:
+        assert problem in line.lower(), f"{line!r} does not say '{problem}'"
+    return line
+
+
+def listing(d: Path) -> set:
+    return {str(p.relative_to(d)) for p in d.rglob("*")}
+
+
+class SimulationStarted(BaseException):
+    """Raised by the progress printer: the run went past loading its inputs."""
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch):
+    """A folder of its own as the working directory: whatever a run writes to a
+    relative default path shows up in its listing."""
+    d = tmp_path / "w"
+    d.mkdir()
+    monkeypatch.chdir(d)
+    from fabsim import _core
+    from fabsim.sim import cli
+
+    _core.set_num_threads(1)
+
+    def started(self, fraction, message):
+        # the printer shows nothing before the inputs are loaded; anything after
+        # that means the bad input was not caught up front
+        if fraction > 0.0:
+            raise SimulationStarted(f"the run started ({fraction:.0%}: {message}) before rejecting the input")
+
+    monkeypatch.setattr(cli.ProgressPrinter, "__call__", started)
+    return d
+
+
+def _skip_unreadable_as_root(kind: str) -> None:
+    if kind == "unreadable" and hasattr(os, "geteuid") and os.geteuid() == 0:
+        pytest.skip("running as root: permissions do not stop root from reading the file")
+
+
+def _checked_run(argv, capfd, d: Path, out: Path, names, problem=None, existing: bool = False) -> str:
+    if existing:
+        out.mkdir()
+        (out / "keep.txt").write_text("an earlier result\n")
+    before = listing(d)
+    rc, err = run_cli(argv, capfd)
+    line = check_one_error_line(rc, err, names, problem)
+    assert listing(d) == before, f"files written: {sorted(listing(d) - before)} (removed {sorted(before - listing(d))})"
+    if existing:
+        assert (out / "keep.txt").read_text() == "an earlier result\n"
+    return line
+
+
+# --------------------------------------------------------------------------- mesh matrix
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_MESHES))
+@pytest.mark.parametrize("command", MESH_COMMANDS)
+def test_bad_mesh(command, kind, workdir, capfd):
+    _skip_unreadable_as_root(kind)
+    model = BAD_MESHES[kind](workdir)
+    out = workdir / "out"
+    argv = _argv(command, model, out, workdir)
+    problem = MESH_PROBLEM.get(kind)
+    if kind == "huge-units" and command.startswith("hydrograph"):
+        problem = None  # larger than the film, or the motor's travel: either names the file
+    names = [NAMED_FILE.get(kind, model.name)]
+    _checked_run(argv, capfd, workdir, out, names, problem)
+
+
+@pytest.mark.parametrize("kind", ["nan", "open", "empty"])
+def test_bad_mesh_leaves_existing_out_alone(kind, workdir, capfd):
+    model = BAD_MESHES[kind](workdir)
+    out = workdir / "out"
+    _checked_run(_argv("thermoform", model, out, workdir), capfd, workdir, out, [model.name], existing=True)
+
+
+def test_open_base_is_no_error_for_thermoform(workdir):
+    """The one hole that is not an error: an open base on the bed (scans) is capped."""
+    from fabsim.sim.mold_io import load_mold
+
+    p = _obj(workdir / "open_base.obj", _cube_v(20.0), [f for f in _CUBE_F if f not in ((0, 2, 1), (0, 3, 2))])
+    m = load_mold(p)
+    assert m.open_base_loops == 1
+
+
+def test_mtl_texture_present_is_used(workdir):
+    """The counterpart of the missing-texture case: with the file there, the
+    material's texture is the colour source."""
+    from fabsim.sim.mold_io import load_mold
+
+    p = make_mtl_missing_texture(workdir)
+    good_texture(workdir).rename(workdir / "painted_texture.png")
+    m = load_mold(p)
+    assert m.colour_source == "uv-texture" and m.texture.shape == (8, 8, 3)
+
+
+# --------------------------------------------------------------------------- texture matrix
+
+TEXTURE_KINDS = ["missing-texture", "text-as-png", "truncated-png", "texture-directory"]
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+@pytest.mark.parametrize("command", TEXTURE_COMMANDS)
+def test_bad_texture(command, kind, workdir, capfd):
+    model = cube_obj(workdir / "cube.obj")
+    tex = bad_textures(workdir)[kind]
+    out = workdir / "out"
+    argv = _argv(command, model, out, workdir) + ["--texture", str(tex)]
+    _checked_run(argv, capfd, workdir, out, [tex.name], "not found" if kind == "missing-texture" else None)
+
+
+# --------------------------------------------------------------------------- option matrix
+
+NAN, INF = "nan", "inf"
+OPTION_CASES = {
+    "thermoform": [
+        ("--max-area", "-1"), ("--max-area", NAN), ("--max-area", "0"), ("--thickness", "0"),
+        ("--thickness", INF), ("--sdf-voxel", INF), ("--sdf-voxel", "-2"), ("--dpi", "0"), ("--dpi", "-300"),
+        ("--scale", "-1"), ("--scale", NAN), ("--scale", "0"), ("--work-area", NAN), ("--work-area", "0"),
+        ("--friction", "-1"), ("--friction", NAN), ("--youngs-modulus", INF), ("--youngs-modulus", "0"),
+        ("--poisson", NAN), ("--poisson", "0.7"), ("--pressure", "-5"), ("--pressure", NAN),
+        ("--pressure-steps", "0"), ("--hold-steps", "-1"), ("--newton-iterations", "0"), ("--load-step", "0"),
+        ("--load-step", NAN), ("--hardening", "-1"), ("--hardening", INF), ("--yield-stress", "-1"),
+        ("--yield-stress", NAN), ("--contact-stiffness", "0"), ("--rotate", "nan,0,0"), ("--offset", "inf,0"),
+        ("--pocket-threshold", "-1"), ("--pocket-threshold", NAN), ("--vent-diameter", "0"),
+        ("--vent-diameter", NAN), ("--vent-depth", "-3"), ("--vent-channel", INF), ("--max-passes", "0"),
+        ("--clamp-start", NAN), ("--clamp-start", INF), ("--clamp-end", NAN), ("--sheet-size", NAN),
+        ("--threads", "0"), ("--threads", "-2"),
+    ],
+    "hydrograph": [
+        ("--dip-speed", "-1"), ("--dip-speed", NAN), ("--dip-speed", "0"), ("--dip-speed", INF), ("--dpi", "0"),
+        ("--thickness", "0"), ("--thickness", NAN), ("--depth-step", INF), ("--depth-step", "0"),
+        ("--contour-edge", "0"), ("--contour-edge", NAN), ("--scale", "0"), ("--scale", NAN),
+        ("--track-spacing", NAN), ("--track-spacing", "-1"), ("--theta-max", "200"), ("--theta-max", NAN),
+        ("--max-area", "0"), ("--max-area", INF), ("--travel", "0"), ("--travel", NAN), ("--density", "-1"),
+        ("--density", NAN), ("--youngs-modulus", "0"), ("--youngs-modulus", NAN), ("--poisson", NAN),
+        ("--stokes-stretch-limit", NAN), ("--stokes-stretch-limit", "-1"), ("--pose", "nan,0,0,0,0,0"),
+        ("--film-size", "0x0"), ("--film-size", "nanx200"), ("--film-frame", "circle:-5"),
+        ("--film-frame", "circle:nan"), ("--threads", "0"),
+    ],
+    "hydrograph-directions": [
+        ("--seam-width", "-1"), ("--seam-width", NAN), ("--seam-width", "0"), ("--seam-width", INF),
+        ("--directions", "0,0,0"), ("--directions", "nan,0,-1"), ("--directions", "0,0,-1;0,0,-1"),
+        ("--dip-speed", NAN), ("--dpi", "0"), ("--scale", "0"),
+    ],
+    "hydrograph-auto": [
+        ("--auto-directions", "0"), ("--auto-directions", "-1"), ("--auto-directions", NAN),
+        ("--auto-directions", "1.5"), ("--auto-candidates", "0"), ("--auto-refine", "-1"), ("--scale", "0"),
+        ("--dip-speed", NAN),
+    ],
+    "droplets": [
+        ("--dt", "0"), ("--dt", NAN), ("--dt", "-1e-3"), ("--radius", "-1"), ("--radius", NAN),
+        ("--frames", "-1"), ("--frames", "0"), ("--edge-length", INF), ("--edge-length", "0"), ("--scale", "0"),
+        ("--scale", NAN), ("--drops", "0"), ("--contact-angle", "200"), ("--contact-angle", NAN),
+        ("--viscosity", NAN), ("--viscosity", "-1"), ("--surface-tension", "0"), ("--gravity", NAN),
+        ("--damping", NAN), ("--friction", NAN), ("--steps-per-frame", "0"), ("--patch-weight", NAN),
+        ("--relaxation", "-1"), ("--relaxation", NAN), ("--receding-angle", NAN), ("--contact-gain", NAN),
+        ("--threads", "0"),
+    ],
+    "fit-material": [
+        ("--max-area", "0"), ("--max-area", NAN), ("--grid", "0"), ("--workers", "0"), ("--pressure-steps", "0"),
+        ("--sigma0-range", "0,10"), ("--hardening-range", "nan,10"), ("--thickness", NAN), ("--thickness", "0"),
+        ("--youngs-modulus", "0"), ("--poisson", NAN), ("--pressure", "-1"), ("--pressure", NAN),
+        ("--friction", "-1"), ("--sdf-voxel", "0"), ("--scale", "0"), ("--work-area", NAN),
+        ("--hold-steps", "-1"), ("--refine", "-1"), ("--youngs-steps", "0"), ("--rotate", "0,nan,0"),
+    ],
+}
+OPTION_PARAMS = [pytest.param(c, o, v, id=f"{c}{o}={v}") for c, cases in OPTION_CASES.items() for o, v in cases]
+
+
+def _with_option(argv: list[str], opt: str, value: str) -> list[str]:
+    argv = list(argv)
+    if opt in argv:
+        i = argv.index(opt)
+        argv[i + 1] = value
+        return argv
+    return argv + [f"{opt}={value}"]
+
+
+@pytest.mark.parametrize("command,opt,value", OPTION_PARAMS)
+def test_bad_option(command, opt, value, workdir, capfd):
+    model = cube_obj(workdir / "cube.obj")
+    out = workdir / "out"
+    argv = _with_option(_argv(command, model, out, workdir), opt, value)
+    _checked_run(argv, capfd, workdir, out, [opt])
+
+
+@pytest.mark.parametrize("opt,value", [("--max-area", "0"), ("--pressure-steps", "0"), ("--thickness", NAN)])
+def test_bad_option_free_inflation_fit(opt, value, workdir, capfd):
+    out = workdir / "out"
+    argv = ["fit-material", str(inflation_csv(workdir)), "--out", str(out), "--grid", "1", "--refine", "0",
+            "--workers", "1", f"{opt}={value}"]
+    _checked_run(argv, capfd, workdir, out, [opt])
+
+
+@pytest.mark.parametrize("opt,value", [("--max-area", "0"), ("--pressure", NAN), ("--sheet-size", "-110"),
+                                       ("--yield-stress", NAN), ("--pressure-steps", "0")])
+def test_bad_option_no_mold(opt, value, workdir, capfd):
+    out = workdir / "out"
+    argv = ["thermoform", "--no-mold", "--sheet-shape", "circle", "--out", str(out), "--quiet", f"{opt}={value}"]
+    _checked_run(argv, capfd, workdir, out, [opt])
+
+
+# --------------------------------------------------------------------------- the other commands
+
+
+@pytest.mark.parametrize("value", ["bogus", "thermoforming", ""])
+def test_bench_bad_pipeline(value, workdir, capfd):
+    out = workdir / "out"
+    _checked_run(["bench", "--quick", "--pipeline", value, "--out", str(out)], capfd, workdir, out, ["--pipeline"])
+
+
+@pytest.mark.parametrize("sub", [["status"], ["dip", "--depth", "10"], ["thermoform", "--former-port", "/dev/fabsim-no-former"]])
+def test_device_port_that_does_not_exist(sub, workdir, capfd):
+    port = "/dev/fabsim-no-such-port"
+    argv = ["device", *sub, "--port", port, "--timeout", "0.5"]
+    _checked_run(argv, capfd, workdir, workdir / "out", [port, "/dev/fabsim-no-former"])
+
+
+def test_device_port_that_is_not_a_serial_device(workdir, capfd):
+    port = workdir / "plain_file"
+    port.write_text("")
+    _checked_run(["device", "status", "--port", str(port), "--timeout", "0.5"], capfd, workdir,
+                 workdir / "out", [port.name])
+
+
+@pytest.mark.parametrize("opt,value", [("--timeout", "-1"), ("--timeout", NAN), ("--baud", "0"),
+                                       ("--time-scale", "0"), ("--time-scale", NAN)])
+def test_device_bad_connection_option(opt, value, workdir, capfd):
+    _checked_run(["device", "status", "--emulate", f"{opt}={value}"], capfd, workdir, workdir / "out", [opt])
+
+
+@pytest.mark.parametrize("opt,value", [("--speed", "-5"), ("--speed", NAN), ("--depth", INF), ("--hold", "-1")])
+def test_device_dip_bad_option(opt, value, workdir, capfd):
+    argv = ["device", "dip", "--emulate", "--depth", "10", f"{opt}={value}"]
+    _checked_run(argv, capfd, workdir, workdir / "out", [opt])
+
+
+def _gui_projects(d: Path) -> dict:
+    garbage = d / "garbage.fabsim"
+    garbage.write_bytes(np.random.default_rng(3).integers(0, 256, 2000, dtype=np.uint8).tobytes())
+    empty = d / "empty.fabsim"
+    empty.write_bytes(b"")
+    folder = d / "folder.fabsim"
+    folder.mkdir()
+    return {"missing": d / "no_such.fabsim", "garbage": garbage, "empty": empty, "directory": folder}
+
+
+@pytest.mark.parametrize("kind", ["missing", "garbage", "empty", "directory"])
+def test_gui_screenshot_bad_project(kind, tmp_path):
+    from fabsim.app.xvfb import xvfb_available
+
+    if not (os.environ.get("DISPLAY") or xvfb_available()):
+        pytest.skip("no X display and no Xvfb for `fabsim gui --screenshot`")
+    d = tmp_path / "w"
+    d.mkdir()
+    project = _gui_projects(d)[kind]
+    shot = d / "shot.png"
+    before = listing(d)
+    env = dict(os.environ, FABSIM_GUI_STATE_DIR=str(tmp_path / "state"), FABSIM_GUI_NO_CONFIRM="1")
+    env.pop("QT_QPA_PLATFORM", None)
+    r = subprocess.run([str(Path(sys.executable).parent / "fabsim"), "gui", "--screenshot", str(shot), str(project)],
+                       cwd=d, env=env, capture_output=True, text=True, timeout=120)
+    # Qt may print its own chatter; the error line is fabsim's one line
+    check_one_error_line(r.returncode, r.stderr, [project.name])
+    assert listing(d) == before, sorted(listing(d) - before)
