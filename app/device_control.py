@@ -15,14 +15,17 @@ snapshot = {"state": "disconnected" | "connecting" | "ready" | "busy" | "lost",
             "homed": bool, "busy": action name or None, "job_step": str or None,
             "stage": {"state", "z_mm", "feed_mm_min", "alarm"} or None,
             "bath": {"T", "SP", "HEAT", "EN", "VAC", "TIMER", "FAULT"} or None,
-            "ports": {"stage": ..., "bath": ...}, "emulated": bool,
+            "former": the vacuum former's controller, the same fields, or None,
+            "ports": {"stage": ..., "bath": ..., "former": ...}, "emulated": bool,
             "allowed": {action: bool}}
 
 The guided workflow (`allowed`): connect only when disconnected (or after a
 loss); home when the stage is Idle or in Alarm; jog and dip only after homing
 in this session with the stage Idle (a reset during motion, ALARM:3, clears
-`homed`); heat and vacuum with the controller connected; nothing while another
-action runs or after the port is lost. The emergency stop is always allowed.
+`homed`); heat and vacuum with the controller connected; the forming job with
+the former's controller connected (and, when a stage drives its clamp, after
+homing with the stage Idle); nothing while another action runs or after the
+port is lost. The emergency stop is always allowed.
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-ACTIONS = ("connect", "disconnect", "home", "jog", "dip", "heat", "vacuum", "estop")
+ACTIONS = ("connect", "disconnect", "home", "jog", "dip", "heat", "vacuum", "form", "estop")
 POLL_S = 0.1             # wall seconds between stage status polls
 BATH_EVERY = 5           # bath status every this many polls (also feeds its watchdog)
 MAX_MISSED_POLLS = 3     # consecutive unanswered polls before the device counts as gone
@@ -47,8 +50,9 @@ class DeviceController:
         self.clock = None
         self.stage = None
         self.bath = None
-        self.emulators: dict = {}         # 'stage' / 'bath' -> emulator (emulated sessions)
-        self.ports = {"stage": None, "bath": None}
+        self.former = None                # the vacuum former's controller (same protocol, ROLE=FORMER)
+        self.emulators: dict = {}         # 'stage' / 'bath' / 'former' -> emulator (emulated sessions)
+        self.ports = {"stage": None, "bath": None, "former": None}
         self.state = "disconnected"
         self.homed = False
         self.busy: str | None = None
@@ -57,6 +61,7 @@ class DeviceController:
         self.lost_why: str | None = None
         self.stage_status = None          # last GrblStatus
         self.bath_status: dict | None = None
+        self.former_status: dict | None = None
         self._lock = threading.RLock()
         self._action: threading.Thread | None = None
         self._poller: threading.Thread | None = None
@@ -82,6 +87,7 @@ class DeviceController:
             "dip": live and self.homed and idle,
             "heat": live and self.bath is not None,
             "vacuum": live and self.bath is not None,
+            "form": live and self.former is not None and (self.stage is None or (self.homed and idle)),
             "estop": True,
         }
 
@@ -94,6 +100,7 @@ class DeviceController:
         return {"state": self.state, "homed": self.homed, "busy": self.busy,
                 "job_step": None if self.job is None else self.job.step,
                 "stage": stage, "bath": None if self.bath is None else self.bath_status,
+                "former": None if self.former is None else self.former_status,
                 "ports": dict(self.ports), "emulated": self.emulated(), "allowed": self.allowed()}
 
     def _emit(self) -> None:
@@ -158,15 +165,17 @@ class DeviceController:
         return True
 
     def connect(self, stage_port: str | None = None, bath_port: str | None = None, emulate: bool = False,
-                time_scale: float | None = None, timeout_s: float = 2.0) -> bool:
-        """Open the stage (and the controller when a port is given), or start the
-        emulators on pseudo-terminals and open those (emulate=True)."""
+                time_scale: float | None = None, timeout_s: float = 2.0, former_port: str | None = None) -> bool:
+        """Open the stage, the bath controller and the former's controller (those with
+        a port), or start the three emulators on pseudo-terminals and open those
+        (emulate=True)."""
         from fabsim.devices.common import SimClock
 
         scale = float(time_scale if time_scale is not None else (20.0 if emulate else 1.0))
         stage_port = (stage_port or "").strip() or None
         bath_port = (bath_port or "").strip() or None
-        if not emulate and not stage_port and not bath_port:
+        former_port = (former_port or "").strip() or None
+        if not emulate and not stage_port and not bath_port and not former_port:
             self._say("error", "connect: give the stage's port (and the bath/vacuum controller's), or Emulate")
             return False
 
@@ -180,12 +189,13 @@ class DeviceController:
             self.state, self.lost_why, self.homed = "connecting", None, False
             self._emit()
             self.clock = SimClock(scale)
-            sport, bport = stage_port, bath_port
+            sport, bport, fport = stage_port, bath_port, former_port
             try:
                 if emulate:
                     self.emulators["stage"] = GrblEmulator(clock=self.clock).start()
                     self.emulators["bath"] = BathEmulator(clock=self.clock, t_initial=30.0, set_point=30.0).start()
-                    sport, bport = self.emulators["stage"].port, self.emulators["bath"].port
+                    self.emulators["former"] = BathEmulator(clock=self.clock, role="FORMER").start()
+                    sport, bport, fport = (self.emulators[k].port for k in ("stage", "bath", "former"))
                 said = []
                 if sport:
                     st = GrblStage(sport, timeout_s=timeout_s, clock=self.clock, on_event=self._device_event)
@@ -197,11 +207,16 @@ class DeviceController:
                     self.bath = b
                     said.append(f"{b.connect()} ({b.role}) on {bport}")
                     self.bath_status = b.status()
+                if fport:
+                    fc = BathController(fport, timeout_s=timeout_s, clock=self.clock, on_event=self._device_event)
+                    self.former = fc
+                    said.append(f"{fc.connect()} ({fc.role}) on {fport}")
+                    self.former_status = fc.status()
             except BaseException:
                 self._teardown()
                 self.state = "disconnected"
                 raise
-            self.ports = {"stage": sport, "bath": bport}
+            self.ports = {"stage": sport, "bath": bport, "former": fport}
             self.state = "ready"
             self._start_poller()
             return ("connected to " + (" and ".join(said)) + (f" (emulated, time ×{scale:g})" if emulate else "")
@@ -223,7 +238,7 @@ class DeviceController:
         if self._poller is not None and self._poller is not threading.current_thread():
             self._poller.join(2.0)
         self._poller = None
-        for d in (self.stage, self.bath):
+        for d in (self.stage, self.bath, self.former):
             if d is not None:
                 try:
                     d.close()
@@ -234,10 +249,10 @@ class DeviceController:
                 e.stop()
             except Exception:
                 pass
-        self.stage = self.bath = None
+        self.stage = self.bath = self.former = None
         self.emulators = {}
-        self.stage_status = self.bath_status = None
-        self.ports = {"stage": None, "bath": None}
+        self.stage_status = self.bath_status = self.former_status = None
+        self.ports = {"stage": None, "bath": None, "former": None}
         self.homed = False
 
     def home(self) -> bool:
@@ -288,6 +303,38 @@ class DeviceController:
 
         return self._start("dip", go)
 
+    def form(self, log_path: str | Path, **params) -> bool:
+        """The thermoforming job (devices/jobs.ThermoformJob, thesis §4.5.3): heat the
+        sheet for the set time, lower the clamp (the stage, when connected), vacuum
+        on, cool, vacuum off. params: ThermoformParams fields (heat_s, heater_c,
+        cool_s, up_z_mm, work_z_mm, ...). The stage is homed already: no $H."""
+        from fabsim.devices.jobs import ThermoformJob, ThermoformParams
+
+        p = ThermoformParams(**params)
+        p.home = False
+        p.validate()  # InputError -> the caller shows it
+
+        def go():
+            job = ThermoformJob(p, log_path, self.clock, self.former, self.stage, stop=self._stop)
+            self.job = job
+            try:
+                r = job.run()
+            finally:
+                for d in (self.stage, self.former):
+                    if d is not None:
+                        d.on_event = self._device_event
+            self.last_job = r
+            if r.status == "done":
+                return f"forming done; log {r.log_path}"
+            if self._port_gone():
+                self._lost(r.message)
+                return None
+            self._say("warning" if r.status == "stopped" else "error",
+                      f"forming {r.status}: {r.message}; log {r.log_path}")
+            return None
+
+        return self._start("form", go)
+
     def heat(self, set_point_c: float, on: bool) -> bool:
         def go():
             self.bath.set_point(float(set_point_c))
@@ -330,13 +377,13 @@ class DeviceController:
                 acts += [f"stage: {a}" for a in st.stop_motion()]
                 if st.alarm is not None:
                     self.homed = False
-            b = self.bath
-            if b is not None:
-                acts += b.safe_off() if not b.port_lost else [
-                    "bath: port lost; the firmware watchdog switches heater and pump off"]
+            for name, b in (("bath", self.bath), ("former", self.former)):
+                if b is not None:
+                    acts += [f"{name}: {a}" for a in b.safe_off()] if not b.port_lost else [
+                        f"{name}: port lost; the firmware watchdog switches heater and pump off"]
             rec["actions"] += acts
             rec["done_wall"] = time.perf_counter()
-            if self.stage is None and self.bath is None:
+            if self.stage is None and self.bath is None and self.former is None:
                 self._say("warning", "EMERGENCY STOP: no device connected")
             else:
                 self._say("warning", "EMERGENCY STOP: " + "; ".join(rec["actions"])
@@ -374,9 +421,12 @@ class DeviceController:
                     self.stage_status = self.stage.query_status(timeout_s=min(0.5, self.stage.timeout_s))
                     if self.stage.alarm is not None and self.stage_status.state == "Alarm":
                         self.homed = False
-                if self.bath is not None and now >= next_bath:
+                if now >= next_bath and (self.bath is not None or self.former is not None):
                     next_bath = now + bath_every - 0.5 * tick
-                    self.bath_status = self.bath.status()
+                    if self.bath is not None:
+                        self.bath_status = self.bath.status()
+                    if self.former is not None:
+                        self.former_status = self.former.status()
                 self._missed = 0
             except DeviceError as exc:
                 if exc.kind == "port_lost" or self._port_gone():
@@ -390,7 +440,7 @@ class DeviceController:
                 self._emit()
 
     def _port_gone(self) -> bool:
-        return any(d is not None and d.port_lost for d in (self.stage, self.bath))
+        return any(d is not None and d.port_lost for d in (self.stage, self.bath, self.former))
 
     def _device_event(self, kind: str, data: dict) -> None:
         if kind == "alarm":
@@ -414,6 +464,8 @@ class DeviceController:
             gone.append(f"the stage ({self.ports['stage']}: {self.stage.port_lost})")
         if self.bath is not None and self.bath.port_lost:
             gone.append(f"the bath/vacuum controller ({self.ports['bath']}: {self.bath.port_lost})")
+        if self.former is not None and self.former.port_lost:
+            gone.append(f"the former's controller ({self.ports['former']}: {self.former.port_lost})")
         what = " and ".join(gone) or f"a device ({why})"
         self.lost_why = what
         self._say("error", f"Lost {what}. The device controls are off: check the cable and the power, then "

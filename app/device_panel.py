@@ -81,8 +81,11 @@ class DevicePanel(QWidget):
         self.stage_port.setPlaceholderText("/dev/ttyUSB0 (GRBL 1.1)")
         self.bath_port = QLineEdit()
         self.bath_port.setPlaceholderText("/dev/ttyACM0 (bath / vacuum controller)")
+        self.former_port = QLineEdit()
+        self.former_port.setPlaceholderText("/dev/ttyACM1 (vacuum former, optional)")
         f.addRow("Stage port", self.stage_port)
         f.addRow("Bath port", self.bath_port)
+        f.addRow("Former port", self.former_port)
         row = QHBoxLayout()
         self.connect_button = QPushButton("Connect")
         self.connect_button.clicked.connect(self.connect_ports)
@@ -101,9 +104,11 @@ class DevicePanel(QWidget):
         self.state_label = QLabel("disconnected")
         self.pos_label = QLabel("–")
         self.bath_label = QLabel("–")
+        self.former_label = QLabel("–")
         f.addRow("Session", self.state_label)
         f.addRow("Stage", self.pos_label)
         f.addRow("Bath", self.bath_label)
+        f.addRow("Former", self.former_label)
         self.guide = QLabel("")
         self.guide.setWordWrap(True)
         f.addRow(self.guide)
@@ -172,6 +177,21 @@ class DevicePanel(QWidget):
         f.addRow(row)
         lay.addWidget(g)
 
+        g = QGroupBox("Vacuum forming (the former's controller; the stage lowers the clamp)")
+        f = QFormLayout(g)
+        self.form_heat_s = _spin(1, 3600, 300, 10, 0, " s")
+        self.form_heater_c = _spin(0, 250, 150, 5, 0, " °C")
+        self.form_cool_s = _spin(0, 3600, 60, 10, 0, " s")
+        self.form_work_z = _spin(-400, 0, -120, 1, 1, " mm")
+        f.addRow("Heating time", self.form_heat_s)
+        f.addRow("Heater set-point", self.form_heater_c)
+        f.addRow("Cooling (vacuum on)", self.form_cool_s)
+        f.addRow("Clamp Z on the mold", self.form_work_z)
+        self.form_button = QPushButton("Form (heat, lower, vacuum, cool)")
+        self.form_button.clicked.connect(self.form)
+        f.addRow(self.form_button)
+        lay.addWidget(g)
+
         self.estop_button = QPushButton("EMERGENCY STOP")
         self.estop_button.setStyleSheet(ESTOP_STYLE)
         self.estop_button.clicked.connect(self.w.emergency_stop)
@@ -180,12 +200,14 @@ class DevicePanel(QWidget):
         self._buttons = {"connect": [self.connect_button, self.emulate_button],
                          "disconnect": [self.disconnect_button], "home": [self.home_button],
                          "jog": [self.jog_up, self.jog_down], "dip": [self.dip_button],
-                         "heat": [self.heat_on, self.heat_off], "vacuum": [self.vac_on, self.vac_off]}
+                         "heat": [self.heat_on, self.heat_off], "vacuum": [self.vac_on, self.vac_off],
+                         "form": [self.form_button]}
         self._show(self.snapshot)
 
     # ----------------------------------------------------------------- actions
     def connect_ports(self) -> bool:
-        return self.controller.connect(self.stage_port.text(), self.bath_port.text())
+        return self.controller.connect(self.stage_port.text(), self.bath_port.text(),
+                                       former_port=self.former_port.text())
 
     def emulate(self, time_scale: float | None = None) -> bool:
         return self.controller.connect(emulate=True, time_scale=time_scale or self.time_scale)
@@ -212,6 +234,17 @@ class DevicePanel(QWidget):
                                        hold_s=self.hold.value())
         except FabsimError as exc:
             self.w.show_message("Cannot dip", exc.one_line())
+            return False
+
+    def form(self) -> bool:
+        from fabsim.sim.errors import FabsimError
+
+        log = Path(self.w.run_root) / f"thermoform-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+        try:
+            return self.controller.form(log, heat_s=self.form_heat_s.value(), heater_c=self.form_heater_c.value(),
+                                        cool_s=self.form_cool_s.value(), work_z_mm=self.form_work_z.value())
+        except FabsimError as exc:
+            self.w.show_message("Cannot form", exc.one_line())
             return False
 
     def set_report(self, path) -> None:
@@ -242,19 +275,20 @@ class DevicePanel(QWidget):
             feed = "" if not s.get("feed_mm_min") else f", {s['feed_mm_min']:.0f} mm/min"
             alarm = f", ALARM:{s['alarm']}" if s.get("alarm") else ""
             self.pos_label.setText(f"{s.get('state')}: Z {z}{feed}{alarm}")
-        b = snap.get("bath")
-        if not b:
-            self.bath_label.setText("–")
-        else:
-            self.bath_label.setText(f"T {b.get('T', float('nan')):.2f} °C (set {b.get('SP', 0):.1f}), heater "
-                                    f"{'on' if b.get('EN') else 'off'}, vacuum {'on' if b.get('VAC') else 'off'}"
-                                    + (f", FAULT {b['FAULT']}" if b.get("FAULT", "NONE") != "NONE" else ""))
+        for label, b in ((self.bath_label, snap.get("bath")), (self.former_label, snap.get("former"))):
+            if not b:
+                label.setText("–")
+                continue
+            timer = f", timer {b['TIMER']:.0f} s" if b.get("TIMER") else ""
+            label.setText(f"T {b.get('T', float('nan')):.2f} °C (set {b.get('SP', 0):.1f}), heater "
+                          f"{'on' if b.get('EN') else 'off'}, vacuum {'on' if b.get('VAC') else 'off'}{timer}"
+                          + (f", FAULT {b['FAULT']}" if b.get("FAULT", "NONE") != "NONE" else ""))
         allowed = dict(snap["allowed"])
         allowed["dip"] = allowed.get("dip") and bool(self.report_edit.text().strip())  # the dip needs its report
         for k, buttons in self._buttons.items():
             for btn in buttons:
                 btn.setEnabled(bool(allowed.get(k)))
-        for wdg in (self.stage_port, self.bath_port):
+        for wdg in (self.stage_port, self.bath_port, self.former_port):
             wdg.setEnabled(bool(allowed.get("connect")))
         self.guide.setText(guide_text(snap))
 

@@ -59,7 +59,7 @@ def test_connect_by_port_home_jog_guided(qtbot, window):
         p.bath_port.setText(b.port)
         p.connect_button.click()
         _ready(qtbot, p)
-        assert p.snapshot["ports"] == {"stage": g.port, "bath": b.port}
+        assert p.snapshot["ports"] == {"stage": g.port, "bath": b.port, "former": None}
         # GRBL boots in Alarm ($22=1): home first; no jog or dip before homing
         qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("state") == "Alarm", timeout=5000)
         assert p.home_button.isEnabled() and not p.jog_down.isEnabled() and not p.dip_button.isEnabled()
@@ -254,4 +254,32 @@ def test_heater_stays_on_past_the_controller_watchdog(qtbot, window):
     qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=5000)
     qtbot.wait(1500)
     assert b.heat_enabled and "WATCHDOG" not in window.log_panel.toPlainText()
+    assert not window.messages, window.messages
+
+
+def test_forming_job_heats_lowers_and_vacuums(qtbot, window):
+    """The thermoforming job (devices/jobs.ThermoformJob) on the emulated former and
+    stage: heat for the set time, lower the clamp, vacuum on, cool, vacuum off."""
+    import json as _json
+
+    p = window.device_panel
+    assert p.emulate(time_scale=200.0)
+    _ready(qtbot, p)
+    g, f = p.controller.emulators["stage"], p.controller.emulators["former"]
+    assert p.snapshot["former"] is not None and "20.0" in p.former_label.text()
+    assert not p.form_button.isEnabled()   # the clamp's stage is not homed yet
+    _home(qtbot, p)
+    p.form_heat_s.setValue(300)
+    p.form_heater_c.setValue(150)
+    p.form_cool_s.setValue(60)
+    p.form_work_z.setValue(-120)
+    assert p.form_button.isEnabled()
+    p.form_button.click()
+    qtbot.waitUntil(lambda: p.snapshot["busy"] == "form", timeout=5000)
+    qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=30000)
+    r = p.controller.last_job
+    assert r is not None and r.ok, (r, window.messages)
+    steps = [x["step"] for x in map(_json.loads, open(r.log_path).read().splitlines()) if x["event"] == "step"]
+    assert steps == ["clamp up", "heat", "lower", "vacuum on", "cool", "vacuum off"]
+    assert [on for _, on in f.vac_log] == [True, False] and g.z == pytest.approx(-120.0, abs=1e-3)
     assert not window.messages, window.messages
