@@ -34,6 +34,25 @@ def cmyk_to_rgb(cmyk: np.ndarray) -> np.ndarray:
     return (1.0 - cmyk[..., :3]) * (1.0 - cmyk[..., 3:4])
 
 
+def open_cmyk_profile(icc_path: str | Path):
+    """The ICC output profile at `icc_path` (ImageCms profile), checked to be a
+    readable CMYK profile; InputError naming the file otherwise. Called before a
+    run starts, so a bad --icc stops it at once, not after the simulation."""
+    from PIL import ImageCms
+
+    p = Path(icc_path)
+    if not p.is_file():
+        raise InputError(p, "ICC profile not found" if not p.exists() else "ICC profile is not a file")
+    try:
+        prof = ImageCms.getOpenProfile(str(p))
+    except (ImageCms.PyCMSError, OSError, ValueError) as exc:
+        raise InputError(p, f"not a readable ICC profile ({exc})") from None
+    space = prof.profile.xcolor_space.strip()
+    if space != "CMYK":
+        raise InputError(p, f"ICC profile is for {space or 'an unknown colour space'}, a CMYK printer profile is needed")
+    return prof
+
+
 def rgb_to_cmyk_icc(rgb_uint8: np.ndarray, icc_path: str | Path) -> np.ndarray:
     """Colour-managed sRGB -> printer CMYK through an ICC output profile.
 
@@ -44,15 +63,7 @@ def rgb_to_cmyk_icc(rgb_uint8: np.ndarray, icc_path: str | Path) -> np.ndarray:
     from PIL import Image, ImageCms
 
     p = Path(icc_path)
-    if not p.is_file():
-        raise InputError(p, "ICC profile not found")
-    try:
-        prof = ImageCms.getOpenProfile(str(p))
-    except (ImageCms.PyCMSError, OSError, ValueError) as exc:
-        raise InputError(p, f"not a readable ICC profile ({exc})") from None
-    space = prof.profile.xcolor_space.strip()
-    if space != "CMYK":
-        raise InputError(p, f"ICC profile is for {space or 'an unknown colour space'}, a CMYK printer profile is needed")
+    prof = open_cmyk_profile(p)
     rgb = np.ascontiguousarray(np.asarray(rgb_uint8, dtype=np.uint8))
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"rgb_uint8 must be (H,W,3), got {rgb.shape}")

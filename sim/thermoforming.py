@@ -135,6 +135,10 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
     sdf = None
     progress(0.0, "loading inputs")
     with rep.stage("load"):
+        if inputs.icc_path:  # checked up front: the profile is only used after the simulation
+            from . import pattern_image
+
+            pattern_image.open_cmyk_profile(inputs.icc_path)
         if not inputs.no_mold:
             mold = mold_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
                                      units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,

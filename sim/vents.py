@@ -140,6 +140,8 @@ def read_vents_json(path: str | Path, mold, bvh) -> list[Vent]:
         text = path.read_text()
     except OSError as exc:
         raise InputError(path, f"cannot read the vents file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(path, f"not a UTF-8 text (JSON) vents file ({exc.reason} at byte {exc.start})") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

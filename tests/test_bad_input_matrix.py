@@ -521,3 +521,73 @@ def test_gui_screenshot_bad_project(kind, tmp_path):
     # Qt may print its own chatter; the error line is fabsim's one line
     check_one_error_line(r.returncode, r.stderr, [project.name])
     assert listing(d) == before, sorted(listing(d) - before)
+
+
+# --------------------------------------------------------------------------- side files (profiles, poses, vents, measurements, scans)
+
+
+def _side_files(d: Path) -> dict:
+    text = d / "words.txt"
+    text.write_text("not what was asked for\n")
+    garbage = d / "garbage.bin"
+    garbage.write_bytes(np.random.default_rng(4).integers(0, 256, 2000, dtype=np.uint8).tobytes())
+    empty = d / "empty.json"
+    empty.write_bytes(b"")
+    folder = d / "folder.json"
+    folder.mkdir()
+    return {"missing": d / "no_such_file.json", "text": text, "garbage": garbage, "empty": empty, "directory": folder}
+
+
+SIDE_FILE_OPTIONS = [
+    ("thermoform", "--icc"), ("thermoform", "--vents"), ("hydrograph", "--pose-file"),
+    ("hydrograph-directions", "--directions"),
+]
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "garbage", "empty", "directory"])
+@pytest.mark.parametrize("command,opt", SIDE_FILE_OPTIONS)
+def test_bad_side_file(command, opt, kind, workdir, capfd):
+    model = cube_obj(workdir / "cube.obj")
+    bad = _side_files(workdir)[kind]
+    out = workdir / "out"
+    argv = _argv(command, model, out, workdir)
+    if opt == "--directions":
+        argv = _with_option(argv, opt, str(bad))
+    else:
+        argv += [opt, str(bad)]
+    _checked_run(argv, capfd, workdir, out, [bad.name])
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "garbage", "empty", "directory"])
+def test_fit_material_bad_measurement(kind, workdir, capfd):
+    bad = _side_files(workdir)[kind]
+    out = workdir / "out"
+    argv = ["fit-material", str(bad), "--out", str(out), "--grid", "1", "--refine", "0", "--workers", "1"]
+    _checked_run(argv, capfd, workdir, out, [bad.name])
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "garbage", "empty", "directory"])
+def test_device_calibrate_bad_scan(kind, workdir, capfd):
+    bad = _side_files(workdir)[kind]
+    bad_ply = bad.with_suffix(".ply") if kind not in ("directory",) else bad
+    if bad.exists() and bad_ply != bad:
+        bad.rename(bad_ply)
+    model = cube_obj(workdir / "cube.obj")
+    out = workdir / "out"
+    argv = ["device", "calibrate", str(bad_ply), "--model", str(model), "--out", str(out), "--quiet"]
+    _checked_run(argv, capfd, workdir, out, [bad_ply.name])
+
+
+@pytest.mark.parametrize("kind", ["nan", "garbage-stl", "empty", "missing", "directory"])
+def test_device_calibrate_bad_model(kind, workdir, capfd):
+    model = BAD_MESHES[kind](workdir)
+    scan = workdir / "scan.xyz"
+    scan.write_text("".join(f"{x} {y} 0\n" for x in range(30) for y in range(30)))
+    out = workdir / "out"
+    argv = ["device", "calibrate", str(scan), "--model", str(model), "--out", str(out), "--quiet"]
+    _checked_run(argv, capfd, workdir, out, [model.name])
+
+
+def test_drop_on_model_without_model(workdir, capfd):
+    out = workdir / "out"
+    _checked_run(["droplets", "drop-on-model", "--out", str(out)], capfd, workdir, out, ["--model"])
