@@ -191,6 +191,7 @@ class DropsView:
             self._add(a)
         self.frame_times: list[float] = []    # wall time per shown frame (steps + draw) [s]
         self.step_times: list[float] = []     # wall time of the steps per frame [s]
+        self.volume_drift_max = 0.0           # |V - V_rest| / V_rest of all drops, largest after a frame
         self._last_frame_end = None
         self.drops_actor = self.rc.vtkActor()
         m = self.rc.vtkPolyDataMapper()
@@ -267,6 +268,10 @@ class DropsView:
                 raise SolverError(f"droplets view: non-finite vertex position at step {self.sim.steps}")
         dt = time.perf_counter() - t0
         self.step_times.append(dt)
+        m = self.sim.mesh
+        rest = float(sum(m.rest_volume))
+        if rest > 0 and self.sim.volume_mode != "none":
+            self.volume_drift_max = max(self.volume_drift_max, abs(float(sum(m.volumes())) / rest - 1.0))
         return self.snapshot(dt)
 
     def draw(self, snap: Snapshot) -> None:
@@ -319,7 +324,8 @@ class DropsView:
                    drops=m.n_drops, triangles=m.n_faces, mouse_picks=self.drags,
                    mesh_health_worst=dict(self.sim.health_worst), mesh_bad_steps=self.sim.health_bad_steps,
                    topology=dict(self.sim.topology),
-                   op_time_s={k: float(v) for k, v in self.sim.timings.items()})
+                   op_time_s={k: float(v) for k, v in self.sim.timings.items()},
+                   volume_relative_drift_max=self.volume_drift_max)
         if self.wiper is not None:
             out["wiper"] = self.wiper.stats()
         return out

@@ -111,7 +111,10 @@ def test_wiper_pushes_the_drops_on_its_path_out_of_its_swept_area(speed):
         assert np.min(np.linalg.norm(c[:, :2] - p[:2], axis=1)) < 0.1, (p, c)
     assert m.n_drops == len(OFF_PATH) + len(pushed)
     # volume kept (all drops together: the pushed ones merged), mesh sound after every step
-    assert abs(float(sum(m.volumes())) / v0 - 1.0) < 0.01
+    drift = abs(float(sum(m.volumes())) / v0 - 1.0)
+    print(f"\nwiper at {speed:g} mm/s: {w.drop_pushes} drop-steps pushed, {w.steps_bounded}/{w.steps} steps "
+          f"bounded, volume drift {drift:.2e}, {sim.health_bad_steps} steps with a fold")
+    assert drift < 0.01
     hw = sim.health_worst
     assert hw["non_manifold_edges"] == 0 and hw["inconsistent_edges"] == 0, hw
     assert hw["degenerate_faces"] == 0 and hw["non_finite_vertices"] == 0, hw

@@ -93,7 +93,7 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
     facts = dict(steps_per_s_with_rendering=steps_per_s, max_gap_s=stats["max_gap_s"],
                  max_gap_not_drawing_s=stats["max_gap_not_drawing_s"], max_render_s=stats["max_render_s"],
                  max_gap_build_s=stats["max_gap_build_s"], drops=m.n_drops, triangles=m.n_faces,
-                 drop_pushes=w.drop_pushes, wiper_steps_bounded=w.steps_bounded, steps=live.steps())
+                 drop_pushes=w.drop_pushes, volume_relative_drift_max=live.view.volume_drift_max, wiper_steps_bounded=w.steps_bounded, steps=live.steps())
     out = os.environ.get("FABSIM_DROPS_LIVE_FACTS")
     if out:
         with open(out, "w") as f:

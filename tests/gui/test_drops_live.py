@@ -95,4 +95,5 @@ def test_live_view_renders_and_the_mouse_drives_the_wiper(xvfb_display, tmp_path
     print(f"\nXvfb live view: {facts['steps_per_s_with_rendering']:.1f} steps/s with rendering, "
           f"UI thread largest gap {1e3 * facts['max_gap_s']:.0f} ms ({1e3 * facts['max_gap_not_drawing_s']:.0f} ms "
           f"not drawing; slowest render {1e3 * facts['max_render_s']:.0f} ms), {facts['drops']} drops, "
-          f"{facts['triangles']} triangles, wiper pushes {facts['drop_pushes']}")
+          f"{facts['triangles']} triangles, wiper pushes {facts['drop_pushes']}, volume drift max "
+          f"{facts['volume_relative_drift_max']:.1e}")
