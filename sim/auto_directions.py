@@ -32,8 +32,10 @@ reachable area (reachable = covered by at least one candidate), its worst
 stretch the largest best_S(f) over the faces it covers. The search
 
   1. requires coverage >= min(coverage_target, best coverage any n-subset
-     reaches) - coverage_slack  (coverage is a constraint: a set must not win
-     by leaving the hard faces bare), and
+     reaches) - coverage_slack, and at least the hand choice's coverage when
+     it has n directions (coverage is a constraint: a set must not win by
+     leaving the hard faces bare, nor cover less than the axis-aligned
+     choice), and
   2. among those minimises the worst stretch, then (ties) maximises coverage,
      then minimises the area-weighted mean stretch.
 
@@ -280,14 +282,15 @@ def _ranking_keys(sc: SubsetScores, c_req: float):
 def rank_subsets(stretch: np.ndarray, area: np.ndarray, n: int, *, covered: np.ndarray | None = None,
                  reachable: np.ndarray | None = None, allowed_rows: np.ndarray | None = None,
                  coverage_target: float = COVERAGE_TARGET, coverage_slack: float = COVERAGE_SLACK,
-                 exact_limit: int = EXACT_LIMIT) -> Ranking:
+                 coverage_floor: float = 0.0, exact_limit: int = EXACT_LIMIT) -> Ranking:
     """Rank the n-subsets of the candidates by the objective (module doc).
 
     stretch (C,F) σ1 per candidate and face (NaN/inf: not covered; or give
     `covered` (C,F) bool); area (F,) mm², 0 for faces that are not part of the
     segmented surface (capped bases); reachable (F,) bool, default: covered by
     some candidate; allowed_rows: only subsets of these candidates (the hand
-    choice). Exact enumeration when C(rows, n) <= exact_limit.
+    choice); coverage_floor: the requirement is at least this (the hand
+    choice's coverage). Exact enumeration when C(rows, n) <= exact_limit.
     """
     s_inf = _as_inf(stretch, covered)
     area = np.asarray(area, dtype=np.float64)
@@ -302,10 +305,10 @@ def rank_subsets(stretch: np.ndarray, area: np.ndarray, n: int, *, covered: np.n
         subsets = rows[_all_subsets(len(rows), n)]
         sc = score_subsets(s_inf, area, reachable, subsets)
         c_best = float(sc.coverage.max())
-        c_req = max(0.0, min(coverage_target, c_best) - coverage_slack)
+        c_req = max(0.0, min(coverage_target, c_best) - coverage_slack, min(coverage_floor, c_best))
     else:  # local search; its coverage requirement comes from the greedy max-coverage set
         c_best = _greedy_coverage(s_inf[rows], area, reachable, n)
-        c_req = max(0.0, min(coverage_target, c_best) - coverage_slack)
+        c_req = max(0.0, min(coverage_target, c_best) - coverage_slack, min(coverage_floor, c_best))
         sub = rows[_swap_search(s_inf[rows], area, reachable, n, c_req)]
         sc = score_subsets(s_inf, area, reachable, sub[None, :])
     order, feas = _ranking_keys(sc, c_req)
@@ -714,15 +717,6 @@ def select(S: np.ndarray, covered: np.ndarray, area: np.ndarray, n: int, *, hand
     reachable = np.isfinite(s_inf).any(axis=0)
     surface = area > 0
     kw = dict(reachable=reachable, coverage_target=coverage_target, coverage_slack=coverage_slack)
-    rk = rank_subsets(s_inf, area, n, **kw)
-    subset = [int(c) for c in rk.best]
-    stats = subset_stats(s_inf, area, reachable, subset)
-    region = stats.pop("_region")
-    order, order_info = dip_order(np.isfinite(s_inf[subset]), region, area)
-    single = rank_subsets(s_inf, area, 1, **kw) if n > 1 else rk
-    s1 = [int(c) for c in single.best]
-    single_stats = subset_stats(s_inf, area, reachable, s1)
-    single_stats.pop("_region")
     hand = None
     if len(hand_rows):
         nh = min(n, len(hand_rows))
@@ -733,6 +727,18 @@ def select(S: np.ndarray, covered: np.ndarray, area: np.ndarray, n: int, *, hand
         hand["subset"] = hs
         hand["rule"] = (f"the best {nh} of the allowed axis-aligned directions by the same objective (a user "
                         "choosing by hand at best picks this set)")
+    # never less coverage than the hand choice: with it among the candidates, the
+    # chosen set is then at least as good on both counts (worst stretch, coverage)
+    floor = hand["coverage"] if hand is not None and len(hand["subset"]) == n else 0.0
+    rk = rank_subsets(s_inf, area, n, coverage_floor=floor, **kw)
+    subset = [int(c) for c in rk.best]
+    stats = subset_stats(s_inf, area, reachable, subset)
+    region = stats.pop("_region")
+    order, order_info = dip_order(np.isfinite(s_inf[subset]), region, area)
+    single = rank_subsets(s_inf, area, 1, **kw) if n > 1 else rk
+    s1 = [int(c) for c in single.best]
+    single_stats = subset_stats(s_inf, area, reachable, s1)
+    single_stats.pop("_region")
     unreachable = ~reachable & surface
     uncovered = reachable & surface & (region < 0)
     tot = float(area.sum())

@@ -117,6 +117,7 @@ def test_select_reports_single_hand_and_unreachable():
     assert out["hand"]["subset"] == [0, 3]
     assert out["hand"]["worst_stretch"] == pytest.approx(2.0)   # {c0,c3}: A 1.0 B 1.5 C 1.5 D 2.0
     assert out["stats"]["worst_stretch"] <= out["hand"]["worst_stretch"]
+    assert out["stats"]["coverage"] >= out["hand"]["coverage"] - 1e-12
     assert out["unreachable"].sum() == 3 and out["unreachable"][-3:].all()
     assert out["unreachable_area_fraction"] == pytest.approx(1.0 / 5.0)
     assert out["stats"]["coverage"] == pytest.approx(1.0)      # of the reachable surface
@@ -205,7 +206,7 @@ def test_cow_auto_directions_beat_the_hand_choice(tmp_path):
         out = ad.select(ch.stretch, ch.covered, ch.face_area, n, hand_rows=hand_rows)
         st, hand, single = out["stats"], out["hand"], out["single"]
         assert st["worst_stretch"] <= hand["worst_stretch"] + 1e-9, (n, st, hand)
-        assert st["coverage"] >= hand["coverage"] - ad.COVERAGE_SLACK
+        assert st["coverage"] >= hand["coverage"] - 1e-12, (n, st, hand)   # at least as good on both counts
         assert st["coverage"] > 0.95
         assert st["worst_stretch"] < single["worst_stretch"]
     # the AutoChoice is the n = 3 selection, in dip order, with a consistent segmentation
@@ -376,3 +377,19 @@ def test_a_pocket_opening_to_the_mount_is_reported_unreachable(tmp_path):
         px = np.asarray(im.convert("RGB")).astype(int)[60:]   # below the title and legend (its red swatch)
     red = (px[..., 0] > 120) & (px[..., 1] < 80) & (px[..., 2] < 80)
     assert red.sum() > 50                                  # the pocket shows in the views
+
+
+def test_never_less_coverage_than_the_hand_choice():
+    """Inside the coverage slack a lower-stretch set would leave a sliver bare that the
+    hand choice covers; the hand choice's coverage is a floor, so the search keeps it."""
+    F = 1000
+    area = np.ones(F)
+    S = np.full((2, F), 5.0)              # c0 (hand): covers everything, worst 5
+    S[1] = 1.1                            # c1: far less stretch ...
+    S[1, 0] = np.nan                      # ... but misses one face in a thousand (inside the slack)
+    free = ad.select(S, np.isfinite(S), area, 1)
+    assert free["subset"] == [1]          # without a hand choice the slack lets c1 win
+    out = ad.select(S, np.isfinite(S), area, 1, hand_rows=[0])
+    assert out["subset"] == [0]
+    assert out["stats"]["coverage"] >= out["hand"]["coverage"]
+    assert out["stats"]["worst_stretch"] <= out["hand"]["worst_stretch"]
