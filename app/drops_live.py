@@ -101,6 +101,7 @@ class DropsLive(QWidget):
         self._pending = None             # a prepared scene for the UI to install
         self._latest = None              # newest snapshot
         self._drawn = None
+        self._next_draw = 0.0
         self.error = None
         self.step_thread_ids: set[int] = set()
         self._thread = threading.Thread(target=self._work, name="drops-live", daemon=True)
@@ -233,13 +234,15 @@ class DropsLive(QWidget):
                                 + "ctrl/shift-drag turns the camera")
             return
         snap = self._latest
-        if snap is None or snap is self._drawn:
+        if snap is None or snap is self._drawn or time.perf_counter() < self._next_draw:
             return
         t = time.perf_counter()
         self.view.draw(snap)
         self._drawing_s += time.perf_counter() - t
         self._drawn = snap
         self._render()
+        # a slow (software GL) frame: leave the UI thread idle twice as long before the next
+        self._next_draw = time.perf_counter() + 2.0 * (time.perf_counter() - t)
         st = snap.stats
         self.status.setText(f"{self.view.inputs.scene}: t = {snap.t:.3f} s, step {snap.steps}, {snap.drops} drops, "
                             f"{len(snap.F)} triangles, {st.get('steps_per_s_recent', 0.0):.1f} steps/s, "
