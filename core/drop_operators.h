@@ -26,8 +26,22 @@ void gravity_step(DropMesh &mesh, const Eigen::Vector3d &g, double dt);
 // the friction of eq 2.2 on their velocity relative to the solid, with the
 // per-step decrement ε = friction·dt (friction is a deceleration in mm/s², so
 // the result does not change with the step), and x += (v_new - v_old) dt.
-// Returns the number of attached vertices.
-int solid_contact(DropMesh &mesh, const DropSolids &solids, double dt, double friction, double tol);
+//
+// A free vertex that reaches a solid lands only where the liquid surface can
+// touch it: every face that its landing makes a contact-patch face (all
+// corners on the solid) must face into the solid, as the patch does. A face
+// that would face out of the solid is the drop's upper surface coming down
+// onto its own wetted patch (the thin rim of a spreading hydrophilic drop):
+// liquid lies between it and the solid, so it is no contact. Such a vertex
+// (`film_held`) stays free, is put a tenth of the face's mean edge above the
+// solid, and gets eq 2.1 on its velocity only if it moves into the solid.
+// Without this the patch face it closes is turned over (the contact-line
+// folds of the impact scenes).
+struct SolidContactStats {
+  int attached = 0;   // vertices on a solid after the step
+  int film_held = 0;  // vertices kept off the wetted patch (above)
+};
+SolidContactStats solid_contact(DropMesh &mesh, const DropSolids &solids, double dt, double friction, double tol);
 
 // Not in the thesis: the support a solid gives a drop resting on it. The drop
 // model has no interior to carry the solid's push from the contact patch to
@@ -52,14 +66,16 @@ double viscous_damping(DropMesh &mesh, double dt, double mu, double eta);
 // displacement D = X_new - X_old: (M + γ dt L) D = -γ dt L X_old (so the CG
 // tolerance is relative to the motion, not to the coordinates), by conjugate
 // gradients with an incomplete-Cholesky preconditioner. Attached vertices are
-// held (D = 0, the position constraint of §2.2). Then v += D/dt when
-// update_velocity. γ [mm²/s]: with eq 2.4 a sphere's radius obeys r² = r0² - 4γt.
+// held (D = 0, the position constraint of §2.2), except a point contact (an
+// attached vertex with no attached neighbour) that the flow takes off the
+// solid: it moves and is detached. Then v += D/dt when update_velocity. γ [mm²/s]: with eq 2.4 a sphere's radius obeys r² = r0² - 4γt.
 struct CurvatureFlowStats {
   int iterations = 0;     // largest CG iteration count over x, y, z
   double residual = 0;    // largest relative residual over x, y, z
   bool converged = true;
   int free_vertices = 0;
   int capped = 0;         // vertices whose displacement hit max_displacement
+  int released = 0;       // point contacts (attached, no attached neighbour) the flow took off the solid
 };
 // max_displacement [mm] (<= 0: none) bounds |D| per vertex (stiff cases: a
 // sliver's clamped cotangents can make one vertex jump).

@@ -80,6 +80,7 @@ class Remesher {
     collapse_short_edges();
     split_long_edges();
     if (p_.flips) flip_non_delaunay();
+    remove_fragments();
     compact();
     return st_;
   }
@@ -563,6 +564,53 @@ class Remesher {
     }
   }
 
+  // ---------------------------------------------------------------- fragments
+  // Fig 2.11b generalised: a pinch-off of a thin thread can cut off a piece
+  // smaller than the mesh can represent (a few faces around one point, often
+  // of zero or negative volume) that is not yet a tetrahedron and whose edges
+  // can no longer be collapsed (valence 3). A component whose volume is below
+  // that of a sphere of diameter 2 l_min — two shortest edges across, about
+  // what a tetrahedron of edges l_min is — is deleted like the tetrahedron;
+  // its volume is counted in volume_removed and its parent's rest volume goes
+  // to the other parts.
+  void remove_fragments() {
+    const int n = int(X_.size());
+    std::vector<int> parent(n);
+    for (int i = 0; i < n; ++i) parent[i] = i;
+    auto find = [&](int a) {
+      while (parent[a] != a) a = parent[a] = parent[parent[a]];
+      return a;
+    };
+    for (size_t f = 0; f < F_.size(); ++f) {
+      if (!alive_f_[f]) continue;
+      const int r0 = find(F_[f][0]);
+      for (int k = 1; k < 3; ++k) {
+        const int r = find(F_[f][k]);
+        if (r != r0) parent[r] = r0;
+      }
+    }
+    std::unordered_map<int, double> vol;
+    for (size_t f = 0; f < F_.size(); ++f) {
+      if (!alive_f_[f]) continue;
+      const auto &t = F_[f];
+      vol[find(t[0])] += X_[t[0]].dot(X_[t[1]].cross(X_[t[2]])) / 6.0;
+    }
+    const double v_min = M_PI / 6.0 * 8.0 * p_.l_min * p_.l_min * p_.l_min;
+    std::vector<char> gone(n, 0);  // by component root
+    for (const auto &[root, v] : vol) {
+      if (v >= v_min) continue;
+      st_.volume_removed += std::abs(v);
+      ++st_.fragments_removed;
+      gone[root] = 1;
+    }
+    if (st_.fragments_removed == 0) return;
+    for (size_t f = 0; f < F_.size(); ++f) {
+      if (!alive_f_[f] || !gone[find(F_[f][0])]) continue;
+      alive_f_[f] = 0;
+      for (int k = 0; k < 3; ++k) alive_v_[F_[f][k]] = 0;
+    }
+  }
+
   // ---------------------------------------------------------------- compact
   void compact() {
     const int n = int(X_.size());
@@ -667,6 +715,7 @@ void bind_drop_remesh(nb::module_ &m) {
         d["flips"] = st.flips;
         d["pinch_offs"] = st.pinch_offs;
         d["tetrahedra_removed"] = st.tetrahedra_removed;
+        d["fragments_removed"] = st.fragments_removed;
         d["refused_collapses"] = st.refused_collapses;
         d["drops_before"] = st.drops_before;
         d["drops_after"] = st.drops_after;
@@ -679,6 +728,7 @@ void bind_drop_remesh(nb::module_ &m) {
       "§2.4.1 remeshing: heap-ordered collapse of edges shorter than l_min and split of edges longer\n"
       "than l_max [mm] (lengths weighted by patch_weight inside contact patches, Fig 2.10), then\n"
       "Delaunay flips; the contact line is never flipped. With split_necks, §2.4.2 pinch-off (A-B-E\n"
-      "cut, tetrahedron removal). max_operations <= 0: 8 per face + 1000; splits are capped at one per\n"
+      "cut, tetrahedron removal; components below the volume of a sphere of diameter 2 l_min are deleted\n"
+      "as fragments). max_operations <= 0: 8 per face + 1000; splits are capped at one per\n"
       "face (capped = True when a cap stopped the pass). Returns operation counts and drops before/after.");
 }

@@ -29,7 +29,9 @@ namespace drops {
 // A collapse is refused when it would turn a face over or make an edge longer
 // than l_max. With split_necks, a collapse of A–B blocked by a third common
 // neighbour E (a neck, Fig 2.11a) cuts the mesh along A–B–E and caps both sides;
-// a component that has shrunk to a tetrahedron is deleted (Fig 2.11b).
+// a component that has shrunk to a tetrahedron is deleted (Fig 2.11b), and so
+// is any component below the volume of a sphere of diameter 2 l_min (a fragment
+// of a pinch-off too small for the mesh to represent).
 // After the pass the mesh is compacted, drops are recomputed, and a drop that
 // split shares its rest volume among its parts in proportion to their volumes.
 struct RemeshParams {
@@ -45,6 +47,7 @@ struct RemeshStats {
   int collapses = 0, splits = 0, flips = 0;
   int pinch_offs = 0;            // A–B–E cuts (§2.4.2)
   int tetrahedra_removed = 0;    // components deleted as tetrahedra
+  int fragments_removed = 0;     // components below the volume of a sphere of diameter 2 l_min, deleted
   int refused_collapses = 0;     // blocked by geometry (would invert / over-stretch) or topology
   int drops_before = 0, drops_after = 0;
   double volume_removed = 0;     // rest volume of deleted components [mm³]

@@ -22,40 +22,79 @@ void gravity_step(DropMesh &mesh, const Vector3d &g, double dt) {
   }
 }
 
-int solid_contact(DropMesh &mesh, const DropSolids &solids, double dt, double friction, double tol) {
+SolidContactStats solid_contact(DropMesh &mesh, const DropSolids &solids, double dt, double friction, double tol) {
+  SolidContactStats st;
   const int n = mesh.n_vertices();
+  const std::vector<char> before = mesh.attached;  // attached in the last step
   std::fill(mesh.attached.begin(), mesh.attached.end(), 0);
-  if (solids.empty()) return 0;
+  if (solids.empty()) return st;
   const double eps = std::max(0.0, friction) * dt;
-  int count = 0;
+  // Pass 1: which vertices touch a solid, and where (no state changed yet).
+  std::vector<char> hit(n, 0);
+  std::vector<SolidContact> C(n);
   // Threads only for mesh solids (BVH queries); plane and box tests are too
   // cheap to pay for a parallel region, which on a busy 2-core machine costs
   // more than the loop itself.
-#pragma omp parallel reduction(+ : count) if (!solids.meshes.empty() && n > 2000)
+#pragma omp parallel if (!solids.meshes.empty() && n > 2000)
   {
     std::vector<int> hint(solids.meshes.size(), -1);
 #pragma omp for schedule(static)
-    for (int i = 0; i < n; ++i) {
-      SolidContact c;
-      const Vector3d x = mesh.V.row(i);
-      if (!solids.contact(x, tol, c, hint.data())) continue;
-      const Vector3d v_old = mesh.vel.row(i);
-      // eq 2.1: relative normal velocity removed (completely inelastic),
-      // tangential relative velocity kept.
-      Vector3d v = v_old - ((v_old - c.velocity).dot(c.normal)) * c.normal;
-      // eq 2.2 on the velocity relative to the solid.
-      const Vector3d w = v - c.velocity;
-      const double wn = w.norm();
-      const Vector3d v_f = wn <= eps ? c.velocity : Vector3d(v - eps * w / wn);
-      mesh.V.row(i) = c.point + (v_f - v) * dt;
-      mesh.vel.row(i) = v_f;
-      mesh.attached[i] = 1;
-      mesh.solid_normal.row(i) = c.normal;
-      mesh.solid_velocity.row(i) = c.velocity;
-      ++count;
-    }
+    for (int i = 0; i < n; ++i) hit[i] = solids.contact(Vector3d(mesh.V.row(i)), tol, C[i], hint.data()) ? 1 : 0;
   }
-  return count;
+  // Pass 2: a newly landing vertex may not close a patch face that faces out
+  // of the solid (see drop_operators.h). Rejections only shrink the set of
+  // patch faces, so a few sweeps settle it.
+  std::vector<char> held(n, 0);
+  std::vector<double> lift(n, 0.0);
+  for (int sweep = 0; sweep < 4; ++sweep) {
+    bool changed = false;
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+      const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
+      if (!(hit[a] && hit[b] && hit[c])) continue;
+      if (before[a] && before[b] && before[c]) continue;  // the patch's own (fold repair's) business
+      const Vector3d nf = (C[b].point - C[a].point).cross(C[c].point - C[a].point);
+      const Vector3d ns = C[a].normal + C[b].normal + C[c].normal;
+      if (!(nf.dot(ns) > 0)) continue;
+      const double e = ((C[b].point - C[a].point).norm() + (C[c].point - C[b].point).norm() +
+                        (C[a].point - C[c].point).norm()) / 3.0;
+      for (int v : {a, b, c})
+        if (!before[v]) {
+          hit[v] = 0;
+          held[v] = 1;
+          lift[v] = std::max(lift[v], 0.1 * e);
+          changed = true;
+        }
+    }
+    if (!changed) break;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (held[i] && !hit[i]) {
+      const SolidContact &c = C[i];
+      mesh.V.row(i) = c.point + lift[i] * c.normal;
+      const Vector3d v = mesh.vel.row(i);
+      const double vn = (v - c.velocity).dot(c.normal);
+      if (vn < 0) mesh.vel.row(i) = v - vn * c.normal;
+      ++st.film_held;
+      continue;
+    }
+    if (!hit[i]) continue;
+    const SolidContact &c = C[i];
+    const Vector3d v_old = mesh.vel.row(i);
+    // eq 2.1: relative normal velocity removed (completely inelastic),
+    // tangential relative velocity kept.
+    Vector3d v = v_old - ((v_old - c.velocity).dot(c.normal)) * c.normal;
+    // eq 2.2 on the velocity relative to the solid.
+    const Vector3d w = v - c.velocity;
+    const double wn = w.norm();
+    const Vector3d v_f = wn <= eps ? c.velocity : Vector3d(v - eps * w / wn);
+    mesh.V.row(i) = c.point + (v_f - v) * dt;
+    mesh.vel.row(i) = v_f;
+    mesh.attached[i] = 1;
+    mesh.solid_normal.row(i) = c.normal;
+    mesh.solid_velocity.row(i) = c.velocity;
+    ++st.attached;
+  }
+  return st;
 }
 
 double viscous_damping(DropMesh &mesh, double dt, double mu, double eta) {
@@ -138,12 +177,21 @@ void bind_external_forces(nb::module_ &m) {
   m.def(
       "drop_solid_contact",
       [](DropMesh &mesh, const DropSolids &solids, double dt, double friction, double tol) {
-        nb::gil_scoped_release r;
-        return solid_contact(mesh, solids, dt, friction, tol);
+        SolidContactStats st;
+        {
+          nb::gil_scoped_release r;
+          st = solid_contact(mesh, solids, dt, friction, tol);
+        }
+        nb::dict d;
+        d["attached"] = st.attached;
+        d["film_held"] = st.film_held;
+        return d;
       },
       nb::arg("mesh"), nb::arg("solids"), nb::arg("dt"), nb::arg("friction") = 0.0, nb::arg("tol") = 1e-6,
       "§2.3.1: project penetrating vertices, inelastic update (eq 2.1), mark attached, friction\n"
-      "(eq 2.2, deceleration `friction` mm/s²). Returns the number of attached vertices.");
+      "(eq 2.2, deceleration `friction` mm/s²). A free vertex whose landing would turn a patch face out\n"
+      "of the solid (the drop's upper surface on its own wetted patch) is held a tenth of an edge above\n"
+      "it instead. Returns {attached, film_held}.");
   m.def(
       "drop_rigid_support",
       [](DropMesh &mesh, double dt) {

@@ -29,11 +29,29 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
   const SpMat L = cotan_laplacian(mesh.V, mesh.F);
   const Eigen::VectorXd A = mixed_areas(mesh.V, mesh.F);
 
-  // Free unknowns: attached vertices are held where the solid put them.
+  // Free unknowns: attached vertices are held where the solid put them, except
+  // a vertex touching the solid at a point: an attached vertex none of whose
+  // neighbours is attached has no contact line for eq 2.8 to hold and no
+  // patch, and holding it lets the flow pull its one-ring away from it (the
+  // spike under a bead on a 180° leaf, held up by the rigid support). It moves
+  // with the flow when the flow takes it off the solid, and is then detached;
+  // if the flow would push it into the solid, it is held and the step solved again.
+  std::vector<char> released(n, 0);
+  for (int i = 0; i < n; ++i) {
+    if (!mesh.attached[i]) continue;
+    bool alone = true;
+    for (SpMat::InnerIterator it(L, i); it; ++it)
+      if (it.row() != i && mesh.attached[it.row()]) {
+        alone = false;
+        break;
+      }
+    released[i] = alone;
+  }
+  for (int attempt = 0; attempt < 2; ++attempt) {
   std::vector<int> free_of(n, -1), vert;
   vert.reserve(n);
   for (int i = 0; i < n; ++i)
-    if (!mesh.attached[i]) {
+    if (!mesh.attached[i] || released[i]) {
       free_of[i] = int(vert.size());
       vert.push_back(i);
     }
@@ -115,6 +133,15 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
     st.converged = false;
     return st;
   }
+  bool pushed_in = false;
+  for (int r = 0; r < nf; ++r) {
+    const int i = vert[r];
+    if (released[i] && D.row(r).dot(mesh.solid_normal.row(i)) < 0) {
+      released[i] = 0;
+      pushed_in = true;
+    }
+  }
+  if (pushed_in && attempt == 0) continue;
   for (int r = 0; r < nf; ++r) {
     const int i = vert[r];
     // A sliver's clamped cotangents can make one vertex's solution jump; one
@@ -126,8 +153,15 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
         ++st.capped;
       }
     }
+    if (released[i]) {
+      if (D.row(r).dot(mesh.solid_normal.row(i)) < 0) continue;  // second solve: keep it held
+      mesh.attached[i] = 0;
+      ++st.released;
+    }
     mesh.V.row(i) += D.row(r);
     if (update_velocity) mesh.vel.row(i) += D.row(r) / dt;
+  }
+  return st;
   }
   return st;
 }
@@ -154,11 +188,14 @@ void bind_mean_curvature_flow(nb::module_ &m) {
         d["converged"] = st.converged;
         d["free_vertices"] = st.free_vertices;
         d["capped"] = st.capped;
+        d["released"] = st.released;
         return d;
       },
       nb::arg("mesh"), nb::arg("gamma"), nb::arg("dt"), nb::arg("tol") = 1e-8, nb::arg("max_iterations") = 200,
       nb::arg("update_velocity") = true, nb::arg("max_displacement") = 0.0, nb::arg("preconditioner") = "ic",
       "§2.3.2 eq 2.5: (M + gamma dt L) D = -gamma dt L X, IC-preconditioned CG, attached vertices\n"
       "held; X += D, v += D/dt if update_velocity; |D| per vertex capped at max_displacement (> 0). gamma [mm²/s]: a sphere follows r² = r0² - 4 gamma t.\n"
-      "Returns {iterations, residual, converged, free_vertices}.");
+      "An attached vertex with no attached neighbour (a point contact) moves with the flow when it takes\n"
+      "it off the solid and is detached. Returns {iterations, residual, converged, free_vertices, capped,\n"
+      "released}.");
 }

@@ -246,10 +246,11 @@ class DropSim:
         self.cg_worst = dict(iterations=0, residual=0.0, unconverged_steps=0)
         self.eta_capped = False
         self.last_angles = (np.zeros(0, np.int32), np.zeros(0))
-        self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, collapses=0,
+        self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, fragments_removed=0,
+                             collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
                              folds_repaired=0, remesh_capped_steps=0, flow_displacements_capped=0,
-                             volume_steps_capped=0)
+                             volume_steps_capped=0, film_vertices_held=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
         self.health_bad_steps = 0
@@ -277,7 +278,8 @@ class DropSim:
         if self.inertia:  # §2.3.1
             self._timed("external_forces", _core.drop_gravity, m, self.g, dt)
             if self.solids is not None:
-                self._timed("external_forces", _core.drop_solid_contact, m, self.solids, dt, self.friction)
+                sc = self._timed("external_forces", _core.drop_solid_contact, m, self.solids, dt, self.friction)
+                self.topology["film_vertices_held"] += sc["film_held"]
                 if self.support:
                     self._timed("external_forces", _core.drop_rigid_support, m, dt)
             if self.mu > 0 or self.eta > 0:
@@ -311,7 +313,8 @@ class DropSim:
             r = self.remesh
             st = self._timed("remeshing", _core.drop_remesh, m, r["l_min"], r["l_max"], r.get("patch_weight", 1.0),
                              r.get("flips", True), r.get("split_necks", True))
-            for k in ("pinch_offs", "tetrahedra_removed", "collapses", "splits", "flips", "refused_collapses"):
+            for k in ("pinch_offs", "tetrahedra_removed", "fragments_removed", "collapses", "splits", "flips",
+                      "refused_collapses"):
                 self.topology[k] += st[k]
             self.topology["volume_removed_mm3"] += st["volume_removed"]
             self.topology["remesh_capped_steps"] += int(st["capped"])
@@ -364,7 +367,7 @@ SCENE_DEFAULTS = {
                           drops=40, tilt_deg=60.0),
     # faucet: gravity is in the moving frame's stretching (stretch_rate), not in g
     "faucet": dict(frames=200, surface_tension=1.0, edge_length=0.06, gravity=0.0, damping=0.4,
-                   column_radius=0.3, column_length=8.0, stretch_rate=15.0),
+                   column_radius=0.3, column_length=16.0, stretch_rate=15.0),
     "drop-on-model": dict(frames=400, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
                           drops=8),
 }
@@ -569,6 +572,8 @@ def _bounded(sim, inputs) -> dict:
                 collapses_refused=int(sim.topology["refused_collapses"]),
                 merges_postponed=int(sim.topology["merges_postponed"]),
                 tetrahedra_removed=int(sim.topology["tetrahedra_removed"]),
+                fragments_removed=int(sim.topology["fragments_removed"]),
+                film_vertices_held=int(sim.topology["film_vertices_held"]),
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
                 remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
                 flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),

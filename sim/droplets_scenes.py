@@ -44,23 +44,41 @@ def sphere_piece(radius, edge, center, velocity=(0.0, 0.0, 0.0)):
 def capsule_piece(radius, length, edge, rng, amplitude):
     """A liquid column along z: a cylinder of `radius` and `length` with hemispherical ends,
     its radius perturbed by white noise of relative `amplitude` (the seed of the
-    Rayleigh–Plateau break-up)."""
-    import trimesh
+    Rayleigh–Plateau break-up). Latitude rings about `edge` apart along the meridian, each
+    with about 2πρ/edge vertices, stitched ring to ring (the same construction as the
+    sessile cap): every triangle is near-equilateral, so the noise cannot fold one (a 4-way
+    subdivided trimesh capsule had slivers 100× shorter than `edge`)."""
+    from .droplets import _stitch
 
-    sections = max(12, int(round(2 * math.pi * radius / edge)))
-    m = trimesh.creation.capsule(height=length, radius=radius, count=[sections, max(8, sections // 2)])
-    V = np.asarray(m.vertices, float)
-    F = np.asarray(m.faces, np.int32)
-    # capsule rings are spaced by the cap's angular step on the cylinder only at its ends:
-    # subdivide the long side faces until edges are near `edge`
-    for _ in range(8):
-        e = np.linalg.norm(V[F[:, 1]] - V[F[:, 0]], axis=1).max()
-        if e <= 1.5 * edge:
-            break
-        V, F = trimesh.remesh.subdivide_to_size(V, F, max_edge=edge)
-        F = np.asarray(F, np.int32)
-        break
-    r = np.hypot(V[:, 0], V[:, 1])
+    arc = math.pi * radius / 2
+    total = 2 * arc + length
+    K = max(4, math.ceil(total / edge))
+    verts, rings = [], []
+    for k in range(K + 1):
+        t = total * k / K
+        if t <= arc:                      # bottom hemisphere, from its pole
+            psi = t / radius
+            rho, z = radius * math.sin(psi), -length / 2 - radius * math.cos(psi)
+        elif t >= arc + length:           # top hemisphere, to its pole
+            psi = (total - t) / radius
+            rho, z = radius * math.sin(psi), length / 2 + radius * math.cos(psi)
+        else:
+            rho, z = radius, t - arc - length / 2
+        n = 1 if k in (0, K) else max(6, round(2 * math.pi * rho / edge))
+        az = (np.arange(n) + 0.5 * (k % 2)) * 2 * math.pi / n
+        ids = list(range(len(verts), len(verts) + n))
+        verts.extend(np.c_[rho * np.cos(az), rho * np.sin(az), np.full(n, z)] if n > 1 else [[0.0, 0.0, z]])
+        rings.append((ids, np.mod(az, 2 * math.pi)))
+    tris = []
+    for (ia, aa), (ib, ab) in zip(rings[:-1], rings[1:]):
+        tris += _stitch(ia, aa, ib, ab)
+    V = np.asarray(verts, float)
+    F = np.asarray(tris, np.int32)
+    c = V[F].mean(axis=1)
+    axis = np.c_[np.zeros(len(c)), np.zeros(len(c)), np.clip(c[:, 2], -length / 2, length / 2)]
+    nrm = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    flip = np.einsum("ij,ij->i", nrm, c - axis) < 0
+    F[flip] = F[flip][:, ::-1]
     side = np.abs(V[:, 2]) <= length / 2 + 1e-9
     scale = 1 + amplitude * rng.standard_normal(len(V)) * side
     V[:, 0] *= scale

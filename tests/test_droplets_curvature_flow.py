@@ -79,7 +79,7 @@ def test_curvature_flow_holds_attached_vertices_and_reports_cg():
     m = _core.DropMesh(V, F)
     s = _core.DropSolids()
     s.add_plane([0, 0, -0.9], [0, 0, 1])
-    n_att = _core.drop_solid_contact(m, s, 1e-3)
+    n_att = _core.drop_solid_contact(m, s, 1e-3)["attached"]
     att = m.attached.astype(bool)
     assert n_att == att.sum() > 0
     assert np.all(m.V[att, 2] == pytest.approx(-0.9))
