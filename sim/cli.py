@@ -271,9 +271,28 @@ def cmd_bench(args) -> int:
     return 0
 
 
+# options whose value is a comma list that may start with a minus sign ("-1,0,-1;..."),
+# which argparse would otherwise take for an option
+_SIGNED_LIST_OPTIONS = ("--directions", "--pose", "--offset", "--rotate", "--gravity-dir")
+
+
+def _join_signed_lists(argv: list[str]) -> list[str]:
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a in _SIGNED_LIST_OPTIONS and i + 1 < len(argv) and argv[i + 1][:1] == "-" and \
+                len(argv[i + 1]) > 1 and (argv[i + 1][1].isdigit() or argv[i + 1][1] == "."):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_signed_lists(list(sys.argv[1:] if argv is None else argv)))
     try:
         return int(args.func(args) or 0)
     except Cancelled as exc:

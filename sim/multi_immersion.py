@@ -341,6 +341,8 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
         if not np.array_equal(res.mold.faces, F):
             raise InputError(inp.model_path, "the mesh loads with different triangles in this pose: multi-immersion "
                              "needs a closed model")
+        if res.mold.colour_source == "none":   # the dip's own warning, once for the whole run
+            rep.warn("the model has no texture or colours: every pattern will be blank (give --texture)")
         with rep.stage("print"):
             cmyk8, rgb8, n_ink, w_max = _weighted_print(res, w_i, F)
         if colours is None and res.mold.colour_source != "none":

@@ -1,0 +1,17 @@
+"""Comma-list options whose value starts with a minus sign ('--directions -1,0,-1;...',
+'--pose -30,0,0,0,0,0') reach their option instead of being taken for an unknown option."""
+from fabsim.sim.cli import _join_signed_lists, build_parser
+
+
+def test_signed_lists_are_joined_to_their_option():
+    argv = ["hydrograph", "m.obj", "--directions", "-1,0,-1;0,1,-1", "--pose", "-30,0,0,0,0,0", "--out", "d"]
+    assert _join_signed_lists(argv) == ["hydrograph", "m.obj", "--directions=-1,0,-1;0,1,-1",
+                                        "--pose=-30,0,0,0,0,0", "--out", "d"]
+    args = build_parser().parse_args(_join_signed_lists(argv))
+    assert args.directions == "-1,0,-1;0,1,-1" and args.pose == "-30,0,0,0,0,0"
+
+
+def test_options_and_other_values_are_left_alone():
+    argv = ["hydrograph", "m.obj", "--directions", "--quiet", "--scale", "-2", "--pose", "-.5,0,0,0,0,0"]
+    assert _join_signed_lists(argv) == ["hydrograph", "m.obj", "--directions", "--quiet", "--scale", "-2",
+                                        "--pose=-.5,0,0,0,0,0"]
