@@ -264,7 +264,7 @@ def _check_normals(path: str) -> None:
     import trimesh
 
     try:
-        raw = trimesh.load(path, force="mesh", process=False)
+        raw = mold_io.read_mesh_file(path)
     except Exception:  # load_mold reports unreadable files with its own message
         return
     if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0 or not np.all(np.isfinite(raw.vertices)):
@@ -287,7 +287,7 @@ def _check_normals(path: str) -> None:
 def _raw_scaled_vertices(path: str, units: str, scale: float) -> np.ndarray:
     import trimesh
 
-    raw = trimesh.load(path, force="mesh", process=False)
+    raw = mold_io.read_mesh_file(path)
     return np.asarray(raw.vertices, dtype=np.float64) * mold_io.UNIT_SCALE_MM[units] * float(scale)
 
 

@@ -147,6 +147,26 @@ def _check_obj_materials(path: Path) -> None:
                 _read_texture(tex)
 
 
+def read_mesh_file(path: str | Path):
+    """trimesh.load(path, force="mesh", process=False), also for text meshes that
+    are not UTF-8: trimesh guesses their encoding with charset_normalizer, which
+    fabsim does not need; the geometry is ASCII, so the bytes are read as Latin-1
+    (which never fails). No validation: trimesh's exceptions pass through."""
+    import trimesh
+
+    path = Path(path)
+    try:
+        return trimesh.load(str(path), force="mesh", process=False)
+    except ImportError as exc:  # a Latin-1 comment, or garbage
+        if "charset_normalizer" not in str(exc):
+            raise
+    import io
+
+    text = path.read_bytes().decode("latin-1").encode("utf-8")
+    return trimesh.load(io.BytesIO(text), file_type=path.suffix.lower()[1:], force="mesh", process=False,
+                        resolver=trimesh.resolvers.FilePathResolver(str(path)))
+
+
 def _load_trimesh(path: Path, check_materials: bool = True):
     """trimesh.Trimesh from a file (scenes concatenated), or InputError."""
     import trimesh
@@ -169,7 +189,7 @@ def _load_trimesh(path: Path, check_materials: bool = True):
     if suffix == ".obj" and check_materials:
         _check_obj_materials(path)
     try:
-        mesh = trimesh.load(str(path), force="mesh", process=False)
+        mesh = read_mesh_file(path)
     except Exception as exc:  # trimesh raises anything from IndexError to struct.error on garbage
         raise InputError(path, f"not a readable {suffix[1:].upper()} mesh ({exc.__class__.__name__}: {exc})") from None
     faces = getattr(mesh, "faces", None)
