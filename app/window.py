@@ -166,14 +166,8 @@ class MainWindow(QMainWindow):
         self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
         self._dock("devices", "Devices", _scrolled(self.device_panel), Qt.RightDockWidgetArea)
         self._dock("calibration", "Calibration", _scrolled(self.calibration_panel), Qt.RightDockWidgetArea)
-        self.tabifyDockWidget(self.docks["pattern"], self.docks["devices"])
-        self.tabifyDockWidget(self.docks["devices"], self.docks["calibration"])
-        self.docks["pattern"].raise_()
-        self.tabifyDockWidget(self.docks["plots"], self.docks["artist"])
-        self.tabifyDockWidget(self.docks["artist"], self.docks["log"])
         self._dock("bench", "Error vs run time", self.bench_panel, Qt.BottomDockWidgetArea)
-        self.tabifyDockWidget(self.docks["log"], self.docks["bench"])
-        self.docks["plots"].raise_()
+        self._tab_group(self.TAB_GROUPS[0])   # the second group after the first show (_default_dock_sizes)
         self._default_sizes_pending = True
 
         self.progress = QProgressBar()
@@ -223,7 +217,26 @@ class MainWindow(QMainWindow):
             self._default_sizes_pending = False
             QTimer.singleShot(0, self._default_dock_sizes)
 
+    TAB_GROUPS = (("plots", "artist", "log", "bench"), ("pattern", "devices", "calibration"))
+
+    def resize(self, *size):
+        """As QWidget.resize; the size is kept for the first show's default layout."""
+        self._wanted_size = (size[0].width(), size[0].height()) if len(size) == 1 else tuple(size)
+        super().resize(*size)
+
+    def _tab_group(self, group):
+        for k in group[1:]:
+            self.tabifyDockWidget(self.docks[group[0]], self.docks[k])
+        self.docks[group[0]].raise_()
+
     def _default_dock_sizes(self):
+        """The default layout (no remembered one) once shown: the second tab group (a
+        second group tabified before the first show leaves a stale duplicate tab bar
+        drawn over the window, Qt 6; after the show, or from a restored state, none),
+        and the viewport given the room."""
+        self._tab_group(self.TAB_GROUPS[1])
+        if getattr(self, "_wanted_size", None) is not None and not self.isMaximized():
+            super().resize(*self._wanted_size)  # the untabbed column had grown the window
         self.resizeDocks([self.docks["log"]], [170], Qt.Vertical)
         self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 320], Qt.Horizontal)
 

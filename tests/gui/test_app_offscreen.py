@@ -398,3 +398,21 @@ def test_all_inputs_table_edits_and_bad_settings(window):
     assert not window.run_thermoforming()
     assert window.messages[-1][0] == "Bad settings" and "--dpi" in window.messages[-1][1]
     assert window.project.report is before and not window.is_running()
+
+
+def test_default_layout_tab_groups_without_stale_tab_bars(qtbot, window):
+    """First show without a remembered layout: the bottom and right tab groups, each
+    drawn by exactly one tab bar, and the window keeps the size asked for."""
+    from PySide6.QtWidgets import QTabBar
+
+    window.resize(1400, 900)
+    window.show()
+    qtbot.waitExposed(window)
+    qtbot.wait(200)
+    bars = [tuple(tb.tabText(i) for i in range(tb.count())) for tb in window.findChildren(QTabBar)
+            if tb.isVisible() and tb.window() is window]
+    dock_bars = [b for b in bars if "Residuals" in b or "Pattern" in b]
+    assert sorted(dock_bars) == [("Pattern", "Devices", "Calibration"),
+                                 ("Residuals", "Artist preview", "Log", "Error vs run time")], bars
+    # (not grown by the untabbed dock column: only up to the tabbed layout's own minimum)
+    assert window.width() == 1400 and window.height() == max(900, window.minimumSizeHint().height())
