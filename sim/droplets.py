@@ -587,12 +587,15 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
     if scene.inertia:
         op("external_forces", True, "gravity/inertia (§2.3.1)" + ("" if p["gravity"] else "; gravity is 0 in this scene"))
         if scene.solids is not None:
-            op("solid_contact", True, "projection with the inelastic update (eq 2.1), friction (eq 2.2)")
+            op("solid_contact", True, "projection with the inelastic update (eq 2.1)")
+            op("friction", inputs.friction > 0, f"eq 2.2, ε = {inputs.friction:g} mm/s² on attached vertices"
+               if inputs.friction > 0 else "ε = 0 (--friction): the tangential update is the identity")
             op("rigid_support", inputs.support, "not in the thesis: the solid's support carried through the drop "
                "(the surface-only drop has no interior to carry it; without it a drop under gravity squashes "
                "without bound)" if inputs.support else "switched off (--no-support)")
         else:
             op("solid_contact", False, off.pop("solid_contact", "no solid in the scene"))
+            op("friction", False, "no solid in the scene")
         op("viscous_damping", p["damping"] > 0 or inputs.viscosity > 0,
            f"eq 2.3, μ = {p['damping']:g}/s, η = {inputs.viscosity:g} mm²/s")
     else:

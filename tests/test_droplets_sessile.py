@@ -44,6 +44,7 @@ def test_sessile_drop_rests_as_spherical_cap(angle):
     base = np.array(r.history["base_radius"])
     assert np.ptp(base[-50:]) < 2e-3 * base[-1]
     assert r.report.data["operators"]["used"]["contact_angle"].startswith("eq 2.8")
+    assert "ε = 0" in r.report.data["operators"]["left_out"]["friction"]   # μ = 0: friction left out, said why
 
 
 def test_contact_angle_error_shrinks_under_refinement():
