@@ -164,6 +164,10 @@ def run_bench(out_dir, quick: bool = False, progress: Progress | None = None, th
     wall = time.perf_counter() - t0
     threads_used = next((p["details"].get("threads") for p in points if p.get("details", {}).get("threads")),
                         threads)
+    if threads_used is None:  # no --threads and no pipeline said: what the native loops used
+        from fabsim import _core
+
+        threads_used = _core.get_num_threads()
     mode = "custom" if configs else ("quick" if quick else "full")
     md = [f"# fabsim bench: error against run time", "",
           f"Mode: {mode}; {threads_used} native thread{'' if threads_used == 1 else 's'}; "
