@@ -76,6 +76,17 @@ def dominant_stage(timings: dict) -> tuple[str, float, float]:
     return k, split[k], split[k] / total if total > 0 else 0.0
 
 
+def run_parts(parts: list, progress: Progress, done: str) -> list[dict]:
+    """Run a pipeline's bench parts [(name, fn(progress) -> points)] in order, each
+    with its share of the progress bar; returns all their points."""
+    pts: list[dict] = []
+    for i, (name, fn) in enumerate(parts):
+        progress(i / len(parts), name)
+        pts += fn(lambda f, m, i=i: progress((i + min(max(f, 0.0), 1.0)) / len(parts), m))
+    progress(1.0, done)
+    return pts
+
+
 def generic_markdown(points: list[dict]) -> str:
     """One table per case for a pipeline without its own renderer."""
     lines = []

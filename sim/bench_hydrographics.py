@@ -316,11 +316,9 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
              ("pixel map", lambda p: _pixel_map(cfg, threads, p)),
              ("operators left out", lambda p: _left_out(cfg, threads, p, scene_dir)),
              ("speed", lambda p: _speed(cfg, threads, p))]
-    for i, (name, fn) in enumerate(parts):
-        progress(i / len(parts), name)
-        pts += fn(lambda f, m, i=i: progress((i + min(max(f, 0.0), 1.0)) / len(parts), m))
-    progress(1.0, "hydrographics done")
-    return pts
+    from .bench import run_parts
+
+    return pts + run_parts(parts, progress, "hydrographics done")
 
 
 def markdown(points: list[dict]) -> str:

@@ -254,11 +254,9 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
     parts = [("dip stretch resolution", lambda p: _sweep(cfg, model, threads, p)),
              ("auto directions", lambda p: _auto(cfg, model, threads, p))]
     pts = []
-    for i, (name, fn) in enumerate(parts):
-        progress(i / len(parts), name)
-        pts += fn(lambda f, m, i=i: progress((i + min(max(f, 0.0), 1.0)) / len(parts), m))
-    progress(1.0, "multi-immersion done")
-    return pts
+    from .bench import run_parts
+
+    return pts + run_parts(parts, progress, "multi-immersion done")
 
 
 def markdown(points: list[dict]) -> str:
