@@ -325,10 +325,11 @@ def test_bad_mesh(command, kind, workdir, capfd):
 
 
 @pytest.mark.parametrize("kind", ["nan", "open", "empty"])
-def test_bad_mesh_leaves_existing_out_alone(kind, workdir, capfd):
+@pytest.mark.parametrize("command", MESH_COMMANDS)
+def test_bad_mesh_leaves_existing_out_alone(command, kind, workdir, capfd):
     model = BAD_MESHES[kind](workdir)
     out = workdir / "out"
-    _checked_run(_argv("thermoform", model, out, workdir), capfd, workdir, out, [model.name], existing=True)
+    _checked_run(_argv(command, model, out, workdir), capfd, workdir, out, [model.name], existing=True)
 
 
 def test_open_base_is_no_error_for_thermoform(workdir):
@@ -605,3 +606,18 @@ def test_latin1_obj_is_no_error(workdir):
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
     raw = hydrographics._raw_scaled_vertices(str(latin1), "mm", 1.0)
     assert raw.shape == (8, 3)
+
+
+def test_diverging_solver_says_so_and_writes_nothing(tmp_path, monkeypatch, capfd):
+    """Not bad input but the same rule: a run whose sheet blows out of the forming
+    chamber (free inflation at 1 MPa on a sheet yielding at 10 Pa) stops with one
+    line saying where, exit 2, and leaves no DIR and no temporary sibling."""
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    before = listing(tmp_path)
+    rc, err = run_cli(["thermoform", "--no-mold", "--sheet-shape", "circle", "--pressure", "1e6",
+                       "--yield-stress", "10", "--hardening", "0", "--max-area", "50", "--pressure-steps", "2",
+                       "--hold-steps", "2", "--out", str(out), "--quiet"], capfd)
+    line = check_one_error_line(rc, err, ["unstable", "left the forming chamber"])
+    assert "step" in line
+    assert listing(tmp_path) == before
