@@ -191,7 +191,9 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     if not p.is_file():
         raise InputError(p, "model file not found")
     try:
-        mesh = trimesh.load(str(p), force="mesh", process=False)
+        from fabsim.sim.mold_io import read_mesh_file  # (also text meshes that are not UTF-8)
+
+        mesh = read_mesh_file(p)
     except Exception as exc:
         raise InputError(p, f"not a readable mesh ({' '.join(str(exc).split())[:200]})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
