@@ -9,6 +9,7 @@ timeouts (a device must answer a command) are always wall-clock.
 """
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -75,7 +76,10 @@ class SerialLink:
             try:
                 self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
             except (serial.SerialException, OSError, ValueError) as exc:
-                raise DeviceError("port_lost", f"cannot open {self.port}: {' '.join(str(exc).split())}") from None
+                # pyserial repeats the port and the errno in its text: say the port once, then why
+                code = getattr(exc, "errno", None)
+                why = os.strerror(code) if isinstance(code, int) else " ".join(str(exc).split())
+                raise DeviceError("port_lost", f"{self.port}: cannot open the serial port ({why})") from None
         else:
             self.ser = self.port
         self._reader = threading.Thread(target=self._read_loop, name=self.thread_name, daemon=True)
