@@ -26,14 +26,13 @@ int repair_folds(DropMesh &mesh, int passes) {
   if (m == 0) return 0;
   // edge neighbours of every face; across the contact line (a crease of the
   // contact angle) faces are not compared
-  RowMatX3i nbr = face_neighbours(n, mesh.F);
+  RowMatX3i nbr = mesh.topology().face_nbr;
   auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
   for (int f = 0; f < m; ++f)
     for (int k = 0; k < 3; ++k)
       if (nbr(f, k) >= 0 && patch(f) != patch(nbr(f, k))) nbr(f, k) = -1;
   int first = -1;
-  OneRing ring;
-  bool have_ring = false;
+  const OneRing &ring = mesh.topology().ring;  // topology is untouched here
   RowMatX3d N(m, 3);
   for (int pass = 0; pass < passes; ++pass) {
     for (int f = 0; f < m; ++f) {
@@ -62,10 +61,6 @@ int repair_folds(DropMesh &mesh, int passes) {
     }
     if (first < 0) first = folded;
     if (move.empty()) break;
-    if (!have_ring) {
-      ring = one_ring(n, mesh.F);
-      have_ring = true;
-    }
     std::sort(move.begin(), move.end());
     move.erase(std::unique(move.begin(), move.end()), move.end());
     if (patch_fold) {

@@ -67,6 +67,141 @@ void DropMesh::update_components() {
   rigid_angular = RowMatX3d::Zero(n_drops, 3);
 }
 
+const MeshTopology &DropMesh::topology() const {
+  if (topo_ && topo_->F.rows() == F.rows() &&
+      std::equal(F.data(), F.data() + F.size(), topo_->F.data()))
+    return *topo_;
+  // Rebuilt in place when nobody else holds the old one: its buffers are
+  // reused (at 50k faces fresh ones cost more in page faults than the build).
+  std::shared_ptr<MeshTopology> t;
+  if (topo_ && topo_.use_count() == 1) t = std::const_pointer_cast<MeshTopology>(topo_);
+  else t = std::make_shared<MeshTopology>();
+  const int n = n_vertices(), m = n_faces();
+  t->F = F;
+  // faces around each vertex (counting sort), as (face, corner)
+  std::vector<int> &vo = t->vf_off, &vc = t->vf_corner;
+  vo.assign(n + 1, 0);
+  for (int f = 0; f < m; ++f)
+    for (int k = 0; k < 3; ++k) ++vo[F(f, k) + 1];
+  for (int i = 0; i < n; ++i) vo[i + 1] += vo[i];
+  vc.resize(vo[n]);
+  {
+    std::vector<int> fill(vo.begin(), vo.end() - 1);
+    for (int f = 0; f < m; ++f)
+      for (int k = 0; k < 3; ++k) vc[fill[F(f, k)]++] = 3 * f + k;
+  }
+  // One pass per vertex i over its half-edges: each incident face (f, corner k)
+  // gives the neighbour next to i (half-edge i -> j in f) and the one before
+  // it (j -> i in f). Sorted by neighbour, they give the one-ring, the
+  // Laplacian row with its diagonal, every face's slots into that row, and
+  // the face across each edge (one face with i -> j and one with j -> i).
+  struct Item {
+    int j;     // neighbour
+    int f, k;  // face and the corner of i in it
+    bool next; // j follows i in f (i -> j), else precedes it (j -> i)
+  };
+  std::vector<Item> items;
+  OneRing &r = t->ring;
+  r.off.assign(n + 1, 0);
+  r.nbr.clear();
+  r.nbr.reserve(vc.size());
+  t->lap_off.assign(n + 1, 0);
+  t->lap_col.clear();
+  t->lap_col.reserve(vc.size() + n);
+  t->lap_diag.assign(n, 0);
+  t->slot.resize(m, 6);
+  t->face_nbr.setConstant(m, 3, -1);
+  for (int i = 0; i < n; ++i) {
+    items.clear();
+    for (int q = vo[i]; q < vo[i + 1]; ++q) {
+      const int f = vc[q] / 3, k = vc[q] % 3;
+      items.push_back({F(f, (k + 1) % 3), f, k, true});
+      items.push_back({F(f, (k + 2) % 3), f, k, false});
+    }
+    std::sort(items.begin(), items.end(), [](const Item &a, const Item &b) { return a.j < b.j; });
+    t->lap_off[i] = int(t->lap_col.size());
+    bool diag = false;
+    for (size_t a = 0; a < items.size();) {
+      size_t b = a;
+      while (b < items.size() && items[b].j == items[a].j) ++b;
+      const int j = items[a].j;
+      if (!diag && j > i) {
+        t->lap_diag[i] = int(t->lap_col.size());
+        t->lap_col.push_back(i);
+        diag = true;
+      }
+      const int pos = int(t->lap_col.size());
+      t->lap_col.push_back(j);
+      r.nbr.push_back(j);
+      int n_next = 0, n_prev = 0, f_next = -1, k_next = -1, f_prev = -1;
+      for (size_t c = a; c < b; ++c) {
+        const Item &it = items[c];
+        // half-edge i -> j is the edge opposite corner k+2 of f (its (i, j) slot);
+        // j -> i is the edge opposite corner k+1 (its (i, j) slot is the second)
+        if (it.next) {
+          t->slot(it.f, 2 * ((it.k + 2) % 3)) = pos;
+          ++n_next;
+          f_next = it.f;
+          k_next = it.k;
+        } else {
+          t->slot(it.f, 2 * ((it.k + 1) % 3) + 1) = pos;
+          ++n_prev;
+          f_prev = it.f;
+        }
+      }
+      if (n_next == 1 && n_prev == 1) t->face_nbr(f_next, k_next) = f_prev;
+      a = b;
+    }
+    if (!diag) {
+      t->lap_diag[i] = int(t->lap_col.size());
+      t->lap_col.push_back(i);
+    }
+    r.off[i + 1] = int(r.nbr.size());
+  }
+  t->lap_off[n] = int(t->lap_col.size());
+  topo_ = t;
+  return *topo_;
+}
+
+void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val) {
+  const MeshTopology &t = mesh.topology();
+  val.assign(t.lap_col.size(), 0.0);
+  const RowMatX3d &V = mesh.V;
+  const RowMatX3i &F = mesh.F;
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    for (int o = 0; o < 3; ++o) {  // corner o is opposite edge (i, j)
+      const int i = F(f, (o + 1) % 3), j = F(f, (o + 2) % 3), c = F(f, o);
+      const Vector3d u = V.row(i) - V.row(c), w = V.row(j) - V.row(c);
+      const double s = u.cross(w).norm();
+      double cot = s > 0 ? u.dot(w) / s : kCotClamp;
+      cot = std::clamp(cot, -kCotClamp, kCotClamp);
+      const double h = 0.5 * cot;
+      val[t.slot(f, 2 * o)] -= h;
+      val[t.slot(f, 2 * o + 1)] -= h;
+      val[t.lap_diag[i]] += h;
+      val[t.lap_diag[j]] += h;
+    }
+  }
+}
+
+void laplacian_multiply(const MeshTopology &t, const std::vector<double> &val, const RowMatX3d &X, RowMatX3d &Y) {
+  const int n = int(t.lap_diag.size());
+  Y.resize(n, 3);
+  for (int i = 0; i < n; ++i) {
+    double y0 = 0, y1 = 0, y2 = 0;
+    for (int q = t.lap_off[i]; q < t.lap_off[i + 1]; ++q) {
+      const double v = val[q];
+      const int j = t.lap_col[q];
+      y0 += v * X(j, 0);
+      y1 += v * X(j, 1);
+      y2 += v * X(j, 2);
+    }
+    Y(i, 0) = y0;
+    Y(i, 1) = y1;
+    Y(i, 2) = y2;
+  }
+}
+
 RowMatX3d face_normals_x2(const RowMatX3d &V, const RowMatX3i &F) {
   RowMatX3d N(F.rows(), 3);
   for (Eigen::Index f = 0; f < F.rows(); ++f) {

@@ -15,6 +15,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <Eigen/Sparse>
+#include <memory>
 #include <vector>
 
 namespace drops {
@@ -22,6 +23,27 @@ namespace drops {
 using RowMatX3d = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 using RowMatX3i = Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor>;
 using SpMat = Eigen::SparseMatrix<double>;
+
+// One-ring adjacency in CSR form: neighbours of i are nbr[off[i] .. off[i+1]).
+struct OneRing {
+  std::vector<int> off, nbr;
+};
+
+// Everything the per-step operators derive from the faces alone, built once
+// per topology (DropMesh::topology() rebuilds it only when F changed: the
+// remeshing changes F once per step, five operators read it).
+struct MeshTopology {
+  RowMatX3i F;                    // the faces it was built from
+  OneRing ring;                   // sorted neighbours of each vertex
+  // Pattern of the cotangent Laplacian (eq 2.6-2.7) in CSR: row i holds its
+  // sorted neighbours and i itself; diag[i] is the position of (i, i).
+  std::vector<int> lap_off, lap_col, lap_diag;
+  // slot(f, 2o), slot(f, 2o+1): positions of (i, j) in row i and of (j, i) in
+  // row j for the edge (i, j) opposite corner o of face f.
+  Eigen::Matrix<int, Eigen::Dynamic, 6, Eigen::RowMajor> slot;
+  RowMatX3i face_nbr;             // face across edge (F(f,k), F(f,k+1)), -1 unless exactly two faces
+  std::vector<int> vf_off, vf_corner;  // faces around each vertex, as 3 f + corner
+};
 
 struct DropMesh {
   RowMatX3d V;    // (n,3) vertex positions [mm]
@@ -52,6 +74,13 @@ struct DropMesh {
 
   // Recomputes drop_of_vertex/n_drops from F (after topology changes).
   void update_components();
+
+  // Adjacency of the current F, cached until F changes (compared by content,
+  // so any code that edits F stays correct).
+  const MeshTopology &topology() const;
+
+ private:
+  mutable std::shared_ptr<const MeshTopology> topo_;
 };
 
 // ---- geometry helpers (all take positions and faces, no state) ----
@@ -73,13 +102,14 @@ Eigen::VectorXd mixed_areas(const RowMatX3d &V, const RowMatX3i &F);
 constexpr double kCotClamp = 1e3;
 SpMat cotan_laplacian(const RowMatX3d &V, const RowMatX3i &F);
 
+// The same L as values on the cached pattern (MeshTopology::lap_*), no
+// allocation of a sparse matrix; and Y = L X for (n,3) X.
+void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val);
+void laplacian_multiply(const MeshTopology &t, const std::vector<double> &val, const RowMatX3d &X, RowMatX3d &Y);
+
 // Enclosed volume of each drop [mm³] (divergence theorem; exact for closed meshes).
 std::vector<double> drop_volumes(const DropMesh &mesh);
 
-// One-ring adjacency in CSR form: neighbours of i are nbr[off[i] .. off[i+1]).
-struct OneRing {
-  std::vector<int> off, nbr;
-};
 OneRing one_ring(int n_vertices, const RowMatX3i &F);
 
 // Faces around each vertex in CSR form: faces of i are face[off[i] .. off[i+1]).

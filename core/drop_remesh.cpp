@@ -53,7 +53,13 @@ class Remesher {
     origin_ = m.drop_of_vertex;
     alive_v_.assign(n, 1);
     F_.resize(m.n_faces());
-    vf_.assign(n, {});
+    // The per-vertex face lists are kept between calls (one pool per thread):
+    // their capacity survives, so a step allocates nothing here (25k small
+    // allocations were a third of the pass at 50k faces).
+    vf_.swap(vf_pool());
+    if (int(vf_.size()) < n) vf_.resize(n);
+    for (int i = 0; i < n; ++i) vf_[i].clear();
+    vf_.resize(n);
     for (int f = 0; f < m.n_faces(); ++f) {
       F_[f] = {m.F(f, 0), m.F(f, 1), m.F(f, 2)};
       for (int k = 0; k < 3; ++k) vf_[F_[f][k]].push_back(f);
@@ -69,6 +75,8 @@ class Remesher {
         if (att_[t[k]]) contact_[t[k]] = 1;
     }
   }
+
+  ~Remesher() { vf_.swap(vf_pool()); }
 
   RemeshStats run() {
     st_.drops_before = mesh_.n_drops;
@@ -94,6 +102,10 @@ class Remesher {
   std::vector<int> origin_;
   std::vector<std::array<int, 3>> F_;
   std::vector<std::vector<int>> vf_;
+  static std::vector<std::vector<int>> &vf_pool() {
+    static thread_local std::vector<std::vector<int>> pool;
+    return pool;
+  }
   int ops_ = 0;
   int split_cap_ = 0;
 

@@ -106,8 +106,11 @@ double viscous_damping(DropMesh &mesh, double dt, double mu, double eta) {
     // Explicit diffusion is stable for η dt / h² below about 1/4; h² ~ A_i.
     const double a_min = std::max(A.minCoeff(), 1e-300);
     eta_used = std::min(eta_used, 0.25 * a_min / dt);
-    const SpMat L = cotan_laplacian(mesh.V, mesh.F);
-    lap = -(A.cwiseMax(1e-300).cwiseInverse().asDiagonal() * (L * mesh.vel));
+    std::vector<double> lval;
+    cotan_laplacian_values(mesh, lval);
+    RowMatX3d Lv;
+    laplacian_multiply(mesh.topology(), lval, mesh.vel, Lv);
+    lap = -(A.cwiseMax(1e-300).cwiseInverse().asDiagonal() * Lv);
   }
   const double keep = std::max(0.0, 1.0 - mu * dt);
   for (int i = 0; i < n; ++i) {

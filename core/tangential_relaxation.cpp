@@ -25,7 +25,7 @@ using Eigen::Vector3d;
 // lambda in (0, 1]: fraction of the way to the one-ring centroid per call.
 void tangential_relaxation(DropMesh &mesh, double lambda) {
   const int n = mesh.n_vertices();
-  const OneRing ring = one_ring(n, mesh.F);
+  const OneRing &ring = mesh.topology().ring;
   const RowMatX3d N = vertex_normals(mesh.V, mesh.F);
   std::vector<char> contact(n, 0);
   for (int i = 0; i < n; ++i) {

@@ -73,7 +73,7 @@ VolumeStats volume_correction(DropMesh &mesh, double dt, bool local, bool global
   if (local) {
     // eq 2.9: normal rate a_i = u_i·n_i; eq 2.10: its mixed-area weighted mean
     // over the closed one-ring of free vertices; eq 2.11: u_i -= ā_i n_i.
-    const OneRing ring = one_ring(n, mesh.F);
+    const OneRing &ring = mesh.topology().ring;
     Eigen::VectorXd a(n);
     for (int i = 0; i < n; ++i) a[i] = mesh.attached[i] ? 0.0 : U.row(i).dot(N.row(i));
 #pragma omp parallel for schedule(static)

@@ -21,6 +21,7 @@ The quick set runs in well under a minute on 2 cores.
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -125,13 +126,13 @@ def volume_modes(quick: bool, threads):
 
 def speed(quick: bool, threads, sizes=(20000, 50000), steps=None, preconditioners=("ic", "jacobi")):
     """Whole steps per second with ~sizes triangles: sessile drops (5120 triangles each at
-    the start, ~6200 once resting) on a plane, gravity on, every operator active (merge tests
-    run, boxes apart)."""
+    the start, ~5050 once resting, the contact patch meshed coarser) on a plane, gravity on,
+    every operator active (merge tests run, boxes apart)."""
     steps = steps or (20 if quick else 60)
     out = []
     h = 0.066
     for target, pc in [(t, p) for t in sizes for p in preconditioners]:
-        n = max(1, int(target / 6200))
+        n = max(1, round(target / 5050))
         pieces = [sphere_piece(1.0, h, ((k % 5) * 3.2, (k // 5) * 3.2, 0.99)) for k in range(n)]
         m0 = rebuild_mesh(pieces, [0.0] * n)
         solids = _core.DropSolids()
@@ -158,7 +159,9 @@ def speed(quick: bool, threads, sizes=(20000, 50000), steps=None, preconditioner
                           rt, drift, "volume_relative_drift_max (end of the timed steps, worst drop)",
                           "each drop's rest volume; speed target issue 6: 20k ≥ 60 steps/s, 50k ≥ 30",
                           dict(timings_s={k: v / steps for k, v in sim.timings.items()}, triangles=sim.mesh.n_faces,
-                               steps_per_s=sps, timings_per_step=True)))
+                               steps_per_s=sps, timings_per_step=True,
+                               # the machine is shared: the load the number was measured under
+                               load_average_1min=float(os.getloadavg()[0]), cpu_count=os.cpu_count())))
     return out
 
 
