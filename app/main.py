@@ -24,12 +24,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _window_size(text: str) -> str:
+    """--size WxH: checked here, so a bad value is argparse's one-line error (returned unchanged)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH in pixels, e.g. 1400x900 (got '{text}')") from None
+    if not (0 < w <= 16384 and 0 < h <= 16384):
+        raise argparse.ArgumentTypeError(f"expected WxH with 1..16384 pixels each (got '{text}')")
+    return text
+
+
 def add_gui_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("project_file", nargs="?", help="a .fabsim project to open")
     p.add_argument("--project", default=None, help="a .fabsim project to open (same as the positional argument)")
     p.add_argument("--model", default=None, help="a model file to import at start")
     p.add_argument("--screenshot", default=None, metavar="FILE", help="render the window to FILE (PNG) and exit")
-    p.add_argument("--size", default="1400x900", help="window size WxH (screenshots)")
+    p.add_argument("--size", default="1400x900", type=_window_size, help="window size WxH (screenshots)")
     p.add_argument("--theme", choices=["dark", "light"], default=None, help="colour theme")
     p.add_argument("--emulate", action="store_true",
                    help="start connected to the stage and bath emulators (pseudo-terminals, in this process)")

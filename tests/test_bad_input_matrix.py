@@ -501,27 +501,58 @@ def _gui_projects(d: Path) -> dict:
     empty.write_bytes(b"")
     folder = d / "folder.fabsim"
     folder.mkdir()
-    return {"missing": d / "no_such.fabsim", "garbage": garbage, "empty": empty, "directory": folder}
+    import zipfile
+
+    bad_manifest = d / "bad_manifest.fabsim"
+    with zipfile.ZipFile(bad_manifest, "w") as z:
+        z.writestr("manifest.json", "{not json")
+    no_manifest = d / "no_manifest.fabsim"
+    with zipfile.ZipFile(no_manifest, "w") as z:
+        z.writestr("notes.txt", "no manifest here")
+    return {"missing": d / "no_such.fabsim", "garbage": garbage, "empty": empty, "directory": folder,
+            "bad-manifest": bad_manifest, "no-manifest": no_manifest}
 
 
-@pytest.mark.parametrize("kind", ["missing", "garbage", "empty", "directory"])
-def test_gui_screenshot_bad_project(kind, tmp_path):
+def _run_gui_screenshot(tmp_path, d: Path, args: list[str]):
     from fabsim.app.xvfb import xvfb_available
 
     if not (os.environ.get("DISPLAY") or xvfb_available()):
         pytest.skip("no X display and no Xvfb for `fabsim gui --screenshot`")
+    env = dict(os.environ, FABSIM_GUI_STATE_DIR=str(tmp_path / "state"), FABSIM_GUI_NO_CONFIRM="1")
+    env.pop("QT_QPA_PLATFORM", None)
+    return subprocess.run([str(Path(sys.executable).parent / "fabsim"), "gui", "--screenshot", str(d / "shot.png"),
+                           *args], cwd=d, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("kind", ["missing", "garbage", "empty", "directory", "bad-manifest", "no-manifest"])
+def test_gui_screenshot_bad_project(kind, tmp_path):
     d = tmp_path / "w"
     d.mkdir()
     project = _gui_projects(d)[kind]
-    shot = d / "shot.png"
     before = listing(d)
-    env = dict(os.environ, FABSIM_GUI_STATE_DIR=str(tmp_path / "state"), FABSIM_GUI_NO_CONFIRM="1")
-    env.pop("QT_QPA_PLATFORM", None)
-    r = subprocess.run([str(Path(sys.executable).parent / "fabsim"), "gui", "--screenshot", str(shot), str(project)],
-                       cwd=d, env=env, capture_output=True, text=True, timeout=120)
-    # Qt may print its own chatter; the error line is fabsim's one line
+    r = _run_gui_screenshot(tmp_path, d, [str(project)])
     check_one_error_line(r.returncode, r.stderr, [project.name])
     assert listing(d) == before, sorted(listing(d) - before)
+
+
+@pytest.mark.parametrize("kind", ["nan", "garbage-stl", "open", "mtl-missing-texture", "missing"])
+def test_gui_screenshot_bad_model(kind, tmp_path):
+    d = tmp_path / "w"
+    d.mkdir()
+    model = BAD_MESHES[kind](d)
+    before = listing(d)
+    r = _run_gui_screenshot(tmp_path, d, ["--model", str(model)])
+    check_one_error_line(r.returncode, r.stderr, [NAMED_FILE.get(kind, model.name)])
+    assert listing(d) == before, sorted(listing(d) - before)
+
+
+@pytest.mark.parametrize("size", ["abc", "0x0", "100x", "nanxnan"])
+def test_gui_screenshot_bad_size(size, tmp_path):
+    d = tmp_path / "w"
+    d.mkdir()
+    r = _run_gui_screenshot(tmp_path, d, [f"--size={size}"])
+    check_one_error_line(r.returncode, r.stderr, ["--size"])
+    assert listing(d) == set()
 
 
 # --------------------------------------------------------------------------- side files (profiles, poses, vents, measurements, scans)
