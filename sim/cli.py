@@ -294,6 +294,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_signed_lists(list(sys.argv[1:] if argv is None else argv)))
     try:
+        if getattr(args, "out", None):  # a bad --out is found now, not after the simulation
+            from .outputs import check_output_dir
+
+            check_output_dir(args.out)
         return int(args.func(args) or 0)
     except Cancelled as exc:
         sys.stderr.write(f"fabsim: {exc}; nothing was written\n")

@@ -652,3 +652,51 @@ def test_diverging_solver_says_so_and_writes_nothing(tmp_path, monkeypatch, capf
     line = check_one_error_line(rc, err, ["unstable", "left the forming chamber"])
     assert "step" in line
     assert listing(tmp_path) == before
+
+
+# --------------------------------------------------------------------------- the output folder
+
+OUT_COMMANDS = {
+    "thermoform": lambda d, o: _argv("thermoform", cube_obj(d / "cube.obj"), o, d),
+    "hydrograph": lambda d, o: _argv("hydrograph", cube_obj(d / "cube.obj"), o, d),
+    "droplets": lambda d, o: ["droplets", "sessile", "--frames", "1", "--out", str(o)],
+    "fit-material": lambda d, o: _argv("fit-material", cube_obj(d / "cube.obj"), o, d),
+    "bench": lambda d, o: ["bench", "--quick", "--pipeline", "droplets", "--out", str(o)],
+    "calibrate": lambda d, o: ["device", "calibrate", str(d / "scan.xyz"), "--model", str(cube_obj(d / "cube.obj")),
+                               "--out", str(o)],
+}
+
+
+@pytest.mark.parametrize("where", ["file", "under-a-file", "unwritable"])
+@pytest.mark.parametrize("command", sorted(OUT_COMMANDS))
+def test_bad_out_dir(command, where, workdir, capfd):
+    """--out that cannot become a folder is bad input found up front: a file of
+    that name (left as it was, not replaced), a file where a parent must go, a
+    place nothing can be written (/proc)."""
+    (workdir / "scan.xyz").write_text("0 0 0\n")
+    blocker = workdir / "results"
+    blocker.write_text("an earlier file\n")
+    if where == "file":
+        out = blocker
+    elif where == "under-a-file":
+        out = blocker / "run"
+    else:
+        if not Path("/proc").is_dir():
+            pytest.skip("no /proc to stand for a folder nothing can be written in")
+        out = Path("/proc") / "fabsim-out"
+    argv = OUT_COMMANDS[command](workdir, out)
+    _checked_run(argv, capfd, workdir, out, [str(out)])
+    assert blocker.read_text() == "an earlier file\n"
+
+
+def test_results_folder_has_the_usual_permissions(tmp_path):
+    """The renamed-in temporary folder gets the umask's permissions, not mkdtemp's 0700."""
+    from fabsim.sim.outputs import atomic_output_dir
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    with atomic_output_dir(tmp_path / "res") as tmp:
+        (tmp / "a.txt").write_text("x")
+    assert (tmp_path / "res" / "a.txt").read_text() == "x"
+    assert (tmp_path / "res").stat().st_mode & 0o777 == 0o777 & ~mask
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
