@@ -700,3 +700,29 @@ def test_results_folder_has_the_usual_permissions(tmp_path):
     assert (tmp_path / "res" / "a.txt").read_text() == "x"
     assert (tmp_path / "res").stat().st_mode & 0o777 == 0o777 & ~mask
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+NAN_SIDE_FILES = {
+    "--vents": '{"units": "mm", "vents": [{"position_mm": [NaN, 0, 20]}]}',
+    "--pose-file": '{"matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,NaN],[0,0,0,1]]}',
+    "--directions": '[[NaN, 0, -1], [1, 0, -1]]',
+}
+
+
+@pytest.mark.parametrize("command,opt", [("thermoform", "--vents"), ("hydrograph", "--pose-file"),
+                                         ("hydrograph-directions", "--directions")])
+def test_side_file_with_nan(command, opt, workdir, capfd):
+    """JSON has no NaN, but Python's reader takes one: it must not pass for a number."""
+    bad = workdir / "with_nan.json"
+    bad.write_text(NAN_SIDE_FILES[opt])
+    out = workdir / "out"
+    argv = _with_option(_argv(command, cube_obj(workdir / "cube.obj"), out, workdir), opt, str(bad))
+    _checked_run(argv, capfd, workdir, out, [bad.name], "finite")
+
+
+def test_measurement_with_nan(workdir, capfd):
+    bad = workdir / "with_nan.csv"
+    bad.write_text("pressure_pa,apex_height_mm\n50,NaN\n100,9\n")
+    out = workdir / "out"
+    argv = ["fit-material", str(bad), "--out", str(out), "--grid", "1", "--refine", "0", "--workers", "1"]
+    _checked_run(argv, capfd, workdir, out, [bad.name], "finite")
