@@ -123,6 +123,11 @@ def make_huge(d: Path) -> Path:
     return cube_obj(d / "huge.obj", side=20000.0)
 
 
+def make_tiny(d: Path) -> Path:
+    """A 20 mm cube written in metres (read as mm): 1000x too small."""
+    return cube_obj(d / "tiny.obj", side=0.02)
+
+
 def make_dir(d: Path) -> Path:
     p = d / "folder.obj"
     p.mkdir()
@@ -161,7 +166,7 @@ BAD_MESHES = {
     "empty": make_empty, "garbage-stl": make_garbage_stl, "garbage-obj": make_garbage_obj,
     "garbage-ply": make_garbage_ply, "nan": make_nan, "inf": make_inf, "open": make_open,
     "non-manifold": make_nonmanifold, "degenerate-only": make_degenerate, "duplicate-faces": make_duplicate,
-    "huge-units": make_huge, "directory": make_dir, "unreadable": make_unreadable, "missing": make_missing,
+    "huge-units": make_huge, "tiny-units": make_tiny, "directory": make_dir, "unreadable": make_unreadable, "missing": make_missing,
     "mtl-missing-texture": make_mtl_missing_texture, "mtl-missing": make_mtl_missing,
     "mtl-texture-not-image": make_mtl_texture_not_image,
 }
@@ -171,7 +176,7 @@ NAMED_FILE = {"mtl-missing-texture": "painted_texture.png", "mtl-missing": "unpa
 # what must name the problem besides the file (a word of it; lower case)
 MESH_PROBLEM = {
     "empty": "empty", "nan": "nan", "inf": "infinite", "open": "not closed", "non-manifold": "non-manifold",
-    "degenerate-only": "degenerate", "huge-units": "larger than", "directory": "not a file",
+    "degenerate-only": "degenerate", "huge-units": "larger than", "tiny-units": "--units m", "directory": "not a file",
     "unreadable": "cannot read", "missing": "not found", "mtl-missing-texture": "not found",
     "mtl-missing": "not found", "mtl-texture-not-image": "cannot read",
 }
