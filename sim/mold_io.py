@@ -77,7 +77,7 @@ def _read_texture(path: str | Path) -> np.ndarray:
 
     p = Path(path)
     if not p.is_file():
-        raise InputError(p, "texture file not found")
+        raise InputError(p, "texture is a folder, not an image file" if p.is_dir() else "texture file not found")
     try:
         with Image.open(p) as im:
             im.load()

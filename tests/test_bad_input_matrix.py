@@ -140,6 +140,16 @@ def make_unreadable(d: Path) -> Path:
     return p
 
 
+def make_io_error(d: Path) -> Path:
+    """A mesh name whose reading fails with EIO (a link to /proc/self/mem, which
+    even root cannot read from offset 0): the unreadable file when running as root."""
+    if not Path("/proc/self/mem").exists():
+        pytest.skip("no /proc/self/mem to give an unreadable file")
+    p = d / "io_error.obj"
+    p.symlink_to("/proc/self/mem")
+    return p
+
+
 def make_missing(d: Path) -> Path:
     return d / "no_such_model.obj"
 
@@ -166,7 +176,7 @@ BAD_MESHES = {
     "empty": make_empty, "garbage-stl": make_garbage_stl, "garbage-obj": make_garbage_obj,
     "garbage-ply": make_garbage_ply, "nan": make_nan, "inf": make_inf, "open": make_open,
     "non-manifold": make_nonmanifold, "degenerate-only": make_degenerate, "duplicate-faces": make_duplicate,
-    "huge-units": make_huge, "tiny-units": make_tiny, "directory": make_dir, "unreadable": make_unreadable, "missing": make_missing,
+    "huge-units": make_huge, "tiny-units": make_tiny, "directory": make_dir, "unreadable": make_unreadable, "io-error": make_io_error, "missing": make_missing,
     "mtl-missing-texture": make_mtl_missing_texture, "mtl-missing": make_mtl_missing,
     "mtl-texture-not-image": make_mtl_texture_not_image,
 }
@@ -177,7 +187,7 @@ NAMED_FILE = {"mtl-missing-texture": "painted_texture.png", "mtl-missing": "unpa
 MESH_PROBLEM = {
     "empty": "empty", "nan": "nan", "inf": "infinite", "open": "not closed", "non-manifold": "non-manifold",
     "degenerate-only": "degenerate", "huge-units": "larger than", "tiny-units": "--units m", "directory": "not a file",
-    "unreadable": "cannot read", "missing": "not found", "mtl-missing-texture": "not found",
+    "unreadable": "cannot read", "io-error": "cannot read", "missing": "not found", "mtl-missing-texture": "not found",
     "mtl-missing": "not found", "mtl-texture-not-image": "cannot read",
 }
 
@@ -198,8 +208,10 @@ def bad_textures(d: Path) -> dict:
     trunc.write_bytes(good[: len(good) // 2])
     folder = d / "texdir.png"
     folder.mkdir()
+    io_error = d / "io_error.png"
+    io_error.symlink_to("/proc/self/mem")  # (EIO on reading, even for root)
     return {"missing-texture": d / "no_such_texture.png", "text-as-png": text, "truncated-png": trunc,
-            "texture-directory": folder}
+            "texture-directory": folder, "texture-io-error": io_error}
 
 
 def grid_node_csv(d: Path) -> Path:
@@ -359,7 +371,7 @@ def test_mtl_texture_present_is_used(workdir):
 
 # --------------------------------------------------------------------------- texture matrix
 
-TEXTURE_KINDS = ["missing-texture", "text-as-png", "truncated-png", "texture-directory"]
+TEXTURE_KINDS = ["missing-texture", "text-as-png", "truncated-png", "texture-directory", "texture-io-error"]
 
 
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)
@@ -369,7 +381,8 @@ def test_bad_texture(command, kind, workdir, capfd):
     tex = bad_textures(workdir)[kind]
     out = workdir / "out"
     argv = _argv(command, model, out, workdir) + ["--texture", str(tex)]
-    _checked_run(argv, capfd, workdir, out, [tex.name], "not found" if kind == "missing-texture" else None)
+    problem = {"missing-texture": "not found", "texture-directory": "folder", "texture-io-error": "cannot read"}.get(kind)
+    _checked_run(argv, capfd, workdir, out, [tex.name], problem)
 
 
 # --------------------------------------------------------------------------- option matrix
