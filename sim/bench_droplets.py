@@ -198,8 +198,92 @@ def operators_left_out(quick: bool, threads, frames: int | None = None):
     return out
 
 
+def column_mode_growth(wavelength_over_2pi_r: float, radius=0.3, length=12.0, edge=0.05, dt=1e-3, gamma=1.0,
+                       amplitude=0.02, steps=40, fit_steps=30) -> dict:
+    """Rayleigh–Plateau in the model: a resting column of `radius` with one sinusoidal radius
+    perturbation of wavelength λ = wavelength_over_2pi_r · 2πr and relative `amplitude`
+    (no damping, no viscosity, global volume correction, remeshing on). The mode's relative
+    amplitude is fitted on the middle half of the column every step.
+
+    The model's own dispersion relation: the curvature flow's displacement D = γ dt Δx is
+    added to the velocity as D/dt, so a surface point accelerates at (γ/dt)·Δx (eq 2.4-2.5
+    with the velocity update of §2.3.2). For r = r0 + ε cos kz that is ε'' = (γ/dt)(1/r0² − k²) ε
+    (discretely ε_{n+1} − 2ε_n + ε_{n−1} = c ε_n, c = γ dt (1/r0² − k²)): modes longer than
+    2πr grow (Plateau's criterion, as for real jets), shorter ones oscillate, and the fastest
+    is the longest — unlike a real jet, whose interior flow makes long modes heavy and puts
+    the fastest at λ = 9.01 r. Starting from rest the amplitude follows cosh(σt); σ is fitted
+    to it. Returns the measured and the model's growth rate [1/s] and the amplitudes."""
+    from scipy.optimize import minimize_scalar
+
+    lam = wavelength_over_2pi_r * 2 * math.pi * radius
+    k = 2 * math.pi / lam
+    V, F, _ = capsule_piece(radius, length, edge, np.random.default_rng(0), 0.0)
+    side = np.abs(V[:, 2]) <= length / 2
+    V[side, :2] *= (1 + amplitude * np.cos(k * V[side, 2]))[:, None]
+    sim = DropSim(V, F, dt=dt, gamma=gamma, damping=0.0, viscosity=0.0, volume_correction="global",
+                  relaxation=0.5, remesh=dict(l_min=edge / 2, l_max=1.5 * edge))
+    amps = []
+    for _ in range(steps):
+        P = sim.mesh.V
+        mid = np.abs(P[:, 2]) < length / 4
+        z, rr = P[mid, 2], np.hypot(P[mid, 0], P[mid, 1])
+        c, *_ = np.linalg.lstsq(np.c_[np.ones_like(z), np.cos(k * z), np.sin(k * z)], rr, rcond=None)
+        amps.append(math.hypot(c[1], c[2]) / c[0])
+        sim.step()
+    amps = np.asarray(amps)
+    t = np.arange(len(amps)) * dt
+    n = min(fit_steps, len(amps))
+    sigma = minimize_scalar(lambda g: np.sum((np.log(amps[:n] / amps[0]) - np.log(np.cosh(g * t[:n]))) ** 2),
+                            bounds=(0.0, 10.0 / dt), method="bounded").x
+    c = gamma * dt * (1 / radius ** 2 - k ** 2)
+    root = (2 + c + math.sqrt((2 + c) ** 2 - 4)) / 2 if c > 0 else 1.0
+    return dict(wavelength_mm=lam, k_r=k * radius, growth_measured_1_s=float(sigma),
+                growth_model_1_s=math.log(root) / dt, amplitude_start=float(amps[0]), amplitude_end=float(amps[-1]),
+                amplitude_max=float(amps.max()), steps=steps, dt_s=dt, timings_s=dict(sim.timings),
+                triangles=sim.mesh.n_faces)
+
+
+def rayleigh_plateau(quick: bool, threads):
+    """The column instability: (1) growth rates of single modes against the model's dispersion
+    relation (column_mode_growth), (2) the faucet's pinched-off drops against Rayleigh–Plateau's
+    fastest mode λ = 9.01 r (reported; the model has no reason to select it, see above)."""
+    if threads:
+        _core.set_num_threads(int(threads))
+    out = []
+    for q in ((0.7, 1.5, 3.0) if quick else (0.7, 1.2, 1.5, 2.0, 3.0, 4.0)):
+        t0 = time.perf_counter()
+        g = column_mode_growth(q)
+        rt = time.perf_counter() - t0
+        stable = g["growth_model_1_s"] == 0.0
+        err = g["amplitude_end"] / g["amplitude_start"] if stable else \
+            abs(g["growth_measured_1_s"] / g["growth_model_1_s"] - 1)
+        out.append(_point("rayleigh_plateau", "Rayleigh–Plateau: column modes and the faucet's drops",
+                          f"mode λ = {q:g}·2πr", dict(wavelength_over_2pi_r=q, radius_mm=0.3, edge_mm=0.05), rt, err,
+                          "amplitude_end_over_start (stable mode)" if stable else "growth_rate_relative_error",
+                          "ε'' = (γ/dt)(1/r² − k²) ε (the model's dispersion relation; Plateau: λ > 2πr grows)", g))
+    t0 = time.perf_counter()
+    r = droplets(DropletInputs(scene="faucet", frames=120 if quick else 200, threads=threads, check_mesh=False))
+    rt = time.perf_counter() - t0
+    e = r.report.data["error"]
+    lm = e["drop_column_length_mean_mm"]
+    out.append(_point("rayleigh_plateau", "Rayleigh–Plateau: column modes and the faucet's drops",
+                      "faucet drops", dict(column_radius_mm=e["column_radius_mm"],
+                                           column_length_mm=r.report.data["inputs"]["resolved"]["column_length"],
+                                           frames=r.report.data["performance"]["frames"]), rt,
+                      None if lm is None else abs(lm / e["rayleigh_plateau_wavelength_mm"] - 1),
+                      "column_length_per_drop_relative_to_9.01r",
+                      "Rayleigh–Plateau fastest mode λ = 9.01 r (not selected by the surface-only model)",
+                      dict({k: e.get(k) for k in ("main_drops", "final_drops", "drop_column_length_mean_mm",
+                                                  "drop_column_length_std_mm", "drop_spacing_mean_mm",
+                                                  "drop_spacing_std_mm", "drop_gaps",
+                                                  "rayleigh_plateau_wavelength_mm")},
+                           timings_s=_op_timings(r.report), triangles=r.report.data["mesh"]["triangles"])))
+    return out
+
+
 CASES = {"shrinking_sphere_refinement": shrinking_sphere, "sessile_contact_angle": sessile,
-         "volume_correction_modes": volume_modes, "speed_20k_50k": speed, "operators_left_out": operators_left_out}
+         "volume_correction_modes": volume_modes, "speed_20k_50k": speed, "operators_left_out": operators_left_out,
+         "rayleigh_plateau": rayleigh_plateau}
 
 
 def run(quick: bool, scene_dir: Path, threads: int | None, progress: Callable[[float, str], None],

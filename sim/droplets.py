@@ -367,7 +367,7 @@ SCENE_DEFAULTS = {
                           drops=40, tilt_deg=60.0),
     # faucet: gravity is in the moving frame's stretching (stretch_rate), not in g
     "faucet": dict(frames=200, surface_tension=1.0, edge_length=0.06, gravity=0.0, damping=0.4,
-                   column_radius=0.3, column_length=16.0, stretch_rate=15.0),
+                   column_radius=0.3, column_length=32.0, stretch_rate=15.0),
     "drop-on-model": dict(frames=400, surface_tension=1.0, edge_length=0.12, gravity=G_MM_S2, damping=5.0,
                           drops=8),
 }

@@ -368,10 +368,24 @@ def faucet(p, inp):
         z = np.sort(cz[big])
         gaps = np.diff(z)
         spacing = float(np.median(gaps)) if len(gaps) else None
+        # each main drop's volume as a length of the starting column (π r² ℓ = V): the
+        # wavelength it was cut from, independent of how far the stretching frame has
+        # carried the drops apart since
+        cut = vols[big] / (math.pi * rc ** 2) if big.any() else np.zeros(0)
+        stats = lambda a: (float(np.mean(a)), float(np.std(a))) if len(a) else (None, None)
+        (gm, gs), (lm, ls) = stats(gaps), stats(cut)
         err.update(final_drops=int(m.n_drops), main_drops=int(big.sum()), drop_spacing_median_mm=spacing,
+                   drop_spacing_mean_mm=gm, drop_spacing_std_mm=gs, drop_gaps=int(len(gaps)),
                    drop_gaps_mm=gaps.tolist(), rayleigh_plateau_wavelength_mm=wavelength,
-                   spacing_over_rayleigh_plateau=None if spacing is None else spacing / wavelength,
+                   spacing_over_rayleigh_plateau=None if gm is None else gm / wavelength,
+                   drop_column_length_mean_mm=lm, drop_column_length_std_mm=ls,
+                   column_length_over_rayleigh_plateau=None if lm is None else lm / wavelength,
                    column_radius_mm=rc, drop_volumes_mm3=vols.tolist())
+        if len(gaps):
+            report.warn("faucet: the drop spacing is reported against Rayleigh–Plateau's 9.01 r but is not "
+                        "expected to match it: the surface-only model's fastest-growing mode is the longest "
+                        "(its growth rate² = (γ/dt)(1/r² − k²), see sim/bench_droplets.py rayleigh_plateau); "
+                        "the 9.01 r maximum comes from the interior flow's inertia, which it does not have")
 
     return Scene(pieces=[(V, F, vel)], final_measure=final,
                  notes=dict(column_radius_mm=rc, column_length_mm=length, stretch_rate_1_s=p["stretch_rate"],

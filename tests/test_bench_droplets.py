@@ -64,3 +64,16 @@ def test_operators_left_out_same_mesh_as_all_operators():
     assert "forced by --all-operators" in by[True]["details"]["operator_merging"]
     assert by[True]["details"]["same_mesh_size"] and by[True]["error"] == 0.0
     assert by[True]["details"]["merges"] == by[False]["details"]["merges"]
+
+
+def test_rayleigh_plateau_points_contract():
+    _core.set_num_threads(1)
+    pts = B.rayleigh_plateau(True, 1)
+    for p in pts:
+        check_point(p)
+        assert p["case"] == "rayleigh_plateau"
+    modes = [p for p in pts if p["label"].startswith("mode")]
+    assert [p["error_kind"].startswith("amplitude") for p in modes] == [True, False, False]
+    assert all(p["error"] < 0.1 for p in modes[1:])          # growth rate against the model's
+    faucet = pts[-1]["details"]
+    assert faucet["main_drops"] >= 5 and faucet["drop_column_length_std_mm"] >= 0
