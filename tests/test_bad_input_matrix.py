@@ -744,3 +744,21 @@ def test_measurement_with_nan(workdir, capfd):
     out = workdir / "out"
     argv = ["fit-material", str(bad), "--out", str(out), "--grid", "1", "--refine", "0", "--workers", "1"]
     _checked_run(argv, capfd, workdir, out, [bad.name], "finite")
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "garbage", "empty", "directory"])
+def test_device_dip_bad_report(kind, workdir, capfd):
+    bad = _side_files(workdir)[kind]
+    _checked_run(["device", "dip", "--emulate", "--from-report", str(bad)], capfd, workdir, workdir / "out",
+                 [bad.name])
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "garbage", "empty", "directory"])
+def test_device_calibrate_bad_markers(kind, workdir, capfd):
+    bad = _side_files(workdir)[kind]
+    scan = workdir / "scan.xyz"
+    scan.write_text("".join(f"{x} {y} 0\n" for x in range(30) for y in range(30)))
+    out = workdir / "out"
+    argv = ["device", "calibrate", str(scan), "--model", str(cube_obj(workdir / "cube.obj")), "--markers", str(bad),
+            "--out", str(out)]
+    _checked_run(argv, capfd, workdir, out, [bad.name])
