@@ -1,4 +1,5 @@
-// Contact line and contact-angle boundary force (thesis §2.3.3, eq 2.8).
+// Contact line and contact-angle boundary force (thesis §2.3.3, eq 2.8), with the
+// contact line pinned inside the hysteresis band (the drop at rest on a tilted plate).
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -32,6 +33,21 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
       nL.row(i) += FN.row(f);
     }
   }
+  // Tangential velocity of a vertex relative to its solid (the part eq 2.1 keeps).
+  auto tangential = [&](int i) {
+    const Vector3d ns = mesh.solid_normal.row(i);
+    const Vector3d w = Vector3d(mesh.vel.row(i)) - Vector3d(mesh.solid_velocity.row(i));
+    return Vector3d(w - w.dot(ns) * ns);
+  };
+  // Sets the tangential relative velocity of attached vertex i to u_t and moves x
+  // by the change (v_new - v_old) dt, the rule eq 2.2 uses for a velocity change
+  // after the position update: u_t = 0 undoes this step's slide along the solid.
+  auto set_tangential = [&](int i, const Vector3d &u_t) {
+    const Vector3d dv = u_t - tangential(i);
+    mesh.vel.row(i) += dv;
+    mesh.V.row(i) += dv * dt;
+  };
+  const bool hysteresis = theta_r < theta_a;
   for (int i = 0; i < n; ++i) {
     if (!contact[i]) continue;
     const Vector3d ns = mesh.solid_normal.row(i);
@@ -47,7 +63,17 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
     double mag = 0;
     if (theta < theta_r) mag = alpha * (theta - theta_r);
     else if (theta > theta_a) mag = alpha * (theta - theta_a);
-    if (mag == 0) continue;
+    if (mag == 0) {
+      // Inside the band the contact line stays put (§2.3.3: "stable within the whole
+      // hysteresis region", the drop at rest on the tilted glass of Fig 2.17). No
+      // force is not enough for that: gravity reaches the contact point through its
+      // velocity (§2.3.1 moves every vertex, eq 2.1 keeps the tangential part), and
+      // with nothing against it the whole drop slid down the slope undeformed, its
+      // angles never leaving the band. So the point is pinned: no velocity along
+      // the solid, relative to it, and no slide this step.
+      if (hysteresis) set_tangential(i, Vector3d::Zero());
+      continue;
+    }
     const Vector3d np = nl - nl.dot(ns) * ns;  // liquid normal projected on the solid
     const double lp = np.norm();
     // At θ = 0 or 180° the projection vanishes and has no direction: no force.
@@ -55,6 +81,31 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
     const Vector3d f = mag * np / lp;
     mesh.vel.row(i) += f * dt;
     mesh.V.row(i) += f * dt * dt;
+  }
+  // The wetted patch inside the contact line follows its line: each attached
+  // vertex that is not a contact point takes the mean tangential velocity of its
+  // drop's contact points (zero when the line is pinned). Left to gravity alone,
+  // the patch slid under a pinned line and folded against its front. Only with a
+  // hysteresis band (θr < θa): without one nothing is pinned and the patch keeps
+  // its own velocity, as before.
+  if (apply && hysteresis && mesh.n_drops > 0) {
+    const int k = mesh.n_drops;
+    std::vector<Vector3d> mean(k, Vector3d::Zero());
+    std::vector<int> cnt(k, 0);
+    for (int i : out.vertex) {
+      const int d = mesh.drop_of_vertex[i];
+      if (d < 0 || d >= k) continue;
+      mean[d] += tangential(i);
+      ++cnt[d];
+    }
+    for (int i = 0; i < n; ++i) {
+      const int d = mesh.drop_of_vertex[i];
+      if (!mesh.attached[i] || contact[i] || d < 0 || d >= k || cnt[d] == 0) continue;
+      const Vector3d ns = mesh.solid_normal.row(i);
+      Vector3d u = mean[d] / cnt[d];
+      u -= u.dot(ns) * ns;  // in this vertex's tangent plane (curved solids)
+      set_tangential(i, u);
+    }
   }
   return out;
 }
@@ -84,5 +135,8 @@ void bind_contact_angle(nb::module_ &m) {
       nb::arg("apply") = true,
       "§2.3.3: contact points and their angles (degrees) between the solid normal and the area-\n"
       "weighted liquid normal; with apply, the boundary force of eq 2.8 (gain alpha mm/s² per rad)\n"
-      "moves them: v += f dt, x += f dt². Returns (vertex indices, angles in degrees).");
+      "moves them: v += f dt, x += f dt². With a band (receding < advancing) a contact point inside it\n"
+      "is pinned (its velocity along the solid, relative to it, set to zero and this step's slide undone)\n"
+      "and every other attached vertex takes its drop's mean contact-point velocity along the solid.\n"
+      "Returns (vertex indices, angles in degrees).");
 }

@@ -604,7 +604,10 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
     op("mean_curvature_flow", True, "eq 2.5, CG with " + ("incomplete-Cholesky" if inputs.preconditioner == "ic"
        else "diagonal (--preconditioner jacobi, not the thesis')") + " preconditioning, attached vertices held")
     if scene.contact is not None and scene.solids is not None:
-        op("contact_angle", True, f"eq 2.8, θr = {scene.contact[0]}°, θa = {scene.contact[1]}°, α = {alpha:g} mm/s²/rad")
+        pin = ("; contact points inside [θr, θa] pinned (no velocity along the solid), the wetted patch "
+               "follows its contact line" if scene.contact[0] < scene.contact[1] else "; θr = θa: no band, nothing pinned")
+        op("contact_angle", True, f"eq 2.8, θr = {scene.contact[0]}°, θa = {scene.contact[1]}°, α = {alpha:g} mm/s²/rad"
+           + pin)
     else:
         op("contact_angle", False, off.pop("contact_angle", "no solid in the scene"))
     off.pop("contact_angle", None)

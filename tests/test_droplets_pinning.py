@@ -1,0 +1,142 @@
+"""Contact-angle hysteresis pins a drop on a tilted plate (thesis §2.3.3, eq 2.8; §2.5 Fig 2.17).
+
+A sessile drop (1 mm equal-volume radius, started as an 80° cap) rests on the plane z = 0 with
+gravity tilted by α in the y-z plane (the same as a plate tilted by α). Inside the hysteresis
+band θr ≤ θ ≤ θa eq 2.8 gives no force, and the contact line must stay put: the drop leans
+(front angle up, back angle down) but does not move until its front reaches θa and its back θr.
+
+The analytic reference is Furmidge's relation ρ g V sin α_c = σ w (cos θr − cos θa). In this
+surface-only model the curvature flow (eq 2.5) gives every free vertex the velocity γ Δ_S x per
+step, an acceleration (γ/dt) Δ_S x = −2 (γ/dt) κ n, and the lumped mass of a vertex is its mixed
+area; integrated over the free surface that is a contact-line force (γ/dt) ∮ cos θ m dl against
+gravity on the free area A. Furmidge in the model's units is therefore
+
+    g A sin α_c = (γ/dt) w (cos θr − cos θa),       (γ [mm²/s], dt [s], g [mm/s²], A [mm²], w [mm])
+
+(the form g V sin α_c = γ w Δcos does not balance in these units). With the thesis' damping
+μ = 0.4/s (§2.3.1: 0.3-0.5) the measured critical tilt brackets it: held at 20°, sliding at 25°,
+Furmidge 21.5° for this drop. The damping matters: the surface carries only the part of the
+tangential gravity normal to it into its shape; the part along the surface streams the free
+vertices downhill over the drop (relaxation and remeshing put them back) and μ takes it, so a
+larger μ holds the drop longer (measured, README: μ = 5/s: 30-40°, 20/s: 60-70°, 50/s: > 80°).
+
+g = 500 mm/s² (not 9810) so that Furmidge's tilt is a measurable ~20° for a 1 mm drop: at
+9810 mm/s², γ = 1 mm²/s and dt = 1 ms it is about 1°.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from fabsim import _core
+from fabsim.sim.droplets import REMESH_L_MAX, REMESH_L_MIN, DropSim, cap_mesh
+
+G = 500.0          # |g| [mm/s²]
+DT = 1e-3          # [s]
+GAMMA = 1.0        # γ of eq 2.4 [mm²/s]
+MU = 0.4           # μ of eq 2.3 [1/s], the thesis' 0.3-0.5: the critical tilt depends on it (docstring)
+EDGE = 0.15        # target edge [mm]: coarse, a few hundred vertices
+STEPS = 1500       # 1.5 s simulated
+VOLUME = 4 / 3 * math.pi   # [mm³], a 1 mm equal-volume sphere
+START_ANGLE = 80.0
+
+_runs = {}
+
+
+def tilted_drop(tilt_deg, theta_r=60.0, theta_a=100.0, steps=STEPS):
+    """Run the drop on the plane tilted by tilt_deg (downhill: −y). Returns a dict of the
+    contact-line centroid's y over time (every 50 steps), the front (downhill) and back mean
+    contact angles over time, the contact-line width w across the slope at the start, the
+    free area A at the start and the mesh's bad steps."""
+    key = (tilt_deg, theta_r, theta_a, steps)
+    if key in _runs:
+        return _runs[key]
+    _core.set_num_threads(1)
+    V, F, _ = cap_mesh(VOLUME, START_ANGLE, EDGE)
+    solids = _core.DropSolids()
+    solids.add_plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    a = math.radians(tilt_deg)
+    sim = DropSim(V, F, dt=DT, gamma=GAMMA, solids=solids, gravity=G, gravity_dir=(0.0, -math.sin(a), -math.cos(a)),
+                  damping=MU, viscosity=0.05, theta_r=theta_r, theta_a=theta_a, contact_gain=1000.0,
+                  relaxation=0.5, check_mesh=True,
+                  remesh=dict(l_min=REMESH_L_MIN * EDGE, l_max=REMESH_L_MAX * EDGE, patch_weight=0.5, flips=True,
+                              split_necks=True))
+    sim.mesh.rest_volume = [VOLUME]
+    out = dict(t=[], y=[], front=[], back=[])
+    for k in range(steps):
+        sim.step()
+        if k == 0:
+            att = np.asarray(sim.mesh.attached).astype(bool)
+            out["A"] = float(np.asarray(sim.mesh.mixed_areas())[~att].sum())
+            ids, _ = sim.contact_angles()
+            out["w"] = float(np.ptp(sim.mesh.V[ids, 0]))
+        if (k + 1) % 50 == 0:
+            ids, ang = sim.contact_angles()
+            P = sim.mesh.V[ids]
+            yc, half = P[:, 1].mean(), np.ptp(P[:, 1]) / 2
+            out["t"].append(sim.t)
+            out["y"].append(float(yc))
+            out["front"].append(float(ang[P[:, 1] < yc - 0.7 * half].mean()))
+            out["back"].append(float(ang[P[:, 1] > yc + 0.7 * half].mean()))
+    out["bad_steps"] = sim.health_bad_steps
+    out["base_radius"] = out["w"] / 2
+    for k in ("y", "front", "back"):
+        out[k] = np.asarray(out[k])
+    _runs[key] = out
+    return out
+
+
+def furmidge_tilt_deg(run, theta_r=60.0, theta_a=100.0):
+    """Furmidge's critical tilt in the model's units (module docstring)."""
+    s = (GAMMA / DT) * run["w"] * (math.cos(math.radians(theta_r)) - math.cos(math.radians(theta_a))) / (G * run["A"])
+    return math.degrees(math.asin(min(s, 1.0)))
+
+
+def moved(run):
+    """How far the contact line's centroid went downhill after the first 0.05 s [mm]."""
+    return float(run["y"][0] - run["y"][-1])
+
+
+def moved_late(run):
+    """How far it went downhill in the second half of the run [mm]: zero once the line is held."""
+    half = len(run["y"]) // 2
+    return float(run["y"][half] - run["y"][-1])
+
+
+def test_drop_below_the_critical_tilt_stays_put_with_its_angles_in_the_band():
+    r = tilted_drop(15.0)
+    assert r["bad_steps"] == 0
+    # the contact line did not move: well below 1 % of the base radius over 1.5 s
+    assert abs(moved(r)) < 0.01 * r["base_radius"]
+    assert np.ptp(r["y"]) < 0.01 * r["base_radius"]
+    # the angles stayed in [θr, θa] (1.5° for the measurement: the sessile test's spread)
+    for side in ("front", "back"):
+        assert np.all(r[side] > 60.0 - 1.5) and np.all(r[side] < 100.0 + 1.5)
+    # and the drop is not simply undisturbed: gravity leans it, front up, back down
+    assert r["front"][-1] - r["back"][-1] > 10.0
+    assert r["front"][-1] > START_ANGLE > r["back"][-1]
+
+
+def test_drop_slides_above_the_critical_tilt_and_without_hysteresis():
+    steep = tilted_drop(30.0)
+    assert moved(steep) > 1.0 * steep["base_radius"]
+    # its line moved because it left the band: front beyond θa, back below θr
+    assert steep["front"].max() > 100.0 and steep["back"].min() < 60.0
+    # θr = θa: no band, nothing pins the line, the drop slides at the tilt that held it above
+    none = tilted_drop(15.0, theta_r=80.0, theta_a=80.0)
+    assert moved(none) > 1.0 * none["base_radius"]
+
+
+def test_critical_tilt_brackets_furmidge():
+    held, slid = tilted_drop(20.0), tilted_drop(25.0)
+    # 20°: the line creeps while the drop settles (1-2 % of its radius), then stays
+    assert abs(moved(held)) < 0.05 * held["base_radius"]
+    assert abs(moved_late(held)) < 0.002 * held["base_radius"]
+    assert held["bad_steps"] == 0
+    # 25°: it slides, and keeps sliding
+    assert moved(slid) > 0.3 * slid["base_radius"]
+    assert moved_late(slid) > 0.1 * slid["base_radius"]
+    # measured 20° < α_c < 25°: Furmidge's tilt in the model's units (about 21.5° for this
+    # drop) lies inside, i.e. within 12 % of the bracket's middle
+    alpha_f = furmidge_tilt_deg(held)
+    assert 20.0 < alpha_f < 25.0
