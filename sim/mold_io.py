@@ -126,6 +126,10 @@ def _check_obj_materials(path: Path) -> None:
         name = m.group(1).decode("utf-8", "replace")
         mtl = path.parent / name
         if not mtl.is_file():
+            several = name.split()
+            if len(several) > 1 and all((path.parent / n).is_file() for n in several):
+                raise InputError(path, f"mtllib names {len(several)} material libraries ({name}): the reader takes "
+                                       "one; merge them into one .mtl")
             raise InputError(mtl, f"material library not found (mtllib of {path.name})")
         try:
             mtext = mtl.read_text(errors="replace")
@@ -138,12 +142,15 @@ def _check_obj_materials(path: Path) -> None:
                 material = parts[1]
             elif len(parts) >= 2 and parts[0] == "map_Kd":
                 rest = line.split(None, 1)[1].strip()
-                # options (-s 1 1 1, -clamp on, ...) come first; the file name is the rest, or its last word
+                if parts[1].startswith("-"):  # -s, -o, -clamp ...: trimesh drops such a texture, and -s/-o move the UVs
+                    raise InputError(mtl, f"map_Kd of material '{material}' has options ({rest}), which are not "
+                                          "read: give the plain file name, or the texture with --texture")
                 tex = mtl.parent / rest
-                if not tex.is_file():
-                    tex = mtl.parent / parts[-1]
+                if not tex.exists() and (mtl.parent / Path(rest).name).exists():
+                    tex = mtl.parent / Path(rest).name  # as trimesh does: the file name next to the .mtl
                 if not tex.exists():
-                    raise InputError(tex, f"texture file not found (map_Kd of material '{material}' in {mtl.name})")
+                    hint = "; write the path with / (it has Windows \\ separators)" if "\\" in rest else ""
+                    raise InputError(tex, f"texture file not found (map_Kd of material '{material}' in {mtl.name}{hint})")
                 _read_texture(tex)
 
 

@@ -762,3 +762,38 @@ def test_device_calibrate_bad_markers(kind, workdir, capfd):
     argv = ["device", "calibrate", str(scan), "--model", str(cube_obj(workdir / "cube.obj")), "--markers", str(bad),
             "--out", str(out)]
     _checked_run(argv, capfd, workdir, out, [bad.name])
+
+
+def _painted(d: Path, mtllib: str, mtl_files: dict) -> Path:
+    for name, text in mtl_files.items():
+        (d / name).write_text(text)
+    return _obj(d / "variant.obj", _cube_v(20.0), _CUBE_F, header=f"mtllib {mtllib}\nusemtl paint", uv=True)
+
+
+@pytest.mark.parametrize("case,words", [
+    ("options", "options"), ("backslash", "separators"), ("two-libraries", "merge them"),
+])
+def test_mtl_variants_trimesh_would_drop(case, words, workdir):
+    """Materials the reader would silently drop (the pattern printed blank) are errors."""
+    from fabsim.sim.errors import InputError
+    from fabsim.sim.mold_io import load_mold
+
+    good_texture(workdir)
+    files = {"options": ("m.mtl", {"m.mtl": "newmtl paint\nmap_Kd -s 2 2 1 tex.png\n"}),
+             "backslash": ("m.mtl", {"m.mtl": "newmtl paint\nmap_Kd maps\\tex.png\n"}),
+             "two-libraries": ("a.mtl b.mtl", {"a.mtl": "newmtl paint\nmap_Kd tex.png\n", "b.mtl": "newmtl x\n"})}
+    lib, mtls = files[case]
+    with pytest.raises(InputError, match=words):
+        load_mold(_painted(workdir, lib, mtls))
+
+
+@pytest.mark.parametrize("line", ["map_Kd tex.png", "map_Kd /elsewhere/on/disk/tex.png", "map_Kd my tex.png"])
+def test_mtl_variants_that_load(line, workdir):
+    """A texture the reader finds (also by its file name next to the .mtl, as trimesh
+    looks for it, or with spaces in its name) is the colour source, no error."""
+    from fabsim.sim.mold_io import load_mold
+
+    tex = good_texture(workdir)
+    tex.rename(workdir / line.split(None, 1)[1].split("/")[-1])
+    m = load_mold(_painted(workdir, "m.mtl", {"m.mtl": f"newmtl paint\n{line}\n"}))
+    assert m.colour_source == "uv-texture"
