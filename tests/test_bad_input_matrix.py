@@ -401,7 +401,8 @@ OPTION_CASES = {
         ("--pocket-threshold", "-1"), ("--pocket-threshold", NAN), ("--vent-diameter", "0"),
         ("--vent-diameter", NAN), ("--vent-depth", "-3"), ("--vent-channel", INF), ("--max-passes", "0"),
         ("--clamp-start", NAN), ("--clamp-start", INF), ("--clamp-end", NAN), ("--sheet-size", NAN),
-        ("--threads", "0"), ("--threads", "-2"),
+        ("--threads", "0"), ("--threads", "-2"), ("--units", "furlong"), ("--linear-solver", "magic"),
+        ("--dpi", "300.5"), ("--sdf-interpolation", "cubic"),
     ],
     "hydrograph": [
         ("--dip-speed", "-1"), ("--dip-speed", NAN), ("--dip-speed", "0"), ("--dip-speed", INF), ("--dpi", "0"),
@@ -412,7 +413,8 @@ OPTION_CASES = {
         ("--density", NAN), ("--youngs-modulus", "0"), ("--youngs-modulus", NAN), ("--poisson", NAN),
         ("--stokes-stretch-limit", NAN), ("--stokes-stretch-limit", "-1"), ("--pose", "nan,0,0,0,0,0"),
         ("--film-size", "0x0"), ("--film-size", "nanx200"), ("--film-frame", "circle:-5"),
-        ("--film-frame", "circle:nan"), ("--threads", "0"),
+        ("--film-frame", "circle:nan"), ("--threads", "0"), ("--film-model", "bogus"), ("--pixel-map", "pixels"),
+        ("--units", "ft"), ("--film-size", "a9"),
     ],
     "hydrograph-directions": [
         ("--seam-width", "-1"), ("--seam-width", NAN), ("--seam-width", "0"), ("--seam-width", INF),
@@ -431,7 +433,7 @@ OPTION_CASES = {
         ("--viscosity", NAN), ("--viscosity", "-1"), ("--surface-tension", "0"), ("--gravity", NAN),
         ("--damping", NAN), ("--friction", NAN), ("--steps-per-frame", "0"), ("--patch-weight", NAN),
         ("--relaxation", "-1"), ("--relaxation", NAN), ("--receding-angle", NAN), ("--contact-gain", NAN),
-        ("--threads", "0"),
+        ("--threads", "0"), ("--volume-correction", "lots"), ("--preconditioner", "none"), ("--seed", "x"),
     ],
     "fit-material": [
         ("--max-area", "0"), ("--max-area", NAN), ("--grid", "0"), ("--workers", "0"), ("--pressure-steps", "0"),
@@ -439,6 +441,7 @@ OPTION_CASES = {
         ("--youngs-modulus", "0"), ("--poisson", NAN), ("--pressure", "-1"), ("--pressure", NAN),
         ("--friction", "-1"), ("--sdf-voxel", "0"), ("--scale", "0"), ("--work-area", NAN),
         ("--hold-steps", "-1"), ("--refine", "-1"), ("--youngs-steps", "0"), ("--rotate", "0,nan,0"),
+        ("--units", "furlong"), ("--grid", "3,x"), ("--threads", "2"),
     ],
 }
 OPTION_PARAMS = [pytest.param(c, o, v, id=f"{c}{o}={v}") for c, cases in OPTION_CASES.items() for o, v in cases]
