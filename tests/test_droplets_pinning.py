@@ -14,13 +14,15 @@ gravity on the free area A. Furmidge in the model's units is therefore
     g A sin α_c = (γ/dt) w (cos θr − cos θa),       (γ [mm²/s], dt [s], g [mm/s²], A [mm²], w [mm])
 
 (the form g V sin α_c = γ w Δcos does not balance in these units). With the thesis' damping
-μ = 0.4/s (§2.3.1: 0.3-0.5) the measured critical tilt brackets it: held at 20°, sliding at 25°,
-Furmidge 21.5° for this drop. The damping matters: the surface carries only the part of the
+μ = 0.4/s (§2.3.1: 0.3-0.5) the measured critical tilt brackets it: the 1 mm drop is held at 20°
+and slides at 25° (Furmidge 23.1°), the 0.7 mm drop 30° / 35° (Furmidge 33.9°; w and A measured on
+the mesh after the first step; with the π/4 of a cosine angle distribution, 17.9° and 26.0°, the
+brackets miss). The damping matters: the surface carries only the part of the
 tangential gravity normal to it into its shape; the part along the surface streams the free
 vertices downhill over the drop (relaxation and remeshing put them back) and μ takes it, so a
 larger μ holds the drop longer (measured, README: μ = 5/s: 30-40°, 20/s: 60-70°, 50/s: > 80°).
 
-g = 500 mm/s² (not 9810) so that Furmidge's tilt is a measurable ~20° for a 1 mm drop: at
+g = 500 mm/s² (not 9810) so that Furmidge's tilt is a measurable 20-35° for 1 and 0.7 mm drops: at
 9810 mm/s², γ = 1 mm²/s and dt = 1 ms it is about 1°.
 """
 import math
@@ -37,31 +39,31 @@ GAMMA = 1.0        # γ of eq 2.4 [mm²/s]
 MU = 0.4           # μ of eq 2.3 [1/s], the thesis' 0.3-0.5: the critical tilt depends on it (docstring)
 EDGE = 0.15        # target edge [mm]: coarse, a few hundred vertices
 STEPS = 1500       # 1.5 s simulated
-VOLUME = 4 / 3 * math.pi   # [mm³], a 1 mm equal-volume sphere
 START_ANGLE = 80.0
 
 _runs = {}
 
 
-def tilted_drop(tilt_deg, theta_r=60.0, theta_a=100.0, steps=STEPS):
-    """Run the drop on the plane tilted by tilt_deg (downhill: −y). Returns a dict of the
+def tilted_drop(tilt_deg, theta_r=60.0, theta_a=100.0, steps=STEPS, radius=1.0, edge=EDGE):
+    """Run the drop (equal-volume sphere radius `radius` [mm]) on the plane tilted by tilt_deg (downhill: −y). Returns a dict of the
     contact-line centroid's y over time (every 50 steps), the front (downhill) and back mean
     contact angles over time, the contact-line width w across the slope at the start, the
     free area A at the start and the mesh's bad steps."""
-    key = (tilt_deg, theta_r, theta_a, steps)
+    key = (tilt_deg, theta_r, theta_a, steps, radius, edge)
     if key in _runs:
         return _runs[key]
     _core.set_num_threads(1)
-    V, F, _ = cap_mesh(VOLUME, START_ANGLE, EDGE)
+    volume = 4 / 3 * math.pi * radius ** 3
+    V, F, _ = cap_mesh(volume, START_ANGLE, edge)
     solids = _core.DropSolids()
     solids.add_plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])
     a = math.radians(tilt_deg)
     sim = DropSim(V, F, dt=DT, gamma=GAMMA, solids=solids, gravity=G, gravity_dir=(0.0, -math.sin(a), -math.cos(a)),
-                  damping=MU, viscosity=0.05, theta_r=theta_r, theta_a=theta_a, contact_gain=1000.0,
+                  damping=MU, viscosity=0.05, theta_r=theta_r, theta_a=theta_a, contact_gain=1000.0 * radius,
                   relaxation=0.5, check_mesh=True,
-                  remesh=dict(l_min=REMESH_L_MIN * EDGE, l_max=REMESH_L_MAX * EDGE, patch_weight=0.5, flips=True,
+                  remesh=dict(l_min=REMESH_L_MIN * edge, l_max=REMESH_L_MAX * edge, patch_weight=0.5, flips=True,
                               split_necks=True))
-    sim.mesh.rest_volume = [VOLUME]
+    sim.mesh.rest_volume = [volume]
     out = dict(t=[], y=[], front=[], back=[])
     for k in range(steps):
         sim.step()
@@ -127,16 +129,21 @@ def test_drop_slides_above_the_critical_tilt_and_without_hysteresis():
     assert moved(none) > 1.0 * none["base_radius"]
 
 
-def test_critical_tilt_brackets_furmidge():
-    held, slid = tilted_drop(20.0), tilted_drop(25.0)
-    # 20°: the line creeps while the drop settles (1-2 % of its radius), then stays
+@pytest.mark.parametrize("radius,edge,held_deg,slid_deg", [(1.0, 0.15, 20.0, 25.0), (0.7, 0.1, 30.0, 35.0)])
+def test_critical_tilt_brackets_furmidge(radius, edge, held_deg, slid_deg):
+    held = tilted_drop(held_deg, radius=radius, edge=edge)
+    slid = tilted_drop(slid_deg, radius=radius, edge=edge)
+    # held: the line creeps while the drop settles (up to 2 % of its radius), then stays
     assert abs(moved(held)) < 0.05 * held["base_radius"]
     assert abs(moved_late(held)) < 0.002 * held["base_radius"]
     assert held["bad_steps"] == 0
-    # 25°: it slides, and keeps sliding
+    # slid: it slides, and keeps sliding
     assert moved(slid) > 0.3 * slid["base_radius"]
     assert moved_late(slid) > 0.1 * slid["base_radius"]
-    # measured 20° < α_c < 25°: Furmidge's tilt in the model's units (about 21.5° for this
-    # drop) lies inside, i.e. within 12 % of the bracket's middle
+    # the measured bracket holds Furmidge's tilt in the model's units (about 21.5° for the
+    # 1 mm drop, 33.5° for the 0.7 mm one: sin α_c ∝ w/A ∝ 1/r), within ±12 % and ±8 %
+    # of the brackets' middles
     alpha_f = furmidge_tilt_deg(held)
-    assert 20.0 < alpha_f < 25.0
+    print(f"\nr = {radius} mm: w = {held['w']:.3f} mm, A = {held['A']:.3f} mm², Furmidge {alpha_f:.1f}°, "
+          f"held at {held_deg}°, slid at {slid_deg}°")
+    assert held_deg < alpha_f < slid_deg
