@@ -28,12 +28,29 @@ def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
     return s
 
 
-def mold_findings(mold) -> str:
+def size_text(v, unit: str = "") -> str:
+    """[w, h] (or one number) as '210.0 × 297.2' + unit for summaries (pixels as integers)."""
+    if v is None:
+        return "?"
+    px = unit.strip() == "px"
+    if isinstance(v, (list, tuple)):
+        return " × ".join(f"{float(x):.0f}" if px else f"{float(x):.1f}" for x in v) + unit
+    return (f"{float(v):.0f}" if px else f"{float(v):.1f}") + unit
+
+
+SMALL_MODEL_MM = 10.0   # a placed model smaller than this across was most likely given in other units
+
+
+def mold_findings(mold, work_area_mm: float = 110.0) -> str:
     """The mesh check's findings as text (what load_mold did and noticed)."""
     if mold is None:
         return "no model loaded"
     ext = mold.vertices.max(0) - mold.vertices.min(0)
-    lines = [f"source: {Path(mold.source).name}",
+    lines = []
+    if float(ext.max()) < SMALL_MODEL_MM:
+        lines.append(f"⚠ only {float(ext.max()):.2g} mm across in a {work_area_mm:.0f} mm work area: are its units "
+                     f"right? (set Units or Scale, then Apply placement)")
+    lines += [f"source: {Path(mold.source).name}",
              f"{len(mold.vertices)} vertices, {len(mold.faces)} faces",
              f"extent: {ext[0]:.1f} × {ext[1]:.1f} × {ext[2]:.1f} mm (placed on the bed, centred)",
              f"colour: {mold.colour_source}",
@@ -114,7 +131,7 @@ class ImportPanel(QWidget):
             s.setValue(v)
         for s, v in zip(self.off, pl.offset_mm):
             s.setValue(v)
-        self.findings.setPlainText(mold_findings(p.mold))
+        self.findings.setPlainText(mold_findings(p.mold, float(p.setting("work_area_mm"))))
 
     def _browse_model(self):
         f, _ = QFileDialog.getOpenFileName(self, "Import model", "", MESH_FILTER)
@@ -230,7 +247,7 @@ class ThermoformPanel(QWidget):
                    f"stretch {st.get('min', 0):.2f}–{st.get('max', 0):.2f}; thickness "
                    f"{th.get('min', 0):.2f}–{th.get('max', 0):.2f} mm")
             if pat:
-                txt += f"; pattern {pat.get('physical_size_mm')} mm at {pat.get('dpi')} dpi"
+                txt += f"; pattern {size_text(pat.get('physical_size_mm'), ' mm')} at {pat.get('dpi')} dpi"
             for wmsg in r.get("warnings", [])[:3]:
                 txt += f"\n⚠ {wmsg}"
             self.summary.setText(txt)
@@ -625,11 +642,14 @@ class DropsPanel(QWidget):
         lay = QVBoxLayout(self)
         self.live = None
         self.live_button = QPushButton("Open the live view")
-        self.live_button.setToolTip("play a scene live; on rain-on-glass left-drag moves the wiper")
+        self.live_button.setToolTip("play a scene live in the centre of the window; on rain-on-glass left-drag "
+                                    "moves the wiper")
         self.live_button.clicked.connect(lambda: self.open_live())
         lay.addWidget(self.live_button)
-        self._live_slot = QVBoxLayout()
-        lay.addLayout(self._live_slot, 1)
+        self.centre_button = QPushButton("Show the live view")  # after a run's mesh took the centre
+        self.centre_button.clicked.connect(lambda: self.w.show_centre("drops"))
+        self.centre_button.hide()
+        lay.addWidget(self.centre_button)
         box = QGroupBox("Run to the end")
         form = QFormLayout(box)
         self.scene = QComboBox()
@@ -646,16 +666,18 @@ class DropsPanel(QWidget):
         self.summary = QLabel("The run writes report.json; the final mesh is shown in the viewport.")
         self.summary.setWordWrap(True)
         lay.addWidget(self.summary)
+        lay.addStretch(1)
 
     def open_live(self, scene: str = "rain-on-glass"):
-        """Create the live view here (once) and return it."""
+        """Create the live view (once) in the centre of the window, where the 3D
+        viewport is (the workflow dock is too narrow to wipe in), and return it."""
         if self.live is None:
             from .drops_live import DropsLive
 
-            self.live = DropsLive(self, scene=scene)
+            self.live = DropsLive(None, scene=scene)
             self.live.failed.connect(lambda msg: self.w.log(f"drops live view stopped: {msg}"))
-            self._live_slot.addWidget(self.live)
             self.live_button.hide()
+        self.w.show_centre("drops")
         return self.live
 
     def shutdown(self):
@@ -687,8 +709,8 @@ class PatternPanel(QWidget):
     def show_image(self, path):
         if path is None or not Path(path).is_file():
             self.pixmap = None
+            self.image.setPixmap(QPixmap())  # (setPixmap clears the label's text: the text goes after it)
             self.image.setText("no pattern yet")
-            self.image.setPixmap(QPixmap())
             self.info.setText("")
             return
         img = QImage(str(path))
@@ -814,9 +836,11 @@ class PlotPanel(QWidget):
         self.w.show_step(i, last=i == len(self.steps) - 1)
         s = self.steps[i]
         flags = "" if s.get("converged") else (" inexact" if s.get("inexact") else " not converged")
+        vp = self.w.viewport
+        shown = "" if vp.shown_field() == vp.field else "; colours: this step's area stretch"
         self.step_label.setText(f"{i}: {s.get('phase')}, clamp {s.get('clamp_z_mm', 0):.1f} mm, "
                                 f"Δp {s.get('pressure_pa', 0):.0f} Pa, {s.get('newton_iterations')} Newton it., "
-                                f"{s.get('attached')} attached{flags}")
+                                f"{s.get('attached')} attached{flags}{shown}")
 
 
 class LogPanel(QPlainTextEdit):

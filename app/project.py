@@ -13,6 +13,13 @@ file):
     assets/texture/...   the texture override, when one was chosen
     assets/results/...   the last thermoforming run's outputs (report.json,
                          formed_sheet.ply, pattern.png, vents.json, ...)
+    assets/hydrographics_results/...  the last single-dip hydrographics run's
+                         outputs (report.json, pattern.png, pattern_cmyk.tif, ...)
+    assets/multi_immersion/...  the last multi-immersion run's outputs
+                         (report.json, pattern_K.png, pattern_K_cmyk.tif,
+                         pose_K.json, segmentation.ply, and the GUI's
+                         face_region.npy: (F,) int64, the dip index that
+                         prints each model face, -1 none)
 
 manifest.json keys:
     format, version         "fabsim-project", 1
@@ -39,6 +46,18 @@ manifest.json keys:
                             file of a vacuum check, or one set in All inputs),
                             copied beside the results; null when the run
                             placed its vents itself (or had none)
+    hydrographics_results   {"folder": "assets/hydrographics_results",
+                             "files": [...]} or null: the last single dip
+                            (its pattern is what File > Print / Export PDF
+                            give in the Hydrographics workflow; its
+                            report.json is the Devices panel's dip report)
+    multi_immersion         {"folder": "assets/multi_immersion", "files": [...],
+                             "directions": [[dx, dy, dz], ...] the dips the
+                             run used (in its order), "film_model": ...,
+                             "patterns": [K, ...] the dips that got a
+                             pattern_K.png, "face_region": "face_region.npy"}
+                            or null; the regions are shown again only while
+                            the project's directions are still these
     saved_utc               ISO time of the save
 """
 from __future__ import annotations
@@ -58,6 +77,9 @@ import numpy as np
 
 FORMAT = "fabsim-project"
 RUN_VENTS_FILE = "vents_input.json"   # the vents file a run read, copied into its results folder
+FACE_REGION_FILE = "face_region.npy"  # the GUI's own file in a multi-immersion run folder
+HYDRO_RESULTS = "assets/hydrographics_results"   # zip folders of the hydrographics runs' outputs
+MULTI_RESULTS = "assets/multi_immersion"
 HYDRO_KEYS = ("dpi", "film_model", "pose", "pose_file")
 VERSION = 1
 WORKFLOWS = ("thermoforming", "hydrographics", "drops")
@@ -96,6 +118,37 @@ class Placement:
                 "offset_mm": [float(v) for v in self.offset_mm]}
 
 
+
+@dataclass
+class MultiImmersionRun:
+    """A finished multi-immersion run as the project keeps it: its output folder
+    (sim/multi_immersion's files plus FACE_REGION_FILE), its report, the dipping
+    directions it used (unit vectors, model frame, in dip order), the film model
+    and the dips K that got a pattern_K.png."""
+    folder: Path
+    report: dict
+    directions: list
+    film_model: str = "stokes"
+    patterns: tuple = ()
+
+    def face_region(self):
+        """(F,) int64: the index of the dip that prints each model face (-1: none), or None."""
+        f = Path(self.folder) / FACE_REGION_FILE
+        if not f.is_file():
+            return None
+        return np.asarray(np.load(f, allow_pickle=False), np.int64)
+
+    def pattern_files(self) -> list:
+        """[(K, pattern_K.png path)] of the dips whose pattern exists, in dip order."""
+        return [(int(k), Path(self.folder) / f"pattern_{int(k)}.png") for k in self.patterns
+                if (Path(self.folder) / f"pattern_{int(k)}.png").is_file()]
+
+    def made_with(self, directions) -> bool:
+        """True while `directions` are the ones this run used (its regions still apply)."""
+        return len(directions) == len(self.directions) and all(
+            np.allclose(np.asarray(a, float), np.asarray(b, float), atol=1e-9)
+            for a, b in zip(directions, self.directions))
+
 def model_assets(path: str | Path) -> list[Path]:
     """The model file and the files it references (OBJ: mtllib files and their
     map_* textures), relative to the model's folder, as absolute paths."""
@@ -126,6 +179,8 @@ class Project:
     vents_changed()           the vent list changed
     directions_changed()      the dipping directions changed
     results_changed()         a run finished (or results were loaded / cleared)
+    hydro_results_changed()   a hydrographics or multi-immersion run finished
+                              (or those results were loaded / cleared)
     settings_changed(name)    a simulation setting changed
     workflow_changed(name)
     """
@@ -138,6 +193,7 @@ class Project:
         self.results_changed = Signal()
         self.settings_changed = Signal()
         self.hydro_changed = Signal()
+        self.hydro_results_changed = Signal()
         self.workflow_changed = Signal()
         self._reset()
 
@@ -157,6 +213,9 @@ class Project:
         self.report: dict | None = None
         self.results_vents_file: Path | None = None      # the vents JSON the last run read (in results_dir)
         self.results_vents_original: str | None = None   # where it was when the run read it
+        self.hydro_results_dir: Path | None = None  # the last single-dip hydrographics run's outputs
+        self.hydro_report: dict | None = None
+        self.multi: MultiImmersionRun | None = None  # the last multi-immersion run
         self.dirty = False
         self._workdir: Path | None = None     # where an opened project's assets live
 
@@ -194,6 +253,7 @@ class Project:
             self.vents = _carry_points(old_mold, mold, self.vents)
             self.vents_changed.emit()
         self.clear_results()
+        self.clear_hydro_results()
         self.model_changed.emit()
         self._touch()
 
@@ -291,6 +351,23 @@ class Project:
             self.results_vents_file = self.results_vents_original = None
             self.results_changed.emit()
 
+    def set_hydro_results(self, folder: str | Path, report: dict) -> None:
+        """A finished single-dip hydrographics run (its output folder)."""
+        self.hydro_results_dir, self.hydro_report = Path(folder), report
+        self.hydro_results_changed.emit()
+        self._touch()
+
+    def set_multi_immersion(self, run: "MultiImmersionRun") -> None:
+        """A finished multi-immersion run (FACE_REGION_FILE expected in its folder)."""
+        self.multi = run
+        self.hydro_results_changed.emit()
+        self._touch()
+
+    def clear_hydro_results(self) -> None:
+        if self.hydro_results_dir is not None or self.multi is not None:
+            self.hydro_results_dir = self.hydro_report = self.multi = None
+            self.hydro_results_changed.emit()
+
     def thermoform_inputs(self, **overrides):
         """The pipeline's input record for this project (settings + overrides)."""
         from fabsim.sim.thermoforming_inputs import ThermoformInputs
@@ -304,7 +381,8 @@ class Project:
 
     # ------------------------------------------------------------------ files
     def manifest(self, model_file: str | None, texture_file: str | None, results_files: list[str] | None,
-                 pose_file: str | None = None) -> dict:
+                 pose_file: str | None = None, hydro_files: list[str] | None = None,
+                 multi_files: list[str] | None = None) -> dict:
         hydro = {k: _plain(v) for k, v in self.hydro_settings.items() if k != "pose_file"}
         if self.hydro_settings.get("pose_file"):
             hydro["pose_file"] = pose_file
@@ -323,6 +401,13 @@ class Project:
                     "vents_file": (f"assets/results/{RUN_VENTS_FILE}" if self.results_vents_file is not None
                                    and RUN_VENTS_FILE in results_files else None),
                     "vents_file_original": self.results_vents_original},
+                "hydrographics_results": None if hydro_files is None else {"folder": HYDRO_RESULTS,
+                                                                           "files": hydro_files},
+                "multi_immersion": None if multi_files is None or self.multi is None else {
+                    "folder": MULTI_RESULTS, "files": multi_files,
+                    "directions": [[float(c) for c in d] for d in self.multi.directions],
+                    "film_model": self.multi.film_model, "patterns": [int(k) for k in self.multi.patterns],
+                    "face_region": FACE_REGION_FILE if FACE_REGION_FILE in multi_files else None},
                 "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
     def save(self, path: str | Path, as_autosave: bool = False) -> Path:
@@ -349,13 +434,9 @@ class Project:
                     if self.texture_path is not None:
                         texture_file = f"assets/texture/{Path(self.texture_path).name}"
                         z.write(self.texture_path, texture_file)
-                results_files = None
-                if self.results_dir is not None and Path(self.results_dir).is_dir():
-                    results_files = []
-                    for f in sorted(Path(self.results_dir).iterdir()):
-                        if f.is_file():
-                            z.write(f, f"assets/results/{f.name}")
-                            results_files.append(f.name)
+                results_files = _zip_folder(z, self.results_dir, "assets/results")
+                hydro_files = _zip_folder(z, self.hydro_results_dir, HYDRO_RESULTS)
+                multi_files = None if self.multi is None else _zip_folder(z, self.multi.folder, MULTI_RESULTS)
                 pose_file = None
                 pf = self.hydro_settings.get("pose_file")
                 if pf and Path(pf).is_file():
@@ -363,7 +444,7 @@ class Project:
                     z.write(pf, pose_file)
                 old_name, self.name = self.name, name
                 try:
-                    m = self.manifest(model_file, texture_file, results_files, pose_file)
+                    m = self.manifest(model_file, texture_file, results_files, pose_file, hydro_files, multi_files)
                 finally:
                     self.name = old_name
                 z.writestr("manifest.json", json.dumps(m, indent=2))
@@ -432,6 +513,21 @@ class Project:
             if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
                 run_vents = work / m["results"]["vents_file"]
                 run_vents_orig = m["results"].get("vents_file_original")
+        hydro_dir = hydro_report = multi = None
+        hr = m.get("hydrographics_results")
+        if hr and (work / hr["folder"]).is_dir():
+            hydro_dir = work / hr["folder"]
+            hydro_report = _read_report(hydro_dir)
+        mi = m.get("multi_immersion")
+        if mi and (work / mi["folder"]).is_dir():
+            try:
+                multi = MultiImmersionRun(work / mi["folder"], _read_report(work / mi["folder"]) or {},
+                                          [np.asarray(d, float) for d in mi.get("directions", [])],
+                                          str(mi.get("film_model", "stokes")),
+                                          tuple(int(k) for k in mi.get("patterns", [])))
+            except (TypeError, ValueError) as exc:
+                shutil.rmtree(work, ignore_errors=True)
+                raise ProjectError(f"{path}: manifest.json: malformed multi_immersion entry ({exc})") from None
         # everything read: now replace the state
         previous = self._workdir
         self._reset()
@@ -450,6 +546,7 @@ class Project:
             self.hydro_settings["pose_file"] = str(work / pf)
         self.results_dir, self.report = results_dir, report
         self.results_vents_file, self.results_vents_original = run_vents, run_vents_orig
+        self.hydro_results_dir, self.hydro_report, self.multi = hydro_dir, hydro_report, multi
         self._workdir = work
         if previous is not None:
             shutil.rmtree(previous, ignore_errors=True)
@@ -459,6 +556,7 @@ class Project:
             s.emit()
         self.settings_changed.emit("*")
         self.hydro_changed.emit()
+        self.hydro_results_changed.emit()
         self.changed.emit()
 
     def cleanup(self) -> None:
@@ -475,6 +573,7 @@ class Project:
             s.emit()
         self.settings_changed.emit("*")
         self.hydro_changed.emit()
+        self.hydro_results_changed.emit()
         self.changed.emit()
 
     def state(self) -> dict:
@@ -489,7 +588,41 @@ class Project:
                 "report_ok": None if self.report is None else self.report.get("ok"),
                 "run_vents": None if self.results_vents_file is None else json.loads(
                     Path(self.results_vents_file).read_text()),
-                "mold_vertices": None if self.mold is None else int(len(self.mold.vertices))}
+                "mold_vertices": None if self.mold is None else int(len(self.mold.vertices)),
+                "hydro_report_ok": None if self.hydro_report is None else self.hydro_report.get("ok"),
+                "hydro_files": _folder_files(self.hydro_results_dir),
+                "multi_immersion": None if self.multi is None else {
+                    "directions": [[round(float(c), 9) for c in d] for d in self.multi.directions],
+                    "film_model": self.multi.film_model, "patterns": list(self.multi.patterns),
+                    "files": _folder_files(self.multi.folder),
+                    "face_region": None if self.multi.face_region() is None else self.multi.face_region().tolist()}}
+
+
+def _zip_folder(z, folder, prefix: str) -> list[str] | None:
+    """Write the files of `folder` (not recursive) into zip `z` under `prefix`; their names, or None."""
+    if folder is None or not Path(folder).is_dir():
+        return None
+    names = []
+    for f in sorted(Path(folder).iterdir()):
+        if f.is_file():
+            z.write(f, f"{prefix}/{f.name}")
+            names.append(f.name)
+    return names
+
+
+def _folder_files(folder) -> dict | None:
+    """{name: size} of a results folder's files (for comparing save/reopen)."""
+    if folder is None or not Path(folder).is_dir():
+        return None
+    return {f.name: f.stat().st_size for f in sorted(Path(folder).iterdir()) if f.is_file()}
+
+
+def _read_report(folder: Path) -> dict | None:
+    rp = Path(folder) / "report.json"
+    try:
+        return json.loads(rp.read_text()) if rp.is_file() else None
+    except json.JSONDecodeError:
+        return None
 
 
 def _carry_points(old_mold, new_mold, points):

@@ -17,7 +17,8 @@ from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached",
-          "air_pocket": "air pocket (first pass)", "trapped_air": "trapped air at the end"}
+          "air_pocket": "air pocket (first pass)", "trapped_air": "trapped air at the end",
+          "height_mm": "height (mm)"}
 BACKGROUND_DARK = (0.16, 0.17, 0.19)
 BACKGROUND_LIGHT = (0.86, 0.87, 0.89)
 VENT_COLOUR = (1.0, 0.25, 0.1)
@@ -25,6 +26,22 @@ VENT_SELECTED = (1.0, 0.9, 0.1)
 # multi-immersion region colours (sim/multi_immersion's palette), cycled beyond eight dips
 REGION_COLOURS = np.array([[0.90, 0.30, 0.25], [0.25, 0.55, 0.90], [0.30, 0.75, 0.35], [0.95, 0.70, 0.15],
                            [0.60, 0.40, 0.80], [0.20, 0.75, 0.75], [0.85, 0.45, 0.65], [0.55, 0.55, 0.30]])
+
+
+def colour_range(vals) -> tuple[float, float]:
+    """The colour map's range for a field: its min and max, widened to at least 1 %
+    of its magnitude (at least 1) so a nearly constant field (the flat sheet's area
+    stretch 1 ± 1e-6 before it touches the mold) shows as one colour, not as its
+    rounding noise spread over the whole scale."""
+    v = np.asarray(vals, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    span = 0.01 * max(1.0, abs(lo), abs(hi))
+    if hi - lo < span:
+        hi = lo + span
+    return lo, hi
 
 
 def vtk_can_render() -> bool:
@@ -58,6 +75,13 @@ class _Base:
         self.dark = True
         self.scan = None             # (points (k,3), residual (k,), posed model (V, F) or None)
         self.regions = None          # (F,) int per mold face: the dip that prints it (-1: none), or None
+
+    def shown_field(self) -> str:
+        """The field the sheet is coloured by: the chosen one when the shown sheet has
+        it, else its area stretch (a scrubbed step records only that)."""
+        if self.sheet is None or self.field in self.sheet[2]:
+            return self.field
+        return "area_stretch" if "area_stretch" in self.sheet[2] else next(iter(self.sheet[2]), self.field)
 
 
 class NullViewport(QLabel, _Base):
@@ -260,17 +284,16 @@ class Viewport(QWidget, _Base):
         if n[:, 2].sum() < 0:
             n = -n
         poly = _polydata(x + 0.3 * n, f)
-        vals = np.asarray(flds.get(self.field, np.zeros(len(x))), float)
+        name = self.shown_field()
+        vals = np.asarray(flds.get(name, np.zeros(len(x))), float)
         arr = ns.numpy_to_vtk(np.ascontiguousarray(vals), deep=True)
-        arr.SetName(self.field)
+        arr.SetName(name)
         per_face = len(vals) == len(f) and len(vals) != len(x)   # per-triangle fields (air pockets, a step's stretch)
         (poly.GetCellData() if per_face else poly.GetPointData()).SetScalars(arr)
         import vtkmodules.vtkCommonCore as cc
 
         lut = cc.vtkLookupTable()
-        lo, hi = float(np.nanmin(vals)), float(np.nanmax(vals))
-        if hi - lo < 1e-9:
-            hi = lo + 1.0
+        lo, hi = colour_range(vals)
         lut.SetTableRange(lo, hi)
         lut.SetHueRange(0.66, 0.0)
         lut.Build()
@@ -289,7 +312,7 @@ class Viewport(QWidget, _Base):
         self.sheet_actor = a
         bar = vtkScalarBarActor()
         bar.SetLookupTable(lut)
-        bar.SetTitle(FIELDS.get(self.field, self.field))
+        bar.SetTitle(FIELDS.get(name, name))
         bar.SetNumberOfLabels(4)
         bar.SetWidth(0.08)
         bar.SetHeight(0.5)

@@ -19,11 +19,11 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, Q
                                QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar)
 
 from . import theme, undo
-from .panels import (AllSettingsPanel, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
+from .panels import (AllSettingsPanel, size_text, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel,
                      ThermoformPanel, VentPanel)
 from .calibration_panel import CalibrationPanel
 from .device_panel import ESTOP_STYLE, DevicePanel
-from .project import RUN_VENTS_FILE, Placement, Project, ProjectError
+from .project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun, Placement, Project, ProjectError
 from .viewport import make_viewport
 from .worker import PipelineWorker
 
@@ -116,7 +116,10 @@ class MainWindow(QMainWindow):
         self.setAcceptDrops(True)
 
         self.viewport = make_viewport(self)
-        self.setCentralWidget(self.viewport)
+        # the centre: the 3D viewport, or the Drops workflow's live view when it is open
+        self.centre = QStackedWidget()
+        self.centre.addWidget(self.viewport)
+        self.setCentralWidget(self.centre)
         vs = self.viewport.signals
         vs.surface_clicked.connect(self.add_vent)
         vs.vent_dragged.connect(lambda i, p: self.project.move_vent(i, p))
@@ -153,7 +156,7 @@ class MainWindow(QMainWindow):
         self.workflow_stack.addWidget(t)
         h = QTabWidget()
         h.addTab(self.hydro_panel, "Simulation")
-        h.addTab(self.directions_panel, "Directions")
+        h.addTab(_scrolled(self.directions_panel), "Directions")  # tall: it scrolls, nothing is clipped
         self.workflow_stack.addWidget(h)
         self.workflow_stack.addWidget(self.drops_panel)
 
@@ -194,6 +197,7 @@ class MainWindow(QMainWindow):
         p.results_changed.connect(self._results_changed)
         p.workflow_changed.connect(self._workflow_changed)
         p.directions_changed.connect(self._directions_edited)
+        p.hydro_results_changed.connect(self._hydro_results_changed)
         self.autosave_timer = QTimer(self)
         self.autosave_timer.setInterval(AUTOSAVE_INTERVAL_MS)
         self.autosave_timer.timeout.connect(self.autosave_now)
@@ -488,6 +492,8 @@ class MainWindow(QMainWindow):
         from fabsim.sim.multi_immersion import MultiImmersionInputs
 
         dp = self.directions_panel
+        directions = [np.asarray(d, float).copy() for d in p.directions]
+        film_model = dp.mi_model.currentText()
         inputs = MultiImmersionInputs(model_path=p.model_path, directions=[list(map(float, d)) for d in p.directions],
                                       texture_path=p.texture_path, units=p.placement.units,
                                       scale=float(p.placement.scale), film_model=dp.mi_model.currentText(),
@@ -505,22 +511,57 @@ class MainWindow(QMainWindow):
 
             res = multi_immersion(inputs, progress, cancel)
             report = write_multi_immersion_outputs(res, out, progress)
-            return "multi-immersion", out, report, (np.asarray(res.segmentation.face_region),
-                                                    [pr.k for pr in res.prints])
+            # the GUI's own file beside the run's: the dip that prints each face (the project saves it)
+            face_region = np.asarray(res.segmentation.face_region, np.int64)
+            tmp = Path(out) / f".{FACE_REGION_FILE}.tmp"
+            with open(tmp, "wb") as fh:
+                np.save(fh, face_region)
+            os.replace(tmp, Path(out) / FACE_REGION_FILE)
+            return "multi-immersion", out, report, MultiImmersionRun(out, report, directions, film_model,
+                                                                     tuple(int(pr.k) for pr in res.prints))
 
         return self._start("multi-immersion", job)
 
-    def _show_multi_immersion(self, folder, report, extra):
-        face_region, ks = extra
+    def _hydro_results_changed(self):
+        """The hydrographics runs' results (a finished run, or a project opened): the
+        single dip's summary and dip report, the multi-immersion thumbnails, summary
+        and regions (while the project's directions are the run's)."""
         p = self.project
-        if p.mold is not None and len(face_region) == len(p.mold.faces):
-            self.viewport.set_regions(face_region)
-            self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
-        files = [(k, Path(folder) / f"pattern_{k}.png") for k in ks if (Path(folder) / f"pattern_{k}.png").is_file()]
-        self.directions_panel.show_patterns(files)
-        self.directions_panel.mi_summary.setText(
-            f"{len(files)} pattern(s), one per dip with a region; {100 * float(np.mean(face_region < 0)):.1f} % of "
-            f"the faces no dip reaches (black); results in {folder}")
+        hp = self.hydro_panel
+        if p.hydro_results_dir is None:
+            hp.summary.setText("")
+        else:
+            pat = (p.hydro_report or {}).get("pattern", {})
+            px = pat.get("pixels")  # the report's pixels are (rows, columns); width × height here
+            px = list(reversed(px)) if isinstance(px, list) else px
+            hp.summary.setText(f"pattern {size_text(px, ' px')}, "
+                               f"{size_text(pat.get('physical_size_mm'), ' mm')}; results in {p.hydro_results_dir}")
+            rp = Path(p.hydro_results_dir) / "report.json"
+            if rp.is_file():
+                self.device_panel.set_report(rp)  # the dip follows this run
+        dp = self.directions_panel
+        run = p.multi
+        if run is None:
+            dp.show_patterns([])
+            dp.mi_summary.setText("")
+            if getattr(self, "_multi_regions_shown", False):
+                self._multi_regions_shown = False
+                self._auto_directions = None
+                self.viewport.set_regions(None)
+        else:
+            files = run.pattern_files()
+            dp.show_patterns(files)
+            region = run.face_region()
+            txt = f"{len(files)} pattern(s), one per dip with a region"
+            if region is not None:
+                txt += f"; {100 * float(np.mean(region < 0)):.1f} % of the faces no dip reaches (black)"
+            dp.mi_summary.setText(f"{txt}; results in {run.folder}")
+            if (region is not None and p.mold is not None and len(region) == len(p.mold.faces)
+                    and run.made_with(p.directions)):
+                self.viewport.set_regions(region)
+                self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
+                self._multi_regions_shown = True
+        self._show_pattern()
 
     def _apply_direction_choice(self, choice):
         p = self.project
@@ -546,14 +587,17 @@ class MainWindow(QMainWindow):
             + f"{100 * float(np.mean(region < 0)):.1f} % of the faces no chosen dip prints (black)")
 
     def _directions_edited(self):
-        """Regions belong to the automatic choice: a manual edit clears them."""
+        """Regions belong to the automatic choice or the multi-immersion run: a manual
+        edit clears them; back at the run's directions (undo) its regions come back."""
         auto = getattr(self, "_auto_directions", None)
-        if auto is None:
-            return
         cur = self.project.directions
-        if len(cur) != len(auto) or any(not np.allclose(a, b) for a, b in zip(cur, auto)):
+        if auto is not None and (len(cur) != len(auto) or any(not np.allclose(a, b) for a, b in zip(cur, auto))):
             self._auto_directions = None
+            self._multi_regions_shown = False
             self.viewport.set_regions(None)
+        run = self.project.multi
+        if getattr(self, "_auto_directions", None) is None and run is not None and run.made_with(cur):
+            self._hydro_results_changed()
 
     def export_vented_mold(self, path: str | None = None) -> Path | None:
         """The placed mold with the project's vents drilled (sim.vents.vented_mold), as STL or 3MF."""
@@ -674,18 +718,15 @@ class MainWindow(QMainWindow):
         elif kind == "direction choice":
             self._apply_direction_choice(extra)
         elif kind == "multi-immersion":
-            self._show_multi_immersion(folder, report, extra)
+            self.project.set_multi_immersion(extra)
+        elif kind == "hydrographics":
+            self.project.set_hydro_results(folder, report)
         else:
             self.log(f"{kind}: results in {folder}")
-            if kind == "hydrographics":
-                self.pattern_panel.show_image(Path(folder) / "pattern.png")
-                self.device_panel.set_report(Path(folder) / "report.json")  # the dip follows this run
-                pat = report.get("pattern", {})
-                self.hydro_panel.summary.setText(f"pattern {pat.get('pixels')} px, "
-                                                 f"{pat.get('physical_size_mm')} mm; results in {folder}")
-            elif kind == "drops" and extra is not None:
+            if kind == "drops" and extra is not None:
                 V, F = extra
-                self.viewport.set_sheet(V, F, {"area_stretch": V[:, 2]})
+                self.show_centre("viewport")  # the run's final mesh (the live view comes back by its button)
+                self.viewport.set_sheet(V, F, {"height_mm": V[:, 2]})
                 self.drops_panel.summary.setText(f"{len(V)} vertices at the end; results in {folder}")
         for wmsg in report.get("warnings", [])[:5]:
             self.log(f"warning: {wmsg}")
@@ -789,9 +830,7 @@ class MainWindow(QMainWindow):
         if self.scrubber is None or not (0 <= i < len(self.scrubber)):
             return False
         x, f, flds = self.scrubber.frame(i)
-        if self.viewport.field not in flds:
-            self.viewport.field = "area_stretch"
-        self.viewport.set_sheet(x, f, flds)
+        self.viewport.set_sheet(x, f, flds)  # coloured by the chosen map when the step has it, else its stretch
         return True
 
     def _results_changed(self):
@@ -801,7 +840,7 @@ class MainWindow(QMainWindow):
         self.final_sheet = None
         if folder is None:
             self.viewport.set_sheet(None, None, None)
-            self.pattern_panel.show_image(None)
+            self._show_pattern()
             self.artist_panel.show_folder(None)
             return
         ply = Path(folder) / "formed_sheet.ply"
@@ -816,15 +855,21 @@ class MainWindow(QMainWindow):
             flds = {**flds, **face_fields(folder)}
             self.final_sheet = (x, f, flds)
             self.viewport.set_sheet(x, f, flds)
-        self.pattern_panel.show_image(Path(folder) / "pattern.png")
+        self._show_pattern()
         self.artist_panel.show_folder(folder)
 
     # ------------------------------------------------------------------ printing
     def pattern_path(self) -> Path | None:
+        """The pattern of the current workflow's last run (what the Pattern dock shows,
+        prints and exports): the single dip's film in Hydrographics, else the sheet's."""
         p = self.project
-        if p.results_dir is not None and (Path(p.results_dir) / "pattern.png").is_file():
-            return Path(p.results_dir) / "pattern.png"
+        folder = p.hydro_results_dir if p.workflow == "hydrographics" else p.results_dir
+        if folder is not None and (Path(folder) / "pattern.png").is_file():
+            return Path(folder) / "pattern.png"
         return None
+
+    def _show_pattern(self):
+        self.pattern_panel.show_image(self.pattern_path())
 
     def load_bench(self, path: str | None = None) -> bool:
         """Plot error against run time from a `fabsim bench` bench.json (one series per case)."""
@@ -1000,10 +1045,26 @@ class MainWindow(QMainWindow):
                 c.with_suffix(".json").unlink(missing_ok=True)
 
     # ------------------------------------------------------------------ workflow
+    def show_centre(self, which: str) -> None:
+        """'viewport' (the 3D viewport) or 'drops' (the live Drops view, when open) in the centre."""
+        live = self.drops_panel.live
+        if which == "drops" and live is not None:
+            if self.centre.indexOf(live) < 0:
+                self.centre.addWidget(live)
+            self.centre.setCurrentWidget(live)
+        else:
+            self.centre.setCurrentWidget(self.viewport)
+        self.drops_panel.centre_button.setVisible(live is not None and self.centre.currentWidget() is not live)
+
     def _workflow_changed(self, name):
         i = {"thermoforming": 0, "hydrographics": 1, "drops": 2}[name]
         self.workflow_stack.setCurrentIndex(i)
         self.workflow_actions[name].setChecked(True)
+        live = self.drops_panel.live
+        if name != "drops" and live is not None and live.play_button.isChecked():
+            live.set_playing(False)  # nobody watches it: it stops taking the CPU
+        self.show_centre("drops" if name == "drops" else "viewport")
+        self._show_pattern()
 
     # ------------------------------------------------------------------ close
     def closeEvent(self, ev):

@@ -1,0 +1,98 @@
+"""What a walk through the application as its users found (offscreen): the step
+scrubber kept the chosen colour map's name over another field, a nearly constant
+field coloured its rounding noise, a model in other units (the bundled ones are
+1-2 units across) loaded as a 2 mm speck without a word, summaries printed raw
+floats, the Pattern dock lost its "no pattern yet", the live Drops view was
+squeezed into the workflow dock, and the Directions tab clipped its last group."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6", reason="PySide6 is not installed (pip install -e '.[gui]')")
+pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install -e '.[test]')")
+
+from gui_helpers import COARSE, earth_dome
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def _formed_dome(qtbot, window):
+    from fabsim.app.project import Placement
+
+    assert window.import_model(earth_dome(), None, Placement(scale=30.0)), window.messages
+    for k, v in COARSE.items():
+        window.set_setting(k, v)
+    assert window.run_thermoforming()
+    qtbot.waitUntil(lambda: not window.is_running(), timeout=120000)
+    qtbot.wait(50)
+    assert not window.messages, window.messages
+
+
+def test_scrubbed_steps_keep_the_chosen_colour_map(qtbot, window):
+    _formed_dome(qtbot, window)
+    tp, pp, vp = window.thermo_panel, window.plot_panel, window.viewport
+    tp.field.setCurrentIndex(tp.field.findData("trapped_air"))
+    assert vp.field == "trapped_air" and vp.shown_field() == "trapped_air"
+    pp.slider.setValue(0)   # a step records only its area stretch: shown so, and said so
+    assert vp.field == "trapped_air" and vp.shown_field() == "area_stretch"
+    assert "colours: this step's area stretch" in pp.step_label.text()
+    pp.slider.setValue(pp.slider.maximum())   # the final state: the chosen map again
+    assert vp.shown_field() == "trapped_air" and "colours:" not in pp.step_label.text()
+    assert tp.field.currentData() == vp.field
+    # the summary's numbers are rounded (the pattern size was a raw float)
+    assert not re.search(r"\d\.\d{4,}", tp.summary.text()), tp.summary.text()
+
+
+def test_colour_range_of_a_nearly_constant_field():
+    from fabsim.app.viewport import colour_range
+
+    rng = np.random.default_rng(0)
+    flat = 1.0 + 1e-6 * rng.standard_normal(1000)   # the flat sheet before contact
+    lo, hi = colour_range(flat)
+    assert lo == pytest.approx(flat.min()) and hi - lo >= 0.01   # the noise spans < 0.01 % of the scale
+    assert colour_range([1.0, 1.9, np.nan]) == (1.0, 1.9)
+    assert colour_range(np.zeros(5)) == (0.0, 0.01) and colour_range([]) == (0.0, 1.0)
+
+
+def test_a_model_in_other_units_is_pointed_out(window):
+    from fabsim.app.project import Placement
+
+    assert window.import_model(earth_dome(), None, Placement())   # 2 units across, read as mm
+    text = window.import_panel.findings.toPlainText()
+    assert text.startswith("⚠ only 2 mm across in a 110 mm work area") and "Units or Scale" in text
+    assert window.import_model(earth_dome(), None, Placement(units="cm", scale=3.0))
+    assert "⚠ only" not in window.import_panel.findings.toPlainText()
+
+
+def test_pattern_dock_says_when_there_is_no_pattern(window):
+    window.pattern_panel.show_image(None)
+    assert window.pattern_panel.image.text() == "no pattern yet"
+
+
+def test_live_drops_view_takes_the_centre_and_pauses_when_left(qtbot, window):
+    from fabsim import _core
+
+    _core.set_num_threads(1)
+    assert window.centre.currentWidget() is window.viewport
+    window.workflow_actions["drops"].trigger()
+    live = window.drops_panel.open_live("sessile")
+    assert window.centre.currentWidget() is live and live.parent() is window.centre
+    live.set_playing(True)
+    qtbot.waitUntil(lambda: live.steps() >= 1, timeout=120000)
+    window.workflow_actions["thermoforming"].trigger()   # the 3D viewport back; nobody watches: paused
+    assert window.centre.currentWidget() is window.viewport and not live.play_button.isChecked()
+    window.workflow_actions["drops"].trigger()
+    assert window.centre.currentWidget() is live and not window.drops_panel.centre_button.isVisible()
+    window.show_centre("viewport")   # as after "Run drops": the button brings the live view back
+    window.drops_panel.centre_button.click()
+    assert window.centre.currentWidget() is live
+
+
+def test_directions_tab_scrolls(window):
+    from PySide6.QtWidgets import QScrollArea
+
+    tabs = window.workflow_stack.widget(1)
+    assert isinstance(tabs.widget(1), QScrollArea) and tabs.widget(1).widget() is window.directions_panel
