@@ -82,29 +82,25 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
     mesh.vel.row(i) += f * dt;
     mesh.V.row(i) += f * dt * dt;
   }
-  // The wetted patch inside the contact line follows its line: each attached
-  // vertex that is not a contact point takes the mean tangential velocity of its
-  // drop's contact points (zero when the line is pinned). Left to gravity alone,
-  // the patch slid under a pinned line and folded against its front. Only with a
-  // hysteresis band (θr < θa): without one nothing is pinned and the patch keeps
-  // its own velocity, as before.
+  // The wetted patch inside a pinned contact line stays with it: when every contact
+  // point of a drop is inside the band, its other attached vertices are pinned too.
+  // Left to gravity, the patch slid under the pinned line and folded against its
+  // front. A drop whose line moves anywhere keeps its patch's own velocities (as
+  // without hysteresis): giving the patch the line's mean velocity instead folded
+  // fast-sliding drops (rain-on-glass) where the front outran the back.
   if (apply && hysteresis && mesh.n_drops > 0) {
     const int k = mesh.n_drops;
-    std::vector<Vector3d> mean(k, Vector3d::Zero());
-    std::vector<int> cnt(k, 0);
-    for (int i : out.vertex) {
-      const int d = mesh.drop_of_vertex[i];
+    std::vector<char> line(k, 0), moving(k, 0);  // drop has contact points / one outside the band
+    for (size_t q = 0; q < out.vertex.size(); ++q) {
+      const int d = mesh.drop_of_vertex[out.vertex[q]];
       if (d < 0 || d >= k) continue;
-      mean[d] += tangential(i);
-      ++cnt[d];
+      line[d] = 1;
+      if (out.theta[q] < theta_r || out.theta[q] > theta_a) moving[d] = 1;
     }
     for (int i = 0; i < n; ++i) {
       const int d = mesh.drop_of_vertex[i];
-      if (!mesh.attached[i] || contact[i] || d < 0 || d >= k || cnt[d] == 0) continue;
-      const Vector3d ns = mesh.solid_normal.row(i);
-      Vector3d u = mean[d] / cnt[d];
-      u -= u.dot(ns) * ns;  // in this vertex's tangent plane (curved solids)
-      set_tangential(i, u);
+      if (!mesh.attached[i] || contact[i] || d < 0 || d >= k || !line[d] || moving[d]) continue;
+      set_tangential(i, Vector3d::Zero());
     }
   }
   return out;
@@ -137,6 +133,6 @@ void bind_contact_angle(nb::module_ &m) {
       "weighted liquid normal; with apply, the boundary force of eq 2.8 (gain alpha mm/s² per rad)\n"
       "moves them: v += f dt, x += f dt². With a band (receding < advancing) a contact point inside it\n"
       "is pinned (its velocity along the solid, relative to it, set to zero and this step's slide undone)\n"
-      "and every other attached vertex takes its drop's mean contact-point velocity along the solid.\n"
+      "and, when all of a drop's contact points are inside it, so is the rest of its wetted patch.\n"
       "Returns (vertex indices, angles in degrees).");
 }
