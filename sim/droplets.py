@@ -605,7 +605,7 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
        else "diagonal (--preconditioner jacobi, not the thesis')") + " preconditioning, attached vertices held")
     if scene.contact is not None and scene.solids is not None:
         pin = ("; contact points inside [θr, θa] pinned (no velocity along the solid), the wetted patch "
-               "follows its contact line" if scene.contact[0] < scene.contact[1] else "; θr = θa: no band, nothing pinned")
+               "too while the whole line is" if scene.contact[0] < scene.contact[1] else "; θr = θa: no band, nothing pinned")
         op("contact_angle", True, f"eq 2.8, θr = {scene.contact[0]}°, θa = {scene.contact[1]}°, α = {alpha:g} mm/s²/rad"
            + pin)
     else:
