@@ -21,7 +21,7 @@ namespace drops {
 
 using Eigen::Vector3d;
 
-int repair_folds(DropMesh &mesh, int passes) {
+int repair_folds(DropMesh &mesh, int passes, int *remaining) {
   const int n = mesh.n_vertices(), m = mesh.n_faces();
   if (m == 0) return 0;
   // edge neighbours of every face; across the contact line (a crease of the
@@ -34,7 +34,8 @@ int repair_folds(DropMesh &mesh, int passes) {
   int first = -1;
   const OneRing &ring = mesh.topology().ring;  // topology is untouched here
   RowMatX3d N(m, 3);
-  for (int pass = 0; pass < passes; ++pass) {
+  if (remaining) *remaining = 0;
+  for (int pass = 0; pass <= passes; ++pass) {  // the last pass only counts what is left
     for (int f = 0; f < m; ++f) {
       const Vector3d a = mesh.V.row(mesh.F(f, 0)), b = mesh.V.row(mesh.F(f, 1)), c = mesh.V.row(mesh.F(f, 2));
       Vector3d nf = (b - a).cross(c - a);
@@ -61,6 +62,10 @@ int repair_folds(DropMesh &mesh, int passes) {
     }
     if (first < 0) first = folded;
     if (move.empty()) break;
+    if (pass == passes) {
+      if (remaining) *remaining = folded;
+      break;
+    }
     std::sort(move.begin(), move.end());
     move.erase(std::unique(move.begin(), move.end()), move.end());
     if (patch_fold) {
@@ -121,11 +126,19 @@ void bind_drop_fold_repair(nb::module_ &m) {
   m.def(
       "drop_repair_folds",
       [](drops::DropMesh &mesh, int passes) {
-        nb::gil_scoped_release r;
-        return drops::repair_folds(mesh, passes);
+        int found = 0, remaining = 0;
+        {
+          nb::gil_scoped_release r;
+          found = drops::repair_folds(mesh, passes, &remaining);
+        }
+        nb::dict d;
+        d["found"] = found;
+        d["remaining"] = remaining;
+        return d;
       },
       nb::arg("mesh"), nb::arg("passes") = 5,
       "Triangles turned over against their edge neighbours: their corners move to the one-ring\n"
       "centroid (attached ones within the solid plane) and take the one-ring mean velocity (local\n"
-      "η, §2.3.1), up to `passes` times. Returns the folded triangles found in the first pass.");
+      "η, §2.3.1), up to `passes` times. Returns {found: folded triangles in the first pass, remaining:\n"
+      "folded triangles left after the last}.");
 }

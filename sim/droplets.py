@@ -250,7 +250,7 @@ class DropSim:
                              collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
                              folds_repaired=0, remesh_capped_steps=0, flow_displacements_capped=0,
-                             volume_steps_capped=0, film_vertices_held=0)
+                             volume_steps_capped=0, film_vertices_held=0, remesh_repeated=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
         self.health_bad_steps = 0
@@ -310,20 +310,34 @@ class DropSim:
             self.topology["merges_postponed"] += postponed
             self.mesh = m = new
         if self.remesh is not None:  # §2.4.1 with §2.4.2 inside
-            r = self.remesh
-            st = self._timed("remeshing", _core.drop_remesh, m, r["l_min"], r["l_max"], r.get("patch_weight", 1.0),
-                             r.get("flips", True), r.get("split_necks", True))
-            for k in ("pinch_offs", "tetrahedra_removed", "fragments_removed", "collapses", "splits", "flips",
-                      "refused_collapses"):
-                self.topology[k] += st[k]
-            self.topology["volume_removed_mm3"] += st["volume_removed"]
-            self.topology["remesh_capped_steps"] += int(st["capped"])
+            self._remesh_pass()
         if self.fold_repair and self.inertia:
-            self.topology["folds_repaired"] += self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20)
+            fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20)
+            self.topology["folds_repaired"] += fr["found"]
+            # A fold the local repair cannot undo (a crease after a crash, caps across a neck)
+            # has had its corners moved to their ring centroids, which leaves edges outside
+            # [l_min, l_max]: the remeshing runs again there and the repair after it (twice at
+            # most; counted in bounded.remesh_repeated).
+            for _ in range(2):
+                if not fr["remaining"] or self.remesh is None:
+                    break
+                self._remesh_pass()
+                fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100)
+                self.topology["remesh_repeated"] += 1
         if self.check_mesh:
             self._timed("mesh_check", self._check)
         self.t += dt
         self.steps += 1
+
+    def _remesh_pass(self):
+        r = self.remesh
+        st = self._timed("remeshing", _core.drop_remesh, self.mesh, r["l_min"], r["l_max"], r.get("patch_weight", 1.0),
+                         r.get("flips", True), r.get("split_necks", True))
+        for k in ("pinch_offs", "tetrahedra_removed", "fragments_removed", "collapses", "splits", "flips",
+                  "refused_collapses"):
+            self.topology[k] += st[k]
+        self.topology["volume_removed_mm3"] += st["volume_removed"]
+        self.topology["remesh_capped_steps"] += int(st["capped"])
 
     def _check(self):
         h = _core.drop_mesh_health(self.mesh)
@@ -574,6 +588,7 @@ def _bounded(sim, inputs) -> dict:
                 tetrahedra_removed=int(sim.topology["tetrahedra_removed"]),
                 fragments_removed=int(sim.topology["fragments_removed"]),
                 film_vertices_held=int(sim.topology["film_vertices_held"]),
+                remesh_repeated=int(sim.topology["remesh_repeated"]),
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
                 remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
                 flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),

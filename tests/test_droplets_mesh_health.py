@@ -7,7 +7,9 @@ Each scene runs a few hundred steps at a resolution a little coarser than its de
 the whole file stays within a minute. The causes fixed for this (see drop_operators.h,
 drop_remesh.cpp): a free vertex landing on the drop's own wetted patch (held above it),
 point contacts held under the flow (released), pinch-off fragments below the mesh
-resolution (deleted), the faucet's sliver-subdivided start mesh (latitude rings).
+resolution (deleted), the faucet's sliver-subdivided start mesh (latitude rings); a fold the
+local repair cannot undo gets the remeshing and the repair once or twice more
+(report.bounded.remesh_repeated).
 """
 import numpy as np
 import pytest
@@ -30,23 +32,16 @@ def ball(tmp_path_factory):
     return str(path)
 
 
-KNOWN_FOLDS = ("a few triangles per run still turn over where drops crash into each other or "
-               "onto the solid at speed and the local repair reaches a folded fixed point")
-PINCH_FOLDS = ("1-3 triangles turn over in the steps where the thinning jet is cut in many places at once "
-               "(A-B-E caps across a neck that is not at its narrowest)")
-
 SCENES = [
     ("shrinking-sphere", dict(frames=190)),
     ("sessile", dict(frames=300, edge_length=0.15, contact_angle=60.0)),
     ("sessile", dict(frames=300, edge_length=0.15, contact_angle=120.0)),
     ("two-drops", dict(frames=200, edge_length=0.12)),
     ("hydrophilic-impact", dict(frames=300, edge_length=0.12)),
-    pytest.param("faucet", dict(frames=150), marks=pytest.mark.xfail(strict=True, reason=PINCH_FOLDS)),
+    ("faucet", dict(frames=150)),
     ("drop-on-model", dict(frames=300, drops=3, edge_length=0.15, radius=0.5)),
-    pytest.param("lotus-leaf", dict(frames=250, drops=4, edge_length=0.15),
-                 marks=pytest.mark.xfail(strict=True, reason=KNOWN_FOLDS)),
-    pytest.param("rain-on-glass", dict(frames=300, drops=12, edge_length=0.15),
-                 marks=pytest.mark.xfail(strict=True, reason=KNOWN_FOLDS)),
+    ("lotus-leaf", dict(frames=250, drops=4, edge_length=0.15)),
+    ("rain-on-glass", dict(frames=300, drops=12, edge_length=0.15)),
 ]
 
 
@@ -64,6 +59,7 @@ def test_every_step_leaves_a_closed_oriented_unfolded_mesh(scene, kw, ball):
     # nothing turned over or collapsed to zero area after any step
     assert worst["inverted_faces"] == 0 and worst["degenerate_faces"] == 0, (e["mesh_bad_steps"], worst)
     assert e["mesh_bad_steps"] == 0
+    assert r.report.data["bounded"]["remesh_repeated"] <= 0.05 * kw["frames"]   # rare, not every step
 
 
 def test_a_vertex_landing_on_the_wetted_patch_is_held_above_it():
