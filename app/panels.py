@@ -12,6 +12,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog
                                QSpinBox, QVBoxLayout, QWidget)
 
 from .project import Placement
+from .viewport import REGION_COLOURS
 
 MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp);;All files (*)"
@@ -485,6 +486,7 @@ class DirectionsPanel(QWidget):
         self.mi_run.clicked.connect(lambda: self.w.run_multi_immersion())
         gf.addRow(self.mi_run)
         self.thumbs = QHBoxLayout()
+        self.thumbs.addStretch(1)
         gf.addRow(self.thumbs)
         self.mi_summary = QLabel("")
         self.mi_summary.setWordWrap(True)
@@ -502,14 +504,20 @@ class DirectionsPanel(QWidget):
         """Per-direction pattern thumbnails (pattern_K.png of the run, in dip order)."""
         for lab in self.thumb_labels:
             self.thumbs.removeWidget(lab)
+            lab.hide()  # (a removed label stays drawn where it was until its deferred delete)
+            lab.setParent(None)
             lab.deleteLater()
         self.thumb_labels = []
         for k, f in files:
             lab = QLabel()
             pm = QPixmap(str(f))
-            lab.setPixmap(pm.scaled(96, 96, Qt.KeepAspectRatio, Qt.SmoothTransformation))
+            small = pm.scaled(96, 96, Qt.KeepAspectRatio, Qt.SmoothTransformation)
+            lab.setPixmap(small)
+            lab.setFixedSize(small.width() + 6, small.height() + 6)  # the frame hugs the pattern
             lab.setToolTip(f"dip {k}: {Path(f).name} ({pm.width()}×{pm.height()} px)")
-            self.thumbs.addWidget(lab)
+            r, g, b = (int(255 * c) for c in REGION_COLOURS[(int(k) - 1) % len(REGION_COLOURS)])
+            lab.setStyleSheet(f"border: 3px solid rgb({r},{g},{b});")  # dip k's region and arrow colour
+            self.thumbs.insertWidget(len(self.thumb_labels), lab)
             self.thumb_labels.append(lab)
 
     def _add(self):

@@ -44,8 +44,28 @@ def colour_range(vals) -> tuple[float, float]:
     return lo, hi
 
 
+def arrow_clearance(vertices, centre, d) -> float:
+    """How far from `centre` against the dipping direction d (unit) a direction arrow's
+    tip sits so that it stays outside the model: the vertices' largest extent along -d
+    from the centre, plus 5 % of the model's size (mm)."""
+    v = np.asarray(vertices, float) - np.asarray(centre, float)
+    size = float(np.ptp(np.asarray(vertices, float), axis=0).max())
+    return float(max(0.0, (v @ -np.asarray(d, float)).max())) + 0.05 * size
+
+
 def vtk_can_render() -> bool:
     return QGuiApplication.platformName() not in ("offscreen", "minimal")
+
+
+def _legible(bar) -> None:
+    """A scalar bar's title and labels at a fixed readable size (VTK fits the title to the
+    bar's width by default: a few pixels high for a narrow bar)."""
+    bar.UnconstrainedFontSizeOn()
+    for tp in (bar.GetTitleTextProperty(), bar.GetLabelTextProperty()):
+        tp.SetFontSize(13)
+        tp.ItalicOff()
+        tp.ShadowOff()
+    bar.GetTitleTextProperty().SetJustificationToRight()
 
 
 class ViewportSignals(QObject):
@@ -313,6 +333,7 @@ class Viewport(QWidget, _Base):
         bar = vtkScalarBarActor()
         bar.SetLookupTable(lut)
         bar.SetTitle(FIELDS.get(name, name))
+        _legible(bar)
         bar.SetNumberOfLabels(4)
         bar.SetWidth(0.08)
         bar.SetHeight(0.5)
@@ -395,6 +416,7 @@ class Viewport(QWidget, _Base):
         bar = vtkScalarBarActor()
         bar.SetLookupTable(lut)
         bar.SetTitle("scan residual (mm)")
+        _legible(bar)
         bar.SetNumberOfLabels(3)
         bar.SetWidth(0.08)
         bar.SetHeight(0.4)
@@ -466,16 +488,18 @@ class Viewport(QWidget, _Base):
             return
         b = self.mold.bounds
         c = b.mean(axis=0)
-        length = 0.7 * float(np.ptp(b, axis=0).max())
-        for d in self.directions:
+        size = float(np.ptp(b, axis=0).max())
+        length = 0.7 * size
+        for k, d in enumerate(self.directions):
             src = fs.vtkArrowSource()
             a = self.rc.vtkActor()
             m = self.rc.vtkPolyDataMapper()
             m.SetInputConnection(src.GetOutputPort())
             a.SetMapper(m)
-            # the arrow points along the dipping direction, ending at the model's centre
+            # the arrow points along the dipping direction at the model's centre, its tip
+            # just outside the model (ending at the centre, the head was hidden inside)
             d = d / max(np.linalg.norm(d), 1e-12)
-            start = c - d * length
+            start = c - d * (length + arrow_clearance(self.mold.vertices, c, d))
             a.SetPosition(*start)
             a.SetScale(length)
             x = np.array([1.0, 0, 0])
@@ -484,7 +508,7 @@ class Viewport(QWidget, _Base):
             if np.linalg.norm(axis) < 1e-9:
                 axis = np.array([0, 0, 1.0])
             a.RotateWXYZ(ang, *axis)
-            a.GetProperty().SetColor(0.2, 0.8, 1.0)
+            a.GetProperty().SetColor(*REGION_COLOURS[k % len(REGION_COLOURS)])  # dip k's region colour
             a.PickableOff()
             self.ren.AddActor(a)
             self.dir_actors.append(a)

@@ -96,3 +96,22 @@ def test_directions_tab_scrolls(window):
 
     tabs = window.workflow_stack.widget(1)
     assert isinstance(tabs.widget(1), QScrollArea) and tabs.widget(1).widget() is window.directions_panel
+
+
+def test_thumbnails_replaced_leave_nothing_behind_and_carry_the_dip_colour(window, tmp_path):
+    """A second show (a reopened project shows them twice) left the first labels drawn."""
+    from PIL import Image
+    from PySide6.QtWidgets import QLabel
+
+    files = []
+    for k in (1, 2):
+        f = tmp_path / f"pattern_{k}.png"
+        Image.new("RGB", (60, 120), (255, 255, 255)).save(f)
+        files.append((k, f))
+    dp = window.directions_panel
+    dp.show_patterns(files)
+    dp.show_patterns(files)
+    shown = [lab for lab in dp.findChildren(QLabel) if lab.pixmap() is not None and not lab.pixmap().isNull()]
+    assert shown == dp.thumb_labels and len(shown) == 2
+    assert "rgb(229,76,63)" in shown[0].styleSheet() and "rgb(63,140,229)" in shown[1].styleSheet()
+    assert shown[0].width() == 48 + 6 and shown[0].height() == 96 + 6
