@@ -826,12 +826,17 @@ class PlotPanel(QWidget):
         self.w = window
         self.steps = []
         window.project.results_changed.connect(self.refresh)
+        self.refresh()
 
     def refresh(self):
         r = self.w.project.report
         self.steps = (r or {}).get("steps", [])
         y = np.array([max(float(s.get("residual_relative") or 0.0), 1e-16) for s in self.steps])
         self.curve.setData(np.arange(len(y), dtype=float), y)
+        if len(y):
+            self.plot.enableAutoRange()
+        else:  # no run: a plain empty frame (pyqtgraph's default range around 0 reads as data)
+            self.plot.setRange(xRange=(0, 10), yRange=(-8, 0), padding=0)
         self.slider.setRange(0, max(0, len(self.steps) - 1))
         self.slider.setValue(max(0, len(self.steps) - 1))
         self._scrub(self.slider.value())

@@ -478,72 +478,83 @@ class Project:
                 raise ProjectError(f"{path}: manifest.json missing or malformed ({exc})") from None
             if m.get("format") != FORMAT:
                 raise ProjectError(f"{path}: not a fabsim project (format {m.get('format')!r})")
+            if not isinstance(m.get("version", 0), int):
+                raise ProjectError(f"{path}: manifest.json: version {m.get('version')!r} is not a number")
             if int(m.get("version", 0)) > VERSION:
                 raise ProjectError(f"{path}: made by a newer fabsim (version {m.get('version')})")
             work = Path(tempfile.mkdtemp(prefix=f"fabsim-{path.stem}-"))
             for n in z.namelist():
                 if n.startswith("assets/") and ".." not in Path(n).parts:
                     z.extract(n, work)
-        mold = None
-        model = m.get("model")
-        placement = Placement()
-        model_path = texture_path = None
-        if model:
-            placement = Placement(model.get("units", "mm"), float(model.get("scale", 1.0)),
-                                  tuple(model.get("rotate_deg", (0, 0, 0))), tuple(model.get("offset_mm", (0, 0))))
-            model_path = str(work / model["file"])
-            texture_path = str(work / model["texture"]) if model.get("texture") else None
-            from fabsim.sim import mold_io
+        try:
+            thermo = _checked_thermoform(m.get("thermoform") or {})
+            workflow = m.get("workflow", "thermoforming")
+            if workflow not in WORKFLOWS:
+                raise ValueError(f"workflow {workflow!r} is not one of {', '.join(WORKFLOWS)}")
+            vents = [_vector3(v["position_mm"], "vents") for v in m.get("vents", [])]
+            directions = [_vector3(d, "directions") for d in m.get("directions", [])]
+            hy = dict(m.get("hydrographics") or {})
+            pf = hy.pop("pose_file", None)
+            hy.pop("original_pose_file", None)
+            hydro_settings = {k: (tuple(v) if isinstance(v, list) else v) for k, v in hy.items() if k in HYDRO_KEYS}
+            _check_hydro(hydro_settings)
+            if pf:
+                hydro_settings["pose_file"] = str(work / pf)
+            mold = None
+            model = m.get("model")
+            placement = Placement()
+            model_path = texture_path = None
+            if model:
+                if not isinstance(model.get("scale", 1.0), (int, float)):
+                    raise ValueError(f"model.scale: {model['scale']!r} is not a number")
+                placement = Placement(model.get("units", "mm"), float(model.get("scale", 1.0)),
+                                      tuple(model.get("rotate_deg", (0, 0, 0))), tuple(model.get("offset_mm", (0, 0))))
+                model_path = str(work / model["file"])
+                texture_path = str(work / model["texture"]) if model.get("texture") else None
+                for key, f in (("file", model_path), ("texture", texture_path)):
+                    if f is not None and not Path(f).is_file():
+                        raise ProjectError(f"{path}: the model's {key} {model[key]} is missing from the project")
+                from fabsim.sim import mold_io
 
-            try:
                 mold = mold_io.load_mold(model_path, texture=texture_path, units=placement.units,
                                          scale=placement.scale, rotate_deg=placement.rotate_deg,
-                                         offset_mm=placement.offset_mm,
-                                         work_area_mm=float(m.get("thermoform", {}).get("work_area_mm", 110.0)))
-            except Exception:
-                shutil.rmtree(work, ignore_errors=True)
-                raise
-        report = None
-        results_dir = None
-        run_vents = run_vents_orig = None
-        if m.get("results"):
-            results_dir = work / m["results"]["folder"]
-            rp = results_dir / "report.json"
-            report = json.loads(rp.read_text()) if rp.is_file() else None
-            if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
-                run_vents = work / m["results"]["vents_file"]
-                run_vents_orig = m["results"].get("vents_file_original")
-        hydro_dir = hydro_report = multi = None
-        hr = m.get("hydrographics_results")
-        if hr and (work / hr["folder"]).is_dir():
-            hydro_dir = work / hr["folder"]
-            hydro_report = _read_report(hydro_dir)
-        mi = m.get("multi_immersion")
-        if mi and (work / mi["folder"]).is_dir():
-            try:
+                                         offset_mm=placement.offset_mm, work_area_mm=float(thermo.get("work_area_mm", 110.0)))
+            report = None
+            results_dir = None
+            run_vents = run_vents_orig = None
+            if m.get("results"):
+                results_dir = work / m["results"]["folder"]
+                rp = results_dir / "report.json"
+                report = _read_report(results_dir)
+                if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
+                    run_vents = work / m["results"]["vents_file"]
+                    run_vents_orig = m["results"].get("vents_file_original")
+            hydro_dir = hydro_report = multi = None
+            hr = m.get("hydrographics_results")
+            if hr and (work / hr["folder"]).is_dir():
+                hydro_dir = work / hr["folder"]
+                hydro_report = _read_report(hydro_dir)
+            mi = m.get("multi_immersion")
+            if mi and (work / mi["folder"]).is_dir():
                 multi = MultiImmersionRun(work / mi["folder"], _read_report(work / mi["folder"]) or {},
-                                          [np.asarray(d, float) for d in mi.get("directions", [])],
+                                          [_vector3(d, "multi_immersion.directions") for d in mi.get("directions", [])],
                                           str(mi.get("film_model", "stokes")),
                                           tuple(int(k) for k in mi.get("patterns", [])))
-            except (TypeError, ValueError) as exc:
-                shutil.rmtree(work, ignore_errors=True)
-                raise ProjectError(f"{path}: manifest.json: malformed multi_immersion entry ({exc})") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            shutil.rmtree(work, ignore_errors=True)
+            what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise ProjectError(f"{path}: manifest.json is malformed ({what})") from None
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
         # everything read: now replace the state
         previous = self._workdir
         self._reset()
         self.path, self.name = path, path.stem
-        self.workflow = m.get("workflow", "thermoforming")
+        self.workflow = workflow
         self.model_path, self.texture_path, self.placement, self.mold = model_path, texture_path, placement, mold
-        self.thermoform_settings = {k: (tuple(v) if isinstance(v, list) else v)
-                                    for k, v in (m.get("thermoform") or {}).items()}
-        self.vents = [np.asarray(v["position_mm"], float) for v in m.get("vents", [])]
-        self.directions = [np.asarray(d, float) for d in m.get("directions", [])]
-        hy = dict(m.get("hydrographics") or {})
-        pf = hy.pop("pose_file", None)
-        hy.pop("original_pose_file", None)
-        self.hydro_settings = {k: (tuple(v) if isinstance(v, list) else v) for k, v in hy.items() if k in HYDRO_KEYS}
-        if pf:
-            self.hydro_settings["pose_file"] = str(work / pf)
+        self.thermoform_settings = thermo
+        self.vents, self.directions, self.hydro_settings = vents, directions, hydro_settings
         self.results_dir, self.report = results_dir, report
         self.results_vents_file, self.results_vents_original = run_vents, run_vents_orig
         self.hydro_results_dir, self.hydro_report, self.multi = hydro_dir, hydro_report, multi
@@ -596,6 +607,50 @@ class Project:
                     "film_model": self.multi.film_model, "patterns": list(self.multi.patterns),
                     "files": _folder_files(self.multi.folder),
                     "face_region": None if self.multi.face_region() is None else self.multi.face_region().tolist()}}
+
+
+def _vector3(v, where: str) -> np.ndarray:
+    a = np.asarray(v, float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{where}: {v!r} is not three numbers")
+    return a
+
+
+def _check_hydro(h: dict) -> None:
+    """The Hydrographics inputs' kinds (dpi a whole number, film_model a name, pose six numbers)."""
+    if "dpi" in h and (isinstance(h["dpi"], bool) or not isinstance(h["dpi"], int)):
+        raise ValueError(f"hydrographics.dpi: {h['dpi']!r} is not a whole number")
+    if "film_model" in h and not isinstance(h["film_model"], str):
+        raise ValueError(f"hydrographics.film_model: {h['film_model']!r} is not a name")
+    if "pose" in h and (not isinstance(h["pose"], tuple) or len(h["pose"]) != 6
+                        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in h["pose"])):
+        raise ValueError(f"hydrographics.pose: {h['pose']!r} is not six numbers")
+
+
+def _checked_thermoform(d: dict) -> dict:
+    """The manifest's thermoform settings, each a ThermoformInputs field of its
+    default's kind (a number for a number, ...); ValueError naming the first that is not."""
+    from fabsim.sim.thermoforming_inputs import ThermoformInputs
+
+    if not isinstance(d, dict):
+        raise ValueError("thermoform: not a table of settings")
+    defaults = ThermoformInputs()
+    out = {}
+    for k, v in d.items():
+        if not hasattr(defaults, k):
+            raise ValueError(f"thermoform.{k}: no such input")
+        v = tuple(v) if isinstance(v, list) else v
+        dv = getattr(defaults, k)
+        ok = (v is None or (isinstance(dv, bool) and isinstance(v, bool))
+              or (isinstance(dv, (int, float)) and not isinstance(dv, bool) and isinstance(v, (int, float))
+                  and not isinstance(v, bool))
+              or (isinstance(dv, str) and isinstance(v, str))
+              or (isinstance(dv, tuple) and isinstance(v, tuple) and all(isinstance(x, (int, float)) for x in v))
+              or dv is None)
+        if not ok:
+            raise ValueError(f"thermoform.{k}: {v!r} is not a {type(dv).__name__}")
+        out[k] = v
+    return out
 
 
 def _zip_folder(z, folder, prefix: str) -> list[str] | None:

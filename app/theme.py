@@ -21,3 +21,13 @@ def apply(app, dark: bool) -> None:
     p.setColor(QPalette.Disabled, QPalette.Text, QColor("#808080"))
     p.setColor(QPalette.Disabled, QPalette.ButtonText, QColor("#808080"))
     app.setPalette(p)
+
+
+def style_plot(plot, dark: bool) -> None:
+    """A pyqtgraph PlotWidget in the theme's colours (its own default is black whatever the theme)."""
+    bg, fg = ("#1e1f22", "#c8c8c8") if dark else ("#ffffff", "#303030")
+    plot.setBackground(bg)
+    for name in ("left", "bottom"):
+        ax = plot.getAxis(name)
+        ax.setPen(fg)
+        ax.setTextPen(fg)

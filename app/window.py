@@ -358,6 +358,9 @@ class MainWindow(QMainWindow):
         self.dark = bool(dark)
         theme.apply(QApplication.instance(), self.dark)
         self.viewport.set_theme(self.dark)
+        for plot in (self.plot_panel.plot, getattr(self.bench_panel, "plot", None)):
+            if plot is not None:
+                theme.style_plot(plot, self.dark)
         if hasattr(self, "theme_action"):
             self.theme_action.blockSignals(True)
             self.theme_action.setChecked(self.dark)

@@ -115,3 +115,14 @@ def test_thumbnails_replaced_leave_nothing_behind_and_carry_the_dip_colour(windo
     assert shown == dp.thumb_labels and len(shown) == 2
     assert "rgb(229,76,63)" in shown[0].styleSheet() and "rgb(63,140,229)" in shown[1].styleSheet()
     assert shown[0].width() == 48 + 6 and shown[0].height() == 96 + 6
+
+
+def test_plots_follow_the_theme_and_start_as_an_empty_frame(window):
+    """The residual and bench plots stayed black in the light theme; the empty residual
+    plot showed pyqtgraph's range around 0 (steps −400…400, 'x0.001')."""
+    for dark, rgb in ((False, (255, 255, 255)), (True, (0x1e, 0x1f, 0x22))):
+        window.set_theme(dark)
+        for plot in (window.plot_panel.plot, window.bench_panel.plot):
+            assert plot.backgroundBrush().color().getRgb()[:3] == rgb
+    (x0, x1), (y0, y1) = window.plot_panel.plot.getViewBox().viewRange()
+    assert (x0, x1) == (0, 10) and (y0, y1) == (-8, 0)
