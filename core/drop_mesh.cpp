@@ -163,23 +163,44 @@ const MeshTopology &DropMesh::topology() const {
   return *topo_;
 }
 
-void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val) {
+void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val, Eigen::VectorXd *areas) {
   const MeshTopology &t = mesh.topology();
   val.assign(t.lap_col.size(), 0.0);
+  if (areas) areas->setZero(mesh.n_vertices());
   const RowMatX3d &V = mesh.V;
   const RowMatX3i &F = mesh.F;
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const int id[3] = {F(f, 0), F(f, 1), F(f, 2)};
+    const Vector3d p[3] = {V.row(id[0]), V.row(id[1]), V.row(id[2])};
+    double cot[3], e2[3], s = 0;
     for (int o = 0; o < 3; ++o) {  // corner o is opposite edge (i, j)
-      const int i = F(f, (o + 1) % 3), j = F(f, (o + 2) % 3), c = F(f, o);
-      const Vector3d u = V.row(i) - V.row(c), w = V.row(j) - V.row(c);
-      const double s = u.cross(w).norm();
-      double cot = s > 0 ? u.dot(w) / s : kCotClamp;
-      cot = std::clamp(cot, -kCotClamp, kCotClamp);
-      const double h = 0.5 * cot;
+      const Vector3d u = p[(o + 1) % 3] - p[o], w = p[(o + 2) % 3] - p[o];
+      s = u.cross(w).norm();  // twice the face area, the same from every corner
+      cot[o] = s > 0 ? u.dot(w) / s : kCotClamp;
+      e2[o] = (u - w).squaredNorm();
+    }
+    for (int o = 0; o < 3; ++o) {
+      const int i = id[(o + 1) % 3], j = id[(o + 2) % 3];
+      const double h = 0.5 * std::clamp(cot[o], -kCotClamp, kCotClamp);
       val[t.slot(f, 2 * o)] -= h;
       val[t.slot(f, 2 * o + 1)] -= h;
       val[t.lap_diag[i]] += h;
       val[t.lap_diag[j]] += h;
+    }
+    if (!areas || !(s > 0)) continue;
+    // mixed Voronoi areas, as mixed_areas(): Voronoi part unless a corner is obtuse
+    int obtuse = -1;
+    for (int o = 0; o < 3; ++o)
+      if (cot[o] < 0) obtuse = o;
+    if (obtuse < 0) {
+      for (int o = 0; o < 3; ++o) {
+        const double a = e2[o] * cot[o] / 8.0;
+        (*areas)[id[(o + 1) % 3]] += a;
+        (*areas)[id[(o + 2) % 3]] += a;
+      }
+    } else {
+      const double area = 0.5 * s;
+      for (int o = 0; o < 3; ++o) (*areas)[id[o]] += (o == obtuse ? 0.5 : 0.25) * area;
     }
   }
 }

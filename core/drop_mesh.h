@@ -104,7 +104,8 @@ SpMat cotan_laplacian(const RowMatX3d &V, const RowMatX3i &F);
 
 // The same L as values on the cached pattern (MeshTopology::lap_*), no
 // allocation of a sparse matrix; and Y = L X for (n,3) X.
-void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val);
+// areas (optional): the mixed Voronoi areas of mixed_areas(), from the same face loop.
+void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val, Eigen::VectorXd *areas = nullptr);
 void laplacian_multiply(const MeshTopology &t, const std::vector<double> &val, const RowMatX3d &X, RowMatX3d &Y);
 
 // Enclosed volume of each drop [mm³] (divergence theorem; exact for closed meshes).

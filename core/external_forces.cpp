@@ -100,14 +100,14 @@ SolidContactStats solid_contact(DropMesh &mesh, const DropSolids &solids, double
 double viscous_damping(DropMesh &mesh, double dt, double mu, double eta) {
   const int n = mesh.n_vertices();
   RowMatX3d lap = RowMatX3d::Zero(n, 3);
-  const Eigen::VectorXd A = mixed_areas(mesh.V, mesh.F);
   double eta_used = std::max(0.0, eta);
   if (eta_used > 0 && n > 0) {
+    std::vector<double> lval;
+    Eigen::VectorXd A;
+    cotan_laplacian_values(mesh, lval, &A);
     // Explicit diffusion is stable for η dt / h² below about 1/4; h² ~ A_i.
     const double a_min = std::max(A.minCoeff(), 1e-300);
     eta_used = std::min(eta_used, 0.25 * a_min / dt);
-    std::vector<double> lval;
-    cotan_laplacian_values(mesh, lval);
     RowMatX3d Lv;
     laplacian_multiply(mesh.topology(), lval, mesh.vel, Lv);
     lap = -(A.cwiseMax(1e-300).cwiseInverse().asDiagonal() * Lv);

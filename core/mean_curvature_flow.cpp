@@ -212,8 +212,8 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
   if (n == 0 || !(gamma * dt > 0)) return st;
   const MeshTopology &topo = mesh.topology();
   std::vector<double> lval;
-  cotan_laplacian_values(mesh, lval);
-  const Eigen::VectorXd A = mixed_areas(mesh.V, mesh.F);
+  Eigen::VectorXd A;
+  cotan_laplacian_values(mesh, lval, &A);
   RowMatX3d LX;
   laplacian_multiply(topo, lval, mesh.V, LX);
 
