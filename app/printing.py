@@ -58,13 +58,40 @@ def paint_on_printer(printer, pattern_png) -> tuple[float, float]:
     return w_mm, h_mm
 
 
-def print_dialog(parent, pattern_png) -> bool:
+def page_too_small(printer, pattern_png) -> str | None:
+    """A sentence when the printer's paper is smaller than the pattern (100 % would crop it), else None."""
+    w_mm, h_mm = image_size_mm(_load(pattern_png))
+    r = printer.pageLayout().fullRect(QPageLayout.Millimeter)
+    pw, ph = r.width(), r.height()
+    if w_mm > pw + 0.5 or h_mm > ph + 0.5:
+        return (f"the pattern is {w_mm:.1f} × {h_mm:.1f} mm, the paper {pw:.1f} × {ph:.1f} mm: at 100 % it is "
+                "cropped (choose a larger paper, or export the PDF and tile it)")
+    return None
+
+
+def preview_dialog(parent, pattern_png):
+    """Qt's print preview of the pattern at 100 % (the page as it will print: full page,
+    top-left, the alignment frame included); opened window-modal, returned."""
+    from PySide6.QtPrintSupport import QPrinter, QPrintPreviewDialog
+
+    printer = QPrinter(QPrinter.HighResolution)
+    dlg = QPrintPreviewDialog(printer, parent)
+    dlg.setWindowTitle("Print preview: the pattern at 100 %")
+    dlg.paintRequested.connect(lambda pr: paint_on_printer(pr, pattern_png))
+    dlg.printer_ = printer   # kept alive with the dialog
+    dlg.open()
+    return dlg
+
+
+def print_dialog(parent, pattern_png) -> tuple[bool, str | None]:
+    """Qt's print dialog, then the pattern at 100 %: (printed, a warning when the paper was too small)."""
     from PySide6.QtPrintSupport import QPrintDialog, QPrinter
 
     printer = QPrinter(QPrinter.HighResolution)
     dlg = QPrintDialog(printer, parent)
     dlg.setWindowTitle("Print the pattern at 100 %")
     if dlg.exec() != QPrintDialog.Accepted:
-        return False
+        return False, None
+    small = page_too_small(printer, pattern_png)
     paint_on_printer(printer, pattern_png)
-    return True
+    return True, small

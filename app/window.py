@@ -276,6 +276,7 @@ class MainWindow(QMainWindow):
         self._action(f, "Export vented mold…", self.export_vented_mold)
         self._action(f, "Export pattern &PDF…", self.export_pdf, "Ctrl+E")
         self._action(f, "&Print pattern at 100 %…", self.print_pattern, QKeySequence.Print)
+        self._action(f, "Print pre&view…", self.print_preview, "Ctrl+Shift+P")
         self._action(f, "Load &bench.json…", lambda: self.load_bench())
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
@@ -917,7 +918,23 @@ class MainWindow(QMainWindow):
         if src is None:
             self.show_message("Print", "Run a simulation first: there is no pattern to print.")
             return
-        print_dialog(self, src)
+        printed, small = print_dialog(self, src)
+        if printed and small:
+            self.show_message("Printed, but cropped", small)
+
+    def print_preview(self):
+        """The page as it will print (Qt's print preview; its paper choice warns when too small)."""
+        from .printing import page_too_small, preview_dialog
+
+        src = self.pattern_path()
+        if src is None:
+            self.show_message("Print preview", "Run a simulation first: there is no pattern to print.")
+            return None
+        self.preview = dlg = preview_dialog(self, src)
+        small = page_too_small(dlg.printer_, src)
+        if small:
+            self.log(f"print preview: {small}")
+        return dlg
 
     # ------------------------------------------------------------------ projects
     def _confirm_discard(self) -> bool:

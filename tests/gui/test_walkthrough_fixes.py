@@ -126,3 +126,31 @@ def test_plots_follow_the_theme_and_start_as_an_empty_frame(window):
             assert plot.backgroundBrush().color().getRgb()[:3] == rgb
     (x0, x1), (y0, y1) = window.plot_panel.plot.getViewBox().viewRange()
     assert (x0, x1) == (0, 10) and (y0, y1) == (-8, 0)
+
+
+def test_print_preview_paints_the_page_at_100_percent_and_small_paper_is_named(qtbot, window, tmp_path):
+    """There was no print preview; a paper smaller than the pattern cropped it silently."""
+    from PIL import Image
+    from PySide6.QtGui import QPageSize
+    from PySide6.QtPrintSupport import QPrinter
+
+    from fabsim.app.printing import page_too_small, paint_on_printer
+
+    assert window.print_preview() is None and "no pattern" in window.messages.pop()[1]
+    _formed_dome(qtbot, window)
+    dlg = window.print_preview()
+    assert dlg is not None and dlg.isVisible()
+    dlg.close()
+    # the film of 150 × 150 mm: fits A4, not A5 (148 mm wide)
+    png = tmp_path / "p.png"
+    Image.new("RGB", (1772, 1772), (255, 255, 255)).save(png, dpi=(300, 300))
+    pr = QPrinter(QPrinter.HighResolution)
+    pr.setOutputFormat(QPrinter.PdfFormat)
+    pr.setOutputFileName(str(tmp_path / "a4.pdf"))
+    pr.setPageSize(QPageSize(QPageSize.A4))
+    assert page_too_small(pr, png) is None
+    w_mm, h_mm = paint_on_printer(pr, png)
+    assert abs(w_mm - 150.0) < 0.1 and (tmp_path / "a4.pdf").stat().st_size > 0
+    pr.setPageSize(QPageSize(QPageSize.A5))
+    msg = page_too_small(pr, png)
+    assert msg and "150.0 × 150.0 mm" in msg and "148.0 × 210.0 mm" in msg and "cropped" in msg
