@@ -1006,7 +1006,16 @@ class MainWindow(QMainWindow):
         self.recent_menu.clear()
         for r in self.recent_files():
             a = self.recent_menu.addAction(r)
-            a.triggered.connect(lambda _=False, f=r: self._confirm_discard() and self.open_project(f))
+            a.triggered.connect(lambda _=False, f=r: self._confirm_discard() and self._open_recent(f))
+
+    def _open_recent(self, path: str) -> bool:
+        """Open a recent project; one that is gone (moved, deleted) leaves the list with its message."""
+        if not Path(path).exists():
+            settings().setValue("recent", [r for r in self.recent_files() if r != path])
+            self._refresh_recent()
+            self.show_message("Cannot open the project", f"{path}: no longer there (removed from the recent files)")
+            return False
+        return self.open_project(path)
 
     # autosave and recovery
     def autosave_path(self) -> Path:

@@ -154,3 +154,19 @@ def test_print_preview_paints_the_page_at_100_percent_and_small_paper_is_named(q
     pr.setPageSize(QPageSize(QPageSize.A5))
     msg = page_too_small(pr, png)
     assert msg and "150.0 × 150.0 mm" in msg and "148.0 × 210.0 mm" in msg and "cropped" in msg
+
+
+def test_a_recent_project_that_is_gone_leaves_the_list(window, tmp_path):
+    from fabsim.app.project import Placement
+
+    assert window.import_model(earth_dome(), None, Placement(scale=30.0))
+    keep, gone = tmp_path / "keep.fabsim", tmp_path / "gone.fabsim"
+    assert window.save_as(gone) and window.save_as(keep)
+    gone.unlink()
+    before = window.project.state()
+    action = next(a for a in window.recent_menu.actions() if a.text() == str(gone.resolve()))
+    action.trigger()
+    assert "no longer there" in window.messages[-1][1] and str(gone.resolve()) in window.messages[-1][1]
+    assert window.recent_files() == [str(keep.resolve())]
+    assert [a.text() for a in window.recent_menu.actions()] == [str(keep.resolve())]
+    assert window.project.state() == before
