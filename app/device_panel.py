@@ -105,6 +105,8 @@ class DevicePanel(QWidget):
         self.pos_label = QLabel("–")
         self.bath_label = QLabel("–")
         self.former_label = QLabel("–")
+        for lab in (self.state_label, self.pos_label, self.bath_label, self.former_label):
+            lab.setWordWrap(True)  # live status lines: long ones wrap instead of widening the dock
         f.addRow("Session", self.state_label)
         f.addRow("Stage", self.pos_label)
         f.addRow("Bath", self.bath_label)
@@ -177,8 +179,11 @@ class DevicePanel(QWidget):
         f.addRow(row)
         lay.addWidget(g)
 
-        g = QGroupBox("Vacuum forming (the former's controller; the stage lowers the clamp)")
+        g = QGroupBox("Vacuum forming")  # (a group title does not wrap: the long one widened the dock)
         f = QFormLayout(g)
+        note = QLabel("On the former's controller; the stage lowers the clamp.")
+        note.setWordWrap(True)
+        f.addRow(note)
         self.form_heat_s = _spin(1, 3600, 300, 10, 0, " s")
         self.form_heater_c = _spin(0, 250, 150, 5, 0, " °C")
         self.form_cool_s = _spin(0, 3600, 60, 10, 0, " s")

@@ -170,3 +170,19 @@ def test_a_recent_project_that_is_gone_leaves_the_list(window, tmp_path):
     assert window.recent_files() == [str(keep.resolve())]
     assert [a.text() for a in window.recent_menu.actions()] == [str(keep.resolve())]
     assert window.project.state() == before
+
+
+def test_devices_panel_fits_the_right_column(qtbot, window):
+    """A long group title and unwrapped status lines made the Devices panel 447 px wide
+    and more once connected: a sideways scroll bar in the 320 px right column, the
+    Disconnect button out of sight."""
+    p = window.device_panel
+    assert p.minimumSizeHint().width() <= 300
+    assert p.emulate(20.0)
+    qtbot.waitUntil(lambda: p.snapshot["state"] == "ready", timeout=15000)
+    p.home_button.click()
+    qtbot.waitUntil(lambda: p.snapshot["homed"] and p.snapshot["busy"] is None, timeout=15000)
+    qtbot.wait(300)
+    assert p.minimumSizeHint().width() <= 300, [(lab.text(), lab.minimumSizeHint().width())
+                                                for lab in p.findChildren(type(p.guide))]
+    p.shutdown()
