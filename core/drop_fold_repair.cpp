@@ -108,6 +108,14 @@ int repair_folds(DropMesh &mesh, int passes, int *remaining) {
       c /= deg;
       u /= deg;
       Vector3d d = c - Vector3d(mesh.V.row(i));
+      // A point contact (attached, no attached neighbour) at a fold is the spike the
+      // curvature flow releases (mean_curvature_flow): it moves in 3D and is detached.
+      if (mesh.attached[i]) {
+        bool alone = true;
+        for (int q = ring.off[i]; q < ring.off[i + 1]; ++q)
+          if (mesh.attached[ring.nbr[q]]) alone = false;
+        if (alone) mesh.attached[i] = 0;
+      }
       if (mesh.attached[i]) {
         const Vector3d ns = mesh.solid_normal.row(i);
         d -= d.dot(ns) * ns;

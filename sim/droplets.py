@@ -318,7 +318,7 @@ class DropSim:
             # has had its corners moved to their ring centroids, which leaves edges outside
             # [l_min, l_max]: the remeshing runs again there and the repair after it (twice at
             # most; counted in bounded.remesh_repeated).
-            for _ in range(2):
+            for _ in range(REPAIR_REPEATS):
                 if not fr["remaining"] or self.remesh is None:
                     break
                 self._remesh_pass()
@@ -571,6 +571,9 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
     history.pop("volume0", None)
     return DropletResult(inputs=inputs, report=report, V=m.V, F=m.F, history=history, frames=saved)
 
+
+# A fold left after the local repair: remesh + repair again at most this often per step.
+REPAIR_REPEATS = 2
 
 # Remeshing thresholds per target edge h: collapse below h/2, split above 3/2 h — the
 # thesis' ratio l_max = 3 l_min (§2.4.1) around the scene's edge length.
