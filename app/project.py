@@ -15,6 +15,8 @@ file):
                          formed_sheet.ply, pattern.png, vents.json, ...)
     assets/hydrographics_results/...  the last single-dip hydrographics run's
                          outputs (report.json, pattern.png, pattern_cmyk.tif, ...)
+    assets/direction_choice/...  the last automatic choice of directions
+                         (report.json, face_region.npy)
     assets/multi_immersion/...  the last multi-immersion run's outputs
                          (report.json, pattern_K.png, pattern_K_cmyk.tif,
                          pose_K.json, segmentation.ply, and the GUI's
@@ -58,6 +60,11 @@ manifest.json keys:
                              pattern_K.png, "face_region": "face_region.npy"}
                             or null; the regions are shown again only while
                             the project's directions are still these
+    direction_choice        {"folder": "assets/direction_choice", "files": [...]
+                             (report.json, face_region.npy), "directions": [...]
+                             the chosen dips in order, "summary": the Directions
+                             tab's text, "face_region": "face_region.npy"} or
+                            null: the last "Choose automatically"
     saved_utc               ISO time of the save
 """
 from __future__ import annotations
@@ -80,6 +87,7 @@ RUN_VENTS_FILE = "vents_input.json"   # the vents file a run read, copied into i
 FACE_REGION_FILE = "face_region.npy"  # the GUI's own file in a multi-immersion run folder
 HYDRO_RESULTS = "assets/hydrographics_results"   # zip folders of the hydrographics runs' outputs
 MULTI_RESULTS = "assets/multi_immersion"
+CHOICE_RESULTS = "assets/direction_choice"
 HYDRO_KEYS = ("dpi", "film_model", "pose", "pose_file")
 VERSION = 1
 WORKFLOWS = ("thermoforming", "hydrographics", "drops")
@@ -120,16 +128,12 @@ class Placement:
 
 
 @dataclass
-class MultiImmersionRun:
-    """A finished multi-immersion run as the project keeps it: its output folder
-    (sim/multi_immersion's files plus FACE_REGION_FILE), its report, the dipping
-    directions it used (unit vectors, model frame, in dip order), the film model
-    and the dips K that got a pattern_K.png."""
+class RegionResult:
+    """A result that colours each model face by a dip: its folder (with FACE_REGION_FILE),
+    its report and the dipping directions it was made for (unit vectors, model frame)."""
     folder: Path
     report: dict
     directions: list
-    film_model: str = "stokes"
-    patterns: tuple = ()
 
     def face_region(self):
         """(F,) int64: the index of the dip that prints each model face (-1: none), or None."""
@@ -138,16 +142,32 @@ class MultiImmersionRun:
             return None
         return np.asarray(np.load(f, allow_pickle=False), np.int64)
 
+    def made_with(self, directions) -> bool:
+        """True while `directions` are the ones this result was made for (its regions still apply)."""
+        return len(directions) == len(self.directions) and all(
+            np.allclose(np.asarray(a, float), np.asarray(b, float), atol=1e-9)
+            for a, b in zip(directions, self.directions))
+
+
+@dataclass
+class MultiImmersionRun(RegionResult):
+    """A finished multi-immersion run: sim/multi_immersion's files plus FACE_REGION_FILE,
+    the directions in dip order, the film model and the dips K that got a pattern_K.png."""
+    film_model: str = "stokes"
+    patterns: tuple = ()
+
     def pattern_files(self) -> list:
         """[(K, pattern_K.png path)] of the dips whose pattern exists, in dip order."""
         return [(int(k), Path(self.folder) / f"pattern_{int(k)}.png") for k in self.patterns
                 if (Path(self.folder) / f"pattern_{int(k)}.png").is_file()]
 
-    def made_with(self, directions) -> bool:
-        """True while `directions` are the ones this run used (its regions still apply)."""
-        return len(directions) == len(self.directions) and all(
-            np.allclose(np.asarray(a, float), np.asarray(b, float), atol=1e-9)
-            for a, b in zip(directions, self.directions))
+
+@dataclass
+class DirectionChoice(RegionResult):
+    """The last automatic choice of directions (sim/auto_directions): its report.json and
+    FACE_REGION_FILE (the chosen dip that prints each face), the chosen directions and
+    the Directions tab's summary of it."""
+    summary: str = ""
 
 def model_assets(path: str | Path) -> list[Path]:
     """The model file and the files it references (OBJ: mtllib files and their
@@ -216,6 +236,7 @@ class Project:
         self.hydro_results_dir: Path | None = None  # the last single-dip hydrographics run's outputs
         self.hydro_report: dict | None = None
         self.multi: MultiImmersionRun | None = None  # the last multi-immersion run
+        self.direction_choice: DirectionChoice | None = None  # the last automatic choice of directions
         self.dirty = False
         self._workdir: Path | None = None     # where an opened project's assets live
 
@@ -363,9 +384,15 @@ class Project:
         self.hydro_results_changed.emit()
         self._touch()
 
+    def set_direction_choice(self, choice: "DirectionChoice") -> None:
+        """A finished automatic choice of directions (FACE_REGION_FILE expected in its folder)."""
+        self.direction_choice = choice
+        self.hydro_results_changed.emit()
+        self._touch()
+
     def clear_hydro_results(self) -> None:
-        if self.hydro_results_dir is not None or self.multi is not None:
-            self.hydro_results_dir = self.hydro_report = self.multi = None
+        if self.hydro_results_dir is not None or self.multi is not None or self.direction_choice is not None:
+            self.hydro_results_dir = self.hydro_report = self.multi = self.direction_choice = None
             self.hydro_results_changed.emit()
 
     def thermoform_inputs(self, **overrides):
@@ -382,7 +409,7 @@ class Project:
     # ------------------------------------------------------------------ files
     def manifest(self, model_file: str | None, texture_file: str | None, results_files: list[str] | None,
                  pose_file: str | None = None, hydro_files: list[str] | None = None,
-                 multi_files: list[str] | None = None) -> dict:
+                 multi_files: list[str] | None = None, choice_files: list[str] | None = None) -> dict:
         hydro = {k: _plain(v) for k, v in self.hydro_settings.items() if k != "pose_file"}
         if self.hydro_settings.get("pose_file"):
             hydro["pose_file"] = pose_file
@@ -408,6 +435,11 @@ class Project:
                     "directions": [[float(c) for c in d] for d in self.multi.directions],
                     "film_model": self.multi.film_model, "patterns": [int(k) for k in self.multi.patterns],
                     "face_region": FACE_REGION_FILE if FACE_REGION_FILE in multi_files else None},
+                "direction_choice": None if choice_files is None or self.direction_choice is None else {
+                    "folder": CHOICE_RESULTS, "files": choice_files,
+                    "directions": [[float(c) for c in d] for d in self.direction_choice.directions],
+                    "summary": self.direction_choice.summary,
+                    "face_region": FACE_REGION_FILE if FACE_REGION_FILE in choice_files else None},
                 "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
     def save(self, path: str | Path, as_autosave: bool = False) -> Path:
@@ -437,6 +469,8 @@ class Project:
                 results_files = _zip_folder(z, self.results_dir, "assets/results")
                 hydro_files = _zip_folder(z, self.hydro_results_dir, HYDRO_RESULTS)
                 multi_files = None if self.multi is None else _zip_folder(z, self.multi.folder, MULTI_RESULTS)
+                choice_files = (None if self.direction_choice is None
+                                else _zip_folder(z, self.direction_choice.folder, CHOICE_RESULTS))
                 pose_file = None
                 pf = self.hydro_settings.get("pose_file")
                 if pf and Path(pf).is_file():
@@ -444,7 +478,8 @@ class Project:
                     z.write(pf, pose_file)
                 old_name, self.name = self.name, name
                 try:
-                    m = self.manifest(model_file, texture_file, results_files, pose_file, hydro_files, multi_files)
+                    m = self.manifest(model_file, texture_file, results_files, pose_file, hydro_files, multi_files,
+                                      choice_files)
                 finally:
                     self.name = old_name
                 z.writestr("manifest.json", json.dumps(m, indent=2))
@@ -529,7 +564,7 @@ class Project:
                 if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
                     run_vents = work / m["results"]["vents_file"]
                     run_vents_orig = m["results"].get("vents_file_original")
-            hydro_dir = hydro_report = multi = None
+            hydro_dir = hydro_report = multi = choice = None
             hr = m.get("hydrographics_results")
             if hr and (work / hr["folder"]).is_dir():
                 hydro_dir = work / hr["folder"]
@@ -540,6 +575,11 @@ class Project:
                                           [_vector3(d, "multi_immersion.directions") for d in mi.get("directions", [])],
                                           str(mi.get("film_model", "stokes")),
                                           tuple(int(k) for k in mi.get("patterns", [])))
+            dc = m.get("direction_choice")
+            if dc and (work / dc["folder"]).is_dir():
+                choice = DirectionChoice(work / dc["folder"], _read_report(work / dc["folder"]) or {},
+                                         [_vector3(d, "direction_choice.directions") for d in dc.get("directions", [])],
+                                         str(dc.get("summary", "")))
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             shutil.rmtree(work, ignore_errors=True)
             what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
@@ -558,6 +598,7 @@ class Project:
         self.results_dir, self.report = results_dir, report
         self.results_vents_file, self.results_vents_original = run_vents, run_vents_orig
         self.hydro_results_dir, self.hydro_report, self.multi = hydro_dir, hydro_report, multi
+        self.direction_choice = choice
         self._workdir = work
         if previous is not None:
             shutil.rmtree(previous, ignore_errors=True)
@@ -606,7 +647,10 @@ class Project:
                     "directions": [[round(float(c), 9) for c in d] for d in self.multi.directions],
                     "film_model": self.multi.film_model, "patterns": list(self.multi.patterns),
                     "files": _folder_files(self.multi.folder),
-                    "face_region": None if self.multi.face_region() is None else self.multi.face_region().tolist()}}
+                    "face_region": None if self.multi.face_region() is None else self.multi.face_region().tolist()},
+                "direction_choice": None if self.direction_choice is None else {
+                    "directions": [[round(float(c), 9) for c in d] for d in self.direction_choice.directions],
+                    "summary": self.direction_choice.summary, "files": _folder_files(self.direction_choice.folder)}}
 
 
 def _vector3(v, where: str) -> np.ndarray:

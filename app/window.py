@@ -23,7 +23,7 @@ from .panels import (AllSettingsPanel, size_text, ArtistPanel, DirectionsPanel, 
                      ThermoformPanel, VentPanel)
 from .calibration_panel import CalibrationPanel
 from .device_panel import ESTOP_STYLE, DevicePanel
-from .project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun, Placement, Project, ProjectError
+from .project import FACE_REGION_FILE, RUN_VENTS_FILE, DirectionChoice, MultiImmersionRun, Placement, Project, ProjectError
 from .viewport import make_viewport
 from .worker import PipelineWorker
 
@@ -467,13 +467,19 @@ class MainWindow(QMainWindow):
                               "model's rotation to 0 (the dip directions turn the model themselves).")
             return False
         path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
+        out = self._next_run_dir()
 
         def job(progress, cancel):
             from fabsim.sim.auto_directions import choose_directions
+            from fabsim.sim.outputs import atomic_output_dir
 
             choice = choose_directions(path, int(n), candidates=int(candidates), units=units, scale=scale,
                                        refine=0, workers=1, progress=progress, cancel=cancel)
-            return "direction choice", None, choice.report, choice
+            with atomic_output_dir(out) as tmp:  # what the project keeps of it (the GUI's own files)
+                (tmp / "report.json").write_text(json.dumps(choice.report, indent=2, default=str))
+                with open(tmp / FACE_REGION_FILE, "wb") as fh:
+                    np.save(fh, np.asarray(choice.region, np.int64))
+            return "direction choice", out, choice.report, choice
 
         return self._start("direction choice", job)
 
@@ -544,14 +550,11 @@ class MainWindow(QMainWindow):
             if rp.is_file():
                 self.device_panel.set_report(rp)  # the dip follows this run
         dp = self.directions_panel
-        run = p.multi
+        run, choice = p.multi, p.direction_choice
+        dp.auto_summary.setText("" if choice is None else choice.summary)
         if run is None:
             dp.show_patterns([])
             dp.mi_summary.setText("")
-            if getattr(self, "_multi_regions_shown", False):
-                self._multi_regions_shown = False
-                self._auto_directions = None
-                self.viewport.set_regions(None)
         else:
             files = run.pattern_files()
             dp.show_patterns(files)
@@ -560,14 +563,23 @@ class MainWindow(QMainWindow):
             if region is not None:
                 txt += f"; {100 * float(np.mean(region < 0)):.1f} % of the faces no dip reaches (black)"
             dp.mi_summary.setText(f"{txt}; results in {run.folder}")
-            if (region is not None and p.mold is not None and len(region) == len(p.mold.faces)
-                    and run.made_with(p.directions)):
+        # the faces coloured by the result made for the current directions (the run's segmentation
+        # before the choice's estimate), else as loaded
+        shown = False
+        for res in (run, choice):
+            region = None if res is None or not res.made_with(p.directions) else res.face_region()
+            if region is not None and p.mold is not None and len(region) == len(p.mold.faces):
                 self.viewport.set_regions(region)
                 self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
-                self._multi_regions_shown = True
+                self._regions_shown = shown = True
+                break
+        if not shown and getattr(self, "_regions_shown", False):
+            self._regions_shown = False
+            self._auto_directions = None
+            self.viewport.set_regions(None)
         self._show_pattern()
 
-    def _apply_direction_choice(self, choice):
+    def _apply_direction_choice(self, choice, folder=None):
         p = self.project
         self._auto_directions = None
         self.undo_stack.beginMacro("choose directions automatically")
@@ -580,15 +592,19 @@ class MainWindow(QMainWindow):
         region = np.asarray(choice.region)
         if p.mold is not None and len(region) == len(p.mold.faces):
             self.viewport.set_regions(region)
+            self._regions_shown = True
         labels = [choice.labels[i] for i in choice.candidate_indices]
         ch = (choice.report or {}).get("chosen", {})
         cov = ch.get("coverage")
         worst = ch.get("worst_stretch")
-        self.directions_panel.auto_summary.setText(
-            f"dips in order: {', '.join(labels)}; " + (f"coverage {100 * cov:.1f} % of the reachable surface, "
-                                                       if cov is not None else "")
-            + (f"worst σ1 {worst:.3f}; " if worst is not None else "")
-            + f"{100 * float(np.mean(region < 0)):.1f} % of the faces no chosen dip prints (black)")
+        summary = (f"dips in order: {', '.join(labels)}; " + (f"coverage {100 * cov:.1f} % of the reachable surface, "
+                                                             if cov is not None else "")
+                   + (f"worst σ1 {worst:.3f}; " if worst is not None else "")
+                   + f"{100 * float(np.mean(region < 0)):.1f} % of the faces no chosen dip prints (black)")
+        self.directions_panel.auto_summary.setText(summary)
+        if folder is not None:  # the project keeps it (saved, shown again on reopen)
+            p.set_direction_choice(DirectionChoice(Path(folder), choice.report or {},
+                                                   [np.asarray(d, float).copy() for d in p.directions], summary))
 
     def _directions_edited(self):
         """Regions belong to the automatic choice or the multi-immersion run: a manual
@@ -597,10 +613,11 @@ class MainWindow(QMainWindow):
         cur = self.project.directions
         if auto is not None and (len(cur) != len(auto) or any(not np.allclose(a, b) for a, b in zip(cur, auto))):
             self._auto_directions = None
-            self._multi_regions_shown = False
+            self._regions_shown = False
             self.viewport.set_regions(None)
-        run = self.project.multi
-        if getattr(self, "_auto_directions", None) is None and run is not None and run.made_with(cur):
+        p = self.project
+        if getattr(self, "_auto_directions", None) is None and any(
+                r is not None and r.made_with(cur) for r in (p.multi, p.direction_choice)):
             self._hydro_results_changed()
 
     def export_vented_mold(self, path: str | None = None) -> Path | None:
@@ -720,7 +737,7 @@ class MainWindow(QMainWindow):
         elif kind == "calibration":
             self.calibration_panel.show_outcome(extra, folder)
         elif kind == "direction choice":
-            self._apply_direction_choice(extra)
+            self._apply_direction_choice(extra, folder)
         elif kind == "multi-immersion":
             self.project.set_multi_immersion(extra)
         elif kind == "hydrographics":

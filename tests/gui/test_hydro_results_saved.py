@@ -83,3 +83,35 @@ def test_single_dip_and_multi_immersion_come_back_with_the_project(qtbot, window
     assert dp.thumb_labels == [] and w2.viewport.regions is None and w2.pattern_path() is None
     w2.project.dirty = False
     w2.close()
+
+
+def test_the_automatic_choice_comes_back_with_the_project(qtbot, window, tmp_path):
+    """"Choose automatically" coloured the faces and wrote a summary that a saved project lost."""
+    from fabsim.app.project import FACE_REGION_FILE, Placement
+    from fabsim.app.window import MainWindow
+    from fabsim.resources import model_path
+
+    assert window.import_model(str(model_path("earth", "earth_sphere.obj")), None, Placement(scale=30.0))
+    window.workflow_actions["hydrographics"].trigger()
+    assert window.choose_directions_automatically(2, 0)   # the hand choice (±x, ±y, -z) only
+    _wait(qtbot, window)
+    ch = window.project.direction_choice
+    region = window.viewport.regions.copy()
+    summary = window.directions_panel.auto_summary.text()
+    assert ch is not None and "dips in order" in summary and ch.summary == summary
+    assert np.array_equal(ch.face_region(), region) and (ch.folder / FACE_REGION_FILE).is_file()
+    before = window.project.state()
+    proj = tmp_path / "chosen.fabsim"
+    assert window.save_as(proj)
+    w2 = MainWindow(restore_layout=False)
+    qtbot.addWidget(w2)
+    assert w2.open_project(proj), w2.messages
+    assert w2.project.state() == before
+    assert w2.directions_panel.auto_summary.text() == summary and np.array_equal(w2.viewport.regions, region)
+    w2.undo_stack.clear()
+    w2.delete_direction(1)   # an edit: the colours go; undo: back
+    assert w2.viewport.regions is None
+    w2.undo_stack.undo()
+    assert np.array_equal(w2.viewport.regions, region)
+    w2.project.dirty = False
+    w2.close()
