@@ -42,8 +42,7 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
     window.project.set_workflow("drops")
     live = window.drops_panel.open_live("rain-on-glass")
     assert live.vtk_widget is not None, "the VTK view must be used on an X display"
-    window.docks["workflow"].setFloating(True)          # room for the view
-    window.docks["workflow"].resize(900, 800)
+    assert window.centre.currentWidget() is live          # room for the view: the centre of the window
     qtbot.wait(200)
     live.set_playing(True)
     qtbot.waitUntil(lambda: live.steps() >= 20, timeout=300000)
@@ -77,7 +76,12 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
     orange = (r > 180) & (g > 60) & (g < 170) & (b < 90)
     x, y = live.view.world_to_display(w.center)
     row, col = int(round(h - 1 - y)), int(round(x))
-    assert orange[row - 2:row + 3, col - 2:col + 3].mean() > 0.5, "the wiper is not drawn where it is"
+    # the wiper's pixels around where it is (their centre, not one patch: a drop it pushed can sit in
+    # front of the blade's middle)
+    ys, xs = np.nonzero(orange)
+    assert len(xs) > 50, "the wiper is not drawn"
+    assert np.hypot(xs.mean() - col, ys.mean() - row) < 12, ("the wiper is not drawn where it is",
+                                                            (xs.mean(), ys.mean()), (col, row))
     m = live.view.sim.mesh
     water = (b > r + 60) & (b > 120)
     if m.n_drops:
