@@ -57,6 +57,21 @@ def vtk_can_render() -> bool:
     return QGuiApplication.platformName() not in ("offscreen", "minimal")
 
 
+def _sharp_edged(poly):
+    """Normals split at edges sharper than 40° (a machined mold's rims and walls): averaged
+    across them, the shading smeared the block's edges into streaks."""
+    from vtkmodules.vtkFiltersCore import vtkPolyDataNormals
+
+    n = vtkPolyDataNormals()
+    n.SetInputData(poly)
+    n.SetFeatureAngle(40.0)
+    n.SplittingOn()
+    n.ConsistencyOff()   # the loader's winding is kept
+    n.AutoOrientNormalsOff()
+    n.Update()
+    return n.GetOutput()
+
+
 def _legible(bar) -> None:
     """A scalar bar's title and labels at a fixed readable size (VTK fits the title to the
     bar's width by default: a few pixels high for a narrow bar)."""
@@ -245,11 +260,11 @@ class Viewport(QWidget, _Base):
                 tex = _texture(np.ascontiguousarray(img[::step, ::step]))
             else:
                 poly = _polydata(v, f)
-                poly.GetPointData().SetNormals(ns.numpy_to_vtk(np.ascontiguousarray(normals), deep=True))
                 if mold.vertex_colors is not None:
                     c = ns.numpy_to_vtk(np.ascontiguousarray(mold.vertex_colors[:, :3], dtype=np.uint8), deep=True)
                     c.SetName("rgb")
                     poly.GetPointData().SetScalars(c)
+                poly = _sharp_edged(poly)
             m = self.rc.vtkPolyDataMapper()
             m.SetInputData(poly)
             if mold.vertex_colors is None or tex is not None:

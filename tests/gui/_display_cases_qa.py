@@ -51,3 +51,29 @@ def test_colour_bar_labels_are_legible(qtbot, window):
     assert bar.GetUnconstrainedFontSize() and bar.GetTitleTextProperty().GetFontSize() >= 12
     lo, hi = bar.GetLookupTable().GetRange()
     assert hi - lo >= 0.01   # a flat sheet: one colour, not its rounding noise
+
+
+def test_a_machined_mold_is_shaded_with_sharp_edges(qtbot, window, tmp_path):
+    """Normals averaged across the dish's 90° rim smeared its shading into streaks; split
+    at sharp edges the flat top is one even shade."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from molds import dish
+
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.import_model(str(dish(tmp_path / "dish.stl")))
+    vp = window.viewport
+    poly = vp.mold_actor.GetMapper().GetInput()
+    assert poly.GetNumberOfPoints() > len(window.project.mold.vertices)   # rim vertices split
+    # the flat top between the cavity and the rim: an even shade
+    m = window.project.mold
+    img = vp.grab_image().astype(int)
+    h = img.shape[0]
+    vals = []
+    for ang in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+        x, y = vp.world_to_display((21.0 * np.cos(ang), 21.0 * np.sin(ang), float(m.vertices[:, 2].max())))
+        vals.append(img[int(round(h - 1 - y)), int(round(x))].mean())
+    assert np.ptp(vals) < 25, vals

@@ -24,4 +24,4 @@ def test_viewport_walkthrough_cases(xvfb_display, tmp_path):
                         str(HERE / "_display_cases_qa.py")], env=env, capture_output=True, text=True, timeout=300,
                        cwd=HERE)
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
-    assert "2 passed" in r.stdout
+    assert "3 passed" in r.stdout
