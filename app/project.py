@@ -559,7 +559,6 @@ class Project:
             run_vents = run_vents_orig = None
             if m.get("results"):
                 results_dir = work / m["results"]["folder"]
-                rp = results_dir / "report.json"
                 report = _read_report(results_dir)
                 if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
                     run_vents = work / m["results"]["vents_file"]
