@@ -757,13 +757,32 @@ class ArtistPanel(QWidget):
             im.setAlignment(Qt.AlignCenter)
             im.setMinimumSize(120, 120)
             col.addWidget(im, 1)
-            row.addLayout(col)
+            if key == "delta_e":
+                col.addLayout(self._delta_e_legend())
+            row.addLayout(col, 1)  # three equal columns
             self.labels[key] = im
         lay.addLayout(row, 1)
         self.stats_label = QLabel("")
         lay.addWidget(self.stats_label)
         self.pixmaps = {}
         self.stats = None
+
+    def _delta_e_legend(self):
+        """The ΔE map's colour scale (app/artist.delta_e_rgb: magma, black = no difference)."""
+        from .artist import delta_e_rgb
+
+        bar = np.ascontiguousarray(delta_e_rgb(np.repeat(np.linspace(0.0, 20.0, 100)[None, :], 8, axis=0)))
+        img = QImage(bar.data, bar.shape[1], bar.shape[0], 3 * bar.shape[1], QImage.Format_RGB888).copy()
+        row = QHBoxLayout()
+        row.addWidget(QLabel("0"))
+        self.legend = QLabel()
+        self.legend.setPixmap(QPixmap.fromImage(img))
+        self.legend.setToolTip("CIE76 ΔE*ab: black no difference, about 2 just noticeable, over 5 clearly "
+                               "different; white: off the mold")
+        row.addWidget(self.legend)
+        row.addWidget(QLabel("20"))
+        row.addStretch(1)
+        return row
 
     def show_folder(self, folder):
         import json

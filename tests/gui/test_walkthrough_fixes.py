@@ -186,3 +186,13 @@ def test_devices_panel_fits_the_right_column(qtbot, window):
     assert p.minimumSizeHint().width() <= 300, [(lab.text(), lab.minimumSizeHint().width())
                                                 for lab in p.findChildren(type(p.guide))]
     p.shutdown()
+
+
+def test_the_delta_e_map_has_its_colour_scale(window):
+    """The ΔE map (magma) had no scale: a mostly black disc read as 'no print'."""
+    from PySide6.QtGui import QColor
+
+    img = window.artist_panel.legend.pixmap().toImage()
+    assert img.width() == 100
+    lo, hi = QColor(img.pixel(0, 4)), QColor(img.pixel(99, 4))
+    assert max(lo.red(), lo.green(), lo.blue()) < 20 and hi.red() > 200   # black (0) … light (20)
