@@ -81,8 +81,10 @@ struct CurvatureFlowStats {
 // sliver's clamped cotangents can make one vertex jump).
 // jacobi: diagonal instead of incomplete-Cholesky preconditioning (an option;
 // the thesis uses IC).
+// non_wetting (θr = θa = 180°): contact points are released like point contacts.
 CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, double tol, int max_iterations,
-                                       bool update_velocity, double max_displacement = 0.0, bool jacobi = false);
+                                       bool update_velocity, double max_displacement = 0.0, bool jacobi = false,
+                                       bool non_wetting = false);
 
 // §2.3.3: contact points are attached vertices with a non-attached neighbour.
 // At each, the liquid normal n_L is the area-weighted normal of its incident

@@ -206,7 +206,8 @@ PcgResult pcg3(const Csr &K, const IC0 *ic, const Block &B, Block &X, double tol
 }  // namespace
 
 CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, double tol, int max_iterations,
-                                       bool update_velocity, double max_displacement, bool jacobi) {
+                                       bool update_velocity, double max_displacement, bool jacobi,
+                                       bool non_wetting) {
   CurvatureFlowStats st;
   const int n = mesh.n_vertices();
   if (n == 0 || !(gamma * dt > 0)) return st;
@@ -224,16 +225,23 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
   // spike under a bead on a 180° leaf, held up by the rigid support). It moves
   // with the flow when the flow takes it off the solid, and is then detached;
   // if the flow would push it into the solid, it is held and the step solved again.
+  //
+  // On a non-wetting solid (θr = θa = 180°) the same holds for every contact point
+  // (an attached vertex with a free neighbour): the work of adhesion γ(1 + cos θ)
+  // is zero (Young–Dupré), so nothing holds the line on the solid against a flow
+  // that lifts it, and a bead leaving the leaf peels its patch off ring by ring.
+  // Held there, the patch stayed glued under a rebounding bead: the bottom surface
+  // hovered a few µm over it, tangled (the lotus leaf's inverted patch faces) and
+  // was pinched off as a sheet thinner than the mesh can resolve.
   std::vector<char> released(n, 0);
   for (int i = 0; i < n; ++i) {
     if (!mesh.attached[i]) continue;
-    bool alone = true;
-    for (int q = topo.ring.off[i]; q < topo.ring.off[i + 1]; ++q)
-      if (mesh.attached[topo.ring.nbr[q]]) {
-        alone = false;
-        break;
-      }
-    released[i] = alone;
+    bool alone = true, line = false;
+    for (int q = topo.ring.off[i]; q < topo.ring.off[i + 1]; ++q) {
+      if (mesh.attached[topo.ring.nbr[q]]) alone = false;
+      else line = true;
+    }
+    released[i] = alone || (non_wetting && line);
   }
   const double s = gamma * dt;
   std::vector<int> free_of(n, -1), vert;
@@ -322,14 +330,14 @@ void bind_mean_curvature_flow(nb::module_ &m) {
   m.def(
       "drop_mean_curvature_flow",
       [](DropMesh &mesh, double gamma, double dt, double tol, int max_iterations, bool update_velocity,
-         double max_displacement, const std::string &preconditioner) {
+         double max_displacement, const std::string &preconditioner, bool non_wetting) {
         if (preconditioner != "ic" && preconditioner != "jacobi")
           throw std::invalid_argument("preconditioner: 'ic' (incomplete Cholesky, the thesis) or 'jacobi'");
         CurvatureFlowStats st;
         {
           nb::gil_scoped_release r;
           st = mean_curvature_flow(mesh, gamma, dt, tol, max_iterations, update_velocity, max_displacement,
-                                   preconditioner == "jacobi");
+                                   preconditioner == "jacobi", non_wetting);
         }
         nb::dict d;
         d["iterations"] = st.iterations;
@@ -342,9 +350,11 @@ void bind_mean_curvature_flow(nb::module_ &m) {
       },
       nb::arg("mesh"), nb::arg("gamma"), nb::arg("dt"), nb::arg("tol") = 1e-8, nb::arg("max_iterations") = 200,
       nb::arg("update_velocity") = true, nb::arg("max_displacement") = 0.0, nb::arg("preconditioner") = "ic",
+      nb::arg("non_wetting") = false,
       "§2.3.2 eq 2.5: (M + gamma dt L) D = -gamma dt L X, IC-preconditioned CG, attached vertices\n"
       "held; X += D, v += D/dt if update_velocity; |D| per vertex capped at max_displacement (> 0). gamma [mm²/s]: a sphere follows r² = r0² - 4 gamma t.\n"
       "An attached vertex with no attached neighbour (a point contact) moves with the flow when it takes\n"
-      "it off the solid and is detached. Returns {iterations, residual, converged, free_vertices, capped,\n"
+      "it off the solid and is detached; with non_wetting (θr = θa = 180°, no adhesion) so does every\n"
+      "contact point. Returns {iterations, residual, converged, free_vertices, capped,\n"
       "released}.");
 }

@@ -225,6 +225,8 @@ class DropSim:
         self.g = float(gravity) * gd / np.linalg.norm(gd)
         self.mu, self.eta, self.friction = float(damping), float(viscosity), float(friction)
         self.theta_r, self.theta_a, self.alpha = theta_r, theta_a, float(contact_gain)
+        # θr = θa = 180°: no adhesion, the flow may lift contact points off (mean_curvature_flow)
+        self.non_wetting = solids is not None and theta_r is not None and min(theta_r, theta_a) >= 180.0
         self.volume_mode = volume_correction
         self.relaxation = float(relaxation)
         self.inertia = inertia
@@ -287,7 +289,7 @@ class DropSim:
                 self.eta_capped |= eta < self.eta
         st = self._timed("mean_curvature_flow", _core.drop_mean_curvature_flow, m, self.gamma, dt,
                          self.cg_tolerance, self.cg_max_iterations, self.inertia, self.max_displacement,
-                         self.preconditioner)
+                         self.preconditioner, self.non_wetting)
         self.topology["flow_displacements_capped"] += st["capped"]
         self.cg_worst["iterations"] = max(self.cg_worst["iterations"], st["iterations"])
         self.cg_worst["residual"] = max(self.cg_worst["residual"], st["residual"])
@@ -620,7 +622,9 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
         op("external_forces", False, off.pop("external_forces"))
     off.pop("external_forces", None)
     op("mean_curvature_flow", True, "eq 2.5, CG with " + ("incomplete-Cholesky" if inputs.preconditioner == "ic"
-       else "diagonal (--preconditioner jacobi, not the thesis')") + " preconditioning, attached vertices held")
+       else "diagonal (--preconditioner jacobi, not the thesis')") + " preconditioning, attached vertices held"
+       + (" except contact points the flow lifts off (θr = θa = 180°: no adhesion)" if sim.non_wetting
+          else " except point contacts the flow lifts off"))
     if scene.contact is not None and scene.solids is not None:
         pin = ("; contact points inside [θr, θa] pinned (no velocity along the solid), the wetted patch "
                "too while the whole line is" if scene.contact[0] < scene.contact[1] else "; θr = θa: no band, nothing pinned")
