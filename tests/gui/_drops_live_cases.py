@@ -69,7 +69,15 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
     steps_per_s = (live.steps() - n0) / (time.perf_counter() - t0)
     live.set_playing(False)
     qtbot.wait(300)
-    live._on_draw()
+
+    def drawn_is_current():
+        # the draw timer skips frames after a slow software-GL render: wait until the
+        # frame on screen is the simulation's current state
+        live._on_draw()
+        snap = live._latest
+        return snap is not None and live._drawn is snap and snap.steps == live.view.sim.steps
+
+    qtbot.waitUntil(drawn_is_current, timeout=30000)
     img = _image(live)
     h = img.shape[0]
     r, g, b = img[..., 0], img[..., 1], img[..., 2]

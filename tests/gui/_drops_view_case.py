@@ -71,10 +71,14 @@ def main(out: Path, frames: int) -> None:
     blade.add_blade(b["center"], b["axes"], b["half_extents"], b["rounding"])
     depth = float(np.min(blade.signed_distance(m.V))) if m.n_vertices else 0.0
     centroids = [m.V[dv == d].mean(0) for d in range(m.n_drops)]
+    # up to 60 vertices of each drop: a drop dripping off the edge stretches into a thin neck,
+    # so its centroid need not lie on the drop's pixels, but its vertices do
+    samples = [m.V[dv == d][:: max(1, int(np.count_nonzero(dv == d)) // 60)] for d in range(m.n_drops)]
     facts = dict(frames=frames, target_end=view.wiper.to_center(path[-1]).tolist(), wiper_center=c.tolist(),
                  wiper_center_display=view.world_to_display(c),
                  wiper_corners_display=[view.world_to_display(p) for p in corners],
                  drop_centroids_display=[view.world_to_display(p) for p in centroids],
+                 drop_vertices_display=[[view.world_to_display(p) for p in vs] for vs in samples],
                  closest_vertex_to_wiper_mm=depth, image_size=list(win.GetSize()), live=view.report())
     win.Finalize()
     (out / "facts.json").write_text(json.dumps(facts, default=float))

@@ -230,6 +230,8 @@ def test_estop_during_homing_needs_homing_again(qtbot, window):
     assert p.emulate(time_scale=1.0)
     _ready(qtbot, p)
     g = p.controller.emulators["stage"]
+    # a long locate phase, so that on a loaded machine the stop still lands inside the cycle
+    g.homing_s = 60.0
     p.home_button.click()
     qtbot.waitUntil(lambda: g.state == "Home", timeout=5000)
     window.emergency_stop()

@@ -54,16 +54,20 @@ def test_view_drag_moves_the_wiper_and_draws_drops_and_wiper_where_they_are(xvfb
     cy = [H - 1 - p[1] for p in f["wiper_corners_display"]]
     ys, xs = np.nonzero(orange)
     assert xs.min() >= min(cx) - 3 and xs.max() <= max(cx) + 3 and ys.min() >= min(cy) - 3 and ys.max() <= max(cy) + 3
-    # drop colour at every drop's projected centroid that the wiper does not cover
+    # drop colour where each drop's vertices project (within a pixel), for the drops the
+    # wiper does not cover: a drop dripping off the glass is a thin neck, its centroid
+    # may miss its own pixels, its vertices do not
     water = (blue > red + 60) & (blue > 120)
     seen = 0
-    for x, y in f["drop_centroids_display"]:
+    for (x, y), verts in zip(f["drop_centroids_display"], f["drop_vertices_display"]):
         row, col = int(round(H - 1 - y)), int(round(x))
-        if not (2 <= row < H - 2 and 2 <= col < W - 2):
-            continue
         if min(cx) - 3 <= col <= max(cx) + 3 and min(cy) - 3 <= row <= max(cy) + 3:
             continue
-        assert water[row - 2:row + 3, col - 2:col + 3].mean() > 0.5, (x, y)
+        on = [water[r - 1:r + 2, c - 1:c + 2].any() for c, r in
+              ((int(round(vx)), int(round(H - 1 - vy))) for vx, vy in verts) if 1 <= r < H - 1 and 1 <= c < W - 1]
+        if not on:
+            continue
+        assert np.mean(on) > 0.8, (x, y, np.mean(on))
         seen += 1
     assert seen >= 1
     assert water.sum() > 50
