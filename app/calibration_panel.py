@@ -13,6 +13,8 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout, QLabel, QLineEdit,
                                QPushButton, QVBoxLayout, QWidget)
 
+from .panels import path_row
+
 SCAN_FILTER = "Point clouds (*.ply *.pcd *.xyz *.txt);;All files (*)"
 
 
@@ -46,12 +48,7 @@ class CalibrationPanel(QWidget):
         form = QFormLayout()
         self.scan_edit = QLineEdit()
         self.scan_edit.setPlaceholderText("depth scan: PLY, PCD or XYZ")
-        b = QPushButton("…")
-        b.clicked.connect(self._browse_scan)
-        row = QHBoxLayout()
-        row.addWidget(self.scan_edit)
-        row.addWidget(b)
-        form.addRow("Scan", row)
+        form.addRow("Scan", path_row(self.scan_edit, self._browse_scan))
         self.scan_units = QComboBox()
         self.scan_units.addItems(["mm", "cm", "m", "in"])
         form.addRow("Scan units", self.scan_units)

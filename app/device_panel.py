@@ -14,10 +14,11 @@ import time
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Qt, Signal
-from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGroupBox, QHBoxLayout, QLabel,
+from PySide6.QtWidgets import (QCheckBox, QFileDialog, QFormLayout, QGroupBox, QHBoxLayout, QLabel,
                                QLineEdit, QPushButton, QVBoxLayout, QWidget)
 
 from .device_control import DeviceController
+from .panels import _spin, path_row
 
 ESTOP_STYLE = ("QPushButton, QToolButton {background: #c8141e; color: white; font-weight: bold; "
                "border: 2px solid #7a0008; border-radius: 4px; padding: 4px 10px;}"
@@ -27,16 +28,6 @@ ESTOP_STYLE = ("QPushButton, QToolButton {background: #c8141e; color: white; fon
 class _Bridge(QObject):
     status = Signal(object)
     message = Signal(str, str)
-
-
-def _spin(lo, hi, val, step, dec, suffix):
-    s = QDoubleSpinBox()
-    s.setRange(lo, hi)
-    s.setDecimals(dec)
-    s.setSingleStep(step)
-    s.setValue(val)
-    s.setSuffix(suffix)
-    return s
 
 
 def guide_text(snap: dict) -> str:
@@ -137,15 +128,10 @@ class DevicePanel(QWidget):
 
         g = QGroupBox("Dip (from the hydrographics report)")
         f = QFormLayout(g)
-        row = QHBoxLayout()
         self.report_edit = QLineEdit()
         self.report_edit.setPlaceholderText("report.json of a hydrographics run")
         self.report_edit.textChanged.connect(lambda _t: self._show(self.snapshot))
-        b = QPushButton("…")
-        b.clicked.connect(self._browse_report)
-        row.addWidget(self.report_edit)
-        row.addWidget(b)
-        f.addRow("Report", row)
+        f.addRow("Report", path_row(self.report_edit, self._browse_report))
         self.start_z = _spin(-400, 0, -100, 1, 1, " mm")
         self.activation = _spin(0, 600, 20, 1, 1, " s")
         self.hold = _spin(0, 600, 5, 1, 1, " s")

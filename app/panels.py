@@ -29,6 +29,16 @@ def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
     return s
 
 
+def path_row(edit: QLineEdit, browse) -> QHBoxLayout:
+    """A path field with its "…" button (browse: called on click), for a form row."""
+    b = QPushButton("…")
+    b.clicked.connect(browse)
+    row = QHBoxLayout()
+    row.addWidget(edit)
+    row.addWidget(b)
+    return row
+
+
 def size_text(v, unit: str = "") -> str:
     """[w, h] (or one number) as '210.0 × 297.2' + unit for summaries (pixels as integers)."""
     if v is None:
@@ -72,20 +82,10 @@ class ImportPanel(QWidget):
         lay = QVBoxLayout(self)
         form = QFormLayout()
         self.model_edit = QLineEdit()
-        b = QPushButton("…")
-        b.clicked.connect(self._browse_model)
-        row = QHBoxLayout()
-        row.addWidget(self.model_edit)
-        row.addWidget(b)
-        form.addRow("Model", row)
+        form.addRow("Model", path_row(self.model_edit, self._browse_model))
         self.texture_edit = QLineEdit()
         self.texture_edit.setPlaceholderText("(the model's own texture)")
-        bt = QPushButton("…")
-        bt.clicked.connect(self._browse_texture)
-        row = QHBoxLayout()
-        row.addWidget(self.texture_edit)
-        row.addWidget(bt)
-        form.addRow("Texture", row)
+        form.addRow("Texture", path_row(self.texture_edit, self._browse_texture))
         self.units = QComboBox()
         self.units.addItems(["mm", "cm", "m", "in"])
         form.addRow("Units", self.units)
@@ -582,12 +582,7 @@ class HydroPanel(QWidget):
         self.pose_file_edit = QLineEdit()
         self.pose_file_edit.setPlaceholderText("(none: the pose above)")
         self.pose_file_edit.setToolTip("calibration JSON ({\"matrix\": 4x4 model -> film}), as --pose-file")
-        b = QPushButton("…")
-        b.clicked.connect(self._browse_pose)
-        row = QHBoxLayout()
-        row.addWidget(self.pose_file_edit)
-        row.addWidget(b)
-        form.addRow("Pose file", row)
+        form.addRow("Pose file", path_row(self.pose_file_edit, self._browse_pose))
         lay.addLayout(form)
         self.run_button = QPushButton("Run hydrographic printing (F5)")
         self.run_button.clicked.connect(lambda: self.w.run_hydrographics())
