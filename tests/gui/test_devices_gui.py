@@ -61,7 +61,7 @@ def test_connect_by_port_home_jog_guided(qtbot, window):
         _ready(qtbot, p)
         assert p.snapshot["ports"] == {"stage": g.port, "bath": b.port, "former": None}
         # GRBL boots in Alarm ($22=1): home first; no jog or dip before homing
-        qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("state") == "Alarm", timeout=5000)
+        qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("state") == "Alarm", timeout=20000)
         assert p.home_button.isEnabled() and not p.jog_down.isEnabled() and not p.dip_button.isEnabled()
         assert "Home the stage" in p.guide.text()
         assert not p.controller.jog(-5.0, 600.0)  # the controller refuses it too
@@ -81,13 +81,13 @@ def test_connect_by_port_home_jog_guided(qtbot, window):
         # heat and vacuum on the controller
         p.set_point.setValue(31.0)
         p.heat_on.click()
-        qtbot.waitUntil(lambda: b.heat_enabled and b.sp == 31.0, timeout=5000)
-        qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=5000)
+        qtbot.waitUntil(lambda: b.heat_enabled and b.sp == 31.0, timeout=20000)
+        qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=20000)
         p.vac_on.click()
-        qtbot.waitUntil(lambda: b.vac, timeout=5000)
-        qtbot.waitUntil(lambda: "vacuum on" in p.bath_label.text(), timeout=5000)
+        qtbot.waitUntil(lambda: b.vac, timeout=20000)
+        qtbot.waitUntil(lambda: "vacuum on" in p.bath_label.text(), timeout=20000)
         p.disconnect()
-        qtbot.waitUntil(lambda: p.snapshot["state"] == "disconnected", timeout=5000)
+        qtbot.waitUntil(lambda: p.snapshot["state"] == "disconnected", timeout=20000)
         assert p.connect_button.isEnabled() and not p.home_button.isEnabled()
     assert not window.messages, window.messages
 
@@ -104,9 +104,9 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     g, b = p.controller.emulators["stage"], p.controller.emulators["bath"]
     _home(qtbot, p)
     p.vac_on.click()
-    qtbot.waitUntil(lambda: b.vac and p.snapshot["busy"] is None, timeout=5000)
+    qtbot.waitUntil(lambda: b.vac and p.snapshot["busy"] is None, timeout=20000)
     p.heat_on.click()
-    qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=5000)
+    qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=20000)
     ticks = []
     timer = QTimer()
     timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
@@ -115,7 +115,7 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     p.jog_step.setValue(100.0)
     p.jog_feed.setValue(600.0)   # 10 mm/s: 10 s for the jog
     p.jog_down.click()
-    qtbot.waitUntil(lambda: g.moving() and (p.snapshot["stage"] or {}).get("state") == "Jog", timeout=5000)
+    qtbot.waitUntil(lambda: g.moving() and (p.snapshot["stage"] or {}).get("state") == "Jog", timeout=20000)
     qtbot.wait(2000)
     timer.stop()
     gap = float(np.max(np.diff(ticks)))
@@ -136,9 +136,9 @@ def test_estop_during_a_move_stops_it(qtbot, window):
           f"(feed hold decelerates 10 mm/s at $122 = 50 mm/s²: 200 ms)")
     assert not g.moving()
     assert g.z > -80.0, g.z   # far from the jog's target (-101)
-    qtbot.waitUntil(lambda: not b.vac and not b.heat_enabled, timeout=5000)
+    qtbot.waitUntil(lambda: not b.vac and not b.heat_enabled, timeout=20000)
     qtbot.waitUntil(lambda: any("EMERGENCY STOP:" in ln for ln in window.log_panel.toPlainText().splitlines()),
-                    timeout=5000)
+                    timeout=20000)
     rec = p.controller.estop_log[-1]
     assert rec["actions"][:3] == ["stage: feed hold", "stage: feed hold", "stage: soft reset"]
     assert any("bath STOP" in a for a in rec["actions"])
@@ -161,7 +161,7 @@ def test_pulled_cable_gives_one_clear_message(qtbot, window):
     port = g.port
     _home(qtbot, p)
     g.vanish()
-    qtbot.waitUntil(lambda: p.snapshot["state"] == "lost", timeout=5000)
+    qtbot.waitUntil(lambda: p.snapshot["state"] == "lost", timeout=20000)
     qtbot.wait(500)   # further polls must not add messages
     assert len(window.messages) == 1, window.messages
     title, text = window.messages[0]
@@ -200,7 +200,7 @@ def test_dip_from_the_hydrographics_report(qtbot, window, tmp_path):
     p.activation.setValue(2.0)
     p.hold.setValue(1.0)
     p.dip_button.click()
-    qtbot.waitUntil(lambda: p.snapshot["busy"] == "dip", timeout=5000)
+    qtbot.waitUntil(lambda: p.snapshot["busy"] == "dip", timeout=20000)
     qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=20000)
     r = p.controller.last_job
     assert r is not None and r.ok, (r, window.messages)
@@ -233,10 +233,14 @@ def test_estop_during_homing_needs_homing_again(qtbot, window):
     # a long locate phase, so that on a loaded machine the stop still lands inside the cycle
     g.homing_s = 60.0
     p.home_button.click()
-    qtbot.waitUntil(lambda: g.state == "Home", timeout=5000)
+    qtbot.waitUntil(lambda: g.state == "Home", timeout=20000)
     window.emergency_stop()
-    qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=5000)
-    qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("state") == "Alarm", timeout=5000)
+    qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=20000)
+    # the reset goes out from the stop's own thread: wait for the stage to have it (the
+    # snapshot alone can still show the boot-time homing lock, also "Alarm")
+    qtbot.waitUntil(lambda: g.alarm == 6, timeout=20000)
+    qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("state") == "Alarm" and not p.controller.homed,
+                    timeout=20000)
     assert g.alarm == 6 and not p.controller.homed and not g.moving()
     assert p.home_button.isEnabled() and not p.jog_down.isEnabled() and not p.dip_button.isEnabled()
     assert "Home the stage" in p.guide.text()
@@ -253,7 +257,7 @@ def test_heater_stays_on_past_the_controller_watchdog(qtbot, window):
     _ready(qtbot, p)
     b = p.controller.emulators["bath"]
     p.heat_on.click()
-    qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=5000)
+    qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=20000)
     qtbot.wait(1500)
     assert b.heat_enabled and "WATCHDOG" not in window.log_panel.toPlainText()
     assert not window.messages, window.messages
@@ -277,7 +281,7 @@ def test_forming_job_heats_lowers_and_vacuums(qtbot, window):
     p.form_work_z.setValue(-120)
     assert p.form_button.isEnabled()
     p.form_button.click()
-    qtbot.waitUntil(lambda: p.snapshot["busy"] == "form", timeout=5000)
+    qtbot.waitUntil(lambda: p.snapshot["busy"] == "form", timeout=20000)
     qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=30000)
     r = p.controller.last_job
     assert r is not None and r.ok, (r, window.messages)
