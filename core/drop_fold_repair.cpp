@@ -10,8 +10,15 @@
 // solid's tangent plane (they stay on the solid). Velocities of the moved
 // vertices become their one-ring mean (the local η → ∞ limit of eq 2.3).
 // Topology is untouched, so the edge adjacency is built once per call.
+//
+// A near-fold is repaired the same way: two free-surface faces across an edge
+// whose dihedral (angle between their unit normals; 0 flat, 180° back to back)
+// exceeds `crease_deg`. The curvature flow folds a fresh merge seam to
+// 177-179° there; the triangles inverted only some steps later, when the
+// plain test above first saw them.
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <vector>
 
 #include "bindings.h"
@@ -21,7 +28,7 @@ namespace drops {
 
 using Eigen::Vector3d;
 
-int repair_folds(DropMesh &mesh, int passes, int *remaining) {
+int repair_folds(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases) {
   const int n = mesh.n_vertices(), m = mesh.n_faces();
   if (m == 0) return 0;
   // edge neighbours of every face; across the contact line (a crease of the
@@ -35,6 +42,12 @@ int repair_folds(DropMesh &mesh, int passes, int *remaining) {
   const OneRing &ring = mesh.topology().ring;  // topology is untouched here
   RowMatX3d N(m, 3);
   if (remaining) *remaining = 0;
+  if (creases) *creases = 0;
+  const bool test_creases = crease_deg < 180.0;
+  // faces at the contact line are left out of the crease test: at θ → 180° (lotus) the
+  // free surface there meets the solid folded back, a real crease of the contact angle
+  auto touches = [&](int f) { return mesh.attached[mesh.F(f, 0)] || mesh.attached[mesh.F(f, 1)] || mesh.attached[mesh.F(f, 2)]; };
+  const double crease_cos = std::cos(crease_deg * M_PI / 180.0);
   for (int pass = 0; pass <= passes; ++pass) {  // the last pass only counts what is left
     for (int f = 0; f < m; ++f) {
       const Vector3d a = mesh.V.row(mesh.F(f, 0)), b = mesh.V.row(mesh.F(f, 1)), c = mesh.V.row(mesh.F(f, 2));
@@ -60,7 +73,27 @@ int repair_folds(DropMesh &mesh, int passes, int *remaining) {
         }
       }
     }
-    if (first < 0) first = folded;
+    // near-folds: free-surface edges whose dihedral exceeds crease_deg (each edge once)
+    int creased = 0;
+    if (test_creases)
+      for (int f = 0; f < m; ++f) {
+        if (touches(f) || N.row(f).squaredNorm() == 0) continue;
+        for (int k = 0; k < 3; ++k) {
+          const int g = nbr(f, k);
+          if (g <= f || touches(g) || N.row(g).squaredNorm() == 0) continue;
+          if (Vector3d(N.row(f)).dot(Vector3d(N.row(g))) >= crease_cos) continue;
+          ++creased;
+          for (int h : {f, g})
+            for (int j = 0; j < 3; ++j) {
+              move.push_back(mesh.F(h, j));
+              corner[mesh.F(h, j)] = 1;
+            }
+        }
+      }
+    if (first < 0) {
+      first = folded;
+      if (creases) *creases = creased;
+    }
     if (move.empty()) break;
     if (pass == passes) {
       if (remaining) *remaining = folded;
@@ -133,20 +166,22 @@ int repair_folds(DropMesh &mesh, int passes, int *remaining) {
 void bind_drop_fold_repair(nb::module_ &m) {
   m.def(
       "drop_repair_folds",
-      [](drops::DropMesh &mesh, int passes) {
-        int found = 0, remaining = 0;
+      [](drops::DropMesh &mesh, int passes, double crease_deg) {
+        int found = 0, remaining = 0, creases = 0;
         {
           nb::gil_scoped_release r;
-          found = drops::repair_folds(mesh, passes, &remaining);
+          found = drops::repair_folds(mesh, passes, &remaining, crease_deg, &creases);
         }
         nb::dict d;
         d["found"] = found;
         d["remaining"] = remaining;
+        d["creases"] = creases;
         return d;
       },
-      nb::arg("mesh"), nb::arg("passes") = 5,
+      nb::arg("mesh"), nb::arg("passes") = 5, nb::arg("crease_deg") = 180.0,
       "Triangles turned over against their edge neighbours: their corners move to the one-ring\n"
       "centroid (attached ones within the solid plane) and take the one-ring mean velocity (local\n"
       "η, §2.3.1), up to `passes` times. Returns {found: folded triangles in the first pass, remaining:\n"
-      "folded triangles left after the last}.");
+      "folded triangles left after the last, creases: free-surface edges with a dihedral above\n"
+      "crease_deg (degrees, 180 = off) in the first pass; their faces' corners are moved the same way}.");
 }

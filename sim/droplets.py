@@ -251,7 +251,7 @@ class DropSim:
         self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, fragments_removed=0,
                              collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
-                             folds_repaired=0, remesh_capped_steps=0, flow_displacements_capped=0,
+                             folds_repaired=0, creases_repaired=0, remesh_capped_steps=0, flow_displacements_capped=0,
                              volume_steps_capped=0, film_vertices_held=0, remesh_repeated=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
@@ -314,8 +314,9 @@ class DropSim:
         if self.remesh is not None:  # §2.4.1 with §2.4.2 inside
             self._remesh_pass()
         if self.fold_repair and self.inertia:
-            fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20)
+            fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20, FOLD_CREASE_DEG)
             self.topology["folds_repaired"] += fr["found"]
+            self.topology["creases_repaired"] += fr["creases"]
             # A fold the local repair cannot undo (a crease after a crash, caps across a neck)
             # has had its corners moved to their ring centroids, which leaves edges outside
             # [l_min, l_max]: the remeshing runs again there and the repair after it (twice at
@@ -324,7 +325,7 @@ class DropSim:
                 if not fr["remaining"] or self.remesh is None:
                     break
                 self._remesh_pass()
-                fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100)
+                fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100, FOLD_CREASE_DEG)
                 self.topology["remesh_repeated"] += 1
         if self.check_mesh:
             self._timed("mesh_check", self._check)
@@ -577,6 +578,13 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
 # A fold left after the local repair: remesh + repair again at most this often per step.
 REPAIR_REPEATS = 2
 
+# A free-surface edge whose dihedral (angle between the face normals, degrees; 0 flat) exceeds
+# this is a near-fold and repaired like a fold: the flow folds a fresh merge seam to 177-179°
+# for some steps before a triangle there inverts. 177 chosen on lotus-leaf seeds 0-9 (175-179.5: 4-10):
+# 8 -> 6, held-out seeds 10-19 12 -> 2 bad steps of 400; 170 (26 at seeds 0-9) moves so many
+# vertices that the repair itself folds the mesh (faucet mesh-health test fails).
+FOLD_CREASE_DEG = 177.0
+
 # Remeshing thresholds per target edge h: collapse below h/2, split above 3/2 h — the
 # thesis' ratio l_max = 3 l_min (§2.4.1) around the scene's edge length.
 REMESH_L_MIN = 0.5
@@ -595,6 +603,7 @@ def _bounded(sim, inputs) -> dict:
                 film_vertices_held=int(sim.topology["film_vertices_held"]),
                 remesh_repeated=int(sim.topology["remesh_repeated"]),
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
+                crease_edges_repaired=int(sim.topology["creases_repaired"]),
                 remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
                 flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),
                 global_volume_steps_capped=int(sim.topology["volume_steps_capped"]),
