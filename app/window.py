@@ -504,9 +504,9 @@ class MainWindow(QMainWindow):
         dp = self.directions_panel
         directions = [np.asarray(d, float).copy() for d in p.directions]
         film_model = dp.mi_model.currentText()
-        inputs = MultiImmersionInputs(model_path=p.model_path, directions=[list(map(float, d)) for d in p.directions],
+        inputs = MultiImmersionInputs(model_path=p.model_path, directions=[d.tolist() for d in directions],
                                       texture_path=p.texture_path, units=p.placement.units,
-                                      scale=float(p.placement.scale), film_model=dp.mi_model.currentText(),
+                                      scale=float(p.placement.scale), film_model=film_model,
                                       full_settings={"dpi": self.hydro_panel.dpi.value()}, preview=False,
                                       directions_source="the GUI")
         try:
