@@ -28,7 +28,7 @@ namespace drops {
 
 using Eigen::Vector3d;
 
-int repair_folds(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases) {
+static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases, int grow_rings) {
   const int n = mesh.n_vertices(), m = mesh.n_faces();
   if (m == 0) return 0;
   // edge neighbours of every face; across the contact line (a crease of the
@@ -99,6 +99,30 @@ int repair_folds(DropMesh &mesh, int passes, int *remaining, double crease_deg, 
       if (remaining) *remaining = folded;
       break;
     }
+    // grown region (repair_folds): rings 1 .. grow_rings over the passes
+    const int level = grow_rings > 0 ? std::min(grow_rings, 1 + pass * grow_rings / (passes + 1)) : 0;
+    if (level > 0 && folded > 0) {
+      std::vector<int> front;
+      for (int f = 0; f < m; ++f) {
+        Vector3d s = Vector3d::Zero();
+        for (int k = 0; k < 3; ++k)
+          if (nbr(f, k) >= 0) s += Vector3d(N.row(nbr(f, k)));
+        if (N.row(f).squaredNorm() > 0 && Vector3d(N.row(f)).dot(s) < 0)
+          for (int k = 0; k < 3; ++k) front.push_back(mesh.F(f, k));
+      }
+      for (int r = 0; r < level; ++r) {
+        std::vector<int> next;
+        for (int i : front)
+          for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
+            const int j = ring.nbr[q];
+            if (corner[j] || mesh.attached[j]) continue;
+            corner[j] = 1;
+            next.push_back(j);
+            move.push_back(j);
+          }
+        front.swap(next);
+      }
+    }
     std::sort(move.begin(), move.end());
     move.erase(std::unique(move.begin(), move.end()), move.end());
     if (patch_fold) {
@@ -161,27 +185,59 @@ int repair_folds(DropMesh &mesh, int passes, int *remaining, double crease_deg, 
   return std::max(first, 0);
 }
 
+// A fold that outlasts the corner moves is a crumpled patch (a fresh merge seam:
+// corners whose one-rings face every way), which moving the folded triangles'
+// corners alone cannot untangle: the repair runs again with the region grown by
+// one ring of free vertices per third of the passes (grow_rings at most). Smoothing
+// a wider region can also push a thin sheet through itself, so the grown repair is
+// kept only when it leaves fewer folded triangles than the plain one.
+int repair_folds(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases, int grow_rings,
+                 int *grown) {
+  int left = 0;
+  const int found = repair_folds_passes(mesh, passes, &left, crease_deg, creases, 0);
+  if (grown) *grown = 0;
+  if (left > 0 && grow_rings > 0) {
+    const RowMatX3d V = mesh.V, vel = mesh.vel;
+    const std::vector<char> attached = mesh.attached;
+    int left2 = 0;
+    repair_folds_passes(mesh, passes, &left2, crease_deg, nullptr, grow_rings);
+    if (left2 < left) {
+      left = left2;
+      if (grown) *grown = 1;
+    } else {
+      mesh.V = V;
+      mesh.vel = vel;
+      mesh.attached = attached;
+    }
+  }
+  if (remaining) *remaining = left;
+  return found;
+}
+
 }  // namespace drops
 
 void bind_drop_fold_repair(nb::module_ &m) {
   m.def(
       "drop_repair_folds",
-      [](drops::DropMesh &mesh, int passes, double crease_deg) {
-        int found = 0, remaining = 0, creases = 0;
+      [](drops::DropMesh &mesh, int passes, double crease_deg, int grow_rings) {
+        int found = 0, remaining = 0, creases = 0, grown = 0;
         {
           nb::gil_scoped_release r;
-          found = drops::repair_folds(mesh, passes, &remaining, crease_deg, &creases);
+          found = drops::repair_folds(mesh, passes, &remaining, crease_deg, &creases, grow_rings, &grown);
         }
         nb::dict d;
         d["found"] = found;
         d["remaining"] = remaining;
         d["creases"] = creases;
+        d["grown"] = grown;
         return d;
       },
-      nb::arg("mesh"), nb::arg("passes") = 5, nb::arg("crease_deg") = 180.0,
+      nb::arg("mesh"), nb::arg("passes") = 5, nb::arg("crease_deg") = 180.0, nb::arg("grow_rings") = 0,
       "Triangles turned over against their edge neighbours: their corners move to the one-ring\n"
       "centroid (attached ones within the solid plane) and take the one-ring mean velocity (local\n"
       "η, §2.3.1), up to `passes` times. Returns {found: folded triangles in the first pass, remaining:\n"
       "folded triangles left after the last, creases: free-surface edges with a dihedral above\n"
-      "crease_deg (degrees, 180 = off) in the first pass; their faces' corners are moved the same way}.");
+      "crease_deg (degrees, 180 = off) in the first pass; their faces' corners are moved the same way,\n"
+      "grown: 1 when folds outlasted the corner moves and a second repair with the region grown by up to\n"
+      "grow_rings rings of free vertices (0 = never) left fewer of them, and was kept}.");
 }

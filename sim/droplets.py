@@ -251,7 +251,7 @@ class DropSim:
         self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, fragments_removed=0,
                              collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
-                             folds_repaired=0, creases_repaired=0, remesh_capped_steps=0, flow_displacements_capped=0,
+                             folds_repaired=0, creases_repaired=0, fold_repairs_grown=0, remesh_capped_steps=0, flow_displacements_capped=0,
                              volume_steps_capped=0, film_vertices_held=0, remesh_repeated=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
@@ -314,9 +314,10 @@ class DropSim:
         if self.remesh is not None:  # §2.4.1 with §2.4.2 inside
             self._remesh_pass()
         if self.fold_repair and self.inertia:
-            fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20, FOLD_CREASE_DEG)
+            fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 20, FOLD_CREASE_DEG, FOLD_GROW_RINGS)
             self.topology["folds_repaired"] += fr["found"]
             self.topology["creases_repaired"] += fr["creases"]
+            self.topology["fold_repairs_grown"] += fr["grown"]
             # A fold the local repair cannot undo (a crease after a crash, caps across a neck)
             # has had its corners moved to their ring centroids, which leaves edges outside
             # [l_min, l_max]: the remeshing runs again there and the repair after it (twice at
@@ -325,7 +326,8 @@ class DropSim:
                 if not fr["remaining"] or self.remesh is None:
                     break
                 self._remesh_pass()
-                fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100, FOLD_CREASE_DEG)
+                fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100, FOLD_CREASE_DEG, FOLD_GROW_RINGS)
+                self.topology["fold_repairs_grown"] += fr["grown"]
                 self.topology["remesh_repeated"] += 1
         if self.check_mesh:
             self._timed("mesh_check", self._check)
@@ -585,6 +587,13 @@ REPAIR_REPEATS = 2
 # vertices that the repair itself folds the mesh (faucet mesh-health test fails).
 FOLD_CREASE_DEG = 177.0
 
+# A fold that outlasts the corner moves (a crumpled fresh seam) is repaired again over a region
+# grown by up to this many rings of free vertices, kept only when it leaves fewer folds
+# (drop_fold_repair.cpp). Default runs, lotus-leaf seeds 0-19 / rain-on-glass seeds 0-8, bad steps:
+# 0 rings 8 / 17, 2 rings 3 / 8, 3 rings 1 / 6, 5 rings 1 / 6; growing without the keep-if-fewer
+# rule: 2 / 16 with one run of a seam pushed through itself (14 bad steps in a row).
+FOLD_GROW_RINGS = 3
+
 # Remeshing thresholds per target edge h: collapse below h/2, split above 3/2 h — the
 # thesis' ratio l_max = 3 l_min (§2.4.1) around the scene's edge length.
 REMESH_L_MIN = 0.5
@@ -604,6 +613,7 @@ def _bounded(sim, inputs) -> dict:
                 remesh_repeated=int(sim.topology["remesh_repeated"]),
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
                 crease_edges_repaired=int(sim.topology["creases_repaired"]),
+                fold_repairs_grown=int(sim.topology["fold_repairs_grown"]),
                 remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
                 flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),
                 global_volume_steps_capped=int(sim.topology["volume_steps_capped"]),
