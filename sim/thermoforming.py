@@ -169,6 +169,9 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
         z_end = float(inputs.clamp_end_mm)
         if z_start < z_top:
             raise InputError(None, f"--clamp-start {z_start} mm is below the mold top {z_top:.1f} mm")
+        if z_end > z_start:  # (a given start was checked against the end in validate())
+            raise InputError(None, f"--clamp-end {z_end:g} mm is above the clamp's start {z_start:.1f} mm (the mold "
+                                   f"top + 5 mm): the clamp descends onto the mold; give a higher --clamp-start")
         with rep.stage("sdf"):
             bvh = mold_bvh(mold.vertices, mold.faces)
             half = 0.5 * inputs.work_area_mm

@@ -120,6 +120,15 @@ class ThermoformInputs:
         for name, value in (("--clamp-start", self.clamp_start_mm), ("--clamp-end", self.clamp_end_mm)):
             if value is not None and not math.isfinite(value):
                 raise InputError(None, f"{name} must be a finite height in mm (got {value})")
+        # the clamp descends from its start onto the mold down to its working
+        # height (§4.3.2); the mold stands on the bed (z = 0), which the clamp
+        # frame cannot pass. (The mold top is checked once the mold is loaded.)
+        if self.clamp_end_mm < 0:
+            raise InputError(None, f"--clamp-end {self.clamp_end_mm:g} mm is below the bed: it is the clamp's "
+                                   "working height above the bed (>= 0 mm)")
+        if self.clamp_start_mm is not None and self.clamp_start_mm < self.clamp_end_mm:
+            raise InputError(None, f"--clamp-start {self.clamp_start_mm:g} mm is below --clamp-end "
+                                   f"{self.clamp_end_mm:g} mm: the clamp descends from its start to its working height")
         if self.linear_solver not in ("ldlt", "cg", "cg_ic"):
             raise InputError(None, f"--linear-solver must be ldlt, cg or cg_ic (got {self.linear_solver})")
         if not (10 <= self.dpi <= 2400):

@@ -401,6 +401,7 @@ OPTION_CASES = {
         ("--pocket-threshold", "-1"), ("--pocket-threshold", NAN), ("--vent-diameter", "0"),
         ("--vent-diameter", NAN), ("--vent-depth", "-3"), ("--vent-channel", INF), ("--max-passes", "0"),
         ("--clamp-start", NAN), ("--clamp-start", INF), ("--clamp-end", NAN), ("--sheet-size", NAN),
+        ("--clamp-end", "-5"),
         ("--threads", "0"), ("--threads", "-2"), ("--units", "furlong"), ("--linear-solver", "magic"),
         ("--dpi", "300.5"), ("--sdf-interpolation", "cubic"),
     ],
@@ -472,8 +473,20 @@ def test_bad_option_free_inflation_fit(opt, value, workdir, capfd):
     _checked_run(argv, capfd, workdir, out, [opt])
 
 
+@pytest.mark.parametrize("extra,named", [
+    (["--clamp-start", "30", "--clamp-end", "40"], "--clamp-start"),  # the clamp would rise
+    (["--clamp-end", "30"], "--clamp-end"),  # above the default start, the 20 mm cube's top + 5 mm
+])
+def test_clamp_heights_out_of_order(extra, named, workdir, capfd):
+    """The clamp descends from --clamp-start onto the mold to --clamp-end (§4.3.2):
+    a working height above the start is no forming process."""
+    out = workdir / "out"
+    argv = _argv("thermoform", cube_obj(workdir / "cube.obj"), out, workdir) + extra
+    _checked_run(argv, capfd, workdir, out, [named])
+
+
 @pytest.mark.parametrize("opt,value", [("--max-area", "0"), ("--pressure", NAN), ("--sheet-size", "-110"),
-                                       ("--yield-stress", NAN), ("--pressure-steps", "0")])
+                                       ("--yield-stress", NAN), ("--pressure-steps", "0"), ("--clamp-end", "-5")])
 def test_bad_option_no_mold(opt, value, workdir, capfd):
     out = workdir / "out"
     argv = ["thermoform", "--no-mold", "--sheet-shape", "circle", "--out", str(out), "--quiet", f"{opt}={value}"]
