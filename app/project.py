@@ -71,7 +71,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import tempfile
 import time
@@ -170,25 +169,15 @@ class DirectionChoice(RegionResult):
     summary: str = ""
 
 def model_assets(path: str | Path) -> list[Path]:
-    """The model file and the files it references (OBJ: mtllib files and their
-    map_* textures), relative to the model's folder, as absolute paths."""
-    path = Path(path)
-    out = [path]
-    if path.suffix.lower() != ".obj":
-        return out
-    try:
-        text = path.read_text(errors="replace")
-    except OSError:
-        return out
-    for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
-        mtl = path.parent / m.group(1)
-        if mtl.is_file():
-            out.append(mtl)
-            for t in re.finditer(r"^\s*map_\w+\s+(?:-\S+\s+\S+\s+)*(.+?)\s*$", mtl.read_text(errors="replace"), re.M):
-                tex = mtl.parent / t.group(1)
-                if tex.is_file():
-                    out.append(tex)
-    return out
+    """The model file and the files the mesh reader takes with it (OBJ: its mtllib
+    files and their map_* textures; glTF: its buffers and images), as absolute
+    paths, where the reader finds them (sim.mold_io.external_files: e.g. a
+    texture the .mtl names by a path that is not there, found by its bare file
+    name next to the model)."""
+    from fabsim.sim import mold_io
+
+    path = Path(os.path.abspath(path))
+    return [path] + mold_io.external_files(path)
 
 
 class Project:

@@ -108,6 +108,157 @@ def _material_image(visual) -> np.ndarray | None:
     return np.ascontiguousarray(np.asarray(img.convert("RGB"), dtype=np.uint8))
 
 
+# --------------------------------------------------------------------------- files a model names
+
+
+def reader_path(model_path: str | Path, name: str) -> Path | None:
+    """The file the mesh reader opens for a name the model gives (an OBJ's mtllib
+    and the map_* of its .mtl, a glTF's buffer and image uri), or None when it
+    finds none.
+
+    This is trimesh's FilePathResolver.get, the resolver trimesh.load makes for
+    a file: rooted at the MODEL's folder (also for the textures an .mtl in a
+    subfolder names), it tries the name as written, then without a leading '/',
+    then its bare file name, and takes a file only inside that folder or below
+    (an absolute path or '../' elsewhere is refused). The path returned is under
+    the model's folder as given (normalised, symlinks kept), so that whoever
+    copies the model keeps the layout the reader needs.
+    """
+    import os
+
+    import trimesh
+
+    resolver = trimesh.resolvers.FilePathResolver(str(model_path))
+    for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):
+        if not candidate:
+            continue
+        try:
+            resolver.absolute(candidate)  # (ValueError: outside the model's folder)
+        except ValueError:
+            continue
+        p = Path(os.path.normpath(os.path.join(resolver.parent, candidate.strip())))
+        if p.exists():
+            return p
+    return None
+
+
+def _not_found(model: Path, name: str, what: str, who: str) -> InputError:
+    """The InputError for a file the reader does not find: named where the
+    model says it is, and why the reader would not take it when it is there."""
+    p = model.parent / name.strip()
+    if p.exists():  # there, but outside the model's folder (absolute, '../', or a symlink out)
+        return InputError(p, f"{what} is outside the folder of {model.name} ({who}): the mesh reader takes only "
+                             "files in the model's folder or below; copy it there")
+    return InputError(p, f"{what} not found ({who})")
+
+
+def _gltf_json(path: Path) -> dict | None:
+    """The JSON of a .gltf, or of a .glb's first chunk; None when it is not one
+    (the mesh reader then says why)."""
+    import json
+    import struct
+
+    try:
+        data = path.read_bytes()
+        if path.suffix.lower() == ".glb":
+            if len(data) < 20 or data[:4] != b"glTF":
+                return None
+            length, kind = struct.unpack_from("<I4s", data, 12)
+            if kind != b"JSON":
+                return None
+            data = data[20:20 + length]
+        tree = json.loads(data.decode("utf-8"))
+    except (OSError, ValueError, struct.error):
+        return None
+    return tree if isinstance(tree, dict) else None
+
+
+def _gltf_uris(tree: dict) -> list[tuple[str, int, str]]:
+    """(kind 'buffer' | 'image', index, uri) of a glTF's external files (not data: URIs)."""
+    out = []
+    for kind, key in (("buffer", "buffers"), ("image", "images")):
+        items = tree.get(key)
+        for i, item in enumerate(items if isinstance(items, list) else []):
+            uri = item.get("uri") if isinstance(item, dict) else None
+            if isinstance(uri, str) and uri.strip() and not uri.startswith("data:"):
+                out.append((kind, i, uri))
+    return out
+
+
+def _gltf_base_colour_images(tree: dict) -> set[int]:
+    """Indices of the images the materials use as base colour (the colour source)."""
+    textures = tree.get("textures") if isinstance(tree.get("textures"), list) else []
+    out = set()
+    for mat in tree.get("materials") if isinstance(tree.get("materials"), list) else []:
+        ref = ((mat or {}).get("pbrMetallicRoughness") or {}).get("baseColorTexture") if isinstance(mat, dict) else None
+        t = ref.get("index") if isinstance(ref, dict) else None
+        if isinstance(t, int) and 0 <= t < len(textures) and isinstance(textures[t], dict):
+            src = textures[t].get("source")
+            if isinstance(src, int):
+                out.add(src)
+    return out
+
+
+def _check_gltf_files(path: Path, check_images: bool = True) -> None:
+    """A glTF's external buffers and images must be there (the reader fails on a
+    missing buffer with a bare file name, and drops a missing image without a
+    word: the mold would be simulated blank); the base-colour images must be
+    readable. check_images False: a --texture replaces the file's own.
+    Raises InputError naming the missing or broken file."""
+    tree = _gltf_json(path)
+    if tree is None:
+        return
+    colour = _gltf_base_colour_images(tree)
+    for kind, i, uri in _gltf_uris(tree):
+        if kind == "image" and not check_images:
+            continue
+        p = reader_path(path, uri)
+        what = "buffer file" if kind == "buffer" else "image file"
+        if p is None:
+            raise _not_found(path, uri, what, f"uri of {kind}s[{i}] in {path.name}")
+        if kind == "image" and i in colour:
+            _read_texture(p)
+
+
+def external_files(path: str | Path) -> list[Path]:
+    """The files besides the model itself that the reader takes from disk, where it
+    finds them (reader_path): an OBJ's mtllib files and the map_* textures they
+    name (also maps fabsim does not read: they belong to the model), a glTF's
+    buffers and images. Files it does not find are left out (loading the model
+    names them). Order of appearance, no repeats."""
+    import re
+
+    path = Path(path)
+    out: list[Path] = []
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        try:
+            text = path.read_text(errors="replace")
+        except OSError:
+            return out
+        for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
+            mtl = reader_path(path, m.group(1))
+            if mtl is None or not mtl.is_file():
+                continue
+            out.append(mtl)
+            try:
+                mtext = mtl.read_text(errors="replace")
+            except OSError:
+                continue
+            for t in re.finditer(r"^\s*map_\w+\s+(?:-\S+\s+\S+\s+)*(.+?)\s*$", mtext, re.M):
+                tex = reader_path(path, t.group(1))
+                if tex is not None and tex.is_file():
+                    out.append(tex)
+    elif suffix in (".gltf", ".glb"):
+        tree = _gltf_json(path)
+        for _, _, uri in _gltf_uris(tree or {}):
+            p = reader_path(path, uri)
+            if p is not None and p.is_file():
+                out.append(p)
+    seen: set[Path] = set()
+    return [p for p in out if not (p in seen or seen.add(p))]
+
+
 def _check_obj_materials(path: Path) -> None:
     """An OBJ's material libraries and their diffuse textures must be there and
     readable: trimesh drops a missing one with a log message, and the mold would
@@ -124,13 +275,15 @@ def _check_obj_materials(path: Path) -> None:
         return  # _load_trimesh says why it cannot be read
     for m in re.finditer(rb"^[ \t]*mtllib[ \t]+(.+?)[ \t]*\r?$", text, re.M):
         name = m.group(1).decode("utf-8", "replace")
-        mtl = path.parent / name
-        if not mtl.is_file():
+        mtl = reader_path(path, name)
+        if mtl is None or not mtl.is_file():
             several = name.split()
             if len(several) > 1 and all((path.parent / n).is_file() for n in several):
                 raise InputError(path, f"mtllib names {len(several)} material libraries ({name}): the reader takes "
                                        "one; merge them into one .mtl")
-            raise InputError(mtl, f"material library not found (mtllib of {path.name})")
+            if mtl is not None:
+                raise InputError(mtl, f"material library is a folder, not a file (mtllib of {path.name})")
+            raise _not_found(path, name, "material library", f"mtllib of {path.name}")
         try:
             mtext = mtl.read_text(errors="replace")
         except OSError as exc:
@@ -145,12 +298,12 @@ def _check_obj_materials(path: Path) -> None:
                 if parts[1].startswith("-"):  # -s, -o, -clamp ...: trimesh drops such a texture, and -s/-o move the UVs
                     raise InputError(mtl, f"map_Kd of material '{material}' has options ({rest}), which are not "
                                           "read: give the plain file name, or the texture with --texture")
-                tex = mtl.parent / rest
-                if not tex.exists() and (mtl.parent / Path(rest).name).exists():
-                    tex = mtl.parent / Path(rest).name  # as trimesh does: the file name next to the .mtl
-                if not tex.exists():
+                tex = reader_path(path, rest)  # (from the OBJ's folder, as the reader looks)
+                if tex is None:
                     hint = "; write the path with / (it has Windows \\ separators)" if "\\" in rest else ""
-                    raise InputError(tex, f"texture file not found (map_Kd of material '{material}' in {mtl.name}{hint})")
+                    if mtl.parent != path.parent:
+                        hint += f"; the reader looks for it from the folder of {path.name}, not of {mtl.name}"
+                    raise _not_found(path, rest, "texture file", f"map_Kd of material '{material}' in {mtl.name}{hint}")
                 _read_texture(tex)
 
 
@@ -195,6 +348,8 @@ def _load_trimesh(path: Path, check_materials: bool = True):
         raise InputError(path, f"unsupported mesh format '{suffix}'; use one of {', '.join(MESH_SUFFIXES)}")
     if suffix == ".obj" and check_materials:
         _check_obj_materials(path)
+    if suffix in (".gltf", ".glb"):
+        _check_gltf_files(path, check_images=check_materials)
     try:
         mesh = read_mesh_file(path)
     except Exception as exc:  # trimesh raises anything from IndexError to struct.error on garbage

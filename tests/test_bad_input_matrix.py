@@ -172,6 +172,47 @@ def make_mtl_texture_not_image(d: Path) -> Path:
     return _obj(d / "scribbled.obj", _cube_v(20.0), _CUBE_F, header="mtllib scribbled.mtl\nusemtl paint", uv=True)
 
 
+def gltf_cube(d: Path, name: str = "cube", image_uri: str | None = None) -> Path:
+    """The 20 mm cube as a .gltf beside its binary buffer NAME_buffer.bin (positions,
+    UVs, indices), written by hand; with image_uri, a base-colour texture in that file."""
+    import json
+
+    pos = np.asarray(_cube_v(20.0), np.float32)
+    uv = (pos[:, :2] / 20.0 + 0.5).astype(np.float32)
+    idx = np.asarray(_CUBE_F, np.uint32).ravel()
+    blob = pos.tobytes() + uv.tobytes() + idx.tobytes()
+    (d / f"{name}_buffer.bin").write_bytes(blob)
+    views = [(0, pos.nbytes), (pos.nbytes, uv.nbytes), (pos.nbytes + uv.nbytes, idx.nbytes)]
+    g = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+         "buffers": [{"uri": f"{name}_buffer.bin", "byteLength": len(blob)}],
+         "bufferViews": [{"buffer": 0, "byteOffset": o, "byteLength": n} for o, n in views],
+         "accessors": [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3",
+                        "min": pos.min(0).tolist(), "max": pos.max(0).tolist()},
+                       {"bufferView": 1, "componentType": 5126, "count": 8, "type": "VEC2"},
+                       {"bufferView": 2, "componentType": 5125, "count": len(idx), "type": "SCALAR"}],
+         "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "mode": 4}]}]}
+    if image_uri is not None:
+        g["images"] = [{"uri": image_uri}]
+        g["textures"] = [{"source": 0}]
+        g["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+        g["meshes"][0]["primitives"][0]["material"] = 0
+    p = d / f"{name}.gltf"
+    p.write_text(json.dumps(g))
+    return p
+
+
+def make_gltf_missing_buffer(d: Path) -> Path:
+    """A .gltf whose binary buffer file is not there."""
+    p = gltf_cube(d, "unbuffered")
+    (d / "unbuffered_buffer.bin").unlink()
+    return p
+
+
+def make_gltf_missing_image(d: Path) -> Path:
+    """A .gltf whose base-colour texture file is not there."""
+    return gltf_cube(d, "unpainted_gltf", image_uri="gltf_texture.png")
+
+
 BAD_MESHES = {
     "empty": make_empty, "garbage-stl": make_garbage_stl, "garbage-obj": make_garbage_obj,
     "garbage-ply": make_garbage_ply, "nan": make_nan, "inf": make_inf, "open": make_open,
@@ -179,16 +220,19 @@ BAD_MESHES = {
     "huge-units": make_huge, "tiny-units": make_tiny, "directory": make_dir, "unreadable": make_unreadable, "io-error": make_io_error, "missing": make_missing,
     "mtl-missing-texture": make_mtl_missing_texture, "mtl-missing": make_mtl_missing,
     "mtl-texture-not-image": make_mtl_texture_not_image,
+    "gltf-missing-buffer": make_gltf_missing_buffer, "gltf-missing-image": make_gltf_missing_image,
 }
 # the file the error must name, when it is not the model itself
 NAMED_FILE = {"mtl-missing-texture": "painted_texture.png", "mtl-missing": "unpainted.mtl",
-              "mtl-texture-not-image": "scribbled_texture.png"}
+              "mtl-texture-not-image": "scribbled_texture.png", "gltf-missing-buffer": "unbuffered_buffer.bin",
+              "gltf-missing-image": "gltf_texture.png"}
 # what must name the problem besides the file (a word of it; lower case)
 MESH_PROBLEM = {
     "empty": "empty", "nan": "nan", "inf": "infinite", "open": "not closed", "non-manifold": "non-manifold",
     "degenerate-only": "degenerate", "huge-units": "larger than", "tiny-units": "--units m", "directory": "not a file",
     "unreadable": "cannot read", "io-error": "cannot read", "missing": "not found", "mtl-missing-texture": "not found",
-    "mtl-missing": "not found", "mtl-texture-not-image": "cannot read",
+    "mtl-missing": "not found", "mtl-texture-not-image": "cannot read", "gltf-missing-buffer": "not found",
+    "gltf-missing-image": "not found",
 }
 
 
@@ -367,6 +411,17 @@ def test_mtl_texture_present_is_used(workdir):
     good_texture(workdir).rename(workdir / "painted_texture.png")
     m = load_mold(p)
     assert m.colour_source == "uv-texture" and m.texture.shape == (8, 8, 3)
+
+
+def test_gltf_with_its_files_is_used(workdir):
+    """The counterpart of the glTF cases: with buffer and image there, the cube
+    loads and its texture is the colour source."""
+    from fabsim.sim.mold_io import load_mold
+
+    p = make_gltf_missing_image(workdir)
+    good_texture(workdir).rename(workdir / "gltf_texture.png")
+    m = load_mold(p)
+    assert len(m.faces) == 12 and m.colour_source == "uv-texture" and m.texture.shape == (8, 8, 3)
 
 
 # --------------------------------------------------------------------------- texture matrix
@@ -813,3 +868,42 @@ def test_mtl_variants_that_load(line, workdir):
     tex.rename(workdir / line.split(None, 1)[1].split("/")[-1])
     m = load_mold(_painted(workdir, "m.mtl", {"m.mtl": f"newmtl paint\n{line}\n"}))
     assert m.colour_source == "uv-texture"
+
+
+def test_mtl_in_a_subfolder_naming_its_texture_from_there(workdir):
+    """The reader looks for an .mtl's textures from the OBJ's folder, not the .mtl's:
+    a texture beside an .mtl in a subfolder was dropped without a word (the pattern
+    printed blank); it is an error saying where the reader looks."""
+    from fabsim.sim.errors import InputError
+    from fabsim.sim.mold_io import load_mold
+
+    (workdir / "materials").mkdir()
+    good_texture(workdir).rename(workdir / "materials" / "tex.png")
+    model = _painted(workdir, "materials/m.mtl", {"materials/m.mtl": "newmtl paint\nmap_Kd tex.png\n"})
+    with pytest.raises(InputError, match="from the folder of variant.obj") as e:
+        load_mold(model)
+    assert e.value.path == str(workdir / "tex.png") and "not found" in e.value.problem
+
+
+@pytest.mark.parametrize("where,line", [
+    ("tex.png", "map_Kd tex.png"), ("tex.png", "map_Kd maps/tex.png"), ("tex.png", "map_Kd /elsewhere/tex.png"),
+    ("maps/tex.png", "map_Kd maps/tex.png"), ("maps/tex.png", "map_Kd tex.png"), ("../tex.png", "map_Kd ../tex.png"),
+    ("maps/tex.png", "map_Kd /maps/tex.png"),
+])
+def test_reader_path_is_what_the_reader_reads(where, line, workdir):
+    """sim/mold_io.reader_path (the checks and the GUI's project assets use it)
+    finds a texture exactly when trimesh's reader loads it."""
+    import trimesh
+
+    from fabsim.sim.mold_io import reader_path
+
+    model_dir = workdir / "model"
+    (model_dir / "maps").mkdir(parents=True)
+    good_texture(workdir).rename(model_dir / where)
+    model = _painted(model_dir, "m.mtl", {"m.mtl": f"newmtl paint\n{line}\n"})
+    loaded = trimesh.load(str(model), force="mesh", process=False)
+    read = getattr(loaded.visual.material, "image", None) is not None
+    found = reader_path(model, line.split(None, 1)[1])
+    assert (found is not None) == read, (found, read)
+    if found is not None:
+        assert found.resolve() == (model_dir / where).resolve()
