@@ -187,7 +187,15 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     `fabsim hydrograph` reads the pose matrix)."""
     import trimesh
 
+    from fabsim.sim.mold_io import load_mold
+
     p = Path(path)
+    # the check `fabsim hydrograph` makes of the same model (closed but for an open
+    # base on the bed, manifold, finite, not degenerate, a plausible size in these
+    # units): a model it refuses has no pose worth calibrating, and the surface
+    # sampled below must be a real one. (Its placement is not used: the pose is
+    # in the model file's own frame.)
+    load_mold(p, units=units, scale=scale, work_area_mm=1e9)
     if not p.is_file():
         raise InputError(p, "model file not found")
     try:

@@ -699,14 +699,17 @@ def test_device_calibrate_bad_scan(kind, workdir, capfd):
     _checked_run(argv, capfd, workdir, out, [bad_ply.name])
 
 
-@pytest.mark.parametrize("kind", ["nan", "garbage-stl", "empty", "missing", "directory"])
+@pytest.mark.parametrize("kind", ["nan", "garbage-stl", "empty", "missing", "directory", "open", "non-manifold",
+                                  "duplicate-faces", "tiny-units"])
 def test_device_calibrate_bad_model(kind, workdir, capfd):
+    """The model hydrograph would refuse (the same check: sim/mold_io.load_mold) is
+    refused here too, before the scan is registered against it."""
     model = BAD_MESHES[kind](workdir)
     scan = workdir / "scan.xyz"
     scan.write_text("".join(f"{x} {y} 0\n" for x in range(30) for y in range(30)))
     out = workdir / "out"
     argv = ["device", "calibrate", str(scan), "--model", str(model), "--out", str(out), "--quiet"]
-    _checked_run(argv, capfd, workdir, out, [model.name])
+    _checked_run(argv, capfd, workdir, out, [model.name], MESH_PROBLEM.get(kind))
 
 
 def test_drop_on_model_without_model(workdir, capfd):
