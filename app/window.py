@@ -91,6 +91,28 @@ def _scrolled(widget):
     return sa
 
 
+def _scrolled_vertically(widget):
+    """A panel in a dock that scrolls up and down when the dock is shorter than the
+    panel, never sideways: its minimum width is the panel's (the dock column keeps
+    the panel's width), its minimum height a few lines. Without it the docks'
+    panels summed to a minimum window height of ~920 px (no 1280x800 screen)."""
+    from PySide6.QtCore import QSize
+    from PySide6.QtWidgets import QFrame, QScrollArea
+
+    class VerticalScroll(QScrollArea):
+        def minimumSizeHint(self):
+            inner = self.widget().minimumSizeHint()
+            bar = self.verticalScrollBar().sizeHint().width()
+            return QSize(inner.width() + bar + 2 * self.frameWidth(), min(inner.height(), 120))
+
+    sa = VerticalScroll()
+    sa.setFrameShape(QFrame.NoFrame)
+    sa.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+    sa.setWidget(widget)
+    sa.setWidgetResizable(True)
+    return sa
+
+
 class MainWindow(QMainWindow):
     def __init__(self, restore_layout: bool = True):
         super().__init__()
@@ -161,11 +183,12 @@ class MainWindow(QMainWindow):
         self.workflow_stack.addWidget(self.drops_panel)
 
         self.docks = {}
-        self._dock("workflow", "Workflow", self.workflow_stack, Qt.LeftDockWidgetArea)
-        self._dock("properties", "Model", self.import_panel, Qt.RightDockWidgetArea)
-        self._dock("pattern", "Pattern", self.pattern_panel, Qt.RightDockWidgetArea)
+        # (the tall ones scroll vertically: the window fits a 1280x800 screen)
+        self._dock("workflow", "Workflow", _scrolled_vertically(self.workflow_stack), Qt.LeftDockWidgetArea)
+        self._dock("properties", "Model", _scrolled_vertically(self.import_panel), Qt.RightDockWidgetArea)
+        self._dock("pattern", "Pattern", _scrolled_vertically(self.pattern_panel), Qt.RightDockWidgetArea)
         self._dock("plots", "Residuals", self.plot_panel, Qt.BottomDockWidgetArea)
-        self._dock("artist", "Artist preview", self.artist_panel, Qt.BottomDockWidgetArea)
+        self._dock("artist", "Artist preview", _scrolled_vertically(self.artist_panel), Qt.BottomDockWidgetArea)
         self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
         self._dock("devices", "Devices", _scrolled(self.device_panel), Qt.RightDockWidgetArea)
         self._dock("calibration", "Calibration", _scrolled(self.calibration_panel), Qt.RightDockWidgetArea)
@@ -242,6 +265,11 @@ class MainWindow(QMainWindow):
         if getattr(self, "_wanted_size", None) is not None and not self.isMaximized():
             super().resize(*self._wanted_size)  # the untabbed column had grown the window
         self.resizeDocks([self.docks["log"]], [170], Qt.Vertical)
+        # the Pattern panel whole (its buttons in sight); on a small screen the
+        # Model panel above it scrolls
+        self.resizeDocks([self.docks["properties"], self.docks["pattern"]],
+                         [self.import_panel.minimumSizeHint().height(), self.pattern_panel.minimumSizeHint().height()],
+                         Qt.Vertical)
         self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 320], Qt.Horizontal)
 
     # ------------------------------------------------------------------ setup
