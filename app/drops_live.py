@@ -160,8 +160,9 @@ class DropsLive(QWidget):
         if self._thread.is_alive():
             self._thread.join(10.0)
         if not self._thread.is_alive():   # let go of the simulation (core objects) now, not at exit
+            # all of it: the scene too (view.scene.solids is the DropSolids), see DropsView.release
             self._latest = self._pending = self._drawn = None
-            self.view.sim = self.view.wiper = None
+            self.view.release()
         self._draw_timer.stop()
         self._beat.stop()
         if self.vtk_widget is not None:

@@ -146,7 +146,7 @@ class DropsView:
         self._dragging = False
         self.drags = 0                 # mouse picks that reached the wiper
         self._observers: list = []
-        self.sim = self.wiper = self.plate = None
+        self.sim = self.wiper = self.plate = self.scene = self.setup = None
         if build:
             self.reset()
         if interactor is not None:
@@ -349,6 +349,24 @@ class DropsView:
             self.style.RemoveObserver(o)
         self._observers = []
 
+    def release(self) -> None:
+        """Let go of the simulation and the mouse (the window closes; `reset` or `install`
+        builds again). Drops every reference this view holds to the core's objects: the
+        DropSim (its DropMesh; its hooks, the wiper among them), the wiper and the scene,
+        whose `solids` is the DropSolids the wiper's blade lives in. An embedding widget can
+        outlive the core module's teardown (Qt signal connections hold the main window's
+        bound methods, out of the garbage collector's sight; nanobind then reports whatever
+        core object is still held as leaked), so it is let go of here, not left to the view's
+        own end. The style's observers are bound methods of
+        this view: removing them also breaks the view -> style -> observer -> view cycle,
+        so the view is freed by reference counting, not only by a later garbage collection."""
+        self.detach()
+        for a in self._actors:
+            self.ren.RemoveViewProp(a)
+        self._actors = []
+        self._dragging = False
+        self.sim = self.wiper = self.plate = self.scene = self.setup = None
+
     def pick_plate(self, x: float, y: float) -> np.ndarray | None:
         """The point of the plate's plane under display pixel (x, y), None if the ray misses it."""
         if self.plate is None:
@@ -462,17 +480,20 @@ def run_view(inputs: DropletInputs, frames: int | None = None, out_dir=None, siz
     with report.stage("play"):
         iren.Start()
     live = view.report()
+    bounded = view.wiper.bounded() if view.wiper is not None else None
+    view.release()     # the simulation's core objects go now (and the view's observer cycle with them)
+    iren.RemoveObservers("TimerEvent")   # on_timer holds the view
     win.Finalize()
     iren.TerminateApp()
     del iren, win
     if state["error"] is not None:
         raise state["error"]
     report.set("live", live)
-    report.set("bounded", view.wiper.bounded() if view.wiper is not None else {})
-    report.operator("wiper", view.wiper is not None,
+    report.set("bounded", bounded if bounded is not None else {})
+    report.operator("wiper", bounded is not None,
                     "mouse-driven blade on the glass (§2.5): eq 2.1 with its velocity, its push carried through "
                     "the drops it touches (not in the thesis), per-step motion bounded against tunnelling"
-                    if view.wiper is not None else "only on rain-on-glass")
+                    if bounded is not None else "only on rain-on-glass")
     report.finish(ok=True)
     if out_dir is not None:
         from pathlib import Path

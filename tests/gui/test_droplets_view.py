@@ -30,6 +30,7 @@ def test_view_drag_moves_the_wiper_and_draws_drops_and_wiper_where_they_are(xvfb
     r = subprocess.run([sys.executable, str(HERE / "_drops_view_case.py"), str(tmp_path), "120"],
                        env=_env(xvfb_display), capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    assert "leaked" not in r.stderr, r.stderr[-3000:]   # nanobind: no core object outlived the view
     f = json.loads((tmp_path / "facts.json").read_text())
     live, wiper = f["live"], f["live"]["wiper"]
     # the drag reached the wiper (picks on the plate) and it followed to the drag's end,
@@ -78,6 +79,7 @@ def test_view_with_frames_exits_by_itself_and_writes_its_report(xvfb_display, tm
     r = subprocess.run([sys.executable, "-m", "fabsim", "droplets", "sessile", "--view", "--frames", "3",
                         "--out", str(out)], env=_env(xvfb_display), capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    assert "leaked" not in r.stderr, r.stderr[-3000:]
     d = json.loads((out / "report.json").read_text())
     assert d["pipeline"] == "droplets-view" and d["ok"]
     assert d["live"]["frames"] == 3 and d["live"]["steps"] == 3

@@ -91,6 +91,7 @@ def test_live_view_renders_and_the_mouse_drives_the_wiper(xvfb_display, tmp_path
                        timeout=600, cwd=HERE)
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
     assert "1 passed" in r.stdout
+    assert "leaked" not in r.stderr, r.stderr[-4000:]   # nanobind: the closed view kept no core object
     facts = json.loads((tmp_path / "facts.json").read_text())
     print(f"\nXvfb live view: {facts['steps_per_s_with_rendering']:.1f} steps/s with rendering, "
           f"UI thread largest gap {1e3 * facts['max_gap_s']:.0f} ms ({1e3 * facts['max_gap_not_drawing_s']:.0f} ms "
