@@ -14,9 +14,11 @@ namespace drops {
 
 using Eigen::Vector3d;
 
-ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, double alpha, double dt, bool apply) {
+ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, double alpha, double dt, bool apply,
+                            double pin_speed) {
   const int n = mesh.n_vertices();
   ContactAngles out;
+  std::vector<char> sliding(n, 0);  // inside the band but faster than pin_speed
   // Liquid faces touch the air: at least one corner not on a solid.
   RowMatX3d nL = RowMatX3d::Zero(n, 3);
   std::vector<char> contact(n, 0);
@@ -71,7 +73,19 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
       // with nothing against it the whole drop slid down the slope undeformed, its
       // angles never leaving the band. So the point is pinned: no velocity along
       // the solid, relative to it, and no slide this step.
-      if (hysteresis) set_tangential(i, Vector3d::Zero());
+      //
+      // The pin holds a line at rest: a contact point already sliding faster than
+      // pin_speed (a drop running down the glass) is not stopped by it. Stopping it
+      // would undo a slide of |v_t| dt in one step (0.3 mm, two edges, at 300 mm/s)
+      // while the free surface above moved on, and fold the mesh at the line.
+      if (hysteresis) {
+        if (tangential(i).norm() <= pin_speed) {
+          set_tangential(i, Vector3d::Zero());
+        } else {
+          sliding[i] = 1;
+          ++out.sliding;
+        }
+      }
       continue;
     }
     const Vector3d np = nl - nl.dot(ns) * ns;  // liquid normal projected on the solid
@@ -95,7 +109,7 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
       const int d = mesh.drop_of_vertex[out.vertex[q]];
       if (d < 0 || d >= k) continue;
       line[d] = 1;
-      if (out.theta[q] < theta_r || out.theta[q] > theta_a) moving[d] = 1;
+      if (out.theta[q] < theta_r || out.theta[q] > theta_a || sliding[out.vertex[q]]) moving[d] = 1;
     }
     for (int i = 0; i < n; ++i) {
       const int d = mesh.drop_of_vertex[i];
@@ -112,12 +126,13 @@ void bind_contact_angle(nb::module_ &m) {
   using namespace drops;
   m.def(
       "drop_contact_angle",
-      [](DropMesh &mesh, double receding_deg, double advancing_deg, double alpha, double dt, bool apply) {
+      [](DropMesh &mesh, double receding_deg, double advancing_deg, double alpha, double dt, bool apply,
+         double pin_speed) {
         ContactAngles c;
         {
           nb::gil_scoped_release r;
           const double k = M_PI / 180.0;
-          c = contact_angle(mesh, receding_deg * k, advancing_deg * k, alpha, dt, apply);
+          c = contact_angle(mesh, receding_deg * k, advancing_deg * k, alpha, dt, apply, pin_speed);
         }
         Eigen::VectorXi v(c.vertex.size());
         Eigen::VectorXd t(c.theta.size());
@@ -125,14 +140,15 @@ void bind_contact_angle(nb::module_ &m) {
           v[i] = c.vertex[i];
           t[i] = c.theta[i] * 180.0 / M_PI;
         }
-        return std::make_pair(v, t);
+        return nb::make_tuple(v, t, c.sliding);
       },
       nb::arg("mesh"), nb::arg("receding_deg"), nb::arg("advancing_deg"), nb::arg("alpha"), nb::arg("dt"),
-      nb::arg("apply") = true,
+      nb::arg("apply") = true, nb::arg("pin_speed") = INFINITY,
       "§2.3.3: contact points and their angles (degrees) between the solid normal and the area-\n"
       "weighted liquid normal; with apply, the boundary force of eq 2.8 (gain alpha mm/s² per rad)\n"
       "moves them: v += f dt, x += f dt². With a band (receding < advancing) a contact point inside it\n"
       "is pinned (its velocity along the solid, relative to it, set to zero and this step's slide undone)\n"
-      "and, when all of a drop's contact points are inside it, so is the rest of its wetted patch.\n"
-      "Returns (vertex indices, angles in degrees).");
+      "unless it already slides faster than pin_speed (mm/s), and, when all of a drop's contact points\n"
+      "are pinned, so is the rest of its wetted patch.\n"
+      "Returns (vertex indices, angles in degrees, contact points inside the band left sliding).");
 }

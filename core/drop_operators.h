@@ -96,8 +96,10 @@ CurvatureFlowStats mean_curvature_flow(DropMesh &mesh, double gamma, double dt, 
 struct ContactAngles {
   std::vector<int> vertex;
   std::vector<double> theta;  // radians
+  int sliding = 0;             // inside the band but sliding faster than pin_speed: not pinned
 };
-ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, double alpha, double dt, bool apply);
+ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, double alpha, double dt, bool apply,
+                            double pin_speed);
 
 // §2.3.4: remove each drop's rigid velocity (translation + rotation about the
 // area centroid, recorded in mesh.rigid_linear/rigid_angular) from v; the

@@ -46,6 +46,15 @@ from .report import Report, _plain
 Progress = Callable[[float, str], None]
 
 
+# The hysteresis pin (eq 2.8 band) holds a contact line at rest; a contact point already sliding
+# faster than this [mm/s] is not stopped by it (contact_angle.cpp). A resting drop's line gains
+# |g| dt ≈ 10 mm/s per step at dt = 1 ms before the pin zeroes it; rain-on-glass drops run at
+# 100-400 mm/s, and stopping them dead undid up to 0.3 mm (two edges) of slide in one step. Rain-on-
+# glass seeds 0-19 (12000 steps): 22 bad steps in 11 runs with the pin unlimited, 28 in 2 runs at
+# 50 mm/s (20 and 100: 0 bad steps on seeds 0-8 as at 50).
+PIN_SPEED_MM_S = 50.0
+
+
 @dataclass
 class DropletInputs:
     scene: str = "sessile"
@@ -65,6 +74,7 @@ class DropletInputs:
     damping: float | None = None         # μ of eq 2.3 [1/s] (scene default)
     viscosity: float = 0.05              # η of eq 2.3 [mm²/s]
     friction: float = 0.0                # ε of eq 2.2 as a deceleration [mm/s²]
+    pin_speed: float = PIN_SPEED_MM_S    # eq 2.8 band: a contact point sliding faster is not pinned [mm/s]
     volume_correction: str = "global"    # none | global | local+global
     relaxation: float = 0.5              # tangential relaxation per step (0: off)
     remesh: bool | None = None           # §2.4.1 (scene default: on, off for shrinking-sphere)
@@ -215,6 +225,7 @@ class DropSim:
 
     def __init__(self, V, F, *, dt, gamma, solids=None, gravity=0.0, gravity_dir=(0.0, 0.0, -1.0),
                  damping=0.4, viscosity=0.05, friction=0.0, theta_r=None, theta_a=None, contact_gain=0.0,
+                 pin_speed=PIN_SPEED_MM_S,
                  volume_correction="global", relaxation=0.0, inertia=True, cg_tolerance=1e-8,
                  cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True,
                  fold_repair=True, preconditioner="ic", merge_cull_boxes=True):
@@ -225,6 +236,7 @@ class DropSim:
         self.g = float(gravity) * gd / np.linalg.norm(gd)
         self.mu, self.eta, self.friction = float(damping), float(viscosity), float(friction)
         self.theta_r, self.theta_a, self.alpha = theta_r, theta_a, float(contact_gain)
+        self.pin_speed = float(pin_speed)
         # θr = θa = 180°: no adhesion, the flow may lift contact points off (mean_curvature_flow)
         self.non_wetting = solids is not None and theta_r is not None and min(theta_r, theta_a) >= 180.0
         self.volume_mode = volume_correction
@@ -251,7 +263,7 @@ class DropSim:
         self.topology = dict(merges=0, merges_postponed=0, pinch_offs=0, tetrahedra_removed=0, fragments_removed=0,
                              collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
-                             folds_repaired=0, creases_repaired=0, fold_repairs_grown=0, remesh_capped_steps=0, flow_displacements_capped=0,
+                             folds_repaired=0, creases_repaired=0, fold_repairs_grown=0, pins_released_sliding=0, remesh_capped_steps=0, flow_displacements_capped=0,
                              volume_steps_capped=0, film_vertices_held=0, remesh_repeated=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
@@ -296,8 +308,10 @@ class DropSim:
         if not st["converged"]:
             self.cg_worst["unconverged_steps"] += 1
         if self.solids is not None and self.theta_r is not None:
-            self.last_angles = self._timed("contact_angle", _core.drop_contact_angle, m, self.theta_r,
-                                           self.theta_a, self.alpha, dt, True)
+            ids, ang, sliding = self._timed("contact_angle", _core.drop_contact_angle, m, self.theta_r,
+                                            self.theta_a, self.alpha, dt, True, self.pin_speed)
+            self.last_angles = (ids, ang)
+            self.topology["pins_released_sliding"] += sliding
         if self.volume_mode != "none":
             vc = self._timed("volume_correction", _core.drop_volume_correction, m, dt,
                              self.volume_mode == "local+global", True)
@@ -357,7 +371,8 @@ class DropSim:
 
     def contact_angles(self):
         """(vertex ids, angles in degrees) of the contact points, measured, nothing moved."""
-        return _core.drop_contact_angle(self.mesh, 0.0, 180.0, 0.0, self.dt, False)
+        ids, ang, _ = _core.drop_contact_angle(self.mesh, 0.0, 180.0, 0.0, self.dt, False)
+        return ids, ang
 
 
 # ---------------------------------------------------------------- the pipeline
@@ -415,6 +430,7 @@ def _validate(inp: DropletInputs) -> dict:
               ("steps_per_frame", inp.steps_per_frame >= 1), ("damping", p["damping"] >= 0),
               ("gravity", p["gravity"] >= 0 and math.isfinite(p["gravity"])),
               ("viscosity", inp.viscosity >= 0), ("friction", inp.friction >= 0),
+              ("pin_speed", inp.pin_speed >= 0 and not math.isnan(inp.pin_speed)),
               ("contact_angle", 0.0 <= inp.contact_angle <= 180.0),
               ("patch_weight", inp.patch_weight > 0 and math.isfinite(inp.patch_weight)),
               ("relaxation", 0.0 <= inp.relaxation <= 1.0),
@@ -470,7 +486,7 @@ def build_drop_sim(inputs: DropletInputs, p: dict | None = None):
     vmode = scene.volume_correction or inputs.volume_correction
     sim = DropSim(mesh0.V, mesh0.F, dt=dt, gamma=gamma, solids=scene.solids, gravity=p["gravity"],
                   gravity_dir=scene.gravity_dir, damping=p["damping"], viscosity=inputs.viscosity,
-                  friction=inputs.friction,
+                  friction=inputs.friction, pin_speed=inputs.pin_speed,
                   theta_r=scene.contact[0] if scene.contact else None,
                   theta_a=scene.contact[1] if scene.contact else None, contact_gain=alpha,
                   volume_correction=vmode, relaxation=inputs.relaxation if scene.inertia else 0.0,
@@ -614,6 +630,7 @@ def _bounded(sim, inputs) -> dict:
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
                 crease_edges_repaired=int(sim.topology["creases_repaired"]),
                 fold_repairs_grown=int(sim.topology["fold_repairs_grown"]),
+                pins_released_sliding=int(sim.topology["pins_released_sliding"]),
                 remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
                 flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),
                 global_volume_steps_capped=int(sim.topology["volume_steps_capped"]),
@@ -645,8 +662,9 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
        + (" except contact points the flow lifts off (θr = θa = 180°: no adhesion)" if sim.non_wetting
           else " except point contacts the flow lifts off"))
     if scene.contact is not None and scene.solids is not None:
-        pin = ("; contact points inside [θr, θa] pinned (no velocity along the solid), the wetted patch "
-               "too while the whole line is" if scene.contact[0] < scene.contact[1] else "; θr = θa: no band, nothing pinned")
+        pin = (f"; contact points inside [θr, θa] sliding slower than {inputs.pin_speed:g} mm/s pinned (no velocity "
+               "along the solid), the wetted patch too while the whole line is"
+               if scene.contact[0] < scene.contact[1] else "; θr = θa: no band, nothing pinned")
         op("contact_angle", True, f"eq 2.8, θr = {scene.contact[0]}°, θa = {scene.contact[1]}°, α = {alpha:g} mm/s²/rad"
            + pin)
     else:

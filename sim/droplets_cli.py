@@ -31,6 +31,8 @@ def add_droplets_command(sub) -> None:
     w.add_argument("--damping", type=float, default=None, help="μ of eq 2.3, 1/s (scene default)")
     w.add_argument("--viscosity", type=float, default=0.05, help="η of eq 2.3, mm²/s (0.05)")
     w.add_argument("--friction", type=float, default=0.0, help="ε of eq 2.2 as a deceleration, mm/s² (0)")
+    w.add_argument("--pin-speed", type=float, default=50.0,
+                   help="hysteresis pins a contact point sliding slower than this, mm/s (50; inf: always)")
     w.add_argument("--volume-correction", default="global", choices=["none", "global", "local+global"])
     w.add_argument("--save-frames", action="store_true", help="write DIR/frames/00000.ply, ... (mm)")
     w.add_argument("--model", default=None, help="drop-on-model: closed mesh file (OBJ/PLY/STL/OFF/GLB)")
@@ -77,7 +79,7 @@ def cmd_droplets(args) -> int:
         receding_angle=args.receding_angle, advancing_angle=args.advancing_angle,
         initial_angle=args.initial_angle, contact_gain=args.contact_gain, edge_length=args.edge_length,
         radius=args.radius, gravity=args.gravity, damping=args.damping, viscosity=args.viscosity,
-        friction=args.friction, volume_correction=args.volume_correction, save_frames=args.save_frames,
+        friction=args.friction, pin_speed=args.pin_speed, volume_correction=args.volume_correction, save_frames=args.save_frames,
         threads=args.threads, model=args.model, drops=args.drops, impact_speed=args.impact_speed,
         tilt_deg=args.tilt, column_radius=args.column_radius, column_length=args.column_length,
         stretch_rate=args.stretch_rate, model_units=args.units, model_scale=args.scale,

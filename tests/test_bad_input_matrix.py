@@ -490,6 +490,7 @@ OPTION_CASES = {
         ("--damping", NAN), ("--friction", NAN), ("--steps-per-frame", "0"), ("--patch-weight", NAN),
         ("--relaxation", "-1"), ("--relaxation", NAN), ("--receding-angle", NAN), ("--contact-gain", NAN),
         ("--threads", "0"), ("--volume-correction", "lots"), ("--preconditioner", "none"), ("--seed", "x"),
+        ("--pin-speed", "-1"), ("--pin-speed", NAN),
     ],
     "fit-material": [
         ("--max-area", "0"), ("--max-area", NAN), ("--grid", "0"), ("--workers", "0"), ("--pressure-steps", "0"),

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import REMESH_L_MAX, REMESH_L_MIN, DropSim, cap_mesh
+from fabsim.sim.droplets import PIN_SPEED_MM_S, REMESH_L_MAX, REMESH_L_MIN, DropSim, cap_mesh
 
 G = 500.0          # |g| [mm/s²]
 DT = 1e-3          # [s]
@@ -44,12 +44,14 @@ START_ANGLE = 80.0
 _runs = {}
 
 
-def tilted_drop(tilt_deg, theta_r=60.0, theta_a=100.0, steps=STEPS, radius=1.0, edge=EDGE):
+def tilted_drop(tilt_deg, theta_r=60.0, theta_a=100.0, steps=STEPS, radius=1.0, edge=EDGE, initial_speed=0.0,
+                pin_speed=PIN_SPEED_MM_S):
     """Run the drop (equal-volume sphere radius `radius` [mm]) on the plane tilted by tilt_deg (downhill: −y). Returns a dict of the
     contact-line centroid's y over time (every 50 steps), the front (downhill) and back mean
     contact angles over time, the contact-line width w across the slope at the start, the
-    free area A at the start and the mesh's bad steps."""
-    key = (tilt_deg, theta_r, theta_a, steps, radius, edge)
+    free area A at the start and the mesh's bad steps. initial_speed: every vertex starts moving
+    downhill at this speed [mm/s]; pin_speed: the pin's speed limit [mm/s] (eq 2.8 band)."""
+    key = (tilt_deg, theta_r, theta_a, steps, radius, edge, initial_speed, pin_speed)
     if key in _runs:
         return _runs[key]
     _core.set_num_threads(1)
@@ -60,11 +62,13 @@ def tilted_drop(tilt_deg, theta_r=60.0, theta_a=100.0, steps=STEPS, radius=1.0, 
     a = math.radians(tilt_deg)
     sim = DropSim(V, F, dt=DT, gamma=GAMMA, solids=solids, gravity=G, gravity_dir=(0.0, -math.sin(a), -math.cos(a)),
                   damping=MU, viscosity=0.05, theta_r=theta_r, theta_a=theta_a, contact_gain=1000.0 * radius,
-                  relaxation=0.5, check_mesh=True,
+                  relaxation=0.5, check_mesh=True, pin_speed=pin_speed,
                   remesh=dict(l_min=REMESH_L_MIN * edge, l_max=REMESH_L_MAX * edge, patch_weight=0.5, flips=True,
                               split_necks=True))
     sim.mesh.rest_volume = [volume]
+    sim.mesh.velocity = np.tile([0.0, -initial_speed, 0.0], (sim.mesh.n_vertices, 1))
     out = dict(t=[], y=[], front=[], back=[])
+    out["y0"] = float(V[np.abs(V[:, 2]) < 1e-9, 1].mean())   # the cap's base, on the plane
     for k in range(steps):
         sim.step()
         if k == 0:
@@ -147,3 +151,17 @@ def test_critical_tilt_brackets_furmidge(radius, edge, held_deg, slid_deg):
     print(f"\nr = {radius} mm: w = {held['w']:.3f} mm, A = {held['A']:.3f} mm², Furmidge {alpha_f:.1f}°, "
           f"held at {held_deg}°, slid at {slid_deg}°")
     assert held_deg < alpha_f < slid_deg
+
+
+def test_a_line_sliding_faster_than_the_pin_speed_is_not_stopped_by_the_pin():
+    """The pin holds a line at rest (above: the same drop at rest on 15° is held); a drop already
+    running down the plate at 300 mm/s is not stopped dead inside the band — stopping it undid
+    0.3 mm of slide in one step and folded the mesh at the line in rain-on-glass — it slides on
+    (μ = 0.4/s barely slows it in 0.6 s), mesh intact. With the pin unlimited the line is held
+    while the drop above it runs on."""
+    coasts = tilted_drop(15.0, initial_speed=300.0, steps=600)
+    stopped = tilted_drop(15.0, initial_speed=300.0, pin_speed=math.inf, steps=600)
+    travel = lambda r: r["y0"] - r["y"][-1]
+    assert coasts["bad_steps"] == 0
+    assert travel(coasts) > 0.8 * 300.0 * 0.6          # ≥ 80 % of v·t: the line runs with the drop
+    assert travel(stopped) < 0.2 * travel(coasts)
