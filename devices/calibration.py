@@ -210,6 +210,11 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
                            np.asarray(mesh.faces), process=False)
     if not np.all(np.isfinite(mesh.vertices)):
         raise InputError(p, "non-finite vertex coordinates")
+    # The reader keeps a vertex per UV seam side (OBJ) or per face corner (STL); the shape's
+    # own boundary is only where the surface is open, so coincident corners are one vertex
+    # here — else every seam is a "hole" that cap_boundaries fans over (spot: 15 of them).
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    mesh.remove_unreferenced_vertices()
     capped = 0
     if cap_holes:
         mesh, capped = cap_boundaries(mesh)

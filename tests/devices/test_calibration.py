@@ -90,11 +90,17 @@ def test_markers_file(tmp_path):
 
 
 def test_scan_of_another_object(tmp_path):
-    """A box in the scan, the dome as the model: no good fit, a clear message."""
-    model_dome, *_ = scene("dome", tmp_path)
+    """The dome in the scan, the box as the model (and a box scanned for the cow): no good fit,
+    a clear message. (Not a box scanned for the dome: the dome's capped flat base, Ø60 mm,
+    explains a 50 × 35 mm box face and its edges — 72 % of the points within 2 mm.)"""
+    model_box, *_ = scene("box", tmp_path)
+    _, _, _, _, pts = scene("dome", tmp_path, euler=(20.0, -30.0, 40.0))
+    with pytest.raises(C.CalibrationError, match="does not contain the object 'box'"):
+        C.calibrate(pts, model_box)
+    model_spot, *_ = scene("spot", tmp_path)
     _, _, _, _, pts = scene("box", tmp_path, euler=(20.0, -30.0, 40.0))
-    with pytest.raises(C.CalibrationError, match="does not contain the object 'earth_north_dome'"):
-        C.calibrate(pts, model_dome)
+    with pytest.raises(C.CalibrationError, match="does not contain the object 'spot_triangulated'"):
+        C.calibrate(pts, model_spot)
 
 
 def test_scan_formats_and_bad_files(tmp_path):
@@ -155,3 +161,16 @@ def test_cli_calibrate_writes_the_hydrograph_pose_file(tmp_path):
     r = fabsim("device", "calibrate", tmp_path / "scan.pcd", "--model", path, "--viewpoint", "1,2",
                "--out", tmp_path / "cal3", cwd=tmp_path)
     assert r.returncode == 2 and "--viewpoint must be X,Y,Z" in r.stderr and not (tmp_path / "cal3").exists()
+
+
+def test_seams_and_per_corner_vertices_are_not_holes(tmp_path):
+    """A closed model whose reader keeps a vertex per UV-seam side (spot's OBJ) or per face
+    corner (an STL box) has no hole to cap; the dome's open base is still one."""
+    from .calib_cases import box_file
+
+    spot = C.load_model("resources/models/spot/spot_triangulated.obj", scale=60.0)
+    assert spot.capped_loops == 0
+    box = C.load_model(box_file(tmp_path))
+    assert box.capped_loops == 0
+    dome = C.load_model("resources/models/earth/earth_north_dome.obj", scale=60.0)
+    assert dome.capped_loops == 1
