@@ -27,3 +27,4 @@ void bind_drop_remesh(nb::module_ &m);        // drop_remesh.cpp (§2.4.1 remesh
 void bind_drop_intersect(nb::module_ &m);     // drop_intersect.cpp (§2.4.3 merge detection)
 void bind_drop_mesh_check(nb::module_ &m);    // drop_mesh_check.cpp (manifold/inversion check)
 void bind_drop_fold_repair(nb::module_ &m);   // drop_fold_repair.cpp (local η where the mesh folded)
+void bind_drop_resample(nb::module_ &m);      // drop_resample.cpp (winding number + marching tetrahedra)

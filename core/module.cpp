@@ -26,4 +26,5 @@ NB_MODULE(_core, m) {
   bind_drop_intersect(m);
   bind_drop_mesh_check(m);
   bind_drop_fold_repair(m);
+  bind_drop_resample(m);
 }

@@ -228,7 +228,7 @@ class DropSim:
                  pin_speed=PIN_SPEED_MM_S,
                  volume_correction="global", relaxation=0.0, inertia=True, cg_tolerance=1e-8,
                  cg_max_iterations=200, remesh=None, merge=True, check_mesh=False, support=True,
-                 fold_repair=True, preconditioner="ic", merge_cull_boxes=True):
+                 fold_repair=True, preconditioner="ic", merge_cull_boxes=True, resample=True):
         self.mesh = _core.DropMesh(V, F)
         self.solids = solids
         self.dt, self.gamma = float(dt), float(gamma)
@@ -249,6 +249,8 @@ class DropSim:
         self.merge_cull_boxes = merge_cull_boxes
         self.support = support
         self.fold_repair = fold_repair
+        self.resample = resample
+        self._fold_streak = 0   # consecutive steps that ended with folds left after the repair
         self.preconditioner = preconditioner
         # bound on one vertex's curvature-flow displacement per step: the longest edge
         # the remesher allows (an honest step never moves a vertex by an edge)
@@ -264,7 +266,8 @@ class DropSim:
                              collapses=0,
                              splits=0, flips=0, refused_collapses=0, volume_removed_mm3=0.0,
                              folds_repaired=0, creases_repaired=0, fold_repairs_grown=0, pins_released_sliding=0, remesh_capped_steps=0, flow_displacements_capped=0,
-                             volume_steps_capped=0, film_vertices_held=0, remesh_repeated=0)
+                             volume_steps_capped=0, film_vertices_held=0, remesh_repeated=0,
+                             drops_resampled=0)
         self.health_worst = dict(non_manifold_edges=0, inconsistent_edges=0, inverted_faces=0,
                                  degenerate_faces=0, non_finite_vertices=0)
         self.health_bad_steps = 0
@@ -343,10 +346,40 @@ class DropSim:
                 fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100, FOLD_CREASE_DEG, FOLD_GROW_RINGS)
                 self.topology["fold_repairs_grown"] += fr["grown"]
                 self.topology["remesh_repeated"] += 1
+            # A free drop still folded after the repair for RESAMPLE_AFTER_STEPS steps in a row (a
+            # crumpled patch on a big merged drop running off the plate) is resampled (Müller 2009).
+            if self.remesh is not None and self.resample:
+                self._fold_streak = self._fold_streak + 1 if fr["remaining"] else 0
+                if self._fold_streak >= RESAMPLE_AFTER_STEPS:
+                    self._resample_folded()
         if self.check_mesh:
             self._timed("mesh_check", self._check)
         self.t += dt
         self.steps += 1
+
+    def _resample_folded(self):
+        """Resample the free drops that hold folded faces (drop_resample.cpp: winding-number
+        inside/outside on a grid of RESAMPLE_SPACING h, marching tetrahedra), then remesh once (the
+        extraction's slivers) and repair folds; attached drops are left alone."""
+        m = self.mesh
+        faces = np.asarray(_core.drop_folded_faces(m), dtype=np.int64)
+        if not len(faces):
+            return
+        dv, att = m.drop_of_vertex, np.asarray(m.attached, bool)
+        folded = np.unique(dv[m.F[faces, 0]])
+        held = np.unique(dv[att & (dv >= 0)])
+        free = [int(d) for d in folded if d not in held]
+        if not free:
+            return
+        h = 0.5 * (self.remesh["l_min"] + self.remesh["l_max"])
+        st = self._timed("resample", _core.drop_resample, m, free, RESAMPLE_SPACING * h)
+        if not st["drops"]:
+            return
+        self.topology["drops_resampled"] += st["drops"]
+        self._fold_streak = 0
+        self._remesh_pass()
+        fr = self._timed("fold_repair", _core.drop_repair_folds, self.mesh, 100, FOLD_CREASE_DEG, FOLD_GROW_RINGS)
+        self.topology["fold_repairs_grown"] += fr["grown"]
 
     def _remesh_pass(self):
         r = self.remesh
@@ -610,6 +643,15 @@ FOLD_CREASE_DEG = 177.0
 # rule: 2 / 16 with one run of a seam pushed through itself (14 bad steps in a row).
 FOLD_GROW_RINGS = 3
 
+# A free drop whose folds outlast the repair for this many steps in a row is resampled
+# (drop_resample.cpp: generalized winding number on a grid of RESAMPLE_SPACING h, marching
+# tetrahedra; the fallback of surface trackers, Müller 2009). The grid spacing is below the
+# remesher's l_max = 1.5 h so the extraction keeps every feature the mesh can hold. Default runs,
+# bad steps: rain-on-glass seeds 0-19 28 -> 10 (2 drops resampled, seeds 10 and 16; the 10 left
+# are on drops still touching the plate, which are not resampled), lotus-leaf seeds 0-19 1 -> 1.
+RESAMPLE_AFTER_STEPS = 2
+RESAMPLE_SPACING = 0.7
+
 # Remeshing thresholds per target edge h: collapse below h/2, split above 3/2 h — the
 # thesis' ratio l_max = 3 l_min (§2.4.1) around the scene's edge length.
 REMESH_L_MIN = 0.5
@@ -630,6 +672,7 @@ def _bounded(sim, inputs) -> dict:
                 folded_triangles_repaired=int(sim.topology["folds_repaired"]),
                 crease_edges_repaired=int(sim.topology["creases_repaired"]),
                 fold_repairs_grown=int(sim.topology["fold_repairs_grown"]),
+                drops_resampled=int(sim.topology["drops_resampled"]),
                 pins_released_sliding=int(sim.topology["pins_released_sliding"]),
                 remesh_passes_capped=int(sim.topology["remesh_capped_steps"]),
                 flow_displacements_capped=int(sim.topology["flow_displacements_capped"]),
@@ -700,6 +743,12 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
        "not in the thesis: vertices slide in their tangent plane towards the one-ring centroid (contact "
        "points fixed), keeping triangles shaped between remeshing passes" if sim.relaxation > 0 else "off")
     op("self_intersection", False, "§2.4.3: not needed in real time, surface tension removes it")
+    resample = remesh is not None and sim.fold_repair and sim.inertia and sim.resample
+    op("resampling", resample,
+       f"not in the thesis: a free drop still folded after the fold repair {RESAMPLE_AFTER_STEPS} steps in a row "
+       f"is re-extracted (Müller 2009) from its generalized winding number on a {RESAMPLE_SPACING:g} h grid by "
+       "marching tetrahedra, then remeshed (bounded.drops_resampled)" if resample else
+       "last-resort resampling of a folded drop: needs the remeshing and the fold repair of a dynamic scene")
     for k, why in off.items():
         op(k, False, why)
 
