@@ -88,8 +88,12 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
     # front of the blade's middle)
     ys, xs = np.nonzero(orange)
     assert len(xs) > 50, "the wiper is not drawn"
-    assert np.hypot(xs.mean() - col, ys.mean() - row) < 12, ("the wiper is not drawn where it is",
-                                                            (xs.mean(), ys.mean()), (col, row))
+    # within a quarter of the blade's drawn length (at least 12 px): a drop in front of one end
+    # moves the visible pixels' centre by up to that
+    length = float(np.hypot(np.ptp(xs), np.ptp(ys)))
+    offset = float(np.hypot(xs.mean() - col, ys.mean() - row))
+    assert offset < max(12.0, 0.25 * length), (
+        "the wiper is not drawn where it is", (xs.mean(), ys.mean()), (col, row), length)
     m = live.view.sim.mesh
     water = (b > r + 60) & (b > 120)
     if m.n_drops:
@@ -105,7 +109,8 @@ def test_live_view_renders_drops_and_the_mouse_drags_the_wiper(qtbot, window):
     facts = dict(steps_per_s_with_rendering=steps_per_s, max_gap_s=stats["max_gap_s"],
                  max_gap_not_drawing_s=stats["max_gap_not_drawing_s"], max_render_s=stats["max_render_s"],
                  max_gap_build_s=stats["max_gap_build_s"], drops=m.n_drops, triangles=m.n_faces,
-                 drop_pushes=w.drop_pushes, volume_relative_drift_max=live.view.volume_drift_max, wiper_steps_bounded=w.steps_bounded, steps=live.steps())
+                 drop_pushes=w.drop_pushes, volume_relative_drift_max=live.view.volume_drift_max, wiper_steps_bounded=w.steps_bounded, steps=live.steps(),
+                 wiper_drawn_length_px=length, wiper_drawn_offset_px=offset)
     out = os.environ.get("FABSIM_DROPS_LIVE_FACTS")
     if out:
         with open(out, "w") as f:
