@@ -22,22 +22,51 @@
 #include <vector>
 
 #include "bindings.h"
-#include "drop_mesh.h"
+#include "drop_topology.h"
 
 namespace drops {
 
 using Eigen::Vector3d;
 
+RowMatX3i fold_neighbours(const DropMesh &mesh) {
+  RowMatX3i nbr = mesh.topology().face_nbr;
+  auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
+  for (Eigen::Index f = 0; f < nbr.rows(); ++f)
+    for (int k = 0; k < 3; ++k)
+      if (nbr(f, k) >= 0 && patch(int(f)) != patch(nbr(f, k))) nbr(f, k) = -1;
+  return nbr;
+}
+
+bool face_folded(const RowMatX3d &N, const RowMatX3i &nbr, int f) {
+  if (N.row(f).squaredNorm() == 0) return false;
+  Vector3d s = Vector3d::Zero();
+  for (int k = 0; k < 3; ++k)
+    if (nbr(f, k) >= 0) s += Vector3d(N.row(nbr(f, k)));
+  return Vector3d(N.row(f)).dot(s) < 0;
+}
+
+static void unit_face_normals(const DropMesh &mesh, RowMatX3d &N) {
+  N = face_normals_x2(mesh.V, mesh.F);
+  for (Eigen::Index f = 0; f < N.rows(); ++f) {
+    const double l = N.row(f).norm();
+    N.row(f) = l > 0 ? Vector3d(N.row(f) / l) : Vector3d::Zero();
+  }
+}
+
+std::vector<int> folded_faces(const DropMesh &mesh) {
+  const RowMatX3i nbr = fold_neighbours(mesh);
+  RowMatX3d N;
+  unit_face_normals(mesh, N);
+  std::vector<int> out;
+  for (int f = 0; f < mesh.n_faces(); ++f)
+    if (face_folded(N, nbr, f)) out.push_back(f);
+  return out;
+}
+
 static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases, int grow_rings) {
   const int n = mesh.n_vertices(), m = mesh.n_faces();
   if (m == 0) return 0;
-  // edge neighbours of every face; across the contact line (a crease of the
-  // contact angle) faces are not compared
-  RowMatX3i nbr = mesh.topology().face_nbr;
-  auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
-  for (int f = 0; f < m; ++f)
-    for (int k = 0; k < 3; ++k)
-      if (nbr(f, k) >= 0 && patch(f) != patch(nbr(f, k))) nbr(f, k) = -1;
+  const RowMatX3i nbr = fold_neighbours(mesh);
   int first = -1;
   const OneRing &ring = mesh.topology().ring;  // topology is untouched here
   RowMatX3d N(m, 3);
@@ -49,21 +78,13 @@ static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, doubl
   auto touches = [&](int f) { return mesh.attached[mesh.F(f, 0)] || mesh.attached[mesh.F(f, 1)] || mesh.attached[mesh.F(f, 2)]; };
   const double crease_cos = std::cos(crease_deg * M_PI / 180.0);
   for (int pass = 0; pass <= passes; ++pass) {  // the last pass only counts what is left
-    for (int f = 0; f < m; ++f) {
-      const Vector3d a = mesh.V.row(mesh.F(f, 0)), b = mesh.V.row(mesh.F(f, 1)), c = mesh.V.row(mesh.F(f, 2));
-      Vector3d nf = (b - a).cross(c - a);
-      const double l = nf.norm();
-      N.row(f) = l > 0 ? Vector3d(nf / l) : Vector3d::Zero();
-    }
+    unit_face_normals(mesh, N);
     std::vector<int> move;
     std::vector<char> corner(n, 0);
     int folded = 0;
     bool patch_fold = false;
     for (int f = 0; f < m; ++f) {
-      Vector3d s = Vector3d::Zero();
-      for (int k = 0; k < 3; ++k)
-        if (nbr(f, k) >= 0) s += Vector3d(N.row(nbr(f, k)));
-      if (N.row(f).squaredNorm() > 0 && Vector3d(N.row(f)).dot(s) < 0) {
+      if (face_folded(N, nbr, f)) {
         ++folded;
         const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
         if (mesh.attached[a] && mesh.attached[b] && mesh.attached[c]) patch_fold = true;
@@ -103,13 +124,9 @@ static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, doubl
     const int level = grow_rings > 0 ? std::min(grow_rings, 1 + pass * grow_rings / (passes + 1)) : 0;
     if (level > 0 && folded > 0) {
       std::vector<int> front;
-      for (int f = 0; f < m; ++f) {
-        Vector3d s = Vector3d::Zero();
-        for (int k = 0; k < 3; ++k)
-          if (nbr(f, k) >= 0) s += Vector3d(N.row(nbr(f, k)));
-        if (N.row(f).squaredNorm() > 0 && Vector3d(N.row(f)).dot(s) < 0)
+      for (int f = 0; f < m; ++f)
+        if (face_folded(N, nbr, f))
           for (int k = 0; k < 3; ++k) front.push_back(mesh.F(f, k));
-      }
       for (int r = 0; r < level; ++r) {
         std::vector<int> next;
         for (int i : front)

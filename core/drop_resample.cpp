@@ -379,30 +379,6 @@ Eigen::VectorXd winding_numbers(const RowMatX3d &V, const RowMatX3i &F, const Ro
   return w;
 }
 
-// Faces folded by the test of mesh_health / repair_folds: unit normal against the
-// sum of its edge neighbours' unit normals, not compared across the contact line.
-std::vector<int> folded_faces(const DropMesh &mesh) {
-  const int m = mesh.n_faces();
-  const RowMatX3i &nbr = mesh.topology().face_nbr;
-  auto patch = [&](int f) { return mesh.attached[mesh.F(f, 0)] && mesh.attached[mesh.F(f, 1)] && mesh.attached[mesh.F(f, 2)]; };
-  RowMatX3d N = face_normals_x2(mesh.V, mesh.F);
-  for (int f = 0; f < m; ++f) {
-    const double l = N.row(f).norm();
-    if (l > 0) N.row(f) /= l;
-  }
-  std::vector<int> out;
-  for (int f = 0; f < m; ++f) {
-    if (N.row(f).squaredNorm() == 0) continue;
-    Vector3d s = Vector3d::Zero();
-    for (int k = 0; k < 3; ++k) {
-      const int g = nbr(f, k);
-      if (g >= 0 && patch(f) == patch(g)) s += Vector3d(N.row(g));
-    }
-    if (Vector3d(N.row(f)).dot(s) < 0) out.push_back(f);
-  }
-  return out;
-}
-
 struct ResampleStats {
   int drops = 0;             // drops resampled
   int faces_before = 0, faces_after = 0;

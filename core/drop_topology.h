@@ -56,6 +56,16 @@ struct RemeshStats {
 
 RemeshStats remesh(DropMesh &mesh, const RemeshParams &p);
 
+// The fold test of the repair (drop_fold_repair.cpp) and of the resampling trigger
+// (drop_resample.cpp), the same as mesh_health's: face f's unit normal points against
+// the sum of its edge neighbours' unit normals. fold_neighbours: the topology's face
+// neighbours with pairs across the contact line (a patch face and a liquid face, a
+// crease of the contact angle) cut to -1. N: (m,3) unit face normals, zero rows for
+// degenerate faces (never folded).
+RowMatX3i fold_neighbours(const DropMesh &mesh);
+bool face_folded(const RowMatX3d &N, const RowMatX3i &nbr, int f);
+std::vector<int> folded_faces(const DropMesh &mesh);
+
 // §2.4.3 detection: pairs of drops (a < b) whose bounding boxes overlap and
 // whose surfaces cross (some edge of one passes through a face of the other).
 // cull_boxes = false tests every pair of drops on all their faces (the
