@@ -94,6 +94,7 @@ static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, doubl
         }
       }
     }
+    std::vector<int> front(move);  // the folded triangles' corners (creases are added below)
     // near-folds: free-surface edges whose dihedral exceeds crease_deg (each edge once)
     int creased = 0;
     if (test_creases)
@@ -123,10 +124,6 @@ static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, doubl
     // grown region (repair_folds): rings 1 .. grow_rings over the passes
     const int level = grow_rings > 0 ? std::min(grow_rings, 1 + pass * grow_rings / (passes + 1)) : 0;
     if (level > 0 && folded > 0) {
-      std::vector<int> front;
-      for (int f = 0; f < m; ++f)
-        if (face_folded(N, nbr, f))
-          for (int k = 0; k < 3; ++k) front.push_back(mesh.F(f, k));
       for (int r = 0; r < level; ++r) {
         std::vector<int> next;
         for (int i : front)
