@@ -319,6 +319,33 @@ SpMat cotan_laplacian(const RowMatX3d &V, const RowMatX3i &F) {
   return L;
 }
 
+std::vector<double> inherit_rest_volumes(DropMesh &m, const std::vector<int> &origin,
+                                         const std::vector<double> &old_rest, std::vector<int> &parent) {
+  const std::vector<double> vol = drop_volumes(m);
+  const int k = int(old_rest.size());
+  parent.assign(m.n_drops, -1);
+  for (int j = 0; j < m.n_vertices(); ++j)
+    if (m.drop_of_vertex[j] >= 0 && origin[j] >= 0) parent[m.drop_of_vertex[j]] = origin[j];
+  std::vector<double> parent_vol(k, 0.0);
+  std::vector<int> parent_parts(k, 0);
+  for (int d = 0; d < m.n_drops; ++d)
+    if (parent[d] >= 0 && parent[d] < k) {
+      parent_vol[parent[d]] += std::max(vol[d], 0.0);
+      parent_parts[parent[d]] += 1;
+    }
+  m.rest_volume.assign(m.n_drops, 0.0);
+  for (int d = 0; d < m.n_drops; ++d) {
+    const int q = parent[d];
+    if (q < 0 || q >= k) {
+      m.rest_volume[d] = std::max(vol[d], 0.0);
+      continue;
+    }
+    m.rest_volume[d] = parent_vol[q] > 0 ? old_rest[q] * std::max(vol[d], 0.0) / parent_vol[q]
+                                         : old_rest[q] / parent_parts[q];
+  }
+  return vol;
+}
+
 std::vector<double> drop_volumes(const DropMesh &mesh) {
   std::vector<double> vol(mesh.n_drops, 0.0);
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {

@@ -111,6 +111,16 @@ void laplacian_multiply(const MeshTopology &t, const std::vector<double> &val, c
 // Enclosed volume of each drop [mm³] (divergence theorem; exact for closed meshes).
 std::vector<double> drop_volumes(const DropMesh &mesh);
 
+// Rest volumes after a topology change (remeshing, resampling) that rebuilt F and
+// called update_components(): origin[j] is the drop vertex j belonged to before
+// (-1: none), old_rest the rest volumes then. A new drop's parent is its vertices'
+// old drop; a parent's rest volume is shared among its parts in proportion to
+// their volumes (equally when all of them are empty: the global correction
+// restores the rest); a drop without a parent takes its own volume. Returns the
+// new drops' volumes and sets parent[d] (-1: none).
+std::vector<double> inherit_rest_volumes(DropMesh &mesh, const std::vector<int> &origin,
+                                         const std::vector<double> &old_rest, std::vector<int> &parent);
+
 OneRing one_ring(int n_vertices, const RowMatX3i &F);
 
 // Faces around each vertex in CSR form: faces of i are face[off[i] .. off[i+1]).

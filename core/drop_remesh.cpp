@@ -666,27 +666,8 @@ class Remesher {
     // Rest volumes: a drop that split shares its own among its parts in
     // proportion to their current volumes (§2.4.2: the loss is spread over
     // the parts and restored by the global correction).
-    const std::vector<double> vol = drop_volumes(m);
-    std::vector<int> parent(m.n_drops, -1);
-    for (int j = 0; j < nv; ++j)
-      if (m.drop_of_vertex[j] >= 0 && origin[j] >= 0) parent[m.drop_of_vertex[j]] = origin[j];
-    std::vector<double> parent_vol(old_rest.size(), 0.0);
-    std::vector<int> parent_parts(old_rest.size(), 0);
-    for (int d = 0; d < m.n_drops; ++d)
-      if (parent[d] >= 0 && parent[d] < int(old_rest.size())) {
-        parent_vol[parent[d]] += std::max(vol[d], 0.0);
-        parent_parts[parent[d]] += 1;
-      }
-    m.rest_volume.assign(m.n_drops, 0.0);
-    for (int d = 0; d < m.n_drops; ++d) {
-      const int q = parent[d];
-      if (q < 0 || q >= int(old_rest.size())) {
-        m.rest_volume[d] = std::max(vol[d], 0.0);
-        continue;
-      }
-      m.rest_volume[d] = parent_vol[q] > 0 ? old_rest[q] * std::max(vol[d], 0.0) / parent_vol[q]
-                                           : old_rest[q] / parent_parts[q];
-    }
+    std::vector<int> parent;
+    inherit_rest_volumes(m, origin, old_rest, parent);
     st_.drops_after = m.n_drops;
   }
 };

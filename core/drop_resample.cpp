@@ -476,21 +476,10 @@ ResampleStats resample_drops(DropMesh &mesh, const std::vector<int> &which, doub
   mesh.update_components();
   // Rest volumes follow the drops (new order); a resampled drop that came out in
   // several pieces shares its own in proportion to their volumes.
-  const std::vector<double> vol = drop_volumes(mesh);
-  std::vector<int> parent(mesh.n_drops, -1);
-  for (int j = 0; j < mesh.n_vertices(); ++j)
-    if (mesh.drop_of_vertex[j] >= 0) parent[mesh.drop_of_vertex[j]] = origin[j];
-  std::vector<double> parent_vol(old_rest.size(), 0.0);
+  std::vector<int> parent;
+  const std::vector<double> vol = inherit_rest_volumes(mesh, origin, old_rest, parent);
   for (int d = 0; d < mesh.n_drops; ++d)
-    if (parent[d] >= 0) parent_vol[parent[d]] += std::max(vol[d], 0.0);
-  mesh.rest_volume.assign(mesh.n_drops, 0.0);
-  for (int d = 0; d < mesh.n_drops; ++d) {
-    const int q = parent[d];
-    mesh.rest_volume[d] = (q >= 0 && q < int(old_rest.size()) && parent_vol[q] > 0)
-                              ? old_rest[q] * std::max(vol[d], 0.0) / parent_vol[q]
-                              : std::max(vol[d], 0.0);
-    if (q >= 0 && q < int(gone.size()) && gone[q]) st.volume_after += vol[d];
-  }
+    if (parent[d] >= 0 && parent[d] < int(gone.size()) && gone[parent[d]]) st.volume_after += vol[d];
   return st;
 }
 
