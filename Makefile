@@ -6,8 +6,11 @@ PIP    := $(PY) -m pip
 BUILD_REQS := scikit-build-core nanobind cmeel-eigen ninja
 STAMP  := $(VENV)/.fabsim-installed
 CORE_SOURCES := $(wildcard core/*.cpp core/*.h) CMakeLists.txt pyproject.toml
+# The editable install maps each Python file at install time: a file added, moved or
+# removed needs a reinstall, an edit does not. The list is rewritten only when it changes.
+PY_FILES := $(VENV)/.fabsim-py-files
 
-.PHONY: all demo test build bench bundle clean venv
+.PHONY: all demo test build bench bundle clean venv FORCE
 
 all: build
 
@@ -17,7 +20,11 @@ $(VENV)/bin/python:
 
 # The editable install compiles the C++ core (scikit-build-core, persistent
 # build dir). Build requirements live in the venv so rebuilds need no isolation.
-$(STAMP): $(VENV)/bin/python $(CORE_SOURCES)
+$(PY_FILES): FORCE $(VENV)/bin/python
+	@find sim app devices resources packaging -name '*.py' | LC_ALL=C sort > $@.new
+	@cmp -s $@.new $@ && rm $@.new || mv $@.new $@
+
+$(STAMP): $(VENV)/bin/python $(CORE_SOURCES) $(PY_FILES)
 	$(PIP) install -q $(BUILD_REQS)
 	$(PIP) install -q --no-build-isolation -e ".[gui,test]"
 	touch $(STAMP)

@@ -13,7 +13,7 @@ import threading
 import time
 from typing import Callable
 
-from .common import DeviceError, SerialLink, SimClock
+from fabsim.devices.common import DeviceError, SerialLink, SimClock
 
 ERRORS = {1: "unknown command", 2: "bad number", 3: "value out of range", 4: "sensor fault: heater refused",
           5: "line too long", 6: "over-temperature latched: send STOP first"}

@@ -7,7 +7,7 @@ watchdog and the over-temperature latch. Faults: `vanish`, `hang`,
 """
 from __future__ import annotations
 
-from .common import PtyEmulator, SimClock
+from fabsim.devices.common import PtyEmulator, SimClock
 
 ROLES = {
     # heat rate °C/s with the heater on, cooling time constant s, max set-point, over-temperature
@@ -169,7 +169,7 @@ class BathEmulator(PtyEmulator):
                 raise ValueError(1)
         except ValueError as exc:
             code = int(exc.args[0])
-            from .bath import ERRORS
+            from fabsim.devices.bath import ERRORS
             self._line(f"ERR {code} {ERRORS[code]}")
 
     def _tick(self, t: float) -> None:

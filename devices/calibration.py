@@ -38,6 +38,8 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.model_io import load_mold
+from fabsim.sim.outputs import atomic_output_dir
 
 UNIT_SCALE_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 
@@ -187,8 +189,6 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     `fabsim hydrograph` reads the pose matrix)."""
     import trimesh
 
-    from fabsim.sim.mold_io import load_mold
-
     p = Path(path)
     # the check `fabsim hydrograph` makes of the same model (closed but for an open
     # base on the bed, manifold, finite, not degenerate, a plausible size in these
@@ -199,7 +199,7 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     if not p.is_file():
         raise InputError(p, "model file not found")
     try:
-        from fabsim.sim.mold_io import read_mesh_file  # (also text meshes that are not UTF-8)
+        from fabsim.sim.model_io import read_mesh_file  # (also text meshes that are not UTF-8)
 
         mesh = read_mesh_file(p)
     except Exception as exc:
@@ -796,8 +796,6 @@ def _perturb(d: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 def write_calibration(result: dict, out_dir: str | Path) -> Path:
     """pose.json (for --pose-file) in out_dir, atomically (sim/outputs.atomic_output_dir)."""
-    from fabsim.sim.outputs import atomic_output_dir
-
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
         (tmp / "pose.json").write_text(json.dumps(result, indent=2))

@@ -17,7 +17,7 @@ import numpy as np
 
 from fabsim.sim.errors import InputError
 
-from .calibration import CalibrationError, inv, rigid
+from fabsim.devices.calibration import CalibrationError, inv, rigid
 
 
 @dataclass

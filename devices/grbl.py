@@ -25,7 +25,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .common import DeviceError, SerialLink, SimClock, StopRequested
+from fabsim.devices.common import DeviceError, SerialLink, SimClock, StopRequested
 
 RX_BUFFER_SIZE = 128
 

@@ -27,7 +27,7 @@ import math
 import re
 from dataclasses import dataclass
 
-from .common import PtyEmulator, SimClock
+from fabsim.devices.common import PtyEmulator, SimClock
 
 DEFAULT_SETTINGS = {
     0: 10, 1: 25, 2: 0, 3: 0, 4: 0, 5: 0, 6: 0, 10: 1, 11: 0.010, 12: 0.002, 13: 0, 20: 1, 21: 1, 22: 1,

@@ -26,9 +26,9 @@ from pathlib import Path
 
 from fabsim.sim.errors import InputError
 
-from .bath import BathController
-from .common import DeviceError, SimClock, StopRequested
-from .grbl import GrblStage, GrblStatus
+from fabsim.devices.bath import BathController
+from fabsim.devices.common import DeviceError, SimClock, StopRequested
+from fabsim.devices.grbl import alarm_message, GrblStage, GrblStatus
 
 
 class JobLog:
@@ -215,7 +215,6 @@ class _Job:
             if self.stage is not None:
                 s = self.stage.query_status()
                 if s.state == "Alarm" or self.stage.alarm is not None:
-                    from .grbl import alarm_message
                     raise DeviceError("alarm", f"stage: {alarm_message(self.stage.alarm or 0) if self.stage.alarm else 'Alarm state'}")
             if self.bath is not None:
                 st = self.bath.status()

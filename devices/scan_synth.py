@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .calibration import DEFAULT_MARKERS, Pyramid, apply, inv, rigid
+from fabsim.devices.calibration import DEFAULT_MARKERS, Pyramid, apply, inv, rigid
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""fabsim pipelines, scenes, I/O, reports and the CLI (no Qt here).
+"""fabsim pipelines, scenes, I/O and reports (no Qt, no command line here).
 
 FABSIM_THREADS=N in the environment caps the native threads (the tests'
 single-thread switch is FABSIM_THREADS=1); `--threads N` does the same per run.

@@ -9,7 +9,7 @@ import uuid
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import InputError
+from fabsim.sim.errors import InputError
 
 
 def check_output_dir(out_dir: str | Path) -> Path:

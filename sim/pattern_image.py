@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from fabsim.sim.errors import InputError
 
 
 def rgb_to_cmyk(rgb: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fabsim import __version__
 
 
 def _plain(value: Any) -> Any:
@@ -47,8 +48,6 @@ class Report:
     """Accumulates one run's report. Stages are timed with `with report.stage(name):`."""
 
     def __init__(self, pipeline: str, inputs: dict[str, Any]):
-        from fabsim import __version__
-
         self._t0 = time.perf_counter()
         self.data: dict[str, Any] = {
             "pipeline": pipeline,

@@ -2,7 +2,7 @@
 manifold3d (CSG), exported to STL with trimesh. Every factory returns the
 written path; dimensions in mm, the base on z = 0, z up.
 
-Independent of the loader (fabsim.sim.mold_io): the geometry comes from
+Independent of the loader (fabsim.sim.model_io): the geometry comes from
 manifold3d, the checks in the tests from trimesh.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Automatic dipping directions (issue 5 item 3, sim/auto_directions.py).
+"""Automatic dipping directions (issue 5 item 3, sim/hydrographics/auto_directions.py).
 
 The search's objective on synthetic (candidates x faces) stretch matrices whose
 optimum is known by construction, the vectorised scoring against a literal
@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from fabsim.sim import auto_directions as ad
+from fabsim.sim.hydrographics import auto_directions as ad
 from fabsim.sim.errors import InputError
 
 NAN = np.nan
@@ -194,7 +194,7 @@ def test_cow_auto_directions_beat_the_hand_choice(tmp_path):
     least as good as the axis-aligned hand choice evaluated on the same runs
     (worst σ1 no higher, coverage no lower than the declared slack), cover
     > 95 % of the reachable surface and beat the best single dip's worst σ1."""
-    from fabsim.sim.bench_multi_immersion import SCALE, upright_cow
+    from fabsim.sim.bench.multi_immersion import SCALE, upright_cow
 
     cow = str(upright_cow(tmp_path / "cow.obj"))
     ch = ad.choose_directions(cow, 3, candidates=8, scale=SCALE, threads=2, refine=0)
@@ -275,7 +275,7 @@ def small_box(tmp_path_factory):
     (["--auto-directions", "2", "--pose", "10,0,0,0,0,0"], "drop --pose"),
 ])
 def test_cli_bad_auto_directions_is_one_line(small_box, tmp_path, capsys, extra, words):
-    from fabsim.sim.cli import main as cli_main
+    from fabsim.app.cli.main import main as cli_main
 
     out = tmp_path / "out"
     rc = cli_main(["hydrograph", str(small_box), "--out", str(out), *extra])
@@ -289,7 +289,7 @@ def test_cli_auto_directions_feeds_the_pipeline(small_box, tmp_path):
     pipeline's dips; its account is in report.json; unreachable.png is written."""
     import json
 
-    from fabsim.sim.cli import main as cli_main
+    from fabsim.app.cli.main import main as cli_main
 
     out = tmp_path / "out"
     rc = cli_main(["hydrograph", str(small_box), "--auto-directions", "2", "--auto-candidates", "3",
@@ -350,7 +350,7 @@ def test_a_pocket_opening_to_the_mount_is_reported_unreachable(tmp_path):
     import manifold3d as m3d
     import trimesh
 
-    from fabsim.sim.dip_stretch import load_reference
+    from fabsim.sim.hydrographics.dip_stretch import load_reference
 
     cup = m3d.Manifold.cube([40, 40, 30], True) - m3d.Manifold.cube([16, 16, 20], True).translate([0, 0, 15])
     mesh = cup.to_mesh()

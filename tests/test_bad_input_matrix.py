@@ -11,7 +11,7 @@ Each case must fail before any simulation: the other inputs are the smallest
 valid ones (a 20 mm cube, an 8x8 texture, one grid node), so a case that is
 not caught runs a simulation and fails the test on its exit code.
 
-The commands run in this process through `fabsim.sim.cli.main(argv)` with the
+The commands run in this process through `fabsim.app.cli.main.main(argv)` with the
 file descriptors captured (native output would show up too); `fabsim gui`
 runs as a child process (it may start its own Xvfb and leave by os._exit).
 """
@@ -297,7 +297,7 @@ TEXTURE_COMMANDS = ["thermoform", "hydrograph", "hydrograph-directions"]
 
 
 def run_cli(argv: list[str], capfd) -> tuple[int, str]:
-    from fabsim.sim.cli import main
+    from fabsim.app.cli.main import main
 
     try:
         rc = main(argv)
@@ -336,7 +336,7 @@ def workdir(tmp_path, monkeypatch):
     d.mkdir()
     monkeypatch.chdir(d)
     from fabsim import _core
-    from fabsim.sim import cli
+    from fabsim.app.cli import main as cli
 
     _core.set_num_threads(1)
 
@@ -395,7 +395,7 @@ def test_bad_mesh_leaves_existing_out_alone(command, kind, workdir, capfd):
 
 def test_open_base_is_no_error_for_thermoform(workdir):
     """The one hole that is not an error: an open base on the bed (scans) is capped."""
-    from fabsim.sim.mold_io import load_mold
+    from fabsim.sim.model_io import load_mold
 
     p = _obj(workdir / "open_base.obj", _cube_v(20.0), [f for f in _CUBE_F if f not in ((0, 2, 1), (0, 3, 2))])
     m = load_mold(p)
@@ -405,7 +405,7 @@ def test_open_base_is_no_error_for_thermoform(workdir):
 def test_mtl_texture_present_is_used(workdir):
     """The counterpart of the missing-texture case: with the file there, the
     material's texture is the colour source."""
-    from fabsim.sim.mold_io import load_mold
+    from fabsim.sim.model_io import load_mold
 
     p = make_mtl_missing_texture(workdir)
     good_texture(workdir).rename(workdir / "painted_texture.png")
@@ -416,7 +416,7 @@ def test_mtl_texture_present_is_used(workdir):
 def test_gltf_with_its_files_is_used(workdir):
     """The counterpart of the glTF cases: with buffer and image there, the cube
     loads and its texture is the colour source."""
-    from fabsim.sim.mold_io import load_mold
+    from fabsim.sim.model_io import load_mold
 
     p = make_gltf_missing_image(workdir)
     good_texture(workdir).rename(workdir / "gltf_texture.png")
@@ -604,7 +604,7 @@ def _gui_projects(d: Path) -> dict:
 
 
 def _run_gui_screenshot(tmp_path, d: Path, args: list[str]):
-    from fabsim.app.xvfb import xvfb_available
+    from fabsim.app.gui.xvfb import xvfb_available
 
     if not (os.environ.get("DISPLAY") or xvfb_available()):
         pytest.skip("no X display and no Xvfb for `fabsim gui --screenshot`")
@@ -703,7 +703,7 @@ def test_device_calibrate_bad_scan(kind, workdir, capfd):
 @pytest.mark.parametrize("kind", ["nan", "garbage-stl", "empty", "missing", "directory", "open", "non-manifold",
                                   "duplicate-faces", "tiny-units"])
 def test_device_calibrate_bad_model(kind, workdir, capfd):
-    """The model hydrograph would refuse (the same check: sim/mold_io.load_mold) is
+    """The model hydrograph would refuse (the same check: sim/model_io.load_mold) is
     refused here too, before the scan is registered against it."""
     model = BAD_MESHES[kind](workdir)
     scan = workdir / "scan.xyz"
@@ -721,12 +721,13 @@ def test_drop_on_model_without_model(workdir, capfd):
 def test_latin1_obj_is_no_error(workdir):
     """Not bad input: an OBJ with a Latin-1 comment (exporters write them) loads
     like its UTF-8 twin, in the mold loader and in hydrographics' raw reader."""
-    from fabsim.sim import hydrographics, mold_io
+    from fabsim.sim.hydrographics import pipeline as hydrographics
+    from fabsim.sim import model_io
 
     utf8 = cube_obj(workdir / "utf8.obj")
     latin1 = workdir / "latin1.obj"
     latin1.write_bytes(b"# mod\xe8le en caf\xe9\n" + utf8.read_bytes())
-    a, b = mold_io.load_mold(utf8), mold_io.load_mold(latin1)
+    a, b = model_io.load_mold(utf8), model_io.load_mold(latin1)
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
     raw = hydrographics._raw_scaled_vertices(str(latin1), "mm", 1.0)
     assert raw.shape == (8, 3)
@@ -851,7 +852,7 @@ def _painted(d: Path, mtllib: str, mtl_files: dict) -> Path:
 def test_mtl_variants_trimesh_would_drop(case, words, workdir):
     """Materials the reader would silently drop (the pattern printed blank) are errors."""
     from fabsim.sim.errors import InputError
-    from fabsim.sim.mold_io import load_mold
+    from fabsim.sim.model_io import load_mold
 
     good_texture(workdir)
     files = {"options": ("m.mtl", {"m.mtl": "newmtl paint\nmap_Kd -s 2 2 1 tex.png\n"}),
@@ -866,7 +867,7 @@ def test_mtl_variants_trimesh_would_drop(case, words, workdir):
 def test_mtl_variants_that_load(line, workdir):
     """A texture the reader finds (also by its file name next to the .mtl, as trimesh
     looks for it, or with spaces in its name) is the colour source, no error."""
-    from fabsim.sim.mold_io import load_mold
+    from fabsim.sim.model_io import load_mold
 
     tex = good_texture(workdir)
     tex.rename(workdir / line.split(None, 1)[1].split("/")[-1])
@@ -879,7 +880,7 @@ def test_mtl_in_a_subfolder_naming_its_texture_from_there(workdir):
     a texture beside an .mtl in a subfolder was dropped without a word (the pattern
     printed blank); it is an error saying where the reader looks."""
     from fabsim.sim.errors import InputError
-    from fabsim.sim.mold_io import load_mold
+    from fabsim.sim.model_io import load_mold
 
     (workdir / "materials").mkdir()
     good_texture(workdir).rename(workdir / "materials" / "tex.png")
@@ -895,11 +896,11 @@ def test_mtl_in_a_subfolder_naming_its_texture_from_there(workdir):
     ("maps/tex.png", "map_Kd /maps/tex.png"),
 ])
 def test_reader_path_is_what_the_reader_reads(where, line, workdir):
-    """sim/mold_io.reader_path (the checks and the GUI's project assets use it)
+    """sim/model_io.reader_path (the checks and the GUI's project assets use it)
     finds a texture exactly when trimesh's reader loads it."""
     import trimesh
 
-    from fabsim.sim.mold_io import reader_path
+    from fabsim.sim.model_io import reader_path
 
     model_dir = workdir / "model"
     (model_dir / "maps").mkdir(parents=True)

@@ -8,8 +8,8 @@ import math
 
 import pytest
 
-from fabsim.sim.bench import run_bench
-from fabsim.sim.bench_thermoform import BenchConfig
+from fabsim.sim.bench.runner import run_bench
+from fabsim.sim.bench.thermoforming import BenchConfig
 
 KEYS = {"pipeline", "case", "parameters", "runtime_s", "error", "error_kind", "reference"}
 
@@ -82,7 +82,8 @@ def test_bench_markdown_and_plots(bench_out):
 
 
 def test_generic_tables_and_plots_for_other_pipelines(tmp_path):
-    from fabsim.sim.bench import bench_module, generic_markdown, plot_case
+    from fabsim.sim.bench.runner import bench_module
+    from fabsim.sim.bench.tables import generic_markdown, plot_case
 
     pts = [{"pipeline": "x", "case": "refine", "case_title": "Refinement", "label": f"h={h}",
             "parameters": {"h": h}, "runtime_s": 1.0 / h, "error": h ** 2, "error_kind": "L2 error",

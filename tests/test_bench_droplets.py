@@ -1,11 +1,11 @@
-"""sim/bench_droplets.py keeps the bench contract of sim/bench.py (the lead's `fabsim bench`):
+"""sim/bench/droplets.py keeps the bench contract of sim/bench/runner.py (the lead's `fabsim bench`):
 one dict per point with the agreed keys, timings per stage and triangle counts; its errors
 are the analytic references' (eq 2.4), so they must fall with the time step. Speed is
 measured, never asserted."""
 import math
 
 from fabsim import _core
-from fabsim.sim import bench_droplets as B
+from fabsim.sim.bench import droplets as B
 
 KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "error", "error_kind", "reference",
         "details"}

@@ -1,11 +1,11 @@
-"""The hydrographics bench module's contract (sim/bench.py): point schema,
+"""The hydrographics bench module's contract (sim/bench/runner.py): point schema,
 errors against the analytic reference and the finest level, on a tiny config."""
 from __future__ import annotations
 
 import json
 import math
 
-from fabsim.sim import bench_hydrographics as bh
+from fabsim.sim.bench import hydrographics as bh
 from fabsim.sim.report import _plain
 
 KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "error", "error_kind", "reference",

@@ -1,4 +1,4 @@
-"""The multi-immersion bench module's contract (sim/bench.py): point schema, the
+"""The multi-immersion bench module's contract (sim/bench/runner.py): point schema, the
 stretch sweep against its finest run, and the search points for N = 1, 2 with the
 hand choice and best single dip beside them, on a tiny config (a box)."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ import json
 import numpy as np
 import trimesh
 
-from fabsim.sim import bench_multi_immersion as bm
+from fabsim.sim.bench import multi_immersion as bm
 from fabsim.sim.report import _plain
 
 KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "error", "error_kind", "reference",

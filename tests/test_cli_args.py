@@ -1,6 +1,6 @@
 """Comma-list options whose value starts with a minus sign ('--directions -1,0,-1;...',
 '--pose -30,0,0,0,0,0') reach their option instead of being taken for an unknown option."""
-from fabsim.sim.cli import _join_signed_lists, build_parser
+from fabsim.app.cli.main import _join_signed_lists, build_parser
 
 
 def test_signed_lists_are_joined_to_their_option():

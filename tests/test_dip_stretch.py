@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from fabsim.sim.dip_stretch import dip_pose, dip_stretch, load_reference, model_vertices, parse_direction
+from fabsim.sim.hydrographics.dip_stretch import dip_pose, dip_stretch, load_reference, model_vertices, parse_direction
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics import HydrographInputs, _pose_model, read_pose_file
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, _pose_model, read_pose_file
 
 from molds import hemisphere_shell_open_base
 

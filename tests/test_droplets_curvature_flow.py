@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import DropletInputs, droplets, sphere_mesh
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.shapes import sphere_mesh
 
 
 @pytest.fixture(autouse=True)

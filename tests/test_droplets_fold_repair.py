@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from sim.droplets import FOLD_CREASE_DEG, sphere_mesh
+from fabsim.sim.droplets.shapes import sphere_mesh
+from fabsim.sim.droplets.simulation import FOLD_CREASE_DEG
 
 
 def _max_dihedral_deg(V, F):

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import DropletInputs, droplets
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
 
 
 @pytest.fixture(autouse=True)
@@ -66,7 +66,7 @@ def test_a_vertex_landing_on_the_wetted_patch_is_held_above_it():
     """The cause of the impact scenes' contact-line folds: the thin rim of a spreading 30° drop
     comes down onto its own contact patch. Landing there would make a patch face that faces
     out of the solid; the vertex is held a tenth of an edge above the plane instead, free."""
-    from fabsim.sim.droplets import cap_mesh
+    from fabsim.sim.droplets.shapes import cap_mesh
 
     V, F, _ = cap_mesh(1.0, 30.0, 0.1)
     m = _core.DropMesh(V, F)

@@ -31,7 +31,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import PIN_SPEED_MM_S, REMESH_L_MAX, REMESH_L_MIN, DropSim, cap_mesh
+from fabsim.sim.droplets.simulation import PIN_SPEED_MM_S, REMESH_L_MAX, REMESH_L_MIN, DropSim
+from fabsim.sim.droplets.shapes import cap_mesh
 
 G = 500.0          # |g| [mm/s²]
 DT = 1e-3          # [s]

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.bench_droplets import column_mode_growth
-from fabsim.sim.droplets import DropletInputs, droplets
+from fabsim.sim.bench.droplets import column_mode_growth
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
 
 
 @pytest.fixture(autouse=True)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from sim.droplets import FOLD_CREASE_DEG, DropletInputs, droplets, sphere_mesh
+from fabsim.sim.droplets.shapes import sphere_mesh
+from fabsim.sim.droplets.simulation import FOLD_CREASE_DEG, DropletInputs, droplets
 
 from test_droplets_fold_repair import _pleated_sphere
 

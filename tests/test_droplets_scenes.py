@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import DropletInputs, droplets
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
 
 
 @pytest.fixture(autouse=True)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import DropletInputs, cap_mesh, droplets, fit_sphere, spherical_cap
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.shapes import cap_mesh, fit_sphere, spherical_cap
 
 _runs = {}
 
@@ -118,7 +119,7 @@ def test_local_correction_removes_the_one_ring_mean_normal_rate():
     # of a_i = u_i·n_i is a_i itself, so the local correction takes all of it away (the
     # rigid velocity is zero); the global correction alone (d = ΔV/A against the rest
     # volume) leaves the velocity as it is when the volume is already right
-    from fabsim.sim.droplets import sphere_mesh
+    from fabsim.sim.droplets.shapes import sphere_mesh
 
     V, F = sphere_mesh(1.0, 0.1)
     for local, kept in ((True, 0.0), (False, 1.0)):

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import DropletInputs, cap_mesh, droplets, sphere_mesh
-from fabsim.sim.droplets_merge import merge_touching, rebuild_mesh
-from fabsim.sim.droplets_scenes import sphere_piece
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.shapes import cap_mesh, sphere_mesh
+from fabsim.sim.droplets.merge import merge_touching, rebuild_mesh
+from fabsim.sim.droplets.scenes import sphere_piece
 
 
 @pytest.fixture(autouse=True)

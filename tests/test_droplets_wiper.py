@@ -1,5 +1,5 @@
 """The wiper of the rain-on-glass scene (thesis §2.5, Fig 2.17): a blade solid the user
-moves (core DropSolids.add_blade/move_blade, sim/droplets_wiper.py), with eq 2.1 on its
+moves (core DropSolids.add_blade/move_blade, sim/droplets/wiper.py), with eq 2.1 on its
 velocity Δcentre/dt. A scripted path sweeps it across a row of sessile drops: the drops
 it passes over leave its swept area, the others stay, volume and mesh stay sound; when
 the target runs away faster than the per-step bound, the blade chases it (bounded steps
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets import REMESH_L_MAX, REMESH_L_MIN, DropSim, cap_mesh
-from fabsim.sim.droplets_merge import rebuild_mesh
-from fabsim.sim.droplets_wiper import plane_wiper
+from fabsim.sim.droplets.simulation import REMESH_L_MAX, REMESH_L_MIN, DropSim
+from fabsim.sim.droplets.shapes import cap_mesh
+from fabsim.sim.droplets.merge import rebuild_mesh
+from fabsim.sim.droplets.wiper import plane_wiper
 
 H = 0.12                      # edge length [mm]
 CAP_VOLUME = 4 / 3 * math.pi * 0.8 ** 3

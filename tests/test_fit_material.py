@@ -28,12 +28,11 @@ import numpy as np
 import pytest
 
 import molds
-from fabsim.sim import cli
+from fabsim.app.cli import main as cli
 from fabsim.sim.errors import Cancelled, InputError
-from fabsim.sim.fit_material import (FitInputs, fit_material, locate_points, read_measurement,
-                                     run_fit_material)
-from fabsim.sim.thermoforming import thermoform
-from fabsim.sim.thermoforming_inputs import ThermoformInputs
+from fabsim.sim.thermoforming.fit_material import FitInputs, fit_material, locate_points, read_measurement, run_fit_material
+from fabsim.sim.thermoforming.pipeline import thermoform
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 # free inflation: a clamped 110 mm circle up to 100 Pa in 10 steps
 INFL = dict(max_area_mm2=20.0, pressure_steps=10)
@@ -278,7 +277,7 @@ def test_bad_grid_node_measurements(tmp_path, capsys):
 
 
 def test_locate_points_gives_the_same_material_point():
-    from fabsim.sim.sheet_mesh import mesh_sheet
+    from fabsim.sim.thermoforming.sheet_mesh import mesh_sheet
 
     sheet = mesh_sheet("square", 110.0, 20.0, 30.0)
     rng = np.random.default_rng(1)

@@ -4,9 +4,8 @@ import pytest
 from numpy.polynomial.legendre import leggauss
 from scipy.optimize import minimize
 
-from fabsim.sim import hencky as H
-from fabsim.sim.hencky import (hencky_apex_deflection, hencky_b0, hencky_center_stress,
-                               hencky_coefficient, hencky_profile)
+from fabsim.sim.thermoforming import hencky as H
+from fabsim.sim.thermoforming.hencky import hencky_apex_deflection, hencky_b0, hencky_center_stress, hencky_coefficient, hencky_profile
 
 
 def _ritz_coefficient(nu, n_w=4, n_u=6, q=1e-3):

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import trimesh
 
-from fabsim.sim.hydro_section import MeshSlicer, boundary_factor, theta_from_normal
+from fabsim.sim.hydrographics.section import MeshSlicer, boundary_factor, theta_from_normal
 
 
 def test_factor_hand_values():

@@ -9,8 +9,8 @@ import pytest
 from PIL import Image
 
 from fabsim.resources import model_path
-from fabsim.sim.hydro_pixel_map import LANDED, PixelGrid
-from fabsim.sim.hydrographics import HydrographInputs, _ink_thickness_field, hydrograph
+from fabsim.sim.hydrographics.pixel_map import LANDED, PixelGrid
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, _ink_thickness_field, hydrograph
 
 
 def test_delta_h_from_cmyk():

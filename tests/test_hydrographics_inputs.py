@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from fabsim.sim import mold_io
-from fabsim.sim.cli import main as cli_main
+from fabsim.sim import model_io
+from fabsim.app.cli.main import main as cli_main
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics import HydrographInputs, _pose_model, hydrograph, run_hydrograph
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, _pose_model, hydrograph, run_hydrograph
 
 FAST = dict(dpi=10, depth_step_mm=2.0, preview=False)
 
@@ -35,7 +35,7 @@ def test_pose_file_matrix_matches_pose_options(tmp_path, box_path):
     a, _ = _pose_model(inp, inp.frame())
     # the same placement as a measured rigid transform model -> film
     raw = np.asarray(trimesh.load(box_path, process=False).vertices)
-    R = mold_io._rotation_xyz(pose[:3])
+    R = model_io._rotation_xyz(pose[:3])
     q = raw @ R.T
     lo, hi = q.min(axis=0), q.max(axis=0)
     t = np.array([pose[3] - 0.5 * (lo[0] + hi[0]), pose[4] - 0.5 * (lo[1] + hi[1]), pose[5] - lo[2]])

@@ -16,8 +16,8 @@ import pytest
 import trimesh
 
 from fabsim import _core
-from fabsim.sim.hydro_film import FilmFrame, boundary_values, mesh_film_domain, stokes_velocity
-from fabsim.sim.hydro_section import MeshSlicer
+from fabsim.sim.hydrographics.film import FilmFrame, boundary_values, mesh_film_domain, stokes_velocity
+from fabsim.sim.hydrographics.section import MeshSlicer
 
 # 6-point Gauss rule on the reference triangle (degree 4): barycentrics, weights (sum 1)
 _G6_A, _G6_B = 0.445948490915965, 0.091576213509771

@@ -8,8 +8,8 @@ import pytest
 
 from fabsim import _core
 from fabsim.resources import model_path
-from fabsim.sim.hydro_pixel_map import LANDED, Lattice, PixelGrid, stretch_on_grid
-from fabsim.sim.hydrographics import HydrographInputs, hydrograph
+from fabsim.sim.hydrographics.pixel_map import LANDED, Lattice, PixelGrid, stretch_on_grid
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
 
 # lattice spacing 1.5 mm is 2.4 pixels at 40 dpi: the interpolation is exercised
 SPHERE = dict(scale=40.0, pose=(180, 0, 0, 0, 0, 0), dpi=40, depth_step_mm=1.0, preview=False)

@@ -5,8 +5,8 @@ northern half converges well, the southern half (strong stretch, the seam)
 much more slowly. `fabsim bench` runs the finer levels (0.5 and 0.25 mm)."""
 from __future__ import annotations
 
-from fabsim.sim.bench_hydrographics import _sphere_inputs, meridian_shift
-from fabsim.sim.hydrographics import hydrograph
+from fabsim.sim.bench.hydrographics import _sphere_inputs, meridian_shift
+from fabsim.sim.hydrographics.pipeline import hydrograph
 
 
 def test_sphere_latitudes_converge_under_refinement():

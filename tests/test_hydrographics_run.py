@@ -12,9 +12,9 @@ import trimesh
 
 from fabsim import _core
 from fabsim.resources import model_path
-from fabsim.sim.cli import main as cli_main
+from fabsim.app.cli.main import main as cli_main
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics import LANDED, HydrographInputs, hydrograph, run_hydrograph
+from fabsim.sim.hydrographics.pipeline import LANDED, HydrographInputs, hydrograph, run_hydrograph
 
 DPI = 25  # ~1 mm pixels: 8k..60k particles, a few seconds per run
 

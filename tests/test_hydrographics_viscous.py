@@ -9,10 +9,10 @@ import trimesh
 
 from fabsim import _core
 from fabsim.resources import model_path
-from fabsim.sim.hydro_film import FilmFrame, boundary_values, mesh_film_domain
-from fabsim.sim.hydro_pixel_map import LANDED, stretch_on_grid
-from fabsim.sim.hydro_section import MeshSlicer
-from fabsim.sim.hydrographics import HydrographInputs, hydrograph
+from fabsim.sim.hydrographics.film import FilmFrame, boundary_values, mesh_film_domain
+from fabsim.sim.hydrographics.pixel_map import LANDED, stretch_on_grid
+from fabsim.sim.hydrographics.section import MeshSlicer
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
 
 from test_hydrographics_laplace import l2_error, rates
 

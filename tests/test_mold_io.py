@@ -13,7 +13,7 @@ import pytest
 import trimesh
 
 from fabsim.sim.errors import InputError
-from fabsim.sim.mold_io import MoldMesh, load_mold, mold_colors_at
+from fabsim.sim.model_io import MoldMesh, load_mold, mold_colors_at
 from fabsim.sim.ply_io import read_ply_fields, write_ply
 
 

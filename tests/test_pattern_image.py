@@ -8,15 +8,7 @@ import pytest
 from PIL import Image, ImageCms
 
 from fabsim.sim.errors import InputError
-from fabsim.sim.pattern_image import (
-    cmyk_to_rgb,
-    draw_clamp_rectangle,
-    rgb_to_cmyk,
-    rgb_to_cmyk_icc,
-    split_print_passes,
-    write_pattern_png,
-    write_pattern_tiff_cmyk,
-)
+from fabsim.sim.pattern_image import cmyk_to_rgb, draw_clamp_rectangle, rgb_to_cmyk, rgb_to_cmyk_icc, split_print_passes, write_pattern_png, write_pattern_tiff_cmyk
 
 # --------------------------------------------------------------- test ICC profile
 # No CMYK profile ships with the machine, so the test writes a minimal ICC v2

@@ -6,7 +6,7 @@ import pytest
 import trimesh
 from PIL import Image
 
-from fabsim.sim.mold_io import load_mold
+from fabsim.sim.model_io import load_mold
 from fabsim.sim.preview import render_mesh_preview, render_preview
 
 

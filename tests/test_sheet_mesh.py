@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from fabsim.sim.errors import InputError
-from fabsim.sim.sheet_mesh import SheetMesh, mesh_quality, mesh_sheet
+from fabsim.sim.thermoforming.sheet_mesh import SheetMesh, mesh_quality, mesh_sheet
 
 
 def _boundary_vertices_from_topology(faces, n):
@@ -109,7 +109,7 @@ def test_bad_input(kwargs):
 def test_circle_retry_keeps_boundary_on_circle(monkeypatch):
     # A far too coarse polygon makes Triangle split boundary chords (points off
     # the circle); mesh_sheet must refine the polygon instead of keeping them.
-    import fabsim.sim.sheet_mesh as sm
+    import fabsim.sim.thermoforming.sheet_mesh as sm
     monkeypatch.setattr(sm, "target_edge_length", lambda a: 6.0 * math.sqrt(a))
     m = sm.mesh_sheet("circle", 40.0, 2.0)
     assert np.allclose(np.hypot(*m.rest_xy[m.boundary].T), 20.0, rtol=0, atol=1e-12)

@@ -23,9 +23,9 @@ import trimesh
 
 import molds
 from sheet_grids import flat_grid
-from fabsim.sim.air_pockets import AirPocketForest, swept_volume
-from fabsim.sim.thermoforming import thermoform, write_thermoform_outputs
-from fabsim.sim.thermoforming_inputs import ThermoformInputs
+from fabsim.sim.thermoforming.air_pockets import AirPocketForest, swept_volume
+from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 AREA = 4.0
 
@@ -116,7 +116,7 @@ def test_open_to_the_bed_is_not_a_pocket():
 def test_depressions_of_the_top_surface():
     """Standing water on the mold seen from above: the dish's spherical cap holds
     pi h^2 (3R - h) / 3; a dome and a cone hold none."""
-    from fabsim.sim.air_pockets import mold_depressions
+    from fabsim.sim.thermoforming.air_pockets import mold_depressions
 
     a, h = 12.0, 8.0
     R = (a * a + h * h) / (2 * h)

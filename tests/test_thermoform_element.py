@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.sheet_forming import SheetMaterial
+from fabsim.sim.thermoforming.sheet_forming import SheetMaterial
 
 # a general (not axis-aligned, not right-angled) rest triangle, mm
 REST = np.array([[0.0, 0.0], [2.0, 0.3], [0.4, 1.7]])

@@ -1,5 +1,5 @@
 """Free inflation (bubble test) of a clamped circular elastic sheet against
-Hencky's membrane solution (fabsim.sim.hencky, no simulation code).
+Hencky's membrane solution (fabsim.sim.thermoforming.hencky, no simulation code).
 
 Regime: q = p a / (E h) <= 1e-3, where the Föppl-Hencky theory (small strain,
 moderate rotation) is accurate, so the remaining difference to the simulation
@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from fabsim.sim.hencky import hencky_apex_deflection
-from fabsim.sim.thermoforming import thermoform
-from fabsim.sim.thermoforming_inputs import ThermoformInputs
+from fabsim.sim.thermoforming.hencky import hencky_apex_deflection
+from fabsim.sim.thermoforming.pipeline import thermoform
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 DIAMETER_MM = 30.0
 PRESSURE_PA = 50.0

@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 
 import molds
-from fabsim.sim.thermoform_pattern import pattern_difference_mm
-from fabsim.sim.thermoforming import thermoform
-from fabsim.sim.thermoforming_inputs import ThermoformInputs
+from fabsim.sim.thermoforming.pattern import pattern_difference_mm
+from fabsim.sim.thermoforming.pipeline import thermoform
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 SOLVER = "ldlt"
 REFINEMENT_AREAS = (4.0, 2.0, 1.0)

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import molds
-from fabsim.sim.thermoforming import thermoform
-from fabsim.sim.thermoforming_inputs import ThermoformInputs
+from fabsim.sim.thermoforming.pipeline import thermoform
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 COARSE = dict(max_area_mm2=16.0, pressure_steps=10, hold_steps=2, dpi=50, preview=False, threads=1)
 

@@ -1,4 +1,4 @@
-"""Entry point of the `fabsim` command (the parser lives in fabsim.sim.cli)."""
-from fabsim.sim.cli import main
+"""Entry point of the `fabsim` command (the parser lives in fabsim.app.cli.main)."""
+from fabsim.app.cli.main import main
 
 __all__ = ["main"]

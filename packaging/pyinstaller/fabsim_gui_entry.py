@@ -1,7 +1,7 @@
 """Entry point of the bundled desktop application (PyInstaller)."""
 import sys
 
-from fabsim.app.main import main
+from fabsim.app.gui.main import main
 
 if __name__ == "__main__":
     sys.exit(main())

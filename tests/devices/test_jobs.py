@@ -8,8 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from fabsim.devices.jobs import (DipJob, DipParams, ThermoformJob, ThermoformParams, dip_depth_profile,
-                                 dip_params_from_report)
+from fabsim.devices.jobs import DipJob, DipParams, ThermoformJob, ThermoformParams, dip_depth_profile, dip_params_from_report
 from fabsim.sim.errors import InputError
 
 FAST = dict(activation_s=20.0, hold_s=5.0, poll_s=0.5)

@@ -16,8 +16,8 @@ def _qt_point(vp, p):
 
 
 def test_vtk_viewport_click_adds_drag_moves_undo(qtbot, window):
-    from fabsim.app.project import Placement
-    from fabsim.app.viewport import Viewport
+    from fabsim.app.workbench.project import Placement
+    from fabsim.app.gui.viewport import Viewport
 
     assert isinstance(window.viewport, Viewport), "the VTK viewport must be used on an X display"
     window.resize(1200, 800)
@@ -50,8 +50,8 @@ def test_vtk_viewport_click_adds_drag_moves_undo(qtbot, window):
     moved = window.project.vents[0].copy()
     assert np.linalg.norm(moved - added) > 3.0
     # on the surface: within 0.5 mm of the mold (what the vents file needs)
-    from fabsim.sim.mold_sdf import mold_bvh
-    from fabsim.sim.vents import surface_points
+    from fabsim.sim.thermoforming.mold_sdf import mold_bvh
+    from fabsim.sim.thermoforming.vents import surface_points
 
     _, _, dist = surface_points(window.project.mold, mold_bvh(v, window.project.mold.faces), moved[None])
     assert dist[0] < 0.5
@@ -68,7 +68,7 @@ def test_vtk_viewport_click_adds_drag_moves_undo(qtbot, window):
 
 def test_vtk_viewport_sheet_colour_map(qtbot, window):
     """The formed sheet's colour maps (stretch/thickness/attached) draw with a scalar bar."""
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     window.show()
     qtbot.waitExposed(window)
@@ -95,7 +95,7 @@ def test_vtk_viewport_sheet_colour_map(qtbot, window):
 
 
 def test_vtk_viewport_direction_arrows_add_and_drag(qtbot, window):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     window.resize(1200, 800)
     window.show()
@@ -164,8 +164,8 @@ def test_vtk_viewport_per_triangle_map_and_scan_residuals(qtbot, window):
 
 def test_vtk_viewport_multi_immersion_regions(qtbot, window):
     """Per-face region colours on the (textured) mold, and back to the texture."""
-    from fabsim.app.project import Placement
-    from fabsim.app.viewport import REGION_COLOURS
+    from fabsim.app.workbench.project import Placement
+    from fabsim.app.gui.viewport import REGION_COLOURS
 
     window.show()
     qtbot.waitExposed(window)

@@ -6,8 +6,8 @@ import numpy as np
 
 
 def test_direction_arrows_point_at_the_model_from_outside_in_their_dip_colour(qtbot, window):
-    from fabsim.app.project import Placement
-    from fabsim.app.viewport import REGION_COLOURS, Viewport
+    from fabsim.app.workbench.project import Placement
+    from fabsim.app.gui.viewport import REGION_COLOURS, Viewport
     from fabsim.resources import model_path
 
     assert isinstance(window.viewport, Viewport), "the VTK viewport must be used on an X display"

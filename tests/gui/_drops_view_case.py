@@ -18,8 +18,8 @@ def main(out: Path, frames: int) -> None:
     from vtkmodules.vtkInteractionStyle import vtkInteractorStyleTrackballCamera
 
     from fabsim import _core
-    from fabsim.sim.droplets import DropletInputs
-    from fabsim.sim.droplets_view import DropsView, _vtk
+    from fabsim.sim.droplets.simulation import DropletInputs
+    from fabsim.sim.droplets.view import DropsView, _vtk
 
     rc = _vtk()   # loads the OpenGL2 factory: a window made before it is an abstract one
 

@@ -22,7 +22,7 @@ os.environ["FABSIM_GUI_NO_CONFIRM"] = "1"
 @pytest.fixture(scope="session")
 def xvfb_display():
     """An X display for VTK in Qt: $DISPLAY if set, else a private Xvfb."""
-    from fabsim.app.xvfb import start_xvfb, stop_xvfb, xvfb_available
+    from fabsim.app.gui.xvfb import start_xvfb, stop_xvfb, xvfb_available
 
     if os.environ.get("DISPLAY"):
         yield os.environ["DISPLAY"]
@@ -44,7 +44,7 @@ def state_dir(tmp_path, monkeypatch):
 
 @pytest.fixture
 def window(qtbot, state_dir):
-    from fabsim.app.window import MainWindow
+    from fabsim.app.gui.window import MainWindow
 
     w = MainWindow(restore_layout=False)
     qtbot.addWidget(w)

@@ -31,14 +31,14 @@ def _env(display, state):
 def test_screenshot_shows_the_model_where_the_camera_puts_it(xvfb_display, tmp_path):
     from PIL import Image
 
-    from fabsim.app.project import Placement, Project
+    from fabsim.app.workbench.project import Placement, Project
 
     p = Project()
     p.load_model(earth_dome(), None, Placement(scale=30.0))
     proj = p.save(tmp_path / "dome.fabsim")
     png = tmp_path / "shot.png"
     env = _env(xvfb_display, tmp_path / "state")
-    from fabsim.app.xvfb import xvfb_available
+    from fabsim.app.gui.xvfb import xvfb_available
 
     if xvfb_available():
         env.pop("DISPLAY")  # the headless path: `fabsim gui --screenshot` starts (and stops) its own Xvfb

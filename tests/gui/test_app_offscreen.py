@@ -17,7 +17,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def _load_dome(window, scale=30.0):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     assert window.import_model(earth_dome(), None, Placement(scale=scale)), window.messages
     return window.project.mold
@@ -39,7 +39,7 @@ def _run_to_end(qtbot, window, start, timeout_ms=60000):
 
 
 def test_gui_subcommand_registered():
-    from fabsim.sim.cli import build_parser
+    from fabsim.app.cli.main import build_parser
 
     a = build_parser().parse_args(["gui", "--screenshot", "x.png", "--project", "p.fabsim"])
     assert a.screenshot == "x.png" and a.project == "p.fabsim" and callable(a.func)
@@ -110,7 +110,7 @@ def test_bad_input_shows_message_and_leaves_project(window, tmp_path):
     assert "cannot read the project" in window.messages[-1][1]
     assert window.project.state() == before
     # a placement the loader rejects (too large for the work area): message, nothing changed
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     assert not window.change_placement(Placement(scale=300.0))
     assert window.project.state() == before and window.import_panel.scale.value() == 30.0
@@ -227,7 +227,7 @@ def test_vent_move_undo_redo_delete(window):
 
 
 def test_placement_change_carries_vents_and_undoes(window):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     mold = _load_dome(window)
     top = mold.vertices[np.argmax(mold.vertices[:, 2])].copy()
@@ -283,7 +283,7 @@ def test_save_and_reopen_nothing_lost(qtbot, window, tmp_path):
     assert m["format"] == "fabsim-project" and m["thermoform"]["friction"] == 0.5 and len(m["vents"]) == 1
     assert not list(tmp_path.glob(".*.tmp"))  # no temp file left by the atomic write
 
-    from fabsim.app.window import MainWindow
+    from fabsim.app.gui.window import MainWindow
 
     w2 = MainWindow(restore_layout=False)
     qtbot.addWidget(w2)
@@ -314,7 +314,7 @@ def test_save_is_atomic_on_a_crash(window, tmp_path, monkeypatch):
 
 
 def test_autosave_and_recovery(qtbot, window):
-    from fabsim.app import window as wmod
+    from fabsim.app.gui import window as wmod
 
     _load_dome(window)
     window.add_vent(window.project.mold.vertices[5])
@@ -350,7 +350,7 @@ def test_directions_add_drag_delete_undo(window):
 
 
 def test_theme_and_layout_remembered(qtbot, window):
-    from fabsim.app.window import MainWindow, settings
+    from fabsim.app.gui.window import MainWindow, settings
 
     window.set_theme(False)
     window.docks["pattern"].hide()

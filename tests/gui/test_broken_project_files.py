@@ -32,7 +32,7 @@ CASES = [  # (name, change to the manifest, files left out, words in the message
 
 @pytest.mark.parametrize("name,change,leave_out,words", CASES, ids=[c[0] for c in CASES])
 def test_a_broken_manifest_says_what_and_keeps_the_project(window, tmp_path, name, change, leave_out, words):
-    from fabsim.app.project import Placement, Project
+    from fabsim.app.workbench.project import Placement, Project
 
     p = Project()
     p.load_model(earth_dome(), None, Placement(scale=30.0))

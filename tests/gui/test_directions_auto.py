@@ -13,7 +13,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def test_choose_directions_automatically_colours_the_regions(qtbot, window):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
     from fabsim.resources import model_path
 
     assert window.import_model(str(model_path("spot", "spot_triangulated.obj")), None, Placement(scale=60.0))

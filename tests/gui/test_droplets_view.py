@@ -1,4 +1,4 @@
-"""`fabsim droplets SCENE --view` (sim/droplets_view.py): the live VTK view, on Xvfb, in child
+"""`fabsim droplets SCENE --view` (sim/droplets/view.py): the live VTK view, on Xvfb, in child
 processes (a VTK X window in this pytest process would take it down with the display).
 A scripted mouse drag moves the wiper across rain-on-glass (synthesised VTK mouse events,
 picked on the plate); the rendered image shows the drops and the wiper where they are;

@@ -1,4 +1,4 @@
-"""The GUI's live Drops view (app/drops_live.py): play / pause / reset and the scene choice
+"""The GUI's live Drops view (app/gui/drops_live.py): play / pause / reset and the scene choice
 with the simulation stepping off the UI thread (offscreen, in this process; the view then
 draws into a renderer with no window), the panel's hook-up, and, in a child process on
 Xvfb, the rendered view with the mouse wiper dragged across rain-on-glass and the UI
@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 @pytest.fixture
 def live(qtbot):
     from fabsim import _core
-    from fabsim.app.drops_live import DropsLive
+    from fabsim.app.gui.drops_live import DropsLive
 
     _core.set_num_threads(1)
     w = DropsLive(scene="sessile")
@@ -67,7 +67,7 @@ def test_play_pause_reset_and_scene_choice_step_off_the_ui_thread(qtbot, live):
 
 
 def test_drops_panel_opens_the_live_view_and_the_window_stops_it(qtbot, window):
-    from fabsim.app.drops_live import DropsLive
+    from fabsim.app.gui.drops_live import DropsLive
 
     panel = window.drops_panel
     live = panel.open_live("sessile")

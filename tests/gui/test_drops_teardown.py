@@ -3,7 +3,7 @@ module is torn down, every instance of a bound class (DropMesh, DropSolids, ...)
 ("nanobind: leaked N instances ... of type fabsim._core.DropSolids"). A run that ends with such
 a report kept a simulation past its end. Each case runs in a child process and reads its
 stderr: the plain `fabsim droplets rain-on-glass` run, the VTK view (`--view --frames N`, on
-Xvfb) and the application's live Drops view (app/drops_live.py: played, reset, the wiper
+Xvfb) and the application's live Drops view (app/gui/drops_live.py: played, reset, the wiper
 dragged, the window closed; on Xvfb and offscreen). A control first shows that a core object
 kept alive to the end is reported on this build (the check is not blind)."""
 from __future__ import annotations

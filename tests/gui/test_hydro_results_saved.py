@@ -23,8 +23,8 @@ def _wait(qtbot, window, timeout=300000):
 
 
 def test_single_dip_and_multi_immersion_come_back_with_the_project(qtbot, window, tmp_path):
-    from fabsim.app.project import FACE_REGION_FILE, Placement
-    from fabsim.app.window import MainWindow
+    from fabsim.app.workbench.project import FACE_REGION_FILE, Placement
+    from fabsim.app.gui.window import MainWindow
     from fabsim.resources import model_path
 
     assert window.import_model(str(model_path("earth", "earth_sphere.obj")), None, Placement(scale=30.0))
@@ -87,8 +87,8 @@ def test_single_dip_and_multi_immersion_come_back_with_the_project(qtbot, window
 
 def test_the_automatic_choice_comes_back_with_the_project(qtbot, window, tmp_path):
     """"Choose automatically" coloured the faces and wrote a summary that a saved project lost."""
-    from fabsim.app.project import FACE_REGION_FILE, Placement
-    from fabsim.app.window import MainWindow
+    from fabsim.app.workbench.project import FACE_REGION_FILE, Placement
+    from fabsim.app.gui.window import MainWindow
     from fabsim.resources import model_path
 
     assert window.import_model(str(model_path("earth", "earth_sphere.obj")), None, Placement(scale=30.0))

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def test_multi_immersion_regions_and_pattern_thumbnails(qtbot, window):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
     from fabsim.resources import model_path
 
     assert not window.run_multi_immersion() and "Load a model" in window.messages.pop()[1]

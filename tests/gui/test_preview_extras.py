@@ -20,7 +20,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def test_air_pocket_map_and_step_scrubber(qtbot, window, tmp_path):
-    from fabsim.app.scrubber import StepScrubber
+    from fabsim.app.workbench.scrubber import StepScrubber
     from fabsim.sim.ply_io import read_ply_fields
 
     dish = molds.dish(tmp_path / "dish.stl")
@@ -64,7 +64,7 @@ def test_air_pocket_map_and_step_scrubber(qtbot, window, tmp_path):
     # saved and reopened: the scrubber and the map come back
     path = tmp_path / "dish.fabsim"
     assert window.save_as(path)
-    from fabsim.app.window import MainWindow
+    from fabsim.app.gui.window import MainWindow
 
     w2 = MainWindow(restore_layout=False)
     qtbot.addWidget(w2)

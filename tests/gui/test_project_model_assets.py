@@ -13,7 +13,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from fabsim.app.project import Project, model_assets
+from fabsim.app.workbench.project import Project, model_assets
 
 _V = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
 _F = [(0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),

@@ -17,8 +17,8 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def test_reopened_project_knows_the_vents_file_of_its_last_run(qtbot, window, tmp_path):
-    from fabsim.app.project import Placement
-    from fabsim.app.window import MainWindow
+    from fabsim.app.workbench.project import Placement
+    from fabsim.app.gui.window import MainWindow
 
     assert window.import_model(earth_dome(), None, Placement(scale=30.0))
     for k, v in COARSE.items():

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def _formed_dome(qtbot, window):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     assert window.import_model(earth_dome(), None, Placement(scale=30.0)), window.messages
     for k, v in COARSE.items():
@@ -47,7 +47,7 @@ def test_scrubbed_steps_keep_the_chosen_colour_map(qtbot, window):
 
 
 def test_colour_range_of_a_nearly_constant_field():
-    from fabsim.app.viewport import colour_range
+    from fabsim.app.gui.viewport import colour_range
 
     rng = np.random.default_rng(0)
     flat = 1.0 + 1e-6 * rng.standard_normal(1000)   # the flat sheet before contact
@@ -58,7 +58,7 @@ def test_colour_range_of_a_nearly_constant_field():
 
 
 def test_a_model_in_other_units_is_pointed_out(window):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     assert window.import_model(earth_dome(), None, Placement())   # 2 units across, read as mm
     text = window.import_panel.findings.toPlainText()
@@ -134,7 +134,7 @@ def test_print_preview_paints_the_page_at_100_percent_and_small_paper_is_named(q
     from PySide6.QtGui import QPageSize
     from PySide6.QtPrintSupport import QPrinter
 
-    from fabsim.app.printing import page_too_small, paint_on_printer
+    from fabsim.app.gui.printing import page_too_small, paint_on_printer
 
     assert window.print_preview() is None and "no pattern" in window.messages.pop()[1]
     _formed_dome(qtbot, window)
@@ -157,7 +157,7 @@ def test_print_preview_paints_the_page_at_100_percent_and_small_paper_is_named(q
 
 
 def test_a_recent_project_that_is_gone_leaves_the_list(window, tmp_path):
-    from fabsim.app.project import Placement
+    from fabsim.app.workbench.project import Placement
 
     assert window.import_model(earth_dome(), None, Placement(scale=30.0))
     keep, gone = tmp_path / "keep.fabsim", tmp_path / "gone.fabsim"

@@ -8,8 +8,8 @@ import pytest
 import trimesh
 
 from fabsim.resources import model_path
-from fabsim.sim.hydro_pixel_map import LANDED
-from fabsim.sim.hydrographics import HydrographInputs, hydrograph
+from fabsim.sim.hydrographics.pixel_map import LANDED
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
 
 COARSE = dict(dpi=10, depth_step_mm=2.0, contour_edge_mm=2.0, preview=False)
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from fabsim.sim.dip_stretch import TEAR_STRETCH
+from fabsim.sim.hydrographics.dip_stretch import TEAR_STRETCH
 from fabsim.sim.errors import InputError
-from fabsim.sim.multi_immersion import MultiImmersionInputs, multi_immersion
+from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs, multi_immersion
 
 FULL = {"dpi": 30, "depth_step_mm": 1.0, "contour_edge_mm": 1.5, "track_spacing_mm": 1.0}
 

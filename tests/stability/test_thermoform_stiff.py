@@ -17,8 +17,8 @@ import pytest
 
 import molds
 from fabsim.sim.errors import SolverError
-from fabsim.sim.thermoforming import thermoform, write_thermoform_outputs
-from fabsim.sim.thermoforming_inputs import ThermoformInputs
+from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 MAX_AREA = 8.0
 OUTCOMES: dict[str, dict] = {}

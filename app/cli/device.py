@@ -1,0 +1,299 @@
+"""`fabsim device ...`: drive the dipping stage, the bath and the vacuum former
+(devices/), or their emulators with --emulate, and calibrate the object's pose
+from a depth scan. Kept out of cli.py; cli.py only calls add_device_command(sub).
+
+Exit codes: 0 done, 2 bad input (one line, nothing written), 3 device fault
+(the job stopped the machine; the job log says what happened), 130 stopped
+(Ctrl-C: the job stops the machine first).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+from fabsim.devices import calibration as cal
+from fabsim.devices.bath import BathController
+from fabsim.devices.bath_emulator import BathEmulator
+from fabsim.devices.common import SimClock
+from fabsim.devices.grbl import GrblStage
+from fabsim.devices.grbl_emulator import GrblEmulator
+from fabsim.devices.jobs import dip_params_from_report, DipJob, DipParams, ThermoformJob, ThermoformParams
+from fabsim.sim.errors import InputError
+
+EXIT_DEVICE_FAULT = 3
+
+
+def _xyz(text: str):
+    if text.lower() == "none":
+        return None
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise InputError(None, f"--viewpoint must be X,Y,Z (mm, scan frame) or none (got '{text}')")
+    return v
+
+
+def add_device_command(sub) -> None:
+    d = sub.add_parser("device", help="dipping stage, bath and vacuum former over serial (or emulated); "
+                       "scan calibration of the object's pose")
+    ds = d.add_subparsers(dest="device_command", required=True)
+
+    def conn(p, bath_name="--bath-port"):
+        g = p.add_argument_group("connection")
+        g.add_argument("--port", help="the stage's GRBL serial port (e.g. /dev/ttyUSB0)")
+        g.add_argument(bath_name, dest="bath_port", help="the bath/former controller's serial port")
+        g.add_argument("--baud", type=int, default=115200, help="baud rate (115200)")
+        g.add_argument("--timeout", type=float, default=2.0, help="seconds a device may take to answer (2)")
+        g.add_argument("--emulate", action="store_true", help="run against the built-in emulators (pseudo-terminals)")
+        g.add_argument("--time-scale", type=float, default=None,
+                       help="emulated time runs this many times faster (default 20 with --emulate, else 1)")
+        g.add_argument("--log", help="job log, JSON lines (default out/device/<job>-<time>.jsonl)")
+        g.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    s = ds.add_parser("status", help="connect, print the banner, settings and state")
+    conn(s)
+    s.set_defaults(func=cmd_status)
+
+    p = ds.add_parser("dip", help="the hydrographic dip (thesis §3.4): home, start height, bath check, activation "
+                      "wait, dip at the simulated speed to the simulated depth, hold, raise")
+    conn(p)
+    g = p.add_argument_group("dip")
+    g.add_argument("--from-report", help="take speed, depth and start gap from `fabsim hydrograph`'s report.json")
+    g.add_argument("--speed", type=float, default=None, help="dip speed v_d, mm/s (5; §3.4)")
+    g.add_argument("--depth", type=float, default=None, help="immersion depth from first contact, mm (the "
+                   "simulation's dip.depth_mm)")
+    g.add_argument("--start-z", type=float, default=None, help="stage Z (machine mm, negative down) with the object "
+                   "at its calibrated pose (-100)")
+    g.add_argument("--gap", type=float, default=None, help="object's lowest point above the water at --start-z, mm "
+                   "(the simulation's pose.start_gap_mm; 5)")
+    g.add_argument("--overtravel", type=float, default=None, help="go this much deeper at the same speed, mm (2)")
+    g.add_argument("--activation", type=float, default=None, help="wait after spraying the activator, s (20)")
+    g.add_argument("--hold", type=float, default=None, help="stay down, s (5)")
+    g.add_argument("--bath-temp", type=float, default=None, help="bath temperature, °C (30)")
+    g.add_argument("--bath-tolerance", type=float, default=None, help="allowed deviation, °C (2)")
+    g.add_argument("--no-home", action="store_true", help="skip homing ($H)")
+    p.set_defaults(func=cmd_dip)
+
+    t = ds.add_parser("thermoform", help="vacuum forming (thesis §4.5.3): heat for the set time, lower, vacuum on, "
+                      "cool, vacuum off")
+    conn(t, "--former-port")
+    g = t.add_argument_group("forming")
+    g.add_argument("--heat-time", type=float, default=300.0, help="heating time, s (300; §4.5.3)")
+    g.add_argument("--heater-temp", type=float, default=150.0, help="heater set-point, °C (150)")
+    g.add_argument("--min-temp", type=float, default=0.0, help="the reading must reach this before lowering, °C (0: off)")
+    g.add_argument("--cool-time", type=float, default=60.0, help="vacuum on while cooling, s (60)")
+    g.add_argument("--up-z", type=float, default=-10.0, help="clamp Z while heating, mm (-10)")
+    g.add_argument("--work-z", type=float, default=-120.0, help="clamp Z on the mold, mm (-120)")
+    g.add_argument("--lower-feed", type=float, default=600.0, help="clamp feed, mm/min (600)")
+    g.add_argument("--no-stage", action="store_true", help="the clamp is lowered by hand (the thesis' handle)")
+    g.add_argument("--no-home", action="store_true", help="skip homing ($H)")
+    t.set_defaults(func=cmd_thermoform)
+
+    c = ds.add_parser("calibrate", help="the object's pose in the film frame from a depth scan (PLY, PCD, XYZ) "
+                      "of the object and the frame's pyramid markers -> pose.json for hydrograph --pose-file")
+    c.add_argument("scan", help="point cloud: PLY, PCD (ASCII) or XYZ")
+    c.add_argument("--model", required=True, help="the object's model (the one given to fabsim hydrograph)")
+    c.add_argument("--units", default="mm", choices=["mm", "cm", "m", "in"], help="units of the model file")
+    c.add_argument("--scale", type=float, default=1.0, help="extra uniform scale of the model (as for hydrograph)")
+    c.add_argument("--scan-units", default="mm", choices=["mm", "cm", "m", "in"], help="units of the scan (mm)")
+    c.add_argument("--markers", help="markers JSON (the frame's pyramids in the film frame; default: the built-in "
+                   "layout, see devices/PROTOCOL.md)")
+    c.add_argument("--viewpoint", default="0,0,0", help="camera position in the scan's frame, or none (0,0,0)")
+    c.add_argument("--voxel", type=float, default=1.5, help="scan voxel filter, mm (1.5)")
+    c.add_argument("--out", default=None, help="output folder (default out/calibration)")
+    c.add_argument("--quiet", action="store_true")
+    c.set_defaults(func=cmd_calibrate)
+
+    e = ds.add_parser("emulate", help="run the stage and bath emulators and print their ports (Ctrl-C ends)")
+    e.add_argument("--time-scale", type=float, default=1.0)
+    e.add_argument("--seconds", type=float, default=None, help="stop after this many wall seconds")
+    e.set_defaults(func=cmd_emulate)
+
+
+class _Session:
+    """Opens the devices (or emulators) and closes everything at the end."""
+
+    def __init__(self, args, stage=True, bath=True, bath_role="BATH", bath_temp=30.0):
+        scale = args.time_scale if args.time_scale is not None else (20.0 if args.emulate else 1.0)
+        if not (scale > 0 and math.isfinite(scale)):
+            raise InputError(None, f"--time-scale must be > 0 (got {scale})")
+        if not (args.timeout > 0 and math.isfinite(args.timeout)):
+            raise InputError(None, f"--timeout must be a positive number of seconds (got {args.timeout})")
+        if args.baud < 1:
+            raise InputError(None, f"--baud must be a positive baud rate (got {args.baud})")
+        if not args.emulate and stage and not args.port:
+            raise InputError(None, "give --port (the stage's serial port) or --emulate")
+        self.clock = SimClock(scale)
+        self.args = args
+        self.want_stage, self.want_bath = stage, bath
+        self.bath_role, self.bath_temp = bath_role, bath_temp
+        self.emus = []
+        self.stage = self.bath = None
+
+    def __enter__(self):
+        a = self.args
+        try:
+            sport, bport = a.port, a.bath_port
+            if a.emulate:
+                if self.want_stage:
+                    g = GrblEmulator(clock=self.clock).start()
+                    self.emus.append(g)
+                    sport = g.port
+                if self.want_bath:
+                    b = BathEmulator(clock=self.clock, role=self.bath_role, t_initial=self.bath_temp,
+                                     set_point=self.bath_temp).start()
+                    self.emus.append(b)
+                    bport = b.port
+            if self.want_stage:
+                self.stage = GrblStage(sport, baudrate=a.baud, timeout_s=a.timeout, clock=self.clock)
+                self.stage.connect(banner_wait_s=0.05 if a.emulate else 2.0)
+            if self.want_bath and bport:
+                self.bath = BathController(bport, baudrate=a.baud, timeout_s=a.timeout, clock=self.clock)
+                self.bath.connect()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(self, *exc):
+        for d in (self.stage, self.bath):
+            if d is not None:
+                d.close()
+        for e in self.emus:
+            e.stop()
+
+
+def _log_path(args, job: str) -> Path:
+    if args.log:
+        return Path(args.log)
+    return Path("out/device") / f"{job}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+
+
+def _run_job(job, args) -> int:
+    """Run in a worker thread so Ctrl-C becomes a stop request (the job stops the machine)."""
+    out = {}
+    done = threading.Event()
+
+    def work():
+        try:
+            out["result"] = job.run()
+        except BaseException as exc:  # InputError from preflight, or a bug
+            out["error"] = exc
+        finally:
+            done.set()
+
+    # (an Event, not Thread.join: a join interrupted by Ctrl-C can leave the
+    # thread looking finished in CPython 3.11)
+    th = threading.Thread(target=work, name="device-job")
+    th.start()
+    interrupted = False
+    while True:
+        try:
+            if done.wait(0.1):
+                break
+        except KeyboardInterrupt:
+            interrupted = True
+            job.stop.set()
+    th.join()
+    if "error" in out:
+        raise out["error"]
+    r = out["result"]
+    if not args.quiet:
+        sys.stderr.write(f"fabsim: {r.job}: {r.status}: {r.message}; log {r.log_path}\n")
+        for a in r.safe_stop:
+            sys.stderr.write(f"fabsim:   safe stop: {a}\n")
+    if interrupted or r.status == "stopped":
+        return 130
+    return 0 if r.ok else EXIT_DEVICE_FAULT
+
+
+def cmd_status(args) -> int:
+    with _Session(args, bath=bool(args.bath_port) or args.emulate) as s:
+        st = s.stage.query_status()
+        info = {"grbl": s.stage.version, "state": st.state, "z_mm": st.z, "alarm": s.stage.alarm,
+                "settings": {str(k): v for k, v in sorted(s.stage.settings.items())},
+                "messages": s.stage.messages}
+        if s.bath is not None:
+            info["bath"] = {"id": s.bath.ident, "role": s.bath.role, **s.bath.status()}
+        print(json.dumps(info, indent=2))
+    return 0
+
+
+def cmd_dip(args) -> int:
+    over = dict(speed_mm_s=args.speed, depth_mm=args.depth, start_z_mm=args.start_z, start_gap_mm=args.gap,
+                overtravel_mm=args.overtravel, activation_s=args.activation, hold_s=args.hold,
+                bath_temp_c=args.bath_temp, bath_tol_c=args.bath_tolerance)
+    if args.from_report:
+        params = dip_params_from_report(args.from_report, **over)
+    else:
+        if args.depth is None:
+            raise InputError(None, "give --depth (mm, from first contact; the simulation's dip.depth_mm) or "
+                             "--from-report report.json")
+        params = DipParams(**{k: v for k, v in over.items() if v is not None})
+    params.home = not args.no_home
+    params.validate()
+    with _Session(args, bath_temp=params.bath_temp_c) as s:
+        if s.bath is None and not args.quiet:
+            sys.stderr.write("fabsim: warning: no --bath-port: the bath temperature is not checked\n")
+        job = DipJob(params, _log_path(args, "dip"), s.clock, s.stage, s.bath)
+        return _run_job(job, args)
+
+
+def cmd_thermoform(args) -> int:
+    params = ThermoformParams(heat_s=args.heat_time, heater_c=args.heater_temp, min_sheet_c=args.min_temp,
+                              cool_s=args.cool_time, up_z_mm=args.up_z, work_z_mm=args.work_z,
+                              lower_feed_mm_min=args.lower_feed, home=not args.no_home)
+    params.validate()
+    if not args.emulate and not args.bath_port:
+        raise InputError(None, "give --former-port (the former's controller) or --emulate")
+    with _Session(args, stage=not args.no_stage, bath_role="FORMER", bath_temp=20.0) as s:
+        job = ThermoformJob(params, _log_path(args, "thermoform"), s.clock, s.bath, s.stage)
+        return _run_job(job, args)
+
+
+def cmd_calibrate(args) -> int:
+    if not (args.scale > 0 and math.isfinite(args.scale)):
+        raise InputError(None, f"--scale must be > 0 (got {args.scale})")
+    if not (args.voxel > 0 and math.isfinite(args.voxel)):
+        raise InputError(None, f"--voxel must be > 0 (got {args.voxel})")
+    view = _xyz(args.viewpoint)
+    pyr = cal.load_markers(args.markers)
+    pts = cal.load_scan(args.scan, units=args.scan_units)
+    model = cal.load_model(args.model, units=args.units, scale=args.scale)
+    res = cal.calibrate(pts, model, pyr, voxel_mm=args.voxel, scan_name=args.scan, viewpoint=view)
+    res["model_file"] = str(args.model)
+    res["model_units"], res["model_scale"] = args.units, args.scale
+    out = Path(args.out or "out/calibration")
+    path = cal.write_calibration(res, out)
+    if not args.quiet:
+        r, u = res["residual"], res["uncertainty"]
+        sys.stderr.write(f"fabsim: calibration: object RMS {r['object_rms_mm']:.2f} mm "
+                         f"({100 * r['object_inlier_fraction']:.0f} % inliers), markers RMS "
+                         f"{r['markers_rms_mm']:.2f} mm; centre ± {u['centre_std_norm_mm']:.2f} mm, rotation ± "
+                         f"{u['rotation_std_deg']:.2f}°; {path}\n")
+        for w in res["warnings"]:
+            sys.stderr.write(f"fabsim: warning: {w}\n")
+    return 0
+
+
+def cmd_emulate(args) -> int:
+    clock = SimClock(args.time_scale)
+    g = GrblEmulator(clock=clock).start()
+    b = BathEmulator(clock=clock, t_initial=30.0).start()
+    f = BathEmulator(clock=clock, role="FORMER").start()
+    print(json.dumps({"stage": g.port, "bath": b.port, "former": f.port}), flush=True)
+    try:
+        end = None if args.seconds is None else time.perf_counter() + args.seconds
+        while end is None or time.perf_counter() < end:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for e in (g, b, f):
+            e.stop()
+    return 0

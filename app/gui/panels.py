@@ -1,0 +1,881 @@
+"""Dockable panels. Each is thin: it shows the project and calls the window's
+actions (which make undoable edits or start workers). No physics here."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QImage, QPixmap
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGroupBox,
+                               QHBoxLayout, QLabel, QLineEdit, QListWidget, QPlainTextEdit, QPushButton,
+                               QSpinBox, QVBoxLayout, QWidget)
+
+from fabsim.app.workbench.project import Placement
+from fabsim.app.gui.viewport import REGION_COLOURS
+from fabsim.app.gui.drops_live import DropsLive
+from fabsim.app.workbench.artist import delta_e_rgb
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
+
+MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
+IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp);;All files (*)"
+
+
+def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
+    s = QDoubleSpinBox()
+    s.setRange(lo, hi)
+    s.setDecimals(decimals)
+    s.setSingleStep(step)
+    s.setValue(val)
+    if suffix:
+        s.setSuffix(suffix)
+    return s
+
+
+def path_row(edit: QLineEdit, browse) -> QHBoxLayout:
+    """A path field with its "…" button (browse: called on click), for a form row."""
+    b = QPushButton("…")
+    b.clicked.connect(browse)
+    row = QHBoxLayout()
+    row.addWidget(edit)
+    row.addWidget(b)
+    return row
+
+
+def size_text(v, unit: str = "") -> str:
+    """[w, h] (or one number) as '210.0 × 297.2' + unit for summaries (pixels as integers)."""
+    if v is None:
+        return "?"
+    px = unit.strip() == "px"
+    if isinstance(v, (list, tuple)):
+        return " × ".join(f"{float(x):.0f}" if px else f"{float(x):.1f}" for x in v) + unit
+    return (f"{float(v):.0f}" if px else f"{float(v):.1f}") + unit
+
+
+SMALL_MODEL_MM = 10.0   # a placed model smaller than this across was most likely given in other units
+
+
+def mold_findings(mold, work_area_mm: float = 110.0) -> str:
+    """The mesh check's findings as text (what load_mold did and noticed)."""
+    if mold is None:
+        return "no model loaded"
+    ext = mold.vertices.max(0) - mold.vertices.min(0)
+    lines = []
+    if float(ext.max()) < SMALL_MODEL_MM:
+        lines.append(f"⚠ only {float(ext.max()):.2g} mm across in a {work_area_mm:.0f} mm work area: are its units "
+                     f"right? (set Units or Scale, then Apply placement)")
+    lines += [f"source: {Path(mold.source).name}",
+             f"{len(mold.vertices)} vertices, {len(mold.faces)} faces",
+             f"extent: {ext[0]:.1f} × {ext[1]:.1f} × {ext[2]:.1f} mm (placed on the bed, centred)",
+             f"colour: {mold.colour_source}",
+             f"genus: {mold.genus}" + ("  ⚠ the thesis' method assumes genus 0" if mold.genus else ""),
+             f"open base loops capped: {mold.open_base_loops}"]
+    if mold.degenerate_faces_removed:
+        lines.append(f"degenerate faces removed: {mold.degenerate_faces_removed}")
+    lines += [f"note: {n}" for n in mold.notes]
+    return "\n".join(lines)
+
+
+class ImportPanel(QWidget):
+    """Model import: mesh, texture, units/scale, placement, mesh-check findings."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.model_edit = QLineEdit()
+        form.addRow("Model", path_row(self.model_edit, self._browse_model))
+        self.texture_edit = QLineEdit()
+        self.texture_edit.setPlaceholderText("(the model's own texture)")
+        form.addRow("Texture", path_row(self.texture_edit, self._browse_texture))
+        self.units = QComboBox()
+        self.units.addItems(["mm", "cm", "m", "in"])
+        form.addRow("Units", self.units)
+        self.scale = _spin(1e-4, 1e5, 1.0, 0.1, 4)
+        form.addRow("Scale", self.scale)
+        self.rot = [_spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
+        row = QHBoxLayout()
+        for s in self.rot:
+            row.addWidget(s)
+        form.addRow("Rotate X,Y,Z", row)
+        self.off = [_spin(-200, 200, 0, 1, 1, " mm") for _ in range(2)]
+        row = QHBoxLayout()
+        for s in self.off:
+            row.addWidget(s)
+        form.addRow("Offset X,Y", row)
+        lay.addLayout(form)
+        row = QHBoxLayout()
+        self.load_button = QPushButton("Load model")
+        self.load_button.clicked.connect(self.load_clicked)
+        self.place_button = QPushButton("Apply placement")
+        self.place_button.clicked.connect(self.apply_placement)
+        row.addWidget(self.load_button)
+        row.addWidget(self.place_button)
+        lay.addLayout(row)
+        lay.addWidget(QLabel("Mesh check"))
+        self.findings = QPlainTextEdit()
+        self.findings.setReadOnly(True)
+        lay.addWidget(self.findings, 1)
+        window.project.model_changed.connect(self.refresh)
+        self.refresh()
+
+    def placement(self) -> Placement:
+        return Placement(self.units.currentText(), self.scale.value(), tuple(s.value() for s in self.rot),
+                         tuple(s.value() for s in self.off))
+
+    def refresh(self):
+        p = self.w.project
+        self.model_edit.setText(p.model_path or "")
+        self.texture_edit.setText(p.texture_path or "")
+        pl = p.placement
+        self.units.setCurrentText(pl.units)
+        self.scale.setValue(pl.scale)
+        for s, v in zip(self.rot, pl.rotate_deg):
+            s.setValue(v)
+        for s, v in zip(self.off, pl.offset_mm):
+            s.setValue(v)
+        self.findings.setPlainText(mold_findings(p.mold, float(p.setting("work_area_mm"))))
+
+    def _browse_model(self):
+        f, _ = QFileDialog.getOpenFileName(self, "Import model", "", MESH_FILTER)
+        if f:
+            self.model_edit.setText(f)
+            self.load_clicked()
+
+    def _browse_texture(self):
+        f, _ = QFileDialog.getOpenFileName(self, "Texture", "", IMAGE_FILTER)
+        if f:
+            self.texture_edit.setText(f)
+
+    def load_clicked(self):
+        tex = self.texture_edit.text().strip() or None
+        self.w.import_model(self.model_edit.text().strip(), tex, self.placement())
+
+    def apply_placement(self):
+        self.w.change_placement(self.placement())
+
+
+SETTINGS = [  # (ThermoformInputs field, label, lo, hi, step, decimals, int?)
+    ("max_area_mm2", "Max triangle area (mm²)", 0.1, 100, 1, 2, False),
+    ("thickness_mm", "Sheet thickness h0 (mm)", 0.05, 10, 0.1, 2, False),
+    ("youngs_modulus_mpa", "Young's modulus (MPa)", 0.01, 1000, 0.1, 3, False),
+    ("yield_stress_pa", "Yield stress σ0 (Pa)", 1, 1e6, 10, 1, False),
+    ("hardening_pa", "Hardening K (Pa)", 0, 1e7, 100, 1, False),
+    ("friction", "Friction μ", 0, 5, 0.1, 2, False),
+    ("pressure_steps", "Pressure steps", 1, 1000, 1, 0, True),
+    ("hold_steps", "Hold steps", 0, 1000, 1, 0, True),
+    ("sdf_voxel_mm", "SDF voxel (mm)", 0.25, 10, 0.25, 2, False),
+    ("dpi", "Print DPI", 10, 2400, 25, 0, True),
+]
+
+
+class ThermoformPanel(QWidget):
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.edits = {}
+        for name, label, lo, hi, step, dec, is_int in SETTINGS:
+            if is_int:
+                s = QSpinBox()
+                s.setRange(int(lo), int(hi))
+                s.setSingleStep(int(step))
+            else:
+                s = _spin(lo, hi, 0.0, step, dec)
+            s.setKeyboardTracking(False)
+            s.valueChanged.connect(lambda v, n=name, i=is_int: self._changed(n, int(v) if i else float(v)))
+            form.addRow(label, s)
+            self.edits[name] = s
+        self.preview_box = QCheckBox("Render preview.png")
+        self.preview_box.toggled.connect(lambda on: self._changed("preview", bool(on)))
+        form.addRow(self.preview_box)
+        lay.addLayout(form)
+        row = QHBoxLayout()
+        self.run_button = QPushButton("Run thermoforming (F5)")
+        self.run_button.clicked.connect(lambda: self.w.run_thermoforming())
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.clicked.connect(self.w.cancel_job)
+        self.cancel_button.setEnabled(False)
+        row.addWidget(self.run_button)
+        row.addWidget(self.cancel_button)
+        lay.addLayout(row)
+        g = QGroupBox("Colour map on the formed sheet")
+        gl = QHBoxLayout(g)
+        self.field = QComboBox()
+        self.field.addItem("Area stretch", "area_stretch")
+        self.field.addItem("Thickness", "thickness_mm")
+        self.field.addItem("Attached", "attached")
+        self.field.addItem("Air pockets", "air_pocket")
+        self.field.addItem("Trapped air", "trapped_air")
+        self.field.currentIndexChanged.connect(lambda i: self.w.viewport.set_field(self.field.itemData(i)))
+        self.show_sheet = QCheckBox("show sheet")
+        self.show_sheet.setChecked(True)
+        self.show_sheet.toggled.connect(lambda on: self.w.viewport.set_sheet_visible(on))
+        gl.addWidget(self.field)
+        gl.addWidget(self.show_sheet)
+        lay.addWidget(g)
+        self.summary = QLabel("")
+        self.summary.setWordWrap(True)
+        self.summary.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        lay.addWidget(self.summary)
+        lay.addStretch(1)
+        self._syncing = False
+        window.project.settings_changed.connect(lambda n: self.refresh())
+        window.project.results_changed.connect(self.refresh)
+        self.refresh()
+
+    def _changed(self, name, value):
+        if not self._syncing and value != self.w.project.setting(name):
+            self.w.set_setting(name, value)
+
+    def refresh(self):
+        self._syncing = True
+        try:
+            for name, s in self.edits.items():
+                s.setValue(self.w.project.setting(name))
+            self.preview_box.setChecked(bool(self.w.project.setting("preview")))
+        finally:
+            self._syncing = False
+        r = self.w.project.report
+        if r is None:
+            self.summary.setText("no results yet")
+        else:
+            sh = r.get("sheet", {})
+            st = sh.get("area_stretch", {})
+            th = sh.get("thickness_mm", {})
+            pat = r.get("pattern", {})
+            txt = (f"{'done' if r.get('ok') else 'failed'} in {r.get('timings_s', {}).get('total', 0):.1f} s, "
+                   f"{len(r.get('steps', []))} steps; attached {100 * sh.get('attached_fraction', 0):.0f} %; "
+                   f"stretch {st.get('min', 0):.2f}–{st.get('max', 0):.2f}; thickness "
+                   f"{th.get('min', 0):.2f}–{th.get('max', 0):.2f} mm")
+            if pat:
+                txt += f"; pattern {size_text(pat.get('physical_size_mm'), ' mm')} at {pat.get('dpi')} dpi"
+            for wmsg in r.get("warnings", [])[:3]:
+                txt += f"\n⚠ {wmsg}"
+            self.summary.setText(txt)
+
+    def set_running(self, running: bool):
+        self.run_button.setEnabled(not running)
+        self.cancel_button.setEnabled(running)
+
+
+PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "rotate_deg", "offset_mm"}
+
+
+def parse_setting(text: str, default):
+    """A table cell's text as the type of the field's default (None allowed)."""
+    t = text.strip()
+    if t.lower() in ("", "none", "default"):
+        return None
+    if isinstance(default, bool):
+        if t.lower() in ("true", "yes", "on", "1"):
+            return True
+        if t.lower() in ("false", "no", "off", "0"):
+            return False
+        raise ValueError(f"expected true or false, got {t!r}")
+    if isinstance(default, int):
+        return int(t)
+    if isinstance(default, float):
+        return float(t)
+    if default is None:  # optional number (pressure, sheet size, clamp start) or path (ICC, vents)
+        try:
+            return float(t)
+        except ValueError:
+            return t
+    if isinstance(default, tuple):
+        return tuple(float(v) for v in t.strip("()[]").split(","))
+    return t
+
+
+class AllSettingsPanel(QWidget):
+    """Every ThermoformInputs field (sim/thermoforming/inputs.py) as an editable
+    table: name, value (the default shown until changed). Edits are undoable;
+    values are checked by ThermoformInputs.validate() when a run starts."""
+
+    def __init__(self, window):
+        from dataclasses import fields as dc_fields
+
+        from PySide6.QtWidgets import QHeaderView, QTableWidget, QTableWidgetItem
+
+        super().__init__()
+        self.w = window
+        self._item = QTableWidgetItem
+        defaults = ThermoformInputs()
+        self.names = [f.name for f in dc_fields(ThermoformInputs) if f.name not in PLACEMENT_FIELDS]
+        self.defaults = {n: getattr(defaults, n) for n in self.names}
+        lay = QVBoxLayout(self)
+        self.table = QTableWidget(len(self.names), 2)
+        self.table.setHorizontalHeaderLabels(["input", "value"])
+        self.table.horizontalHeader().setSectionResizeMode(0, QHeaderView.ResizeToContents)
+        self.table.horizontalHeader().setStretchLastSection(True)
+        self.table.verticalHeader().hide()
+        self.table.setMinimumWidth(120)
+        lay.addWidget(self.table)
+        self._syncing = False
+        self.table.itemChanged.connect(self._edited)
+        window.project.settings_changed.connect(lambda n: self.refresh())
+        self.refresh()
+
+    def sizeHint(self):
+        from PySide6.QtCore import QSize
+
+        return QSize(280, 400)  # the table scrolls; it must not widen the workflow dock
+
+    def refresh(self):
+        self._syncing = True
+        try:
+            for r, n in enumerate(self.names):
+                name = self._item(n)
+                name.setFlags(Qt.ItemIsEnabled)
+                v = self.w.project.setting(n)
+                cell = self._item("none" if v is None else str(v))
+                if n in self.w.project.thermoform_settings:
+                    f = cell.font()
+                    f.setBold(True)
+                    cell.setFont(f)
+                self.table.setItem(r, 0, name)
+                self.table.setItem(r, 1, cell)
+        finally:
+            self._syncing = False
+
+    def _edited(self, item):
+        if self._syncing or item.column() != 1:
+            return
+        n = self.names[item.row()]
+        try:
+            v = parse_setting(item.text(), self.defaults[n])
+        except ValueError as exc:
+            self.w.show_message("Bad value", f"{n}: {exc}")
+            self.refresh()
+            return
+        if v != self.w.project.setting(n):
+            self.w.set_setting(n, v)
+        else:
+            self.refresh()
+
+
+class VentPanel(QWidget):
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        self.edit_mode = QPushButton("Edit vents (V)")
+        self.edit_mode.setToolTip("Click the mold to add a vent, drag a vent to move it along the surface, "
+                                  "Delete removes the selected one")
+        self.edit_mode.setCheckable(True)
+        self.edit_mode.toggled.connect(window.viewport.set_vent_mode)
+        lay.addWidget(self.edit_mode)
+        self.list = QListWidget()
+        self.list.currentRowChanged.connect(self._selected)
+        lay.addWidget(self.list, 1)
+        row = QHBoxLayout()
+        d = QPushButton("Delete")
+        d.clicked.connect(self._delete)
+        row.addWidget(d)
+        self.check_button = QPushButton("Re-run vacuum check")
+        self.check_button.clicked.connect(lambda: self.w.run_vacuum_check())
+        row.addWidget(self.check_button)
+        lay.addLayout(row)
+        e = QPushButton("Export vented mold…")
+        e.clicked.connect(lambda: self.w.export_vented_mold())
+        lay.addWidget(e)
+        self.status = QLabel("")
+        self.status.setWordWrap(True)
+        lay.addWidget(self.status)
+        window.project.vents_changed.connect(self.refresh)
+        window.project.results_changed.connect(self._results)
+        self.refresh()
+
+    def refresh(self):
+        row = self.list.currentRow()
+        self.list.blockSignals(True)
+        self.list.clear()
+        for i, p in enumerate(self.w.project.vents):
+            self.list.addItem(f"vent {i + 1}: ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm")
+        if 0 <= row < self.list.count():
+            self.list.setCurrentRow(row)
+        self.list.blockSignals(False)
+        self.w.viewport.set_vents(self.w.project.vents, self.list.currentRow())
+
+    def _selected(self, row):
+        self.w.viewport.set_vents(self.w.project.vents, row)
+
+    def select(self, row):
+        self.list.setCurrentRow(row)
+
+    def _delete(self):
+        self.w.delete_vent(self.list.currentRow())
+
+    def _results(self):
+        r = self.w.project.report
+        if not r:
+            self.status.setText("")
+            return
+        ap = r.get("air_pockets", {})
+        sec = ap.get("second_pass") or ap.get("first_pass") or {}
+        p = self.w.project
+        used = ("vents file of the run: " + Path(p.results_vents_original or p.results_vents_file).name
+                if p.results_vents_file is not None else "the run placed its vents itself")
+        self.status.setText(f"air pockets: mode {ap.get('mode')}; trapped at end "
+                            f"{sec.get('trapped_volume_at_end_mm3', 0) or 0:.2f} mm³; vents in the run: "
+                            f"{r.get('vents', {}).get('count', 0)}; {used}")
+
+
+class DirectionsPanel(QWidget):
+    """Multi-immersion dipping directions (arrows in the viewport). The
+    multi-immersion pipeline does not exist yet in fabsim.sim: the directions
+    are kept in the project for it."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        note = QLabel("Multi-immersion: the directions are kept in the project; \"Choose automatically\" picks "
+                      "them and colours each face by the dip that prints it (sim/hydrographics/auto_directions.py).")
+        note.setWordWrap(True)
+        lay.addWidget(note)
+        self.edit_mode = QPushButton("Edit in the viewport")
+        self.edit_mode.setToolTip("Click the model to add a direction (the arrow points from there to its centre); "
+                                  "drag to turn the selected one")
+        self.edit_mode.setCheckable(True)
+        self.edit_mode.toggled.connect(window.viewport.set_direction_mode)
+        lay.addWidget(self.edit_mode)
+        self.list = QListWidget()
+        self.list.currentRowChanged.connect(self._row)
+        lay.addWidget(self.list, 1)
+        row = QHBoxLayout()
+        self.comp = [_spin(-1, 1, v, 0.1, 3) for v in (0.0, 0.0, -1.0)]
+        for s in self.comp:
+            row.addWidget(s)
+        lay.addLayout(row)
+        row = QHBoxLayout()
+        for text, fn in (("Add", self._add), ("Set", self._set), ("Delete", self._delete)):
+            b = QPushButton(text)
+            b.clicked.connect(fn)
+            row.addWidget(b)
+        lay.addLayout(row)
+        # automatic choice (sim/auto_directions.choose_directions): n dips from the candidates' fast Stokes runs
+        g = QGroupBox("Choose automatically")
+        gf = QFormLayout(g)
+        self.auto_n = QSpinBox()
+        self.auto_n.setRange(1, 4)
+        self.auto_n.setValue(2)
+        gf.addRow("Dips", self.auto_n)
+        self.auto_candidates = QSpinBox()
+        self.auto_candidates.setRange(0, 200)
+        self.auto_candidates.setValue(12)
+        self.auto_candidates.setToolTip("directions spread over the allowed hemisphere, besides the hand choice "
+                                        "(±x, ±y, -z); each is one fast Stokes dip")
+        gf.addRow("Spread candidates", self.auto_candidates)
+        self.auto_button = QPushButton("Choose automatically")
+        self.auto_button.clicked.connect(lambda: self.w.choose_directions_automatically(
+            self.auto_n.value(), self.auto_candidates.value()))
+        gf.addRow(self.auto_button)
+        self.auto_summary = QLabel("")
+        self.auto_summary.setWordWrap(True)
+        gf.addRow(self.auto_summary)
+        lay.addWidget(g)
+        # the multi-immersion run (sim/hydrographics/multi_immersion.py): segmentation, seams, one pattern per dip
+        g = QGroupBox("Multi-immersion run")
+        gf = QFormLayout(g)
+        self.mi_model = QComboBox()
+        self.mi_model.addItems(["stokes", "viscous", "auto"])
+        gf.addRow("Film model", self.mi_model)
+        self.mi_run = QPushButton("Segment and print every dip")
+        self.mi_run.clicked.connect(lambda: self.w.run_multi_immersion())
+        gf.addRow(self.mi_run)
+        self.thumbs = QHBoxLayout()
+        self.thumbs.addStretch(1)
+        gf.addRow(self.thumbs)
+        self.mi_summary = QLabel("")
+        self.mi_summary.setWordWrap(True)
+        gf.addRow(self.mi_summary)
+        lay.addWidget(g)
+        self.thumb_labels: list = []
+        window.project.directions_changed.connect(self.refresh)
+        window.project.model_changed.connect(self.refresh)
+        self.refresh()
+
+    def _vec(self):
+        return np.array([s.value() for s in self.comp])
+
+    def show_patterns(self, files: list) -> None:
+        """Per-direction pattern thumbnails (pattern_K.png of the run, in dip order)."""
+        for lab in self.thumb_labels:
+            self.thumbs.removeWidget(lab)
+            lab.hide()  # (a removed label stays drawn where it was until its deferred delete)
+            lab.setParent(None)
+            lab.deleteLater()
+        self.thumb_labels = []
+        for k, f in files:
+            lab = QLabel()
+            pm = QPixmap(str(f))
+            small = pm.scaled(96, 96, Qt.KeepAspectRatio, Qt.SmoothTransformation)
+            lab.setPixmap(small)
+            lab.setFixedSize(small.width() + 6, small.height() + 6)  # the frame hugs the pattern
+            lab.setToolTip(f"dip {k}: {Path(f).name} ({pm.width()}×{pm.height()} px)")
+            r, g, b = (int(255 * c) for c in REGION_COLOURS[(int(k) - 1) % len(REGION_COLOURS)])
+            lab.setStyleSheet(f"border: 3px solid rgb({r},{g},{b});")  # dip k's region and arrow colour
+            self.thumbs.insertWidget(len(self.thumb_labels), lab)
+            self.thumb_labels.append(lab)
+
+    def _add(self):
+        v = self._vec()
+        if np.linalg.norm(v) > 1e-9:
+            self.w.add_direction(v)
+
+    def _set(self):
+        i = self.list.currentRow()
+        v = self._vec()
+        if i >= 0 and np.linalg.norm(v) > 1e-9:
+            self.w.set_direction(i, v)
+
+    def _delete(self):
+        i = self.list.currentRow()
+        if i >= 0:
+            self.w.delete_direction(i)
+
+    def _row(self, i):
+        self.w.viewport.selected_direction = i
+        if 0 <= i < len(self.w.project.directions):
+            for s, v in zip(self.comp, self.w.project.directions[i]):
+                s.setValue(float(v))
+
+    def refresh(self):
+        row = self.list.currentRow()
+        self.list.blockSignals(True)
+        self.list.clear()
+        for i, d in enumerate(self.w.project.directions):
+            self.list.addItem(f"direction {i + 1}: ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f})")
+        if 0 <= row < self.list.count():
+            self.list.setCurrentRow(row)
+        self.list.blockSignals(False)
+        self.w.viewport.selected_direction = self.list.currentRow()
+        self.w.viewport.set_directions(self.w.project.directions)
+
+
+class HydroPanel(QWidget):
+    """Single-immersion hydrographics through fabsim.sim.hydrographics.pipeline.hydrograph."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        self.dpi = QSpinBox()
+        self.dpi.setRange(10, 1200)
+        self.dpi.setValue(50)
+        form.addRow("Print DPI", self.dpi)
+        self.model = QComboBox()
+        self.model.addItems(["stokes", "viscous", "auto"])
+        form.addRow("Film model", self.model)
+        # the model's pose in the film frame (HydrographInputs.pose: RX,RY,RZ deg, TX,TY,TZ mm)
+        self.rot = [_spin(-360, 360, 0, 5, 0) for _ in range(3)]
+        self.tr = [_spin(-500, 500, 0, 1, 1) for _ in range(3)]
+        for label, spins in (("Pose R (°)", self.rot), ("Pose T (mm)", self.tr)):
+            row = QHBoxLayout()
+            for sp in spins:
+                row.addWidget(sp)
+            form.addRow(label, row)
+        # a measured pose (the calibration panel's pose.json) replaces the one typed above
+        self.pose_file_edit = QLineEdit()
+        self.pose_file_edit.setPlaceholderText("(none: the pose above)")
+        self.pose_file_edit.setToolTip("calibration JSON ({\"matrix\": 4x4 model -> film}), as --pose-file")
+        form.addRow("Pose file", path_row(self.pose_file_edit, self._browse_pose))
+        lay.addLayout(form)
+        self.run_button = QPushButton("Run hydrographic printing (F5)")
+        self.run_button.clicked.connect(lambda: self.w.run_hydrographics())
+        lay.addWidget(self.run_button)
+        self.summary = QLabel("")
+        self.summary.setWordWrap(True)
+        lay.addWidget(self.summary)
+        lay.addStretch(1)
+        # the inputs live in the project (saved with it): edits go there, opening a project comes back
+        self._syncing = False
+        self.dpi.valueChanged.connect(lambda v: self._to_project("dpi", int(v)))
+        self.model.currentTextChanged.connect(lambda t: self._to_project("film_model", t))
+        for sp in self.rot + self.tr:
+            sp.valueChanged.connect(lambda _v: self._to_project("pose", self.pose()))
+        self.pose_file_edit.editingFinished.connect(lambda: self._to_project("pose_file", self.pose_file()))
+        window.project.hydro_changed.connect(self.refresh)
+
+    DEFAULTS = {"dpi": 50, "film_model": "stokes", "pose": (0.0,) * 6, "pose_file": None}
+
+    def _to_project(self, name, value):
+        if not self._syncing:
+            self.w.project.set_hydro_setting(name, value)
+
+    def refresh(self):
+        h = {**self.DEFAULTS, **self.w.project.hydro_settings}
+        self._syncing = True
+        try:
+            self.dpi.setValue(int(h["dpi"]))
+            self.model.setCurrentText(str(h["film_model"]))
+            for sp, v in zip(self.rot + self.tr, h["pose"]):
+                sp.setValue(float(v))
+            self.pose_file_edit.setText(h["pose_file"] or "")
+        finally:
+            self._syncing = False
+
+    def pose(self) -> tuple:
+        return tuple(sp.value() for sp in self.rot + self.tr)
+
+    def pose_file(self) -> str | None:
+        return self.pose_file_edit.text().strip() or None
+
+    def set_pose_file(self, path: str | None) -> None:
+        self.pose_file_edit.setText(path or "")
+        self._to_project("pose_file", self.pose_file())
+
+    def _browse_pose(self):
+        f, _ = QFileDialog.getOpenFileName(self, "Pose file", "", "JSON (*.json);;All files (*)")
+        if f:
+            self.set_pose_file(f)
+
+
+class DropsPanel(QWidget):
+    """Water drops: the live view (app/gui/drops_live.py: the scenes played with the mouse
+    wiper, stepping off the UI thread), and a run to the end through
+    fabsim.sim.droplets.simulation.droplets whose final mesh the viewport shows."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        self.live = None
+        self.live_button = QPushButton("Open the live view")
+        self.live_button.setToolTip("play a scene live in the centre of the window; on rain-on-glass left-drag "
+                                    "moves the wiper")
+        self.live_button.clicked.connect(lambda: self.open_live())
+        lay.addWidget(self.live_button)
+        self.centre_button = QPushButton("Show the live view")  # after a run's mesh took the centre
+        self.centre_button.clicked.connect(lambda: self.w.show_centre("drops"))
+        self.centre_button.hide()
+        lay.addWidget(self.centre_button)
+        box = QGroupBox("Run to the end")
+        form = QFormLayout(box)
+        self.scene = QComboBox()
+        self.scene.addItems(["sessile", "shrinking-sphere", "two-drops", "lotus-leaf", "rain-on-glass"])
+        form.addRow("Scene", self.scene)
+        self.frames = QSpinBox()
+        self.frames.setRange(1, 100000)
+        self.frames.setValue(40)
+        form.addRow("Frames", self.frames)
+        self.run_button = QPushButton("Run drops")
+        self.run_button.clicked.connect(lambda: self.w.run_drops())
+        form.addRow(self.run_button)
+        lay.addWidget(box)
+        self.summary = QLabel("The run writes report.json; the final mesh is shown in the viewport.")
+        self.summary.setWordWrap(True)
+        lay.addWidget(self.summary)
+        lay.addStretch(1)
+
+    def open_live(self, scene: str = "rain-on-glass"):
+        """Create the live view (once) in the centre of the window, where the 3D
+        viewport is (the workflow dock is too narrow to wipe in), and return it."""
+        if self.live is None:
+            self.live = DropsLive(None, scene=scene)
+            self.live.failed.connect(lambda msg: self.w.log(f"drops live view stopped: {msg}"))
+            self.live_button.hide()
+        self.w.show_centre("drops")
+        return self.live
+
+    def shutdown(self):
+        if self.live is not None:
+            self.live.shutdown()
+
+
+class PatternPanel(QWidget):
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        self.image = QLabel("no pattern yet")
+        self.image.setAlignment(Qt.AlignCenter)
+        self.image.setMinimumSize(160, 160)
+        lay.addWidget(self.image, 1)
+        self.info = QLabel("")
+        lay.addWidget(self.info)
+        row = QHBoxLayout()
+        p = QPushButton("Print at 100 %…")
+        p.clicked.connect(lambda: self.w.print_pattern())
+        v = QPushButton("Preview…")
+        v.setToolTip("the page as it will print at 100 % (Ctrl+Shift+P)")
+        v.clicked.connect(lambda: self.w.print_preview())
+        row.addWidget(v)
+        e = QPushButton("Export PDF…")
+        e.clicked.connect(lambda: self.w.export_pdf())
+        row.addWidget(p)
+        row.addWidget(e)
+        lay.addLayout(row)
+        self.pixmap = None
+
+    def show_image(self, path):
+        if path is None or not Path(path).is_file():
+            self.pixmap = None
+            self.image.setPixmap(QPixmap())  # (setPixmap clears the label's text: the text goes after it)
+            self.image.setText("no pattern yet")
+            self.info.setText("")
+            return
+        img = QImage(str(path))
+        self.pixmap = QPixmap.fromImage(img)
+        dpm = img.dotsPerMeterX()
+        size = f"{img.width() / dpm * 1000:.1f} × {img.height() / dpm * 1000:.1f} mm" if dpm > 0 else ""
+        self.info.setText(f"{Path(path).name}: {img.width()}×{img.height()} px {size}")
+        self._rescale()
+
+    def _rescale(self):
+        if self.pixmap is not None:
+            self.image.setPixmap(self.pixmap.scaled(self.image.size(), Qt.KeepAspectRatio, Qt.SmoothTransformation))
+
+    def resizeEvent(self, ev):
+        super().resizeEvent(ev)
+        self._rescale()
+
+
+class ArtistPanel(QWidget):
+    """Target texture | predicted result | ΔE map, from the run folder's artist_*.png."""
+
+    def __init__(self, window):
+        super().__init__()
+        self.w = window
+        lay = QVBoxLayout(self)
+        row = QHBoxLayout()
+        self.labels = {}
+        for key, title in (("target", "target"), ("predicted", "predicted"), ("delta_e", "ΔE*ab (0–20)")):
+            col = QVBoxLayout()
+            col.addWidget(QLabel(title))
+            im = QLabel("—")
+            im.setAlignment(Qt.AlignCenter)
+            im.setMinimumSize(120, 120)
+            col.addWidget(im, 1)
+            if key == "delta_e":
+                col.addLayout(self._delta_e_legend())
+            row.addLayout(col, 1)  # three equal columns
+            self.labels[key] = im
+        lay.addLayout(row, 1)
+        self.stats_label = QLabel("")
+        lay.addWidget(self.stats_label)
+        self.pixmaps = {}
+        self.stats = None
+
+    def _delta_e_legend(self):
+        """The ΔE map's colour scale (app/artist.delta_e_rgb: magma, black = no difference)."""
+        bar = np.ascontiguousarray(delta_e_rgb(np.repeat(np.linspace(0.0, 20.0, 100)[None, :], 8, axis=0)))
+        img = QImage(bar.data, bar.shape[1], bar.shape[0], 3 * bar.shape[1], QImage.Format_RGB888).copy()
+        row = QHBoxLayout()
+        row.addWidget(QLabel("0"))
+        self.legend = QLabel()
+        self.legend.setPixmap(QPixmap.fromImage(img))
+        self.legend.setToolTip("CIE76 ΔE*ab: black no difference, about 2 just noticeable, over 5 clearly "
+                               "different; white: off the mold")
+        row.addWidget(self.legend)
+        row.addWidget(QLabel("20"))
+        row.addStretch(1)
+        return row
+
+    def show_folder(self, folder):
+        import json
+
+        self.pixmaps, self.stats = {}, None
+        for key, im in self.labels.items():
+            f = None if folder is None else Path(folder) / f"artist_{key}.png"
+            if f is not None and f.is_file():
+                self.pixmaps[key] = QPixmap(str(f))
+            else:
+                im.setPixmap(QPixmap())
+                im.setText("—")
+        sf = None if folder is None else Path(folder) / "artist_delta_e.json"
+        if sf is not None and sf.is_file():
+            self.stats = json.loads(sf.read_text())
+            s = self.stats
+            if s.get("delta_e_mean") is not None:
+                self.stats_label.setText(f"ΔE mean {s['delta_e_mean']:.1f}, 95 % {s['delta_e_p95']:.1f}, max "
+                                         f"{s['delta_e_max']:.1f}; {100 * s['noticeable_fraction']:.0f} % of the "
+                                         f"pixels differ noticeably (ΔE > 5)")
+        else:
+            self.stats_label.setText("")
+        self._rescale()
+
+    def _rescale(self):
+        for key, pm in self.pixmaps.items():
+            im = self.labels[key]
+            im.setPixmap(pm.scaled(im.size(), Qt.KeepAspectRatio, Qt.SmoothTransformation))
+
+    def resizeEvent(self, ev):
+        super().resizeEvent(ev)
+        self._rescale()
+
+
+class PlotPanel(QWidget):
+    """Residual per step from report['steps'] (pyqtgraph), with a step scrubber
+    that shows the step's record (phase, clamp height, pressure, Newton
+    iterations, attached vertices) and, when the run kept its per-step
+    positions (app/workbench/scrubber.py), the sheet's shape at that step in the viewport."""
+
+    def __init__(self, window):
+        super().__init__()
+        import pyqtgraph as pg
+        from PySide6.QtWidgets import QSlider
+
+        lay = QVBoxLayout(self)
+        self.plot = pg.PlotWidget()
+        self.plot.setLogMode(y=True)
+        self.plot.setLabel("bottom", "step")
+        self.plot.setLabel("left", "relative Newton residual")
+        self.curve = self.plot.plot([], [], pen=pg.mkPen((80, 170, 255), width=2), symbol="o", symbolSize=4)
+        self.marker = pg.InfiniteLine(0, angle=90, pen=pg.mkPen((255, 200, 60), width=1))
+        self.plot.addItem(self.marker)
+        lay.addWidget(self.plot, 1)
+        row = QHBoxLayout()
+        self.slider = QSlider(Qt.Horizontal)
+        self.slider.setRange(0, 0)
+        self.slider.valueChanged.connect(self._scrub)
+        self.step_label = QLabel("")
+        row.addWidget(QLabel("step"))
+        row.addWidget(self.slider, 1)
+        row.addWidget(self.step_label, 2)
+        lay.addLayout(row)
+        self.w = window
+        self.steps = []
+        window.project.results_changed.connect(self.refresh)
+        self.refresh()
+
+    def refresh(self):
+        r = self.w.project.report
+        self.steps = (r or {}).get("steps", [])
+        y = np.array([max(float(s.get("residual_relative") or 0.0), 1e-16) for s in self.steps])
+        self.curve.setData(np.arange(len(y), dtype=float), y)
+        if len(y):
+            self.plot.enableAutoRange()
+        else:  # no run: a plain empty frame (pyqtgraph's default range around 0 reads as data)
+            self.plot.setRange(xRange=(0, 10), yRange=(-8, 0), padding=0)
+        self.slider.setRange(0, max(0, len(self.steps) - 1))
+        self.slider.setValue(max(0, len(self.steps) - 1))
+        self._scrub(self.slider.value())
+
+    def _scrub(self, i):
+        self.marker.setValue(i)
+        if not (0 <= i < len(self.steps)):
+            self.step_label.setText("")
+            return
+        self.w.show_step(i, last=i == len(self.steps) - 1)
+        s = self.steps[i]
+        flags = "" if s.get("converged") else (" inexact" if s.get("inexact") else " not converged")
+        vp = self.w.viewport
+        shown = "" if vp.shown_field() == vp.field else "; colours: this step's area stretch"
+        self.step_label.setText(f"{i}: {s.get('phase')}, clamp {s.get('clamp_z_mm', 0):.1f} mm, "
+                                f"Δp {s.get('pressure_pa', 0):.0f} Pa, {s.get('newton_iterations')} Newton it., "
+                                f"{s.get('attached')} attached{flags}{shown}")
+
+
+class LogPanel(QPlainTextEdit):
+    def __init__(self):
+        super().__init__()
+        self.setReadOnly(True)
+        self.setMaximumBlockCount(5000)
+
+    def log(self, text: str):
+        self.appendPlainText(text)

@@ -1,0 +1,1148 @@
+"""The main window, in the manner of Blender: 3D viewport in the centre,
+workflow panel (Thermoforming / Hydrographics / Drops) and properties on the
+sides, log and progress at the bottom; every panel is a dock; layout, theme
+and recent files are remembered (QSettings)."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtGui import QAction, QActionGroup, QIcon, QKeySequence, QUndoStack
+from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
+                               QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar)
+
+from fabsim.app.gui import theme
+from fabsim.app.gui import undo
+from fabsim.app.gui.panels import AllSettingsPanel, size_text, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel, ThermoformPanel, VentPanel
+from fabsim.app.gui.calibration_panel import CalibrationPanel
+from fabsim.app.gui.device_panel import ESTOP_STYLE, DevicePanel
+from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, DirectionChoice, MultiImmersionRun, Placement, Project, ProjectError
+from fabsim.app.gui.viewport import make_viewport
+from fabsim.app.gui.worker import PipelineWorker
+from fabsim.app.gui.bench_plot import load_bench_series, make_bench_panel
+from fabsim.app.gui.printing import export_pdf, page_too_small, preview_dialog, print_dialog
+from fabsim.app.workbench.artist import artist_images, write_artist_images
+from fabsim.app.workbench.scrubber import face_fields, StepScrubber, write_run_extras
+from fabsim.resources import RESOURCES_DIR
+from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.errors import FabsimError
+from fabsim.sim.hydrographics.auto_directions import choose_directions
+from fabsim.sim.hydrographics.multi_immersion import multi_immersion, MultiImmersionInputs, write_multi_immersion_outputs
+from fabsim.sim.hydrographics.pipeline import hydrograph, HydrographInputs, write_hydrograph_outputs
+from fabsim.sim.model_io import MESH_SUFFIXES
+from fabsim.sim.outputs import atomic_output_dir
+from fabsim.sim.ply_io import read_ply_fields
+from fabsim.sim.thermoforming.mold_sdf import mold_bvh
+from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
+from fabsim.sim.thermoforming.vents import read_vents_json, vented_mold, VentSizes
+
+AUTOSAVE_INTERVAL_MS = 120_000
+MAX_RECENT = 8
+_LIVE_SESSIONS: set[str] = set()
+
+
+def state_dir() -> Path:
+    """Settings and autosaves: $FABSIM_GUI_STATE_DIR, else the platform's app-data folder."""
+    env = os.environ.get("FABSIM_GUI_STATE_DIR")
+    if env:
+        d = Path(env)
+    else:
+        d = Path(QStandardPaths.writableLocation(QStandardPaths.AppDataLocation) or Path.home() / ".fabsim") / "fabsim"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def settings() -> QSettings:
+    return QSettings(str(state_dir() / "fabsim-gui.ini"), QSettings.IniFormat)
+
+
+def autosave_dir() -> Path:
+    d = state_dir() / "autosave"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def recovery_candidates() -> list[Path]:
+    """Autosaves left by sessions that did not end cleanly (their process is
+    gone, or in this process a session no longer alive)."""
+    out = []
+    for f in sorted(autosave_dir().glob("*.fabsim")):
+        meta = f.with_suffix(".json")
+        try:
+            info = json.loads(meta.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        pid, sid = int(info.get("pid", -1)), info.get("session")
+        if sid in _LIVE_SESSIONS:
+            continue
+        if pid == os.getpid() or not _pid_alive(pid):
+            out.append(f)
+    return out
+
+
+def _scrolled(widget):
+    """A tall panel in a dock: it scrolls instead of stretching the dock."""
+    from PySide6.QtWidgets import QScrollArea
+
+    sa = QScrollArea()
+    sa.setWidget(widget)
+    sa.setWidgetResizable(True)
+    return sa
+
+
+def _scrolled_vertically(widget):
+    """A panel in a dock that scrolls up and down when the dock is shorter than the
+    panel, never sideways: its minimum width is the panel's (the dock column keeps
+    the panel's width), its minimum height a few lines. Without it the docks'
+    panels summed to a minimum window height of ~920 px (no 1280x800 screen)."""
+    from PySide6.QtCore import QSize
+    from PySide6.QtWidgets import QFrame, QScrollArea
+
+    class VerticalScroll(QScrollArea):
+        def minimumSizeHint(self):
+            inner = self.widget().minimumSizeHint()
+            bar = self.verticalScrollBar().sizeHint().width()
+            return QSize(inner.width() + bar + 2 * self.frameWidth(), min(inner.height(), 120))
+
+    sa = VerticalScroll()
+    sa.setFrameShape(QFrame.NoFrame)
+    sa.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+    sa.setWidget(widget)
+    sa.setWidgetResizable(True)
+    return sa
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, restore_layout: bool = True):
+        super().__init__()
+        self.project = Project()
+        self.undo_stack = QUndoStack(self)
+        self.session_id = uuid.uuid4().hex
+        _LIVE_SESSIONS.add(self.session_id)
+        self.worker: PipelineWorker | None = None
+        self.job_kind = None
+        self.run_root = Path(tempfile.mkdtemp(prefix="fabsim-gui-runs-"))
+        self._run_counter = 0
+        self.messages: list[tuple[str, str]] = []   # (title, text) of every message shown
+        self.scrubber = None       # app/scrubber.StepScrubber of the shown run (None: no per-step positions)
+        self.final_sheet = None    # (x, faces, fields) of the shown run's formed sheet
+        self.message_box: QMessageBox | None = None
+        self.dark = True
+        self.setWindowTitle("fabsim")
+
+        self.setWindowIcon(QIcon(str(RESOURCES_DIR / "icons" / "fabsim.svg")))
+        self.resize(1400, 900)
+        self.setDockNestingEnabled(True)
+        self.setAcceptDrops(True)
+
+        self.viewport = make_viewport(self)
+        # the centre: the 3D viewport, or the Drops workflow's live view when it is open
+        self.centre = QStackedWidget()
+        self.centre.addWidget(self.viewport)
+        self.setCentralWidget(self.centre)
+        vs = self.viewport.signals
+        vs.surface_clicked.connect(self.add_vent)
+        vs.vent_dragged.connect(lambda i, p: self.project.move_vent(i, p))
+        vs.vent_drag_finished.connect(self._vent_moved)
+        vs.vent_selected.connect(lambda i: self.vent_panel.select(i))
+        vs.direction_added.connect(self.add_direction)
+        vs.direction_dragged.connect(lambda i, d: self.project.set_direction(i, d))
+        vs.direction_drag_finished.connect(
+            lambda i, old, new: self.undo_stack.push(undo.SetDirection(self.project, i, new, old=old)))
+
+        self.log_panel = LogPanel()
+        self.import_panel = ImportPanel(self)
+        self.thermo_panel = ThermoformPanel(self)
+        self.vent_panel = VentPanel(self)
+        self.hydro_panel = HydroPanel(self)
+        self.directions_panel = DirectionsPanel(self)
+        self.drops_panel = DropsPanel(self)
+        self.pattern_panel = PatternPanel(self)
+        self.plot_panel = PlotPanel(self)
+        self.artist_panel = ArtistPanel(self)
+        self.device_panel = DevicePanel(self)
+        self.calibration_panel = CalibrationPanel(self)
+
+        self.bench_panel = make_bench_panel(self)
+
+        # workflow panel: one page per workflow
+        self.workflow_stack = QStackedWidget()
+        t = QTabWidget()
+        t.addTab(self.thermo_panel, "Simulation")
+        t.addTab(self.vent_panel, "Vents")
+        self.all_settings_panel = AllSettingsPanel(self)
+        t.addTab(self.all_settings_panel, "All inputs")
+        self.workflow_stack.addWidget(t)
+        h = QTabWidget()
+        h.addTab(self.hydro_panel, "Simulation")
+        h.addTab(_scrolled(self.directions_panel), "Directions")  # tall: it scrolls, nothing is clipped
+        self.workflow_stack.addWidget(h)
+        self.workflow_stack.addWidget(self.drops_panel)
+
+        self.docks = {}
+        # (the tall ones scroll vertically: the window fits a 1280x800 screen)
+        self._dock("workflow", "Workflow", _scrolled_vertically(self.workflow_stack), Qt.LeftDockWidgetArea)
+        self._dock("properties", "Model", _scrolled_vertically(self.import_panel), Qt.RightDockWidgetArea)
+        self._dock("pattern", "Pattern", _scrolled_vertically(self.pattern_panel), Qt.RightDockWidgetArea)
+        self._dock("plots", "Residuals", self.plot_panel, Qt.BottomDockWidgetArea)
+        self._dock("artist", "Artist preview", _scrolled_vertically(self.artist_panel), Qt.BottomDockWidgetArea)
+        self._dock("log", "Log", self.log_panel, Qt.BottomDockWidgetArea)
+        self._dock("devices", "Devices", _scrolled(self.device_panel), Qt.RightDockWidgetArea)
+        self._dock("calibration", "Calibration", _scrolled(self.calibration_panel), Qt.RightDockWidgetArea)
+        self._dock("bench", "Error vs run time", self.bench_panel, Qt.BottomDockWidgetArea)
+        self._tab_group(self.TAB_GROUPS[0])   # the second group after the first show (_default_dock_sizes)
+        self._default_sizes_pending = True
+
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 1000)
+        self.progress.setMaximumWidth(320)
+        self.progress_label = QLabel("ready")
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(self.cancel_job)
+        self.pause_button = QPushButton("Pause")
+        self.pause_button.setCheckable(True)
+        self.pause_button.setEnabled(False)
+        self.pause_button.toggled.connect(self.pause_job)
+        sb = self.statusBar()
+        sb.addWidget(self.progress_label, 1)
+        sb.addPermanentWidget(self.progress)
+        sb.addPermanentWidget(self.pause_button)
+        sb.addPermanentWidget(self.cancel_button)
+
+        self._make_actions()
+        p = self.project
+        p.changed.connect(self._update_title)
+        p.model_changed.connect(self._model_changed)
+        p.results_changed.connect(self._results_changed)
+        p.workflow_changed.connect(self._workflow_changed)
+        p.directions_changed.connect(self._directions_edited)
+        p.hydro_results_changed.connect(self._hydro_results_changed)
+        self.autosave_timer = QTimer(self)
+        self.autosave_timer.setInterval(AUTOSAVE_INTERVAL_MS)
+        self.autosave_timer.timeout.connect(self.autosave_now)
+        self.autosave_timer.start()
+        s = settings()
+        self.set_theme(s.value("theme", "dark") == "dark")
+        if restore_layout:
+            geo, st = s.value("geometry"), s.value("state")
+            if isinstance(geo, QByteArray):
+                self.restoreGeometry(geo)
+            if isinstance(st, QByteArray):
+                self.restoreState(st)
+                self._default_sizes_pending = False
+                self.safety_toolbar.show()  # whatever an older layout said
+        self._update_title()
+        self.log("fabsim ready")
+
+    def showEvent(self, ev):
+        super().showEvent(ev)
+        if self._default_sizes_pending:  # first show without a remembered layout: the viewport gets the room
+            self._default_sizes_pending = False
+            QTimer.singleShot(0, self._default_dock_sizes)
+
+    TAB_GROUPS = (("plots", "artist", "log", "bench"), ("pattern", "devices", "calibration"))
+
+    def resize(self, *size):
+        """As QWidget.resize; the size is kept for the first show's default layout."""
+        self._wanted_size = (size[0].width(), size[0].height()) if len(size) == 1 else tuple(size)
+        super().resize(*size)
+
+    def _tab_group(self, group):
+        for k in group[1:]:
+            self.tabifyDockWidget(self.docks[group[0]], self.docks[k])
+        self.docks[group[0]].raise_()
+
+    def _default_dock_sizes(self):
+        """The default layout (no remembered one) once shown: the second tab group (a
+        second group tabified before the first show leaves a stale duplicate tab bar
+        drawn over the window, Qt 6; after the show, or from a restored state, none),
+        and the viewport given the room."""
+        self._tab_group(self.TAB_GROUPS[1])
+        if getattr(self, "_wanted_size", None) is not None and not self.isMaximized():
+            super().resize(*self._wanted_size)  # the untabbed column had grown the window
+        self.resizeDocks([self.docks["log"]], [170], Qt.Vertical)
+        # the Pattern panel whole (its buttons in sight); on a small screen the
+        # Model panel above it scrolls
+        self.resizeDocks([self.docks["properties"], self.docks["pattern"]],
+                         [self.import_panel.minimumSizeHint().height(), self.pattern_panel.minimumSizeHint().height()],
+                         Qt.Vertical)
+        self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 320], Qt.Horizontal)
+
+    # ------------------------------------------------------------------ setup
+    def _dock(self, key, title, widget, area):
+        d = QDockWidget(title, self)
+        d.setObjectName(f"dock_{key}")
+        d.setWidget(widget)
+        self.addDockWidget(area, d)
+        self.docks[key] = d
+        return d
+
+    def _action(self, menu, text, slot, shortcut=None, checkable=False):
+        a = QAction(text, self)
+        if shortcut:
+            a.setShortcut(QKeySequence(shortcut))
+        a.setCheckable(checkable)
+        a.triggered.connect(slot)
+        menu.addAction(a)
+        self.addAction(a)
+        return a
+
+    def _make_actions(self):
+        mb = self.menuBar()
+        f = mb.addMenu("&File")
+        self._action(f, "&New project", self.new_project, QKeySequence.New)
+        self._action(f, "&Open project…", self.open_dialog, QKeySequence.Open)
+        self.recent_menu = f.addMenu("Open &recent")
+        self._action(f, "&Save project", self.save, QKeySequence.Save)
+        self._action(f, "Save project &as…", self.save_as_dialog, QKeySequence.SaveAs)
+        f.addSeparator()
+        self._action(f, "&Import model…", self.import_panel._browse_model, "Ctrl+I")
+        self._action(f, "Export vented mold…", self.export_vented_mold)
+        self._action(f, "Export pattern &PDF…", self.export_pdf, "Ctrl+E")
+        self._action(f, "&Print pattern at 100 %…", self.print_pattern, QKeySequence.Print)
+        self._action(f, "Print pre&view…", self.print_preview, "Ctrl+Shift+P")
+        self._action(f, "Load &bench.json…", lambda: self.load_bench())
+        f.addSeparator()
+        self._action(f, "&Quit", self.close, QKeySequence.Quit)
+        e = mb.addMenu("&Edit")
+        ua = self.undo_stack.createUndoAction(self, "&Undo")
+        ua.setShortcut(QKeySequence.Undo)
+        ra = self.undo_stack.createRedoAction(self, "&Redo")
+        ra.setShortcuts([QKeySequence.Redo, QKeySequence("Ctrl+Shift+Z")])
+        e.addAction(ua)
+        e.addAction(ra)
+        self.addAction(ua)
+        self.addAction(ra)
+        self._action(e, "Toggle vent editing", lambda: self.vent_panel.edit_mode.toggle(), "V")
+        self._action(e, "Delete selected vent", lambda: self.delete_vent(self.vent_panel.list.currentRow()),
+                     QKeySequence.Delete)
+        v = mb.addMenu("&View")
+        self._action(v, "Reset camera", self.viewport.reset_camera, "Home")
+        self.theme_action = self._action(v, "Dark theme", lambda on: self.set_theme(on), "Ctrl+T", checkable=True)
+        v.addSeparator()
+        for d in self.docks.values():
+            v.addAction(d.toggleViewAction())
+        r = mb.addMenu("&Run")
+        self._action(r, "Run", self.run_current, "F5")
+        self._action(r, "Re-run vacuum check", self.run_vacuum_check, "F6")
+        self._action(r, "Pause / resume", lambda: self.pause_button.toggle() if self.is_running() else None, "F7")
+        self._action(r, "Cancel", self.cancel_job, "Esc")
+        # workflow selector
+        tb = QToolBar("Workflow")
+        tb.setObjectName("toolbar_workflow")
+        self.addToolBar(tb)
+        group = QActionGroup(self)
+        self.workflow_actions = {}
+        for i, (key, text) in enumerate((("thermoforming", "Thermoforming"), ("hydrographics", "Hydrographics"),
+                                         ("drops", "Drops"))):
+            a = QAction(text, self)
+            a.setCheckable(True)
+            a.setShortcut(QKeySequence(f"Ctrl+{i + 1}"))
+            a.triggered.connect(lambda _=False, k=key: self.project.set_workflow(k))
+            group.addAction(a)
+            tb.addAction(a)
+            self.workflow_actions[key] = a
+        self.workflow_actions["thermoforming"].setChecked(True)
+        # the emergency stop: always visible, whatever panel is shown (devices/jobs' safe stop)
+        stb = QToolBar("Safety")
+        stb.setObjectName("toolbar_safety")
+        stb.setMovable(False)
+        stb.toggleViewAction().setEnabled(False)  # it cannot be hidden
+        self.addToolBar(stb)
+        self.safety_toolbar = stb
+        self.estop_action = QAction("EMERGENCY STOP", self)
+        self.estop_action.setShortcuts([QKeySequence("F12"), QKeySequence("Ctrl+Space")])
+        self.estop_action.setShortcutContext(Qt.ApplicationShortcut)
+        self.estop_action.setToolTip("Feed hold and soft reset of the stage, heater and pump off (F12)")
+        self.estop_action.triggered.connect(self.emergency_stop)
+        stb.addAction(self.estop_action)
+        self.addAction(self.estop_action)
+        self.estop_button = stb.widgetForAction(self.estop_action)
+        self.estop_button.setStyleSheet(ESTOP_STYLE)
+        self._refresh_recent()
+
+    # ------------------------------------------------------------------ messages and log
+    def log(self, text: str):
+        self.log_panel.log(f"[{time.strftime('%H:%M:%S')}] {text}")
+
+    def show_message(self, title: str, text: str, icon=QMessageBox.Warning):
+        """A window-modal, non-blocking message (tests read self.messages)."""
+        self.messages.append((title, text))
+        self.log(f"{title}: {text}")
+        box = QMessageBox(icon, title, text, QMessageBox.Ok, self)
+        box.setWindowModality(Qt.WindowModal)
+        box.open()
+        self.message_box = box
+
+    def emergency_stop(self):
+        """Stop the devices now (app/device_control.DeviceController.estop)."""
+        self.device_panel.controller.estop()
+        self.log("EMERGENCY STOP pressed")
+
+    def set_theme(self, dark: bool):
+        self.dark = bool(dark)
+        theme.apply(QApplication.instance(), self.dark)
+        self.viewport.set_theme(self.dark)
+        for plot in (self.plot_panel.plot, getattr(self.bench_panel, "plot", None)):
+            if plot is not None:
+                theme.style_plot(plot, self.dark)
+        if hasattr(self, "theme_action"):
+            self.theme_action.blockSignals(True)
+            self.theme_action.setChecked(self.dark)
+            self.theme_action.blockSignals(False)
+        settings().setValue("theme", "dark" if self.dark else "light")
+
+    def _update_title(self):
+        p = self.project
+        self.setWindowTitle(f"{p.name}{' *' if p.dirty else ''} — fabsim")
+
+    # ------------------------------------------------------------------ model
+    def _busy(self, what: str) -> bool:
+        """True (and a message) while a simulation runs: its results belong to the current model."""
+        if self.is_running():
+            self.show_message(what, "A simulation is running; wait for it or cancel it (Esc) first.")
+            return True
+        return False
+
+    def import_model(self, path: str, texture: str | None = None, placement: Placement | None = None) -> bool:
+        if self._busy("Import model"):
+            return False
+        if not path:
+            self.show_message("Import model", "Choose a model file first.")
+            return False
+
+        QApplication.setOverrideCursor(Qt.WaitCursor)
+        try:
+            self.project.load_model(path, texture, placement or Placement())
+        except FabsimError as exc:
+            self.show_message("Cannot load the model", exc.one_line())
+            self.import_panel.refresh()
+            return False
+        except Exception as exc:  # anything else the readers throw
+            self.show_message("Cannot load the model", f"{path}: {exc}")
+            self.import_panel.refresh()
+            return False
+        finally:
+            QApplication.restoreOverrideCursor()
+        self.undo_stack.clear()  # earlier edits referred to the previous model
+        self.log(f"model loaded: {path}")
+        return True
+
+    def change_placement(self, placement: Placement) -> bool:
+        if self.project.model_path is None or self._busy("Placement"):
+            return False
+        old = self.project.placement
+        try:
+            self.project.set_placement(placement)
+        except FabsimError as exc:
+            self.show_message("Cannot place the model", exc.one_line())
+            self.import_panel.refresh()
+            return False
+        self.undo_stack.push(undo.SetPlacement(self.project, old, placement, applied=True))
+        return True
+
+    def set_setting(self, name, value):
+        self.undo_stack.push(undo.SetSetting(self.project, name, value))
+
+    def _model_changed(self):
+        self.viewport.set_mold(self.project.mold)
+        self.viewport.set_vents(self.project.vents)
+        self.viewport.set_directions(self.project.directions)
+
+    # ------------------------------------------------------------------ vents
+    def add_vent(self, position):
+        self.undo_stack.push(undo.AddVent(self.project, position))
+        self.vent_panel.select(len(self.project.vents) - 1)
+
+    def move_vent(self, index: int, position):
+        old = self.project.vents[index].copy()
+        self.undo_stack.push(undo.MoveVent(self.project, index, old, position))
+
+    def _vent_moved(self, index, old, new):
+        self.undo_stack.push(undo.MoveVent(self.project, index, old, new))
+
+    def delete_vent(self, index: int):
+        if 0 <= index < len(self.project.vents):
+            self.undo_stack.push(undo.DeleteVent(self.project, index))
+
+    def add_direction(self, d):
+        self.undo_stack.push(undo.AddDirection(self.project, d))
+
+    def set_direction(self, i, d):
+        self.undo_stack.push(undo.SetDirection(self.project, i, d))
+
+    def delete_direction(self, i):
+        self.undo_stack.push(undo.DeleteDirection(self.project, i))
+
+    def choose_directions_automatically(self, n: int, candidates: int = 12) -> bool:
+        """n dipping directions and their order from sim/auto_directions.choose_directions
+        (fast Stokes dips of the candidates, exact subset search), in the worker; the
+        result replaces the project's directions (one undoable step) and colours each
+        face of the model by the dip that prints it."""
+        p = self.project
+        if p.model_path is None or p.mold is None:
+            self.show_message("Choose directions", "Load a model first.")
+            return False
+        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
+            self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
+                              "model's rotation to 0 (the dip directions turn the model themselves).")
+            return False
+        path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            choice = choose_directions(path, int(n), candidates=int(candidates), units=units, scale=scale,
+                                       refine=0, workers=1, progress=progress, cancel=cancel)
+            with atomic_output_dir(out) as tmp:  # what the project keeps of it (the GUI's own files)
+                (tmp / "report.json").write_text(json.dumps(choice.report, indent=2, default=str))
+                with open(tmp / FACE_REGION_FILE, "wb") as fh:
+                    np.save(fh, np.asarray(choice.region, np.int64))
+            return "direction choice", out, choice.report, choice
+
+        return self._start("direction choice", job)
+
+    def run_multi_immersion(self) -> bool:
+        """The project's directions through sim/multi_immersion (segmentation, seam
+        weights, one full run and pattern per dip) in the worker; regions coloured in
+        the viewport and one pattern thumbnail per dip."""
+        p = self.project
+        if p.model_path is None or p.mold is None:
+            self.show_message("Multi-immersion", "Load a model first.")
+            return False
+        if not p.directions:
+            self.show_message("Multi-immersion", "Add dipping directions first (or Choose automatically).")
+            return False
+        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
+            self.show_message("Multi-immersion", "The dips are given in the model file's frame: set the model's "
+                              "rotation to 0.")
+            return False
+
+        dp = self.directions_panel
+        directions = [np.asarray(d, float).copy() for d in p.directions]
+        film_model = dp.mi_model.currentText()
+        inputs = MultiImmersionInputs(model_path=p.model_path, directions=[d.tolist() for d in directions],
+                                      texture_path=p.texture_path, units=p.placement.units,
+                                      scale=float(p.placement.scale), film_model=film_model,
+                                      full_settings={"dpi": self.hydro_panel.dpi.value()}, preview=False,
+                                      directions_source="the GUI")
+        try:
+            inputs.validate()
+        except FabsimError as exc:
+            self.show_message("Bad settings", exc.one_line())
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            res = multi_immersion(inputs, progress, cancel)
+            report = write_multi_immersion_outputs(res, out, progress)
+            # the GUI's own file beside the run's: the dip that prints each face (the project saves it)
+            face_region = np.asarray(res.segmentation.face_region, np.int64)
+            tmp = Path(out) / f".{FACE_REGION_FILE}.tmp"
+            with open(tmp, "wb") as fh:
+                np.save(fh, face_region)
+            os.replace(tmp, Path(out) / FACE_REGION_FILE)
+            return "multi-immersion", out, report, MultiImmersionRun(out, report, directions, film_model,
+                                                                     tuple(int(pr.k) for pr in res.prints))
+
+        return self._start("multi-immersion", job)
+
+    def _hydro_results_changed(self):
+        """The hydrographics runs' results (a finished run, or a project opened): the
+        single dip's summary and dip report, the multi-immersion thumbnails, summary
+        and regions (while the project's directions are the run's)."""
+        p = self.project
+        hp = self.hydro_panel
+        if p.hydro_results_dir is None:
+            hp.summary.setText("")
+        else:
+            pat = (p.hydro_report or {}).get("pattern", {})
+            px = pat.get("pixels")  # the report's pixels are (rows, columns); width × height here
+            px = list(reversed(px)) if isinstance(px, list) else px
+            hp.summary.setText(f"pattern {size_text(px, ' px')}, "
+                               f"{size_text(pat.get('physical_size_mm'), ' mm')}; results in {p.hydro_results_dir}")
+            rp = Path(p.hydro_results_dir) / "report.json"
+            if rp.is_file():
+                self.device_panel.set_report(rp)  # the dip follows this run
+        dp = self.directions_panel
+        run, choice = p.multi, p.direction_choice
+        dp.auto_summary.setText("" if choice is None else choice.summary)
+        if run is None:
+            dp.show_patterns([])
+            dp.mi_summary.setText("")
+        else:
+            files = run.pattern_files()
+            dp.show_patterns(files)
+            region = run.face_region()
+            txt = f"{len(files)} pattern(s), one per dip with a region"
+            if region is not None:
+                txt += f"; {100 * float(np.mean(region < 0)):.1f} % of the faces no dip reaches (black)"
+            dp.mi_summary.setText(f"{txt}; results in {run.folder}")
+        # the faces coloured by the result made for the current directions (the run's segmentation
+        # before the choice's estimate), else as loaded
+        shown = False
+        for res in (run, choice):
+            region = None if res is None or not res.made_with(p.directions) else res.face_region()
+            if region is not None and p.mold is not None and len(region) == len(p.mold.faces):
+                self.viewport.set_regions(region)
+                self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
+                self._regions_shown = shown = True
+                break
+        if not shown and getattr(self, "_regions_shown", False):
+            self._regions_shown = False
+            self._auto_directions = None
+            self.viewport.set_regions(None)
+        self._show_pattern()
+
+    def _apply_direction_choice(self, choice, folder=None):
+        p = self.project
+        self._auto_directions = None
+        self.undo_stack.beginMacro("choose directions automatically")
+        for i in reversed(range(len(p.directions))):
+            self.undo_stack.push(undo.DeleteDirection(p, i))
+        for d in choice.directions:
+            self.undo_stack.push(undo.AddDirection(p, d))
+        self.undo_stack.endMacro()
+        self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
+        region = np.asarray(choice.region)
+        if p.mold is not None and len(region) == len(p.mold.faces):
+            self.viewport.set_regions(region)
+            self._regions_shown = True
+        labels = [choice.labels[i] for i in choice.candidate_indices]
+        ch = (choice.report or {}).get("chosen", {})
+        cov = ch.get("coverage")
+        worst = ch.get("worst_stretch")
+        summary = (f"dips in order: {', '.join(labels)}; " + (f"coverage {100 * cov:.1f} % of the reachable surface, "
+                                                             if cov is not None else "")
+                   + (f"worst σ1 {worst:.3f}; " if worst is not None else "")
+                   + f"{100 * float(np.mean(region < 0)):.1f} % of the faces no chosen dip prints (black)")
+        self.directions_panel.auto_summary.setText(summary)
+        if folder is not None:  # the project keeps it (saved, shown again on reopen)
+            p.set_direction_choice(DirectionChoice(Path(folder), choice.report or {},
+                                                   [np.asarray(d, float).copy() for d in p.directions], summary))
+
+    def _directions_edited(self):
+        """Regions belong to the automatic choice or the multi-immersion run: a manual
+        edit clears them; back at the run's directions (undo) its regions come back."""
+        auto = getattr(self, "_auto_directions", None)
+        cur = self.project.directions
+        if auto is not None and (len(cur) != len(auto) or any(not np.allclose(a, b) for a, b in zip(cur, auto))):
+            self._auto_directions = None
+            self._regions_shown = False
+            self.viewport.set_regions(None)
+        p = self.project
+        if getattr(self, "_auto_directions", None) is None and any(
+                r is not None and r.made_with(cur) for r in (p.multi, p.direction_choice)):
+            self._hydro_results_changed()
+
+    def export_vented_mold(self, path: str | None = None) -> Path | None:
+        """The placed mold with the project's vents drilled (sim.vents.vented_mold), as STL or 3MF."""
+        p = self.project
+        if p.mold is None or not p.vents:
+            self.show_message("Export vented mold", "Load a model and place at least one vent first.")
+            return None
+        if path is None:
+            path, _ = QFileDialog.getSaveFileName(self, "Export vented mold", "mold_vented.stl",
+                                                  "STL (*.stl);;3MF (*.3mf)")
+            if not path:
+                return None
+        import trimesh
+
+        try:
+            with tempfile.TemporaryDirectory() as d:
+                vf = p.write_vents_file(Path(d) / "vents.json")
+                vents = read_vents_json(vf, p.mold, mold_bvh(p.mold.vertices, p.mold.faces))
+            sizes = VentSizes(p.setting("vent_surface_diameter_mm"), p.setting("vent_surface_depth_mm"),
+                              p.setting("vent_channel_diameter_mm"))
+            v, f, stats = vented_mold(p.mold, vents, sizes)
+            trimesh.Trimesh(v, f, process=False).export(path)
+        except FabsimError as exc:
+            self.show_message("Cannot export the vented mold", exc.one_line())
+            return None
+        self.log(f"vented mold written: {path} ({stats['vents_cut']} vents, genus {stats['genus']})")
+        return Path(path)
+
+    # ------------------------------------------------------------------ jobs
+    def run_current(self) -> bool:
+        wf = self.project.workflow
+        if wf == "thermoforming":
+            return self.run_thermoforming()
+        if wf == "hydrographics":
+            return self.run_hydrographics()
+        return self.run_drops()
+
+    def _next_run_dir(self) -> Path:
+        self._run_counter += 1
+        return self.run_root / f"run-{self._run_counter:03d}"
+
+    def _start(self, kind: str, job) -> bool:
+        if self.worker is not None and self.worker.isRunning():
+            self.show_message("Busy", "A simulation is already running; cancel it first.")
+            return False
+        self.job_kind = kind
+        self.worker = w = PipelineWorker(job, kind, self)
+        w.progressed.connect(self._on_progress)
+        w.succeeded.connect(self._on_done)
+        w.failed.connect(self._on_failed)
+        w.cancelled.connect(self._on_cancelled)
+        w.finished.connect(lambda: self._set_running(False))
+        self._set_running(True)
+        self.progress.setValue(0)
+        self.progress_label.setText(f"{kind}: starting")
+        self.log(f"{kind}: started")
+        self._t_start = time.perf_counter()
+        w.start()
+        return True
+
+    def _set_running(self, running):
+        self.cancel_button.setEnabled(running)
+        self.pause_button.setEnabled(running)
+        if not running:
+            self.pause_button.blockSignals(True)
+            self.pause_button.setChecked(False)
+            self.pause_button.blockSignals(False)
+        self.thermo_panel.set_running(running)
+        for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button):
+            b.setEnabled(not running)
+        for b in (self.calibration_panel.run_button, self.directions_panel.auto_button, self.directions_panel.mi_run):
+            b.setEnabled(not running)
+
+    def is_running(self) -> bool:
+        return self.worker is not None and self.worker.isRunning()
+
+    def pause_job(self, paused: bool):
+        if not self.is_running():
+            return
+        if paused:
+            self.worker.pause()
+            self.progress_label.setText(f"{self.job_kind}: paused")
+            self.log(f"{self.job_kind}: paused")
+        else:
+            self.worker.resume()
+            self.log(f"{self.job_kind}: resumed")
+
+    def cancel_job(self):
+        if self.is_running():
+            self.worker.cancel()
+            self.progress_label.setText(f"{self.job_kind}: cancelling…")
+
+    def _on_progress(self, f, msg):
+        self.progress.setValue(int(1000 * max(0.0, min(1.0, f))))
+        self.progress_label.setText(f"{self.job_kind}: {msg}")
+
+    def _on_failed(self, msg):
+        self.progress_label.setText(f"{self.job_kind}: failed")
+        self.show_message(f"{self.job_kind} failed", msg)
+
+    def _on_cancelled(self):
+        self.progress.setValue(0)
+        self.progress_label.setText(f"{self.job_kind}: cancelled")
+        self.log(f"{self.job_kind}: cancelled after {time.perf_counter() - self._t_start:.1f} s; nothing kept")
+
+    def _on_done(self, out):
+        kind, folder, report, extra = out
+        self.progress.setValue(1000)
+        self.progress_label.setText(f"{kind}: done in {time.perf_counter() - self._t_start:.1f} s")
+        if kind in ("thermoforming", "vacuum check"):
+            self.project.set_results(folder, report, vents_original=(extra or {}).get("vents_file"))
+        elif kind == "calibration":
+            self.calibration_panel.show_outcome(extra, folder)
+        elif kind == "direction choice":
+            self._apply_direction_choice(extra, folder)
+        elif kind == "multi-immersion":
+            self.project.set_multi_immersion(extra)
+        elif kind == "hydrographics":
+            self.project.set_hydro_results(folder, report)
+        else:
+            self.log(f"{kind}: results in {folder}")
+            if kind == "drops" and extra is not None:
+                V, F = extra
+                self.show_centre("viewport")  # the run's final mesh (the live view comes back by its button)
+                self.viewport.set_sheet(V, F, {"height_mm": V[:, 2]})
+                self.drops_panel.summary.setText(f"{len(V)} vertices at the end; results in {folder}")
+        for wmsg in report.get("warnings", [])[:5]:
+            self.log(f"warning: {wmsg}")
+        self.log(f"{kind}: done" + (f"; results in {folder}" if folder is not None else ""))
+
+    def run_thermoforming(self, vents_file: str | None = None, kind: str = "thermoforming") -> bool:
+        p = self.project
+        if p.mold is None:
+            self.show_message("Run thermoforming", "Load a model first.")
+            return False
+        try:
+            inputs = p.thermoform_inputs(vents_path=vents_file)
+            inputs.validate()
+        except FabsimError as exc:
+            self.show_message("Bad settings", exc.one_line())
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            result = thermoform(inputs, progress=progress, cancel=cancel, keep_step_positions=True)
+            report = write_thermoform_outputs(result, out, progress=progress)
+            write_run_extras(result, out)  # air-pocket labels, per-step positions (the GUI's own files)
+            if inputs.vents_path:  # the project records the vents file this run read (its copy)
+                shutil.copyfile(inputs.vents_path, Path(out) / RUN_VENTS_FILE)
+            images = artist_images(result)
+            if images is not None:  # the artist's preview (the GUI's own files next to the run's)
+                write_artist_images(out, images)
+            return kind, out, report, {"vents_file": inputs.vents_path}
+
+        return self._start(kind, job)
+
+    def run_vacuum_check(self) -> bool:
+        """Thermoform again with the edited vents open (vents_path = a temp vents JSON)."""
+        p = self.project
+        if p.mold is None:
+            self.show_message("Vacuum check", "Load a model first.")
+            return False
+        vf = p.write_vents_file(self.run_root / f"vents-{self._run_counter + 1:03d}.json")
+        return self.run_thermoforming(vents_file=str(vf), kind="vacuum check")
+
+    def run_hydrographics(self) -> bool:
+        p = self.project
+        if p.model_path is None:
+            self.show_message("Run hydrographics", "Load a model first.")
+            return False
+
+        try:
+            inputs = HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
+                                      scale=p.placement.scale, dpi=self.hydro_panel.dpi.value(),
+                                      pose=self.hydro_panel.pose(), pose_file=self.hydro_panel.pose_file(),
+                                      film_model=self.hydro_panel.model.currentText(), preview=False)
+            inputs.validate()
+        except (FabsimError, TypeError) as exc:
+            self.show_message("Bad settings", str(exc))
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            res = hydrograph(inputs, progress, cancel)
+            return "hydrographics", out, write_hydrograph_outputs(res, out, progress), None
+
+        return self._start("hydrographics", job)
+
+    def run_drops(self) -> bool:
+        inputs = DropletInputs(scene=self.drops_panel.scene.currentText(), frames=self.drops_panel.frames.value())
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            res = droplets(inputs, progress, cancel)
+            res.report.set("history", res.history)  # as run_droplets writes it
+            with atomic_output_dir(out) as tmp:
+                (tmp / "report.json").write_text(res.report.to_json())
+            return "drops", out, res.report.data, (np.asarray(res.V), np.asarray(res.F))
+
+        return self._start("drops", job)
+
+    def show_step(self, i: int, last: bool = False) -> bool:
+        """The step scrubber: the sheet's shape after step i (its own area stretch
+        per triangle) in the viewport; the last step shows the final result with
+        every field. False when the run kept no per-step positions."""
+        if last and self.final_sheet is not None:
+            self.viewport.set_sheet(*self.final_sheet)
+            return True
+        if self.scrubber is None or not (0 <= i < len(self.scrubber)):
+            return False
+        x, f, flds = self.scrubber.frame(i)
+        self.viewport.set_sheet(x, f, flds)  # coloured by the chosen map when the step has it, else its stretch
+        return True
+
+    def _results_changed(self):
+        p = self.project
+        folder = p.results_dir
+        self.scrubber = None
+        self.final_sheet = None
+        if folder is None:
+            self.viewport.set_sheet(None, None, None)
+            self._show_pattern()
+            self.artist_panel.show_folder(None)
+            return
+        ply = Path(folder) / "formed_sheet.ply"
+
+        self.scrubber = StepScrubber.open(folder, len((p.report or {}).get("steps", [])))
+        self.final_sheet = None
+        if ply.is_file():
+            x, f, flds = read_ply_fields(ply)
+            flds = {**flds, **face_fields(folder)}
+            self.final_sheet = (x, f, flds)
+            self.viewport.set_sheet(x, f, flds)
+        self._show_pattern()
+        self.artist_panel.show_folder(folder)
+
+    # ------------------------------------------------------------------ printing
+    def pattern_path(self) -> Path | None:
+        """The pattern of the current workflow's last run (what the Pattern dock shows,
+        prints and exports): the single dip's film in Hydrographics, else the sheet's."""
+        p = self.project
+        folder = p.hydro_results_dir if p.workflow == "hydrographics" else p.results_dir
+        if folder is not None and (Path(folder) / "pattern.png").is_file():
+            return Path(folder) / "pattern.png"
+        return None
+
+    def _show_pattern(self):
+        self.pattern_panel.show_image(self.pattern_path())
+
+    def load_bench(self, path: str | None = None) -> bool:
+        """Plot error against run time from a `fabsim bench` bench.json (one series per case)."""
+        if path is None:
+            path, _ = QFileDialog.getOpenFileName(self, "Load bench.json", "", "bench.json (*.json)")
+            if not path:
+                return False
+        try:
+            series = load_bench_series(path)
+        except FabsimError as exc:
+            self.show_message("Cannot load the bench results", exc.one_line())
+            return False
+        self.bench_panel.show_series(series, str(path))
+        self.docks["bench"].show()
+        self.docks["bench"].raise_()
+        self.log(f"bench results: {path} ({len(series)} cases)")
+        return True
+
+    def export_pdf(self, path: str | None = None) -> Path | None:
+        src = self.pattern_path()
+        if src is None:
+            self.show_message("Export PDF", "Run a simulation first: there is no pattern to export.")
+            return None
+        if path is None:
+            path, _ = QFileDialog.getSaveFileName(self, "Export pattern as PDF", "pattern.pdf", "PDF (*.pdf)")
+            if not path:
+                return None
+        size = export_pdf(src, path)
+        self.log(f"PDF written at {size[0]:.1f} × {size[1]:.1f} mm: {path}")
+        return Path(path)
+
+    def print_pattern(self):
+        src = self.pattern_path()
+        if src is None:
+            self.show_message("Print", "Run a simulation first: there is no pattern to print.")
+            return
+        printed, small = print_dialog(self, src)
+        if printed and small:
+            self.show_message("Printed, but cropped", small)
+
+    def print_preview(self):
+        """The page as it will print (Qt's print preview; its paper choice warns when too small)."""
+        src = self.pattern_path()
+        if src is None:
+            self.show_message("Print preview", "Run a simulation first: there is no pattern to print.")
+            return None
+        self.preview = dlg = preview_dialog(self, src)
+        small = page_too_small(dlg.printer_, src)
+        if small:
+            self.log(f"print preview: {small}")
+        return dlg
+
+    # ------------------------------------------------------------------ projects
+    def _confirm_discard(self) -> bool:
+        if not self.project.dirty or os.environ.get("FABSIM_GUI_NO_CONFIRM"):
+            return True
+        r = QMessageBox.question(self, "Unsaved changes", "Discard the unsaved changes of this project?",
+                                 QMessageBox.Discard | QMessageBox.Cancel)
+        return r == QMessageBox.Discard
+
+    def new_project(self):
+        if not self._busy("New project") and self._confirm_discard():
+            self.project.new()
+            self.undo_stack.clear()
+
+    def open_dialog(self):
+        if not self._confirm_discard():
+            return
+        f, _ = QFileDialog.getOpenFileName(self, "Open project", "", "fabsim projects (*.fabsim)")
+        if f:
+            self.open_project(f)
+
+    def open_project(self, path) -> bool:
+        if self._busy("Open project"):
+            return False
+        try:
+            self.project.open(path)
+        except (ProjectError, FabsimError, OSError, ValueError, KeyError) as exc:
+            msg = exc.one_line() if isinstance(exc, FabsimError) else str(exc)
+            self.show_message("Cannot open the project", msg)
+            return False
+        self.undo_stack.clear()
+        self._add_recent(str(Path(path).resolve()))
+        self.log(f"project opened: {path}")
+        return True
+
+    def save(self) -> bool:
+        if self.project.path is None:
+            return self.save_as_dialog()
+        return self.save_as(self.project.path)
+
+    def save_as_dialog(self) -> bool:
+        f, _ = QFileDialog.getSaveFileName(self, "Save project", f"{self.project.name}.fabsim",
+                                           "fabsim projects (*.fabsim)")
+        return bool(f) and self.save_as(f)
+
+    def save_as(self, path) -> bool:
+        try:
+            out = self.project.save(path)
+        except OSError as exc:
+            self.show_message("Cannot save the project", f"{path}: {exc}")
+            return False
+        self._add_recent(str(out.resolve()))
+        self.log(f"project saved: {out}")
+        return True
+
+    def _add_recent(self, path: str):
+        rec = [r for r in self.recent_files() if r != path]
+        rec.insert(0, path)
+        settings().setValue("recent", rec[:MAX_RECENT])
+        self._refresh_recent()
+
+    def recent_files(self) -> list[str]:
+        v = settings().value("recent")
+        return [v] if isinstance(v, str) else list(v or [])
+
+    def _refresh_recent(self):
+        self.recent_menu.clear()
+        for r in self.recent_files():
+            a = self.recent_menu.addAction(r)
+            a.triggered.connect(lambda _=False, f=r: self._confirm_discard() and self._open_recent(f))
+
+    def _open_recent(self, path: str) -> bool:
+        """Open a recent project; one that is gone (moved, deleted) leaves the list with its message."""
+        if not Path(path).exists():
+            settings().setValue("recent", [r for r in self.recent_files() if r != path])
+            self._refresh_recent()
+            self.show_message("Cannot open the project", f"{path}: no longer there (removed from the recent files)")
+            return False
+        return self.open_project(path)
+
+    # autosave and recovery
+    def autosave_path(self) -> Path:
+        return autosave_dir() / f"{self.session_id}.fabsim"
+
+    def autosave_now(self) -> Path | None:
+        if not self.project.dirty:
+            return None
+        path = self.autosave_path()
+        try:
+            self.project.save(path, as_autosave=True)
+            path.with_suffix(".json").write_text(json.dumps({
+                "pid": os.getpid(), "session": self.session_id, "name": self.project.name,
+                "original": None if self.project.path is None else str(self.project.path),
+                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}))
+        except OSError as exc:
+            self.log(f"autosave failed: {exc}")
+            return None
+        return path
+
+    def remove_autosave(self):
+        for f in (self.autosave_path(), self.autosave_path().with_suffix(".json")):
+            f.unlink(missing_ok=True)
+
+    def recover(self, autosave: Path) -> bool:
+        """Open an autosave left by a crashed session; the project keeps its
+        original file name (from the autosave's note) and stays unsaved."""
+        info = {}
+        try:
+            info = json.loads(Path(autosave).with_suffix(".json").read_text())
+        except (OSError, json.JSONDecodeError):
+            pass
+        if not self.open_project(autosave):
+            return False
+        p = self.project
+        p.path = Path(info["original"]) if info.get("original") else None
+        p.name = info.get("name") or "recovered"
+        p.dirty = True
+        p.changed.emit()
+        for f in (Path(autosave), Path(autosave).with_suffix(".json")):
+            f.unlink(missing_ok=True)
+        self.log(f"recovered from {autosave}")
+        return True
+
+    def offer_recovery(self):
+        cands = recovery_candidates()
+        if not cands:
+            return
+        r = QMessageBox.question(self, "Recover", f"fabsim did not close cleanly. Recover the autosaved project "
+                                 f"from {time.ctime(cands[-1].stat().st_mtime)}?")
+        if r == QMessageBox.Yes:
+            self.recover(cands[-1])
+        else:
+            for c in cands:
+                c.unlink(missing_ok=True)
+                c.with_suffix(".json").unlink(missing_ok=True)
+
+    # ------------------------------------------------------------------ workflow
+    def show_centre(self, which: str) -> None:
+        """'viewport' (the 3D viewport) or 'drops' (the live Drops view, when open) in the centre."""
+        live = self.drops_panel.live
+        if which == "drops" and live is not None:
+            if self.centre.indexOf(live) < 0:
+                self.centre.addWidget(live)
+            self.centre.setCurrentWidget(live)
+        else:
+            self.centre.setCurrentWidget(self.viewport)
+        self.drops_panel.centre_button.setVisible(live is not None and self.centre.currentWidget() is not live)
+
+    def _workflow_changed(self, name):
+        i = {"thermoforming": 0, "hydrographics": 1, "drops": 2}[name]
+        self.workflow_stack.setCurrentIndex(i)
+        self.workflow_actions[name].setChecked(True)
+        live = self.drops_panel.live
+        if name != "drops" and live is not None and live.play_button.isChecked():
+            live.set_playing(False)  # nobody watches it: it stops taking the CPU
+        self.show_centre("drops" if name == "drops" else "viewport")
+        self._show_pattern()
+
+    # ------------------------------------------------------------------ close
+    def closeEvent(self, ev):
+        if not self._confirm_discard():
+            ev.ignore()
+            return
+        if self.is_running():
+            self.worker.cancel()
+            self.worker.wait(5000)
+        s = settings()
+        s.setValue("geometry", self.saveGeometry())
+        s.setValue("state", self.saveState())
+        s.sync()
+        self.remove_autosave()
+        self.device_panel.shutdown()
+        self.viewport.finalize()
+        self.drops_panel.shutdown()
+        _LIVE_SESSIONS.discard(self.session_id)
+        self.autosave_timer.stop()
+        shutil.rmtree(self.run_root, ignore_errors=True)
+        self.project.cleanup()
+        ev.accept()
+
+    # ------------------------------------------------------------------ drag and drop
+    def dragEnterEvent(self, ev):
+        if ev.mimeData().hasUrls():
+            ev.acceptProposedAction()
+
+    def dropEvent(self, ev):
+        """A dropped .fabsim opens; a dropped mesh is imported with the current placement."""
+        for url in ev.mimeData().urls():
+            f = url.toLocalFile()
+            if f.endswith(".fabsim"):
+                if self._confirm_discard():
+                    self.open_project(f)
+                return
+            if Path(f).suffix.lower() in MESH_SUFFIXES:
+                self.import_model(f, None, self.import_panel.placement())
+                return

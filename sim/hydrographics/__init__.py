@@ -1,0 +1,15 @@
+"""Computational hydrographic printing (thesis ch. 3): the floating film's flow as the
+object is dipped, the map from film pixels to the surface, the film pattern to print;
+multi-immersion (§3.5) and the automatic choice of dipping directions.
+
+    pipeline.py        hydrograph(inputs) / run_hydrograph(inputs, out_dir): one dip
+    film.py            the film's 2D domain and its Stokes velocity (§3.3.2)
+    viscous_sheet.py   the nonlinear viscous sheet film model (§3.3.3-§3.3.5)
+    section.py         the object's cross-section with the water plane, the contact line
+    pixel_map.py       the pixel map φ: film pixel -> point on the object (§3.3.6)
+    examples.py        the thesis' accuracy set-ups (§3.6.1.3)
+    dip_stretch.py     the film's stretch on the model for one direction (§3.5.1)
+    seam_weights.py    seam weights across regions (§3.5.3, eq 3.7)
+    multi_immersion.py several dips, each printing what it stretches least (§3.5)
+    auto_directions.py the automatic choice of dipping directions and their order
+"""

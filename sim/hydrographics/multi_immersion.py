@@ -1,0 +1,612 @@
+"""Multi-immersion hydrographic printing (thesis §3.5): several dips, each
+colouring the part of the model it stretches the film least on.
+
+`run_multi_immersion(inputs, out_dir, progress, cancel)` does, for a list of
+dipping directions (model frame, see sim/dip_stretch for the convention):
+
+  1. per direction a fast Stokes dip: σ1 per model triangle and vertex
+     (eq 3.6, `dip_stretch`);
+  2. the segmentation (§3.5.1): every vertex (and triangle) gets the direction
+     of least stretch among those whose film reaches it; vertices no direction
+     reaches are counted and mapped (segmentation.png / .ply), not hidden;
+  3. the seam weights (eq 3.7, sim/seam_weights): 1 in the region, falling
+     linearly with geodesic distance to 0 at H (5 mm) outside, normalised;
+  4. per direction with a non-empty region, the full simulation again
+     (§3.5.2: by default the viscous sheet with the ink thickness of this dip's
+     own weighted print) and its pattern printed as w·c + (1 − w)·white in
+     CMYK (white = no ink).
+
+Outputs in DIR (atomic): per direction K (1-based, in the order given: the
+order of the dips) pattern_K.png, pattern_K_cmyk.tif (at the DPI) and
+pose_K.json (the mount pose, the form `--pose-file` reads); segmentation.ply
+(per-vertex region id, weights, stretch per direction), segmentation.png (four
+views of the regions, seam bands lighter, unreached surface black),
+preview.png (the model with its colours where reached, black where not) and
+one report.json.
+
+Directions come in as one list argument (`MultiImmersionInputs.directions`):
+from `--directions`, a JSON file, or a search (`directions_info` carries the
+search's account into the report).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from fabsim.sim import model_io, pattern_image
+from fabsim.sim.hydrographics.dip_stretch import TEAR_STRETCH, DipStretch, dip_stretch, load_reference, parse_direction
+from fabsim.sim.errors import Cancelled, InputError
+from fabsim.sim.outputs import atomic_output_dir
+from fabsim.sim.report import Report
+from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM, GeodesicDistance, seam_weights, steiner_points_for
+from fabsim.sim.hydrographics.pipeline import _colours, _model_colours, _pixel_grid, FILM_MODELS, hydrograph, HydrographInputs, LANDED
+from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
+from fabsim.sim.ply_io import write_ply
+from fabsim.sim.preview import render_mesh_preview
+
+Progress = Callable[[float, str], None]
+# two directions closer than this are the same dip
+SAME_DIRECTION_DEG = 1.0
+# HydrographInputs fields a multi-immersion run sets itself
+_OWN_FIELDS = ("model_path", "texture_path", "units", "scale", "pose", "pose_file", "threads", "preview")
+# distinct region colours (segmentation.png), cycled beyond eight directions
+REGION_COLOURS = np.array([[0.90, 0.30, 0.25], [0.25, 0.55, 0.90], [0.30, 0.75, 0.35], [0.95, 0.70, 0.15],
+                           [0.60, 0.40, 0.80], [0.20, 0.75, 0.75], [0.85, 0.45, 0.65], [0.55, 0.55, 0.30]])
+
+
+@dataclass
+class MultiImmersionInputs:
+    """Everything one multi-immersion run needs.
+
+    directions     list of (dx,dy,dz), model frame, in dipping order
+    film_settings  HydrographInputs fields shared by the fast and the full runs
+                   (film_size_mm, film_frame, dip_speed_mm_s, travel_mm, theta_max_deg, ...)
+    fast_settings  overrides of dip_stretch.FAST_SETTINGS for the segmentation's Stokes runs
+    full_settings  HydrographInputs fields of the full runs only (dpi, depth_step_mm, ...)
+    """
+
+    model_path: str
+    directions: list
+    texture_path: str | None = None
+    units: str = "mm"
+    scale: float = 1.0
+    seam_width_mm: float = SEAM_WIDTH_MM
+    film_model: str = "viscous"
+    ink_thickness: bool = True
+    film_settings: dict = field(default_factory=dict)
+    fast_settings: dict = field(default_factory=dict)
+    full_settings: dict = field(default_factory=dict)
+    preview: bool = True
+    threads: int | None = None
+    directions_source: str | None = None     # '--directions', a file name, or 'auto'
+    directions_info: dict | None = None      # how they were chosen (a search's account), into the report
+
+    def unit_directions(self) -> np.ndarray:
+        """(k,3) unit directions; InputError on a bad, repeated or missing one."""
+        where = self.directions_source if self.directions_source not in (None, "--directions") else None
+        if self.directions is None or len(self.directions) == 0:
+            raise InputError(where, "no dipping directions given")
+        d = []
+        for n, v in enumerate(self.directions):
+            try:
+                d.append(parse_direction(v, where))
+            except InputError as exc:
+                raise InputError(where, f"{'' if where else '--directions: '}direction {n + 1}: {exc.problem}") from None
+        d = np.array(d)
+        for i in range(len(d)):
+            for j in range(i):
+                ang = math.degrees(math.acos(max(-1.0, min(1.0, float(d[i] @ d[j])))))
+                if ang < SAME_DIRECTION_DEG:
+                    raise InputError(where, f"{'' if where else '--directions: '}direction {i + 1} repeats direction "
+                                     f"{j + 1} ({ang:.2g}° apart): "
+                                     "each dip needs its own direction")
+        return d
+
+    def validate(self) -> np.ndarray:
+        d = self.unit_directions()
+        if not (isinstance(self.seam_width_mm, (int, float)) and math.isfinite(self.seam_width_mm)
+                and self.seam_width_mm > 0):
+            raise InputError(None, f"--seam-width must be a positive number of mm (got {self.seam_width_mm})")
+        if self.film_model not in FILM_MODELS:
+            raise InputError(None, f"--film-model must be one of {', '.join(FILM_MODELS)} (got '{self.film_model}')")
+        for name, s in (("film", self.film_settings), ("fast", self.fast_settings), ("full", self.full_settings)):
+            bad = sorted(set(s) & set(_OWN_FIELDS))
+            if bad:
+                raise InputError(None, f"{name} settings may not set {', '.join(bad)} (the multi-immersion run does)")
+        # the full runs' settings, checked before any simulation
+        HydrographInputs(model_path=self.model_path, units=self.units, scale=self.scale,
+                         film_model=self.film_model, ink_thickness=self.ink_thickness,
+                         **{**self.film_settings, **self.full_settings}).validate()
+        if self.texture_path is not None:
+            model_io._read_texture(self.texture_path)
+        return d
+
+
+@dataclass
+class Segmentation:
+    """The least-stretch segmentation of k dips on the model (V vertices, F faces).
+
+    region         (V,) int: direction index 0..k-1 of least stretch, -1 where no dip reaches the vertex
+    face_region    (F,) int: the same per triangle
+    stretch        (k,V) σ1 per direction (NaN: not reached)
+    reached        (k,V) bool
+    vertex_area    (V,) mm² (a third of the incident printable triangles' area)
+    """
+
+    region: np.ndarray
+    face_region: np.ndarray
+    stretch: np.ndarray
+    reached: np.ndarray
+    vertex_area: np.ndarray
+
+    def summary(self) -> dict:
+        """Coverage and worst stretch of the segmentation against each single dip."""
+        k = len(self.stretch)
+        area = self.vertex_area
+        total = float(area.sum())
+        got = self.region >= 0
+        seg_s = np.where(got, self.stretch[np.maximum(self.region, 0), np.arange(len(self.region))], np.nan)
+
+        def stats(values, mask):
+            v = values[mask & np.isfinite(values)]
+            if len(v) == 0:
+                return {"max": None, "p99": None, "p95": None, "mean": None}
+            return {"max": float(v.max()), "p99": float(np.percentile(v, 99)), "p95": float(np.percentile(v, 95)),
+                    "mean": float(v.mean())}
+
+        singles = []
+        for i in range(k):
+            m = self.reached[i]
+            singles.append({"k": i + 1, "reached_area_fraction": float(area[m].sum() / max(total, 1e-300)),
+                            "stretch": stats(self.stretch[i], m),
+                            "segmentation_stretch_on_this_dips_surface": stats(seg_s, m)})
+        best = min(range(k), key=lambda i: (singles[i]["stretch"]["max"] if singles[i]["stretch"]["max"] is not None
+                                            else math.inf))
+        return {"worst_stretch": stats(seg_s, got),
+                "reached_area_fraction": float(area[got].sum() / max(total, 1e-300)),
+                "region_area_fraction": [float(area[self.region == i].sum() / max(total, 1e-300)) for i in range(k)],
+                "region_vertices": [int(np.count_nonzero(self.region == i)) for i in range(k)],
+                "uncovered": {"vertices": int(np.count_nonzero(~got & (area > 0))),
+                              "area_mm2": float(area[~got].sum()),
+                              "area_fraction": float(area[~got].sum() / max(total, 1e-300))},
+                "single_dips": singles,
+                "best_single_dip": {"k": best + 1, "worst_stretch": singles[best]["stretch"]["max"],
+                                    "reached_area_fraction": singles[best]["reached_area_fraction"],
+                                    "rule": "the single dip with the smallest worst (max) stretch over the "
+                                            "surface it reaches"}}
+
+
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray, printable: np.ndarray | None = None) -> np.ndarray:
+    """(V,) mm²: a third of the area of each incident (printable) triangle."""
+    a = model_io._face_areas(vertices, faces)
+    if printable is not None:
+        a = np.where(printable, a, 0.0)
+    out = np.zeros(len(vertices))
+    for c in range(3):
+        np.add.at(out, faces[:, c], a / 3.0)
+    return out
+
+
+def segment(dips: list[DipStretch], vertices: np.ndarray, faces: np.ndarray,
+            capped: np.ndarray | None = None) -> Segmentation:
+    """§3.5.1: each vertex and triangle to the direction of least σ1 among those reaching it."""
+    S = np.stack([d.vertex_stretch for d in dips])
+    reached = np.isfinite(S)
+    region = np.where(reached.any(axis=0), np.argmin(np.where(reached, S, np.inf), axis=0), -1)
+    FS = np.stack([d.face_stretch for d in dips])
+    freached = np.isfinite(FS)
+    face_region = np.where(freached.any(axis=0), np.argmin(np.where(freached, FS, np.inf), axis=0), -1)
+    printable = None if capped is None else ~capped
+    return Segmentation(region=region, face_region=face_region, stretch=S, reached=reached,
+                        vertex_area=vertex_areas(vertices, faces, printable))
+
+
+@dataclass
+class DipPrint:
+    """One direction's full run and its weighted print."""
+
+    k: int
+    direction: np.ndarray
+    pose: dict
+    cmyk: np.ndarray            # (rows, cols, 4) uint8, image order, 255 = full ink: w·c
+    rgb: np.ndarray             # (rows, cols, 3) uint8 of the same (plain CMYK -> RGB)
+    dpi: int
+    info: dict
+
+
+@dataclass
+class MultiImmersionResult:
+    inputs: MultiImmersionInputs
+    report: Report
+    vertices: np.ndarray        # (V,3) the model (mold_io frame)
+    faces: np.ndarray
+    capped: np.ndarray
+    dips: list                  # DipStretch per direction
+    segmentation: Segmentation
+    weights: np.ndarray         # (k,V) normalised eq 3.7 weights
+    distance: np.ndarray        # (k,V) mm to each region's boundary (0 inside)
+    prints: list                # DipPrint per direction with a non-empty region
+    colours: np.ndarray | None = None   # (V,3) model colours in [0,1] for the preview, or None
+
+
+def _sub(progress: Progress, a: float, b: float, label: str = "") -> Progress:
+    return lambda f, m: progress(a + (b - a) * min(max(f, 0.0), 1.0), label + m)
+
+
+def _weighted_print(res, weight_v: np.ndarray, faces: np.ndarray):
+    """w·c (CMYK, image order) of a full run's pixel map: c the model's colour at
+    every landed pixel, w the dip's eq 3.7 weight interpolated there."""
+    grid = _pixel_grid(res.frame, res.inputs.dpi)
+    rgb, has = _colours(res.mold, res.passes[-1], grid)          # unweighted colours
+    rows, cols = grid.rows, grid.cols
+    w = np.zeros(rows * cols, dtype=np.float32)
+    st = res.status.reshape(-1)
+    li = np.flatnonzero((st == LANDED) & has)
+    face = res.landed_face.reshape(-1)[li].astype(np.int64)
+    bary = res.passes[-1].bary[li]
+    w[li] = np.einsum("kc,kc->k", bary, weight_v[faces[face]])
+    w = w.reshape(rows, cols)[::-1]                                  # image order
+    cmyk = np.zeros((rows, cols, 4), dtype=np.float32)
+    ink = w > 0
+    cmyk[ink] = rgb_to_cmyk(rgb[ink].astype(np.float64) / 255.0).astype(np.float32) * w[ink][:, None]
+    cmyk8 = np.clip(np.round(cmyk * 255.0), 0, 255).astype(np.uint8)
+    rgb8 = np.full((rows, cols, 3), 255, dtype=np.uint8)
+    rgb8[ink] = np.clip(np.round(cmyk_to_rgb(cmyk8[ink].astype(np.float64) / 255.0) * 255.0), 0, 255).astype(np.uint8)
+    return cmyk8, rgb8, int(np.count_nonzero(ink)), float(w.max()) if w.size else 0.0
+
+
+def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = None,
+                    cancel: Callable[[], bool] | None = None) -> MultiImmersionResult:
+    """Simulate the dips, segment, blend and print. Writes nothing.
+
+    Raises InputError (bad directions, model, options), SolverError, Cancelled."""
+    progress = progress or (lambda f, m: None)
+    inp = inputs
+    dirs = inp.validate()
+    k = len(dirs)
+    # the search's account goes to `directions_choice` once, not again under `inputs`
+    rep = Report("hydrograph-multi", {**asdict(inp), "directions_info": "see directions_choice"
+                                      if inp.directions_info else None})
+    search_s = (((inp.directions_info or {}).get("auto_directions") or {}).get("timings_s") or {}).get("total")
+    if search_s:
+        rep.prior_stage("direction_search", search_s)
+    with rep.stage("load"):
+        ref = load_reference(inp.model_path, inp.units, inp.scale)
+    V, F, capped = ref.vertices, ref.faces, ref.capped_faces
+    rep.set("mesh", {"model_vertices": len(V), "model_faces": len(F), "capped_faces": int(capped.sum())})
+    rep.operator("stokes_stretch_per_direction", True, "§3.5.1: a fast Stokes dip per direction (dip_stretch, "
+                 "coarse settings), σ1 of the film->surface Jacobian per model triangle (eq 3.6), per vertex the "
+                 "mean over incident triangles")
+    rep.operator("least_stretch_segmentation", True, "§3.5.1: each vertex/triangle to the direction of least σ1 "
+                 "among those whose film reaches it")
+    rep.operator("seam_weights", True, f"eq 3.7: geodesic (Steiner-point Dijkstra) distance to each region's boundary, "
+                 f"H = {inp.seam_width_mm:g} mm, normalised over the directions")
+
+    # 1. fast Stokes stretch per direction
+    dips = []
+    fast = {**inp.film_settings, **inp.fast_settings}
+    t0 = time.perf_counter()
+    with rep.stage("fast_stokes_dips"):
+        for i, d in enumerate(dirs):
+            if cancel and cancel():
+                raise Cancelled("cancelled")
+            ds = dip_stretch(inp.model_path, d, units=inp.units, scale=inp.scale, fast=True, threads=inp.threads,
+                             progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k, f"dip {i + 1}/{k} (fast Stokes), "),
+                             cancel=cancel, **fast)
+            dips.append(ds)
+    t_fast = time.perf_counter() - t0
+
+    # 2. segmentation, 3. weights
+    with rep.stage("segmentation"):
+        seg = segment(dips, V, F, capped)
+    progress(0.27, "segmentation done")
+    with rep.stage("seam_weights"):
+        geo = GeodesicDistance(V, F, steiner_points_for(len(F)))
+        weights, raw, dist = seam_weights(V, F, seg.region, seg.reached, inp.seam_width_mm, geo)
+    progress(0.3, "seam weights done")
+    got = seg.region >= 0
+    wsum = weights.sum(axis=0)
+    band = got & (weights.max(axis=0) < 1.0 - 1e-9)
+    summ = seg.summary()
+
+    # 4. full runs
+    prints = []
+    colours = None
+    full = {**inp.film_settings, **inp.full_settings}
+    live = [i for i in range(k) if np.any(seg.region == i)]
+    for n, i in enumerate(live):
+        if cancel and cancel():
+            raise Cancelled("cancelled")
+        w_i = weights[i]
+        hin = HydrographInputs(model_path=inp.model_path, texture_path=inp.texture_path, units=inp.units,
+                               scale=inp.scale, pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
+                               ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads, **full)
+
+        def colour_weight(face, bary, w_i=w_i):
+            return np.einsum("kc,kc->k", np.asarray(bary), w_i[F[np.asarray(face, dtype=np.int64)]])
+
+        t1 = time.perf_counter()
+        with rep.stage("full_dips"):
+            res = hydrograph(hin, _sub(progress, 0.3 + 0.65 * n / len(live), 0.3 + 0.65 * (n + 1) / len(live),
+                                       f"dip {i + 1}/{k} ({inp.film_model}), "), cancel, colour_weight=colour_weight)
+        if not np.array_equal(res.mold.faces, F):
+            raise InputError(inp.model_path, "the mesh loads with different triangles in this pose: multi-immersion "
+                             "needs a closed model")
+        if res.mold.colour_source == "none":   # the dip's own warning, once for the whole run
+            rep.warn("the model has no texture or colours: every pattern will be blank (give --texture)")
+        with rep.stage("print"):
+            cmyk8, rgb8, n_ink, w_max = _weighted_print(res, w_i, F)
+        if colours is None and res.mold.colour_source != "none":
+            c, has = _model_colours(res.mold)
+            colours = np.where(has[:, None], c, 0.8)
+        r = res.report.finish(ok=True)
+        info = {"film_model_used": res.film_model_used, "runtime_s": time.perf_counter() - t1,
+                "coverage_fraction": r["coverage"]["fraction"], "stretch": r.get("stretch"),
+                "ink": r.get("ink"), "pixels_with_ink": n_ink, "pattern_pixels": list(cmyk8.shape[:2]),
+                "warnings": r.get("warnings", []), "timings_s": r.get("timings_s"),
+                "error": r.get("error"), "dpi": res.inputs.dpi}
+        prints.append(DipPrint(k=i + 1, direction=dirs[i], pose=dips[i].pose, cmyk=cmyk8, rgb=rgb8,
+                               dpi=res.inputs.dpi, info=info))
+        del res
+    progress(0.95, "dips simulated")
+
+    # report
+    per = []
+    for i, ds in enumerate(dips):
+        pr = next((p for p in prints if p.k == i + 1), None)
+        per.append({"k": i + 1, "direction_model": ds.direction.tolist(), "pose": ds.pose,
+                    "fast_stokes": {"runtime_s": ds.runtime_s,
+                                    "reached_area_fraction": summ["single_dips"][i]["reached_area_fraction"],
+                                    "vertex_stretch": summ["single_dips"][i]["stretch"],
+                                    "settings": {key: ds.report["inputs"][key] for key in
+                                                 ("dpi", "track_spacing_mm", "depth_step_mm", "contour_edge_mm",
+                                                  "film_model")}},
+                    "region": {"vertices": summ["region_vertices"][i],
+                               "area_fraction": summ["region_area_fraction"][i],
+                               "area_mm2": summ["region_area_fraction"][i] * float(seg.vertex_area.sum())},
+                    "stretch_in_region": _stats(ds.vertex_stretch[seg.region == i]),
+                    "full": pr.info if pr else None,
+                    "files": ([f"pattern_{i + 1}.png", f"pattern_{i + 1}_cmyk.tif", f"pose_{i + 1}.json"]
+                              if pr else [f"pose_{i + 1}.json"])})
+        if pr is None:
+            rep.warn(f"direction {i + 1} {_fmt(ds.direction)} is nowhere the least-stretch one: its region is empty, "
+                     "no pattern (skip that dip)")
+    rep.set("directions", per)
+    rep.set("directions_choice", {"source": inp.directions_source or "--directions",
+                                  "dip_order": "as given (K = 1 is dipped first)", **(inp.directions_info or {})})
+    seg_rep = dict(summ)
+    b = summ["single_dips"][summ["best_single_dip"]["k"] - 1]
+    seg_rep["worst_stretch_vs_best_single_dip"] = {
+        "segmentation_max": summ["worst_stretch"]["max"],
+        "best_single_dip_max": summ["best_single_dip"]["worst_stretch"],
+        "best_single_dip_k": summ["best_single_dip"]["k"],
+        "segmentation_p95": summ["worst_stretch"]["p95"], "best_single_dip_p95": b["stretch"]["p95"],
+        "segmentation_reached_area_fraction": summ["reached_area_fraction"],
+        "best_single_dip_reached_area_fraction": b["reached_area_fraction"],
+        "note": f"σ1 saturates near the tear threshold ({TEAR_STRETCH:g}) where the film tears: the p95 tells "
+                "the dips apart where the max cannot"}
+    seg_rep["definition"] = ("per vertex σ1 of the direction it is assigned to (fast Stokes, eq 3.6); 'reached' = "
+                             "the film of some given direction lands on an incident triangle; uncovered = "
+                             "printable surface no given direction reaches (black in segmentation.png)")
+    rep.set("segmentation", seg_rep)
+    rep.set("blend", {"seam_width_mm": inp.seam_width_mm,
+                      "geodesic_distance": f"Dijkstra on the Steiner-point graph ({geo.steiner_points} points per "
+                                           "edge, straight segments inside each triangle) from each region's "
+                                           "boundary through the midpoints of mixed edges (sim/seam_weights)",
+                      "weight_sum_max_deviation": float(np.abs(wsum[got] - 1.0).max()) if got.any() else None,
+                      "band_vertices": int(band.sum()),
+                      "band_area_fraction": float(seg.vertex_area[band].sum() / max(seg.vertex_area.sum(), 1e-300)),
+                      "colour": "printed CMYK = w·c + (1 - w)·white, white = (0,0,0,0): ink scaled by w; plain "
+                                "RGB -> CMYK (K = 1 - max(R,G,B)), no ICC profile",
+                      "ink_thickness": "the viscous pass' ink thickness (§3.3.4) is that of the dip's own weighted "
+                                       "print (no ink where w = 0)" if inp.film_model != "stokes" else None})
+    rep.update("timings_s", {"fast_stokes_total": t_fast,
+                             "full_total": float(sum(p.info["runtime_s"] for p in prints))})
+    used = {p.info["film_model_used"] for p in prints}
+    rep.operator("full_dip_per_direction", bool(prints), f"§3.5.2: each direction again with --film-model "
+                 f"{inp.film_model} (used: {', '.join(sorted(used)) or '-'})")
+    rep.operator("region_smoothing", False, "§3.5.1 assigns each vertex its least-stretch direction as is; the "
+                 "regions are not smoothed (ragged where two dips stretch alike; the seam band blends them)")
+    if inp.film_model != "stokes":
+        rep.operator("ink_thickness", inp.ink_thickness, "§3.3.4 per dip from its own weighted print" if
+                     inp.ink_thickness else "--no-ink-thickness: uniform film in the viscous passes")
+    if inp.film_model == "stokes":
+        rep.operator("viscous_sheet", False, "--film-model stokes: the fast model for the full runs too (the thesis "
+                     "runs the viscous sheet with ink thickness there)")
+    if summ["uncovered"]["area_fraction"] > 0.0:
+        rep.warn(f"{100 * summ['uncovered']['area_fraction']:.1f} % of the surface ({summ['uncovered']['vertices']} "
+                 "vertices) is reached by none of the directions: it stays uncoloured (black in segmentation.png)")
+    best = summ["best_single_dip"]
+    if summ["worst_stretch"]["max"] is not None and best["worst_stretch"] is not None \
+            and summ["worst_stretch"]["max"] >= best["worst_stretch"]:
+        rep.warn(f"the segmentation's worst stretch {summ['worst_stretch']['max']:.2f} is not below the best single "
+                 f"dip's ({best['worst_stretch']:.2f}, direction {best['k']}), over a surface "
+                 f"{100 * summ['reached_area_fraction']:.0f} % vs {100 * best['reached_area_fraction']:.0f} %")
+    return MultiImmersionResult(inputs=inp, report=rep, vertices=V, faces=F, capped=capped, dips=dips,
+                                segmentation=seg, weights=weights, distance=dist, prints=prints, colours=colours)
+
+
+def _stats(v) -> dict:
+    v = np.asarray(v)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return {"max": None, "mean": None, "p95": None}
+    return {"max": float(v.max()), "mean": float(v.mean()), "p95": float(np.percentile(v, 95))}
+
+
+def _fmt(d) -> str:
+    return "(" + ", ".join(f"{x:.3g}" for x in np.asarray(d).reshape(-1)) + ")"
+
+
+def region_colours(res: MultiImmersionResult) -> np.ndarray:
+    """(V,3) in [0,1]: each region's colour, lighter in the seam band (by the
+    region's own weight), black where no direction reaches."""
+    reg = res.segmentation.region
+    base = REGION_COLOURS[np.maximum(reg, 0) % len(REGION_COLOURS)]
+    w_own = res.weights[np.maximum(reg, 0), np.arange(len(reg))]
+    c = base * w_own[:, None] + (1.0 - w_own[:, None]) * 1.0
+    c = 0.15 + 0.85 * c
+    c[reg < 0] = 0.0
+    return c
+
+
+def _atlas(path, vertices, faces, colours, title_lines, legend) -> None:
+    """Four views (turned 0/90/180/270° about z, and one from below) tiled with a legend."""
+    import tempfile
+
+    from PIL import Image, ImageDraw
+
+    c0 = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    tiles = []
+    with tempfile.TemporaryDirectory() as tmp:
+        views = [(0, 0), (90, 0), (180, 0), (270, 0)]
+        for n, (az, flip) in enumerate(views):
+            a = math.radians(az)
+            r = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1.0]])
+            v = (vertices - c0) @ r.T
+            p = Path(tmp) / f"v{n}.png"
+            render_mesh_preview(p, v, faces, colours, size=(400, 300))
+            with Image.open(p) as im:
+                tiles.append(im.convert("RGB").copy())
+    w, h = tiles[0].size
+    band = 18 * (len(title_lines) + 1)
+    out = Image.new("RGB", (2 * w, 2 * h + band), "white")
+    for n, t in enumerate(tiles):
+        out.paste(t, ((n % 2) * w, (n // 2) * h + band))
+    d = ImageDraw.Draw(out)
+    for n, line in enumerate(title_lines):
+        d.text((6, 3 + 18 * n), line, fill=(0, 0, 0))
+    x = 6
+    for colour, label in legend:
+        d.rectangle([x, band - 15, x + 12, band - 3], fill=tuple(int(255 * c) for c in colour))
+        d.text((x + 16, band - 16), label, fill=(0, 0, 0))
+        x += 16 + 7 * len(label) + 14
+    out.save(str(path), format="PNG")
+
+
+def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: Progress | None = None) -> dict:
+    """pattern_K.png, pattern_K_cmyk.tif, pose_K.json, segmentation.ply,
+    segmentation.png, preview.png, report.json into out_dir, atomically."""
+    progress = progress or (lambda f, m: None)
+    rep = res.report
+    files = []
+    k = len(res.dips)
+    with atomic_output_dir(out_dir) as tmp:
+        with rep.stage("write"):
+            for i, ds in enumerate(res.dips):
+                (tmp / f"pose_{i + 1}.json").write_text(json.dumps(ds.pose, indent=2))
+                files.append(f"pose_{i + 1}.json")
+            for p in res.prints:
+                pattern_image.write_pattern_png(tmp / f"pattern_{p.k}.png", p.rgb, p.dpi)
+                pattern_image.write_pattern_tiff_cmyk(tmp / f"pattern_{p.k}_cmyk.tif", p.cmyk, p.dpi)
+                files += [f"pattern_{p.k}.png", f"pattern_{p.k}_cmyk.tif"]
+            seg = res.segmentation
+            fields = {"region": seg.region.astype(np.float64) + 1.0,   # 1-based K, 0 = not reached
+                      "reached": seg.region >= 0}
+            for i in range(k):
+                fields[f"weight_{i + 1}"] = res.weights[i]
+                fields[f"stretch_{i + 1}"] = np.nan_to_num(seg.stretch[i], nan=-1.0)
+                fields[f"seam_distance_{i + 1}_mm"] = np.where(np.isfinite(res.distance[i]), res.distance[i], -1.0)
+            write_ply(tmp / "segmentation.ply", res.vertices, res.faces, fields)
+            files.append("segmentation.ply")
+        rep.set("segmentation_ply_fields", {
+            "region": "1-based direction K of least stretch, 0 where no direction reaches the vertex",
+            "reached": "1 where some direction reaches it", "weight_K": "eq 3.7 weight of dip K (normalised)",
+            "stretch_K": "σ1 of dip K (fast Stokes), -1 where not reached",
+            "seam_distance_K_mm": "geodesic distance to region K's boundary (0 inside, -1 unreached)"})
+        if res.inputs.preview:
+            with rep.stage("preview"):
+                try:
+                    summ = rep.data["segmentation"]
+                    cmp_ = summ["worst_stretch_vs_best_single_dip"]
+                    lines = [f"{k} dips, seam H = {res.inputs.seam_width_mm:g} mm; stretch max / p95 "
+                             f"{_num(cmp_['segmentation_max'])} / {_num(cmp_['segmentation_p95'])} vs best single dip "
+                             f"(K={cmp_['best_single_dip_k']}) {_num(cmp_['best_single_dip_max'])} / "
+                             f"{_num(cmp_['best_single_dip_p95'])}",
+                             f"reached {100 * summ['reached_area_fraction']:.1f} %, unreached "
+                             f"{100 * summ['uncovered']['area_fraction']:.1f} % (black); lighter = seam band"]
+                    legend = [(REGION_COLOURS[i % len(REGION_COLOURS)],
+                               f"K={i + 1} {_fmt(res.dips[i].direction)}") for i in range(k)]
+                    legend.append((np.zeros(3), "unreached"))
+                    _atlas(tmp / "segmentation.png", res.vertices, res.faces, region_colours(res), lines, legend)
+                    files.append("segmentation.png")
+                    from fabsim.sim.preview import render_mesh_preview
+
+                    col = res.colours if res.colours is not None else np.full((len(res.vertices), 3), 0.8)
+                    col = np.where((res.segmentation.region >= 0)[:, None], col, 0.0)
+                    render_mesh_preview(tmp / "preview.png", res.vertices, res.faces, col, size=(800, 600))
+                    files.append("preview.png")
+                    # auto-directions hook (sim/hydrographics/auto_directions.py): the surface no candidate direction reaches
+                    auto = (res.inputs.directions_info or {}).get("auto_directions")
+                    if auto:
+                        from fabsim.sim.hydrographics.auto_directions import write_unreachable_map
+
+                        write_unreachable_map(tmp / "unreachable.png", res.vertices, res.faces, auto)
+                        files.append("unreachable.png")
+                except Exception as exc:  # no OpenGL context: the run itself is fine
+                    rep.warn(f"segmentation.png/preview.png not written: {' '.join(str(exc).split())[:200]}")
+        rep.set("files", files + ["report.json"])
+        data = rep.finish(ok=True)
+        (tmp / "report.json").write_text(rep.to_json())
+    progress(1.0, "done")
+    return data
+
+
+def _num(v) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
+def run_multi_immersion(inputs: MultiImmersionInputs, out_dir, progress: Progress | None = None,
+                        cancel: Callable[[], bool] | None = None) -> dict:
+    """Simulate, segment, blend and write DIR (see write_multi_immersion_outputs); returns the report."""
+    res = multi_immersion(inputs, progress, cancel)
+    return write_multi_immersion_outputs(res, out_dir, progress)
+
+
+def parse_directions(text: str) -> tuple[list, str]:
+    """`--directions` value -> (list of 3-lists, source): "dx,dy,dz;dx,dy,dz;..." or a
+    JSON file holding [[dx,dy,dz], ...] or {"directions": [[...], ...]}.
+    Raises InputError naming the file or the option."""
+    t = (text or "").strip()
+    p = Path(t)
+    if t.lower().endswith(".json") or p.is_file():
+        if not p.is_file():
+            raise InputError(p, "directions file not found")
+        try:
+            data = json.loads(p.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(p, f"not a readable JSON directions file ({' '.join(str(exc).split())})") from None
+        if isinstance(data, dict):
+            data = data.get("directions")
+        if not isinstance(data, list) or not data:
+            raise InputError(p, "directions file must hold a non-empty list [[dx,dy,dz], ...] or "
+                             "{\"directions\": [...]}")
+        out = []
+        for n, v in enumerate(data):
+            if not (isinstance(v, (list, tuple)) and len(v) == 3
+                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+                raise InputError(p, f"direction {n + 1} must be 3 numbers [dx, dy, dz] (got {json.dumps(v)})")
+            out.append([float(x) for x in v])
+        return out, str(p)
+    if not t:
+        raise InputError(None, "--directions needs \"dx,dy,dz;dx,dy,dz;...\" or a JSON file")
+    out = []
+    for n, part in enumerate(t.split(";")):
+        part = part.strip()
+        if not part and n == len(t.split(";")) - 1 and n > 0:
+            continue  # a trailing ';'
+        try:
+            v = [float(x) for x in part.split(",")]
+        except ValueError:
+            raise InputError(None, f"--directions: direction {n + 1} '{part}' is not 3 comma-separated numbers "
+                             "(expected \"dx,dy,dz;dx,dy,dz;...\")") from None
+        if len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise InputError(None, f"--directions: direction {n + 1} '{part}' must be 3 finite numbers dx,dy,dz")
+        out.append(v)
+    return out, "--directions"

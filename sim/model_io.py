@@ -1,0 +1,811 @@
+"""Loading a thermoforming mold: file -> validated, placed, closed triangle mesh
+with its colour source (texture + UVs, vertex colours, or a 'top' projection).
+
+The simulation needs a real closed surface (signed distance field, vents,
+genus-0 check), so vertices are merged by position (OBJ/GLB split them along
+UV seams), degenerate faces are dropped, and an open base (as 3D scans have) is
+capped. Every way an input can be wrong raises `InputError(path, problem)`.
+
+Units: mm after loading; z is up; the mold rests on the bed (min z = 0) with its
+xy bounding box centred on the work area's centre (0, 0) plus an offset.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+from fabsim.sim.errors import InputError
+
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+UNIT_SCALE_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+PROJECTIONS = ("top",)
+# A boundary loop is an "open base" when all its vertices are this close to the bed.
+BASE_TOLERANCE_MM = 0.5
+# The footprint must keep this far inside the work square in total (half per side).
+WORK_AREA_MARGIN_MM = 2.0
+
+
+@dataclass
+class MoldMesh:
+    """A closed, outward-oriented mold surface in mm, placed on the bed.
+
+    vertices       (n,3) float64 mm, merged by position (no UV-seam splits)
+    faces          (m,3) int32, counter-clockwise seen from outside
+    corner_uv      (m,3,2) float64 per face-corner UV (OBJ convention: v = 1 is
+                   image row 0), or None
+    texture        (H,W,3) uint8 RGB, or None
+    vertex_colors  (n,3) uint8 RGB, or None
+    projection     'top' when `texture` is projected straight down over the
+                   mold's xy bounding box (no UVs), else None
+    source         the file it came from
+    open_base_loops  how many boundary loops on the base were capped
+    capped_faces   (m,) bool, True for faces added to close an open base
+    genus          sum of the genera of the closed components
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    corner_uv: np.ndarray | None
+    texture: np.ndarray | None
+    vertex_colors: np.ndarray | None
+    projection: str | None
+    source: str
+    open_base_loops: int
+    capped_faces: np.ndarray
+    genus: int
+    units: str = "mm"
+    degenerate_faces_removed: int = 0
+    colour_source: str = "none"  # 'uv-texture' | 'vertex-colors' | 'top-projection' | 'none'
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2,3) min and max corner in mm."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_texture(path: str | Path) -> np.ndarray:
+    """RGB uint8 (H,W,3) from an image file, or InputError naming that file."""
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(p, "texture is a folder, not an image file" if p.is_dir() else "texture file not found")
+    try:
+        with Image.open(p) as im:
+            im.load()
+            rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except (UnidentifiedImageError, OSError, ValueError) as exc:
+        raise InputError(p, f"cannot read texture image ({exc.__class__.__name__}: {exc})") from None
+    if rgb.ndim != 3 or rgb.shape[0] < 1 or rgb.shape[1] < 1:
+        raise InputError(p, "texture image is empty")
+    return np.ascontiguousarray(rgb)
+
+
+def _material_image(visual) -> np.ndarray | None:
+    """The diffuse/base-colour image of a trimesh TextureVisuals, or None.
+
+    trimesh invents a 2x2 grey placeholder when a file has UVs but no material
+    (spot's OBJ): that is no texture, not a grey one.
+    """
+    mat = getattr(visual, "material", None)
+    if mat is None:
+        return None
+    img = getattr(mat, "baseColorTexture", None)
+    if img is None:
+        img = getattr(mat, "image", None)
+    if img is None:
+        return None
+    if img.size[0] * img.size[1] <= 4:
+        return None
+    return np.ascontiguousarray(np.asarray(img.convert("RGB"), dtype=np.uint8))
+
+
+# --------------------------------------------------------------------------- files a model names
+
+
+def reader_path(model_path: str | Path, name: str) -> Path | None:
+    """The file the mesh reader opens for a name the model gives (an OBJ's mtllib
+    and the map_* of its .mtl, a glTF's buffer and image uri), or None when it
+    finds none.
+
+    This is trimesh's FilePathResolver.get, the resolver trimesh.load makes for
+    a file: rooted at the MODEL's folder (also for the textures an .mtl in a
+    subfolder names), it tries the name as written, then without a leading '/',
+    then its bare file name, and takes a file only inside that folder or below
+    (an absolute path or '../' elsewhere is refused). The path returned is under
+    the model's folder as given (normalised, symlinks kept), so that whoever
+    copies the model keeps the layout the reader needs.
+    """
+    import os
+
+    import trimesh
+
+    resolver = trimesh.resolvers.FilePathResolver(str(model_path))
+    for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):
+        if not candidate:
+            continue
+        try:
+            resolver.absolute(candidate)  # (ValueError: outside the model's folder)
+        except ValueError:
+            continue
+        p = Path(os.path.normpath(os.path.join(resolver.parent, candidate.strip())))
+        if p.exists():
+            return p
+    return None
+
+
+def _not_found(model: Path, name: str, what: str, who: str) -> InputError:
+    """The InputError for a file the reader does not find: named where the
+    model says it is, and why the reader would not take it when it is there."""
+    p = model.parent / name.strip()
+    if p.exists():  # there, but outside the model's folder (absolute, '../', or a symlink out)
+        return InputError(p, f"{what} is outside the folder of {model.name} ({who}): the mesh reader takes only "
+                             "files in the model's folder or below; copy it there")
+    return InputError(p, f"{what} not found ({who})")
+
+
+def _gltf_json(path: Path) -> dict | None:
+    """The JSON of a .gltf, or of a .glb's first chunk; None when it is not one
+    (the mesh reader then says why)."""
+    import json
+    import struct
+
+    try:
+        data = path.read_bytes()
+        if path.suffix.lower() == ".glb":
+            if len(data) < 20 or data[:4] != b"glTF":
+                return None
+            length, kind = struct.unpack_from("<I4s", data, 12)
+            if kind != b"JSON":
+                return None
+            data = data[20:20 + length]
+        tree = json.loads(data.decode("utf-8"))
+    except (OSError, ValueError, struct.error):
+        return None
+    return tree if isinstance(tree, dict) else None
+
+
+def _gltf_uris(tree: dict) -> list[tuple[str, int, str]]:
+    """(kind 'buffer' | 'image', index, uri) of a glTF's external files (not data: URIs)."""
+    out = []
+    for kind, key in (("buffer", "buffers"), ("image", "images")):
+        items = tree.get(key)
+        for i, item in enumerate(items if isinstance(items, list) else []):
+            uri = item.get("uri") if isinstance(item, dict) else None
+            if isinstance(uri, str) and uri.strip() and not uri.startswith("data:"):
+                out.append((kind, i, uri))
+    return out
+
+
+def _gltf_base_colour_images(tree: dict) -> set[int]:
+    """Indices of the images the materials use as base colour (the colour source)."""
+    textures = tree.get("textures") if isinstance(tree.get("textures"), list) else []
+    out = set()
+    for mat in tree.get("materials") if isinstance(tree.get("materials"), list) else []:
+        ref = ((mat or {}).get("pbrMetallicRoughness") or {}).get("baseColorTexture") if isinstance(mat, dict) else None
+        t = ref.get("index") if isinstance(ref, dict) else None
+        if isinstance(t, int) and 0 <= t < len(textures) and isinstance(textures[t], dict):
+            src = textures[t].get("source")
+            if isinstance(src, int):
+                out.add(src)
+    return out
+
+
+def _check_gltf_files(path: Path, check_images: bool = True) -> None:
+    """A glTF's external buffers and images must be there (the reader fails on a
+    missing buffer with a bare file name, and drops a missing image without a
+    word: the mold would be simulated blank); the base-colour images must be
+    readable. check_images False: a --texture replaces the file's own.
+    Raises InputError naming the missing or broken file."""
+    tree = _gltf_json(path)
+    if tree is None:
+        return
+    colour = _gltf_base_colour_images(tree)
+    for kind, i, uri in _gltf_uris(tree):
+        if kind == "image" and not check_images:
+            continue
+        p = reader_path(path, uri)
+        what = "buffer file" if kind == "buffer" else "image file"
+        if p is None:
+            raise _not_found(path, uri, what, f"uri of {kind}s[{i}] in {path.name}")
+        if kind == "image" and i in colour:
+            _read_texture(p)
+
+
+def external_files(path: str | Path) -> list[Path]:
+    """The files besides the model itself that the reader takes from disk, where it
+    finds them (reader_path): an OBJ's mtllib files and the map_* textures they
+    name (also maps fabsim does not read: they belong to the model), a glTF's
+    buffers and images. Files it does not find are left out (loading the model
+    names them). Order of appearance, no repeats."""
+    import re
+
+    path = Path(path)
+    out: list[Path] = []
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        try:
+            text = path.read_text(errors="replace")
+        except OSError:
+            return out
+        for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
+            mtl = reader_path(path, m.group(1))
+            if mtl is None or not mtl.is_file():
+                continue
+            out.append(mtl)
+            try:
+                mtext = mtl.read_text(errors="replace")
+            except OSError:
+                continue
+            for t in re.finditer(r"^\s*map_\w+\s+(?:-\S+\s+\S+\s+)*(.+?)\s*$", mtext, re.M):
+                tex = reader_path(path, t.group(1))
+                if tex is not None and tex.is_file():
+                    out.append(tex)
+    elif suffix in (".gltf", ".glb"):
+        tree = _gltf_json(path)
+        for _, _, uri in _gltf_uris(tree or {}):
+            p = reader_path(path, uri)
+            if p is not None and p.is_file():
+                out.append(p)
+    seen: set[Path] = set()
+    return [p for p in out if not (p in seen or seen.add(p))]
+
+
+def _check_obj_materials(path: Path) -> None:
+    """An OBJ's material libraries and their diffuse textures must be there and
+    readable: trimesh drops a missing one with a log message, and the mold would
+    be simulated blank (the pattern printed white) without a word.
+
+    Only `mtllib` and `map_Kd` matter (the colour source); other maps are not
+    read. Raises InputError naming the missing or broken file and who named it.
+    """
+    import re
+
+    try:
+        text = path.read_bytes()
+    except OSError:
+        return  # _load_trimesh says why it cannot be read
+    for m in re.finditer(rb"^[ \t]*mtllib[ \t]+(.+?)[ \t]*\r?$", text, re.M):
+        name = m.group(1).decode("utf-8", "replace")
+        mtl = reader_path(path, name)
+        if mtl is None or not mtl.is_file():
+            several = name.split()
+            if len(several) > 1 and all((path.parent / n).is_file() for n in several):
+                raise InputError(path, f"mtllib names {len(several)} material libraries ({name}): the reader takes "
+                                       "one; merge them into one .mtl")
+            if mtl is not None:
+                raise InputError(mtl, f"material library is a folder, not a file (mtllib of {path.name})")
+            raise _not_found(path, name, "material library", f"mtllib of {path.name}")
+        try:
+            mtext = mtl.read_text(errors="replace")
+        except OSError as exc:
+            raise InputError(mtl, f"cannot read material library ({exc.strerror or exc})") from None
+        material = "?"
+        for line in mtext.splitlines():
+            parts = line.split()
+            if len(parts) >= 2 and parts[0] == "newmtl":
+                material = parts[1]
+            elif len(parts) >= 2 and parts[0] == "map_Kd":
+                rest = line.split(None, 1)[1].strip()
+                if parts[1].startswith("-"):  # -s, -o, -clamp ...: trimesh drops such a texture, and -s/-o move the UVs
+                    raise InputError(mtl, f"map_Kd of material '{material}' has options ({rest}), which are not "
+                                          "read: give the plain file name, or the texture with --texture")
+                tex = reader_path(path, rest)  # (from the OBJ's folder, as the reader looks)
+                if tex is None:
+                    hint = "; write the path with / (it has Windows \\ separators)" if "\\" in rest else ""
+                    if mtl.parent != path.parent:
+                        hint += f"; the reader looks for it from the folder of {path.name}, not of {mtl.name}"
+                    raise _not_found(path, rest, "texture file", f"map_Kd of material '{material}' in {mtl.name}{hint}")
+                _read_texture(tex)
+
+
+def read_mesh_file(path: str | Path):
+    """trimesh.load(path, force="mesh", process=False), also for text meshes that
+    are not UTF-8: trimesh guesses their encoding with charset_normalizer, which
+    fabsim does not need; the geometry is ASCII, so the bytes are read as Latin-1
+    (which never fails). No validation: trimesh's exceptions pass through."""
+    import trimesh
+
+    path = Path(path)
+    try:
+        return trimesh.load(str(path), force="mesh", process=False)
+    except ImportError as exc:  # a Latin-1 comment, or garbage
+        if "charset_normalizer" not in str(exc):
+            raise
+    import io
+
+    text = path.read_bytes().decode("latin-1").encode("utf-8")
+    return trimesh.load(io.BytesIO(text), file_type=path.suffix.lower()[1:], force="mesh", process=False,
+                        resolver=trimesh.resolvers.FilePathResolver(str(path)))
+
+
+def _load_trimesh(path: Path, check_materials: bool = True):
+    """trimesh.Trimesh from a file (scenes concatenated), or InputError."""
+    import trimesh
+
+    if not path.exists():
+        raise InputError(path, "file not found")
+    if not path.is_file():
+        raise InputError(path, "not a file")
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as fh:
+            fh.read(1)
+    except OSError as exc:
+        raise InputError(path, f"cannot read file ({exc.strerror or exc})") from None
+    if size == 0:
+        raise InputError(path, "file is empty")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(path, f"unsupported mesh format '{suffix}'; use one of {', '.join(MESH_SUFFIXES)}")
+    if suffix == ".obj" and check_materials:
+        _check_obj_materials(path)
+    if suffix in (".gltf", ".glb"):
+        _check_gltf_files(path, check_images=check_materials)
+    try:
+        mesh = read_mesh_file(path)
+    except Exception as exc:  # trimesh raises anything from IndexError to struct.error on garbage
+        raise InputError(path, f"not a readable {suffix[1:].upper()} mesh ({exc.__class__.__name__}: {exc})") from None
+    faces = getattr(mesh, "faces", None)
+    if faces is None or len(faces) == 0:
+        raise InputError(path, "file contains no triangles (not a mesh, or an empty scene)")
+    return mesh
+
+
+# --------------------------------------------------------------------------- geometry helpers
+
+
+def _rotation_xyz(deg) -> np.ndarray:
+    """3x3 rotation: about x, then y, then z (fixed axes), angles in degrees."""
+    ax, ay, az = np.radians(np.asarray(deg, dtype=np.float64))
+    cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _merge_by_position(vertices: np.ndarray, faces: np.ndarray):
+    """Weld vertices at the same position; returns (unique_vertices, faces, first_index).
+
+    Positions are snapped to 1e-7 of the model size so seam copies printed with
+    the same digits weld while distinct vertices never do.
+    """
+    extent = float(np.ptp(vertices, axis=0).max()) or 1.0
+    key = np.round((vertices - vertices.min(axis=0)) / (extent * 1e-7)).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    return vertices[first], inverse[faces], first
+
+
+def _face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def _undirected_edges(faces: np.ndarray):
+    """Per face-edge (3m,) directed edges and their undirected ids.
+
+    Returns (directed (3m,2), unique_edges (e,2), edge_id (3m,), counts (e,)).
+    Face-edge j of face f is row 3f+j, from corner j to corner j+1.
+    """
+    directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
+    und = np.sort(directed, axis=1)
+    unique, edge_id, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    return directed, unique, edge_id.reshape(-1), counts
+
+
+def _bbox_text(points: np.ndarray) -> str:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return "x {:.1f}..{:.1f}, y {:.1f}..{:.1f}, z {:.1f}..{:.1f} mm".format(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
+
+
+def _orient_consistently(faces: np.ndarray):
+    """Flip faces so that every interior edge is used in opposite directions.
+
+    Returns (faces, ok, component_label (m,), n_components); ok is False when
+    some component is non-orientable.
+    Orientation is propagated along a BFS tree of the face adjacency graph; the
+    flip of a face is the XOR of relative flips along its tree path, which is
+    computed by pointer jumping (log-depth numpy passes instead of a face loop).
+    """
+    m = len(faces)
+    directed, _, edge_id, counts = _undirected_edges(faces)
+    face_of = np.repeat(np.arange(m), 3)
+    order = np.argsort(edge_id, kind="stable")
+    eid_sorted = edge_id[order]
+    # pairs of face-edges sharing an undirected edge (manifold: exactly 2)
+    start = np.r_[0, np.flatnonzero(np.diff(eid_sorted)) + 1]
+    pair_mask = counts[eid_sorted[start]] == 2
+    a = order[start[pair_mask]]
+    b = order[start[pair_mask] + 1]
+    fa, fb = face_of[a], face_of[b]
+    # same direction on both faces -> their orientations disagree
+    disagree = directed[a, 0] == directed[b, 0]
+    adj = sp.coo_matrix(
+        (np.r_[disagree, disagree].astype(np.int8) + 1, (np.r_[fa, fb], np.r_[fb, fa])), shape=(m, m)
+    ).tocsr()
+    n_comp, labels = connected_components(adj, directed=False)
+    # one BFS for all components: a virtual node m links to one face of each
+    roots = np.unique(labels, return_index=True)[1]
+    link = sp.coo_matrix((np.ones(len(roots), np.int8), (np.full(len(roots), m), roots)), shape=(m + 1, m + 1))
+    big = (sp.block_diag([adj, sp.csr_matrix((1, 1), dtype=np.int8)]) + link).tocsr()
+    _, p = breadth_first_order(big, m, directed=False, return_predecessors=True)
+    pred = p[:m].astype(np.int64)
+    pred[(pred < 0) | (pred == m)] = -1
+    # relative flip of each face to its BFS parent: data is 2 when they disagree
+    rel = np.zeros(m, dtype=bool)
+    has_parent = pred >= 0
+    rel[has_parent] = np.asarray(adj[np.flatnonzero(has_parent), pred[has_parent]]).ravel() == 2
+    flip = rel.copy()
+    jump = pred.copy()
+    while np.any(jump >= 0):
+        sel = jump >= 0
+        flip[sel] ^= flip[jump[sel]]
+        nxt = np.full(m, -1, dtype=np.int64)
+        nxt[sel] = jump[jump[sel]]
+        jump = nxt
+    faces = faces.copy()
+    faces[flip] = faces[flip][:, ::-1]
+    # a flipped face walks each of its edges the other way round
+    start_a = np.where(flip[fa], directed[a, 1], directed[a, 0])
+    start_b = np.where(flip[fb], directed[b, 1], directed[b, 0])
+    ok = bool(np.all(start_a != start_b))
+    return faces, ok, labels, n_comp
+
+
+def _signed_volumes(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, n_comp: int) -> np.ndarray:
+    """Signed enclosed volume (mm^3) of each connected component (divergence theorem)."""
+    tri = vertices[faces]
+    c = tri.mean(axis=(0, 1))  # reference point near the mesh limits round-off
+    tri = tri - c
+    v = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    return np.bincount(labels, weights=v, minlength=n_comp)
+
+
+def _cap_base_loops(path, vertices: np.ndarray, loop_edges: list[np.ndarray]) -> np.ndarray:
+    """Triangulate the planar base region bounded by the given loops (plan view).
+
+    loop_edges: list of (k,2) vertex-index edges, one array per loop.
+    Returns (c,3) int cap faces over existing vertices (orientation arbitrary;
+    fixed afterwards with the rest of the mesh). All loops are triangulated
+    together and triangles kept by the even-odd rule, so nested loops (an
+    annular base) give an annulus and not a filled disc.
+    """
+    import triangle
+
+    edges = np.concatenate(loop_edges)
+    used = np.unique(edges)
+    local = np.searchsorted(used, edges)
+    xy = vertices[used, :2]
+    try:
+        out = triangle.triangulate({"vertices": xy, "segments": local.astype(np.int32)}, "pYQ")
+    except Exception as exc:
+        raise InputError(path, f"could not cap the open base ({exc})") from None
+    tris = np.asarray(out.get("triangles", np.zeros((0, 3), int)), dtype=np.int64)
+    if len(out["vertices"]) != len(xy) or len(tris) == 0:
+        raise InputError(path, "could not cap the open base: its outline crosses itself in plan view")
+    # even-odd point-in-polygon of each triangle's centroid against all loop edges
+    cen = xy[tris].mean(axis=1)
+    p0, p1 = xy[local[:, 0]], xy[local[:, 1]]
+    y0, y1 = p0[None, :, 1], p1[None, :, 1]
+    straddle = (y0 > cen[:, None, 1]) != (y1 > cen[:, None, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = p0[None, :, 0] + (cen[:, None, 1] - y0) * (p1[None, :, 0] - p0[None, :, 0]) / (y1 - y0)
+    inside = (np.count_nonzero(straddle & (x_cross > cen[:, None, 0]), axis=1) % 2) == 1
+    return used[tris[inside]]
+
+
+# --------------------------------------------------------------------------- main entry
+
+
+def load_mold(
+    path: str | Path,
+    texture: str | Path | None = None,
+    projection: str | None = None,
+    units: str = "mm",
+    scale: float = 1.0,
+    rotate_deg=(0.0, 0.0, 0.0),
+    offset_mm=(0.0, 0.0),
+    work_area_mm: float = 110.0,
+) -> MoldMesh:
+    """Read, validate, place and close a mold mesh.
+
+    path          OBJ, PLY, STL, OFF, GLB/GLTF (scenes are concatenated)
+    texture       image file overriding the file's own texture; used with the
+                  mesh's UVs, or projected from the top when there are none
+    projection    None or 'top' (planar projection of `texture` over the xy
+                  bounding box; default when a texture comes without UVs)
+    units         unit of the file's coordinates: 'mm', 'cm', 'm' or 'in'
+    scale         extra uniform scale applied after the unit conversion
+    rotate_deg    (rx, ry, rz) degrees, applied about x, then y, then z, around
+                  the bounding-box centre
+    offset_mm     (dx, dy) of the footprint centre from the work-area centre
+    work_area_mm  side of the machine's square work area
+    Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
+    """
+    path = Path(path)
+    if units not in UNIT_SCALE_MM:
+        raise InputError(path, f"unknown units '{units}'; allowed: {', '.join(UNIT_SCALE_MM)}")
+    if projection is not None and projection not in PROJECTIONS:
+        raise InputError(path, f"unknown projection '{projection}'; allowed: {', '.join(PROJECTIONS)}")
+    rotate_deg = np.asarray(rotate_deg, dtype=np.float64).reshape(3)
+    offset_mm = np.asarray(offset_mm, dtype=np.float64).reshape(2)
+    if not (np.all(np.isfinite(rotate_deg)) and np.all(np.isfinite(offset_mm))):
+        raise InputError(path, "rotation and offset must be finite numbers")
+    if not (np.isfinite(work_area_mm) and work_area_mm > WORK_AREA_MARGIN_MM):
+        raise InputError(path, f"work area {work_area_mm} mm is not a usable size")
+
+    # the texture override is checked first: a missing texture is the user's typo,
+    # cheaper to report than anything about the mesh
+    tex_override = _read_texture(texture) if texture is not None else None
+    # (with a texture given, the file's own material is not used: no need for it to be there)
+    mesh = _load_trimesh(path, check_materials=tex_override is None)
+    notes: list[str] = []
+
+    raw_v = np.asarray(mesh.vertices, dtype=np.float64)
+    raw_f = np.asarray(mesh.faces, dtype=np.int64)
+    if raw_f.min() < 0 or raw_f.max() >= len(raw_v):
+        raise InputError(path, "faces refer to vertices that do not exist")
+    bad = ~np.isfinite(raw_v).all(axis=1)
+    if np.any(bad[np.unique(raw_f)]):
+        raise InputError(path, f"{int(np.count_nonzero(bad))} vertices have NaN or infinite coordinates")
+
+    # --- colour sources, per raw vertex (trimesh splits vertices along UV seams)
+    visual = getattr(mesh, "visual", None)
+    raw_uv = getattr(visual, "uv", None) if visual is not None and visual.kind == "texture" else None
+    if raw_uv is not None:
+        raw_uv = np.asarray(raw_uv, dtype=np.float64)
+        if raw_uv.shape != (len(raw_v), 2) or not np.all(np.isfinite(raw_uv)):
+            notes.append("UVs ignored: not one finite (u,v) per vertex")
+            raw_uv = None
+    file_tex = _material_image(visual) if raw_uv is not None else None
+    raw_vc = None
+    if visual is not None and visual.kind == "vertex":
+        vc = np.asarray(visual.vertex_colors)
+        if vc.shape[0] == len(raw_v) and vc.shape[1] >= 3:
+            raw_vc = vc[:, :3].astype(np.uint8)
+
+    # --- units
+    if not (np.isfinite(scale) and scale > 0):
+        raise InputError(path, f"--scale must be a positive number (got {scale})")
+    scale = UNIT_SCALE_MM[units] * float(scale)
+    raw_v = raw_v * scale
+    used_v = raw_v[np.unique(raw_f)]
+    largest = float(np.ptp(used_v, axis=0).max())
+    if largest <= 0.0:
+        raise InputError(path, "all vertices coincide: the mesh has no size")
+    if largest < 1.0:
+        hint = " the file looks like it is in metres; try --units m" if units != "m" else ""
+        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}")
+
+    # --- weld, drop degenerate faces
+    vertices, faces, first = _merge_by_position(raw_v, raw_f)
+    corner_uv = raw_uv[raw_f] if raw_uv is not None else None
+    areas = _face_areas(vertices, faces)
+    degenerate = (
+        (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+        | (areas <= 1e-12 * largest * largest)
+    )
+    n_degenerate = int(np.count_nonzero(degenerate))
+    if n_degenerate == len(faces):
+        raise InputError(path, f"all {n_degenerate} faces are degenerate (zero area)")
+    if n_degenerate:
+        notes.append(f"removed {n_degenerate} degenerate (zero-area) faces")
+        faces = faces[~degenerate]
+        if corner_uv is not None:
+            corner_uv = corner_uv[~degenerate]
+    # drop vertices no face uses
+    used = np.unique(faces)
+    remap = np.full(len(vertices), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    vertices, faces, first = vertices[used], remap[faces], first[used]
+    vertex_colors = raw_vc[first] if raw_vc is not None else None
+
+    # --- place: rotate about bbox centre, centre footprint, rest on the bed
+    if np.any(rotate_deg != 0):
+        c = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        vertices = (vertices - c) @ _rotation_xyz(rotate_deg).T + c
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    shift = np.array([-(lo[0] + hi[0]) / 2 + offset_mm[0], -(lo[1] + hi[1]) / 2 + offset_mm[1], -lo[2]])
+    vertices = vertices + shift
+
+    # --- fits the work area (checked before topology: cheaper, and clearer first)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    ext = hi - lo
+    usable = work_area_mm - WORK_AREA_MARGIN_MM
+    if max(ext[0], ext[1]) > usable:
+        raise InputError(
+            path,
+            f"mold footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the work area "
+            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm)",
+        )
+    half = usable / 2
+    if lo[0] < -half or lo[1] < -half or hi[0] > half or hi[1] > half:
+        raise InputError(
+            path,
+            f"mold footprint x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} mm leaves the work square "
+            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm)",
+        )
+
+    # --- topology: manifold edges, holes only on the base
+    _, uedges, edge_id, counts = _undirected_edges(faces)
+    n_nonmanifold = int(np.count_nonzero(counts > 2))
+    if n_nonmanifold:
+        where = vertices[uedges[counts > 2][0]].mean(axis=0)
+        raise InputError(
+            path,
+            f"{n_nonmanifold} non-manifold edges (shared by more than 2 faces), first near "
+            f"({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm",
+        )
+    capped = np.zeros(len(faces), dtype=bool)
+    n_base = 0
+    boundary = uedges[counts == 1]
+    if len(boundary):
+        nv = len(vertices)
+        deg = np.bincount(boundary.ravel(), minlength=nv)
+        if np.any(deg > 2):
+            where = vertices[np.flatnonzero(deg > 2)[0]]
+            raise InputError(
+                path,
+                f"holes touch each other at a vertex near ({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm; "
+                "the surface must be a manifold",
+            )
+        g = sp.coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(nv, nv))
+        _, vlabel = connected_components(g, directed=False)
+        loop_of_edge = vlabel[boundary[:, 0]]
+        loop_ids = np.unique(loop_of_edge)
+        zmin = vertices[:, 2].min()
+        base_loops, other_loops = [], []
+        for lid in loop_ids:  # per hole, not per face: a handful at most
+            e = boundary[loop_of_edge == lid]
+            pts = vertices[np.unique(e)]
+            (base_loops if np.all(pts[:, 2] - zmin <= BASE_TOLERANCE_MM) else other_loops).append((e, pts))
+        if other_loops:
+            where = "; ".join(_bbox_text(p) for _, p in other_loops[:3])
+            more = f" (and {len(other_loops) - 3} more)" if len(other_loops) > 3 else ""
+            raise InputError(
+                path,
+                f"mesh is not closed: {len(other_loops)} hole(s) not on the base: {where}{more}; "
+                f"only an open base (within {BASE_TOLERANCE_MM:g} mm of the bed) can be capped",
+            )
+        cap = _cap_base_loops(path, vertices, [e for e, _ in base_loops])
+        n_base = len(base_loops)
+        notes.append(f"capped {n_base} open base loop(s) with {len(cap)} triangles")
+        faces = np.concatenate([faces, cap])
+        capped = np.r_[capped, np.ones(len(cap), dtype=bool)]
+        if corner_uv is not None:
+            corner_uv = np.concatenate([corner_uv, np.zeros((len(cap), 3, 2))])
+        _, uedges, _, counts = _undirected_edges(faces)
+        if np.any(counts != 2):
+            raise InputError(path, "could not cap the open base into a closed surface (base outline overlaps the mold)")
+
+    # --- orientation: consistent, then outward per component
+    faces_o, ok, labels, n_comp = _orient_consistently(faces)
+    if not ok:
+        raise InputError(path, "surface is not orientable (inside and outside cannot be told apart)")
+    flipped = np.any(faces_o != faces, axis=1)
+    faces = faces_o
+    vol = _signed_volumes(vertices, faces, labels, n_comp)
+    neg = vol[labels] < 0
+    faces[neg] = faces[neg][:, ::-1]
+    flipped ^= neg
+    if corner_uv is not None:
+        corner_uv[flipped] = corner_uv[flipped][:, ::-1]
+    if np.any(np.abs(vol) <= 1e-9 * largest**3):
+        raise InputError(path, "mold encloses no volume (flat or zero-thickness surface)")
+
+    chi = len(vertices) - len(uedges) + len(faces)
+    genus = int(round((2 * n_comp - chi) / 2))
+
+    # --- colour source: UVs+texture, else vertex colours, else a top projection
+    # of a given texture; none of them is fine (blank pattern), not an error
+    tex = tex_override if tex_override is not None else file_tex
+    proj = None
+    if projection == "top" or (corner_uv is None and tex_override is not None):
+        if tex is None:
+            source_kind = "none"
+            notes.append("projection 'top' needs a texture (--texture): the pattern will be blank")
+        else:
+            proj, source_kind = "top", "top-projection"
+            notes.append(
+                "texture projected from the top over the mold's xy bounding box"
+                + (" (mesh UVs ignored)" if corner_uv is not None else " (mesh has no UVs)")
+            )
+    elif corner_uv is not None and tex is not None:
+        source_kind = "uv-texture"
+    elif vertex_colors is not None:
+        source_kind, tex = "vertex-colors", None
+    else:
+        source_kind = "none"
+        if corner_uv is not None:
+            notes.append("mesh has UVs but no texture: the pattern will be blank")
+
+    return MoldMesh(
+        vertices=np.ascontiguousarray(vertices, dtype=np.float64),
+        faces=np.ascontiguousarray(faces, dtype=np.int32),
+        corner_uv=None if corner_uv is None else np.ascontiguousarray(corner_uv, dtype=np.float64),
+        texture=tex,
+        vertex_colors=vertex_colors,
+        projection=proj,
+        source=str(path),
+        open_base_loops=n_base,
+        capped_faces=capped,
+        genus=genus,
+        units=units,
+        degenerate_faces_removed=n_degenerate,
+        colour_source=source_kind,
+        notes=notes,
+    )
+
+
+# --------------------------------------------------------------------------- colour lookup
+
+
+def sample_bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool = True) -> np.ndarray:
+    """Bilinear texture lookup.
+
+    image (H,W,C) uint8; u, v (k,) texture coordinates, v = 1 at image row 0.
+    wrap: repeat the texture outside [0,1] (UV maps) or clamp to the edge.
+    Returns (k,C) float64 in [0,1]. Pixel centres sit at ((i+0.5)/W, 1-(j+0.5)/H).
+    """
+    h, w = image.shape[:2]
+    x = np.asarray(u, dtype=np.float64) * w - 0.5
+    y = (1.0 - np.asarray(v, dtype=np.float64)) * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    x1, y1 = x0 + 1, y0 + 1
+    if wrap:
+        x0, x1, y0, y1 = x0 % w, x1 % w, y0 % h, y1 % h
+    else:
+        x0, x1 = np.clip(x0, 0, w - 1), np.clip(x1, 0, w - 1)
+        y0, y1 = np.clip(y0, 0, h - 1), np.clip(y1, 0, h - 1)
+    img = image.reshape(h, w, -1).astype(np.float64) / 255.0
+    top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
+    bot = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
+    return top * (1 - fy) + bot * fy
+
+
+def mold_colors_at(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):
+    """Mold colour at surface points given by a closest-point query.
+
+    face   (k,) int face ids into mold.faces
+    bary   (k,3) barycentric coordinates in that face (corner order of mold.faces)
+    points (k,3) mm, the points themselves (used by the 'top' projection)
+    Returns rgb (k,3) float64 in [0,1] and has_colour (k,) bool. Base caps and
+    molds without any colour source give has_colour False (and rgb 0).
+    """
+    face = np.asarray(face, dtype=np.int64).reshape(-1)
+    k = len(face)
+    bary = np.asarray(bary, dtype=np.float64).reshape(k, 3)
+    points = np.asarray(points, dtype=np.float64).reshape(k, 3)
+    if k and (face.min() < 0 or face.max() >= len(mold.faces)):
+        raise ValueError("face index out of range")
+    rgb = np.zeros((k, 3), dtype=np.float64)
+    has = ~mold.capped_faces[face]
+    if mold.projection == "top" and mold.texture is not None:
+        lo, hi = mold.vertices[:, :2].min(axis=0), mold.vertices[:, :2].max(axis=0)
+        span = np.where(hi > lo, hi - lo, 1.0)
+        uv = (points[:, :2] - lo) / span
+        # clamp: a projection has no meaningful repeat beyond the footprint
+        rgb = sample_bilinear(mold.texture, uv[:, 0], uv[:, 1], wrap=False)
+    elif mold.corner_uv is not None and mold.texture is not None:
+        uv = np.einsum("kc,kcd->kd", bary, mold.corner_uv[face])
+        rgb = sample_bilinear(mold.texture, uv[:, 0], uv[:, 1], wrap=True)
+    elif mold.vertex_colors is not None:
+        vc = mold.vertex_colors.astype(np.float64) / 255.0
+        rgb = np.einsum("kc,kcd->kd", bary, vc[mold.faces[face]])
+    else:
+        has = np.zeros(k, dtype=bool)
+    rgb = np.clip(rgb, 0.0, 1.0)
+    rgb[~has] = 0.0
+    return rgb, has

@@ -1,0 +1,602 @@
+"""Quasi-static forming of the plastic sheet (thesis §4.3.2): a loading phase
+(clamp descends, the sheet touches and slides on the mold with friction), then
+a vacuum phase (pressure ramps up; a vertex that reaches d = h0/2 sticks there
+for good). Each step: Newton in the core (`sheet_equilibrium`), then the plastic
+update of every triangle past yield (`sheet_plastic_update`).
+
+A step whose Newton solve fails is retried as two half steps (the load
+interpolated), down to `max_substep_depth`; past that the run stops with a
+`SolverError` saying where. Python only orchestrates: every per-element and
+per-vertex loop is in the core.
+
+Units: mm, N, MPa (N/mm²). Pressures arrive in Pa and are converted here.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from fabsim import _core
+
+from fabsim.sim.errors import Cancelled, SolverError
+from fabsim.sim.thermoforming.sheet_mesh import SheetMesh, triangle_areas_mm2
+
+PA_TO_MPA = 1e-6
+N_M3_TO_N_MM3 = 1e-9
+
+
+@dataclass
+class SdfField:
+    """The solid the sheet meets: the mold's signed distance samples (nz, ny, nx)
+    mm at origin + (i, j, k) * h (negative inside), interpolated with `order`
+    (1 trilinear, 3 tricubic), and optionally the bed, the half-space z < bed_z,
+    kept analytic."""
+
+    values: np.ndarray
+    origin: np.ndarray
+    h: float
+    order: int = 1
+    bed_z: float | None = None
+    exact_mold: Callable[[np.ndarray], np.ndarray] | None = None  # exact signed distance (BVH), optional
+    closest_mold: Callable[[np.ndarray], tuple] | None = None     # exact closest points (BVH), optional
+
+    def project_to_offset(self, points: np.ndarray, offset: float) -> np.ndarray:
+        """Each point moved along the solid's normal to distance `offset` from
+        mold ∪ bed (exact where a BVH is known, else along the field)."""
+        p = np.ascontiguousarray(points, dtype=np.float64)
+        if self.exact_mold is None or self.closest_mold is None:
+            q = p.copy()
+            for _ in range(6):
+                d, g = self.eval(q)
+                q = q + (offset - d)[:, None] * g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12) ** 2
+            return q
+        sd = np.asarray(self.exact_mold(p))
+        cp = np.asarray(self.closest_mold(p)[3])
+        v = p - cp
+        nv = np.linalg.norm(v, axis=1, keepdims=True)
+        _, g = self.eval_mold(p)
+        g = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+        n = np.where(nv > 1e-9, np.sign(sd)[:, None] * v / np.maximum(nv, 1e-300), g)
+        q = cp + offset * n
+        if self.bed_z is not None:
+            bed = (p[:, 2] - self.bed_z) < sd
+            q[bed] = np.c_[p[bed, :2], np.full(int(bed.sum()), self.bed_z + offset)]
+        return q
+
+    def exact(self, points: np.ndarray) -> np.ndarray:
+        """Exact distance to mold ∪ bed where a BVH is known, else the interpolated field."""
+        if self.exact_mold is None:
+            return self.eval(points)[0]
+        d = np.asarray(self.exact_mold(np.ascontiguousarray(points, dtype=np.float64)))
+        if self.bed_z is not None:
+            d = np.minimum(d, np.asarray(points)[:, 2] - self.bed_z)
+        return d
+
+    def eval_mold(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d, g = _core.sdf_eval(self.values, self.origin, float(self.h),
+                              np.ascontiguousarray(points, dtype=np.float64), self.order)
+        return np.asarray(d), np.asarray(g)
+
+    def eval(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance to mold ∪ bed and the gradient of the nearer one."""
+        d, g = self.eval_mold(points)
+        if self.bed_z is None:
+            return d, g
+        db = np.asarray(points)[:, 2] - self.bed_z
+        bed = db < d
+        g = g.copy()
+        g[bed] = (0.0, 0.0, 1.0)
+        return np.where(bed, db, d), g
+
+
+@dataclass
+class SheetMaterial:
+    youngs_mpa: float
+    poisson: float
+    thickness_mm: float
+    yield_stress_pa: float      # inf: elastic only
+    hardening_pa: float
+
+    @property
+    def ks(self) -> float:
+        """k_s = Y h0 / (1 - nu^2), N/mm (eq 4.2)."""
+        return self.youngs_mpa * self.thickness_mm / (1.0 - self.poisson ** 2)
+
+    @property
+    def bending_stiffness(self) -> float:
+        """D = Y h0^3 / (12 (1 - nu^2)), N mm."""
+        return self.youngs_mpa * self.thickness_mm ** 3 / (12.0 * (1.0 - self.poisson ** 2))
+
+    @property
+    def plastic(self) -> bool:
+        return math.isfinite(self.yield_stress_pa)
+
+    def yield_resultant(self) -> float:
+        """sigma_0 h0 in N/mm: the thesis' sigma is the stress of eq 4.2 and sigma_0 a stress in Pa."""
+        return self.yield_stress_pa * PA_TO_MPA * self.thickness_mm
+
+    def hardening_resultant(self) -> float:
+        return self.hardening_pa * PA_TO_MPA * self.thickness_mm
+
+
+@dataclass
+class FormingSettings:
+    contact_stiffness_n_mm3: float = 5e8 * N_M3_TO_N_MM3
+    friction: float = 0.8
+    friction_eps_mm: float = 0.01
+    stick_on_contact: bool = False
+    newton_max_iterations: int = 50
+    newton_rtol: float = 1e-6
+    linear_solver: str = "cg"
+    max_substep_depth: int = 4
+    max_step_mm: float = 1.0          # cap on one Newton iteration's move when a solid is present
+    settle_tol_mm: float = 1e-3       # hold phase ends when no vertex moves more than this
+    settle_steps: int = 5             # ... or when nothing attached over this many steps
+    settle_creep_mm: float = 0.05     #     while no vertex moved more than this per step
+    predictor: bool = True            # extrapolate the last loading step as the next initial guess
+    bending: bool = True              # the sheet's physical bending stiffness (core/sheet_bending.h)
+
+
+@dataclass
+class StepLog:
+    phase: str
+    clamp_z_mm: float
+    pressure_pa: float
+    newton_iterations: int
+    residual_n: float
+    residual_relative: float
+    converged: bool
+    inexact: bool
+    substeps: int
+    attached: int
+    yielded: int
+    max_move_mm: float
+    linear_iterations: int
+    time_s: float
+
+
+@dataclass
+class FormingState:
+    """Everything that evolves: positions, plastic state, attachment."""
+
+    x: np.ndarray                 # (n,3) mm
+    Fp: np.ndarray                # (m,2,2)
+    attached: np.ndarray          # (n,) bool, stuck to the mold for good
+    attach_step: np.ndarray       # (n,) int, step index of attachment (-1: never)
+
+    def copy(self) -> "FormingState":
+        return FormingState(self.x.copy(), self.Fp.copy(), self.attached.copy(), self.attach_step.copy())
+
+
+@dataclass
+class FormingRun:
+    state: FormingState
+    steps: list[StepLog] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    max_plastic_residual: float = 0.0
+    max_fold_faces: int = 0       # most triangles at once turned over in a fold (no pressure on them)
+    stalled_steps: int = 0        # steps kept after the line search stalled at the deepest sub-step
+    stalled_residual_max: float = 0.0
+    loaded_state: FormingState | None = None  # the state at the end of the loading phase
+    yielded_ever: np.ndarray | None = None
+
+
+def rest_geometry(sheet: SheetMesh) -> tuple[np.ndarray, np.ndarray]:
+    """Dm^-1 (m,2,2) and rest areas A0 (m,) mm² of the flat sheet."""
+    xy = sheet.rest_xy
+    f = sheet.faces
+    Dm = np.stack([xy[f[:, 1]] - xy[f[:, 0]], xy[f[:, 2]] - xy[f[:, 0]]], axis=2)  # (m,2,2) columns = edges
+    det = Dm[:, 0, 0] * Dm[:, 1, 1] - Dm[:, 0, 1] * Dm[:, 1, 0]
+    if np.any(det <= 0):
+        raise SolverError("sheet mesh has inverted or degenerate rest triangles")
+    return np.linalg.inv(Dm), 0.5 * det
+
+
+def sheet_hinges(rest_xy: np.ndarray, faces: np.ndarray, bending_stiffness: float) -> tuple[np.ndarray, np.ndarray]:
+    """Interior edges as hinges (a, b, c, d): edge a-b, c opposite in (a, b, c),
+    d opposite in (b, a, d); and k_e = D 3|e|^2/(A1 + A2) from the flat sheet."""
+    f = np.asarray(faces, dtype=np.int64)
+    m = len(f)
+    u = f.reshape(-1)
+    v = f[:, [1, 2, 0]].reshape(-1)
+    opp = f[:, [2, 0, 1]].reshape(-1)
+    tri = np.repeat(np.arange(m), 3)
+    n = int(f.max()) + 1
+    key = np.minimum(u, v) * n + np.maximum(u, v)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    pair = np.nonzero(ks[1:] == ks[:-1])[0]
+    i1, i2 = order[pair], order[pair + 1]
+    hinges = np.stack([u[i1], v[i1], opp[i1], opp[i2]], axis=1).astype(np.int32)
+    xy = np.asarray(rest_xy, dtype=np.float64)
+    area = np.abs(triangle_areas_mm2(xy, f))
+    e2 = np.sum((xy[hinges[:, 1]] - xy[hinges[:, 0]]) ** 2, axis=1)
+    k = bending_stiffness * 3.0 * e2 / (area[tri[i1]] + area[tri[i2]])
+    return np.ascontiguousarray(hinges), np.ascontiguousarray(k)
+
+
+def triangle_areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    e1 = x[faces[:, 1]] - x[faces[:, 0]]
+    e2 = x[faces[:, 2]] - x[faces[:, 0]]
+    return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+
+
+def face_values_to_vertices(values: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:
+    """(n,) sum over each vertex's incident faces of the per-face `values` (m,)."""
+    return np.bincount(np.asarray(faces).reshape(-1), weights=np.repeat(values, 3), minlength=n)
+
+
+def vertex_areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """One third of each vertex's one-ring area (the M of eq 4.8), mm²."""
+    return face_values_to_vertices(triangle_areas(x, faces) / 3.0, faces, len(x))
+
+
+class SheetFormer:
+    """Runs the two phases on one sheet. Holds the fixed data of a run; the
+    evolving data is the FormingState it returns."""
+
+    def __init__(self, sheet: SheetMesh, material: SheetMaterial, settings: FormingSettings,
+                 sdf: SdfField | None, progress: Callable[[float, str], None] | None = None,
+                 cancel: Callable[[], bool] | None = None):
+        self.sheet = sheet
+        self.faces = np.ascontiguousarray(sheet.faces, dtype=np.int32)
+        self.material = material
+        self.settings = settings
+        self.sdf = sdf
+        self.Dm_inv, self.area0 = rest_geometry(sheet)
+        self.progress = progress or (lambda f, m: None)
+        self.cancel = cancel or (lambda: False)
+        self.boundary = sheet.boundary.astype(bool)
+        self.edge_mm = float(np.sqrt(np.mean(self.area0)) * 1.52)  # mean edge of a near-equilateral mesh
+        if settings.bending:
+            self.hinges, self.hinge_k = sheet_hinges(sheet.rest_xy, self.faces, material.bending_stiffness)
+        else:
+            self.hinges, self.hinge_k = np.zeros((0, 4), np.int32), np.zeros(0)
+        self.rest_vertex_area = face_values_to_vertices(self.area0 / 3.0, self.faces, len(sheet.rest_xy))
+        # Newton's absolute residual floor, N: far below any physical force on a vertex
+        self.newton_atol = 1e-7 * material.ks * self.edge_mm
+        self.delta = 0.5 * material.thickness_mm  # contact offset h0/2
+        self._empty3 = np.zeros((0, 0, 0))
+        self.step_index = 0
+        self.run = None
+        self.newton_times: dict[str, float] = {}  # where Newton's time goes, summed over the run
+        self.air = None  # AirPocketForest of the current vacuum phase (sim/thermoforming/air_pockets.py)
+
+    # ---- one Newton solve ------------------------------------------------
+    def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
+                contact: bool, friction_data, pressure_weight: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+        s = _core.NewtonSettings()
+        s.max_iterations = self.settings.newton_max_iterations
+        s.rtol = self.settings.newton_rtol
+        s.atol = self.newton_atol
+        s.linear_solver = self.settings.linear_solver
+        s.pressure = pressure_mpa
+        if contact and self.sdf is not None:
+            s.contact_stiffness = self.settings.contact_stiffness_n_mm3
+            s.contact_offset = self.delta
+            s.max_step = self.settings.max_step_mm
+            s.sdf_order = int(self.sdf.order)
+            if self.sdf.bed_z is not None:
+                s.bed_contact = True
+                s.bed_z = float(self.sdf.bed_z)
+        if friction_data is not None:
+            s.friction_mu = self.settings.friction
+            s.friction_eps = self.settings.friction_eps_mm
+            lam, nrm, anchor = friction_data
+        else:
+            lam, nrm, anchor = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+        B = np.ascontiguousarray(self.Dm_inv @ np.linalg.inv(Fp))
+        if self.sdf is not None and contact:
+            vals, org, h = self.sdf.values, self.sdf.origin, float(self.sdf.h)
+        else:
+            vals, org, h = self._empty3, np.zeros(3), 1.0
+        M = self._contact_area(x0)
+        x, info = _core.sheet_equilibrium(
+            np.ascontiguousarray(x0), self.faces, B, self.area0, np.ascontiguousarray(fixed),
+            self.material.ks, self.material.poisson, M, vals, np.asarray(org, dtype=np.float64), h,
+            np.ascontiguousarray(lam, dtype=np.float64), np.ascontiguousarray(nrm, dtype=np.float64),
+            np.ascontiguousarray(anchor, dtype=np.float64), self.hinges, self.hinge_k,
+            np.zeros(0) if pressure_weight is None else np.ascontiguousarray(pressure_weight, dtype=np.float64), s)
+        for key in ("time_assemble_s", "time_solve_s", "time_line_search_s"):
+            self.newton_times[key] = self.newton_times.get(key, 0.0) + float(info[key])
+        return np.asarray(x), dict(info)
+
+    def _fold_faces(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        """(m,) bool: free triangles whose outer side faces the solid. The sheet
+        has no self-contact (thesis §4.7), so where hoop compression at a
+        concave foot folds it, a layer turns over; in a real fold that layer is
+        sandwiched between two others and no air reaches it. Loaded with the
+        pressure it would be pushed away from the mold and, being yielded,
+        flow without bound (seen on the truncated cone at 2 mm²)."""
+        f = self.faces
+        e1 = x[f[:, 1]] - x[f[:, 0]]
+        e2 = x[f[:, 2]] - x[f[:, 0]]
+        n = np.cross(e1, e2)
+        _, g = self.sdf.eval(x[f].mean(axis=1))
+        return (np.einsum("ij,ij->i", n, g) < 0.0) & ~fixed[f].all(axis=1)
+
+    def _contact_area(self, x: np.ndarray) -> np.ndarray:
+        """M of eq 4.8: a third of the one-ring area, never below the rest area,
+        so a triangle crushed to a sliver cannot switch its vertices' contact off."""
+        return np.maximum(vertex_areas(x, self.faces), self.rest_vertex_area)
+
+    def _check_in_chamber(self, state: FormingState, phase: str, z: float, p: float) -> None:
+        """The sheet cannot leave the former's chamber (above the bed, inside the
+        clamp frame); a vertex out there means the step blew up."""
+        half = 0.5 * float(np.ptp(self.sheet.rest_xy[:, 0])) + 2.0 * self.edge_mm
+        x = state.x
+        out = (np.abs(x[:, 0]) > half) | (np.abs(x[:, 1]) > half)
+        if self.sdf is not None and self.sdf.bed_z is not None:
+            out |= x[:, 2] < self.sdf.bed_z - self.material.thickness_mm
+        if np.any(out):
+            v = int(np.nonzero(out)[0][0])
+            raise SolverError(
+                f"{phase} phase unstable at step {self.step_index} (clamp z {z:.2f} mm, pressure {p:.0f} Pa): "
+                f"{int(out.sum())} sheet vertices left the forming chamber (vertex {v} at "
+                f"{np.array2string(x[v], precision=1)} mm): the sheet found no support. This happens under "
+                f"undercuts and between thin parts, where a real sheet would fold onto itself (the method has "
+                f"no self-contact, thesis §4.7); height-field-like molds work best. Also try more "
+                f"--pressure-steps or a smaller --max-area")
+
+    def _friction_data(self, x: np.ndarray, fixed: np.ndarray):
+        """Lagged normal force, normal and anchor of eq 4.9 at the step start."""
+        if self.sdf is None or self.settings.friction <= 0 or self.settings.stick_on_contact:
+            return None
+        # the contact force of eq 4.8 from the mold and the bed, summed
+        d, g = self.sdf.eval_mold(x)
+        force = np.maximum(self.delta - d, 0.0)[:, None] * g
+        if self.sdf.bed_z is not None:
+            force[:, 2] += np.maximum(self.delta - (x[:, 2] - self.sdf.bed_z), 0.0)
+        M = self._contact_area(x)
+        force *= (self.settings.contact_stiffness_n_mm3 * M)[:, None]
+        force[fixed] = 0.0
+        lam = np.linalg.norm(force, axis=1)
+        if not np.any(lam > 0):
+            return None
+        nrm = force / np.maximum(lam, 1e-300)[:, None]
+        return lam, nrm, x.copy()
+
+    # ---- attachment (vacuum phase, or stick-on-contact) ------------------
+    def _attach(self, state: FormingState, x_prev: np.ndarray) -> int:
+        """Vertices with d < h0/2 stick at the point between their previous and
+        current positions where d = h0/2 (§4.3.1.3, 4.). Returns how many."""
+        if self.sdf is None:
+            return 0
+        free = ~(state.attached | self.boundary)
+        idx = np.nonzero(free)[0]
+        if len(idx) == 0:
+            return 0
+        d_now, _ = self.sdf.eval(state.x[idx])
+        hit = idx[d_now < self.delta]
+        if len(hit) == 0:
+            return 0
+        # The attachment point is the current (equilibrium) position moved
+        # onto the exact offset surface d = h0/2. The thesis takes the point of
+        # the segment previous→current where d = h0/2; for the small moves of a
+        # stiff sheet the two agree, but the yielded sheet moves millimetres in a
+        # step and the segment point then lands far from its neighbours and folds
+        # the mesh (seen on a truncated cone). The exact geometry (BVH) is used
+        # because the grid's interpolation error near edges (~0.4 mm at 2 mm
+        # voxels) exceeds h0/2 for thin sheets.
+        b = self.sdf.project_to_offset(state.x[hit], self.delta)
+        state.x[hit] = b
+        state.attached[hit] = True
+        state.attach_step[hit] = self.step_index
+        return len(hit)
+
+    # ---- one load step with sub-stepping ----------------------------------
+    def _step(self, state: FormingState, phase: str, z_from: float, z_to: float, p_from: float, p_to: float,
+              depth: int = 0) -> tuple[FormingState, dict, int]:
+        """Advance from (z_from, p_from) to (z_to, p_to). Returns the new state,
+        the last Newton info and the number of sub-steps used."""
+        trial = state.copy()
+        x_prev = state.x.copy()
+        fixed = self.boundary | trial.attached
+        contact = self.sdf is not None
+        # boundary (clamp) moves rigidly in z
+        dz = z_to - z_from
+        guess = trial.x.copy()
+        if dz != 0.0:
+            guess[self.boundary, 2] += dz
+            free = ~fixed
+            cand = guess[free].copy()
+            last = getattr(self, "_last_load_increment", None)
+            if self.settings.predictor and last is not None and last[0] != 0.0:
+                # linear predictor along the loading path: the last step's motion, scaled
+                cand += (dz / last[0]) * last[1][free]
+            else:
+                cand[:, 2] += dz
+            if contact:
+                dc, _ = self.sdf.eval(cand)
+                ok = dc >= self.delta
+                sub = guess[free]
+                sub[ok] = cand[ok]
+                guess[free] = sub
+            else:
+                guess[free] = cand
+        if self.sdf is None and p_to > 0 and np.ptp(guess[:, 2]) < 1e-9:
+            guess = self._inflation_guess(guess, p_to)
+        friction = self._friction_data(trial.x, fixed) if phase == "loading" else None
+        weight = None
+        if contact and p_to > 0:
+            folded = self._fold_faces(trial.x, fixed)
+            if self.run is not None:
+                self.run.max_fold_faces = max(self.run.max_fold_faces, int(folded.sum()))
+            if folded.any():
+                weight = (~folded).astype(np.float64)
+            if self.air is not None:
+                w_air = self.air.pressure_weight(trial.x, p_to)
+                if w_air is not None:
+                    weight = w_air if weight is None else weight * w_air
+        x_new, info = self._newton(guess, fixed, trial.Fp, p_to * PA_TO_MPA, contact, friction, weight)
+        # The thesis runs a fixed 50 Newton iterations per step (§4.3.2); a step
+        # that reaches the limit while the line search still lowers the energy
+        # is kept as an inexact step (logged) and the next step goes on from it.
+        # Anything else (non-finite values, a failed solve, a stalled line search
+        # far from equilibrium) is retried as two half steps.
+        inexact = info["reason"] == "iteration limit"
+        ok = (info["converged"] or inexact) and np.all(np.isfinite(x_new))
+        info["inexact"] = bool(inexact and not info["converged"])
+        if not ok and depth >= self.settings.max_substep_depth and info["reason"] == "line search stalled" \
+                and np.all(np.isfinite(x_new)):
+            # Even 2^depth sub-steps stall on a kink of the trilinear SDF (its
+            # gradient jumps across voxel faces; seen on vertical walls): the
+            # energy went down and nothing is non-finite, so, as the thesis'
+            # fixed 50 iterations would, the step is kept as inexact and counted.
+            ok = True
+            info["inexact"] = True
+            if self.run is not None:
+                self.run.stalled_steps += 1
+                self.run.stalled_residual_max = max(self.run.stalled_residual_max, float(info["grad_norm"]))
+        if not ok:
+            if depth >= self.settings.max_substep_depth:
+                raise SolverError(
+                    f"{phase} phase diverged at step {self.step_index} (clamp z {z_to:.2f} mm, pressure "
+                    f"{p_to:.1f} Pa): Newton stopped after {info['iterations']} iterations ({info['reason']}, "
+                    f"residual {info['grad_norm']:.3g} N) even after {2 ** depth} sub-steps")
+            zm, pm = 0.5 * (z_from + z_to), 0.5 * (p_from + p_to)
+            mid, _, n1 = self._step(state, phase, z_from, zm, p_from, pm, depth + 1)
+            end, info2, n2 = self._step(mid, phase, zm, z_to, pm, p_to, depth + 1)
+            return end, info2, n1 + n2
+        if phase == "loading":
+            self._last_load_increment = (dz, x_new - state.x)
+        trial.x = x_new
+        if phase == "vacuum" or self.settings.stick_on_contact:
+            self._attach(trial, x_prev)
+        self._plastic(trial)
+        return trial, info, 1
+
+    def _inflation_guess(self, x: np.ndarray, pressure_pa: float) -> np.ndarray:
+        """A flat, unstressed membrane has no stiffness across its plane, so Newton
+        cannot start from it; start from a bubble of Hencky's size instead
+        (w0 ~ 0.6 a (p a / E h)^(1/3)), along -n as the pressure pushes."""
+        xy = self.sheet.rest_xy
+        a = 0.5 * self.sheet.size_mm
+        q = pressure_pa * PA_TO_MPA * a / (self.material.youngs_mpa * self.material.thickness_mm)
+        w0 = 0.6 * a * q ** (1.0 / 3.0)
+        if self.sheet.shape == "circle":
+            shape = np.clip(1.0 - (xy ** 2).sum(1) / a ** 2, 0.0, None)
+        else:
+            shape = np.clip((1.0 - (xy[:, 0] / a) ** 2) * (1.0 - (xy[:, 1] / a) ** 2), 0.0, None)
+        out = x.copy()
+        out[~self.boundary, 2] -= w0 * shape[~self.boundary]
+        return out
+
+    def _plastic(self, state: FormingState) -> None:
+        if not self.material.plastic:
+            return
+        Fp_new, gamma, sv, sy, yielded = _core.sheet_plastic_update(
+            np.ascontiguousarray(state.x), self.faces, np.ascontiguousarray(self.Dm_inv),
+            np.ascontiguousarray(state.Fp), self.material.ks, self.material.poisson,
+            self.material.yield_resultant(), self.material.hardening_resultant())
+        yielded = np.asarray(yielded)
+        state.Fp = np.asarray(Fp_new)
+        self._yielded_now = int(yielded.sum())
+        if self.run is not None:
+            self.run.yielded_ever |= yielded
+            if np.any(yielded):
+                res = np.abs(np.asarray(sv)[yielded] - np.asarray(sy)[yielded]) / np.asarray(sy)[yielded]
+                self.run.max_plastic_residual = max(self.run.max_plastic_residual, float(res.max()))
+
+    def _log(self, phase, z, p, info, nsub, state, x_before, t):
+        # relative to the step's own starting residual; a step that starts in
+        # equilibrium (g0 at round-off) is measured against the absolute floor
+        g0 = max(info["grad_norm_initial"], 1e3 * self.newton_atol)
+        self.run.steps.append(StepLog(
+            phase=phase, clamp_z_mm=float(z), pressure_pa=float(p), newton_iterations=int(info["iterations"]),
+            residual_n=float(info["grad_norm"]), residual_relative=float(info["grad_norm"] / g0),
+            converged=bool(info["converged"]), inexact=bool(info.get("inexact", False)), substeps=int(nsub), attached=int(state.attached.sum()),
+            yielded=int(getattr(self, "_yielded_now", 0)),
+            max_move_mm=float(np.abs(state.x - x_before).max()), linear_iterations=int(info["linear_iterations"]),
+            time_s=float(t)))
+
+    # ---- the phases ---------------------------------------------------------
+    def initial_state(self, z0: float) -> FormingState:
+        n = len(self.sheet.rest_xy)
+        x = np.zeros((n, 3))
+        x[:, :2] = self.sheet.rest_xy
+        x[:, 2] = z0
+        Fp = np.tile(np.eye(2), (len(self.faces), 1, 1))
+        return FormingState(x, Fp, np.zeros(n, bool), np.full(n, -1, np.int64))
+
+    def form(self, z_start: float, z_end: float, load_step_mm: float, pressure_pa: float, pressure_steps: int,
+             hold_steps: int, initial: FormingState | None = None,
+             on_step: Callable[[str, FormingState], None] | None = None, air=None) -> FormingRun:
+        """Loading from z_start to z_end, then the vacuum phase. `air`, an
+        AirPocketForest, tracks pockets after every vacuum step (and, in its
+        trapped-air mode, lowers the load over them); the caller finishes it.
+        `initial` (e.g. a previous run's `loaded_state`, with z_start = z_end)
+        re-runs only the vacuum phase."""
+        import time
+
+        state = initial if initial is not None else self.initial_state(z_start)
+        self.run = FormingRun(state=state, yielded_ever=np.zeros(len(self.faces), bool))
+        n_load = max(1, int(math.ceil(abs(z_start - z_end) / load_step_mm))) if z_start != z_end else 0
+        total = n_load + pressure_steps + hold_steps
+        done = 0
+        # loading phase
+        t_phase = time.perf_counter()
+        for k in range(n_load):
+            if self.cancel():
+                raise Cancelled("cancelled during the loading phase")
+            za = z_start + (z_end - z_start) * k / n_load
+            zb = z_start + (z_end - z_start) * (k + 1) / n_load
+            t = time.perf_counter()
+            before = state.x
+            state, info, nsub = self._step(state, "loading", za, zb, 0.0, 0.0)
+            self._log("loading", zb, 0.0, info, nsub, state, before, time.perf_counter() - t)
+            self._check_in_chamber(state, "loading", zb, 0.0)
+            self.step_index += 1
+            done += 1
+            self.progress(done / total, f"loading: clamp at {zb:.1f} mm")
+            if on_step:
+                on_step("loading", state)
+        self.run.timings["loading_phase"] = time.perf_counter() - t_phase
+        self.run.loaded_state = state.copy()
+        self.air = air
+        # vacuum phase: contacts from loading stick now
+        t_phase = time.perf_counter()
+        if self.sdf is not None:
+            self._attach(state, state.x.copy())
+        p_prev = 0.0
+        settled = 0
+        for k in range(pressure_steps + hold_steps):
+            if self.cancel():
+                raise Cancelled("cancelled during the vacuum phase")
+            p = pressure_pa * min(1.0, (k + 1) / pressure_steps)
+            t = time.perf_counter()
+            before = state.x
+            state, info, nsub = self._step(state, "vacuum", z_end, z_end, p_prev, p)
+            self._log("vacuum" if k < pressure_steps else "hold", z_end, p, info, nsub, state, before,
+                      time.perf_counter() - t)
+            self._check_in_chamber(state, "vacuum", z_end, p)
+            if air is not None:
+                air.update(self.step_index, state.x, state.attached, state.attach_step, p,
+                           self._fold_faces(state.x, self.boundary | state.attached))
+            self.step_index += 1
+            p_prev = p
+            done += 1
+            self.progress(done / total, f"vacuum: {p:.0f} Pa, {int(state.attached.sum())} vertices attached")
+            if on_step:
+                on_step("vacuum", state)
+            free = ~(state.attached | self.boundary)
+            if self.sdf is not None and not np.any(free):
+                break  # the whole sheet is on the mold: later steps cannot change anything
+            if k >= pressure_steps - 1:
+                last = self.run.steps[-1]
+                settled = settled + 1 if last.max_move_mm < self.settings.settle_tol_mm else 0
+                # a yielded sheet held by its bending stiffness in a concave
+                # corner keeps creeping by tiny amounts: once nothing attaches
+                # for a while and nothing moves visibly, the shape is final
+                recent = self.run.steps[-self.settings.settle_steps:]
+                stalled = (len(recent) == self.settings.settle_steps and recent[0].attached == last.attached
+                           and max(s.max_move_mm for s in recent) < self.settings.settle_creep_mm)
+                if settled >= 2 or stalled:
+                    break
+        self.run.timings["vacuum_phase"] = time.perf_counter() - t_phase
+        self.run.state = state
+        self.air = None
+        return self.run
