@@ -35,7 +35,7 @@ build: $(STAMP)
 demo: build
 	$(VENV)/bin/fabsim demo --out out/demo
 
-# The GUI tests (tests/gui) start a private Xvfb for the VTK viewport: install it when missing.
+# The GUI tests (tests/app/gui) start a private Xvfb for the VTK viewport: install it when missing.
 XVFB_PKGS := xvfb libxcb-icccm4 libxcb-keysyms1
 test: build
 	@command -v Xvfb >/dev/null 2>&1 || ! command -v apt-get >/dev/null 2>&1 || \

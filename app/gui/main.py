@@ -17,6 +17,8 @@ import json
 import os
 import sys
 
+from fabsim.app.gui.xvfb import start_xvfb, stop_xvfb, xvfb_available
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fabsim gui", description="The fabsim desktop application (PySide6 + VTK).")
@@ -51,8 +53,6 @@ def add_gui_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     xvfb = None
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and not os.environ.get("QT_QPA_PLATFORM"):
-        from fabsim.app.gui.xvfb import start_xvfb, xvfb_available
-
         if args.screenshot and xvfb_available():
             xvfb, display = start_xvfb(exit_with_last_client=True)
             os.environ["DISPLAY"] = display
@@ -63,15 +63,11 @@ def run(args) -> int:
         rc = _run(args)
     except BaseException:
         if xvfb is not None:
-            from fabsim.app.gui.xvfb import stop_xvfb
-
             stop_xvfb(xvfb)
         raise
     if xvfb is not None:
         # our own display: stop (and reap) it, then leave without Qt's teardown, which
         # would report the closed X connection; the PNG and the settings are written
-        from fabsim.app.gui.xvfb import stop_xvfb
-
         sys.stdout.flush()
         sys.stderr.flush()
         stop_xvfb(xvfb)

@@ -33,6 +33,7 @@ from fabsim import _core
 from fabsim.sim.droplets.simulation import DropletInputs, DropSim, droplets
 from fabsim.sim.droplets.merge import rebuild_mesh
 from fabsim.sim.droplets.scenes import capsule_piece, sphere_piece
+from fabsim.sim.bench.tables import run_parts
 
 PIPELINE = "droplets"
 
@@ -293,10 +294,5 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Callable[[f
     unknown = set(cases or ()) - set(CASES)
     if unknown:
         raise ValueError(f"unknown droplets bench case(s): {', '.join(sorted(unknown))}")
-    cases = [(name, CASES[name]) for name in (cases or CASES)]
-    points: list[dict] = []
-    for k, (name, fn) in enumerate(cases):
-        progress(k / len(cases), f"droplets: {name}")
-        points += fn(quick, threads)
-    progress(1.0, "droplets: done")
-    return points
+    parts = [(f"droplets: {name}", lambda p, fn=CASES[name]: fn(quick, threads)) for name in (cases or CASES)]
+    return run_parts(parts, progress, "droplets: done")

@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 from fabsim import _core
 from fabsim.resources import model_path
-from fabsim.sim.bench.tables import generic_markdown, run_parts
+from fabsim.sim.bench.tables import bench_setup, generic_markdown, run_parts
 from fabsim.sim.hydrographics.film import boundary_values, FilmFrame, mesh_film_domain, stokes_velocity
 from fabsim.sim.hydrographics.pipeline import hydrograph, HydrographInputs
 from fabsim.sim.hydrographics.pixel_map import LANDED
@@ -287,19 +287,14 @@ def _speed(cfg: BenchConfig, threads, progress) -> list[dict]:
 def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | None = None,
         config: BenchConfig | None = None) -> list[dict]:
     """The hydrographics points (bench.json schema, sim/bench/runner.py)."""
-    progress = progress or (lambda f, m: None)
-    cfg = config or (QUICK if quick else FULL)
-    if threads:
-        _core.set_num_threads(int(threads))
-    threads = _core.get_num_threads()
-    pts = []
+    progress, cfg, threads = bench_setup(quick, threads, progress, config, QUICK, FULL)
     parts = [("annulus", lambda p: _annulus(cfg, threads)),
              ("sphere refinement", lambda p: _sphere_refinement(cfg, threads, p)),
              ("pixel map", lambda p: _pixel_map(cfg, threads, p)),
              ("operators left out", lambda p: _left_out(cfg, threads, p, scene_dir)),
              ("speed", lambda p: _speed(cfg, threads, p))]
 
-    return pts + run_parts(parts, progress, "hydrographics done")
+    return run_parts(parts, progress, "hydrographics done")
 
 
 def markdown(points: list[dict]) -> str:

@@ -26,16 +26,14 @@ mount holds the model from +z: hung by its back, feet first), scaled to
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from fabsim import _core
 from fabsim.resources import model_path
-from fabsim.sim.bench.tables import fmt_secs, generic_markdown, run_parts
+from fabsim.sim.bench.tables import bench_setup, fmt_secs, generic_markdown, run_parts
 from fabsim.sim.hydrographics.auto_directions import _face_areas_of, area_quantile, auto_report, choose_directions, select, subset_stats
 from fabsim.sim.hydrographics.dip_stretch import dip_stretch
 
@@ -237,17 +235,11 @@ def _auto(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
 def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | None = None,
         config: BenchConfig | None = None) -> list[dict]:
     """The multi-immersion points (bench.json schema, sim/bench/runner.py)."""
-    progress = progress or (lambda f, m: None)
-    cfg = config or (QUICK if quick else FULL)
-    if threads:
-        _core.set_num_threads(int(threads))
-    threads = _core.get_num_threads()
+    progress, cfg, threads = bench_setup(quick, threads, progress, config, QUICK, FULL)
     model = cfg.model or str(upright_cow(Path(scene_dir) / "spot_upright.obj"))
     parts = [("dip stretch resolution", lambda p: _sweep(cfg, model, threads, p)),
              ("auto directions", lambda p: _auto(cfg, model, threads, p))]
-    pts = []
-
-    return pts + run_parts(parts, progress, "multi-immersion done")
+    return run_parts(parts, progress, "multi-immersion done")
 
 
 def markdown(points: list[dict]) -> str:

@@ -24,7 +24,7 @@ import json
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from fabsim import __version__, _core
 from fabsim.sim.outputs import atomic_output_dir
@@ -81,7 +81,7 @@ def run_bench(out_dir, quick: bool = False, progress: Progress | None = None, th
     if threads_used is None:  # no --threads and no pipeline said: what the native loops used
         threads_used = _core.get_num_threads()
     mode = "custom" if configs else ("quick" if quick else "full")
-    md = [f"# fabsim bench: error against run time", "",
+    md = ["# fabsim bench: error against run time", "",
           f"Mode: {mode}; {threads_used} native thread{'' if threads_used == 1 else 's'}; "
           f"bench wall time {wall:.0f} s; fabsim {__version__}; pipelines: {', '.join(chosen)}.", ""]
     for name, pts, mod in sections:

@@ -11,6 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
 
+from fabsim import _core  # noqa: E402
+
 Progress = Callable[[float, str], None]
 
 # Stages that are bookkeeping, not work, in the "what dominates" lines.
@@ -48,6 +50,15 @@ def dominant_stage(timings: dict) -> tuple[str, float, float]:
     k = max(split, key=split.get)
     total = float(timings.get("total") or sum(split.values()))
     return k, split[k], split[k] / total if total > 0 else 0.0
+
+
+def bench_setup(quick: bool, threads: int | None, progress: Progress | None, config, quick_config, full_config):
+    """What every pipeline's bench `run` starts with: a progress callback (a silent one when
+    None), its configuration (the given one, else the quick or the full sweep) and the native
+    thread count it runs with (capped by `threads`; reported beside every point)."""
+    if threads:
+        _core.set_num_threads(int(threads))
+    return progress or (lambda f, m: None), config or (quick_config if quick else full_config), _core.get_num_threads()
 
 
 def run_parts(parts: list, progress: Progress, done: str) -> list[dict]:

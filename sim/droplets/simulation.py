@@ -426,7 +426,7 @@ def droplets(inputs: DropletInputs, progress: Progress | None = None,
     p = _validate(inputs)
     if inputs.threads:
         _core.set_num_threads(int(inputs.threads))
-    gamma, dt, frames = float(p["surface_tension"]), float(inputs.dt), int(p["frames"])
+    frames = int(p["frames"])
     report = Report("droplets", dict(inputs=asdict(inputs), resolved=p))
     history: dict[str, list] = {"t": [], "triangles": [], "drops": [], "volume": [], "rest_volume": []}
     saved = []

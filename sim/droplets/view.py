@@ -481,7 +481,6 @@ def run_view(inputs: DropletInputs, frames: int | None = None, out_dir=None, siz
     iren.RemoveObservers("TimerEvent")   # on_timer holds the view
     win.Finalize()
     iren.TerminateApp()
-    del iren, win
     if state["error"] is not None:
         raise state["error"]
     report.set("live", live)

@@ -28,7 +28,7 @@ the search with the exact in-plane distance of their points to the segment.
 The error falls with k (about as 1/k²; plain edge Dijkstra, k = 0, is 20-40 %
 too long here). Measured, k = 4 (the default): on a jittered plane within
 10 mm of a wavy boundary ≤ 0.15 mm (median 0.03 mm); on an Ø40 mm icosphere
-≤ 0.08 mm against the great-circle distance (tests/test_multi_immersion.py
+≤ 0.08 mm against the great-circle distance (tests/sim/hydrographics/test_multi_immersion.py
 checks the band width against both).
 """
 from __future__ import annotations

@@ -11,7 +11,7 @@ import pytest
 from fabsim.devices import calibration as C
 from fabsim.sim.errors import InputError
 
-from .calib_cases import BOX_SYMMETRIES, ONE_VIEW, TWO_VIEWS, axis_tilt_deg, errors, scene
+from tests.devices.calib_cases import BOX_SYMMETRIES, ONE_VIEW, TWO_VIEWS, axis_tilt_deg, errors, scene
 
 
 def test_dome_fused_partial_scan(tmp_path):
@@ -166,7 +166,7 @@ def test_cli_calibrate_writes_the_hydrograph_pose_file(tmp_path):
 def test_seams_and_per_corner_vertices_are_not_holes(tmp_path):
     """A closed model whose reader keeps a vertex per UV-seam side (spot's OBJ) or per face
     corner (an STL box) has no hole to cap; the dome's open base is still one."""
-    from .calib_cases import box_file
+    from tests.devices.calib_cases import box_file
 
     spot = C.load_model("resources/models/spot/spot_triangulated.obj", scale=60.0)
     assert spot.capped_loops == 0
