@@ -83,17 +83,8 @@ class BathController:
         self.malformed.append(text)
         self.on_event("malformed", {"device": "bath", "line": text})
 
-    def _handle(self, raw: bytes) -> None:
-        try:
-            line = raw.decode("ascii").strip()
-        except UnicodeDecodeError:
-            self._bad(raw)
-            return
-        if not line:
-            return
-        if not all(32 <= ord(c) < 127 for c in line):
-            self._bad(raw)
-            return
+    def _handle(self, line: str, raw: bytes) -> None:
+        """One printable line from the link (SerialLink): an event, the answer awaited, or malformed."""
         if line.startswith("!"):
             self.events.append(line)
             self.on_event("bath_event", {"line": line})

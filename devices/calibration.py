@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -664,33 +665,21 @@ def _cov(res: IcpResult) -> np.ndarray:
     return s2 * (V / w) @ V.T
 
 
-def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | None = None, voxel_mm: float = 1.5,
-              inlier_mm: float = 2.0, scan_name: str | None = None, min_inliers: float = 0.7,
-              max_rms_mm: float = 1.5, n_samples: int = 400, viewpoint=(0.0, 0.0, 0.0)) -> dict:
-    """Scan (mm, any frame) + the object's model + the frame's pyramids -> calibration dict
-    with 'matrix' (model -> film). Raises CalibrationError when the scan does not show
-    the markers or the object. `viewpoint`: the camera position in the scan's frame
-    (depth cameras and KinectFusion save clouds in the first camera's frame: the
-    origin); None switches the visibility term off."""
-    import time
-
-    tm = {"t0": time.perf_counter()}
-    pyramids = pyramids or list(DEFAULT_MARKERS)
-    mkm = markers_model(pyramids)
-    where = scan_name
-    n_raw = len(scan)
+def filter_scan(scan: np.ndarray, voxel_mm: float):
+    """The scan's points worth matching, clustered: voxel filter, outliers, the dominant
+    plane (the water) and outliers again. Returns (p (m,3) mm, labels (m,) cluster per
+    point, plane: None or _remove_plane's (point, normal, count))."""
     p = voxel_down(scan, voxel_mm)
     p = _remove_outliers(p)
     p, plane = _remove_plane(p, tol=max(1.5 * voxel_mm, 2.0))
     p = _remove_outliers(p)
-    labels = _clusters(p, radius=3.0 * voxel_mm)
-    tm["filter"] = time.perf_counter()
-    try:
-        T_s2f, mres, used = register_markers(p, labels, pyramids, mkm, inlier_mm)
-    except CalibrationError as exc:
-        raise CalibrationError(where, exc.problem) from None
-    tm["markers"] = time.perf_counter()
-    # candidate object clusters
+    return p, _clusters(p, radius=3.0 * voxel_mm), plane
+
+
+def object_candidates(p: np.ndarray, labels: np.ndarray, used, model: SurfaceModel, where) -> list:
+    """The clusters that may be the object: not a marker, 50 points or more, no larger
+    than the model (1.3 diameters + 5 mm); the three largest, each at least a quarter of
+    the largest. CalibrationError when there is none."""
     diam = model.diameter
     cand = []
     for lab, cnt in zip(*np.unique(labels, return_counts=True)):
@@ -703,10 +692,13 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
     if not cand:
         raise CalibrationError(where, f"the scan does not contain the object '{model.name}': no cluster of points "
                                f"besides the markers fits its size ({diam:.0f} mm across)")
-    fits = register_object(p, model, labels, cand, inlier_mm,
-                           eye=None if viewpoint is None else np.asarray(viewpoint, dtype=float))
-    f = fits[0]
-    tm["object"] = time.perf_counter()
+    return cand
+
+
+def check_object_fit(f: Fit, model: SurfaceModel, where, inlier_mm: float, min_inliers: float,
+                     max_rms_mm: float) -> None:
+    """CalibrationError unless the object's best fit explains min_inliers of its cluster
+    within inlier_mm, at RMS <= max_rms_mm, and sees 25 % of the camera-facing surface."""
     cov = f.icp.coverage
     if f.icp.inlier_fraction < min_inliers or f.icp.rms_mm > max_rms_mm or (cov is not None and cov < 0.25):
         extra = "" if cov is None else f", and {100 * cov:.0f} % of the model's camera-facing surface is in the scan"
@@ -714,12 +706,15 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
                                f"only {100 * f.icp.inlier_fraction:.0f} % of a {f.n_points}-point cluster within "
                                f"{inlier_mm:g} mm (RMS {f.icp.rms_mm:.2f} mm){extra}; need {100 * min_inliers:.0f} % "
                                f"and <= {max_rms_mm:g} mm" + ("" if cov is None else ", and 25 % of the surface"))
-    T_m2s = f.T_model_to_scan
-    T = T_s2f @ T_m2s                                         # model -> film
-    # uncertainty by sampling both fits' Gauss-Newton covariances
+
+
+def sample_pose_spread(f: Fit, mres: IcpResult, T_s2f: np.ndarray, T: np.ndarray, centre_model: np.ndarray,
+                       n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Draws of the model -> film pose from both fits' Gauss-Newton covariances: the
+    object centre's film position (n, 3) mm and the rotation away from T (n, 3) degrees
+    (rotation vectors). Seeded: the same fits give the same draws."""
     rng = np.random.default_rng(1)
     Co, Cm = _cov(f.icp), _cov(mres)
-    centre_model = 0.5 * (model.mesh.bounds[0] + model.mesh.bounds[1]) if model.mesh is not None else model.points.mean(0)
     samples_t, samples_r = [], []
     for _ in range(n_samples):
         do = rng.multivariate_normal(np.zeros(6), Co)
@@ -729,30 +724,68 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
         Ts = (Pm @ T_s2f) @ inv(Po @ f.icp.T)
         samples_t.append(apply(Ts, centre_model[None])[0])
         samples_r.append(Rotation.from_matrix(Ts[:3, :3] @ T[:3, :3].T).as_rotvec())
-    st = np.array(samples_t)
-    sr = np.degrees(np.array(samples_r))
-    warnings = []
-    # unobservable directions of the object's fit (symmetric shapes)
-    w, V = np.linalg.eigh(f.icp.H[:3, :3] - f.icp.H[:3, 3:] @ np.linalg.pinv(f.icp.H[3:, 3:]) @ f.icp.H[3:, :3])
-    ref = np.trace(f.icp.H[3:, 3:]) / 3 * (0.5 * model.diameter) ** 2
-    unobs = []
-    stiffness = (w / ref).tolist()
+    return np.array(samples_t), np.degrees(np.array(samples_r))
+
+
+def unobservable_axes(icp: IcpResult, model: SurfaceModel, T: np.ndarray) -> tuple[list, list, list]:
+    """The rotation axes the object's shape does not determine (symmetric shapes): the
+    eigen-directions of the fit's rotation block (Schur complement of the translation)
+    below 3 % of a reference stiffness. Returns (axes [{'axis_film', 'relative_stiffness'}],
+    warnings, the three relative stiffnesses)."""
+    H = icp.H
+    w, V = np.linalg.eigh(H[:3, :3] - H[:3, 3:] @ np.linalg.pinv(H[3:, 3:]) @ H[3:, :3])
+    ref = np.trace(H[3:, 3:]) / 3 * (0.5 * model.diameter) ** 2
+    unobs, warnings = [], []
     for k in range(3):
         if w[k] < 3e-2 * ref:
-            axis_model = V[:, k]
-            axis_film = T[:3, :3] @ axis_model
+            axis_film = T[:3, :3] @ V[:, k]
             unobs.append({"axis_film": axis_film.tolist(), "relative_stiffness": float(w[k] / ref)})
             warnings.append(f"rotation about the axis {np.round(axis_film, 3).tolist()} (film frame) is not "
                             "determined by the object's shape (it is symmetric about it): the scan cannot "
                             "measure it; mark the object or use the ArUco board")
-    centre_film = apply(T, centre_model[None])[0]
-    # rotation spread about the axes the shape determines (unobservable ones listed apart)
+    return unobs, warnings, (w / ref).tolist()
+
+
+def rotation_spread_deg(sr: np.ndarray, unobs: list) -> float:
+    """Standard deviation (degrees) of the sampled rotations (n, 3) about the axes the
+    shape determines: the unobservable ones are projected out."""
     Csr = np.cov(sr.T)
     if unobs:
         A = np.array([u["axis_film"] for u in unobs])
         Pp = np.eye(3) - A.T @ np.linalg.pinv(A @ A.T) @ A
         Csr = Pp @ Csr @ Pp
-    rot_std = np.sqrt(max(np.trace(Csr), 0.0))
+    return float(np.sqrt(max(np.trace(Csr), 0.0)))
+
+
+def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | None = None, voxel_mm: float = 1.5,
+              inlier_mm: float = 2.0, scan_name: str | None = None, min_inliers: float = 0.7,
+              max_rms_mm: float = 1.5, n_samples: int = 400, viewpoint=(0.0, 0.0, 0.0)) -> dict:
+    """Scan (mm, any frame) + the object's model + the frame's pyramids -> calibration dict
+    with 'matrix' (model -> film). Raises CalibrationError when the scan does not show
+    the markers or the object. `viewpoint`: the camera position in the scan's frame
+    (depth cameras and KinectFusion save clouds in the first camera's frame: the
+    origin); None switches the visibility term off."""
+    tm = {"t0": time.perf_counter()}
+    pyramids = pyramids or list(DEFAULT_MARKERS)
+    mkm = markers_model(pyramids)
+    where = scan_name
+    p, labels, plane = filter_scan(scan, voxel_mm)
+    tm["filter"] = time.perf_counter()
+    try:
+        T_s2f, mres, used = register_markers(p, labels, pyramids, mkm, inlier_mm)
+    except CalibrationError as exc:
+        raise CalibrationError(where, exc.problem) from None
+    tm["markers"] = time.perf_counter()
+    cand = object_candidates(p, labels, used, model, where)
+    fits = register_object(p, model, labels, cand, inlier_mm,
+                           eye=None if viewpoint is None else np.asarray(viewpoint, dtype=float))
+    f = fits[0]
+    tm["object"] = time.perf_counter()
+    check_object_fit(f, model, where, inlier_mm, min_inliers, max_rms_mm)
+    T = T_s2f @ f.T_model_to_scan                                         # model -> film
+    centre_model = 0.5 * (model.mesh.bounds[0] + model.mesh.bounds[1]) if model.mesh is not None else model.points.mean(0)
+    st, sr = sample_pose_spread(f, mres, T_s2f, T, centre_model, n_samples)
+    unobs, warnings, stiffness = unobservable_axes(f.icp, model, T)
     return {
         "matrix": T.tolist(),
         "units": "mm",
@@ -761,7 +794,7 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
         "scan_to_film": T_s2f.tolist(),   # the scan's frame -> film (from the markers; the GUI's residual map)
         "model": model.name,
         "scan": str(scan_name) if scan_name else None,
-        "object_centre_film_mm": centre_film.tolist(),
+        "object_centre_film_mm": apply(T, centre_model[None])[0].tolist(),
         "lowest_point_above_water_mm": float(apply(T, model.points)[:, 2].min()),
         "residual": {
             "object_rms_mm": f.icp.rms_mm, "object_inlier_fraction": f.icp.inlier_fraction,
@@ -775,12 +808,12 @@ def calibrate(scan: np.ndarray, model: SurfaceModel, pyramids: list[Pyramid] | N
                       f"({n_samples} draws)",
             "centre_std_mm": st.std(0).tolist(),
             "centre_std_norm_mm": float(np.sqrt(np.trace(np.cov(st.T)))),
-            "rotation_std_deg": float(rot_std),
+            "rotation_std_deg": rotation_spread_deg(sr, unobs),
             "rotation_std_about": "the axes the shape determines" if unobs else "all axes",
             "unobservable_rotation_axes": unobs,
             "rotation_stiffness": stiffness,
         },
-        "scan_points": {"raw": int(n_raw), "after_filtering": int(len(p)),
+        "scan_points": {"raw": int(len(scan)), "after_filtering": int(len(p)),
                         "plane_removed": None if plane is None else {"normal": plane[1].tolist(),
                                                                       "points": plane[2]}},
         "warnings": warnings,

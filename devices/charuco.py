@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fabsim.sim.errors import InputError
 
 from fabsim.devices.calibration import CalibrationError, inv, rigid
 

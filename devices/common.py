@@ -55,12 +55,28 @@ class StopRequested(DeviceError):
         super().__init__("stopped", message)
 
 
+def printable_line(raw: bytes) -> str | None:
+    """One line off the wire (without its line end) as text: ASCII, stripped of
+    surrounding blanks; None when it is not printable ASCII (line noise, a
+    wrong baud rate), '' for a blank line. Both drivers' protocols are
+    printable ASCII (devices/PROTOCOL.md), so anything else is malformed."""
+    try:
+        line = raw.decode("ascii").strip()
+    except UnicodeDecodeError:
+        return None
+    if not all(32 <= ord(c) < 127 for c in line):
+        return None
+    return line
+
+
 class SerialLink:
     """The port of one line-oriented device. `open()` takes a port name (any
     pyserial URL) or an already-open serial object; a reader thread splits what
-    arrives into lines and hands each, without its CR/LF, to on_line(raw bytes).
-    A failing read, or a port found closed, is reported once to on_lost(why);
-    1 kB without a line end (a device streaming garbage) goes to on_malformed."""
+    arrives into lines; each printable one (`printable_line`) goes to
+    on_line(line str, raw bytes without its CR/LF), blank ones are dropped, and
+    any other to on_malformed(raw bytes). A failing read, or a port found
+    closed, is reported once to on_lost(why); 1 kB without a line end (a device
+    streaming garbage) goes to on_malformed too."""
 
     def __init__(self, port, baudrate: int, thread_name: str, on_line, on_lost, on_malformed):
         self.port, self.baudrate, self.thread_name = port, baudrate, thread_name
@@ -114,10 +130,17 @@ class SerialLink:
             buf += chunk
             while b"\n" in buf:
                 raw, buf = buf.split(b"\n", 1)
-                self.on_line(raw.rstrip(b"\r"))
+                self._deliver(raw.rstrip(b"\r"))
             if len(buf) > 1024:
                 self.on_malformed(buf[:80])
                 buf = b""
+
+    def _deliver(self, raw: bytes) -> None:
+        line = printable_line(raw)
+        if line is None:
+            self.on_malformed(raw)
+        elif line:
+            self.on_line(line, raw)
 
 
 class PtyEmulator:

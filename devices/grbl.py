@@ -22,7 +22,7 @@ import collections
 import re
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 from fabsim.devices.common import DeviceError, SerialLink, SimClock, StopRequested
@@ -254,17 +254,8 @@ class GrblStage:
         self.malformed.append(text)
         self.on_event("malformed", {"line": text})
 
-    def _handle_line(self, raw: bytes) -> None:
-        try:
-            line = raw.decode("ascii").strip()
-        except UnicodeDecodeError:
-            self._malformed(raw)
-            return
-        if not line:
-            return
-        if not all(32 <= ord(c) < 127 for c in line):
-            self._malformed(raw)
-            return
+    def _handle_line(self, line: str, raw: bytes) -> None:
+        """One printable line from the link (SerialLink): an answer, a status report, an alarm, ..."""
         with self._cv:
             if line == "ok" or line.startswith("error:"):
                 if line != "ok":
