@@ -122,14 +122,21 @@ class CalibrationPanel(QWidget):
         markers = self.markers_edit.text().strip() or None
         kw = dict(units=units, scale=scale, scan_units=self.scan_units.currentText(), markers_path=markers,
                   voxel_mm=self.voxel.value(), viewpoint=view)
-        out = self.w._next_run_dir()
 
-        def job(progress, cancel):
+        def register(_inputs, out, progress, cancel):
             oc = run_calibration(scan, model, progress=progress, cancel=cancel, **kw)
             write_pose_file(oc.result, Path(out) / "pose.json")
-            return "calibration", out, oc.result, oc
+            return oc.result, oc
 
-        return self.w._start("calibration", job)
+        return self.w.start_pipeline("calibration", register)
+
+    def set_running(self, running: bool) -> None:
+        """One job at a time: no registration while a job runs."""
+        self.run_button.setEnabled(not running)
+
+    def job_done(self, folder, result: dict, outcome) -> None:
+        """The window's finisher of a calibration job."""
+        self.show_outcome(outcome, folder)
 
     def show_outcome(self, outcome, folder) -> None:
         """A finished registration: residual map on the scan, pose, uncertainty."""

@@ -10,11 +10,12 @@ in the main window's toolbar (always visible) and here; both call
 """
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Qt, Signal
-from PySide6.QtWidgets import (QCheckBox, QFileDialog, QFormLayout, QGroupBox, QHBoxLayout, QLabel,
+from PySide6.QtWidgets import (QFileDialog, QFormLayout, QGroupBox, QHBoxLayout, QLabel,
                                QLineEdit, QPushButton, QVBoxLayout, QWidget)
 
 from fabsim.app.workbench.device_control import DeviceController
@@ -51,7 +52,25 @@ def guide_text(snap: dict) -> str:
     return "3. Ready: heat the bath, choose the hydrographics report (a run sets it), dip."
 
 
+def _button(text: str, slot) -> QPushButton:
+    b = QPushButton(text)
+    b.clicked.connect(slot)
+    return b
+
+
+def _row(*widgets) -> QHBoxLayout:
+    """Buttons side by side (one form row)."""
+    row = QHBoxLayout()
+    for w in widgets:
+        row.addWidget(w)
+    return row
+
+
 class DevicePanel(QWidget):
+    """The devices' panel: its groups of widgets (connection, status, stage, dip, bath,
+    vacuum forming), their actions on the controller, and the enabling rule (each button
+    is on while the controller's snapshot allows its action)."""
+
     def __init__(self, window):
         super().__init__()
         self.w = window
@@ -66,7 +85,24 @@ class DevicePanel(QWidget):
         self.time_scale = None          # emulated clock speed (None: 20, as `fabsim device --emulate`)
         self.status_updates = 0
         lay = QVBoxLayout(self)
+        for group in (self._connection_group(), self._status_group(), self._stage_group(), self._dip_group(),
+                      self._bath_group(), self._forming_group()):
+            lay.addWidget(group)
+        self.estop_button = QPushButton("EMERGENCY STOP")
+        self.estop_button.setStyleSheet(ESTOP_STYLE)
+        self.estop_button.clicked.connect(self.w.emergency_stop)
+        lay.addWidget(self.estop_button)
+        lay.addStretch(1)
+        # the controller's allowed actions (snapshot["allowed"]) -> the buttons they enable
+        self._buttons = {"connect": [self.connect_button, self.emulate_button],
+                         "disconnect": [self.disconnect_button], "home": [self.home_button],
+                         "jog": [self.jog_up, self.jog_down], "dip": [self.dip_button],
+                         "heat": [self.heat_on, self.heat_off], "vacuum": [self.vac_on, self.vac_off],
+                         "form": [self.form_button]}
+        self._show(self.snapshot)
 
+    # ----------------------------------------------------------------- widgets
+    def _connection_group(self) -> QGroupBox:
         g = QGroupBox("Connection")
         f = QFormLayout(g)
         self.stage_port = QLineEdit()
@@ -78,19 +114,14 @@ class DevicePanel(QWidget):
         f.addRow("Stage port", self.stage_port)
         f.addRow("Bath port", self.bath_port)
         f.addRow("Former port", self.former_port)
-        row = QHBoxLayout()
-        self.connect_button = QPushButton("Connect")
-        self.connect_button.clicked.connect(self.connect_ports)
-        self.emulate_button = QPushButton("Emulate")
+        self.connect_button = _button("Connect", self.connect_ports)
+        self.emulate_button = _button("Emulate", lambda: self.emulate())
         self.emulate_button.setToolTip("Start the stage and bath emulators on pseudo-terminals in this process")
-        self.emulate_button.clicked.connect(lambda: self.emulate())
-        self.disconnect_button = QPushButton("Disconnect")
-        self.disconnect_button.clicked.connect(self.disconnect)
-        for b in (self.connect_button, self.emulate_button, self.disconnect_button):
-            row.addWidget(b)
-        f.addRow(row)
-        lay.addWidget(g)
+        self.disconnect_button = _button("Disconnect", self.disconnect)
+        f.addRow(_row(self.connect_button, self.emulate_button, self.disconnect_button))
+        return g
 
+    def _status_group(self) -> QGroupBox:
         g = QGroupBox("Status")
         f = QFormLayout(g)
         self.state_label = QLabel("disconnected")
@@ -106,27 +137,23 @@ class DevicePanel(QWidget):
         self.guide = QLabel("")
         self.guide.setWordWrap(True)
         f.addRow(self.guide)
-        lay.addWidget(g)
+        return g
 
+    def _stage_group(self) -> QGroupBox:
         g = QGroupBox("Stage")
         f = QFormLayout(g)
-        self.home_button = QPushButton("Home ($H)")
-        self.home_button.clicked.connect(lambda: self.controller.home())
+        self.home_button = _button("Home ($H)", lambda: self.controller.home())
         f.addRow(self.home_button)
         self.jog_step = _spin(0.01, 400, 5.0, 1.0, 2, " mm")
         self.jog_feed = _spin(1, 6000, 600, 50, 0, " mm/min")
         f.addRow("Jog step", self.jog_step)
         f.addRow("Jog feed", self.jog_feed)
-        row = QHBoxLayout()
-        self.jog_up = QPushButton("▲ Up")
-        self.jog_up.clicked.connect(lambda: self.jog(+1))
-        self.jog_down = QPushButton("▼ Down")
-        self.jog_down.clicked.connect(lambda: self.jog(-1))
-        row.addWidget(self.jog_up)
-        row.addWidget(self.jog_down)
-        f.addRow(row)
-        lay.addWidget(g)
+        self.jog_up = _button("▲ Up", lambda: self.jog(+1))
+        self.jog_down = _button("▼ Down", lambda: self.jog(-1))
+        f.addRow(_row(self.jog_up, self.jog_down))
+        return g
 
+    def _dip_group(self) -> QGroupBox:
         g = QGroupBox("Dip (from the hydrographics report)")
         f = QFormLayout(g)
         self.report_edit = QLineEdit()
@@ -139,33 +166,24 @@ class DevicePanel(QWidget):
         f.addRow("Start Z", self.start_z)
         f.addRow("Activation wait", self.activation)
         f.addRow("Hold", self.hold)
-        self.dip_button = QPushButton("Dip")
-        self.dip_button.clicked.connect(self.dip)
+        self.dip_button = _button("Dip", self.dip)
         f.addRow(self.dip_button)
-        lay.addWidget(g)
+        return g
 
+    def _bath_group(self) -> QGroupBox:
         g = QGroupBox("Bath / vacuum former")
         f = QFormLayout(g)
         self.set_point = _spin(0, 250, 30, 0.5, 1, " °C")
         f.addRow("Set-point", self.set_point)
-        row = QHBoxLayout()
-        self.heat_on = QPushButton("Heat on")
-        self.heat_on.clicked.connect(lambda: self.controller.heat(self.set_point.value(), True))
-        self.heat_off = QPushButton("Heat off")
-        self.heat_off.clicked.connect(lambda: self.controller.heat(self.set_point.value(), False))
-        row.addWidget(self.heat_on)
-        row.addWidget(self.heat_off)
-        f.addRow(row)
-        row = QHBoxLayout()
-        self.vac_on = QPushButton("Vacuum on")
-        self.vac_on.clicked.connect(lambda: self.controller.vacuum(True))
-        self.vac_off = QPushButton("Vacuum off")
-        self.vac_off.clicked.connect(lambda: self.controller.vacuum(False))
-        row.addWidget(self.vac_on)
-        row.addWidget(self.vac_off)
-        f.addRow(row)
-        lay.addWidget(g)
+        self.heat_on = _button("Heat on", lambda: self.controller.heat(self.set_point.value(), True))
+        self.heat_off = _button("Heat off", lambda: self.controller.heat(self.set_point.value(), False))
+        f.addRow(_row(self.heat_on, self.heat_off))
+        self.vac_on = _button("Vacuum on", lambda: self.controller.vacuum(True))
+        self.vac_off = _button("Vacuum off", lambda: self.controller.vacuum(False))
+        f.addRow(_row(self.vac_on, self.vac_off))
+        return g
 
+    def _forming_group(self) -> QGroupBox:
         g = QGroupBox("Vacuum forming")  # (a group title does not wrap: the long one widened the dock)
         f = QFormLayout(g)
         note = QLabel("On the former's controller; the stage lowers the clamp.")
@@ -179,22 +197,9 @@ class DevicePanel(QWidget):
         f.addRow("Heater set-point", self.form_heater_c)
         f.addRow("Cooling (vacuum on)", self.form_cool_s)
         f.addRow("Clamp Z on the mold", self.form_work_z)
-        self.form_button = QPushButton("Form (heat, lower, vacuum, cool)")
-        self.form_button.clicked.connect(self.form)
+        self.form_button = _button("Form (heat, lower, vacuum, cool)", self.form)
         f.addRow(self.form_button)
-        lay.addWidget(g)
-
-        self.estop_button = QPushButton("EMERGENCY STOP")
-        self.estop_button.setStyleSheet(ESTOP_STYLE)
-        self.estop_button.clicked.connect(self.w.emergency_stop)
-        lay.addWidget(self.estop_button)
-        lay.addStretch(1)
-        self._buttons = {"connect": [self.connect_button, self.emulate_button],
-                         "disconnect": [self.disconnect_button], "home": [self.home_button],
-                         "jog": [self.jog_up, self.jog_down], "dip": [self.dip_button],
-                         "heat": [self.heat_on, self.heat_off], "vacuum": [self.vac_on, self.vac_off],
-                         "form": [self.form_button]}
-        self._show(self.snapshot)
+        return g
 
     # ----------------------------------------------------------------- actions
     def connect_ports(self) -> bool:
@@ -205,8 +210,6 @@ class DevicePanel(QWidget):
         return self.controller.connect(emulate=True, time_scale=time_scale or self.time_scale)
 
     def disconnect(self):
-        import threading
-
         threading.Thread(target=self.controller.disconnect, name="device-disconnect", daemon=True).start()
 
     def jog(self, sign: int) -> bool:

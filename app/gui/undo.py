@@ -4,83 +4,65 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtGui import QUndoCommand
 
-
-class AddVent(QUndoCommand):
-    def __init__(self, project, position, index: int | None = None):
-        super().__init__("add vent")
-        self.p, self.pos = project, np.asarray(position, float)
-        self.index = len(project.vents) if index is None else index
-
-    def redo(self):
-        self.p.insert_vent(self.index, self.pos)
-
-    def undo(self):
-        self.p.remove_vent(self.index)
+from fabsim.app.workbench.project import Project
 
 
-class MoveVent(QUndoCommand):
-    def __init__(self, project, index: int, old, new):
-        super().__init__("move vent")
-        self.p, self.index, self.old, self.new = project, index, np.asarray(old, float), np.asarray(new, float)
+class PointEdit(QUndoCommand):
+    """Add, move or delete one point of one of the project's point lists: the vents
+    (positions, placed mold frame, mm) or the dipping directions (unit vectors, model
+    frame). kind: 'vent' | 'direction'; old / new: the point at `index` before / after
+    the edit, None where there is none (an add has no old, a delete no new)."""
 
-    def redo(self):
-        self.p.move_vent(self.index, self.new)
+    # kind -> the Project's (insert, replace, remove) methods and the word for a replace
+    EDITS = {"vent": (Project.insert_vent, Project.move_vent, Project.remove_vent, "move"),
+             "direction": (Project.insert_direction, Project.set_direction, Project.remove_direction, "change")}
 
-    def undo(self):
-        self.p.move_vent(self.index, self.old)
-
-
-class DeleteVent(QUndoCommand):
-    def __init__(self, project, index: int):
-        super().__init__("delete vent")
+    def __init__(self, project, kind: str, index: int, old, new):
+        self.insert, self.replace, self.remove, replace_word = self.EDITS[kind]
+        verb = "add" if old is None else "delete" if new is None else replace_word
+        super().__init__(f"{verb} {kind}")
         self.p, self.index = project, index
-        self.pos = np.asarray(project.vents[index], float)
+        self.old = None if old is None else np.asarray(old, float)
+        self.new = None if new is None else np.asarray(new, float)
+
+    def _apply(self, before, after) -> None:
+        if before is None:
+            self.insert(self.p, self.index, after)
+        elif after is None:
+            self.remove(self.p, self.index)
+        else:
+            self.replace(self.p, self.index, after)
 
     def redo(self):
-        self.p.remove_vent(self.index)
+        self._apply(self.old, self.new)
 
     def undo(self):
-        self.p.insert_vent(self.index, self.pos)
+        self._apply(self.new, self.old)
 
 
-class AddDirection(QUndoCommand):
-    def __init__(self, project, d, index: int | None = None):
-        super().__init__("add direction")
-        self.p, self.d = project, np.asarray(d, float)
-        self.index = len(project.directions) if index is None else index
-
-    def redo(self):
-        self.p.insert_direction(self.index, self.d)
-
-    def undo(self):
-        self.p.remove_direction(self.index)
+def add_vent(project, position, index: int | None = None) -> PointEdit:
+    return PointEdit(project, "vent", len(project.vents) if index is None else index, None, position)
 
 
-class SetDirection(QUndoCommand):
-    def __init__(self, project, index: int, new, old=None):
-        super().__init__("change direction")
-        self.p, self.index = project, index
-        self.old = np.asarray(project.directions[index] if old is None else old, float)
-        self.new = np.asarray(new, float)
-
-    def redo(self):
-        self.p.set_direction(self.index, self.new)
-
-    def undo(self):
-        self.p.set_direction(self.index, self.old)
+def move_vent(project, index: int, old, new) -> PointEdit:
+    return PointEdit(project, "vent", index, old, new)
 
 
-class DeleteDirection(QUndoCommand):
-    def __init__(self, project, index: int):
-        super().__init__("delete direction")
-        self.p, self.index = project, index
-        self.d = np.asarray(project.directions[index], float)
+def delete_vent(project, index: int) -> PointEdit:
+    return PointEdit(project, "vent", index, project.vents[index], None)
 
-    def redo(self):
-        self.p.remove_direction(self.index)
 
-    def undo(self):
-        self.p.insert_direction(self.index, self.d)
+def add_direction(project, d, index: int | None = None) -> PointEdit:
+    return PointEdit(project, "direction", len(project.directions) if index is None else index, None, d)
+
+
+def set_direction(project, index: int, new, old=None) -> PointEdit:
+    """old: the direction before (a drag already moved it), else the project's."""
+    return PointEdit(project, "direction", index, project.directions[index] if old is None else old, new)
+
+
+def delete_direction(project, index: int) -> PointEdit:
+    return PointEdit(project, "direction", index, project.directions[index], None)
 
 
 class SetSetting(QUndoCommand):

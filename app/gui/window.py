@@ -23,24 +23,21 @@ from fabsim.app.gui import undo
 from fabsim.app.gui.panels import AllSettingsPanel, size_text, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel, ThermoformPanel, VentPanel
 from fabsim.app.gui.calibration_panel import CalibrationPanel
 from fabsim.app.gui.device_panel import ESTOP_STYLE, DevicePanel
-from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, DirectionChoice, MultiImmersionRun, Placement, Project, ProjectError
+from fabsim.app.workbench.project import DirectionChoice, Placement, Project, ProjectError
+from fabsim.app.workbench.runs import direction_choice_run, drops_run, hydrographics_run, multi_immersion_run, thermoforming_run
 from fabsim.app.gui.viewport import make_viewport
 from fabsim.app.gui.worker import PipelineWorker
 from fabsim.app.gui.bench_plot import load_bench_series, make_bench_panel
 from fabsim.app.gui.printing import export_pdf, page_too_small, preview_dialog, print_dialog
-from fabsim.app.workbench.artist import artist_images, write_artist_images
-from fabsim.app.workbench.scrubber import face_fields, StepScrubber, write_run_extras
+from fabsim.app.workbench.scrubber import face_fields, StepScrubber
 from fabsim.resources import RESOURCES_DIR
-from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.simulation import DropletInputs
 from fabsim.sim.errors import FabsimError
-from fabsim.sim.hydrographics.auto_directions import choose_directions
-from fabsim.sim.hydrographics.multi_immersion import multi_immersion, MultiImmersionInputs, write_multi_immersion_outputs
-from fabsim.sim.hydrographics.pipeline import hydrograph, HydrographInputs, write_hydrograph_outputs
+from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs
+from fabsim.sim.hydrographics.pipeline import HydrographInputs
 from fabsim.sim.model_io import MESH_SUFFIXES
-from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.ply_io import read_ply_fields
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
-from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
 from fabsim.sim.thermoforming.vents import read_vents_json, vented_mold, VentSizes
 
 AUTOSAVE_INTERVAL_MS = 120_000
@@ -130,8 +127,30 @@ def _scrolled_vertically(widget):
 
 
 class MainWindow(QMainWindow):
+    """The window composes the panels (each builds its own widgets), docks them, and
+    owns what they share: the project, the undo stack, the worker of the one running
+    job, the menus and the status bar."""
+
+    TAB_GROUPS = (("plots", "artist", "log", "bench"), ("pattern", "devices", "calibration"))
+
     def __init__(self, restore_layout: bool = True):
         super().__init__()
+        self._init_session()
+        self._init_frame()
+        self._make_viewport()
+        self._make_panels()
+        self._make_docks()
+        self._make_status_bar()
+        self._make_actions()
+        self._connect_project()
+        self._start_autosave()
+        self._restore_settings(restore_layout)
+        self._update_title()
+        self.log("fabsim ready")
+
+    # ------------------------------------------------------------------ setup
+    def _init_session(self) -> None:
+        """The project, its undo stack, this session's id (autosave) and run folders."""
         self.project = Project()
         self.undo_stack = QUndoStack(self)
         self.session_id = uuid.uuid4().hex
@@ -145,15 +164,22 @@ class MainWindow(QMainWindow):
         self.final_sheet = None    # (x, faces, fields) of the shown run's formed sheet
         self.message_box: QMessageBox | None = None
         self.dark = True
-        self.setWindowTitle("fabsim")
+        # what a finished job of each kind does with its (folder, report, extra) (_on_done)
+        self.job_finishers = {"thermoforming": self._thermoforming_done, "vacuum check": self._thermoforming_done,
+                              "hydrographics": self._hydrographics_done, "multi-immersion": self._multi_immersion_done,
+                              "direction choice": self._apply_direction_choice, "drops": self._drops_done}
 
+    def _init_frame(self) -> None:
+        self.setWindowTitle("fabsim")
         self.setWindowIcon(QIcon(str(RESOURCES_DIR / "icons" / "fabsim.svg")))
         self.resize(1400, 900)
         self.setDockNestingEnabled(True)
         self.setAcceptDrops(True)
 
+    def _make_viewport(self) -> None:
+        """The centre: the 3D viewport (its picks and drags become undoable edits), or
+        the Drops workflow's live view when it is open."""
         self.viewport = make_viewport(self)
-        # the centre: the 3D viewport, or the Drops workflow's live view when it is open
         self.centre = QStackedWidget()
         self.centre.addWidget(self.viewport)
         self.setCentralWidget(self.centre)
@@ -165,8 +191,11 @@ class MainWindow(QMainWindow):
         vs.direction_added.connect(self.add_direction)
         vs.direction_dragged.connect(lambda i, d: self.project.set_direction(i, d))
         vs.direction_drag_finished.connect(
-            lambda i, old, new: self.undo_stack.push(undo.SetDirection(self.project, i, new, old=old)))
+            lambda i, old, new: self.undo_stack.push(undo.set_direction(self.project, i, new, old=old)))
 
+    def _make_panels(self) -> None:
+        """Every panel (each builds its own widgets and actions), and the workflow
+        stack: one page per workflow (Thermoforming, Hydrographics, Drops)."""
         self.log_panel = LogPanel()
         self.import_panel = ImportPanel(self)
         self.thermo_panel = ThermoformPanel(self)
@@ -179,10 +208,8 @@ class MainWindow(QMainWindow):
         self.artist_panel = ArtistPanel(self)
         self.device_panel = DevicePanel(self)
         self.calibration_panel = CalibrationPanel(self)
-
+        self.job_finishers["calibration"] = self.calibration_panel.job_done
         self.bench_panel = make_bench_panel(self)
-
-        # workflow panel: one page per workflow
         self.workflow_stack = QStackedWidget()
         t = QTabWidget()
         t.addTab(self.thermo_panel, "Simulation")
@@ -196,8 +223,10 @@ class MainWindow(QMainWindow):
         self.workflow_stack.addWidget(h)
         self.workflow_stack.addWidget(self.drops_panel)
 
+    def _make_docks(self) -> None:
+        """Every panel in a dock (the tall ones scroll vertically: the window fits a
+        1280x800 screen); the first tab group now, the second after the first show."""
         self.docks = {}
-        # (the tall ones scroll vertically: the window fits a 1280x800 screen)
         self._dock("workflow", "Workflow", _scrolled_vertically(self.workflow_stack), Qt.LeftDockWidgetArea)
         self._dock("properties", "Model", _scrolled_vertically(self.import_panel), Qt.RightDockWidgetArea)
         self._dock("pattern", "Pattern", _scrolled_vertically(self.pattern_panel), Qt.RightDockWidgetArea)
@@ -210,6 +239,8 @@ class MainWindow(QMainWindow):
         self._tab_group(self.TAB_GROUPS[0])   # the second group after the first show (_default_dock_sizes)
         self._default_sizes_pending = True
 
+    def _make_status_bar(self) -> None:
+        """The running job's progress, its message, Pause and Cancel."""
         self.progress = QProgressBar()
         self.progress.setRange(0, 1000)
         self.progress.setMaximumWidth(320)
@@ -227,7 +258,7 @@ class MainWindow(QMainWindow):
         sb.addPermanentWidget(self.pause_button)
         sb.addPermanentWidget(self.cancel_button)
 
-        self._make_actions()
+    def _connect_project(self) -> None:
         p = self.project
         p.changed.connect(self._update_title)
         p.model_changed.connect(self._model_changed)
@@ -235,10 +266,15 @@ class MainWindow(QMainWindow):
         p.workflow_changed.connect(self._workflow_changed)
         p.directions_changed.connect(self._directions_edited)
         p.hydro_results_changed.connect(self._hydro_results_changed)
+
+    def _start_autosave(self) -> None:
         self.autosave_timer = QTimer(self)
         self.autosave_timer.setInterval(AUTOSAVE_INTERVAL_MS)
         self.autosave_timer.timeout.connect(self.autosave_now)
         self.autosave_timer.start()
+
+    def _restore_settings(self, restore_layout: bool) -> None:
+        """The remembered theme, and (restore_layout) window geometry and dock layout."""
         s = settings()
         self.set_theme(s.value("theme", "dark") == "dark")
         if restore_layout:
@@ -249,16 +285,12 @@ class MainWindow(QMainWindow):
                 self.restoreState(st)
                 self._default_sizes_pending = False
                 self.safety_toolbar.show()  # whatever an older layout said
-        self._update_title()
-        self.log("fabsim ready")
 
     def showEvent(self, ev):
         super().showEvent(ev)
         if self._default_sizes_pending:  # first show without a remembered layout: the viewport gets the room
             self._default_sizes_pending = False
             QTimer.singleShot(0, self._default_dock_sizes)
-
-    TAB_GROUPS = (("plots", "artist", "log", "bench"), ("pattern", "devices", "calibration"))
 
     def resize(self, *size):
         """As QWidget.resize; the size is kept for the first show's default layout."""
@@ -286,7 +318,6 @@ class MainWindow(QMainWindow):
                          Qt.Vertical)
         self.resizeDocks([self.docks["workflow"], self.docks["properties"]], [300, 320], Qt.Horizontal)
 
-    # ------------------------------------------------------------------ setup
     def _dock(self, key, title, widget, area):
         d = QDockWidget(title, self)
         d.setObjectName(f"dock_{key}")
@@ -307,7 +338,15 @@ class MainWindow(QMainWindow):
 
     def _make_actions(self):
         mb = self.menuBar()
-        f = mb.addMenu("&File")
+        self._file_menu(mb.addMenu("&File"))
+        self._edit_menu(mb.addMenu("&Edit"))
+        self._view_menu(mb.addMenu("&View"))
+        self._run_menu(mb.addMenu("&Run"))
+        self._workflow_toolbar()
+        self._safety_toolbar()
+        self._refresh_recent()
+
+    def _file_menu(self, f) -> None:
         self._action(f, "&New project", self.new_project, QKeySequence.New)
         self._action(f, "&Open project…", self.open_dialog, QKeySequence.Open)
         self.recent_menu = f.addMenu("Open &recent")
@@ -322,7 +361,8 @@ class MainWindow(QMainWindow):
         self._action(f, "Load &bench.json…", lambda: self.load_bench())
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
-        e = mb.addMenu("&Edit")
+
+    def _edit_menu(self, e) -> None:
         ua = self.undo_stack.createUndoAction(self, "&Undo")
         ua.setShortcut(QKeySequence.Undo)
         ra = self.undo_stack.createRedoAction(self, "&Redo")
@@ -334,18 +374,22 @@ class MainWindow(QMainWindow):
         self._action(e, "Toggle vent editing", lambda: self.vent_panel.edit_mode.toggle(), "V")
         self._action(e, "Delete selected vent", lambda: self.delete_vent(self.vent_panel.list.currentRow()),
                      QKeySequence.Delete)
-        v = mb.addMenu("&View")
+
+    def _view_menu(self, v) -> None:
         self._action(v, "Reset camera", self.viewport.reset_camera, "Home")
         self.theme_action = self._action(v, "Dark theme", lambda on: self.set_theme(on), "Ctrl+T", checkable=True)
         v.addSeparator()
         for d in self.docks.values():
             v.addAction(d.toggleViewAction())
-        r = mb.addMenu("&Run")
+
+    def _run_menu(self, r) -> None:
         self._action(r, "Run", self.run_current, "F5")
         self._action(r, "Re-run vacuum check", self.run_vacuum_check, "F6")
         self._action(r, "Pause / resume", lambda: self.pause_button.toggle() if self.is_running() else None, "F7")
         self._action(r, "Cancel", self.cancel_job, "Esc")
-        # workflow selector
+
+    def _workflow_toolbar(self) -> None:
+        """The workflow selector: Thermoforming / Hydrographics / Drops (Ctrl+1..3)."""
         tb = QToolBar("Workflow")
         tb.setObjectName("toolbar_workflow")
         self.addToolBar(tb)
@@ -361,7 +405,9 @@ class MainWindow(QMainWindow):
             tb.addAction(a)
             self.workflow_actions[key] = a
         self.workflow_actions["thermoforming"].setChecked(True)
-        # the emergency stop: always visible, whatever panel is shown (devices/jobs' safe stop)
+
+    def _safety_toolbar(self) -> None:
+        """The emergency stop: always visible, whatever panel is shown (devices/jobs' safe stop)."""
         stb = QToolBar("Safety")
         stb.setObjectName("toolbar_safety")
         stb.setMovable(False)
@@ -377,7 +423,6 @@ class MainWindow(QMainWindow):
         self.addAction(self.estop_action)
         self.estop_button = stb.widgetForAction(self.estop_action)
         self.estop_button.setStyleSheet(ESTOP_STYLE)
-        self._refresh_recent()
 
     # ------------------------------------------------------------------ messages and log
     def log(self, text: str):
@@ -469,28 +514,28 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ vents
     def add_vent(self, position):
-        self.undo_stack.push(undo.AddVent(self.project, position))
+        self.undo_stack.push(undo.add_vent(self.project, position))
         self.vent_panel.select(len(self.project.vents) - 1)
 
     def move_vent(self, index: int, position):
         old = self.project.vents[index].copy()
-        self.undo_stack.push(undo.MoveVent(self.project, index, old, position))
+        self.undo_stack.push(undo.move_vent(self.project, index, old, position))
 
     def _vent_moved(self, index, old, new):
-        self.undo_stack.push(undo.MoveVent(self.project, index, old, new))
+        self.undo_stack.push(undo.move_vent(self.project, index, old, new))
 
     def delete_vent(self, index: int):
         if 0 <= index < len(self.project.vents):
-            self.undo_stack.push(undo.DeleteVent(self.project, index))
+            self.undo_stack.push(undo.delete_vent(self.project, index))
 
     def add_direction(self, d):
-        self.undo_stack.push(undo.AddDirection(self.project, d))
+        self.undo_stack.push(undo.add_direction(self.project, d))
 
     def set_direction(self, i, d):
-        self.undo_stack.push(undo.SetDirection(self.project, i, d))
+        self.undo_stack.push(undo.set_direction(self.project, i, d))
 
     def delete_direction(self, i):
-        self.undo_stack.push(undo.DeleteDirection(self.project, i))
+        self.undo_stack.push(undo.delete_direction(self.project, i))
 
     def choose_directions_automatically(self, n: int, candidates: int = 12) -> bool:
         """n dipping directions and their order from sim/auto_directions.choose_directions
@@ -498,26 +543,12 @@ class MainWindow(QMainWindow):
         result replaces the project's directions (one undoable step) and colours each
         face of the model by the dip that prints it."""
         p = self.project
-        if p.model_path is None or p.mold is None:
-            self.show_message("Choose directions", "Load a model first.")
-            return False
-        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
-            self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
-                              "model's rotation to 0 (the dip directions turn the model themselves).")
+        if not self._model_in_file_frame("Choose directions", "The automatic choice works in the model file's frame: "
+                                         "set the model's rotation to 0 (the dip directions turn the model themselves)."):
             return False
         path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
-        out = self._next_run_dir()
-
-        def job(progress, cancel):
-            choice = choose_directions(path, int(n), candidates=int(candidates), units=units, scale=scale,
-                                       refine=0, workers=1, progress=progress, cancel=cancel)
-            with atomic_output_dir(out) as tmp:  # what the project keeps of it (the GUI's own files)
-                (tmp / "report.json").write_text(json.dumps(choice.report, indent=2, default=str))
-                with open(tmp / FACE_REGION_FILE, "wb") as fh:
-                    np.save(fh, np.asarray(choice.region, np.int64))
-            return "direction choice", out, choice.report, choice
-
-        return self._start("direction choice", job)
+        return self.start_pipeline("direction choice", lambda inputs, out, progress, cancel: direction_choice_run(
+            path, n, candidates, units, scale, out, progress, cancel))
 
     def run_multi_immersion(self) -> bool:
         """The project's directions through sim/multi_immersion (segmentation, seam
@@ -530,39 +561,26 @@ class MainWindow(QMainWindow):
         if not p.directions:
             self.show_message("Multi-immersion", "Add dipping directions first (or Choose automatically).")
             return False
+        if not self._model_in_file_frame("Multi-immersion", "The dips are given in the model file's frame: set the "
+                                         "model's rotation to 0."):
+            return False
+        return self.start_pipeline("multi-immersion", multi_immersion_run, lambda: MultiImmersionInputs(
+            model_path=p.model_path, directions=[np.asarray(d, float).tolist() for d in p.directions],
+            texture_path=p.texture_path, units=p.placement.units, scale=float(p.placement.scale),
+            film_model=self.directions_panel.mi_model.currentText(),
+            full_settings={"dpi": self.hydro_panel.dpi.value()}, directions_source="the GUI"))
+
+    def _model_in_file_frame(self, title: str, unrotated: str) -> bool:
+        """A model is loaded and not rotated (the dips' directions are in the model file's
+        frame); else False and the message (`unrotated` for a rotated one)."""
+        p = self.project
+        if p.model_path is None or p.mold is None:
+            self.show_message(title, "Load a model first.")
+            return False
         if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
-            self.show_message("Multi-immersion", "The dips are given in the model file's frame: set the model's "
-                              "rotation to 0.")
+            self.show_message(title, unrotated)
             return False
-
-        dp = self.directions_panel
-        directions = [np.asarray(d, float).copy() for d in p.directions]
-        film_model = dp.mi_model.currentText()
-        inputs = MultiImmersionInputs(model_path=p.model_path, directions=[d.tolist() for d in directions],
-                                      texture_path=p.texture_path, units=p.placement.units,
-                                      scale=float(p.placement.scale), film_model=film_model,
-                                      full_settings={"dpi": self.hydro_panel.dpi.value()}, preview=False,
-                                      directions_source="the GUI")
-        try:
-            inputs.validate()
-        except FabsimError as exc:
-            self.show_message("Bad settings", exc.one_line())
-            return False
-        out = self._next_run_dir()
-
-        def job(progress, cancel):
-            res = multi_immersion(inputs, progress, cancel)
-            report = write_multi_immersion_outputs(res, out, progress)
-            # the GUI's own file beside the run's: the dip that prints each face (the project saves it)
-            face_region = np.asarray(res.segmentation.face_region, np.int64)
-            tmp = Path(out) / f".{FACE_REGION_FILE}.tmp"
-            with open(tmp, "wb") as fh:
-                np.save(fh, face_region)
-            os.replace(tmp, Path(out) / FACE_REGION_FILE)
-            return "multi-immersion", out, report, MultiImmersionRun(out, report, directions, film_model,
-                                                                     tuple(int(pr.k) for pr in res.prints))
-
-        return self._start("multi-immersion", job)
+        return True
 
     def _hydro_results_changed(self):
         """The hydrographics runs' results (a finished run, or a project opened): the
@@ -611,14 +629,16 @@ class MainWindow(QMainWindow):
             self.viewport.set_regions(None)
         self._show_pattern()
 
-    def _apply_direction_choice(self, choice, folder=None):
+    def _apply_direction_choice(self, folder, report, choice):
+        """A finished automatic choice: it replaces the project's directions (one undoable
+        step), colours the faces by the dip that prints them and is kept by the project."""
         p = self.project
         self._auto_directions = None
         self.undo_stack.beginMacro("choose directions automatically")
         for i in reversed(range(len(p.directions))):
-            self.undo_stack.push(undo.DeleteDirection(p, i))
+            self.undo_stack.push(undo.delete_direction(p, i))
         for d in choice.directions:
-            self.undo_stack.push(undo.AddDirection(p, d))
+            self.undo_stack.push(undo.add_direction(p, d))
         self.undo_stack.endMacro()
         self._auto_directions = [np.asarray(d, float).copy() for d in p.directions]
         region = np.asarray(choice.region)
@@ -688,6 +708,64 @@ class MainWindow(QMainWindow):
             return self.run_hydrographics()
         return self.run_drops()
 
+    def run_thermoforming(self, vents_file: str | None = None, kind: str = "thermoforming") -> bool:
+        p = self.project
+        if p.mold is None:
+            self.show_message("Run thermoforming", "Load a model first.")
+            return False
+        return self.start_pipeline(kind, thermoforming_run, lambda: p.thermoform_inputs(vents_path=vents_file))
+
+    def run_vacuum_check(self) -> bool:
+        """Thermoform again with the edited vents open (vents_path = a temp vents JSON)."""
+        p = self.project
+        if p.mold is None:
+            self.show_message("Vacuum check", "Load a model first.")
+            return False
+        vf = p.write_vents_file(self.run_root / f"vents-{self._run_counter + 1:03d}.json")
+        return self.run_thermoforming(vents_file=str(vf), kind="vacuum check")
+
+    def run_hydrographics(self) -> bool:
+        p = self.project
+        if p.model_path is None:
+            self.show_message("Run hydrographics", "Load a model first.")
+            return False
+        hp = self.hydro_panel
+        return self.start_pipeline("hydrographics", hydrographics_run, lambda: HydrographInputs(
+            model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units, scale=p.placement.scale,
+            dpi=hp.dpi.value(), pose=hp.pose(), pose_file=hp.pose_file(), film_model=hp.model.currentText()))
+
+    def run_drops(self) -> bool:
+        dp = self.drops_panel
+        return self.start_pipeline("drops", drops_run, lambda: DropletInputs(scene=dp.scene.currentText(),
+                                                                             frames=dp.frames.value()))
+
+    def start_pipeline(self, kind: str, run, make_inputs=None) -> bool:
+        """The one prologue of every job: build and check the inputs, give the job a
+        fresh run folder, and run it in the worker thread with progress, pause and
+        cancel; its end goes to self.job_finishers[kind] (_on_done).
+
+        kind         the job's name: status line, log, messages, its finisher
+        make_inputs  () -> the pipeline's inputs record (its validate() is called when
+                     it has one), or None; a FabsimError or TypeError from either is
+                     shown as "Bad settings" and nothing starts
+        run          run(inputs, out_dir, progress, cancel) -> (report dict, extra), in
+                     the worker: the pipeline writing into out_dir (app/workbench/runs.py)
+        Returns True when the job started (False: a message says why not)."""
+        try:
+            inputs = None if make_inputs is None else make_inputs()
+            if hasattr(inputs, "validate"):
+                inputs.validate()
+        except (FabsimError, TypeError) as exc:
+            self.show_message("Bad settings", exc.one_line() if isinstance(exc, FabsimError) else str(exc))
+            return False
+        out = self._next_run_dir()
+
+        def job(progress, cancel):
+            report, extra = run(inputs, out, progress, cancel)
+            return kind, out, report, extra
+
+        return self._start(kind, job)
+
     def _next_run_dir(self) -> Path:
         self._run_counter += 1
         return self.run_root / f"run-{self._run_counter:03d}"
@@ -712,6 +790,7 @@ class MainWindow(QMainWindow):
         return True
 
     def _set_running(self, running):
+        """While a job runs: Cancel and Pause on, every panel's run buttons off."""
         self.cancel_button.setEnabled(running)
         self.pause_button.setEnabled(running)
         if not running:
@@ -719,9 +798,9 @@ class MainWindow(QMainWindow):
             self.pause_button.setChecked(False)
             self.pause_button.blockSignals(False)
         self.thermo_panel.set_running(running)
-        for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button):
-            b.setEnabled(not running)
-        for b in (self.calibration_panel.run_button, self.directions_panel.auto_button, self.directions_panel.mi_run):
+        self.calibration_panel.set_running(running)
+        for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button,
+                  self.directions_panel.auto_button, self.directions_panel.mi_run):
             b.setEnabled(not running)
 
     def is_running(self) -> bool:
@@ -757,100 +836,32 @@ class MainWindow(QMainWindow):
         self.log(f"{self.job_kind}: cancelled after {time.perf_counter() - self._t_start:.1f} s; nothing kept")
 
     def _on_done(self, out):
+        """A job's (kind, folder, report, extra): its finisher, then the report's warnings."""
         kind, folder, report, extra = out
         self.progress.setValue(1000)
         self.progress_label.setText(f"{kind}: done in {time.perf_counter() - self._t_start:.1f} s")
-        if kind in ("thermoforming", "vacuum check"):
-            self.project.set_results(folder, report, vents_original=(extra or {}).get("vents_file"))
-        elif kind == "calibration":
-            self.calibration_panel.show_outcome(extra, folder)
-        elif kind == "direction choice":
-            self._apply_direction_choice(extra, folder)
-        elif kind == "multi-immersion":
-            self.project.set_multi_immersion(extra)
-        elif kind == "hydrographics":
-            self.project.set_hydro_results(folder, report)
-        else:
-            self.log(f"{kind}: results in {folder}")
-            if kind == "drops" and extra is not None:
-                V, F = extra
-                self.show_centre("viewport")  # the run's final mesh (the live view comes back by its button)
-                self.viewport.set_sheet(V, F, {"height_mm": V[:, 2]})
-                self.drops_panel.summary.setText(f"{len(V)} vertices at the end; results in {folder}")
+        self.job_finishers[kind](folder, report, extra)
         for wmsg in report.get("warnings", [])[:5]:
             self.log(f"warning: {wmsg}")
         self.log(f"{kind}: done" + (f"; results in {folder}" if folder is not None else ""))
 
-    def run_thermoforming(self, vents_file: str | None = None, kind: str = "thermoforming") -> bool:
-        p = self.project
-        if p.mold is None:
-            self.show_message("Run thermoforming", "Load a model first.")
-            return False
-        try:
-            inputs = p.thermoform_inputs(vents_path=vents_file)
-            inputs.validate()
-        except FabsimError as exc:
-            self.show_message("Bad settings", exc.one_line())
-            return False
-        out = self._next_run_dir()
+    def _thermoforming_done(self, folder, report, extra) -> None:
+        self.project.set_results(folder, report, vents_original=(extra or {}).get("vents_file"))
 
-        def job(progress, cancel):
-            result = thermoform(inputs, progress=progress, cancel=cancel, keep_step_positions=True)
-            report = write_thermoform_outputs(result, out, progress=progress)
-            write_run_extras(result, out)  # air-pocket labels, per-step positions (the GUI's own files)
-            if inputs.vents_path:  # the project records the vents file this run read (its copy)
-                shutil.copyfile(inputs.vents_path, Path(out) / RUN_VENTS_FILE)
-            images = artist_images(result)
-            if images is not None:  # the artist's preview (the GUI's own files next to the run's)
-                write_artist_images(out, images)
-            return kind, out, report, {"vents_file": inputs.vents_path}
+    def _hydrographics_done(self, folder, report, extra) -> None:
+        self.project.set_hydro_results(folder, report)
 
-        return self._start(kind, job)
+    def _multi_immersion_done(self, folder, report, run) -> None:
+        self.project.set_multi_immersion(run)
 
-    def run_vacuum_check(self) -> bool:
-        """Thermoform again with the edited vents open (vents_path = a temp vents JSON)."""
-        p = self.project
-        if p.mold is None:
-            self.show_message("Vacuum check", "Load a model first.")
-            return False
-        vf = p.write_vents_file(self.run_root / f"vents-{self._run_counter + 1:03d}.json")
-        return self.run_thermoforming(vents_file=str(vf), kind="vacuum check")
-
-    def run_hydrographics(self) -> bool:
-        p = self.project
-        if p.model_path is None:
-            self.show_message("Run hydrographics", "Load a model first.")
-            return False
-
-        try:
-            inputs = HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
-                                      scale=p.placement.scale, dpi=self.hydro_panel.dpi.value(),
-                                      pose=self.hydro_panel.pose(), pose_file=self.hydro_panel.pose_file(),
-                                      film_model=self.hydro_panel.model.currentText(), preview=False)
-            inputs.validate()
-        except (FabsimError, TypeError) as exc:
-            self.show_message("Bad settings", str(exc))
-            return False
-        out = self._next_run_dir()
-
-        def job(progress, cancel):
-            res = hydrograph(inputs, progress, cancel)
-            return "hydrographics", out, write_hydrograph_outputs(res, out, progress), None
-
-        return self._start("hydrographics", job)
-
-    def run_drops(self) -> bool:
-        inputs = DropletInputs(scene=self.drops_panel.scene.currentText(), frames=self.drops_panel.frames.value())
-        out = self._next_run_dir()
-
-        def job(progress, cancel):
-            res = droplets(inputs, progress, cancel)
-            res.report.set("history", res.history)  # as run_droplets writes it
-            with atomic_output_dir(out) as tmp:
-                (tmp / "report.json").write_text(res.report.to_json())
-            return "drops", out, res.report.data, (np.asarray(res.V), np.asarray(res.F))
-
-        return self._start("drops", job)
+    def _drops_done(self, folder, report, mesh) -> None:
+        """The run's final mesh in the viewport (the live view comes back by its button)."""
+        self.log(f"drops: results in {folder}")
+        if mesh is not None:
+            V, F = mesh
+            self.show_centre("viewport")
+            self.viewport.set_sheet(V, F, {"height_mm": V[:, 2]})
+            self.drops_panel.summary.setText(f"{len(V)} vertices at the end; results in {folder}")
 
     def show_step(self, i: int, last: bool = False) -> bool:
         """The step scrubber: the sheet's shape after step i (its own area stretch

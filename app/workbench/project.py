@@ -295,19 +295,21 @@ class Project:
     # vents (positions in the placed mold's frame, mm)
     def insert_vent(self, index: int, position) -> None:
         self.vents.insert(index, np.asarray(position, float).copy())
-        self.vents_changed.emit()
-        self._touch()
+        self._points_edited(self.vents_changed)
 
     def move_vent(self, index: int, position) -> None:
         self.vents[index] = np.asarray(position, float).copy()
-        self.vents_changed.emit()
-        self._touch()
+        self._points_edited(self.vents_changed)
 
     def remove_vent(self, index: int) -> np.ndarray:
         p = self.vents.pop(index)
-        self.vents_changed.emit()
-        self._touch()
+        self._points_edited(self.vents_changed)
         return p
+
+    def _points_edited(self, changed: Signal) -> None:
+        """A vent or a direction was added, moved or removed: its list's signal, then dirty."""
+        changed.emit()
+        self._touch()
 
     def vents_json_text(self) -> str:
         return json.dumps({"units": "mm", "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents]},
@@ -320,21 +322,16 @@ class Project:
 
     # dipping directions (unit vectors, model frame)
     def insert_direction(self, index: int, d) -> None:
-        d = np.asarray(d, float)
-        self.directions.insert(index, d / max(np.linalg.norm(d), 1e-12))
-        self.directions_changed.emit()
-        self._touch()
+        self.directions.insert(index, _unit(d))
+        self._points_edited(self.directions_changed)
 
     def set_direction(self, index: int, d) -> None:
-        d = np.asarray(d, float)
-        self.directions[index] = d / max(np.linalg.norm(d), 1e-12)
-        self.directions_changed.emit()
-        self._touch()
+        self.directions[index] = _unit(d)
+        self._points_edited(self.directions_changed)
 
     def remove_direction(self, index: int) -> np.ndarray:
         d = self.directions.pop(index)
-        self.directions_changed.emit()
-        self._touch()
+        self._points_edited(self.directions_changed)
         return d
 
     # results
@@ -482,85 +479,9 @@ class Project:
         """Replace this project by the one in `path`. On any error the project
         stays as it was and ProjectError (or the model's InputError) propagates."""
         path = Path(path)
+        m, work = _unpack(path)
         try:
-            z = zipfile.ZipFile(path)
-        except OSError as exc:
-            raise ProjectError(f"{path}: cannot read the project ({exc.strerror or exc})") from None
-        except zipfile.BadZipFile as exc:
-            raise ProjectError(f"{path}: not a fabsim project ({exc})") from None
-        with z:
-            try:
-                m = json.loads(z.read("manifest.json"))
-            except (KeyError, json.JSONDecodeError) as exc:
-                raise ProjectError(f"{path}: manifest.json missing or malformed ({exc})") from None
-            if m.get("format") != FORMAT:
-                raise ProjectError(f"{path}: not a fabsim project (format {m.get('format')!r})")
-            if not isinstance(m.get("version", 0), int):
-                raise ProjectError(f"{path}: manifest.json: version {m.get('version')!r} is not a number")
-            if int(m.get("version", 0)) > VERSION:
-                raise ProjectError(f"{path}: made by a newer fabsim (version {m.get('version')})")
-            work = Path(tempfile.mkdtemp(prefix=f"fabsim-{path.stem}-"))
-            for n in z.namelist():
-                if n.startswith("assets/") and ".." not in Path(n).parts:
-                    z.extract(n, work)
-        try:
-            thermo = _checked_thermoform(m.get("thermoform") or {})
-            workflow = m.get("workflow", "thermoforming")
-            if workflow not in WORKFLOWS:
-                raise ValueError(f"workflow {workflow!r} is not one of {', '.join(WORKFLOWS)}")
-            vents = [_vector3(v["position_mm"], "vents") for v in m.get("vents", [])]
-            directions = [_vector3(d, "directions") for d in m.get("directions", [])]
-            hy = dict(m.get("hydrographics") or {})
-            pf = hy.pop("pose_file", None)
-            hy.pop("original_pose_file", None)
-            hydro_settings = {k: (tuple(v) if isinstance(v, list) else v) for k, v in hy.items() if k in HYDRO_KEYS}
-            _check_hydro(hydro_settings)
-            if pf:
-                hydro_settings["pose_file"] = str(work / pf)
-            mold = None
-            model = m.get("model")
-            placement = Placement()
-            model_path = texture_path = None
-            if model:
-                if not isinstance(model.get("scale", 1.0), (int, float)):
-                    raise ValueError(f"model.scale: {model['scale']!r} is not a number")
-                placement = Placement(model.get("units", "mm"), float(model.get("scale", 1.0)),
-                                      tuple(model.get("rotate_deg", (0, 0, 0))), tuple(model.get("offset_mm", (0, 0))))
-                model_path = str(work / model["file"])
-                texture_path = str(work / model["texture"]) if model.get("texture") else None
-                for key, f in (("file", model_path), ("texture", texture_path)):
-                    if f is not None and not Path(f).is_file():
-                        raise ProjectError(f"{path}: the model's {key} {model[key]} is missing from the project")
-                from fabsim.sim import model_io
-
-                mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units,
-                                         scale=placement.scale, rotate_deg=placement.rotate_deg,
-                                         offset_mm=placement.offset_mm, work_area_mm=float(thermo.get("work_area_mm", 110.0)))
-            report = None
-            results_dir = None
-            run_vents = run_vents_orig = None
-            if m.get("results"):
-                results_dir = work / m["results"]["folder"]
-                report = _read_report(results_dir)
-                if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
-                    run_vents = work / m["results"]["vents_file"]
-                    run_vents_orig = m["results"].get("vents_file_original")
-            hydro_dir = hydro_report = multi = choice = None
-            hr = m.get("hydrographics_results")
-            if hr and (work / hr["folder"]).is_dir():
-                hydro_dir = work / hr["folder"]
-                hydro_report = _read_report(hydro_dir)
-            mi = m.get("multi_immersion")
-            if mi and (work / mi["folder"]).is_dir():
-                multi = MultiImmersionRun(work / mi["folder"], _read_report(work / mi["folder"]) or {},
-                                          [_vector3(d, "multi_immersion.directions") for d in mi.get("directions", [])],
-                                          str(mi.get("film_model", "stokes")),
-                                          tuple(int(k) for k in mi.get("patterns", [])))
-            dc = m.get("direction_choice")
-            if dc and (work / dc["folder"]).is_dir():
-                choice = DirectionChoice(work / dc["folder"], _read_report(work / dc["folder"]) or {},
-                                         [_vector3(d, "direction_choice.directions") for d in dc.get("directions", [])],
-                                         str(dc.get("summary", "")))
+            state = _read_state(m, work, path)
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             shutil.rmtree(work, ignore_errors=True)
             what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
@@ -572,19 +493,16 @@ class Project:
         previous = self._workdir
         self._reset()
         self.path, self.name = path, path.stem
-        self.workflow = workflow
-        self.model_path, self.texture_path, self.placement, self.mold = model_path, texture_path, placement, mold
-        self.thermoform_settings = thermo
-        self.vents, self.directions, self.hydro_settings = vents, directions, hydro_settings
-        self.results_dir, self.report = results_dir, report
-        self.results_vents_file, self.results_vents_original = run_vents, run_vents_orig
-        self.hydro_results_dir, self.hydro_report, self.multi = hydro_dir, hydro_report, multi
-        self.direction_choice = choice
+        for name, value in state.items():
+            setattr(self, name, value)
         self._workdir = work
         if previous is not None:
             shutil.rmtree(previous, ignore_errors=True)
-        for s in (self.workflow_changed,):
-            s.emit(self.workflow)
+        self._emit_all()
+
+    def _emit_all(self) -> None:
+        """Every signal: the whole project changed (opened, or new)."""
+        self.workflow_changed.emit(self.workflow)
         for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
             s.emit()
         self.settings_changed.emit("*")
@@ -601,13 +519,7 @@ class Project:
     def new(self) -> None:
         self.cleanup()
         self._reset()
-        self.workflow_changed.emit(self.workflow)
-        for s in (self.model_changed, self.vents_changed, self.directions_changed, self.results_changed):
-            s.emit()
-        self.settings_changed.emit("*")
-        self.hydro_changed.emit()
-        self.hydro_results_changed.emit()
-        self.changed.emit()
+        self._emit_all()
 
     def state(self) -> dict:
         """Everything the user would miss if lost (for comparing save/reopen)."""
@@ -632,6 +544,117 @@ class Project:
                 "direction_choice": None if self.direction_choice is None else {
                     "directions": [[round(float(c), 9) for c in d] for d in self.direction_choice.directions],
                     "summary": self.direction_choice.summary, "files": _folder_files(self.direction_choice.folder)}}
+
+
+def _unpack(path: Path) -> tuple[dict, Path]:
+    """A .fabsim file's manifest (checked: format, version) and a new temporary folder
+    holding its assets/; ProjectError when it is not a project this fabsim reads."""
+    try:
+        z = zipfile.ZipFile(path)
+    except OSError as exc:
+        raise ProjectError(f"{path}: cannot read the project ({exc.strerror or exc})") from None
+    except zipfile.BadZipFile as exc:
+        raise ProjectError(f"{path}: not a fabsim project ({exc})") from None
+    with z:
+        try:
+            m = json.loads(z.read("manifest.json"))
+        except (KeyError, json.JSONDecodeError) as exc:
+            raise ProjectError(f"{path}: manifest.json missing or malformed ({exc})") from None
+        if m.get("format") != FORMAT:
+            raise ProjectError(f"{path}: not a fabsim project (format {m.get('format')!r})")
+        if not isinstance(m.get("version", 0), int):
+            raise ProjectError(f"{path}: manifest.json: version {m.get('version')!r} is not a number")
+        if int(m.get("version", 0)) > VERSION:
+            raise ProjectError(f"{path}: made by a newer fabsim (version {m.get('version')})")
+        work = Path(tempfile.mkdtemp(prefix=f"fabsim-{path.stem}-"))
+        for n in z.namelist():
+            if n.startswith("assets/") and ".." not in Path(n).parts:
+                z.extract(n, work)
+    return m, work
+
+
+def _read_state(m: dict, work: Path, path: Path) -> dict:
+    """The Project attributes the manifest `m` gives (name -> value), its files in
+    `work`; KeyError/TypeError/ValueError for a malformed manifest, ProjectError
+    (or the model's InputError) for a missing or unreadable model."""
+    thermo = _checked_thermoform(m.get("thermoform") or {})
+    workflow = m.get("workflow", "thermoforming")
+    if workflow not in WORKFLOWS:
+        raise ValueError(f"workflow {workflow!r} is not one of {', '.join(WORKFLOWS)}")
+    state = {"workflow": workflow, "thermoform_settings": thermo,
+             "vents": [_vector3(v["position_mm"], "vents") for v in m.get("vents", [])],
+             "directions": [_vector3(d, "directions") for d in m.get("directions", [])],
+             "hydro_settings": _read_hydro_settings(m.get("hydrographics") or {}, work)}
+    state.update(_read_model(m.get("model"), work, path, float(thermo.get("work_area_mm", 110.0))))
+    state.update(_read_results(m, work))
+    return state
+
+
+def _read_hydro_settings(hy: dict, work: Path) -> dict:
+    """The Hydrographics panel's inputs (HYDRO_KEYS, checked); pose_file: its copy in `work`."""
+    hy = dict(hy)
+    pf = hy.pop("pose_file", None)
+    hy.pop("original_pose_file", None)
+    hydro_settings = {k: (tuple(v) if isinstance(v, list) else v) for k, v in hy.items() if k in HYDRO_KEYS}
+    _check_hydro(hydro_settings)
+    if pf:
+        hydro_settings["pose_file"] = str(work / pf)
+    return hydro_settings
+
+
+def _read_model(model: dict | None, work: Path, path: Path, work_area_mm: float) -> dict:
+    """model_path, texture_path (in `work`), placement and the loaded mold of the manifest's model."""
+    if not model:
+        return {"model_path": None, "texture_path": None, "placement": Placement(), "mold": None}
+    if not isinstance(model.get("scale", 1.0), (int, float)):
+        raise ValueError(f"model.scale: {model['scale']!r} is not a number")
+    placement = Placement(model.get("units", "mm"), float(model.get("scale", 1.0)),
+                          tuple(model.get("rotate_deg", (0, 0, 0))), tuple(model.get("offset_mm", (0, 0))))
+    model_path = str(work / model["file"])
+    texture_path = str(work / model["texture"]) if model.get("texture") else None
+    for key, f in (("file", model_path), ("texture", texture_path)):
+        if f is not None and not Path(f).is_file():
+            raise ProjectError(f"{path}: the model's {key} {model[key]} is missing from the project")
+    mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units, scale=placement.scale,
+                              rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
+                              work_area_mm=work_area_mm)
+    return {"model_path": model_path, "texture_path": texture_path, "placement": placement, "mold": mold}
+
+
+def _read_results(m: dict, work: Path) -> dict:
+    """The saved runs: the thermoforming results (and the vents file that run read), the
+    single dip, the multi-immersion run and the automatic choice of directions."""
+    out = {"results_dir": None, "report": None, "results_vents_file": None, "results_vents_original": None,
+           "hydro_results_dir": None, "hydro_report": None, "multi": None, "direction_choice": None}
+    if m.get("results"):
+        out["results_dir"] = work / m["results"]["folder"]
+        out["report"] = _read_report(out["results_dir"])
+        if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
+            out["results_vents_file"] = work / m["results"]["vents_file"]
+            out["results_vents_original"] = m["results"].get("vents_file_original")
+    hr = m.get("hydrographics_results")
+    if hr and (work / hr["folder"]).is_dir():
+        out["hydro_results_dir"] = work / hr["folder"]
+        out["hydro_report"] = _read_report(out["hydro_results_dir"])
+    mi = m.get("multi_immersion")
+    if mi and (work / mi["folder"]).is_dir():
+        out["multi"] = MultiImmersionRun(work / mi["folder"], _read_report(work / mi["folder"]) or {},
+                                         [_vector3(d, "multi_immersion.directions") for d in mi.get("directions", [])],
+                                         str(mi.get("film_model", "stokes")),
+                                         tuple(int(k) for k in mi.get("patterns", [])))
+    dc = m.get("direction_choice")
+    if dc and (work / dc["folder"]).is_dir():
+        out["direction_choice"] = DirectionChoice(
+            work / dc["folder"], _read_report(work / dc["folder"]) or {},
+            [_vector3(d, "direction_choice.directions") for d in dc.get("directions", [])],
+            str(dc.get("summary", "")))
+    return out
+
+
+def _unit(d) -> np.ndarray:
+    """A direction (3,) scaled to length 1 (a zero vector stays zero)."""
+    d = np.asarray(d, float)
+    return d / max(np.linalg.norm(d), 1e-12)
 
 
 def _vector3(v, where: str) -> np.ndarray:

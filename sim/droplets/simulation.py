@@ -640,10 +640,14 @@ def _operators(report, inputs, p, scene, sim, remesh, vmode, alpha):
 def run_droplets(inputs: DropletInputs, out_dir: str | Path, progress: Progress | None = None,
                  cancel: Callable[[], bool] | None = None) -> dict:
     """Run the scene and write `report.json` (+ `frames/%05d.ply`) into `out_dir` atomically."""
-    result = droplets(inputs, progress, cancel)
+    return write_droplet_outputs(droplets(inputs, progress, cancel), out_dir)
 
+
+def write_droplet_outputs(result: DropletResult, out_dir: str | Path) -> dict:
+    """`report.json` (with the per-frame history) and, when the inputs asked to save
+    frames, `frames/%05d.ply` (mm) into `out_dir` atomically; returns the report."""
     with atomic_output_dir(out_dir) as tmp:
-        if inputs.save_frames:
+        if result.inputs.save_frames:
             (tmp / "frames").mkdir()
             for k, (V, F) in enumerate(result.frames):
                 write_ply(tmp / "frames" / f"{k:05d}.ply", V, F)
