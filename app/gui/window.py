@@ -24,7 +24,8 @@ from fabsim.app.gui.panels import AllSettingsPanel, size_text, ArtistPanel, Dire
 from fabsim.app.gui.calibration_panel import CalibrationPanel
 from fabsim.app.gui.device_panel import ESTOP_STYLE, DevicePanel
 from fabsim.app.workbench.project import DirectionChoice, Placement, Project, ProjectError
-from fabsim.app.workbench.runs import direction_choice_run, drops_run, hydrographics_run, multi_immersion_run, thermoforming_run
+from fabsim.app.workbench.runs import (direction_choice_run, drops_run, hydrographics_run, multi_immersion_inputs,
+                                       multi_immersion_run, thermoforming_run)
 from fabsim.app.gui.viewport import make_viewport
 from fabsim.app.gui.worker import PipelineWorker
 from fabsim.app.gui.bench_plot import load_bench_series, make_bench_panel
@@ -33,7 +34,6 @@ from fabsim.app.workbench.scrubber import face_fields, StepScrubber
 from fabsim.resources import RESOURCES_DIR
 from fabsim.sim.droplets.simulation import DropletInputs
 from fabsim.sim.errors import FabsimError
-from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs
 from fabsim.sim.hydrographics.pipeline import HydrographInputs
 from fabsim.sim.model_io import MESH_SUFFIXES
 from fabsim.sim.ply_io import read_ply_fields
@@ -157,6 +157,7 @@ class MainWindow(QMainWindow):
         _LIVE_SESSIONS.add(self.session_id)
         self.worker: PipelineWorker | None = None
         self.job_kind = None
+        self.last_run_dir: Path | None = None   # the folder of the last job that finished
         self.run_root = Path(tempfile.mkdtemp(prefix="fabsim-gui-runs-"))
         self._run_counter = 0
         self.messages: list[tuple[str, str]] = []   # (title, text) of every message shown
@@ -564,11 +565,8 @@ class MainWindow(QMainWindow):
         if not self._model_in_file_frame("Multi-immersion", "The dips are given in the model file's frame: set the "
                                          "model's rotation to 0."):
             return False
-        return self.start_pipeline("multi-immersion", multi_immersion_run, lambda: MultiImmersionInputs(
-            model_path=p.model_path, directions=[np.asarray(d, float).tolist() for d in p.directions],
-            texture_path=p.texture_path, units=p.placement.units, scale=float(p.placement.scale),
-            film_model=self.directions_panel.mi_model.currentText(),
-            full_settings={"dpi": self.hydro_panel.dpi.value()}, directions_source="the GUI"))
+        return self.start_pipeline("multi-immersion", multi_immersion_run, lambda: multi_immersion_inputs(
+            self._hydrograph_inputs(), p.directions, self.directions_panel.mi_model.currentText()))
 
     def _model_in_file_frame(self, title: str, unrotated: str) -> bool:
         """A model is loaded and not rotated (the dips' directions are in the model file's
@@ -729,10 +727,14 @@ class MainWindow(QMainWindow):
         if p.model_path is None:
             self.show_message("Run hydrographics", "Load a model first.")
             return False
-        hp = self.hydro_panel
-        return self.start_pipeline("hydrographics", hydrographics_run, lambda: HydrographInputs(
-            model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units, scale=p.placement.scale,
-            dpi=hp.dpi.value(), pose=hp.pose(), pose_file=hp.pose_file(), film_model=hp.model.currentText()))
+        return self.start_pipeline("hydrographics", hydrographics_run, self._hydrograph_inputs)
+
+    def _hydrograph_inputs(self) -> HydrographInputs:
+        """The single dip of the project's model with the Hydrographics panel's settings."""
+        p, hp = self.project, self.hydro_panel
+        return HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
+                                scale=p.placement.scale, dpi=hp.dpi.value(), pose=hp.pose(), pose_file=hp.pose_file(),
+                                film_model=hp.model.currentText())
 
     def run_drops(self) -> bool:
         dp = self.drops_panel
@@ -840,6 +842,7 @@ class MainWindow(QMainWindow):
         kind, folder, report, extra = out
         self.progress.setValue(1000)
         self.progress_label.setText(f"{kind}: done in {time.perf_counter() - self._t_start:.1f} s")
+        self.last_run_dir = None if folder is None else Path(folder)
         self.job_finishers[kind](folder, report, extra)
         for wmsg in report.get("warnings", [])[:5]:
             self.log(f"warning: {wmsg}")

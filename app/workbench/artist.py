@@ -11,13 +11,17 @@ move to sim/ if the CLI wants it too.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 from fabsim.sim import model_io
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 
 NOTICEABLE_DELTA_E = 5.0
+# what write_artist_images writes: target, predicted, the ΔE map, its statistics
+ARTIST_FILES = ("artist_target.png", "artist_predicted.png", "artist_delta_e.png", "artist_delta_e.json")
 
 
 def srgb_to_lab(rgb01: np.ndarray) -> np.ndarray:
@@ -73,13 +77,11 @@ def delta_e_rgb(de: np.ndarray, vmax: float = 20.0) -> np.ndarray:
 
 
 def write_artist_images(out_dir, images: dict) -> list[str]:
-    import json
-
-    from PIL import Image
-
+    """ARTIST_FILES into out_dir from artist_images(); returns their names."""
     out = Path(out_dir)
-    Image.fromarray(images["target"]).save(out / "artist_target.png")
-    Image.fromarray(images["predicted"]).save(out / "artist_predicted.png")
-    Image.fromarray(delta_e_rgb(images["delta_e"])).save(out / "artist_delta_e.png")
-    (out / "artist_delta_e.json").write_text(json.dumps(images["stats"], indent=2))
-    return ["artist_target.png", "artist_predicted.png", "artist_delta_e.png", "artist_delta_e.json"]
+    target, predicted, delta_e, stats = (out / name for name in ARTIST_FILES)
+    Image.fromarray(images["target"]).save(target)
+    Image.fromarray(images["predicted"]).save(predicted)
+    Image.fromarray(delta_e_rgb(images["delta_e"])).save(delta_e)
+    stats.write_text(json.dumps(images["stats"], indent=2))
+    return list(ARTIST_FILES)

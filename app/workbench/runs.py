@@ -32,9 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fabsim.app.workbench.artist import artist_images, write_artist_images
+from dataclasses import asdict
+
+from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
-from fabsim.app.workbench.scrubber import write_run_extras
+from fabsim.app.workbench.scrubber import AIR_FILE, STEPS_FILE, write_run_extras
 from fabsim.sim.droplets.simulation import DropletInputs, droplets, write_droplet_outputs
 from fabsim.sim.hydrographics.auto_directions import choose_directions
 from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs, multi_immersion, write_multi_immersion_outputs
@@ -42,6 +44,32 @@ from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph, writ
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
+
+# the GUI's own files beside a run's outputs (the module doc), by job kind
+GUI_OWN_FILES = {"thermoforming": (AIR_FILE, STEPS_FILE, RUN_VENTS_FILE, *ARTIST_FILES), "hydrographics": (),
+                 "multi-immersion": (FACE_REGION_FILE,), "drops": ()}
+
+# the single dip's settings a multi-immersion run takes, as `fabsim hydrograph --directions`
+# passes them: shared by its fast and full dips (film) and of its full dips only (full)
+MULTI_FILM_SETTINGS = ("film_size_mm", "film_frame", "dip_speed_mm_s", "travel_mm", "theta_max_deg")
+MULTI_FULL_SETTINGS = ("stokes_stretch_limit", "youngs_modulus_mpa", "poisson", "density_kg_m3", "thickness_mm",
+                       "dpi", "pixel_map", "track_spacing_mm", "depth_step_mm", "contour_edge_mm", "max_area_mm2",
+                       "all_operators")
+
+
+def multi_immersion_inputs(dip: HydrographInputs, directions: list, film_model: str,
+                           source: str = "the GUI") -> MultiImmersionInputs:
+    """The multi-immersion run of `directions` (model frame, dip order) with the single
+    dip's settings `dip` (its model, placement, film and full-run settings; its pose is
+    each dip's own): the inputs `fabsim hydrograph --directions` builds from the same
+    options, so the run and its report are the command line's."""
+    d = asdict(dip)
+    return MultiImmersionInputs(model_path=dip.model_path, directions=[list(map(float, v)) for v in directions],
+                                texture_path=dip.texture_path, units=dip.units, scale=float(dip.scale),
+                                film_model=film_model, ink_thickness=dip.ink_thickness,
+                                film_settings={k: d[k] for k in MULTI_FILM_SETTINGS},
+                                full_settings={k: d[k] for k in MULTI_FULL_SETTINGS}, preview=dip.preview,
+                                threads=dip.threads, directions_source=source)
 
 
 def thermoforming_run(inputs: ThermoformInputs, out_dir, progress, cancel) -> tuple[dict, dict]:
