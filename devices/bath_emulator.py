@@ -7,6 +7,7 @@ watchdog and the over-temperature latch. Faults: `vanish`, `hang`,
 """
 from __future__ import annotations
 
+from fabsim.devices.bath import ERRORS
 from fabsim.devices.common import PtyEmulator, SimClock
 
 ROLES = {
@@ -169,7 +170,6 @@ class BathEmulator(PtyEmulator):
                 raise ValueError(1)
         except ValueError as exc:
             code = int(exc.args[0])
-            from fabsim.devices.bath import ERRORS
             self._line(f"ERR {code} {ERRORS[code]}")
 
     def _tick(self, t: float) -> None:

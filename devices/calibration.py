@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from fabsim.sim.errors import InputError
-from fabsim.sim.model_io import load_mold
+from fabsim.sim.model_io import load_mold, read_mesh_file
 from fabsim.sim.outputs import atomic_output_dir
 
 UNIT_SCALE_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
@@ -200,9 +200,7 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     if not p.is_file():
         raise InputError(p, "model file not found")
     try:
-        from fabsim.sim.model_io import read_mesh_file  # (also text meshes that are not UTF-8)
-
-        mesh = read_mesh_file(p)
+        mesh = read_mesh_file(p)  # (also text meshes that are not UTF-8)
     except Exception as exc:
         raise InputError(p, f"not a readable mesh ({' '.join(str(exc).split())[:200]})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import (QFileDialog, QFormLayout, QGroupBox, QHBoxLayout, QLabel,
                                QLineEdit, QPushButton, QVBoxLayout, QWidget)
 
@@ -92,6 +93,13 @@ class DevicePanel(QWidget):
         self.estop_button.setStyleSheet(ESTOP_STYLE)
         self.estop_button.clicked.connect(self.w.emergency_stop)
         lay.addWidget(self.estop_button)
+        # the same stop as an application-wide action: the window keeps it in its
+        # always-visible safety toolbar, whatever panel is shown
+        self.estop_action = QAction("EMERGENCY STOP", self)
+        self.estop_action.setShortcuts([QKeySequence("F12"), QKeySequence("Ctrl+Space")])
+        self.estop_action.setShortcutContext(Qt.ApplicationShortcut)
+        self.estop_action.setToolTip("Feed hold and soft reset of the stage, heater and pump off (F12)")
+        self.estop_action.triggered.connect(self.w.emergency_stop)
         lay.addStretch(1)
         # the controller's allowed actions (snapshot["allowed"]) -> the buttons they enable
         self._buttons = {"connect": [self.connect_button, self.emulate_button],

@@ -208,26 +208,14 @@ class Viewport(QWidget, _Base):
         plane.SetOrigin(-h - 10, -h - 10, -0.05)
         plane.SetPoint1(h + 10, -h - 10, -0.05)
         plane.SetPoint2(-h - 10, h + 10, -0.05)
-        m = self.rc.vtkPolyDataMapper()
-        m.SetInputConnection(plane.GetOutputPort())
-        a = self.rc.vtkActor()
-        a.SetMapper(m)
-        a.GetProperty().SetColor(0.35, 0.37, 0.4)
-        a.GetProperty().SetOpacity(0.6)
-        a.PickableOff()
-        self.frame_actors.append(a)
+        self.frame_actors.append(self._actor(plane, (0.35, 0.37, 0.4), opacity=0.6, pickable=False))
         line = fs.vtkRegularPolygonSource()
         line.SetNumberOfSides(4)
         line.SetRadius(h * np.sqrt(2))
         line.GeneratePolygonOff()
-        m2 = self.rc.vtkPolyDataMapper()
-        m2.SetInputConnection(line.GetOutputPort())
-        a2 = self.rc.vtkActor()
-        a2.SetMapper(m2)
+        a2 = self._actor(line, (0.95, 0.75, 0.2), pickable=False)
         a2.RotateZ(45)
-        a2.GetProperty().SetColor(0.95, 0.75, 0.2)
         a2.GetProperty().SetLineWidth(2)
-        a2.PickableOff()
         self.frame_actors.append(a2)
         for a in self.frame_actors:
             self.ren.AddActor(a)
@@ -282,14 +270,9 @@ class Viewport(QWidget, _Base):
             if np.any(mold.capped_faces):
                 # the mesh check's finding made visible: the open base loops it capped (orange edges)
                 cap = _polydata(v, f[np.asarray(mold.capped_faces, bool)])
-                cm = self.rc.vtkPolyDataMapper()
-                cm.SetInputData(cap)
-                ca = self.rc.vtkActor()
-                ca.SetMapper(cm)
+                ca = self._actor(cap, (1.0, 0.55, 0.1), pickable=False)
                 ca.GetProperty().SetRepresentationToWireframe()
-                ca.GetProperty().SetColor(1.0, 0.55, 0.1)
                 ca.GetProperty().SetLineWidth(2)
-                ca.PickableOff()
                 self.ren.AddActor(ca)
                 self.cap_actor = ca
         if reset_camera:
@@ -436,14 +419,8 @@ class Viewport(QWidget, _Base):
         bar.SetPosition(0.02, 0.1)
         self.scan_actors.append(bar)
         if model is not None:
-            mm = self.rc.vtkPolyDataMapper()
-            mm.SetInputData(_polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)))
-            ma = self.rc.vtkActor()
-            ma.SetMapper(mm)
-            ma.GetProperty().SetColor(0.85, 0.85, 0.8)
-            ma.GetProperty().SetOpacity(0.35)
-            ma.PickableOff()
-            self.scan_actors.append(ma)
+            self.scan_actors.append(self._actor(_polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)),
+                                                (0.85, 0.85, 0.8), opacity=0.35, pickable=False))
         for x in self.scan_actors:
             self.ren.AddViewProp(x)
         self._frame(np.array([pts.min(0), pts.max(0)]))
@@ -463,11 +440,23 @@ class Viewport(QWidget, _Base):
         s.SetRadius(r)
         s.SetThetaResolution(16)
         s.SetPhiResolution(12)
+        return self._actor(s, colour)
+
+    def _actor(self, data, colour, opacity: float | None = None, pickable: bool = True):
+        """An actor drawing `data` (a vtkPolyData, or a VTK source read by its output port)
+        in one colour (RGB 0..1); pickable=False: clicks go through it."""
         m = self.rc.vtkPolyDataMapper()
-        m.SetInputConnection(s.GetOutputPort())
+        if hasattr(data, "GetOutputPort"):
+            m.SetInputConnection(data.GetOutputPort())
+        else:
+            m.SetInputData(data)
         a = self.rc.vtkActor()
         a.SetMapper(m)
         a.GetProperty().SetColor(*colour)
+        if opacity is not None:
+            a.GetProperty().SetOpacity(opacity)
+        if not pickable:
+            a.PickableOff()
         return a
 
     def _vent_radius(self):

@@ -13,14 +13,15 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QByteArray, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtCore import QByteArray, QSettings, QSize, QStandardPaths, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QIcon, QKeySequence, QUndoStack
-from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
-                               QProgressBar, QPushButton, QStackedWidget, QTabWidget, QToolBar)
+from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QFrame, QLabel, QMainWindow, QMessageBox,
+                               QProgressBar, QPushButton, QScrollArea, QStackedWidget, QTabWidget, QToolBar)
 
 from fabsim.app.gui import theme
 from fabsim.app.gui import undo
-from fabsim.app.gui.panels import AllSettingsPanel, size_text, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel, ThermoformPanel, VentPanel
+from fabsim.app.gui.panels import AllSettingsPanel, size_text, ArtistPanel, DirectionsPanel, DropsPanel, HydroPanel, ImportPanel, LogPanel, PatternPanel, PlotPanel, ThermoformPanel
+from fabsim.app.gui.vent_panel import VentPanel
 from fabsim.app.gui.calibration_panel import CalibrationPanel
 from fabsim.app.gui.device_panel import ESTOP_STYLE, DevicePanel
 from fabsim.app.workbench.project import DirectionChoice, Placement, Project, ProjectError
@@ -96,12 +97,19 @@ def recovery_candidates() -> list[Path]:
 
 def _scrolled(widget):
     """A tall panel in a dock: it scrolls instead of stretching the dock."""
-    from PySide6.QtWidgets import QScrollArea
-
     sa = QScrollArea()
     sa.setWidget(widget)
     sa.setWidgetResizable(True)
     return sa
+
+
+class _VerticalScroll(QScrollArea):
+    """Scrolls up and down only: as wide as its panel (and the scroll bar), a few lines tall at least."""
+
+    def minimumSizeHint(self):
+        inner = self.widget().minimumSizeHint()
+        bar = self.verticalScrollBar().sizeHint().width()
+        return QSize(inner.width() + bar + 2 * self.frameWidth(), min(inner.height(), 120))
 
 
 def _scrolled_vertically(widget):
@@ -109,16 +117,7 @@ def _scrolled_vertically(widget):
     panel, never sideways: its minimum width is the panel's (the dock column keeps
     the panel's width), its minimum height a few lines. Without it the docks'
     panels summed to a minimum window height of ~920 px (no 1280x800 screen)."""
-    from PySide6.QtCore import QSize
-    from PySide6.QtWidgets import QFrame, QScrollArea
-
-    class VerticalScroll(QScrollArea):
-        def minimumSizeHint(self):
-            inner = self.widget().minimumSizeHint()
-            bar = self.verticalScrollBar().sizeHint().width()
-            return QSize(inner.width() + bar + 2 * self.frameWidth(), min(inner.height(), 120))
-
-    sa = VerticalScroll()
+    sa = _VerticalScroll()
     sa.setFrameShape(QFrame.NoFrame)
     sa.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
     sa.setWidget(widget)
@@ -372,9 +371,9 @@ class MainWindow(QMainWindow):
         e.addAction(ra)
         self.addAction(ua)
         self.addAction(ra)
-        self._action(e, "Toggle vent editing", lambda: self.vent_panel.edit_mode.toggle(), "V")
-        self._action(e, "Delete selected vent", lambda: self.delete_vent(self.vent_panel.list.currentRow()),
-                     QKeySequence.Delete)
+        for a in self.vent_panel.edit_actions():  # the panel's own actions, in the window's menu
+            e.addAction(a)
+            self.addAction(a)
 
     def _view_menu(self, v) -> None:
         self._action(v, "Reset camera", self.viewport.reset_camera, "Home")
@@ -415,11 +414,7 @@ class MainWindow(QMainWindow):
         stb.toggleViewAction().setEnabled(False)  # it cannot be hidden
         self.addToolBar(stb)
         self.safety_toolbar = stb
-        self.estop_action = QAction("EMERGENCY STOP", self)
-        self.estop_action.setShortcuts([QKeySequence("F12"), QKeySequence("Ctrl+Space")])
-        self.estop_action.setShortcutContext(Qt.ApplicationShortcut)
-        self.estop_action.setToolTip("Feed hold and soft reset of the stage, heater and pump off (F12)")
-        self.estop_action.triggered.connect(self.emergency_stop)
+        self.estop_action = self.device_panel.estop_action  # the Devices panel's own action
         stb.addAction(self.estop_action)
         self.addAction(self.estop_action)
         self.estop_button = stb.widgetForAction(self.estop_action)
@@ -801,7 +796,8 @@ class MainWindow(QMainWindow):
             self.pause_button.blockSignals(False)
         self.thermo_panel.set_running(running)
         self.calibration_panel.set_running(running)
-        for b in (self.vent_panel.check_button, self.hydro_panel.run_button, self.drops_panel.run_button,
+        self.vent_panel.set_running(running)
+        for b in (self.hydro_panel.run_button, self.drops_panel.run_button,
                   self.directions_panel.auto_button, self.directions_panel.mi_run):
             b.setEnabled(not running)
 

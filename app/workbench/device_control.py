@@ -279,22 +279,8 @@ class DeviceController:
         params.validate()
 
         def go():
-            job = DipJob(params, log_path, self.clock, self.stage, self.bath, stop=self._stop)
-            self.job = job
-            try:
-                r = job.run()
-            finally:
-                for d in (self.stage, self.bath):  # the job took the drivers' event hook for its log
-                    if d is not None:
-                        d.on_event = self._device_event
-            self.last_job = r
-            if r.status == "done":
-                return f"dip done; log {r.log_path}"
-            if self._port_gone():
-                self._lost(r.message)
-                return None
-            self._say("warning" if r.status == "stopped" else "error", f"dip {r.status}: {r.message}; log {r.log_path}")
-            return None
+            return self._run_job(DipJob(params, log_path, self.clock, self.stage, self.bath, stop=self._stop),
+                                 "dip", (self.stage, self.bath))
 
         return self._start("dip", go)
 
@@ -308,25 +294,30 @@ class DeviceController:
         p.validate()  # InputError -> the caller shows it
 
         def go():
-            job = ThermoformJob(p, log_path, self.clock, self.former, self.stage, stop=self._stop)
-            self.job = job
-            try:
-                r = job.run()
-            finally:
-                for d in (self.stage, self.former):
-                    if d is not None:
-                        d.on_event = self._device_event
-            self.last_job = r
-            if r.status == "done":
-                return f"forming done; log {r.log_path}"
-            if self._port_gone():
-                self._lost(r.message)
-                return None
-            self._say("warning" if r.status == "stopped" else "error",
-                      f"forming {r.status}: {r.message}; log {r.log_path}")
-            return None
+            return self._run_job(ThermoformJob(p, log_path, self.clock, self.former, self.stage, stop=self._stop),
+                                 "forming", (self.stage, self.former))
 
         return self._start("form", go)
+
+    def _run_job(self, job, what: str, drivers) -> str | None:
+        """Run a devices/jobs job to its end (in the controller's thread): the drivers get
+        their event hook back (the job took it for its log); a lost port ends the session,
+        a stop or a fault is said. Returns the success line, or None."""
+        self.job = job
+        try:
+            r = job.run()
+        finally:
+            for d in drivers:
+                if d is not None:
+                    d.on_event = self._device_event
+        self.last_job = r
+        if r.status == "done":
+            return f"{what} done; log {r.log_path}"
+        if self._port_gone():
+            self._lost(r.message)
+            return None
+        self._say("warning" if r.status == "stopped" else "error", f"{what} {r.status}: {r.message}; log {r.log_path}")
+        return None
 
     def heat(self, set_point_c: float, on: bool) -> bool:
         def go():
