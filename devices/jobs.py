@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.options import NON_NEGATIVE, POSITIVE, between, option, same_option
 
 from fabsim.devices.bath import BathController
 from fabsim.devices.common import DeviceError, SimClock, StopRequested
@@ -84,22 +86,37 @@ class JobResult:
         return self.status == "done"
 
 
+DIP = "dip"
+FORMING = "forming"
+
+
 @dataclass
 class DipParams:
     """A dip (thesis §3.4). Machine Z in mm (GRBL: Z = -pull-off at home, down is negative)."""
-    speed_mm_s: float = 5.0          # v_d, the simulated dip speed (§3.4: 5 mm/s)
-    depth_mm: float = 60.0           # simulated immersion depth: first contact -> fully under
-    start_z_mm: float = -100.0       # stage Z at which the object is at the calibrated pose
-    start_gap_mm: float = 5.0        # object's lowest point above the water at start_z (pose / report)
-    overtravel_mm: float = 2.0       # go this much deeper than depth_mm, at the same speed, before stopping
-    activation_s: float = 20.0       # wait after the activator is sprayed (§3.6.1)
-    hold_s: float = 5.0              # stay down
-    approach_feed_mm_min: float = 600.0
-    raise_feed_mm_min: float = 600.0
-    bath_temp_c: float = 30.0        # §3.4: 30 °C
-    bath_tol_c: float = 2.0
-    home: bool = True
-    poll_s: float = 1.0              # simulated seconds between status polls while waiting
+    speed_mm_s: float = same_option(HydrographInputs, "dip_speed_mm_s", cli="--speed", group=DIP,
+                                    range=between(0, 10, lo_open=True),
+                                    help="dip speed v_d, mm/s ({default}; §3.4): the simulated dip speed")
+    depth_mm: float = option(60.0, unit="mm", range=POSITIVE, default_text="the simulation's dip.depth_mm",
+                             help="immersion depth from first contact (first contact -> fully under)", cli="--depth",
+                             group=DIP)
+    start_z_mm: float = option(-100.0, unit="mm", cli="--start-z", group=DIP,
+                               help="stage Z (machine mm, negative down) with the object at its calibrated pose "
+                                    "({default})")
+    start_gap_mm: float = option(5.0, unit="mm", range=NON_NEGATIVE, cli="--gap", group=DIP,
+                                 help="object's lowest point above the water at --start-z, mm (the simulation's "
+                                      "pose.start_gap_mm; {default})")
+    overtravel_mm: float = option(2.0, unit="mm", range=NON_NEGATIVE, cli="--overtravel", group=DIP,
+                                  help="go this much deeper at the same speed")
+    activation_s: float = option(20.0, unit="s", range=NON_NEGATIVE, cli="--activation", group=DIP,
+                                 help="wait after spraying the activator (§3.6.1)")
+    hold_s: float = option(5.0, unit="s", range=NON_NEGATIVE, help="stay down", cli="--hold", group=DIP)
+    approach_feed_mm_min: float = option(600.0, unit="mm/min", range=POSITIVE, help="feed to the start height")
+    raise_feed_mm_min: float = option(600.0, unit="mm/min", range=POSITIVE, help="feed raising the object")
+    bath_temp_c: float = option(30.0, unit="°C", help="bath temperature (§3.4)", cli="--bath-temp", group=DIP)
+    bath_tol_c: float = option(2.0, unit="°C", range=POSITIVE, help="allowed deviation", cli="--bath-tolerance",
+                               group=DIP)
+    home: bool = option(True, help="skip homing ($H)", cli="--no-home", group=DIP)
+    poll_s: float = option(1.0, unit="s", help="simulated seconds between status polls while waiting")
 
     def validate(self) -> None:
         for name in ("speed_mm_s", "depth_mm", "approach_feed_mm_min", "raise_feed_mm_min", "bath_tol_c"):
@@ -370,16 +387,20 @@ class DipJob(_Job):
 @dataclass
 class ThermoformParams:
     """Vacuum forming on the former (thesis §4.5.3)."""
-    heat_s: float = 300.0            # §4.5.3: 5 min, the same as when the material was measured
-    heater_c: float = 150.0          # heater set-point
-    min_sheet_c: float = 0.0         # the controller's reading must reach this before lowering (0: no check)
-    max_c: float = 250.0             # above this at any time: fault
-    up_z_mm: float = -10.0           # clamp while heating
-    work_z_mm: float = -120.0        # clamp on the mold (working position)
-    lower_feed_mm_min: float = 600.0
-    cool_s: float = 60.0             # vacuum on until the sheet is cool
-    home: bool = True
-    poll_s: float = 1.0
+    heat_s: float = option(300.0, unit="s", range=POSITIVE, cli="--heat-time", group=FORMING,
+                           help="heating time, s ({default}; §4.5.3: 5 min, as when the material was measured)")
+    heater_c: float = option(150.0, unit="°C", help="heater set-point", cli="--heater-temp", group=FORMING)
+    min_sheet_c: float = option(0.0, unit="°C", cli="--min-temp", group=FORMING,
+                                help="the reading must reach this before lowering, °C ({default}: off)")
+    max_c: float = option(250.0, unit="°C", help="above this at any time: fault")
+    up_z_mm: float = option(-10.0, unit="mm", help="clamp Z while heating", cli="--up-z", group=FORMING)
+    work_z_mm: float = option(-120.0, unit="mm", help="clamp Z on the mold", cli="--work-z", group=FORMING)
+    lower_feed_mm_min: float = option(600.0, unit="mm/min", range=POSITIVE, help="clamp feed", cli="--lower-feed",
+                                      group=FORMING)
+    cool_s: float = option(60.0, unit="s", range=NON_NEGATIVE, help="vacuum on while cooling", cli="--cool-time",
+                           group=FORMING)
+    home: bool = option(True, help="skip homing ($H)", cli="--no-home", group=FORMING)
+    poll_s: float = option(1.0, unit="s", help="simulated seconds between status polls while waiting")
 
     def validate(self) -> None:
         for name, v in asdict(self).items():

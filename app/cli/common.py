@@ -1,11 +1,10 @@
 """What every `fabsim` command shares: the one-line error parser, the progress line,
-the common options (--out, --quiet, --json, --threads), comma-list parsing and the
-closing line of a run. Exit codes: 2 bad input, 130 cancelled."""
+the common options (--out, --quiet, --json, --threads) and the closing line of a
+run (the pipelines' own options: app/cli/options.py). Exit codes: 2 bad input, 130 cancelled."""
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -14,16 +13,6 @@ from fabsim.sim.errors import InputError
 
 EXIT_BAD_INPUT = 2
 EXIT_CANCELLED = 130
-
-
-def floats(text: str, n: int, what: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(None, f"{what} must be {n} comma-separated numbers (got '{text}')") from None
-    if len(vals) != n or not all(math.isfinite(v) for v in vals):
-        raise InputError(None, f"{what} must be {n} comma-separated finite numbers (got '{text}')")
-    return vals
 
 
 def threads_option(text: str) -> int:

@@ -20,7 +20,8 @@ from fabsim.devices.bath_emulator import BathEmulator
 from fabsim.devices.common import SimClock
 from fabsim.devices.grbl import GrblStage
 from fabsim.devices.grbl_emulator import GrblEmulator
-from fabsim.devices.jobs import dip_params_from_report, DipJob, DipParams, ThermoformJob, ThermoformParams
+from fabsim.app.cli.options import add_options, inputs_from_args, option_values
+from fabsim.devices.jobs import DIP, dip_params_from_report, DipJob, DipParams, FORMING, ThermoformJob, ThermoformParams
 from fabsim.sim.errors import InputError
 
 EXIT_DEVICE_FAULT = 3
@@ -62,36 +63,18 @@ def add_device_command(sub) -> None:
     p = ds.add_parser("dip", help="the hydrographic dip (thesis §3.4): home, start height, bath check, activation "
                       "wait, dip at the simulated speed to the simulated depth, hold, raise")
     conn(p)
-    g = p.add_argument_group("dip")
+    g = p.add_argument_group(DIP)
     g.add_argument("--from-report", help="take speed, depth and start gap from `fabsim hydrograph`'s report.json")
-    g.add_argument("--speed", type=float, default=None, help="dip speed v_d, mm/s (5; §3.4)")
-    g.add_argument("--depth", type=float, default=None, help="immersion depth from first contact, mm (the "
-                   "simulation's dip.depth_mm)")
-    g.add_argument("--start-z", type=float, default=None, help="stage Z (machine mm, negative down) with the object "
-                   "at its calibrated pose (-100)")
-    g.add_argument("--gap", type=float, default=None, help="object's lowest point above the water at --start-z, mm "
-                   "(the simulation's pose.start_gap_mm; 5)")
-    g.add_argument("--overtravel", type=float, default=None, help="go this much deeper at the same speed, mm (2)")
-    g.add_argument("--activation", type=float, default=None, help="wait after spraying the activator, s (20)")
-    g.add_argument("--hold", type=float, default=None, help="stay down, s (5)")
-    g.add_argument("--bath-temp", type=float, default=None, help="bath temperature, °C (30)")
-    g.add_argument("--bath-tolerance", type=float, default=None, help="allowed deviation, °C (2)")
-    g.add_argument("--no-home", action="store_true", help="skip homing ($H)")
+    # None unless given: --from-report fills speed, depth and gap, DipParams the rest
+    add_options(p, DipParams, groups={DIP: g}, given_only=True)
     p.set_defaults(func=cmd_dip)
 
     t = ds.add_parser("thermoform", help="vacuum forming (thesis §4.5.3): heat for the set time, lower, vacuum on, "
                       "cool, vacuum off")
     conn(t, "--former-port")
-    g = t.add_argument_group("forming")
-    g.add_argument("--heat-time", type=float, default=300.0, help="heating time, s (300; §4.5.3)")
-    g.add_argument("--heater-temp", type=float, default=150.0, help="heater set-point, °C (150)")
-    g.add_argument("--min-temp", type=float, default=0.0, help="the reading must reach this before lowering, °C (0: off)")
-    g.add_argument("--cool-time", type=float, default=60.0, help="vacuum on while cooling, s (60)")
-    g.add_argument("--up-z", type=float, default=-10.0, help="clamp Z while heating, mm (-10)")
-    g.add_argument("--work-z", type=float, default=-120.0, help="clamp Z on the mold, mm (-120)")
-    g.add_argument("--lower-feed", type=float, default=600.0, help="clamp feed, mm/min (600)")
+    g = t.add_argument_group(FORMING)
+    add_options(t, ThermoformParams, groups={FORMING: g})
     g.add_argument("--no-stage", action="store_true", help="the clamp is lowered by hand (the thesis' handle)")
-    g.add_argument("--no-home", action="store_true", help="skip homing ($H)")
     t.set_defaults(func=cmd_thermoform)
 
     c = ds.add_parser("calibrate", help="the object's pose in the film frame from a depth scan (PLY, PCD, XYZ) "
@@ -225,17 +208,14 @@ def cmd_status(args) -> int:
 
 
 def cmd_dip(args) -> int:
-    over = dict(speed_mm_s=args.speed, depth_mm=args.depth, start_z_mm=args.start_z, start_gap_mm=args.gap,
-                overtravel_mm=args.overtravel, activation_s=args.activation, hold_s=args.hold,
-                bath_temp_c=args.bath_temp, bath_tol_c=args.bath_tolerance)
+    over = option_values(DipParams, args)
     if args.from_report:
         params = dip_params_from_report(args.from_report, **over)
     else:
-        if args.depth is None:
+        if args.depth_mm is None:
             raise InputError(None, "give --depth (mm, from first contact; the simulation's dip.depth_mm) or "
                              "--from-report report.json")
         params = DipParams(**{k: v for k, v in over.items() if v is not None})
-    params.home = not args.no_home
     params.validate()
     with _Session(args, bath_temp=params.bath_temp_c) as s:
         if s.bath is None and not args.quiet:
@@ -245,9 +225,7 @@ def cmd_dip(args) -> int:
 
 
 def cmd_thermoform(args) -> int:
-    params = ThermoformParams(heat_s=args.heat_time, heater_c=args.heater_temp, min_sheet_c=args.min_temp,
-                              cool_s=args.cool_time, up_z_mm=args.up_z, work_z_mm=args.work_z,
-                              lower_feed_mm_min=args.lower_feed, home=not args.no_home)
+    params = inputs_from_args(ThermoformParams, args)
     params.validate()
     if not args.emulate and not args.bath_port:
         raise InputError(None, "give --former-port (the former's controller) or --emulate")

@@ -42,67 +42,12 @@ from fabsim import _core
 from fabsim.sim.errors import Cancelled, InputError, SolverError
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report, _plain
+from fabsim.sim.droplets.inputs import DropletInputs, PIN_SPEED_MM_S
 from fabsim.sim.droplets.merge import merge_touching, rebuild_mesh
 from fabsim.sim.droplets.scenes import BUILDERS
 from fabsim.sim.ply_io import write_ply
 
 Progress = Callable[[float, str], None]
-
-
-# The hysteresis pin (eq 2.8 band) holds a contact line at rest; a contact point already sliding
-# faster than this [mm/s] is not stopped by it (contact_angle.cpp). A resting drop's line gains
-# |g| dt ≈ 10 mm/s per step at dt = 1 ms before the pin zeroes it; rain-on-glass drops run at
-# 100-400 mm/s, and stopping them dead undid up to 0.3 mm (two edges) of slide in one step. Rain-on-
-# glass seeds 0-19 (12000 steps): 22 bad steps in 11 runs with the pin unlimited, 28 in 2 runs at
-# 50 mm/s (20 and 100: 0 bad steps on seeds 0-8 as at 50).
-PIN_SPEED_MM_S = 50.0
-
-
-@dataclass
-class DropletInputs:
-    scene: str = "sessile"
-    frames: int | None = None            # frames to simulate (scene default)
-    steps_per_frame: int = 1             # time steps per saved/recorded frame
-    dt: float = 1e-3                     # time step [s]
-    surface_tension: float | None = None  # γ of eq 2.4 [mm²/s] (scene default)
-    contact_angle: float = 90.0          # equilibrium angle [deg] (sessile; other scenes: their own default)
-    contact_angle_given: bool = False    # True when the user set --contact-angle (scenes with their own default)
-    receding_angle: float | None = None  # θr [deg] (default: contact_angle)
-    advancing_angle: float | None = None  # θa [deg] (default: contact_angle)
-    initial_angle: float | None = None   # sessile start cap angle [deg] (default: contact_angle ± 25°)
-    contact_gain: float | None = None    # α of eq 2.8 [mm/s² per rad] (default from size)
-    edge_length: float | None = None     # target edge length h [mm] (scene default); remesh in [h/2, 3h/2]
-    radius: float = 1.0                  # sphere radius / sessile drop's equal-volume sphere radius [mm]
-    gravity: float | None = None         # |g| [mm/s²] along -z (scene default)
-    damping: float | None = None         # μ of eq 2.3 [1/s] (scene default)
-    viscosity: float = 0.05              # η of eq 2.3 [mm²/s]
-    friction: float = 0.0                # ε of eq 2.2 as a deceleration [mm/s²]
-    pin_speed: float = PIN_SPEED_MM_S    # eq 2.8 band: a contact point sliding faster is not pinned [mm/s]
-    volume_correction: str = "global"    # none | global | local+global
-    relaxation: float = 0.5              # tangential relaxation per step (0: off)
-    remesh: bool | None = None           # §2.4.1 (scene default: on, off for shrinking-sphere)
-    split: bool = True                   # §2.4.2 pinch-off inside the remeshing
-    merge: bool = True                   # §2.4.3
-    support: bool = True                 # rigid support of drops resting on solids (not in the thesis)
-    patch_weight: float = 0.5            # contact-patch edge-length weight (Fig 2.10; <1 coarser)
-    impact_speed: float | None = None    # two-drops: each drop's speed; impact/lotus: fall speed [mm/s]
-    drops: int | None = None             # lotus-leaf / rain-on-glass / drop-on-model: number of drops
-    tilt_deg: float | None = None        # lotus-leaf / rain-on-glass: plate tilt [deg]
-    column_radius: float | None = None   # faucet: column radius [mm]
-    column_length: float | None = None   # faucet: column length [mm]
-    stretch_rate: float | None = None    # faucet: extensional rate of the falling jet [1/s] (15)
-    model: str | None = None             # drop-on-model: mesh file
-    model_units: str = "mm"              # drop-on-model: units of the file (mm, cm, m, in)
-    model_scale: float = 1.0             # drop-on-model: extra uniform scale
-    seed: int = 0                        # random placement of drops
-    preconditioner: str = "ic"           # curvature-flow CG: ic (incomplete Cholesky, thesis) | jacobi
-    cg_tolerance: float = 1e-8
-    cg_max_iterations: int = 200
-    check_mesh: bool = True              # manifold / inversion / NaN check after every step
-    save_frames: bool = False
-    threads: int | None = None
-    all_operators: bool = False          # run what the scene does not need (benchmarks): merge tests on every
-                                         # pair of drops, boxes apart or not
 
 
 @dataclass

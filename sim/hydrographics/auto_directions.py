@@ -57,7 +57,8 @@ import numpy as np
 
 from fabsim.sim.errors import Cancelled, InputError
 from fabsim.sim import model_io
-from fabsim.sim.hydrographics.dip_stretch import dip_stretch, FAST_SETTINGS, load_reference, parse_direction, SEARCH_SETTINGS, UP_TOLERANCE
+from fabsim.sim.hydrographics.dip_stretch import dip_stretch, FAST_SETTINGS, load_reference, SEARCH_SETTINGS
+from fabsim.sim.hydrographics.inputs import parse_direction, UP_TOLERANCE
 from fabsim.sim.hydrographics.multi_immersion import _atlas
 from fabsim.sim.hydrographics.pipeline import _check_normals
 

@@ -68,7 +68,8 @@ import numpy as np
 
 from fabsim.sim import model_io
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import _euler_xyz, _raw_scaled_vertices, FILM_SIZES_MM, hydrograph, HydrographInputs
+from fabsim.sim.hydrographics.inputs import FILM_SIZES_MM, format_direction, HydrographInputs, parse_direction
+from fabsim.sim.hydrographics.pipeline import _euler_xyz, _raw_scaled_vertices, hydrograph
 from fabsim.sim.hydrographics.pixel_map import LANDED, stretch_on_grid
 
 # the object's lowest point starts this far above the water (mm)
@@ -80,9 +81,6 @@ FAST_SETTINGS = {"film_model": "stokes", "dpi": 50, "track_spacing_mm": 1.0, "de
                  "contour_edge_mm": 1.0, "max_area_mm2": 100.0, "pixel_map": "lattice", "preview": False}
 # coarser still, for searches over many candidate directions (pass as overrides)
 SEARCH_SETTINGS = {"dpi": 25, "track_spacing_mm": 1.5, "depth_step_mm": 1.5, "contour_edge_mm": 1.5}
-# d_z must be below -this after normalisation (d_z = 0 is a sideways dip: the clamp side would go in level
-# with the first part; see the module doc)
-UP_TOLERANCE = 1e-9
 # a printer-pixel triangle of the map whose 3D edge exceeds this many pixels is
 # torn (the film parted there, or spans a gap): its σ1 is not an affine stretch
 TEAR_STRETCH = 8.0
@@ -113,31 +111,6 @@ class DipStretch:
     report: dict
     vertex_covered: np.ndarray | None = None
     face_sampled: np.ndarray | None = None
-
-
-def parse_direction(direction, where=None) -> np.ndarray:
-    """A dipping direction (3 numbers) -> (3,) unit vector, or InputError.
-
-    where: the file or option to name in the error (None: an option)."""
-    try:
-        d = np.asarray(direction, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise InputError(where, f"a dipping direction must be 3 numbers dx,dy,dz (got {direction!r})") from None
-    if d.size != 3 or not np.all(np.isfinite(d)):
-        raise InputError(where, f"a dipping direction must be 3 finite numbers dx,dy,dz (got {direction!r})")
-    n = float(np.linalg.norm(d))
-    if n < 1e-12:
-        raise InputError(where, f"dipping direction {_fmt(d)} is the zero vector: it gives no way into the water")
-    d = d / n
-    if d[2] >= -UP_TOLERANCE:
-        raise InputError(where, f"dipping direction {_fmt(d)} points up out of the water (or sideways): the mount "
-                         "holds the model from its +z side, so the direction of travel must have dz < 0 in the "
-                         "model's frame")
-    return d
-
-
-def _fmt(d) -> str:
-    return "(" + ", ".join(f"{v:.3g}" for v in np.asarray(d).reshape(-1)) + ")"
 
 
 def _rotation_to_down(d: np.ndarray) -> np.ndarray:
@@ -291,7 +264,7 @@ def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True,
     ref = load_reference(model_path, units, scale)
     if ref.open_base_loops and not np.allclose(d, [0.0, 0.0, -1.0]):
         raise InputError(model_path, f"the model has an open base ({ref.open_base_loops} loop(s), capped for a "
-                         f"straight dip); dipped towards {_fmt(d)} the cap would not lie at the bottom: close the "
+                         f"straight dip); dipped towards {format_direction(d)} the cap would not lie at the bottom: close the "
                          "mesh to dip it in other directions")
     settings = dict(FAST_SETTINGS) if fast else {"preview": False}
     settings.update(hydrograph_overrides)

@@ -33,99 +33,28 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from fabsim.sim import model_io, pattern_image
-from fabsim.sim.hydrographics.dip_stretch import TEAR_STRETCH, DipStretch, dip_stretch, load_reference, parse_direction
+from fabsim.sim.hydrographics.dip_stretch import TEAR_STRETCH, DipStretch, dip_stretch, load_reference
 from fabsim.sim.errors import Cancelled, InputError
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report
-from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM, GeodesicDistance, seam_weights, steiner_points_for
-from fabsim.sim.hydrographics.pipeline import _colours, _model_colours, _pixel_grid, FILM_MODELS, hydrograph, HydrographInputs, LANDED
+from fabsim.sim.hydrographics.seam_weights import GeodesicDistance, seam_weights, steiner_points_for
+from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
+from fabsim.sim.hydrographics.pipeline import _colours, _model_colours, _pixel_grid, hydrograph, LANDED
 from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
 from fabsim.sim.ply_io import write_ply
 from fabsim.sim.preview import render_mesh_preview
 
 Progress = Callable[[float, str], None]
-# two directions closer than this are the same dip
-SAME_DIRECTION_DEG = 1.0
-# HydrographInputs fields a multi-immersion run sets itself
-_OWN_FIELDS = ("model_path", "texture_path", "units", "scale", "pose", "pose_file", "threads", "preview")
 # distinct region colours (segmentation.png), cycled beyond eight directions
 REGION_COLOURS = np.array([[0.90, 0.30, 0.25], [0.25, 0.55, 0.90], [0.30, 0.75, 0.35], [0.95, 0.70, 0.15],
                            [0.60, 0.40, 0.80], [0.20, 0.75, 0.75], [0.85, 0.45, 0.65], [0.55, 0.55, 0.30]])
-
-
-@dataclass
-class MultiImmersionInputs:
-    """Everything one multi-immersion run needs.
-
-    directions     list of (dx,dy,dz), model frame, in dipping order
-    film_settings  HydrographInputs fields shared by the fast and the full runs
-                   (film_size_mm, film_frame, dip_speed_mm_s, travel_mm, theta_max_deg, ...)
-    fast_settings  overrides of dip_stretch.FAST_SETTINGS for the segmentation's Stokes runs
-    full_settings  HydrographInputs fields of the full runs only (dpi, depth_step_mm, ...)
-    """
-
-    model_path: str
-    directions: list
-    texture_path: str | None = None
-    units: str = "mm"
-    scale: float = 1.0
-    seam_width_mm: float = SEAM_WIDTH_MM
-    film_model: str = "viscous"
-    ink_thickness: bool = True
-    film_settings: dict = field(default_factory=dict)
-    fast_settings: dict = field(default_factory=dict)
-    full_settings: dict = field(default_factory=dict)
-    preview: bool = True
-    threads: int | None = None
-    directions_source: str | None = None     # '--directions', a file name, or 'auto'
-    directions_info: dict | None = None      # how they were chosen (a search's account), into the report
-
-    def unit_directions(self) -> np.ndarray:
-        """(k,3) unit directions; InputError on a bad, repeated or missing one."""
-        where = self.directions_source if self.directions_source not in (None, "--directions") else None
-        if self.directions is None or len(self.directions) == 0:
-            raise InputError(where, "no dipping directions given")
-        d = []
-        for n, v in enumerate(self.directions):
-            try:
-                d.append(parse_direction(v, where))
-            except InputError as exc:
-                raise InputError(where, f"{'' if where else '--directions: '}direction {n + 1}: {exc.problem}") from None
-        d = np.array(d)
-        for i in range(len(d)):
-            for j in range(i):
-                ang = math.degrees(math.acos(max(-1.0, min(1.0, float(d[i] @ d[j])))))
-                if ang < SAME_DIRECTION_DEG:
-                    raise InputError(where, f"{'' if where else '--directions: '}direction {i + 1} repeats direction "
-                                     f"{j + 1} ({ang:.2g}° apart): "
-                                     "each dip needs its own direction")
-        return d
-
-    def validate(self) -> np.ndarray:
-        d = self.unit_directions()
-        if not (isinstance(self.seam_width_mm, (int, float)) and math.isfinite(self.seam_width_mm)
-                and self.seam_width_mm > 0):
-            raise InputError(None, f"--seam-width must be a positive number of mm (got {self.seam_width_mm})")
-        if self.film_model not in FILM_MODELS:
-            raise InputError(None, f"--film-model must be one of {', '.join(FILM_MODELS)} (got '{self.film_model}')")
-        for name, s in (("film", self.film_settings), ("fast", self.fast_settings), ("full", self.full_settings)):
-            bad = sorted(set(s) & set(_OWN_FIELDS))
-            if bad:
-                raise InputError(None, f"{name} settings may not set {', '.join(bad)} (the multi-immersion run does)")
-        # the full runs' settings, checked before any simulation
-        HydrographInputs(model_path=self.model_path, units=self.units, scale=self.scale,
-                         film_model=self.film_model, ink_thickness=self.ink_thickness,
-                         **{**self.film_settings, **self.full_settings}).validate()
-        if self.texture_path is not None:
-            model_io._read_texture(self.texture_path)
-        return d
 
 
 @dataclass
@@ -567,46 +496,3 @@ def run_multi_immersion(inputs: MultiImmersionInputs, out_dir, progress: Progres
     """Simulate, segment, blend and write DIR (see write_multi_immersion_outputs); returns the report."""
     res = multi_immersion(inputs, progress, cancel)
     return write_multi_immersion_outputs(res, out_dir, progress)
-
-
-def parse_directions(text: str) -> tuple[list, str]:
-    """`--directions` value -> (list of 3-lists, source): "dx,dy,dz;dx,dy,dz;..." or a
-    JSON file holding [[dx,dy,dz], ...] or {"directions": [[...], ...]}.
-    Raises InputError naming the file or the option."""
-    t = (text or "").strip()
-    p = Path(t)
-    if t.lower().endswith(".json") or p.is_file():
-        if not p.is_file():
-            raise InputError(p, "directions file not found")
-        try:
-            data = json.loads(p.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(p, f"not a readable JSON directions file ({' '.join(str(exc).split())})") from None
-        if isinstance(data, dict):
-            data = data.get("directions")
-        if not isinstance(data, list) or not data:
-            raise InputError(p, "directions file must hold a non-empty list [[dx,dy,dz], ...] or "
-                             "{\"directions\": [...]}")
-        out = []
-        for n, v in enumerate(data):
-            if not (isinstance(v, (list, tuple)) and len(v) == 3
-                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-                raise InputError(p, f"direction {n + 1} must be 3 numbers [dx, dy, dz] (got {json.dumps(v)})")
-            out.append([float(x) for x in v])
-        return out, str(p)
-    if not t:
-        raise InputError(None, "--directions needs \"dx,dy,dz;dx,dy,dz;...\" or a JSON file")
-    out = []
-    for n, part in enumerate(t.split(";")):
-        part = part.strip()
-        if not part and n == len(t.split(";")) - 1 and n > 0:
-            continue  # a trailing ';'
-        try:
-            v = [float(x) for x in part.split(",")]
-        except ValueError:
-            raise InputError(None, f"--directions: direction {n + 1} '{part}' is not 3 comma-separated numbers "
-                             "(expected \"dx,dy,dz;dx,dy,dz;...\")") from None
-        if len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise InputError(None, f"--directions: direction {n + 1} '{part}' must be 3 finite numbers dx,dy,dz")
-        out.append(v)
-    return out, "--directions"

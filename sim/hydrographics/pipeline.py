@@ -46,6 +46,7 @@ from fabsim import _core
 from fabsim.sim import model_io, pattern_image
 from fabsim.sim.errors import Cancelled, InputError, SolverError
 from fabsim.sim.hydrographics.film import FilmFrame, boundary_values, mesh_film_domain, stokes_velocity
+from fabsim.sim.hydrographics.inputs import HydrographInputs, read_pose_file, STOKES_STRETCH_LIMIT
 from fabsim.sim.hydrographics.pixel_map import FLOATING, LANDED, LEFT, LOST, NEEDS_PARTICLE, Lattice, PixelGrid, area_ratio_on_grid, lattice_to_pixels, stretch_on_grid
 from fabsim.sim.hydrographics.section import MeshSlicer
 from fabsim.sim.outputs import atomic_output_dir
@@ -55,14 +56,10 @@ from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
 
 Progress = Callable[[float, str], None]
 MM_PER_INCH = 25.4
-FILM_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0)}
 # the object's footprint must stay this far inside the taped frame
 FILM_MARGIN_MM = 2.0
-# the thesis' limit of the Stokes model (§3.3.5.2): local stretch rate σ1 - 1
-STOKES_STRETCH_LIMIT = 0.3
 # ink thickness per unit of total ink t = C+M+Y+K (§3.3.4)
 INK_MM_PER_UNIT = 0.05
-FILM_MODELS = ("stokes", "viscous", "auto")
 # the lattice tracked during the simulation is this much coarser than the map's
 COARSE_FACTOR = 4
 # own particles of torn lattice triangles start from the lattice's state at the
@@ -71,102 +68,6 @@ COARSE_FACTOR = 4
 LATTICE_CHECKPOINT = 8
 LATTICE_START_DISTORTION = 1.5
 WAITING = 5  # particle status: not started yet (skipped by the core)
-PIXEL_MAPS = ("lattice", "particles")
-
-
-@dataclass
-class HydrographInputs:
-    """Everything one single-immersion run needs (defaults: the thesis' §3.6)."""
-
-    model_path: str
-    texture_path: str | None = None
-    units: str = "mm"
-    scale: float = 1.0
-    pose: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # RX,RY,RZ deg, TX,TY,TZ mm (see module doc)
-    pose_file: str | None = None                    # calibration JSON (overrides pose)
-    film_size_mm: tuple = FILM_SIZES_MM["a4"]       # (width along x, height along y)
-    film_frame: str = "rect"                        # 'rect' or 'circle:RADIUS'
-    dip_speed_mm_s: float = 5.0                     # v_d
-    travel_mm: float = 400.0                        # the vertical motor's stroke
-    film_model: str = "stokes"                      # 'stokes' | 'viscous' | 'auto'
-    ink_thickness: bool = True                      # §3.3.4 second pass for the viscous sheet
-    stokes_stretch_limit: float = STOKES_STRETCH_LIMIT  # 'auto': largest stretch rate Stokes is trusted with
-    dpi: int = 300
-    pixel_map: str = "lattice"                      # 'lattice' | 'particles' (one per pixel)
-    track_spacing_mm: float = 0.5                   # lattice spacing of the tracked film particles
-    lattice_max_stretch: float = 4.0                # lattice triangles stretched more (edge > this x spacing)
-                                                    # count as torn: their pixels get own particles
-    depth_step_mm: float = 0.5                      # v_d·dt per step
-    contour_edge_mm: float = 1.0                    # Γs edge (§3.3.5.1)
-    min_angle_deg: float = 30.0
-    max_area_mm2: float = 100.0                     # 1 cm²
-    theta_max_deg: float = 170.0                    # bound of eq 3.1's θ
-    youngs_modulus_mpa: float = 1.82                # Y of the viscous sheet (eq 3.4)
-    poisson: float = 0.5
-    density_kg_m3: float = 1300.0
-    thickness_mm: float = 0.5
-    preview: bool = True
-    threads: int | None = None
-    all_operators: bool = False                     # run what the scene does not need (benchmarks): the
-                                                    # viscous sheet where Stokes suffices, the ink pass on a
-                                                    # blank pattern
-
-    def frame(self) -> FilmFrame:
-        if self.film_frame == "rect":
-            return FilmFrame("rect", float(self.film_size_mm[0]), float(self.film_size_mm[1]))
-        if self.film_frame.startswith("circle:"):
-            try:
-                r = float(self.film_frame.split(":", 1)[1])
-            except ValueError:
-                raise InputError(None, f"--film-frame circle:RADIUS needs a number (got '{self.film_frame}')") from None
-            if not (math.isfinite(r) and r > 0):
-                raise InputError(None, f"--film-frame circle:RADIUS: the radius must be a positive number (got '{self.film_frame}')")
-            return FilmFrame("circle", 2 * r, 2 * r, r)
-        raise InputError(None, f"--film-frame must be 'rect' or 'circle:RADIUS' (got '{self.film_frame}')")
-
-    def validate(self) -> None:
-        def pos(name, v):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(None, f"{name} must be a positive finite number (got {v})")
-
-        if self.model_path is None:
-            raise InputError(None, "a MODEL file is needed")
-        if len(self.pose) != 6 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in self.pose):
-            raise InputError(None, f"--pose must be 6 finite numbers RX,RY,RZ,TX,TY,TZ (got {self.pose})")
-        if self.pose[5] < 0:
-            raise InputError(None, f"--pose TZ = {self.pose[5]:g} mm: the object must start above the water (TZ >= 0)")
-        if len(self.film_size_mm) != 2:
-            raise InputError(None, "--film-size must be WxH in mm")
-        if isinstance(self.dip_speed_mm_s, (int, float)) and self.dip_speed_mm_s == 0:
-            raise InputError(None, "--dip-speed 0: the object never reaches the water")
-        for name, v in (("film width", self.film_size_mm[0]), ("film height", self.film_size_mm[1]),
-                        ("--dip-speed", self.dip_speed_mm_s), ("--depth-step", self.depth_step_mm),
-                        ("--contour-edge", self.contour_edge_mm), ("--max-area", self.max_area_mm2),
-                        ("--scale", self.scale), ("--thickness", self.thickness_mm), ("--travel", self.travel_mm),
-                        ("--track-spacing", self.track_spacing_mm), ("--youngs-modulus", self.youngs_modulus_mpa),
-                        ("--density", self.density_kg_m3), ("--stokes-stretch-limit", self.stokes_stretch_limit),
-                        ("lattice max stretch", self.lattice_max_stretch)):
-            pos(name, float(v) if isinstance(v, (int, float)) else v)
-        if not (isinstance(self.dpi, int) and 1 <= self.dpi <= 2400):
-            raise InputError(None, f"--dpi must be an integer in 1..2400 (got {self.dpi})")
-        if not (0 < self.min_angle_deg <= 34):
-            raise InputError(None, f"min angle {self.min_angle_deg}° outside (0, 34]: Triangle cannot guarantee it")
-        if not (90 < self.theta_max_deg < 180):
-            raise InputError(None, f"--theta-max (the θ bound) {self.theta_max_deg}° must lie in (90, 180)")
-        if not (isinstance(self.poisson, (int, float)) and 0 <= self.poisson <= 0.5):
-            raise InputError(None, f"--poisson must lie in [0, 0.5] (got {self.poisson})")
-        if self.film_model not in FILM_MODELS:
-            raise InputError(None, f"--film-model must be one of {', '.join(FILM_MODELS)} (got '{self.film_model}')")
-        if self.film_model != "stokes":
-            import importlib.util
-
-            if importlib.util.find_spec("fabsim.sim.hydrographics.viscous_sheet") is None:
-                raise InputError(None, f"--film-model {self.film_model}: the viscous sheet is not built in")
-        if self.pixel_map not in PIXEL_MAPS:
-            raise InputError(None, f"--pixel-map must be one of {', '.join(PIXEL_MAPS)} (got '{self.pixel_map}')")
-        if self.dip_speed_mm_s > 50:
-            raise InputError(None, f"--dip-speed {self.dip_speed_mm_s} mm/s is far outside the thesis' 0-10 mm/s")
-        self.frame()
 
 
 @dataclass
@@ -187,64 +88,6 @@ class HydrographResult:
     film_model_used: str = "stokes"
     steps: list = field(default_factory=list)
     passes: list = field(default_factory=list)  # per simulated pass: model, tracking summary
-
-
-def parse_film_size(text: str) -> tuple[float, float]:
-    """'a4' | 'a3' | 'WxH' (mm) -> (W, H)."""
-    t = text.strip().lower()
-    if t in FILM_SIZES_MM:
-        return FILM_SIZES_MM[t]
-    try:
-        w, h = (float(v) for v in t.split("x"))
-    except ValueError:
-        raise InputError(None, f"--film-size must be a4, a3 or WxH in mm (got '{text}')") from None
-    if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
-        raise InputError(None, f"--film-size must be positive (got '{text}')")
-    return (w, h)
-
-
-def read_pose_file(path: str) -> dict:
-    """Calibration JSON -> {'pose': (RX,RY,RZ,TX,TY,TZ)} or {'matrix': (4,4)}.
-
-    Accepted forms (mm, degrees):
-      {"rotation_deg": [RX,RY,RZ], "translation_mm": [TX,TY,TZ]}  same meaning as --pose
-      {"pose": [RX,RY,RZ,TX,TY,TZ]}
-      {"matrix": [[...4...] x4]}  rigid transform model file (mm after --units/--scale)
-                                  -> film frame, e.g. from the depth-camera ICP (§3.4)
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "pose file not found")
-    try:
-        data = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(p, f"not a readable JSON pose file ({' '.join(str(exc).split())})") from None
-    if not isinstance(data, dict):
-        raise InputError(p, "pose file must hold a JSON object")
-
-    def nums(v, n, what):
-        try:
-            a = np.asarray(v, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise InputError(p, f"'{what}' must be {n} numbers") from None
-        if a.size != n or not np.all(np.isfinite(a)):
-            raise InputError(p, f"'{what}' must be {n} finite numbers")
-        return a
-
-    if "matrix" in data:
-        m = nums(data["matrix"], 16, "matrix").reshape(4, 4)
-        r = m[:3, :3]
-        if (np.abs(r.T @ r - np.eye(3)).max() > 1e-3 or np.linalg.det(r) < 0
-                or np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-9):
-            raise InputError(p, "'matrix' is not a rigid transform (rotation must be orthonormal with det +1, "
-                             "last row 0 0 0 1)")
-        return {"matrix": m}
-    if "pose" in data:
-        return {"pose": tuple(nums(data["pose"], 6, "pose"))}
-    if "rotation_deg" in data and "translation_mm" in data:
-        return {"pose": tuple(nums(data["rotation_deg"], 3, "rotation_deg"))
-                + tuple(nums(data["translation_mm"], 3, "translation_mm"))}
-    raise InputError(p, "pose file needs 'matrix', 'pose', or 'rotation_deg' with 'translation_mm'")
 
 
 def _euler_xyz(r: np.ndarray) -> tuple:

@@ -47,7 +47,8 @@ from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report, _plain
 from fabsim import __version__, _core
 from fabsim.sim import model_io
-from fabsim.sim.thermoforming.inputs import ThermoformInputs
+from fabsim.sim.options import at_least, default_of, option, same_option
+from fabsim.sim.thermoforming.inputs import FORMING_PRESSURE_PA, PRINTED_SHEET_MM, ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform
 
 Progress = Callable[[float, str], None]
@@ -56,42 +57,72 @@ INFLATION_COLUMNS = ("pressure_pa", "apex_height_mm")
 GRID_COLUMNS = ("u_mm", "v_mm", "x_mm", "y_mm", "z_mm")
 # bump when the meaning of a cached run changes (observable, sampling, error)
 CACHE_FORMAT = 1
+SEARCH = (f"search (log-spaced; thesis σ0 = {default_of(ThermoformInputs, 'yield_stress_pa'):g} Pa, "
+          f"K = {default_of(ThermoformInputs, 'hardening_pa'):g} Pa, Y = {default_of(ThermoformInputs, 'youngs_modulus_mpa'):g} MPa)")
+RUN = "simulation of each run (coarse sheet by default: each run must be cheap)"
+EXECUTION = "execution"
 
 
 @dataclass
 class FitInputs:
-    measurement_path: str
-    mold_path: str | None = None           # needed for a grid-node measurement
-    # search space (log-spaced grids; thesis values σ0 = 220 Pa, K = 1000 Pa, Y = 1 MPa)
-    sigma0_range_pa: tuple[float, float] = (22.0, 2200.0)
-    hardening_range_pa: tuple[float, float] = (100.0, 10000.0)
-    youngs_range_mpa: tuple[float, float] = (0.25, 4.0)
-    sigma0_steps: int = 20
-    hardening_steps: int = 20
-    youngs_steps: int = 5
-    fit_youngs: bool = False
-    refine_steps: int = 7                  # points per axis of the finer grid (0: no refinement)
+    measurement_path: str = option(help="measurement CSV (header line naming the columns)")
+    mold_path: str | None = option(None, help="the mold the grid-node sheet was formed over (OBJ, PLY, STL, OFF, GLB)",
+                                   cli="--mold")
+    # search space (log-spaced grids around the thesis' values)
+    sigma0_range_pa: tuple[float, float] = option((22.0, 2200.0), unit="Pa", help="σ0 range LO,HI",
+                                                  cli="--sigma0-range", group=SEARCH)
+    hardening_range_pa: tuple[float, float] = option((100.0, 10000.0), unit="Pa", help="K range LO,HI",
+                                                     cli="--hardening-range", group=SEARCH)
+    youngs_range_mpa: tuple[float, float] = option((0.25, 4.0), unit="MPa", help="Y range LO,HI with --fit-youngs",
+                                                   cli="--youngs-range", group=SEARCH)
+    sigma0_steps: int = option(20, range=at_least(1), help="grid points over σ0 (--grid NS,NK)", group=SEARCH)
+    hardening_steps: int = option(20, range=at_least(1), help="grid points over K (--grid NS,NK)", group=SEARCH)
+    youngs_steps: int = option(5, range=at_least(1), help="grid points over Y with --fit-youngs",
+                               cli="--youngs-steps", group=SEARCH)
+    fit_youngs: bool = option(False, help="search Y too", cli="--fit-youngs", group=SEARCH)
+    refine_steps: int = option(
+        7, range=at_least(0), cli="--refine", group=SEARCH,
+        help="points per axis of the finer grid spanning one coarse step around the best ({default}; 0: none)")
     # the simulation of each run (ThermoformInputs fields); coarse sheet by default
-    youngs_modulus_mpa: float = 1.0        # Y when it is not fitted
-    poisson: float = 0.5
-    thickness_mm: float = 1.0
-    max_area_mm2: float = 8.0
-    sheet_size_mm: float | None = None     # free inflation: circle diameter (work area)
-    work_area_mm: float = 110.0
-    pressure_pa: float | None = None       # grid nodes: final pressure (80 kPa); inflation: largest measured
-    pressure_steps: int = 40
-    hold_steps: int = 60
-    friction: float = 0.8
-    sdf_voxel_mm: float = 2.0
-    stick_on_contact: bool = False
-    units: str = "mm"
-    scale: float = 1.0
-    rotate_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    offset_mm: tuple[float, float] = (0.0, 0.0)
+    youngs_modulus_mpa: float = same_option(ThermoformInputs, "youngs_modulus_mpa", help="Y when it is not fitted",
+                                            group=RUN)
+    poisson: float = same_option(ThermoformInputs, "poisson", group=RUN)
+    thickness_mm: float = same_option(ThermoformInputs, "thickness_mm", group=RUN)
+    max_area_mm2: float = same_option(
+        ThermoformInputs, "max_area_mm2", 8.0, group=RUN,
+        help=f"max triangle area, mm² ({{default}}; the thesis forms at {default_of(ThermoformInputs, 'max_area_mm2'):g})")
+    sheet_size_mm: float | None = same_option(
+        ThermoformInputs, "sheet_size_mm", group=RUN, default_text=None,
+        help=f"free inflation: clamped circle diameter (work area); grid nodes: printed sheet side ({PRINTED_SHEET_MM:g}), mm")
+    work_area_mm: float = same_option(ThermoformInputs, "work_area_mm", group=RUN)
+    pressure_pa: float | None = same_option(
+        ThermoformInputs, "pressure_pa", group=RUN,
+        default_text=f"grid nodes: {FORMING_PRESSURE_PA:g}; free inflation: the largest measured")
+    pressure_steps: int = same_option(
+        ThermoformInputs, "pressure_steps", group=RUN,
+        help="steps of the pressure ramp ({default}); use the schedule the measurement was made with")
+    hold_steps: int = same_option(ThermoformInputs, "hold_steps", group=RUN, help="grid nodes: max steps at full pressure")
+    friction: float = same_option(ThermoformInputs, "friction", group=RUN, help="grid nodes: Coulomb μ")
+    sdf_voxel_mm: float = same_option(ThermoformInputs, "sdf_voxel_mm", group=RUN, help="grid nodes: SDF voxel size")
+    stick_on_contact: bool = same_option(ThermoformInputs, "stick_on_contact", group=RUN,
+                                         help="grid nodes: rough (FDM) mold")
+    units: str = same_option(ThermoformInputs, "units", group=RUN)
+    scale: float = same_option(ThermoformInputs, "scale", group=RUN)
+    rotate_deg: tuple[float, float, float] = same_option(
+        ThermoformInputs, "rotate_deg", group=RUN, help="RX,RY,RZ degrees applied to the mold before placement ({default})")
+    offset_mm: tuple[float, float] = same_option(
+        ThermoformInputs, "offset_mm", group=RUN, help="DX,DY mm of the mold from the work-area centre ({default})")
     # execution
-    workers: int | None = None             # local processes (default: every core)
-    scheduler: str | None = None           # Dask distributed scheduler address
-    cache_dir: str | None = None           # None: no cache
+    workers: int | None = option(None, range=at_least(1), default_text="every core", help="local worker processes",
+                                 cli="--workers", group=EXECUTION)
+    scheduler: str | None = option(
+        None, cli="--scheduler", metavar="SCHEDULER", group=EXECUTION,
+        help="Dask distributed scheduler ADDRESS (tcp://host:8786) instead of the local pool; workers need fabsim "
+             "installed")
+    cache_dir: str | None = option(
+        None, cli="--cache", group=EXECUTION,
+        help="folder of finished runs, one JSON per parameter point (default: DIR.cache next to --out); a repeated "
+             "or interrupted fit reuses them")
 
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}

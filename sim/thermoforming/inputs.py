@@ -1,6 +1,8 @@
 """Inputs of the thermoforming pipeline, with the thesis' defaults in one place.
 
-Units are in the field names. Defaults: thesis §4.3 and §4.6 (SPEC.md §C):
+Units are in the field names; each field's unit, valid range, help text and
+command-line spelling are in its metadata (sim/options.py), which the CLI and
+the GUI forms are built from. Defaults: thesis §4.3 and §4.6 (SPEC.md §C):
 13 cm sheet, 11 cm work area, 1 mm PE, max triangle area 2 mm², Y = 1 MPa,
 ν = 0.5, σ0 = 220 Pa, K = 1000 Pa, μ = 0.8, k_r = 5·10⁸ N/m³, 2 mm SDF voxels,
 300 DPI.
@@ -8,73 +10,142 @@ Units are in the field names. Defaults: thesis §4.3 and §4.6 (SPEC.md §C):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.model_io import UNIT_SCALE_MM
+from fabsim.sim.options import NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, between, comma_floats, option
+
+
+# defaults resolved from other inputs (the None defaults below)
+PRINTED_SHEET_MM = 130.0          # printed sheet side over a mold (thesis §4.3: 13 cm)
+FORMING_PRESSURE_PA = 80_000.0    # final pressure difference over a mold
+FREE_INFLATION_PRESSURE_PA = 100.0
+CLAMP_START_ABOVE_MOLD_MM = 5.0   # the clamp starts this far above the mold top
+
+MOLD = "mold and texture"
+SHEET = "sheet and machine"
+MATERIAL = "material (thesis §4.6)"
+CONTACT = "contact"
+SCHEDULE = "process schedule"
+VENTS = "air pockets and vents (thesis §4.4)"
+NUMERICS = "numerics"
+PRINT = "print"
 
 
 @dataclass
 class ThermoformInputs:
     # what is formed
-    mold_path: str | None = None
-    texture_path: str | None = None
-    projection: str | None = None          # colour a mold without UVs: 'top' planar projection
-    units: str = "mm"                      # mm | cm | m | in
-    scale: float = 1.0                     # extra uniform scale of the mold
-    rotate_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    offset_mm: tuple[float, float] = (0.0, 0.0)
-    no_mold: bool = False                  # free inflation (bubble test)
+    mold_path: str | None = option(None, help="mold mesh: OBJ, PLY, STL, OFF or GLB", group=MOLD)
+    texture_path: str | None = option(
+        None, help="texture image (with the mesh's UVs, or projected with --projection)", cli="--texture", group=MOLD)
+    projection: str | None = option(None, choices=("top",), help="colour a mold without UVs by projecting --texture",
+                                    cli="--projection", group=MOLD)
+    units: str = option("mm", choices=tuple(UNIT_SCALE_MM), help="units of the mold file", cli="--units", group=MOLD)
+    scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the mold", cli="--scale", group=MOLD)
+    rotate_deg: tuple[float, float, float] = option(
+        (0.0, 0.0, 0.0), unit="°", help="RX,RY,RZ degrees applied before placement ({default})", cli="--rotate",
+        metavar="ROTATE", parse=comma_floats(3, "--rotate"), group=MOLD)
+    offset_mm: tuple[float, float] = option(
+        (0.0, 0.0), unit="mm", help="DX,DY mm from the work-area centre ({default})", cli="--offset",
+        metavar="OFFSET", parse=comma_floats(2, "--offset"), group=MOLD)
+    no_mold: bool = option(False, help="free inflation (bubble test), no mold", cli="--no-mold", group=MOLD)
     # sheet and machine
-    sheet_shape: str = "square"            # square | circle (circle only for --no-mold)
-    sheet_size_mm: float | None = None     # printed sheet side (130); for --no-mold: clamp side/diameter
-    work_area_mm: float = 110.0            # clamp opening, the simulated free sheet
-    thickness_mm: float = 1.0              # h0
-    max_area_mm2: float = 2.0
-    min_angle_deg: float = 30.0
+    sheet_shape: str = option("square", choices=("square", "circle"), help="clamp outline (circle: --no-mold only)",
+                              cli="--sheet-shape", group=SHEET)
+    sheet_size_mm: float | None = option(
+        None, unit="mm", range=POSITIVE, default_text=f"{PRINTED_SHEET_MM:g}",
+        help="printed sheet side, mm ({default}); --no-mold: clamp side or circle diameter", cli="--sheet-size",
+        group=SHEET)
+    work_area_mm: float = option(110.0, unit="mm", range=POSITIVE, help="clamp opening", cli="--work-area",
+                                 group=SHEET)
+    thickness_mm: float = option(1.0, unit="mm", range=POSITIVE, help="sheet thickness h0", cli="--thickness",
+                                 group=SHEET)
+    max_area_mm2: float = option(2.0, unit="mm²", range=POSITIVE, help="max triangle area", cli="--max-area",
+                                 group=SHEET)
+    min_angle_deg: float = option(30.0, unit="°", help="min triangle angle of the sheet mesh (Triangle)", group=SHEET)
     # material (§4.6)
-    youngs_modulus_mpa: float = 1.0
-    poisson: float = 0.5
-    yield_stress_pa: float = 220.0         # σ0; inf switches plasticity off
-    hardening_pa: float = 1000.0           # K
+    youngs_modulus_mpa: float = option(1.0, unit="MPa", range=POSITIVE, help="Y at forming temperature",
+                                       cli="--youngs-modulus", group=MATERIAL)
+    poisson: float = option(0.5, range=between(0, 0.5), help="ν", cli="--poisson", group=MATERIAL)
+    yield_stress_pa: float = option(220.0, unit="Pa", range=POSITIVE_OR_INF, help="σ0, Pa ({default}; inf: elastic)",
+                                    cli="--yield-stress", group=MATERIAL)
+    hardening_pa: float = option(1000.0, unit="Pa", range=NON_NEGATIVE, help="K", cli="--hardening", group=MATERIAL)
     # contact (§4.3.1.3)
-    friction: float = 0.8                  # μ
-    contact_stiffness_n_m3: float = 5e8    # k_r
-    sdf_voxel_mm: float = 2.0
-    sdf_interpolation: str = "trilinear"   # trilinear (the thesis) | tricubic (Catmull-Rom, C1)
-    stick_on_contact: bool = False         # rough (FDM) molds: stick at first contact, no sliding
-    bending: bool = False                  # the sheet's bending stiffness (the thesis neglects it, Fig 4.5)
+    friction: float = option(0.8, range=NON_NEGATIVE, help="Coulomb μ", cli="--friction", group=CONTACT)
+    contact_stiffness_n_m3: float = option(5e8, unit="N/m³", range=POSITIVE, help="k_r", cli="--contact-stiffness",
+                                           group=CONTACT)
+    sdf_voxel_mm: float = option(2.0, unit="mm", range=POSITIVE, help="SDF voxel size", cli="--sdf-voxel",
+                                 group=CONTACT)
+    sdf_interpolation: str = option(
+        "trilinear", choices=("trilinear", "tricubic"),
+        help="SDF interpolation (trilinear: the thesis; tricubic: Catmull-Rom, C1) ({default})",
+        cli="--sdf-interpolation", group=CONTACT)
+    stick_on_contact: bool = option(False, help="rough (FDM) molds: stick at first contact, no sliding",
+                                    cli="--stick-on-contact", group=CONTACT)
+    bending: bool = option(
+        False, help="add the sheet's bending stiffness (the thesis neglects it, Fig 4.5): keeps a yielded sheet from "
+                    "folding at the element scale under pressure; see README", cli="--bending", group=CONTACT)
     # process schedule (§4.3.2)
-    clamp_start_mm: float | None = None    # clamp height at the start (default: mold top + 5 mm)
-    clamp_end_mm: float = 0.0              # working position, height above the bed
-    load_step_mm: float = 1.0              # clamp travel per loading step
-    pressure_pa: float | None = None       # final pressure difference (default 80 kPa; 100 Pa free inflation)
-    pressure_steps: int = 40
-    hold_steps: int = 60                   # extra steps at full pressure until the sheet settles
+    clamp_start_mm: float | None = option(
+        None, unit="mm", default_text=f"mold top + {CLAMP_START_ABOVE_MOLD_MM:g}", help="clamp height at start",
+        cli="--clamp-start", group=SCHEDULE)
+    clamp_end_mm: float = option(0.0, unit="mm", range=NON_NEGATIVE, help="clamp working height above the bed",
+                                 cli="--clamp-end", group=SCHEDULE)
+    load_step_mm: float = option(1.0, unit="mm", range=POSITIVE, help="clamp travel per loading step",
+                                 cli="--load-step", group=SCHEDULE)
+    pressure_pa: float | None = option(
+        None, unit="Pa", range=NON_NEGATIVE,
+        default_text=f"{FORMING_PRESSURE_PA:g}; --no-mold: {FREE_INFLATION_PRESSURE_PA:g}",
+        help="final pressure difference", cli="--pressure", group=SCHEDULE)
+    pressure_steps: int = option(40, range=at_least(1), help="steps of the pressure ramp", cli="--pressure-steps",
+                                 group=SCHEDULE)
+    hold_steps: int = option(60, range=at_least(0), help="max steps at full pressure (extra steps until the sheet "
+                             "settles)", cli="--hold-steps", group=SCHEDULE)
     # air pockets and vents (§4.4)
-    vents_path: str | None = None          # user-edited vents (JSON, sim/thermoforming/vents.py); single pass with them open
-    no_vents: bool = False                 # form without vents: trapped air stays (what an unvented mold gives)
-    pocket_threshold_mm3: float = 1.0      # pockets below this are pruned into their parent
-    vent_surface_diameter_mm: float = 1.0  # Fig 4.11: fine hole along the surface normal ...
-    vent_surface_depth_mm: float = 3.0     # ... down to this depth
-    vent_channel_diameter_mm: float = 3.0  # then a vertical channel down through the base
-    all_operators: bool = False            # switch on operators the scene does not need (benchmarks)
+    vents_path: str | None = option(
+        None, help="vent positions to use (format in README); the run forms once with them open", cli="--vents",
+        metavar="FILE.json", group=VENTS)
+    no_vents: bool = option(False, help="form without vents: air trapped in pockets stays and keeps the sheet off",
+                            cli="--no-vents", group=VENTS)
+    pocket_threshold_mm3: float = option(1.0, unit="mm³", range=NON_NEGATIVE,
+                                         help="air pockets below this volume are pruned", cli="--pocket-threshold",
+                                         group=VENTS)
+    # Fig 4.11: a fine hole along the surface normal down to a depth, then a vertical channel through the base
+    vent_surface_diameter_mm: float = option(1.0, unit="mm", range=POSITIVE, help="vent hole at the surface",
+                                             cli="--vent-diameter", group=VENTS)
+    vent_surface_depth_mm: float = option(3.0, unit="mm", range=POSITIVE,
+                                          help="depth of the fine hole along the normal", cli="--vent-depth",
+                                          group=VENTS)
+    vent_channel_diameter_mm: float = option(3.0, unit="mm", range=POSITIVE,
+                                             help="vertical channel through the base", cli="--vent-channel",
+                                             group=VENTS)
+    all_operators: bool = option(
+        False, help="switch on operators this scene does not need (air-pocket tracking on a mold without "
+                    "depressions): for benchmarks, the result must not change", cli="--all-operators", group=NUMERICS)
     # numerics
-    newton_max_iterations: int = 50
-    newton_rtol: float = 1e-6
-    linear_solver: str = "cg"              # cg (Jacobi PCG, fastest here) | ldlt | cg_ic
-    max_substep_depth: int = 4             # a failed step is halved up to this many times
+    newton_max_iterations: int = option(50, range=at_least(1), help="Newton iterations per step",
+                                        cli="--newton-iterations", group=NUMERICS)
+    newton_rtol: float = option(1e-6, help="Newton's relative residual tolerance", group=NUMERICS)
+    linear_solver: str = option("cg", choices=("cg", "ldlt", "cg_ic"),
+                                help="cg: Jacobi PCG (fastest here), ldlt: sparse LDLᵀ, cg_ic: IC-PCG ({default})",
+                                cli="--linear-solver", group=NUMERICS)
+    max_substep_depth: int = option(4, range=at_least(0), help="a failed step is halved up to this many times",
+                                    group=NUMERICS)
     # output
-    dpi: int = 300
-    icc_path: str | None = None
-    mirror: bool = False                   # mirror the print (decal applied face down)
-    max_print_passes: int = 4              # cap on repeated prints where the stretch thins the ink
-    preview: bool = True
-    threads: int | None = None
+    dpi: int = option(300, range=between(10, 2400), help="printer resolution", cli="--dpi", group=PRINT)
+    icc_path: str | None = option(None, help="printer ICC profile for pattern_cmyk.tif", cli="--icc", group=PRINT)
+    mirror: bool = option(False, help="mirror the print (decal applied face down)", cli="--mirror", group=PRINT)
+    max_print_passes: int = option(4, range=between(1, 16),
+                                   help="cap on repeated print passes (where the stretch thins the ink)",
+                                   cli="--max-passes", group=PRINT)
+    preview: bool = option(True, help="skip preview.png", cli="--no-preview", group=PRINT)
+    threads: int | None = option(None, default_text="all cores", help="cap the native threads (>= 1)")
 
     def resolved_sheet_size_mm(self) -> float:
         if self.sheet_size_mm is not None:
             return float(self.sheet_size_mm)
-        return self.work_area_mm if self.no_mold else 130.0
+        return self.work_area_mm if self.no_mold else PRINTED_SHEET_MM
 
     def resolved_bending(self) -> bool:
         return bool(self.bending)
@@ -82,7 +153,7 @@ class ThermoformInputs:
     def resolved_pressure_pa(self) -> float:
         if self.pressure_pa is not None:
             return float(self.pressure_pa)
-        return 100.0 if self.no_mold else 80_000.0
+        return FREE_INFLATION_PRESSURE_PA if self.no_mold else FORMING_PRESSURE_PA
 
     def validate(self) -> None:
         """Option values that make no physical sense: one InputError naming the option."""
