@@ -105,9 +105,9 @@ class Option:
 
 def option(default=MISSING, *, default_factory=MISSING, **meta) -> Any:
     """A dataclass field whose metadata is an Option(**meta); `default` as in dataclasses.field."""
+    if meta.get("choices") is not None:
+        meta["choices"] = tuple(meta["choices"])
     opt = Option(**meta)
-    if opt.choices is not None:
-        object.__setattr__(opt, "choices", tuple(opt.choices))
     return dataclasses.field(default=default, default_factory=default_factory, metadata={METADATA_KEY: opt})
 
 

@@ -182,3 +182,22 @@ def test_help_text_composes_help_unit_and_default():
     assert help_text(ThermoformInputs, "max_area_mm2") == "max triangle area, mm² (2)"
     assert help_text(ThermoformInputs, "contact_stiffness_n_m3") == "k_r, N/m³ (5e8)"
     assert meta(HydrographInputs, "dpi").preview == 50 and default_of(HydrographInputs, "dpi") == 300
+
+
+def test_an_option_and_its_aliases_fill_one_field():
+    """An older spelling (Option.aliases) reaches the same field; --help names the canonical one first."""
+    import argparse
+
+    from fabsim.app.cli.options import add_options
+    from fabsim.sim.options import option
+
+    @dataclasses.dataclass
+    class Placed:
+        rotate_deg: tuple = option((0.0, 0.0, 0.0), unit="°", help="RX,RY,RZ ({default})", cli="--rotate",
+                                   aliases=("--rotation",), parse=lambda t: tuple(float(v) for v in t.split(",")))
+
+    p = argparse.ArgumentParser()
+    add_options(p, Placed)
+    assert inputs_from_args(Placed, p.parse_args(["--rotation", "1,2,3"])) == Placed((1.0, 2.0, 3.0))
+    assert inputs_from_args(Placed, p.parse_args([])) == Placed()
+    assert "--rotate ROTATE, --rotation ROTATE" in p.format_help()

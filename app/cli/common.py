@@ -9,7 +9,6 @@ import sys
 import time
 from pathlib import Path
 
-from fabsim.sim.errors import InputError
 
 EXIT_BAD_INPUT = 2
 EXIT_CANCELLED = 130

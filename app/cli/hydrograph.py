@@ -7,6 +7,7 @@ until the command runs.
 from __future__ import annotations
 
 import argparse
+import inspect
 from pathlib import Path
 
 from fabsim.app.cli.common import ProgressPrinter, add_common, finish
@@ -67,10 +68,11 @@ def add_hydrograph_command(sub) -> None:
     g.add_argument("--auto-refine", type=int, default=REFINE_ROUNDS,
                    help=f"--auto-directions: rounds of local refinement around the chosen directions ({REFINE_ROUNDS}; "
                         "each round 4 more fast dips per direction, 15° then 7.5° ... away)")
-    g.add_argument("--auto-settings", default="search", choices=["search", "fast"],
+    settings = inspect.signature(choose_directions).parameters["settings"].default  # the search's own default
+    g.add_argument("--auto-settings", default=settings, choices=["search", "fast"],
                    help="--auto-directions: the candidates' fast dips at dip_stretch's SEARCH_SETTINGS (25 dpi, "
                         "1.5 mm; ~0.5 s a dip on the cow) or FAST_SETTINGS (50 dpi, 1 mm, as the segmentation; "
-                        "~2 s) (search)")
+                        f"~2 s) ({settings})")
     p.set_defaults(func=cmd_hydrograph)
 
 
@@ -89,10 +91,14 @@ def pose_from_args(args: argparse.Namespace) -> tuple:
     return rotate + offset + pose[3 + len(offset):]
 
 
-def placed(args: argparse.Namespace) -> bool:
-    """True when the command line places the model itself (--pose, --rotate, --offset or --pose-file)."""
-    return (args.pose != format_value(default_of(HydrographInputs, "pose")) or args.rotate is not None
-            or args.offset is not None or bool(args.pose_file))
+def placement_options(args: argparse.Namespace) -> str | None:
+    """The options that place the model on this command line ('--pose/--pose-file' or
+    '--rotate/--offset'), or None when it is not placed by hand."""
+    if args.rotate is not None or args.offset is not None:
+        return "--rotate/--offset"
+    if args.pose != format_value(default_of(HydrographInputs, "pose")) or args.pose_file:
+        return "--pose/--pose-file"
+    return None
 
 
 def hydrograph_inputs_from_args(args: argparse.Namespace) -> HydrographInputs:
@@ -123,8 +129,8 @@ def _directions_from_args(args):
         return _auto_directions_from_args(args)
     if getattr(args, "directions", None) is None:
         return None
-    if placed(args):
-        raise InputError(None, "--directions sets each dip's pose itself: drop --pose/--pose-file")
+    if placement_options(args):
+        raise InputError(None, f"--directions sets each dip's pose itself: drop {placement_options(args)}")
     dirs, source = parse_directions(args.directions)
     return dirs, source, None
 
@@ -146,8 +152,8 @@ def _auto_directions_from_args(args):
     """`--auto-directions N`: (directions in dip order, 'auto', the search's account)."""
     if getattr(args, "directions", None) is not None:
         raise InputError(None, "give either --directions or --auto-directions N, not both")
-    if placed(args):
-        raise InputError(None, "--auto-directions sets each dip's pose itself: drop --pose/--pose-file")
+    if placement_options(args):
+        raise InputError(None, f"--auto-directions sets each dip's pose itself: drop {placement_options(args)}")
     n = check_n(args.auto_directions)
     if args.auto_candidates < 1:
         raise InputError(None, f"--auto-candidates must be >= 1 (got {args.auto_candidates})")

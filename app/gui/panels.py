@@ -11,10 +11,15 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog
                                QHBoxLayout, QLabel, QLineEdit, QListWidget, QPlainTextEdit, QPushButton,
                                QSpinBox, QVBoxLayout, QWidget)
 
-from fabsim.app.workbench.project import Placement
+from fabsim.app.workbench.project import HYDRO_KEYS, HYDRO_PRESETS, hydro_preset_of, Placement
 from fabsim.app.gui.viewport import REGION_COLOURS
 from fabsim.app.gui.drops_live import DropsLive
 from fabsim.app.workbench.artist import delta_e_rgb
+from fabsim.sim.droplets.inputs import DropletInputs
+from fabsim.sim.droplets.simulation import SCENE_DEFAULTS
+from fabsim.sim.hydrographics.auto_directions import SPIRAL_COUNT
+from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
+from fabsim.sim.options import default_of, field_type, help_text, meta, preview_preset, Range
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
@@ -30,6 +35,49 @@ def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
     if suffix:
         s.setSuffix(suffix)
     return s
+
+
+def unit_suffix(unit: str) -> str:
+    """A spin box suffix for an option's unit ('°' bare, others after a space; none for a pure number)."""
+    unit = "°" if unit == "degrees" else unit
+    return unit if unit in ("", "°") else f" {unit}"
+
+
+def option_spin(cls, name: str, step: float, decimals: int = 2, ceiling: float = 1e6):
+    """A spin box for field `name` of input dataclass `cls` (sim/options.py): its range from the
+    field's metadata (an open end one step inside, an unbounded end at ±ceiling), its unit as
+    suffix, its help as tooltip, its default as value; a QSpinBox for an int field."""
+    opt = meta(cls, name)
+    r = opt.range or Range(finite=False)
+    is_int = field_type(cls, name) is int
+    tiny = 1 if is_int else 10.0 ** -decimals
+    lo = max(r.lo + (tiny if r.lo_open else 0.0), -ceiling)
+    hi = min(r.hi - (tiny if r.hi_open else 0.0), ceiling)
+    if is_int:
+        s = QSpinBox()
+        s.setRange(int(lo), int(hi))
+        s.setSingleStep(max(1, int(step)))
+    else:
+        s = _spin(lo, hi, lo, step, decimals, unit_suffix(opt.unit))
+    if is_int and opt.unit:
+        s.setSuffix(unit_suffix(opt.unit))
+    s.setToolTip(option_tooltip(cls, name))
+    d = default_of(cls, name)
+    if isinstance(d, (int, float)) and not isinstance(d, bool):
+        s.setValue(int(d) if is_int else float(d))
+    return s
+
+
+def option_tooltip(cls, name: str) -> str:
+    """What field `name` of `cls` is, its default and its valid range, for a form's tooltip."""
+    opt = meta(cls, name)
+    d = default_of(cls, name)
+    if isinstance(d, bool):  # a flag: its help says what the command-line flag does
+        return f"{opt.cli}: {opt.help}" if opt.cli else opt.help
+    tip = help_text(cls, name, show_default=d is not None or opt.default_text is not None)
+    if opt.range is not None:
+        tip += f"; valid: {opt.range.text()}"
+    return f"{tip} [{opt.cli}]" if opt.cli else tip
 
 
 def path_row(edit: QLineEdit, browse) -> QHBoxLayout:
@@ -55,7 +103,7 @@ def size_text(v, unit: str = "") -> str:
 SMALL_MODEL_MM = 10.0   # a placed model smaller than this across was most likely given in other units
 
 
-def mold_findings(mold, work_area_mm: float = 110.0) -> str:
+def mold_findings(mold, work_area_mm: float = default_of(ThermoformInputs, "work_area_mm")) -> str:
     """The mesh check's findings as text (what load_mold did and noticed)."""
     if mold is None:
         return "no model loaded"
@@ -88,20 +136,26 @@ class ImportPanel(QWidget):
         form.addRow("Model", path_row(self.model_edit, self._browse_model))
         self.texture_edit = QLineEdit()
         self.texture_edit.setPlaceholderText("(the model's own texture)")
+        self.texture_edit.setToolTip(option_tooltip(ThermoformInputs, "texture_path"))
         form.addRow("Texture", path_row(self.texture_edit, self._browse_texture))
         self.units = QComboBox()
-        self.units.addItems(["mm", "cm", "m", "in"])
+        self.units.addItems(list(meta(ThermoformInputs, "units").choices))
+        self.units.setCurrentText(default_of(ThermoformInputs, "units"))
+        self.units.setToolTip(option_tooltip(ThermoformInputs, "units"))
         form.addRow("Units", self.units)
-        self.scale = _spin(1e-4, 1e5, 1.0, 0.1, 4)
+        self.scale = option_spin(ThermoformInputs, "scale", 0.1, 4, ceiling=1e5)
         form.addRow("Scale", self.scale)
-        self.rot = [_spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
+        # the model's placement: --rotate RX,RY,RZ and --offset DX,DY, as on the command line
+        self.rot = [_spin(-360, 360, v, 5, 1, "°") for v in default_of(ThermoformInputs, "rotate_deg")]
         row = QHBoxLayout()
         for s in self.rot:
+            s.setToolTip(option_tooltip(ThermoformInputs, "rotate_deg"))
             row.addWidget(s)
         form.addRow("Rotate X,Y,Z", row)
-        self.off = [_spin(-200, 200, 0, 1, 1, " mm") for _ in range(2)]
+        self.off = [_spin(-200, 200, v, 1, 1, " mm") for v in default_of(ThermoformInputs, "offset_mm")]
         row = QHBoxLayout()
         for s in self.off:
+            s.setToolTip(option_tooltip(ThermoformInputs, "offset_mm"))
             row.addWidget(s)
         form.addRow("Offset X,Y", row)
         lay.addLayout(form)
@@ -156,17 +210,18 @@ class ImportPanel(QWidget):
         self.w.change_placement(self.placement())
 
 
-SETTINGS = [  # (ThermoformInputs field, label, lo, hi, step, decimals, int?)
-    ("max_area_mm2", "Max triangle area (mm²)", 0.1, 100, 1, 2, False),
-    ("thickness_mm", "Sheet thickness h0 (mm)", 0.05, 10, 0.1, 2, False),
-    ("youngs_modulus_mpa", "Young's modulus (MPa)", 0.01, 1000, 0.1, 3, False),
-    ("yield_stress_pa", "Yield stress σ0 (Pa)", 1, 1e6, 10, 1, False),
-    ("hardening_pa", "Hardening K (Pa)", 0, 1e7, 100, 1, False),
-    ("friction", "Friction μ", 0, 5, 0.1, 2, False),
-    ("pressure_steps", "Pressure steps", 1, 1000, 1, 0, True),
-    ("hold_steps", "Hold steps", 0, 1000, 1, 0, True),
-    ("sdf_voxel_mm", "SDF voxel (mm)", 0.25, 10, 0.25, 2, False),
-    ("dpi", "Print DPI", 10, 2400, 25, 0, True),
+SETTINGS = [  # (ThermoformInputs field, label, step, decimals, bound where its range is open); the
+    # range, unit, tooltip and default come from the field's metadata (sim/thermoforming/inputs.py)
+    ("max_area_mm2", "Max triangle area", 1, 2, 100),
+    ("thickness_mm", "Sheet thickness h0", 0.1, 2, 10),
+    ("youngs_modulus_mpa", "Young's modulus", 0.1, 3, 1000),
+    ("yield_stress_pa", "Yield stress σ0", 10, 1, 1e6),
+    ("hardening_pa", "Hardening K", 100, 1, 1e7),
+    ("friction", "Friction μ", 0.1, 2, 5),
+    ("pressure_steps", "Pressure steps", 1, 0, 1000),
+    ("hold_steps", "Hold steps", 1, 0, 1000),
+    ("sdf_voxel_mm", "SDF voxel", 0.25, 2, 10),
+    ("dpi", "Print DPI", 25, 0, 2400),
 ]
 
 
@@ -177,18 +232,15 @@ class ThermoformPanel(QWidget):
         lay = QVBoxLayout(self)
         form = QFormLayout()
         self.edits = {}
-        for name, label, lo, hi, step, dec, is_int in SETTINGS:
-            if is_int:
-                s = QSpinBox()
-                s.setRange(int(lo), int(hi))
-                s.setSingleStep(int(step))
-            else:
-                s = _spin(lo, hi, 0.0, step, dec)
+        for name, label, step, dec, bound in SETTINGS:
+            s = option_spin(ThermoformInputs, name, step, dec, ceiling=bound)
+            is_int = isinstance(s, QSpinBox)
             s.setKeyboardTracking(False)
             s.valueChanged.connect(lambda v, n=name, i=is_int: self._changed(n, int(v) if i else float(v)))
             form.addRow(label, s)
             self.edits[name] = s
         self.preview_box = QCheckBox("Render preview.png")
+        self.preview_box.setToolTip(option_tooltip(ThermoformInputs, "preview"))
         self.preview_box.toggled.connect(lambda on: self._changed("preview", bool(on)))
         form.addRow(self.preview_box)
         lay.addLayout(form)
@@ -329,6 +381,7 @@ class AllSettingsPanel(QWidget):
             for r, n in enumerate(self.names):
                 name = self._item(n)
                 name.setFlags(Qt.ItemIsEnabled)
+                name.setToolTip(option_tooltip(ThermoformInputs, n))
                 v = self.w.project.setting(n)
                 cell = self._item("none" if v is None else str(v))
                 if n in self.w.project.thermoform_settings:
@@ -467,7 +520,8 @@ class DirectionsPanel(QWidget):
         self.auto_candidates.setRange(0, 200)
         self.auto_candidates.setValue(12)
         self.auto_candidates.setToolTip("directions spread over the allowed hemisphere, besides the hand choice "
-                                        "(±x, ±y, -z); each is one fast Stokes dip")
+                                        "(±x, ±y, -z); each is one fast Stokes dip (a quicker choice than the "
+                                        f"command line's --auto-candidates {SPIRAL_COUNT})")
         gf.addRow("Spread candidates", self.auto_candidates)
         self.auto_button = QPushButton("Choose automatically")
         self.auto_button.clicked.connect(lambda: self.w.choose_directions_automatically(
@@ -480,9 +534,14 @@ class DirectionsPanel(QWidget):
         # the multi-immersion run (sim/hydrographics/multi_immersion.py): segmentation, seams, one pattern per dip
         g = QGroupBox("Multi-immersion run")
         gf = QFormLayout(g)
+        # the GUI's preview runs the fast Stokes film (MultiImmersionInputs.film_model's preview value);
+        # the pipeline's and the command line's default is the viscous sheet (§3.5.2)
         self.mi_model = QComboBox()
-        self.mi_model.addItems(["stokes", "viscous", "auto"])
-        gf.addRow("Film model", self.mi_model)
+        self.mi_model.addItems(list(meta(MultiImmersionInputs, "film_model").choices))
+        self.mi_model.setCurrentText(preview_preset(MultiImmersionInputs)["film_model"])
+        self.mi_model.setToolTip(f"{option_tooltip(MultiImmersionInputs, 'film_model')}; preview: "
+                                 f"{preview_preset(MultiImmersionInputs)['film_model']}")
+        gf.addRow("Film model (preview)", self.mi_model)
         self.mi_run = QPushButton("Segment and print every dip")
         self.mi_run.clicked.connect(lambda: self.w.run_multi_immersion())
         gf.addRow(self.mi_run)
@@ -564,25 +623,34 @@ class HydroPanel(QWidget):
         self.w = window
         lay = QVBoxLayout(self)
         form = QFormLayout()
-        self.dpi = QSpinBox()
-        self.dpi.setRange(10, 1200)
-        self.dpi.setValue(50)
+        # a named preset: 'preview' (the panel's start, a draft in seconds) or 'print' (the
+        # pipeline's own values, as `fabsim hydrograph`); editing a preset's field shows 'custom'
+        self.preset = QComboBox()
+        for name, values in HYDRO_PRESETS.items():
+            self.preset.addItem(f"{name} ({', '.join(f'{v} {k}' for k, v in values.items())})", name)
+        self.preset.addItem("custom", None)
+        self.preset.setToolTip("preview: a cheaper draft run; print: the pipeline's defaults (as the command line)")
+        form.addRow("Preset", self.preset)
+        self.dpi = option_spin(HydrographInputs, "dpi", 25, 0)
         form.addRow("Print DPI", self.dpi)
         self.model = QComboBox()
-        self.model.addItems(["stokes", "viscous", "auto"])
+        self.model.addItems(list(meta(HydrographInputs, "film_model").choices))
+        self.model.setToolTip(option_tooltip(HydrographInputs, "film_model"))
         form.addRow("Film model", self.model)
         # the model's pose in the film frame (HydrographInputs.pose: RX,RY,RZ deg, TX,TY,TZ mm)
-        self.rot = [_spin(-360, 360, 0, 5, 0) for _ in range(3)]
-        self.tr = [_spin(-500, 500, 0, 1, 1) for _ in range(3)]
+        pose = default_of(HydrographInputs, "pose")
+        self.rot = [_spin(-360, 360, v, 5, 0) for v in pose[:3]]
+        self.tr = [_spin(-500, 500, v, 1, 1) for v in pose[3:]]
         for label, spins in (("Pose R (°)", self.rot), ("Pose T (mm)", self.tr)):
             row = QHBoxLayout()
             for sp in spins:
+                sp.setToolTip(option_tooltip(HydrographInputs, "pose"))
                 row.addWidget(sp)
             form.addRow(label, row)
         # a measured pose (the calibration panel's pose.json) replaces the one typed above
         self.pose_file_edit = QLineEdit()
         self.pose_file_edit.setPlaceholderText("(none: the pose above)")
-        self.pose_file_edit.setToolTip("calibration JSON ({\"matrix\": 4x4 model -> film}), as --pose-file")
+        self.pose_file_edit.setToolTip(option_tooltip(HydrographInputs, "pose_file"))
         form.addRow("Pose file", path_row(self.pose_file_edit, self._browse_pose))
         lay.addLayout(form)
         self.run_button = QPushButton("Run hydrographic printing (F5)")
@@ -594,23 +662,30 @@ class HydroPanel(QWidget):
         lay.addStretch(1)
         # the inputs live in the project (saved with it): edits go there, opening a project comes back
         self._syncing = False
+        self.preset.activated.connect(lambda i: self._apply_preset(self.preset.itemData(i)))
         self.dpi.valueChanged.connect(lambda v: self._to_project("dpi", int(v)))
         self.model.currentTextChanged.connect(lambda t: self._to_project("film_model", t))
         for sp in self.rot + self.tr:
             sp.valueChanged.connect(lambda _v: self._to_project("pose", self.pose()))
         self.pose_file_edit.editingFinished.connect(lambda: self._to_project("pose_file", self.pose_file()))
         window.project.hydro_changed.connect(self.refresh)
-
-    DEFAULTS = {"dpi": 50, "film_model": "stokes", "pose": (0.0,) * 6, "pose_file": None}
+        self.refresh()  # the project's inputs (before any: the start preset)
 
     def _to_project(self, name, value):
         if not self._syncing:
             self.w.project.set_hydro_setting(name, value)
 
+    def _apply_preset(self, name: str | None) -> None:
+        for k, v in HYDRO_PRESETS.get(name, {}).items():
+            self.w.project.set_hydro_setting(k, v)
+        self.refresh()
+
     def refresh(self):
-        h = {**self.DEFAULTS, **self.w.project.hydro_settings}
+        p = self.w.project
+        h = {k: p.hydro_setting(k) for k in HYDRO_KEYS}
         self._syncing = True
         try:
+            self.preset.setCurrentIndex(self.preset.findData(hydro_preset_of(p.hydro_settings)))
             self.dpi.setValue(int(h["dpi"]))
             self.model.setCurrentText(str(h["film_model"]))
             for sp, v in zip(self.rot + self.tr, h["pose"]):
@@ -659,10 +734,13 @@ class DropsPanel(QWidget):
         self.scene = QComboBox()
         self.scene.addItems(["sessile", "shrinking-sphere", "two-drops", "lotus-leaf", "rain-on-glass"])
         form.addRow("Scene", self.scene)
-        self.frames = QSpinBox()
-        self.frames.setRange(1, 100000)
-        self.frames.setValue(40)
-        form.addRow("Frames", self.frames)
+        # the GUI's preview: a short run (DropletInputs.frames' preview value); the command line
+        # runs the scene's own length (SCENE_DEFAULTS), shown in the tooltip
+        self.frames = option_spin(DropletInputs, "frames", 10, 0, ceiling=100000)
+        self.frames.setValue(preview_preset(DropletInputs)["frames"])
+        self.frames.setToolTip(f"{option_tooltip(DropletInputs, 'frames')}; the scenes' own: "
+                               + ", ".join(f"{k} {d['frames']}" for k, d in SCENE_DEFAULTS.items()))
+        form.addRow("Frames (preview)", self.frames)
         self.run_button = QPushButton("Run drops")
         self.run_button.clicked.connect(lambda: self.w.run_drops())
         form.addRow(self.run_button)

@@ -81,6 +81,8 @@ from typing import Any, Callable
 
 import numpy as np
 from fabsim.sim import model_io
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.options import default_of, pipeline_preset, preview_preset
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 
@@ -90,7 +92,26 @@ FACE_REGION_FILE = "face_region.npy"  # the GUI's own file in a multi-immersion 
 HYDRO_RESULTS = "assets/hydrographics_results"   # zip folders of the hydrographics runs' outputs
 MULTI_RESULTS = "assets/multi_immersion"
 CHOICE_RESULTS = "assets/direction_choice"
-HYDRO_KEYS = ("dpi", "film_model", "pose", "pose_file")
+HYDRO_KEYS = ("dpi", "film_model", "pose", "pose_file")   # HydrographInputs fields the Hydrographics panel sets
+# the Hydrographics panel's named presets: 'preview' (its start: a draft in seconds) and 'print' (the
+# pipeline's own values); each sets the HydrographInputs fields with a preview value (Option.preview: dpi)
+HYDRO_PRESETS = {"preview": preview_preset(HydrographInputs), "print": pipeline_preset(HydrographInputs)}
+HYDRO_START_PRESET = "preview"
+
+
+def hydro_defaults() -> dict:
+    """The Hydrographics panel's inputs before the user sets any (HYDRO_KEYS): HydrographInputs'
+    defaults with the start preset's values (HYDRO_START_PRESET: the 50 dpi preview)."""
+    return {**{k: default_of(HydrographInputs, k) for k in HYDRO_KEYS}, **HYDRO_PRESETS[HYDRO_START_PRESET]}
+
+
+def hydro_preset_of(settings: dict) -> str | None:
+    """The name of the preset the panel's inputs `settings` ({key: value} over hydro_defaults()) match, or None."""
+    h = {**hydro_defaults(), **settings}
+    for name, preset in HYDRO_PRESETS.items():
+        if all(h[k] == v for k, v in preset.items()):
+            return name
+    return None
 VERSION = 1
 WORKFLOWS = ("thermoforming", "hydrographics", "drops")
 
@@ -118,10 +139,11 @@ class ProjectError(Exception):
 
 @dataclass
 class Placement:
-    units: str = "mm"
-    scale: float = 1.0
-    rotate_deg: tuple = (0.0, 0.0, 0.0)
-    offset_mm: tuple = (0.0, 0.0)
+    """Where the model sits (ThermoformInputs' units, scale, rotate_deg, offset_mm; the same defaults)."""
+    units: str = default_of(ThermoformInputs, "units")
+    scale: float = default_of(ThermoformInputs, "scale")
+    rotate_deg: tuple = default_of(ThermoformInputs, "rotate_deg")
+    offset_mm: tuple = default_of(ThermoformInputs, "offset_mm")
 
     def as_dict(self) -> dict:
         return {"units": self.units, "scale": float(self.scale), "rotate_deg": [float(v) for v in self.rotate_deg],
@@ -251,7 +273,7 @@ class Project:
             raise ValueError("no model file")
         mold = model_io.load_mold(path, texture=texture, units=placement.units, scale=placement.scale,
                                  rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
-                                 work_area_mm=float(self.thermoform_settings.get("work_area_mm", 110.0)))
+                                 work_area_mm=float(self.setting("work_area_mm")))
         same_model = str(path) == self.model_path and texture == self.texture_path
         old_mold = self.mold
         self.model_path, self.texture_path, self.placement, self.mold = str(path), texture, placement, mold
@@ -291,6 +313,10 @@ class Project:
 
     def setting(self, name: str):
         return self.thermoform_settings.get(name, getattr(ThermoformInputs(), name))
+
+    def hydro_setting(self, name: str):
+        """One of the Hydrographics panel's inputs (HYDRO_KEYS): the user's, else hydro_defaults()'."""
+        return self.hydro_settings.get(name, hydro_defaults()[name])
 
     # vents (positions in the placed mold's frame, mm)
     def insert_vent(self, index: int, position) -> None:
@@ -522,10 +548,11 @@ class Project:
             placement = Placement()
             model_path = texture_path = None
             if model:
-                if not isinstance(model.get("scale", 1.0), (int, float)):
+                if not isinstance(model.get("scale", placement.scale), (int, float)):
                     raise ValueError(f"model.scale: {model['scale']!r} is not a number")
-                placement = Placement(model.get("units", "mm"), float(model.get("scale", 1.0)),
-                                      tuple(model.get("rotate_deg", (0, 0, 0))), tuple(model.get("offset_mm", (0, 0))))
+                placement = Placement(model.get("units", placement.units), float(model.get("scale", placement.scale)),
+                                      tuple(model.get("rotate_deg", placement.rotate_deg)),
+                                      tuple(model.get("offset_mm", placement.offset_mm)))
                 model_path = str(work / model["file"])
                 texture_path = str(work / model["texture"]) if model.get("texture") else None
                 for key, f in (("file", model_path), ("texture", texture_path)):
@@ -535,7 +562,7 @@ class Project:
 
                 mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units,
                                          scale=placement.scale, rotate_deg=placement.rotate_deg,
-                                         offset_mm=placement.offset_mm, work_area_mm=float(thermo.get("work_area_mm", 110.0)))
+                                         offset_mm=placement.offset_mm, work_area_mm=float(thermo.get("work_area_mm", default_of(ThermoformInputs, "work_area_mm"))))
             report = None
             results_dir = None
             run_vents = run_vents_orig = None

@@ -30,7 +30,7 @@ from fabsim.sim.model_io import UNIT_SCALE_MM
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.film import FilmFrame
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM
-from fabsim.sim.options import POSITIVE, at_least, between, comma_floats, option
+from fabsim.sim.options import POSITIVE, between, comma_floats, option
 
 FILM_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0)}
 # the thesis' limit of the Stokes model (§3.3.5.2): local stretch rate σ1 - 1
@@ -201,7 +201,8 @@ class MultiImmersionInputs:
     seam_width_mm: float = option(
         SEAM_WIDTH_MM, unit="mm", range=POSITIVE, cli="--seam-width", group=MULTI,
         help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region ({default})")
-    film_model: str = option("viscous", choices=FILM_MODELS, group=FILM,
+    # the GUI's preview runs the fast Stokes film
+    film_model: str = option("viscous", choices=FILM_MODELS, group=FILM, preview="stokes",
                              help="the full runs' film model (§3.5.2: the viscous sheet)")
     ink_thickness: bool = option(True, help="the full runs' viscous sheet takes the ink thickness of its own print",
                                  group=FILM)

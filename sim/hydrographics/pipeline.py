@@ -32,7 +32,6 @@ The object moves straight down (§3.3: the motor is vertical).
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
