@@ -93,7 +93,7 @@ class FitInputs:
         help=f"max triangle area, mm² ({{default}}; the thesis forms at {default_of(ThermoformInputs, 'max_area_mm2'):g})")
     sheet_size_mm: float | None = same_option(
         ThermoformInputs, "sheet_size_mm", group=RUN, default_text=None,
-        help=f"free inflation: clamped circle diameter (work area); grid nodes: printed sheet side ({PRINTED_SHEET_MM:g}), mm")
+        help=f"free inflation: clamped circle diameter (work area); grid nodes: printed sheet side ({PRINTED_SHEET_MM:g})")
     work_area_mm: float = same_option(ThermoformInputs, "work_area_mm", group=RUN)
     pressure_pa: float | None = same_option(
         ThermoformInputs, "pressure_pa", group=RUN,
