@@ -45,6 +45,8 @@ class MoldMesh:
     open_base_loops  how many boundary loops on the base were capped
     capped_faces   (m,) bool, True for faces added to close an open base
     genus          sum of the genera of the closed components
+    notes          what loading noticed (welded, capped, projected, ignored, blank)
+    warnings       the notes that are warnings (a blank pattern ahead, UVs ignored)
     """
 
     vertices: np.ndarray
@@ -60,7 +62,8 @@ class MoldMesh:
     units: str = "mm"
     degenerate_faces_removed: int = 0
     colour_source: str = "none"  # 'uv-texture' | 'vertex-colors' | 'top-projection' | 'none'
-    notes: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)      # every remark of the loading, in order
+    warnings: list[str] = field(default_factory=list)   # those of `notes` the user should act on
 
     @property
     def bounds(self) -> np.ndarray:
@@ -71,7 +74,7 @@ class MoldMesh:
 # --------------------------------------------------------------------------- reading
 
 
-def _read_texture(path: str | Path) -> np.ndarray:
+def read_texture(path: str | Path) -> np.ndarray:
     """RGB uint8 (H,W,3) from an image file, or InputError naming that file."""
     from PIL import Image, UnidentifiedImageError
 
@@ -87,6 +90,11 @@ def _read_texture(path: str | Path) -> np.ndarray:
     if rgb.ndim != 3 or rgb.shape[0] < 1 or rgb.shape[1] < 1:
         raise InputError(p, "texture image is empty")
     return np.ascontiguousarray(rgb)
+
+
+# the old private name, still called by MultiImmersionInputs.validate (whose move to
+# sim/hydrographics/inputs.py is another branch's): drop it once that calls read_texture
+_read_texture = read_texture
 
 
 def _material_image(visual) -> np.ndarray | None:
@@ -217,7 +225,7 @@ def _check_gltf_files(path: Path, check_images: bool = True) -> None:
         if p is None:
             raise _not_found(path, uri, what, f"uri of {kind}s[{i}] in {path.name}")
         if kind == "image" and i in colour:
-            _read_texture(p)
+            read_texture(p)
 
 
 def external_files(path: str | Path) -> list[Path]:
@@ -304,7 +312,7 @@ def _check_obj_materials(path: Path) -> None:
                     if mtl.parent != path.parent:
                         hint += f"; the reader looks for it from the folder of {path.name}, not of {mtl.name}"
                     raise _not_found(path, rest, "texture file", f"map_Kd of material '{material}' in {mtl.name}{hint}")
-                _read_texture(tex)
+                read_texture(tex)
 
 
 def read_mesh_file(path: str | Path):
@@ -363,7 +371,7 @@ def _load_trimesh(path: Path, check_materials: bool = True):
 # --------------------------------------------------------------------------- geometry helpers
 
 
-def _rotation_xyz(deg) -> np.ndarray:
+def rotation_xyz(deg) -> np.ndarray:
     """3x3 rotation: about x, then y, then z (fixed axes), angles in degrees."""
     ax, ay, az = np.radians(np.asarray(deg, dtype=np.float64))
     cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
@@ -386,7 +394,7 @@ def _merge_by_position(vertices: np.ndarray, faces: np.ndarray):
     return vertices[first], inverse[faces], first
 
 
-def _face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tri = vertices[faces]
     return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
 
@@ -507,6 +515,256 @@ def _cap_base_loops(path, vertices: np.ndarray, loop_edges: list[np.ndarray]) ->
 # --------------------------------------------------------------------------- main entry
 
 
+class _Remarks:
+    """What loading noticed: every remark in `notes`, those that are warnings (the
+    user should act on them: a blank pattern ahead, data ignored) in `warnings` too."""
+
+    def __init__(self):
+        self.notes: list[str] = []
+        self.warnings: list[str] = []
+
+    def note(self, text: str) -> None:
+        self.notes.append(text)
+
+    def warn(self, text: str) -> None:
+        self.notes.append(text)
+        self.warnings.append(text)
+
+
+def _check_arguments(path: Path, units: str, projection: str | None, rotate_deg, offset_mm,
+                     work_area_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """InputError on unknown units or projection, a non-finite placement or an
+    unusable work area. Returns rotate_deg (3,) and offset_mm (2,) as arrays."""
+    if units not in UNIT_SCALE_MM:
+        raise InputError(path, f"unknown units '{units}'; allowed: {', '.join(UNIT_SCALE_MM)}")
+    if projection is not None and projection not in PROJECTIONS:
+        raise InputError(path, f"unknown projection '{projection}'; allowed: {', '.join(PROJECTIONS)}")
+    rotate_deg = np.asarray(rotate_deg, dtype=np.float64).reshape(3)
+    offset_mm = np.asarray(offset_mm, dtype=np.float64).reshape(2)
+    if not (np.all(np.isfinite(rotate_deg)) and np.all(np.isfinite(offset_mm))):
+        raise InputError(path, "rotation and offset must be finite numbers")
+    if not (np.isfinite(work_area_mm) and work_area_mm > WORK_AREA_MARGIN_MM):
+        raise InputError(path, f"work area {work_area_mm} mm is not a usable size")
+    return rotate_deg, offset_mm
+
+
+def _raw_arrays(path: Path, mesh) -> tuple[np.ndarray, np.ndarray]:
+    """The file's vertices (n,3) float64 and faces (m,3) int64; InputError on faces
+    pointing past the vertices or a used vertex that is not finite."""
+    raw_v = np.asarray(mesh.vertices, dtype=np.float64)
+    raw_f = np.asarray(mesh.faces, dtype=np.int64)
+    if raw_f.min() < 0 or raw_f.max() >= len(raw_v):
+        raise InputError(path, "faces refer to vertices that do not exist")
+    bad = ~np.isfinite(raw_v).all(axis=1)
+    if np.any(bad[np.unique(raw_f)]):
+        raise InputError(path, f"{int(np.count_nonzero(bad))} vertices have NaN or infinite coordinates")
+    return raw_v, raw_f
+
+
+def _raw_colours(mesh, n_raw: int, remarks: _Remarks):
+    """Colour sources per raw vertex (trimesh splits vertices along UV seams):
+    (uv (n,2) or None, the file's texture or None, vertex colours (n,3) uint8 or None)."""
+    visual = getattr(mesh, "visual", None)
+    raw_uv = getattr(visual, "uv", None) if visual is not None and visual.kind == "texture" else None
+    if raw_uv is not None:
+        raw_uv = np.asarray(raw_uv, dtype=np.float64)
+        if raw_uv.shape != (n_raw, 2) or not np.all(np.isfinite(raw_uv)):
+            remarks.warn("UVs ignored: not one finite (u,v) per vertex")
+            raw_uv = None
+    file_tex = _material_image(visual) if raw_uv is not None else None
+    raw_vc = None
+    if visual is not None and visual.kind == "vertex":
+        vc = np.asarray(visual.vertex_colors)
+        if vc.shape[0] == n_raw and vc.shape[1] >= 3:
+            raw_vc = vc[:, :3].astype(np.uint8)
+    return raw_uv, file_tex, raw_vc
+
+
+def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: float) -> tuple[np.ndarray, float]:
+    """Vertices in mm (units, then scale) and the largest extent of the used ones;
+    InputError on a bad scale or a mesh too small to be a mold."""
+    if not (np.isfinite(scale) and scale > 0):
+        raise InputError(path, f"--scale must be a positive number (got {scale})")
+    raw_v = raw_v * (UNIT_SCALE_MM[units] * float(scale))
+    used_v = raw_v[np.unique(raw_f)]
+    largest = float(np.ptp(used_v, axis=0).max())
+    if largest <= 0.0:
+        raise InputError(path, "all vertices coincide: the mesh has no size")
+    if largest < 1.0:
+        hint = " the file looks like it is in metres; try --units m" if units != "m" else ""
+        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}")
+    return raw_v, largest
+
+
+def _weld(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, raw_uv, raw_vc, largest: float, remarks: _Remarks):
+    """Weld by position, drop degenerate faces and unused vertices.
+    Returns (vertices, faces, corner_uv (m,3,2) or None, vertex_colors or None, n_degenerate)."""
+    vertices, faces, first = _merge_by_position(raw_v, raw_f)
+    corner_uv = raw_uv[raw_f] if raw_uv is not None else None
+    areas = face_areas(vertices, faces)
+    degenerate = (
+        (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+        | (areas <= 1e-12 * largest * largest)
+    )
+    n_degenerate = int(np.count_nonzero(degenerate))
+    if n_degenerate == len(faces):
+        raise InputError(path, f"all {n_degenerate} faces are degenerate (zero area)")
+    if n_degenerate:
+        remarks.note(f"removed {n_degenerate} degenerate (zero-area) faces")
+        faces = faces[~degenerate]
+        if corner_uv is not None:
+            corner_uv = corner_uv[~degenerate]
+    used = np.unique(faces)
+    remap = np.full(len(vertices), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    vertices, faces, first = vertices[used], remap[faces], first[used]
+    vertex_colors = raw_vc[first] if raw_vc is not None else None
+    return vertices, faces, corner_uv, vertex_colors, n_degenerate
+
+
+def _place(vertices: np.ndarray, rotate_deg: np.ndarray, offset_mm: np.ndarray) -> np.ndarray:
+    """Rotate about the bounding-box centre, centre the footprint at the offset, rest on the bed (min z = 0)."""
+    if np.any(rotate_deg != 0):
+        c = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        vertices = (vertices - c) @ rotation_xyz(rotate_deg).T + c
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    shift = np.array([-(lo[0] + hi[0]) / 2 + offset_mm[0], -(lo[1] + hi[1]) / 2 + offset_mm[1], -lo[2]])
+    return vertices + shift
+
+
+def _check_work_area(path: Path, vertices: np.ndarray, work_area_mm: float, offset_mm: np.ndarray) -> None:
+    """InputError unless the footprint fits the work square less its margin."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    ext = hi - lo
+    usable = work_area_mm - WORK_AREA_MARGIN_MM
+    if max(ext[0], ext[1]) > usable:
+        raise InputError(
+            path,
+            f"mold footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the work area "
+            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm)",
+        )
+    half = usable / 2
+    if lo[0] < -half or lo[1] < -half or hi[0] > half or hi[1] > half:
+        raise InputError(
+            path,
+            f"mold footprint x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} mm leaves the work square "
+            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm)",
+        )
+
+
+def _check_manifold_edges(path: Path, vertices: np.ndarray, faces: np.ndarray):
+    """InputError on an edge shared by more than 2 faces. Returns (unique edges (e,2), counts (e,))."""
+    _, uedges, _, counts = _undirected_edges(faces)
+    n_nonmanifold = int(np.count_nonzero(counts > 2))
+    if n_nonmanifold:
+        where = vertices[uedges[counts > 2][0]].mean(axis=0)
+        raise InputError(
+            path,
+            f"{n_nonmanifold} non-manifold edges (shared by more than 2 faces), first near "
+            f"({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm",
+        )
+    return uedges, counts
+
+
+def _base_loops(path: Path, vertices: np.ndarray, boundary: np.ndarray) -> list[np.ndarray]:
+    """The boundary edges (k,2) split into hole loops; InputError unless every hole
+    lies on the base (within BASE_TOLERANCE_MM of the bed) and no two touch."""
+    nv = len(vertices)
+    deg = np.bincount(boundary.ravel(), minlength=nv)
+    if np.any(deg > 2):
+        where = vertices[np.flatnonzero(deg > 2)[0]]
+        raise InputError(
+            path,
+            f"holes touch each other at a vertex near ({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm; "
+            "the surface must be a manifold",
+        )
+    g = sp.coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(nv, nv))
+    _, vlabel = connected_components(g, directed=False)
+    loop_of_edge = vlabel[boundary[:, 0]]
+    zmin = vertices[:, 2].min()
+    base_loops, other_loops = [], []
+    for lid in np.unique(loop_of_edge):  # per hole, not per face: a handful at most
+        e = boundary[loop_of_edge == lid]
+        pts = vertices[np.unique(e)]
+        (base_loops if np.all(pts[:, 2] - zmin <= BASE_TOLERANCE_MM) else other_loops).append((e, pts))
+    if other_loops:
+        where = "; ".join(_bbox_text(p) for _, p in other_loops[:3])
+        more = f" (and {len(other_loops) - 3} more)" if len(other_loops) > 3 else ""
+        raise InputError(
+            path,
+            f"mesh is not closed: {len(other_loops)} hole(s) not on the base: {where}{more}; "
+            f"only an open base (within {BASE_TOLERANCE_MM:g} mm of the bed) can be capped",
+        )
+    return [e for e, _ in base_loops]
+
+
+def _close_base(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, uedges: np.ndarray,
+                counts: np.ndarray, remarks: _Remarks):
+    """Cap an open base so the surface is closed.
+    Returns (faces, capped (m,) bool, corner_uv, loops capped, unique edges)."""
+    capped = np.zeros(len(faces), dtype=bool)
+    boundary = uedges[counts == 1]
+    if not len(boundary):
+        return faces, capped, corner_uv, 0, uedges
+    loops = _base_loops(path, vertices, boundary)
+    cap = _cap_base_loops(path, vertices, loops)
+    remarks.note(f"capped {len(loops)} open base loop(s) with {len(cap)} triangles")
+    faces = np.concatenate([faces, cap])
+    capped = np.r_[capped, np.ones(len(cap), dtype=bool)]
+    if corner_uv is not None:
+        corner_uv = np.concatenate([corner_uv, np.zeros((len(cap), 3, 2))])
+    _, uedges, _, counts = _undirected_edges(faces)
+    if np.any(counts != 2):
+        raise InputError(path, "could not cap the open base into a closed surface (base outline overlaps the mold)")
+    return faces, capped, corner_uv, len(loops), uedges
+
+
+def _orient_outward(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, largest: float):
+    """Consistent orientation, then outward per component; InputError when not
+    orientable or enclosing no volume. Returns (faces, corner_uv, components)."""
+    faces_o, ok, labels, n_comp = _orient_consistently(faces)
+    if not ok:
+        raise InputError(path, "surface is not orientable (inside and outside cannot be told apart)")
+    flipped = np.any(faces_o != faces, axis=1)
+    faces = faces_o
+    vol = _signed_volumes(vertices, faces, labels, n_comp)
+    neg = vol[labels] < 0
+    faces[neg] = faces[neg][:, ::-1]
+    flipped ^= neg
+    if corner_uv is not None:
+        corner_uv[flipped] = corner_uv[flipped][:, ::-1]
+    if np.any(np.abs(vol) <= 1e-9 * largest**3):
+        raise InputError(path, "mold encloses no volume (flat or zero-thickness surface)")
+    return faces, corner_uv, n_comp
+
+
+def _colour_source(projection: str | None, corner_uv, tex_override, file_tex, vertex_colors, remarks: _Remarks):
+    """UVs+texture, else vertex colours, else a top projection of a given texture;
+    none of them is fine (blank pattern), not an error.
+    Returns (texture or None, projection or None, colour_source, vertex_colors)."""
+    tex = tex_override if tex_override is not None else file_tex
+    proj = None
+    if projection == "top" or (corner_uv is None and tex_override is not None):
+        if tex is None:
+            source_kind = "none"
+            remarks.warn("projection 'top' needs a texture (--texture): the pattern will be blank")
+        else:
+            proj, source_kind = "top", "top-projection"
+            remarks.note(
+                "texture projected from the top over the mold's xy bounding box"
+                + (" (mesh UVs ignored)" if corner_uv is not None else " (mesh has no UVs)")
+            )
+    elif corner_uv is not None and tex is not None:
+        source_kind = "uv-texture"
+    elif vertex_colors is not None:
+        source_kind, tex = "vertex-colors", None
+    else:
+        source_kind = "none"
+        if corner_uv is not None:
+            remarks.warn("mesh has UVs but no texture: the pattern will be blank")
+    return tex, proj, source_kind, vertex_colors
+
+
 def load_mold(
     path: str | Path,
     texture: str | Path | None = None,
@@ -533,202 +791,28 @@ def load_mold(
     Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
     """
     path = Path(path)
-    if units not in UNIT_SCALE_MM:
-        raise InputError(path, f"unknown units '{units}'; allowed: {', '.join(UNIT_SCALE_MM)}")
-    if projection is not None and projection not in PROJECTIONS:
-        raise InputError(path, f"unknown projection '{projection}'; allowed: {', '.join(PROJECTIONS)}")
-    rotate_deg = np.asarray(rotate_deg, dtype=np.float64).reshape(3)
-    offset_mm = np.asarray(offset_mm, dtype=np.float64).reshape(2)
-    if not (np.all(np.isfinite(rotate_deg)) and np.all(np.isfinite(offset_mm))):
-        raise InputError(path, "rotation and offset must be finite numbers")
-    if not (np.isfinite(work_area_mm) and work_area_mm > WORK_AREA_MARGIN_MM):
-        raise InputError(path, f"work area {work_area_mm} mm is not a usable size")
-
+    rotate_deg, offset_mm = _check_arguments(path, units, projection, rotate_deg, offset_mm, work_area_mm)
     # the texture override is checked first: a missing texture is the user's typo,
     # cheaper to report than anything about the mesh
-    tex_override = _read_texture(texture) if texture is not None else None
+    tex_override = read_texture(texture) if texture is not None else None
     # (with a texture given, the file's own material is not used: no need for it to be there)
     mesh = _load_trimesh(path, check_materials=tex_override is None)
-    notes: list[str] = []
-
-    raw_v = np.asarray(mesh.vertices, dtype=np.float64)
-    raw_f = np.asarray(mesh.faces, dtype=np.int64)
-    if raw_f.min() < 0 or raw_f.max() >= len(raw_v):
-        raise InputError(path, "faces refer to vertices that do not exist")
-    bad = ~np.isfinite(raw_v).all(axis=1)
-    if np.any(bad[np.unique(raw_f)]):
-        raise InputError(path, f"{int(np.count_nonzero(bad))} vertices have NaN or infinite coordinates")
-
-    # --- colour sources, per raw vertex (trimesh splits vertices along UV seams)
-    visual = getattr(mesh, "visual", None)
-    raw_uv = getattr(visual, "uv", None) if visual is not None and visual.kind == "texture" else None
-    if raw_uv is not None:
-        raw_uv = np.asarray(raw_uv, dtype=np.float64)
-        if raw_uv.shape != (len(raw_v), 2) or not np.all(np.isfinite(raw_uv)):
-            notes.append("UVs ignored: not one finite (u,v) per vertex")
-            raw_uv = None
-    file_tex = _material_image(visual) if raw_uv is not None else None
-    raw_vc = None
-    if visual is not None and visual.kind == "vertex":
-        vc = np.asarray(visual.vertex_colors)
-        if vc.shape[0] == len(raw_v) and vc.shape[1] >= 3:
-            raw_vc = vc[:, :3].astype(np.uint8)
-
-    # --- units
-    if not (np.isfinite(scale) and scale > 0):
-        raise InputError(path, f"--scale must be a positive number (got {scale})")
-    scale = UNIT_SCALE_MM[units] * float(scale)
-    raw_v = raw_v * scale
-    used_v = raw_v[np.unique(raw_f)]
-    largest = float(np.ptp(used_v, axis=0).max())
-    if largest <= 0.0:
-        raise InputError(path, "all vertices coincide: the mesh has no size")
-    if largest < 1.0:
-        hint = " the file looks like it is in metres; try --units m" if units != "m" else ""
-        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}")
-
-    # --- weld, drop degenerate faces
-    vertices, faces, first = _merge_by_position(raw_v, raw_f)
-    corner_uv = raw_uv[raw_f] if raw_uv is not None else None
-    areas = _face_areas(vertices, faces)
-    degenerate = (
-        (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
-        | (areas <= 1e-12 * largest * largest)
-    )
-    n_degenerate = int(np.count_nonzero(degenerate))
-    if n_degenerate == len(faces):
-        raise InputError(path, f"all {n_degenerate} faces are degenerate (zero area)")
-    if n_degenerate:
-        notes.append(f"removed {n_degenerate} degenerate (zero-area) faces")
-        faces = faces[~degenerate]
-        if corner_uv is not None:
-            corner_uv = corner_uv[~degenerate]
-    # drop vertices no face uses
-    used = np.unique(faces)
-    remap = np.full(len(vertices), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    vertices, faces, first = vertices[used], remap[faces], first[used]
-    vertex_colors = raw_vc[first] if raw_vc is not None else None
-
-    # --- place: rotate about bbox centre, centre footprint, rest on the bed
-    if np.any(rotate_deg != 0):
-        c = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
-        vertices = (vertices - c) @ _rotation_xyz(rotate_deg).T + c
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    shift = np.array([-(lo[0] + hi[0]) / 2 + offset_mm[0], -(lo[1] + hi[1]) / 2 + offset_mm[1], -lo[2]])
-    vertices = vertices + shift
-
-    # --- fits the work area (checked before topology: cheaper, and clearer first)
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    ext = hi - lo
-    usable = work_area_mm - WORK_AREA_MARGIN_MM
-    if max(ext[0], ext[1]) > usable:
-        raise InputError(
-            path,
-            f"mold footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the work area "
-            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm)",
-        )
-    half = usable / 2
-    if lo[0] < -half or lo[1] < -half or hi[0] > half or hi[1] > half:
-        raise InputError(
-            path,
-            f"mold footprint x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} mm leaves the work square "
-            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm)",
-        )
-
-    # --- topology: manifold edges, holes only on the base
-    _, uedges, edge_id, counts = _undirected_edges(faces)
-    n_nonmanifold = int(np.count_nonzero(counts > 2))
-    if n_nonmanifold:
-        where = vertices[uedges[counts > 2][0]].mean(axis=0)
-        raise InputError(
-            path,
-            f"{n_nonmanifold} non-manifold edges (shared by more than 2 faces), first near "
-            f"({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm",
-        )
-    capped = np.zeros(len(faces), dtype=bool)
-    n_base = 0
-    boundary = uedges[counts == 1]
-    if len(boundary):
-        nv = len(vertices)
-        deg = np.bincount(boundary.ravel(), minlength=nv)
-        if np.any(deg > 2):
-            where = vertices[np.flatnonzero(deg > 2)[0]]
-            raise InputError(
-                path,
-                f"holes touch each other at a vertex near ({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm; "
-                "the surface must be a manifold",
-            )
-        g = sp.coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(nv, nv))
-        _, vlabel = connected_components(g, directed=False)
-        loop_of_edge = vlabel[boundary[:, 0]]
-        loop_ids = np.unique(loop_of_edge)
-        zmin = vertices[:, 2].min()
-        base_loops, other_loops = [], []
-        for lid in loop_ids:  # per hole, not per face: a handful at most
-            e = boundary[loop_of_edge == lid]
-            pts = vertices[np.unique(e)]
-            (base_loops if np.all(pts[:, 2] - zmin <= BASE_TOLERANCE_MM) else other_loops).append((e, pts))
-        if other_loops:
-            where = "; ".join(_bbox_text(p) for _, p in other_loops[:3])
-            more = f" (and {len(other_loops) - 3} more)" if len(other_loops) > 3 else ""
-            raise InputError(
-                path,
-                f"mesh is not closed: {len(other_loops)} hole(s) not on the base: {where}{more}; "
-                f"only an open base (within {BASE_TOLERANCE_MM:g} mm of the bed) can be capped",
-            )
-        cap = _cap_base_loops(path, vertices, [e for e, _ in base_loops])
-        n_base = len(base_loops)
-        notes.append(f"capped {n_base} open base loop(s) with {len(cap)} triangles")
-        faces = np.concatenate([faces, cap])
-        capped = np.r_[capped, np.ones(len(cap), dtype=bool)]
-        if corner_uv is not None:
-            corner_uv = np.concatenate([corner_uv, np.zeros((len(cap), 3, 2))])
-        _, uedges, _, counts = _undirected_edges(faces)
-        if np.any(counts != 2):
-            raise InputError(path, "could not cap the open base into a closed surface (base outline overlaps the mold)")
-
-    # --- orientation: consistent, then outward per component
-    faces_o, ok, labels, n_comp = _orient_consistently(faces)
-    if not ok:
-        raise InputError(path, "surface is not orientable (inside and outside cannot be told apart)")
-    flipped = np.any(faces_o != faces, axis=1)
-    faces = faces_o
-    vol = _signed_volumes(vertices, faces, labels, n_comp)
-    neg = vol[labels] < 0
-    faces[neg] = faces[neg][:, ::-1]
-    flipped ^= neg
-    if corner_uv is not None:
-        corner_uv[flipped] = corner_uv[flipped][:, ::-1]
-    if np.any(np.abs(vol) <= 1e-9 * largest**3):
-        raise InputError(path, "mold encloses no volume (flat or zero-thickness surface)")
-
+    remarks = _Remarks()
+    raw_v, raw_f = _raw_arrays(path, mesh)
+    raw_uv, file_tex, raw_vc = _raw_colours(mesh, len(raw_v), remarks)
+    raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale)
+    vertices, faces, corner_uv, vertex_colors, n_degenerate = _weld(path, raw_v, raw_f, raw_uv, raw_vc, largest,
+                                                                    remarks)
+    vertices = _place(vertices, rotate_deg, offset_mm)
+    # (the work area is checked before topology: cheaper, and clearer first)
+    _check_work_area(path, vertices, work_area_mm, offset_mm)
+    uedges, counts = _check_manifold_edges(path, vertices, faces)
+    faces, capped, corner_uv, n_base, uedges = _close_base(path, vertices, faces, corner_uv, uedges, counts, remarks)
+    faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)
     chi = len(vertices) - len(uedges) + len(faces)
     genus = int(round((2 * n_comp - chi) / 2))
-
-    # --- colour source: UVs+texture, else vertex colours, else a top projection
-    # of a given texture; none of them is fine (blank pattern), not an error
-    tex = tex_override if tex_override is not None else file_tex
-    proj = None
-    if projection == "top" or (corner_uv is None and tex_override is not None):
-        if tex is None:
-            source_kind = "none"
-            notes.append("projection 'top' needs a texture (--texture): the pattern will be blank")
-        else:
-            proj, source_kind = "top", "top-projection"
-            notes.append(
-                "texture projected from the top over the mold's xy bounding box"
-                + (" (mesh UVs ignored)" if corner_uv is not None else " (mesh has no UVs)")
-            )
-    elif corner_uv is not None and tex is not None:
-        source_kind = "uv-texture"
-    elif vertex_colors is not None:
-        source_kind, tex = "vertex-colors", None
-    else:
-        source_kind = "none"
-        if corner_uv is not None:
-            notes.append("mesh has UVs but no texture: the pattern will be blank")
-
+    tex, proj, source_kind, vertex_colors = _colour_source(projection, corner_uv, tex_override, file_tex,
+                                                           vertex_colors, remarks)
     return MoldMesh(
         vertices=np.ascontiguousarray(vertices, dtype=np.float64),
         faces=np.ascontiguousarray(faces, dtype=np.int32),
@@ -743,7 +827,8 @@ def load_mold(
         units=units,
         degenerate_faces_removed=n_degenerate,
         colour_source=source_kind,
-        notes=notes,
+        notes=remarks.notes,
+        warnings=remarks.warnings,
     )
 
 

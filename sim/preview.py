@@ -31,7 +31,8 @@ def _vtk():
     return cc, dm, rc, io, ns
 
 
-def _polydata(vertices: np.ndarray, faces: np.ndarray):
+def polydata(vertices: np.ndarray, faces: np.ndarray):
+    """vtkPolyData of a triangle mesh: vertices (n,3) mm, faces (m,3) indices."""
     cc, dm, rc, io, ns = _vtk()
     pts = cc.vtkPoints()
     pts.SetData(ns.numpy_to_vtk(np.ascontiguousarray(vertices, dtype=np.float64), deep=True))
@@ -126,7 +127,8 @@ def _render(path_png, actors, bounds: np.ndarray, size, tilt_deg=CAMERA_TILT_DEG
         log.close()
 
 
-def _texture(image_rgb: np.ndarray):
+def texture_of(image_rgb: np.ndarray):
+    """vtkTexture of an (H,W,3) uint8 RGB image in image order (row 0 = top, v = 1)."""
     cc, dm, rc, io, ns = _vtk()
     img = np.ascontiguousarray(np.asarray(image_rgb, dtype=np.uint8)[::-1])  # VTK row 0 is the bottom (t = 0)
     h, w = img.shape[:2]
@@ -171,7 +173,7 @@ def render_preview(
     n = vertex_normals(sv, sf)
     if n[:, 2].sum() < 0:  # lift towards the viewer (upwards), whatever the sheet's winding
         n = -n
-    sheet = _polydata(sv + SHEET_LIFT_MM * n, sf)
+    sheet = polydata(sv + SHEET_LIFT_MM * n, sf)
     tc = ns.numpy_to_vtk(np.ascontiguousarray(uv), deep=True)
     tc.SetName("uv")
     sheet.GetPointData().SetTCoords(tc)
@@ -180,14 +182,14 @@ def render_preview(
     sm.SetResolveCoincidentTopologyToPolygonOffset()
     sa = rc.vtkActor()
     sa.SetMapper(sm)
-    sa.SetTexture(_texture(sheet_texture))
+    sa.SetTexture(texture_of(sheet_texture))
     sa.GetProperty().SetAmbient(0.35)
     sa.GetProperty().SetDiffuse(0.75)
     actors = [sa]
     pts = [sv]
     if mold is not None:
         mm = rc.vtkPolyDataMapper()
-        mm.SetInputData(_polydata(mold.vertices, mold.faces))
+        mm.SetInputData(polydata(mold.vertices, mold.faces))
         ma = rc.vtkActor()
         ma.SetMapper(mm)
         ma.GetProperty().SetColor(0.82, 0.82, 0.82)
@@ -207,7 +209,7 @@ def render_mesh_preview(
     """Render one mesh, coloured per vertex ((n,3) uint8 or float in [0,1]) or light grey."""
     cc, dm, rc, io, ns = _vtk()
     v = np.asarray(vertices, dtype=np.float64)
-    poly = _polydata(v, faces)
+    poly = polydata(v, faces)
     mapper = rc.vtkPolyDataMapper()
     mapper.SetInputData(poly)
     actor = rc.vtkActor()

@@ -18,20 +18,20 @@ import numpy as np
 from fabsim import __version__
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
     """Turn numpy scalars/arrays, dataclasses and paths into JSON-ready values.
 
     Non-finite floats become None: JSON has no NaN, and a NaN in a report must
     never pass for a number.
     """
     if is_dataclass(value) and not isinstance(value, type):
-        return _plain(asdict(value))
+        return plain(asdict(value))
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return plain(value.tolist())
     if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, (np.integer,)):
@@ -52,7 +52,7 @@ class Report:
         self.data: dict[str, Any] = {
             "pipeline": pipeline,
             "version": __version__,
-            "inputs": _plain(inputs),
+            "inputs": plain(inputs),
             "timings_s": {},
             "mesh": {},
             "operators": {"used": {}, "left_out": {}},
@@ -85,15 +85,15 @@ class Report:
             self.data["warnings"].append(message)
 
     def set(self, key: str, value: Any) -> None:
-        self.data[key] = _plain(value)
+        self.data[key] = plain(value)
 
     def update(self, key: str, values: dict[str, Any]) -> None:
-        self.data.setdefault(key, {}).update(_plain(values))
+        self.data.setdefault(key, {}).update(plain(values))
 
     def finish(self, ok: bool = True) -> dict[str, Any]:
         self.data["timings_s"]["total"] = time.perf_counter() - self._t0
         self.data["ok"] = bool(ok)
-        self.data = _plain(self.data)
+        self.data = plain(self.data)
         return self.data
 
     def to_json(self) -> str:

@@ -221,10 +221,10 @@ def test_cow_auto_directions_beat_the_hand_choice(tmp_path):
     # what the multi-immersion pipeline gets: JSON-ready, the mask as face indices, directions in dip order
     import json
 
-    from fabsim.sim.report import _plain
+    from fabsim.sim.report import plain
 
     info = ad.directions_info(ch)
-    json.dumps(_plain(info), allow_nan=False)
+    json.dumps(plain(info), allow_nan=False)
     assert info["auto_directions"]["unreachable"]["face_indices"] == np.flatnonzero(ch.unreachable).tolist()
     assert np.allclose(info["directions_in_dip_order"], ch.directions)
 

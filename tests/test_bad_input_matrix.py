@@ -721,7 +721,7 @@ def test_drop_on_model_without_model(workdir, capfd):
 def test_latin1_obj_is_no_error(workdir):
     """Not bad input: an OBJ with a Latin-1 comment (exporters write them) loads
     like its UTF-8 twin, in the mold loader and in hydrographics' raw reader."""
-    from fabsim.sim.hydrographics import pipeline as hydrographics
+    from fabsim.sim.hydrographics import placement
     from fabsim.sim import model_io
 
     utf8 = cube_obj(workdir / "utf8.obj")
@@ -729,7 +729,7 @@ def test_latin1_obj_is_no_error(workdir):
     latin1.write_bytes(b"# mod\xe8le en caf\xe9\n" + utf8.read_bytes())
     a, b = model_io.load_mold(utf8), model_io.load_mold(latin1)
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
-    raw = hydrographics._raw_scaled_vertices(str(latin1), "mm", 1.0)
+    raw = placement.raw_scaled_vertices(str(latin1), "mm", 1.0)
     assert raw.shape == (8, 3)
 
 

@@ -6,7 +6,7 @@ import json
 import math
 
 from fabsim.sim.bench import hydrographics as bh
-from fabsim.sim.report import _plain
+from fabsim.sim.report import plain
 
 KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "error", "error_kind", "reference",
         "details"}
@@ -20,7 +20,7 @@ def test_tiny_bench(tmp_path):
     seen = []
     pts = bh.run(True, tmp_path, 1, lambda f, m: seen.append(f), config=cfg)
     assert seen and max(seen) == 1.0
-    json.dumps(_plain(pts), allow_nan=False)
+    json.dumps(plain(pts), allow_nan=False)
     for p in pts:
         assert KEYS <= set(p) and p["pipeline"] == "hydrographics"
         assert p["runtime_s"] >= 0 and "timings_s" in p["details"]

@@ -9,7 +9,7 @@ import numpy as np
 import trimesh
 
 from fabsim.sim.bench import multi_immersion as bm
-from fabsim.sim.report import _plain
+from fabsim.sim.report import plain
 
 KEYS = {"pipeline", "case", "case_title", "label", "parameters", "runtime_s", "error", "error_kind", "reference",
         "details"}
@@ -30,7 +30,7 @@ def test_tiny_bench(tmp_path):
     seen = []
     pts = bm.run(True, tmp_path, 1, lambda f, m: seen.append(f), config=cfg)
     assert seen and max(seen) == 1.0
-    json.dumps(_plain(pts), allow_nan=False)
+    json.dumps(plain(pts), allow_nan=False)
     for p in pts:
         assert KEYS <= set(p) and p["pipeline"] == "multi_immersion"
         assert p["runtime_s"] >= 0 and "timings_s" in p["details"]

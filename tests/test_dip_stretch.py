@@ -11,7 +11,8 @@ import trimesh
 
 from fabsim.sim.hydrographics.dip_stretch import dip_pose, dip_stretch, load_reference, model_vertices, parse_direction
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, _pose_model, read_pose_file
+from fabsim.sim.hydrographics.pipeline import HydrographInputs
+from fabsim.sim.hydrographics.placement import pose_model, read_pose_file
 
 from molds import hemisphere_shell_open_base
 
@@ -74,8 +75,8 @@ def test_pose_matrix_and_pose_tuple_place_the_model_alike(tmp_path):
     f.write_text(json.dumps(pose))
     inp_t = HydrographInputs(model_path=str(path), pose=tuple(pose["pose"]))
     inp_m = HydrographInputs(model_path=str(path), pose_file=str(f))
-    mt, _ = _pose_model(inp_t, inp_t.frame())
-    mm, _ = _pose_model(inp_m, inp_m.frame())
+    mt, _ = pose_model(inp_t, inp_t.frame())
+    mm, _ = pose_model(inp_m, inp_m.frame())
     assert np.allclose(mt.vertices, mm.vertices, atol=1e-9)
     expect = raw @ np.asarray(pose["matrix"])[:3, :3].T + np.asarray(pose["t_mm"])
     assert np.allclose(expect.min(0), mt.vertices.min(0), atol=1e-9)

@@ -10,14 +10,15 @@ from PIL import Image
 
 from fabsim.resources import model_path
 from fabsim.sim.hydrographics.pixel_map import LANDED, PixelGrid
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, _ink_thickness_field, hydrograph
+from fabsim.sim.hydrographics.film_colours import ink_thickness_field
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
 
 
 def test_delta_h_from_cmyk():
     g = PixelGrid(rows=1, cols=4, px=1.0, origin=(0.0, 0.0))
     # white, black (K=1), cyan (C=1), 50 % grey (K=0.5): t = 0, 1, 1, 0.5
     img = np.array([[[255, 255, 255], [0, 0, 0], [0, 255, 255], [128, 128, 128]]], dtype=np.uint8)
-    h0_at, stats = _ink_thickness_field(img, g, 0.5)
+    h0_at, stats = ink_thickness_field(img, g, 0.5)
     h = h0_at(np.array([[0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5], [-3.0, 0.5]]))
     assert np.allclose(h, [0.5, 0.55, 0.55, 0.5 + 0.05 * (1 - 128 / 255), 0.5])
     assert stats["delta_h_max_mm"] == pytest.approx(0.05) and not stats["blank"]

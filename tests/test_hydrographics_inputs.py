@@ -12,7 +12,8 @@ import trimesh
 from fabsim.sim import model_io
 from fabsim.app.cli.main import main as cli_main
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, _pose_model, hydrograph, run_hydrograph
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph, run_hydrograph
+from fabsim.sim.hydrographics.placement import pose_model
 
 FAST = dict(dpi=10, depth_step_mm=2.0, preview=False)
 
@@ -32,10 +33,10 @@ def _write_mesh(path, V, F):
 def test_pose_file_matrix_matches_pose_options(tmp_path, box_path):
     pose = (30.0, -10.0, 45.0, 12.0, -20.0, 3.0)
     inp = HydrographInputs(model_path=str(box_path), pose=pose)
-    a, _ = _pose_model(inp, inp.frame())
+    a, _ = pose_model(inp, inp.frame())
     # the same placement as a measured rigid transform model -> film
     raw = np.asarray(trimesh.load(box_path, process=False).vertices)
-    R = model_io._rotation_xyz(pose[:3])
+    R = model_io.rotation_xyz(pose[:3])
     q = raw @ R.T
     lo, hi = q.min(axis=0), q.max(axis=0)
     t = np.array([pose[3] - 0.5 * (lo[0] + hi[0]), pose[4] - 0.5 * (lo[1] + hi[1]), pose[5] - lo[2]])
@@ -44,12 +45,12 @@ def test_pose_file_matrix_matches_pose_options(tmp_path, box_path):
     pf = tmp_path / "pose.json"
     pf.write_text(json.dumps({"matrix": M.tolist()}))
     inp2 = HydrographInputs(model_path=str(box_path), pose_file=str(pf))
-    b, info = _pose_model(inp2, inp2.frame())
+    b, info = pose_model(inp2, inp2.frame())
     assert np.allclose(a.vertices, b.vertices, atol=1e-9)
     assert info["source"] == str(pf)
     # the --pose form inside a file
     pf.write_text(json.dumps({"rotation_deg": list(pose[:3]), "translation_mm": list(pose[3:])}))
-    c, _ = _pose_model(inp2, inp2.frame())
+    c, _ = pose_model(inp2, inp2.frame())
     assert np.allclose(a.vertices, c.vertices, atol=1e-9)
 
 

@@ -13,7 +13,8 @@ import trimesh
 from fabsim.app.cli.main import main as cli_main
 from fabsim.sim.hydrographics.dip_stretch import DipStretch, dip_stretch, load_reference
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph, read_pose_file
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
+from fabsim.sim.hydrographics.placement import read_pose_file
 from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs, multi_immersion, parse_directions, run_multi_immersion, segment, write_multi_immersion_outputs
 from fabsim.sim.pattern_image import rgb_to_cmyk
 from fabsim.sim.hydrographics.seam_weights import GeodesicDistance, boundary_segments, seam_weights

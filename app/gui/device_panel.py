@@ -18,7 +18,7 @@ from PySide6.QtWidgets import (QCheckBox, QFileDialog, QFormLayout, QGroupBox, Q
                                QLineEdit, QPushButton, QVBoxLayout, QWidget)
 
 from fabsim.app.workbench.device_control import DeviceController
-from fabsim.app.gui.panels import _spin, path_row
+from fabsim.app.gui.panels import path_row, spin as _spin
 from fabsim.sim.errors import FabsimError
 
 ESTOP_STYLE = ("QPushButton, QToolButton {background: #c8141e; color: white; font-weight: bold; "

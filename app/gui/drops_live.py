@@ -25,7 +25,7 @@ from PySide6.QtWidgets import QComboBox, QHBoxLayout, QLabel, QPushButton, QVBox
 
 from fabsim.app.gui.viewport import vtk_can_render
 from fabsim.sim.droplets.simulation import DropletInputs
-from fabsim.sim.droplets.view import _vtk, DropsView
+from fabsim.sim.droplets.view import vtk_modules, DropsView
 
 LIVE_SCENES = ("rain-on-glass", "sessile", "two-drops", "lotus-leaf", "hydrophilic-impact", "faucet",
                "shrinking-sphere")
@@ -61,7 +61,7 @@ class DropsLive(QWidget):
         for w in (self.scene, self.play_button, self.reset_button):
             bar.addWidget(w)
         lay.addLayout(bar)
-        rc = _vtk()
+        rc = vtk_modules()
         self.vtk_widget = None
         if vtk_can_render():
             from vtkmodules.qt.QVTKRenderWindowInteractor import QVTKRenderWindowInteractor

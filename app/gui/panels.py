@@ -21,7 +21,7 @@ MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp);;All files (*)"
 
 
-def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
+def spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
     s = QDoubleSpinBox()
     s.setRange(lo, hi)
     s.setDecimals(decimals)
@@ -92,14 +92,14 @@ class ImportPanel(QWidget):
         self.units = QComboBox()
         self.units.addItems(["mm", "cm", "m", "in"])
         form.addRow("Units", self.units)
-        self.scale = _spin(1e-4, 1e5, 1.0, 0.1, 4)
+        self.scale = spin(1e-4, 1e5, 1.0, 0.1, 4)
         form.addRow("Scale", self.scale)
-        self.rot = [_spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
+        self.rot = [spin(-360, 360, 0, 5, 1, "°") for _ in range(3)]
         row = QHBoxLayout()
         for s in self.rot:
             row.addWidget(s)
         form.addRow("Rotate X,Y,Z", row)
-        self.off = [_spin(-200, 200, 0, 1, 1, " mm") for _ in range(2)]
+        self.off = [spin(-200, 200, 0, 1, 1, " mm") for _ in range(2)]
         row = QHBoxLayout()
         for s in self.off:
             row.addWidget(s)
@@ -183,7 +183,7 @@ class ThermoformPanel(QWidget):
                 s.setRange(int(lo), int(hi))
                 s.setSingleStep(int(step))
             else:
-                s = _spin(lo, hi, 0.0, step, dec)
+                s = spin(lo, hi, 0.0, step, dec)
             s.setKeyboardTracking(False)
             s.valueChanged.connect(lambda v, n=name, i=is_int: self._changed(n, int(v) if i else float(v)))
             form.addRow(label, s)
@@ -446,7 +446,7 @@ class DirectionsPanel(QWidget):
         self.list.currentRowChanged.connect(self._row)
         lay.addWidget(self.list, 1)
         row = QHBoxLayout()
-        self.comp = [_spin(-1, 1, v, 0.1, 3) for v in (0.0, 0.0, -1.0)]
+        self.comp = [spin(-1, 1, v, 0.1, 3) for v in (0.0, 0.0, -1.0)]
         for s in self.comp:
             row.addWidget(s)
         lay.addLayout(row)
@@ -572,8 +572,8 @@ class HydroPanel(QWidget):
         self.model.addItems(["stokes", "viscous", "auto"])
         form.addRow("Film model", self.model)
         # the model's pose in the film frame (HydrographInputs.pose: RX,RY,RZ deg, TX,TY,TZ mm)
-        self.rot = [_spin(-360, 360, 0, 5, 0) for _ in range(3)]
-        self.tr = [_spin(-500, 500, 0, 1, 1) for _ in range(3)]
+        self.rot = [spin(-360, 360, 0, 5, 0) for _ in range(3)]
+        self.tr = [spin(-500, 500, 0, 1, 1) for _ in range(3)]
         for label, spins in (("Pose R (°)", self.rot), ("Pose T (mm)", self.tr)):
             row = QHBoxLayout()
             for sp in spins:

@@ -15,7 +15,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
-from fabsim.sim.preview import _polydata, _texture, vertex_normals
+from fabsim.sim.preview import polydata, texture_of, vertex_normals
 
 FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached",
           "air_pocket": "air pocket (first pass)", "trapped_air": "trapped air at the end",
@@ -249,7 +249,7 @@ class Viewport(QWidget, _Base):
             if mold.corner_uv is not None and mold.texture is not None:
                 # one vertex per face corner, so UV seams stay sharp
                 vv = v[f].reshape(-1, 3)
-                poly = _polydata(vv, np.arange(len(vv)).reshape(-1, 3))
+                poly = polydata(vv, np.arange(len(vv)).reshape(-1, 3))
                 uv = np.asarray(mold.corner_uv, float).reshape(-1, 2) % 1.0
                 tc = ns.numpy_to_vtk(np.ascontiguousarray(uv), deep=True)
                 poly.GetPointData().SetTCoords(tc)
@@ -257,9 +257,9 @@ class Viewport(QWidget, _Base):
                 poly.GetPointData().SetNormals(nn)
                 img = mold.texture
                 step = max(1, int(np.ceil(max(img.shape[:2]) / 2048)))
-                tex = _texture(np.ascontiguousarray(img[::step, ::step]))
+                tex = texture_of(np.ascontiguousarray(img[::step, ::step]))
             else:
-                poly = _polydata(v, f)
+                poly = polydata(v, f)
                 if mold.vertex_colors is not None:
                     c = ns.numpy_to_vtk(np.ascontiguousarray(mold.vertex_colors[:, :3], dtype=np.uint8), deep=True)
                     c.SetName("rgb")
@@ -281,7 +281,7 @@ class Viewport(QWidget, _Base):
             self.picker.AddPickList(a)
             if np.any(mold.capped_faces):
                 # the mesh check's finding made visible: the open base loops it capped (orange edges)
-                cap = _polydata(v, f[np.asarray(mold.capped_faces, bool)])
+                cap = polydata(v, f[np.asarray(mold.capped_faces, bool)])
                 cm = self.rc.vtkPolyDataMapper()
                 cm.SetInputData(cap)
                 ca = self.rc.vtkActor()
@@ -317,7 +317,7 @@ class Viewport(QWidget, _Base):
         n = vertex_normals(x, f)
         if n[:, 2].sum() < 0:
             n = -n
-        poly = _polydata(x + 0.3 * n, f)
+        poly = polydata(x + 0.3 * n, f)
         name = self.shown_field()
         vals = np.asarray(flds.get(name, np.zeros(len(x))), float)
         arr = ns.numpy_to_vtk(np.ascontiguousarray(vals), deep=True)
@@ -437,7 +437,7 @@ class Viewport(QWidget, _Base):
         self.scan_actors.append(bar)
         if model is not None:
             mm = self.rc.vtkPolyDataMapper()
-            mm.SetInputData(_polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)))
+            mm.SetInputData(polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)))
             ma = self.rc.vtkActor()
             ma.SetMapper(mm)
             ma.GetProperty().SetColor(0.85, 0.85, 0.8)

@@ -36,7 +36,7 @@ import numpy as np
 from fabsim import _core
 from fabsim.resources import model_path
 from fabsim.sim.bench.tables import fmt_secs, generic_markdown, run_parts
-from fabsim.sim.hydrographics.auto_directions import _face_areas_of, area_quantile, auto_report, choose_directions, select, subset_stats
+from fabsim.sim.hydrographics.auto_directions import area_quantile, auto_report, choose_directions, printable_face_areas, select, subset_stats
 from fabsim.sim.hydrographics.dip_stretch import dip_stretch
 
 PIPELINE = "multi_immersion"
@@ -110,7 +110,7 @@ def _dip_details(ds, threads) -> dict:
 
 
 def _sweep(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
-    area, _ = _face_areas_of(model, "mm", cfg.scale)
+    area, _ = printable_face_areas(model, "mm", cfg.scale)
     runs = []
     levels = list(cfg.sweep_levels)
     n = len(levels) + int(cfg.sweep_reference_default)

@@ -28,7 +28,7 @@ from typing import Any, Callable
 
 from fabsim import __version__, _core
 from fabsim.sim.outputs import atomic_output_dir
-from fabsim.sim.report import _plain as plain
+from fabsim.sim.report import plain
 from fabsim.sim.bench import droplets, hydrographics, multi_immersion, thermoforming
 from fabsim.sim.bench.tables import Progress, generic_markdown, plot_case
 

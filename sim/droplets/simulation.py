@@ -41,7 +41,7 @@ from fabsim import _core
 
 from fabsim.sim.errors import Cancelled, InputError, SolverError
 from fabsim.sim.outputs import atomic_output_dir
-from fabsim.sim.report import Report, _plain
+from fabsim.sim.report import Report, plain
 from fabsim.sim.droplets.merge import merge_touching, rebuild_mesh
 from fabsim.sim.droplets.scenes import BUILDERS
 from fabsim.sim.ply_io import write_ply
@@ -648,6 +648,6 @@ def run_droplets(inputs: DropletInputs, out_dir: str | Path, progress: Progress 
             for k, (V, F) in enumerate(result.frames):
                 write_ply(tmp / "frames" / f"{k:05d}.ply", V, F)
         result.report.data["history"] = {k: v for k, v in result.history.items()}
-        result.report.data = _plain(result.report.data)
+        result.report.data = plain(result.report.data)
         (tmp / "report.json").write_text(result.report.to_json())
     return result.report.data

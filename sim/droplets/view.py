@@ -30,7 +30,7 @@ from fabsim.sim.errors import InputError, SolverError
 from fabsim import _core
 from fabsim.sim.droplets.wiper import rain_wiper
 from fabsim.sim.outputs import atomic_output_dir
-from fabsim.sim.report import _plain, Report
+from fabsim.sim.report import plain, Report
 
 DROP_COLOUR = (0.25, 0.55, 0.95)
 SOLID_COLOUR = (0.75, 0.78, 0.8)
@@ -52,7 +52,7 @@ class Snapshot:
     stats: dict = field(default_factory=dict)
 
 
-def _vtk():
+def vtk_modules():
     import vtkmodules.vtkInteractionStyle  # noqa: F401
     import vtkmodules.vtkRenderingFreeType  # noqa: F401
     import vtkmodules.vtkRenderingOpenGL2  # noqa: F401
@@ -139,7 +139,7 @@ class DropsView:
 
     def __init__(self, inputs: DropletInputs, renderer, interactor=None, *, steps_per_frame: int = 1,
                  wiper: bool | None = None, build: bool = True):
-        self.rc = _vtk()
+        self.rc = vtk_modules()
         self.inputs = inputs
         self.ren = renderer
         self.iren = interactor
@@ -440,7 +440,7 @@ def run_view(inputs: DropletInputs, frames: int | None = None, out_dir=None, siz
 
     if inputs.threads:
         _core.set_num_threads(int(inputs.threads))
-    rc = _vtk()
+    rc = vtk_modules()
     report = Report("droplets-view", dict(inputs=__import__("dataclasses").asdict(inputs), frames_limit=frames))
     win = rc.vtkRenderWindow()
     win.SetMultiSamples(0)   # 8x multisampling made each software-GL frame ~0.1 s slower
@@ -495,6 +495,6 @@ def run_view(inputs: DropletInputs, frames: int | None = None, out_dir=None, siz
         from pathlib import Path
 
         with atomic_output_dir(Path(out_dir)) as tmp:
-            report.data = _plain(report.data)
+            report.data = plain(report.data)
             (tmp / "report.json").write_text(report.to_json())
     return report.data

@@ -47,9 +47,10 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
+import multiprocessing
 import os
 import time
-from concurrent.futures import TimeoutError
+from concurrent.futures import ProcessPoolExecutor, TimeoutError
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -58,8 +59,8 @@ import numpy as np
 from fabsim.sim.errors import Cancelled, InputError
 from fabsim.sim import model_io
 from fabsim.sim.hydrographics.dip_stretch import dip_stretch, FAST_SETTINGS, load_reference, parse_direction, SEARCH_SETTINGS, UP_TOLERANCE
-from fabsim.sim.hydrographics.multi_immersion import _atlas
-from fabsim.sim.hydrographics.pipeline import _check_normals
+from fabsim.sim.hydrographics.atlas import write_atlas
+from fabsim.sim.hydrographics.placement import check_normals
 
 Progress = Callable[[float, str], None]
 
@@ -409,10 +410,10 @@ class AutoChoice:
     report: dict = field(default_factory=dict)
 
 
-def _face_areas_of(model_path, units, scale):
+def printable_face_areas(model_path, units, scale) -> tuple:
     """Face areas (mm²) of the model as dip_stretch indexes it; 0 on capped faces (never printed)."""
     mold = load_reference(model_path, units, scale)
-    area = model_io._face_areas(mold.vertices, mold.faces)
+    area = model_io.face_areas(mold.vertices, mold.faces)
     return np.where(mold.capped_faces, 0.0, area), mold
 
 
@@ -487,6 +488,222 @@ def _resolve_workers(workers, threads) -> int:
     return int(workers)
 
 
+def _candidate_set(candidates, hand: dict) -> tuple[np.ndarray, list, list]:
+    """The candidates to evaluate: a spiral of `candidates` points (None: SPIRAL_COUNT)
+    with the hand choice, or the given (C,3) directions plus the hand choice's missing
+    ones. Returns ((C,3) unit directions, labels, sources 'axis' | 'spiral' | 'given')."""
+    if candidates is None or isinstance(candidates, (int, np.integer)):
+        if candidates is not None and int(candidates) < 0:
+            raise InputError(None, f"the candidate count must be >= 0 (got {candidates})")
+        cand, labels = candidate_directions(SPIRAL_COUNT if candidates is None else int(candidates))
+    else:
+        raw = np.asarray(candidates, dtype=np.float64)
+        if raw.ndim != 2 or raw.shape[1] != 3:
+            raise InputError(None, f"candidate directions must be a (k, 3) array (got shape {raw.shape})")
+        cand = np.array([parse_direction(c) for c in raw])   # zero, non-finite, upward: its one-line error
+        labels = [direction_label(d) for d in cand]
+        for i, d in enumerate(cand):
+            for name, v in hand.items():
+                if np.dot(d, v) > 1 - 1e-9:
+                    labels[i] = name
+        for name, v in hand.items():   # the hand choice is always evaluated, for the comparison
+            if name not in labels:
+                cand = np.vstack([cand, v])
+                labels.append(name)
+    sources = ["axis" if lab in hand else ("spiral" if lab.startswith("s") else "given") for lab in labels]
+    return cand, labels, sources
+
+
+class _CandidateRuns:
+    """The fast dips of the directions evaluated so far: per direction that could
+    be dipped a row of σ1 and coverage over the model's F faces; the others (the
+    footprint does not fit the film, the travel is too short, an open base) are
+    left out and listed in `skipped` with their reason, the others still count."""
+
+    def __init__(self, model_path, units, scale, n_faces: int, dip_overrides: dict, threads, per_worker, pool,
+                 progress: Progress, cancel, budget: int):
+        self.model_path, self.units, self.scale, self.F = model_path, units, scale, n_faces
+        self.dip_overrides, self.threads, self.per_worker, self.pool = dip_overrides, threads, per_worker, pool
+        self.progress, self.cancel, self.budget = progress, cancel, budget
+        self.rows_S: list[np.ndarray] = []
+        self.rows_cov: list[np.ndarray] = []
+        self.dips: list = []
+        self.runtimes: list[float] = []
+        self.skipped: list[dict] = []
+
+    def add(self, ds) -> None:
+        fs = np.asarray(ds.face_stretch, dtype=np.float64)
+        if fs.shape != (self.F,):
+            raise RuntimeError(f"dip_stretch returned {fs.shape} face values for a model with {self.F} faces")
+        self.rows_S.append(fs)
+        self.rows_cov.append(np.asarray(ds.face_covered, dtype=bool) & np.isfinite(fs))
+        self.dips.append(ds)
+        self.runtimes.append(float(ds.runtime_s))
+
+    def skip(self, d, lab: str, reason: str) -> None:
+        self.skipped.append({"label": lab, "direction": [float(v) for v in d], "reason": reason})
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(C,F) σ1 and coverage of the kept directions, in evaluation order."""
+        return np.vstack(self.rows_S), np.vstack(self.rows_cov)
+
+    def evaluate(self, dirs, labs) -> list[bool]:
+        """Dip each direction; returns which ones gave a result (the rest are in `skipped`)."""
+        if self.pool is not None and len(dirs) > 1:
+            return self._evaluate_in_pool(dirs, labs)
+        kept = []
+        for d, lab in zip(dirs, labs):
+            if self.cancel and self.cancel():
+                raise Cancelled("cancelled")
+            i = len(self.dips) + len(self.skipped)
+
+            def prog(f, m, i=i, lab=lab):
+                self.progress(0.95 * min(1.0, (i + min(max(f, 0.0), 1.0)) / self.budget),
+                              f"direction {i + 1} ({lab}): {m}")
+
+            try:
+                ds = dip_stretch(self.model_path, d, units=self.units, scale=self.scale, fast=True,
+                                 threads=self.threads, progress=prog, cancel=self.cancel, **self.dip_overrides)
+            except InputError as exc:
+                self.skip(d, lab, exc.one_line())
+                kept.append(False)
+                continue
+            self.add(ds)
+            kept.append(True)
+        return kept
+
+    def _evaluate_in_pool(self, dirs, labs) -> list[bool]:
+        kept = []
+        futures = [self.pool.submit(_dip_worker, self.model_path, d, self.units, self.scale, self.per_worker,
+                                    self.dip_overrides) for d in dirs]
+        try:
+            for fut, d, lab in zip(futures, dirs, labs):   # in order: rows follow the candidates
+                while True:
+                    try:
+                        ds = fut.result(timeout=0.2)
+                        break
+                    except TimeoutError:
+                        if self.cancel and self.cancel():
+                            raise Cancelled("cancelled") from None
+                if isinstance(ds, str):
+                    self.skip(d, lab, ds)
+                    kept.append(False)
+                    continue
+                self.add(ds)
+                kept.append(True)
+                self.progress(0.95 * min(1.0, (len(self.dips) + len(self.skipped)) / self.budget),
+                              f"direction {len(self.dips)} ({lab}) done in {ds.runtime_s:.1f} s")
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+        return kept
+
+
+def _worker_pool(workers: int):
+    """A spawned process pool for workers > 1, else None (this process)."""
+    if workers <= 1:
+        return None
+    # spawn, not fork: the parent's OpenMP thread pool does not survive a fork
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+@dataclass
+class _Search:
+    """The candidates after evaluation and the search over them."""
+
+    cand: np.ndarray        # (C,3) the evaluated directions that could be dipped
+    labels: list
+    sources: list
+    S: np.ndarray           # (C,F) σ1
+    cov: np.ndarray         # (C,F) bool
+    choice: dict            # select(...)'s result
+    t_search: float = 0.0   # s in select
+    t_refine: float = 0.0   # s in the refinement rounds' runs
+    rounds: list = field(default_factory=list)
+
+
+def _search_once(runs: _CandidateRuns, labels: list, hand: dict, area, n, coverage_target, coverage_slack,
+                 runner_ups) -> tuple[np.ndarray, np.ndarray, dict, float]:
+    """select() over everything evaluated: (S, cov, choice, seconds)."""
+    S, cov = runs.matrices()
+    t = time.perf_counter()
+    ch = select(S, cov, area, n, coverage_target=coverage_target, coverage_slack=coverage_slack,
+                hand_rows=[i for i, lab in enumerate(labels) if lab in hand], runner_ups=runner_ups)
+    return S, cov, ch, time.perf_counter() - t
+
+
+def _refine(runs: _CandidateRuns, sr: _Search, refine: int, search) -> None:
+    """`refine` rounds: the 4 tangent neighbours of each chosen direction (REFINE_DEG
+    away, halved every round) evaluated and the search repeated over everything."""
+    delta = REFINE_DEG
+    for r in range(refine):
+        t = time.perf_counter()
+        before = sr.choice["stats"]
+        new = refine_candidates(sr.cand[sr.choice["subset"]], sr.cand, delta)
+        labs = [f"r{r + 1}.{k}" for k in range(len(new))]
+        kept = runs.evaluate(new, labs)
+        new = new[np.asarray(kept, dtype=bool)] if len(new) else new
+        labs = [lab for lab, k in zip(labs, kept) if k]
+        sr.cand = np.vstack([sr.cand, new]) if len(new) else sr.cand
+        sr.labels += labs
+        sr.sources += [f"refinement round {r + 1}"] * len(new)
+        sr.S, sr.cov, sr.choice, dt = search(sr.labels)
+        sr.t_search += dt
+        sr.t_refine += time.perf_counter() - t - dt
+        after = sr.choice["stats"]
+        sr.rounds.append({"round": r + 1, "delta_deg": delta, "directions_added": len(new),
+                          "worst_stretch_before": before["worst_stretch"],
+                          "worst_stretch_after": after["worst_stretch"],
+                          "coverage_before": before["coverage"], "coverage_after": after["coverage"],
+                          "mean_stretch_before": before["mean_stretch"], "mean_stretch_after": after["mean_stretch"],
+                          "chosen_after": [sr.labels[i] for i in sr.choice["subset"]],
+                          "time_s": time.perf_counter() - t})
+        delta *= 0.5
+        if not len(new):
+            break
+
+
+def _choice_report(sr: _Search, runs: _CandidateRuns, area, n: int, t_eval: float, t_all: float, threads,
+                   workers: int, settings: str, dip_overrides: dict) -> dict:
+    """The `auto_directions` report section of a finished search."""
+    rep = auto_report(sr.cand, sr.labels, sr.S, sr.cov, area, sr.choice, runs.runtimes, runs.dips)
+    for c, src in zip(rep["candidates"], sr.sources):
+        c["source"] = src
+    rep["refinement"] = {"rounds": sr.rounds, "first_delta_deg": REFINE_DEG,
+                         "rule": "each round evaluates the 4 tangent neighbours of each chosen direction (delta "
+                                 "degrees away, halved every round) and repeats the exact search over everything "
+                                 "evaluated"}
+    rep["n"] = n
+    rep["timings_s"] = {"evaluate_candidates": t_eval, "refinement_runs": sr.t_refine, "search": sr.t_search,
+                        "total": time.perf_counter() - t_all}
+    rep["runs"] = len(runs.dips)
+    rep["skipped"] = runs.skipped
+    if runs.skipped:
+        rep["why"] += (f"; {len(runs.skipped)} candidate direction{'s' if len(runs.skipped) > 1 else ''} could not "
+                       f"be dipped and were left out (skipped: e.g. {runs.skipped[0]['reason']})")
+    rep["threads"] = threads
+    rep["workers"] = workers
+    rep["dip_settings"] = {"name": settings, **FAST_SETTINGS, **dip_overrides}
+    return rep
+
+
+def _in_dip_order(sr: _Search, runs: _CandidateRuns, area, rep: dict) -> AutoChoice:
+    """The AutoChoice with the chosen directions, their dips and the face regions in dip order."""
+    choice = sr.choice
+    order = choice["order"]
+    chosen = [choice["subset"][k] for k in order]
+    region_pos = choice["region"]          # position in the (unordered) subset
+    remap = np.full(len(order) + 1, -1)
+    for new_pos, old in enumerate(order):
+        remap[old] = new_pos
+    region = np.where(region_pos >= 0, remap[region_pos], -1)
+    return AutoChoice(directions=sr.cand[chosen], candidate_indices=chosen, candidates=sr.cand, labels=sr.labels,
+                      stretch=sr.S, covered=sr.cov, face_area=area, reachable=choice["reachable"],
+                      unreachable=choice["unreachable"], uncovered=choice["uncovered"], region=region,
+                      dips=[runs.dips[c] for c in chosen], report=rep)
+
+
 def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = None, units: str = "mm",
                       scale: float = 1.0, threads: int | None = None, progress: Progress | None = None,
                       cancel: Callable[[], bool] | None = None, refine: int = REFINE_ROUNDS,
@@ -517,189 +734,40 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
         raise InputError(None, f"settings must be 'search' or 'fast' (got '{settings}')")
     dip_overrides = {**(SEARCH_SETTINGS if settings == "search" else {}), **dip_overrides}
     hand = hand_directions()
-    if candidates is None or isinstance(candidates, (int, np.integer)):
-        if candidates is not None and int(candidates) < 0:
-            raise InputError(None, f"the candidate count must be >= 0 (got {candidates})")
-        cand, labels = candidate_directions(SPIRAL_COUNT if candidates is None else int(candidates))
-    else:
-        raw = np.asarray(candidates, dtype=np.float64)
-        if raw.ndim != 2 or raw.shape[1] != 3:
-            raise InputError(None, f"candidate directions must be a (k, 3) array (got shape {raw.shape})")
-        cand = np.array([parse_direction(c) for c in raw])   # zero, non-finite, upward: its one-line error
-        labels = [direction_label(d) for d in cand]
-        for i, d in enumerate(cand):
-            for name, v in hand.items():
-                if np.dot(d, v) > 1 - 1e-9:
-                    labels[i] = name
-        for name, v in hand.items():   # the hand choice is always evaluated, for the comparison
-            if name not in labels:
-                cand = np.vstack([cand, v])
-                labels.append(name)
-    sources = ["axis" if lab in hand else ("spiral" if lab.startswith("s") else "given") for lab in labels]
+    cand, labels, sources = _candidate_set(candidates, hand)
     n = check_n(n, len(cand))
     if not (isinstance(refine, (int, np.integer)) and refine >= 0):
         raise InputError(None, f"refine must be a whole number of rounds >= 0 (got {refine})")
-    area, _ = _face_areas_of(model_path, units, scale)
-    _check_normals(model_path)   # the model's own faults once, not once per candidate
-    F = len(area)
-    skipped: list[dict] = []
-    rows_S: list[np.ndarray] = []
-    rows_cov: list[np.ndarray] = []
-    dips, runtimes = [], []
-    # progress: the candidates, then each refinement round (at most 4 n runs each), then the search
-    budget = len(cand) + refine * 4 * n
-
-    def add(ds):
-        fs = np.asarray(ds.face_stretch, dtype=np.float64)
-        if fs.shape != (F,):
-            raise RuntimeError(f"dip_stretch returned {fs.shape} face values for a model with {F} faces")
-        rows_S.append(fs)
-        rows_cov.append(np.asarray(ds.face_covered, dtype=bool) & np.isfinite(fs))
-        dips.append(ds)
-        runtimes.append(float(ds.runtime_s))
-
-    def skip(d, lab, reason):
-        # a direction whose dip cannot be simulated (the footprint does not fit the film, the
-        # travel is too short, an open base): left out and said so, the others still count
-        skipped.append({"label": lab, "direction": [float(v) for v in d], "reason": reason})
-
-    def evaluate(dirs, labs) -> list[bool]:
-        """Dip each direction; returns which ones gave a result (the rest are in `skipped`)."""
-        kept = []
-        if pool is not None and len(dirs) > 1:
-            futures = [pool.submit(_dip_worker, model_path, d, units, scale, per_worker, dip_overrides) for d in dirs]
-            try:
-                for fut, d, lab in zip(futures, dirs, labs):   # in order: rows follow the candidates
-                    while True:
-                        try:
-                            ds = fut.result(timeout=0.2)
-                            break
-                        except TimeoutError:
-                            if cancel and cancel():
-                                raise Cancelled("cancelled") from None
-                    if isinstance(ds, str):
-                        skip(d, lab, ds)
-                        kept.append(False)
-                        continue
-                    add(ds)
-                    kept.append(True)
-                    progress(0.95 * min(1.0, (len(dips) + len(skipped)) / budget),
-                             f"direction {len(dips)} ({lab}) done in {ds.runtime_s:.1f} s")
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
-            return kept
-        for d, lab in zip(dirs, labs):
-            if cancel and cancel():
-                raise Cancelled("cancelled")
-            i = len(dips) + len(skipped)
-
-            def prog(f, m, i=i, lab=lab):
-                progress(0.95 * min(1.0, (i + min(max(f, 0.0), 1.0)) / budget), f"direction {i + 1} ({lab}): {m}")
-
-            try:
-                ds = dip_stretch(model_path, d, units=units, scale=scale, fast=True, threads=threads, progress=prog,
-                                 cancel=cancel, **dip_overrides)
-            except InputError as exc:
-                skip(d, lab, exc.one_line())
-                kept.append(False)
-                continue
-            add(ds)
-            kept.append(True)
-        return kept
-
-    def usable(kept, what):
-        if not any(kept) and not dips:
-            raise InputError(model_path, f"no {what} direction can be dipped: {skipped[0]['reason']}")
-
+    area, _ = printable_face_areas(model_path, units, scale)
+    check_normals(model_path)   # the model's own faults once, not once per candidate
     workers = _resolve_workers(workers, threads)
     per_worker = max(1, (threads or os.cpu_count() or 1) // workers) if workers > 1 else threads
-    pool = None
-    if workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+    pool = _worker_pool(workers)
+    # progress: the candidates, then each refinement round (at most 4 n runs each), then the search
+    runs = _CandidateRuns(model_path, units, scale, len(area), dip_overrides, threads, per_worker, pool, progress,
+                          cancel, budget=len(cand) + refine * 4 * n)
 
-        # spawn, not fork: the parent's OpenMP thread pool does not survive a fork
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    def search(labs):
+        return _search_once(runs, labs, hand, area, n, coverage_target, coverage_slack, runner_ups)
+
     with pool if pool is not None else contextlib.nullcontext():
         t_eval = time.perf_counter()
-        kept = evaluate(cand, labels)
-        usable(kept, "candidate")
+        kept = runs.evaluate(cand, labels)
+        if not any(kept) and not runs.dips:
+            raise InputError(model_path, f"no candidate direction can be dipped: {runs.skipped[0]['reason']}")
         keep = np.asarray(kept)
         cand, labels = cand[keep], [lab for lab, k in zip(labels, kept) if k]
         sources = [src for src, k in zip(sources, kept) if k]
         if n > len(cand):
             raise InputError(model_path, f"--auto-directions {n}: only {len(cand)} candidate directions can be "
-                             f"dipped (first left out: {skipped[0]['reason']})")
+                             f"dipped (first left out: {runs.skipped[0]['reason']})")
         t_eval = time.perf_counter() - t_eval
-        t_search = 0.0
-        rounds = []
-
-        def search():
-            S, cov = np.vstack(rows_S), np.vstack(rows_cov)
-            t = time.perf_counter()
-            ch = select(S, cov, area, n, coverage_target=coverage_target, coverage_slack=coverage_slack,
-                        hand_rows=[i for i, lab in enumerate(labels) if lab in hand], runner_ups=runner_ups)
-            return S, cov, ch, time.perf_counter() - t
-
-        S, cov, choice, dt = search()
-        t_search += dt
-        t_refine = 0.0
-        delta = REFINE_DEG
-        for r in range(refine):
-            t = time.perf_counter()
-            before = choice["stats"]
-            new = refine_candidates(cand[choice["subset"]], cand, delta)
-            labs = [f"r{r + 1}.{k}" for k in range(len(new))]
-            kept = evaluate(new, labs)
-            new = new[np.asarray(kept, dtype=bool)] if len(new) else new
-            labs = [lab for lab, k in zip(labs, kept) if k]
-            cand = np.vstack([cand, new]) if len(new) else cand
-            labels += labs
-            sources += [f"refinement round {r + 1}"] * len(new)
-            S, cov, choice, dt = search()
-            t_search += dt
-            t_refine += time.perf_counter() - t - dt
-            after = choice["stats"]
-            rounds.append({"round": r + 1, "delta_deg": delta, "directions_added": len(new),
-                           "worst_stretch_before": before["worst_stretch"], "worst_stretch_after": after["worst_stretch"],
-                           "coverage_before": before["coverage"], "coverage_after": after["coverage"],
-                           "mean_stretch_before": before["mean_stretch"], "mean_stretch_after": after["mean_stretch"],
-                           "chosen_after": [labels[i] for i in choice["subset"]], "time_s": time.perf_counter() - t})
-            delta *= 0.5
-            if not len(new):
-                break
-        order = choice["order"]
-        chosen = [choice["subset"][k] for k in order]
-        rep = auto_report(cand, labels, S, cov, area, choice, runtimes, dips)
-        for c, src in zip(rep["candidates"], sources):
-            c["source"] = src
-        rep["refinement"] = {"rounds": rounds, "first_delta_deg": REFINE_DEG,
-                             "rule": "each round evaluates the 4 tangent neighbours of each chosen direction (delta "
-                                     "degrees away, halved every round) and repeats the exact search over everything "
-                                     "evaluated"}
-        rep["n"] = n
-        rep["timings_s"] = {"evaluate_candidates": t_eval, "refinement_runs": t_refine, "search": t_search,
-                            "total": time.perf_counter() - t_all}
-        rep["runs"] = len(dips)
-        rep["skipped"] = skipped
-        if skipped:
-            rep["why"] += (f"; {len(skipped)} candidate direction{'s' if len(skipped) > 1 else ''} could not be "
-                           f"dipped and were left out (skipped: e.g. {skipped[0]['reason']})")
-        rep["threads"] = threads
-        rep["workers"] = workers
-        rep["dip_settings"] = {"name": settings, **FAST_SETTINGS, **dip_overrides}
-        region_pos = choice["region"]          # position in the (unordered) subset
-        remap = np.full(len(order) + 1, -1)
-        for new_pos, old in enumerate(order):
-            remap[old] = new_pos
-        region = np.where(region_pos >= 0, remap[region_pos], -1)
-        progress(1.0, f"chose {', '.join(labels[c] for c in chosen)}")
-        return AutoChoice(directions=cand[chosen], candidate_indices=chosen, candidates=cand, labels=labels,
-                          stretch=S, covered=cov, face_area=area, reachable=choice["reachable"],
-                          unreachable=choice["unreachable"], uncovered=choice["uncovered"], region=region,
-                          dips=[dips[c] for c in chosen], report=rep)
+        S, cov, choice, dt = search(labels)
+        sr = _Search(cand=cand, labels=labels, sources=sources, S=S, cov=cov, choice=choice, t_search=dt)
+        _refine(runs, sr, refine, search)
+        rep = _choice_report(sr, runs, area, n, t_eval, t_all, threads, workers, settings, dip_overrides)
+        progress(1.0, f"chose {', '.join(sr.labels[sr.choice['subset'][k]] for k in sr.choice['order'])}")
+        return _in_dip_order(sr, runs, area, rep)
 
 
 def select(S: np.ndarray, covered: np.ndarray, area: np.ndarray, n: int, *, hand_rows=(),
@@ -853,6 +921,6 @@ def write_unreachable_map(path, vertices: np.ndarray, faces: np.ndarray, info: d
     lines = [f"surface no candidate direction reaches: {100 * info['unreachable']['area_fraction']:.2f} % "
              f"of the area ({len(info['candidates'])} candidates)",
              f"reachable but not covered by the chosen dips: {100 * info['not_covered_by_chosen']['area_fraction']:.2f} %"]
-    _atlas(path, vertices, faces, unreachable_vertex_colours(faces, len(vertices), un, mc), lines,
+    write_atlas(path, vertices, faces, unreachable_vertex_colours(faces, len(vertices), un, mc), lines,
            [(UNREACHABLE_COLOUR, "unreachable"), (UNCOVERED_COLOUR, "missed by the chosen dips"),
             (REACHED_COLOUR, "covered")])

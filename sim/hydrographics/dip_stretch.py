@@ -68,7 +68,8 @@ import numpy as np
 
 from fabsim.sim import model_io
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import _euler_xyz, _raw_scaled_vertices, FILM_SIZES_MM, hydrograph, HydrographInputs
+from fabsim.sim.hydrographics.pipeline import FILM_SIZES_MM, hydrograph, HydrographInputs
+from fabsim.sim.hydrographics.placement import euler_xyz, raw_scaled_vertices
 from fabsim.sim.hydrographics.pixel_map import LANDED, stretch_on_grid
 
 # the object's lowest point starts this far above the water (mm)
@@ -183,7 +184,7 @@ def dip_pose(vertices: np.ndarray, direction, film_size_mm=(210.0, 297.0), start
     t = np.array([-0.5 * (lo[0] + hi[0]), -0.5 * (lo[1] + hi[1]), start_gap_mm - lo[2]])
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = r, t
-    rot = _euler_xyz(r)
+    rot = euler_xyz(r)
     return {"matrix": m.tolist(), "rx_ry_rz_deg": list(rot), "t_mm": t.tolist(),
             "pose": list(rot) + [0.0, 0.0, float(start_gap_mm)], "roll_deg": roll,
             "direction_model": d.tolist(),
@@ -199,7 +200,7 @@ def load_reference(model_path: str, units: str = "mm", scale: float = 1.0) -> "m
 def model_vertices(model_path: str, units: str = "mm", scale: float = 1.0) -> np.ndarray:
     """(n,3) mm: the model file's vertices after units/scale, the frame of the
     pose matrix (read_pose_file's 'matrix' maps these to the film frame)."""
-    return _raw_scaled_vertices(str(model_path), units, scale)
+    return raw_scaled_vertices(str(model_path), units, scale)
 
 
 def _same_triangles(a: np.ndarray, b: np.ndarray) -> bool:

@@ -76,7 +76,7 @@ class FilmMesh:
     marker: np.ndarray
 
 
-def _inside_even_odd(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
+def inside_even_odd(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
     """(k,) bool: inside an odd number of the closed polygons (ray casting)."""
     inside = np.zeros(len(points), dtype=bool)
     for poly in loops:
@@ -129,7 +129,7 @@ def mesh_film_domain(frame_outline: np.ndarray, loops: list[np.ndarray], max_are
         cdt = triangle.triangulate({"vertices": verts[:n_seg_v], "segments": segs}, "pQ")
         tv = np.asarray(cdt["vertices"])
         cen = tv[np.asarray(cdt["triangles"])].mean(axis=1)
-        solid = _inside_even_odd(cen, list(loops))
+        solid = inside_even_odd(cen, list(loops))
         if np.any(solid):
             pslg["holes"] = cen[solid]
     try:

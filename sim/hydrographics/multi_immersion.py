@@ -40,12 +40,16 @@ from typing import Callable
 import numpy as np
 
 from fabsim.sim import model_io, pattern_image
-from fabsim.sim.hydrographics.dip_stretch import TEAR_STRETCH, DipStretch, dip_stretch, load_reference, parse_direction
+from fabsim.sim.hydrographics.dip_stretch import DipStretch, dip_stretch, load_reference, parse_direction
 from fabsim.sim.errors import Cancelled, InputError
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM, GeodesicDistance, seam_weights, steiner_points_for
-from fabsim.sim.hydrographics.pipeline import _colours, _model_colours, _pixel_grid, FILM_MODELS, hydrograph, HydrographInputs, LANDED
+from fabsim.sim.hydrographics.atlas import write_atlas
+from fabsim.sim.hydrographics.auto_directions import write_unreachable_map
+from fabsim.sim.hydrographics.film_colours import model_vertex_colours, pattern_colours, pixel_grid
+from fabsim.sim.hydrographics.multi_immersion_report import atlas_title, full_run_info, record_blend, record_coverage_warnings, record_directions, record_full_run_operators, record_method_operators, record_segmentation
+from fabsim.sim.hydrographics.pipeline import FILM_MODELS, hydrograph, HydrographInputs, LANDED
 from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
 from fabsim.sim.ply_io import write_ply
 from fabsim.sim.preview import render_mesh_preview
@@ -184,7 +188,7 @@ class Segmentation:
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray, printable: np.ndarray | None = None) -> np.ndarray:
     """(V,) mm²: a third of the area of each incident (printable) triangle."""
-    a = model_io._face_areas(vertices, faces)
+    a = model_io.face_areas(vertices, faces)
     if printable is not None:
         a = np.where(printable, a, 0.0)
     out = np.zeros(len(vertices))
@@ -242,8 +246,8 @@ def _sub(progress: Progress, a: float, b: float, label: str = "") -> Progress:
 def _weighted_print(res, weight_v: np.ndarray, faces: np.ndarray):
     """w·c (CMYK, image order) of a full run's pixel map: c the model's colour at
     every landed pixel, w the dip's eq 3.7 weight interpolated there."""
-    grid = _pixel_grid(res.frame, res.inputs.dpi)
-    rgb, has = _colours(res.mold, res.passes[-1], grid)          # unweighted colours
+    grid = pixel_grid(res.frame, res.inputs.dpi)
+    rgb, has = pattern_colours(res.mold, res.passes[-1], grid)          # unweighted colours
     rows, cols = grid.rows, grid.cols
     w = np.zeros(rows * cols, dtype=np.float32)
     st = res.status.reshape(-1)
@@ -261,6 +265,80 @@ def _weighted_print(res, weight_v: np.ndarray, faces: np.ndarray):
     return cmyk8, rgb8, int(np.count_nonzero(ink)), float(w.max()) if w.size else 0.0
 
 
+def _start_report(inp: MultiImmersionInputs) -> Report:
+    """The run's Report, with the direction search's time (if the CLI ran one) as a prior stage."""
+    # the search's account goes to `directions_choice` once, not again under `inputs`
+    rep = Report("hydrograph-multi", {**asdict(inp), "directions_info": "see directions_choice"
+                                      if inp.directions_info else None})
+    search_s = (((inp.directions_info or {}).get("auto_directions") or {}).get("timings_s") or {}).get("total")
+    if search_s:
+        rep.prior_stage("direction_search", search_s)
+    return rep
+
+
+def _fast_dips(inp: MultiImmersionInputs, dirs: np.ndarray, progress: Progress, cancel) -> list[DipStretch]:
+    """§3.5.1: one fast Stokes dip per direction (σ1 per model triangle and vertex)."""
+    k = len(dirs)
+    fast = {**inp.film_settings, **inp.fast_settings}
+    dips = []
+    for i, d in enumerate(dirs):
+        if cancel and cancel():
+            raise Cancelled("cancelled")
+        dips.append(dip_stretch(inp.model_path, d, units=inp.units, scale=inp.scale, fast=True, threads=inp.threads,
+                                progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k,
+                                              f"dip {i + 1}/{k} (fast Stokes), "),
+                                cancel=cancel, **fast))
+    return dips
+
+
+def _full_dip(inp: MultiImmersionInputs, i: int, dips: list, weights_i: np.ndarray, F: np.ndarray, progress,
+              cancel):
+    """§3.5.2: direction i's full simulation, its pattern printed with the dip's eq 3.7 weights."""
+    full = {**inp.film_settings, **inp.full_settings}
+    hin = HydrographInputs(model_path=inp.model_path, texture_path=inp.texture_path, units=inp.units,
+                           scale=inp.scale, pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
+                           ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads, **full)
+
+    def colour_weight(face, bary):
+        return np.einsum("kc,kc->k", np.asarray(bary), weights_i[F[np.asarray(face, dtype=np.int64)]])
+
+    res = hydrograph(hin, progress, cancel, colour_weight=colour_weight)
+    if not np.array_equal(res.mold.faces, F):
+        raise InputError(inp.model_path, "the mesh loads with different triangles in this pose: multi-immersion "
+                         "needs a closed model")
+    return res
+
+
+def _full_dips(inp: MultiImmersionInputs, dirs: np.ndarray, dips: list, seg: Segmentation, weights: np.ndarray,
+               F: np.ndarray, rep: Report, progress: Progress, cancel) -> tuple[list, np.ndarray | None]:
+    """Every direction with a non-empty region simulated again and printed (w·c).
+    Returns (DipPrint per such direction, the model's (V,3) colours in [0,1] or None)."""
+    k = len(dirs)
+    prints = []
+    colours = None
+    live = [i for i in range(k) if np.any(seg.region == i)]
+    for n, i in enumerate(live):
+        if cancel and cancel():
+            raise Cancelled("cancelled")
+        t1 = time.perf_counter()
+        with rep.stage("full_dips"):
+            res = _full_dip(inp, i, dips, weights[i], F,
+                            _sub(progress, 0.3 + 0.65 * n / len(live), 0.3 + 0.65 * (n + 1) / len(live),
+                                 f"dip {i + 1}/{k} ({inp.film_model}), "), cancel)
+        if res.mold.colour_source == "none":   # the dip's own warning, once for the whole run
+            rep.warn("the model has no texture or colours: every pattern will be blank (give --texture)")
+        with rep.stage("print"):
+            cmyk8, rgb8, n_ink, w_max = _weighted_print(res, weights[i], F)
+        if colours is None and res.mold.colour_source != "none":
+            c, has = model_vertex_colours(res.mold)
+            colours = np.where(has[:, None], c, 0.8)
+        info = full_run_info(res, res.report.finish(ok=True), time.perf_counter() - t1, list(cmyk8.shape[:2]), n_ink)
+        prints.append(DipPrint(k=i + 1, direction=dirs[i], pose=dips[i].pose, cmyk=cmyk8, rgb=rgb8,
+                               dpi=res.inputs.dpi, info=info))
+        del res
+    return prints, colours
+
+
 def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = None,
                     cancel: Callable[[], bool] | None = None) -> MultiImmersionResult:
     """Simulate the dips, segment, blend and print. Writes nothing.
@@ -269,40 +347,17 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
     progress = progress or (lambda f, m: None)
     inp = inputs
     dirs = inp.validate()
-    k = len(dirs)
-    # the search's account goes to `directions_choice` once, not again under `inputs`
-    rep = Report("hydrograph-multi", {**asdict(inp), "directions_info": "see directions_choice"
-                                      if inp.directions_info else None})
-    search_s = (((inp.directions_info or {}).get("auto_directions") or {}).get("timings_s") or {}).get("total")
-    if search_s:
-        rep.prior_stage("direction_search", search_s)
+    rep = _start_report(inp)
     with rep.stage("load"):
         ref = load_reference(inp.model_path, inp.units, inp.scale)
     V, F, capped = ref.vertices, ref.faces, ref.capped_faces
     rep.set("mesh", {"model_vertices": len(V), "model_faces": len(F), "capped_faces": int(capped.sum())})
-    rep.operator("stokes_stretch_per_direction", True, "§3.5.1: a fast Stokes dip per direction (dip_stretch, "
-                 "coarse settings), σ1 of the film->surface Jacobian per model triangle (eq 3.6), per vertex the "
-                 "mean over incident triangles")
-    rep.operator("least_stretch_segmentation", True, "§3.5.1: each vertex/triangle to the direction of least σ1 "
-                 "among those whose film reaches it")
-    rep.operator("seam_weights", True, f"eq 3.7: geodesic (Steiner-point Dijkstra) distance to each region's boundary, "
-                 f"H = {inp.seam_width_mm:g} mm, normalised over the directions")
+    record_method_operators(rep, inp.seam_width_mm)
 
-    # 1. fast Stokes stretch per direction
-    dips = []
-    fast = {**inp.film_settings, **inp.fast_settings}
     t0 = time.perf_counter()
     with rep.stage("fast_stokes_dips"):
-        for i, d in enumerate(dirs):
-            if cancel and cancel():
-                raise Cancelled("cancelled")
-            ds = dip_stretch(inp.model_path, d, units=inp.units, scale=inp.scale, fast=True, threads=inp.threads,
-                             progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k, f"dip {i + 1}/{k} (fast Stokes), "),
-                             cancel=cancel, **fast)
-            dips.append(ds)
+        dips = _fast_dips(inp, dirs, progress, cancel)
     t_fast = time.perf_counter() - t0
-
-    # 2. segmentation, 3. weights
     with rep.stage("segmentation"):
         seg = segment(dips, V, F, capped)
     progress(0.27, "segmentation done")
@@ -310,138 +365,19 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
         geo = GeodesicDistance(V, F, steiner_points_for(len(F)))
         weights, raw, dist = seam_weights(V, F, seg.region, seg.reached, inp.seam_width_mm, geo)
     progress(0.3, "seam weights done")
-    got = seg.region >= 0
-    wsum = weights.sum(axis=0)
-    band = got & (weights.max(axis=0) < 1.0 - 1e-9)
     summ = seg.summary()
-
-    # 4. full runs
-    prints = []
-    colours = None
-    full = {**inp.film_settings, **inp.full_settings}
-    live = [i for i in range(k) if np.any(seg.region == i)]
-    for n, i in enumerate(live):
-        if cancel and cancel():
-            raise Cancelled("cancelled")
-        w_i = weights[i]
-        hin = HydrographInputs(model_path=inp.model_path, texture_path=inp.texture_path, units=inp.units,
-                               scale=inp.scale, pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
-                               ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads, **full)
-
-        def colour_weight(face, bary, w_i=w_i):
-            return np.einsum("kc,kc->k", np.asarray(bary), w_i[F[np.asarray(face, dtype=np.int64)]])
-
-        t1 = time.perf_counter()
-        with rep.stage("full_dips"):
-            res = hydrograph(hin, _sub(progress, 0.3 + 0.65 * n / len(live), 0.3 + 0.65 * (n + 1) / len(live),
-                                       f"dip {i + 1}/{k} ({inp.film_model}), "), cancel, colour_weight=colour_weight)
-        if not np.array_equal(res.mold.faces, F):
-            raise InputError(inp.model_path, "the mesh loads with different triangles in this pose: multi-immersion "
-                             "needs a closed model")
-        if res.mold.colour_source == "none":   # the dip's own warning, once for the whole run
-            rep.warn("the model has no texture or colours: every pattern will be blank (give --texture)")
-        with rep.stage("print"):
-            cmyk8, rgb8, n_ink, w_max = _weighted_print(res, w_i, F)
-        if colours is None and res.mold.colour_source != "none":
-            c, has = _model_colours(res.mold)
-            colours = np.where(has[:, None], c, 0.8)
-        r = res.report.finish(ok=True)
-        info = {"film_model_used": res.film_model_used, "runtime_s": time.perf_counter() - t1,
-                "coverage_fraction": r["coverage"]["fraction"], "stretch": r.get("stretch"),
-                "ink": r.get("ink"), "pixels_with_ink": n_ink, "pattern_pixels": list(cmyk8.shape[:2]),
-                "warnings": r.get("warnings", []), "timings_s": r.get("timings_s"),
-                "error": r.get("error"), "dpi": res.inputs.dpi}
-        prints.append(DipPrint(k=i + 1, direction=dirs[i], pose=dips[i].pose, cmyk=cmyk8, rgb=rgb8,
-                               dpi=res.inputs.dpi, info=info))
-        del res
+    prints, colours = _full_dips(inp, dirs, dips, seg, weights, F, rep, progress, cancel)
     progress(0.95, "dips simulated")
 
-    # report
-    per = []
-    for i, ds in enumerate(dips):
-        pr = next((p for p in prints if p.k == i + 1), None)
-        per.append({"k": i + 1, "direction_model": ds.direction.tolist(), "pose": ds.pose,
-                    "fast_stokes": {"runtime_s": ds.runtime_s,
-                                    "reached_area_fraction": summ["single_dips"][i]["reached_area_fraction"],
-                                    "vertex_stretch": summ["single_dips"][i]["stretch"],
-                                    "settings": {key: ds.report["inputs"][key] for key in
-                                                 ("dpi", "track_spacing_mm", "depth_step_mm", "contour_edge_mm",
-                                                  "film_model")}},
-                    "region": {"vertices": summ["region_vertices"][i],
-                               "area_fraction": summ["region_area_fraction"][i],
-                               "area_mm2": summ["region_area_fraction"][i] * float(seg.vertex_area.sum())},
-                    "stretch_in_region": _stats(ds.vertex_stretch[seg.region == i]),
-                    "full": pr.info if pr else None,
-                    "files": ([f"pattern_{i + 1}.png", f"pattern_{i + 1}_cmyk.tif", f"pose_{i + 1}.json"]
-                              if pr else [f"pose_{i + 1}.json"])})
-        if pr is None:
-            rep.warn(f"direction {i + 1} {_fmt(ds.direction)} is nowhere the least-stretch one: its region is empty, "
-                     "no pattern (skip that dip)")
-    rep.set("directions", per)
-    rep.set("directions_choice", {"source": inp.directions_source or "--directions",
-                                  "dip_order": "as given (K = 1 is dipped first)", **(inp.directions_info or {})})
-    seg_rep = dict(summ)
-    b = summ["single_dips"][summ["best_single_dip"]["k"] - 1]
-    seg_rep["worst_stretch_vs_best_single_dip"] = {
-        "segmentation_max": summ["worst_stretch"]["max"],
-        "best_single_dip_max": summ["best_single_dip"]["worst_stretch"],
-        "best_single_dip_k": summ["best_single_dip"]["k"],
-        "segmentation_p95": summ["worst_stretch"]["p95"], "best_single_dip_p95": b["stretch"]["p95"],
-        "segmentation_reached_area_fraction": summ["reached_area_fraction"],
-        "best_single_dip_reached_area_fraction": b["reached_area_fraction"],
-        "note": f"σ1 saturates near the tear threshold ({TEAR_STRETCH:g}) where the film tears: the p95 tells "
-                "the dips apart where the max cannot"}
-    seg_rep["definition"] = ("per vertex σ1 of the direction it is assigned to (fast Stokes, eq 3.6); 'reached' = "
-                             "the film of some given direction lands on an incident triangle; uncovered = "
-                             "printable surface no given direction reaches (black in segmentation.png)")
-    rep.set("segmentation", seg_rep)
-    rep.set("blend", {"seam_width_mm": inp.seam_width_mm,
-                      "geodesic_distance": f"Dijkstra on the Steiner-point graph ({geo.steiner_points} points per "
-                                           "edge, straight segments inside each triangle) from each region's "
-                                           "boundary through the midpoints of mixed edges (sim/seam_weights)",
-                      "weight_sum_max_deviation": float(np.abs(wsum[got] - 1.0).max()) if got.any() else None,
-                      "band_vertices": int(band.sum()),
-                      "band_area_fraction": float(seg.vertex_area[band].sum() / max(seg.vertex_area.sum(), 1e-300)),
-                      "colour": "printed CMYK = w·c + (1 - w)·white, white = (0,0,0,0): ink scaled by w; plain "
-                                "RGB -> CMYK (K = 1 - max(R,G,B)), no ICC profile",
-                      "ink_thickness": "the viscous pass' ink thickness (§3.3.4) is that of the dip's own weighted "
-                                       "print (no ink where w = 0)" if inp.film_model != "stokes" else None})
+    record_directions(rep, dips, prints, seg, summ, inp.directions_source, inp.directions_info)
+    record_segmentation(rep, summ)
+    record_blend(rep, seg, weights, geo.steiner_points, inp.seam_width_mm, inp.film_model)
     rep.update("timings_s", {"fast_stokes_total": t_fast,
                              "full_total": float(sum(p.info["runtime_s"] for p in prints))})
-    used = {p.info["film_model_used"] for p in prints}
-    rep.operator("full_dip_per_direction", bool(prints), f"§3.5.2: each direction again with --film-model "
-                 f"{inp.film_model} (used: {', '.join(sorted(used)) or '-'})")
-    rep.operator("region_smoothing", False, "§3.5.1 assigns each vertex its least-stretch direction as is; the "
-                 "regions are not smoothed (ragged where two dips stretch alike; the seam band blends them)")
-    if inp.film_model != "stokes":
-        rep.operator("ink_thickness", inp.ink_thickness, "§3.3.4 per dip from its own weighted print" if
-                     inp.ink_thickness else "--no-ink-thickness: uniform film in the viscous passes")
-    if inp.film_model == "stokes":
-        rep.operator("viscous_sheet", False, "--film-model stokes: the fast model for the full runs too (the thesis "
-                     "runs the viscous sheet with ink thickness there)")
-    if summ["uncovered"]["area_fraction"] > 0.0:
-        rep.warn(f"{100 * summ['uncovered']['area_fraction']:.1f} % of the surface ({summ['uncovered']['vertices']} "
-                 "vertices) is reached by none of the directions: it stays uncoloured (black in segmentation.png)")
-    best = summ["best_single_dip"]
-    if summ["worst_stretch"]["max"] is not None and best["worst_stretch"] is not None \
-            and summ["worst_stretch"]["max"] >= best["worst_stretch"]:
-        rep.warn(f"the segmentation's worst stretch {summ['worst_stretch']['max']:.2f} is not below the best single "
-                 f"dip's ({best['worst_stretch']:.2f}, direction {best['k']}), over a surface "
-                 f"{100 * summ['reached_area_fraction']:.0f} % vs {100 * best['reached_area_fraction']:.0f} %")
+    record_full_run_operators(rep, prints, inp.film_model, inp.ink_thickness)
+    record_coverage_warnings(rep, summ)
     return MultiImmersionResult(inputs=inp, report=rep, vertices=V, faces=F, capped=capped, dips=dips,
                                 segmentation=seg, weights=weights, distance=dist, prints=prints, colours=colours)
-
-
-def _stats(v) -> dict:
-    v = np.asarray(v)
-    v = v[np.isfinite(v)]
-    if len(v) == 0:
-        return {"max": None, "mean": None, "p95": None}
-    return {"max": float(v.max()), "mean": float(v.mean()), "p95": float(np.percentile(v, 95))}
-
-
-def _fmt(d) -> str:
-    return "(" + ", ".join(f"{x:.3g}" for x in np.asarray(d).reshape(-1)) + ")"
 
 
 def region_colours(res: MultiImmersionResult) -> np.ndarray:
@@ -454,40 +390,6 @@ def region_colours(res: MultiImmersionResult) -> np.ndarray:
     c = 0.15 + 0.85 * c
     c[reg < 0] = 0.0
     return c
-
-
-def _atlas(path, vertices, faces, colours, title_lines, legend) -> None:
-    """Four views (turned 0/90/180/270° about z, and one from below) tiled with a legend."""
-    import tempfile
-
-    from PIL import Image, ImageDraw
-
-    c0 = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
-    tiles = []
-    with tempfile.TemporaryDirectory() as tmp:
-        views = [(0, 0), (90, 0), (180, 0), (270, 0)]
-        for n, (az, flip) in enumerate(views):
-            a = math.radians(az)
-            r = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1.0]])
-            v = (vertices - c0) @ r.T
-            p = Path(tmp) / f"v{n}.png"
-            render_mesh_preview(p, v, faces, colours, size=(400, 300))
-            with Image.open(p) as im:
-                tiles.append(im.convert("RGB").copy())
-    w, h = tiles[0].size
-    band = 18 * (len(title_lines) + 1)
-    out = Image.new("RGB", (2 * w, 2 * h + band), "white")
-    for n, t in enumerate(tiles):
-        out.paste(t, ((n % 2) * w, (n // 2) * h + band))
-    d = ImageDraw.Draw(out)
-    for n, line in enumerate(title_lines):
-        d.text((6, 3 + 18 * n), line, fill=(0, 0, 0))
-    x = 6
-    for colour, label in legend:
-        d.rectangle([x, band - 15, x + 12, band - 3], fill=tuple(int(255 * c) for c in colour))
-        d.text((x + 16, band - 16), label, fill=(0, 0, 0))
-        x += 16 + 7 * len(label) + 14
-    out.save(str(path), format="PNG")
 
 
 def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: Progress | None = None) -> dict:
@@ -523,21 +425,11 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
         if res.inputs.preview:
             with rep.stage("preview"):
                 try:
-                    summ = rep.data["segmentation"]
-                    cmp_ = summ["worst_stretch_vs_best_single_dip"]
-                    lines = [f"{k} dips, seam H = {res.inputs.seam_width_mm:g} mm; stretch max / p95 "
-                             f"{_num(cmp_['segmentation_max'])} / {_num(cmp_['segmentation_p95'])} vs best single dip "
-                             f"(K={cmp_['best_single_dip_k']}) {_num(cmp_['best_single_dip_max'])} / "
-                             f"{_num(cmp_['best_single_dip_p95'])}",
-                             f"reached {100 * summ['reached_area_fraction']:.1f} %, unreached "
-                             f"{100 * summ['uncovered']['area_fraction']:.1f} % (black); lighter = seam band"]
-                    legend = [(REGION_COLOURS[i % len(REGION_COLOURS)],
-                               f"K={i + 1} {_fmt(res.dips[i].direction)}") for i in range(k)]
+                    lines, labels = atlas_title(rep.data, k, res.inputs.seam_width_mm, [d.direction for d in res.dips])
+                    legend = [(REGION_COLOURS[i % len(REGION_COLOURS)], labels[i]) for i in range(k)]
                     legend.append((np.zeros(3), "unreached"))
-                    _atlas(tmp / "segmentation.png", res.vertices, res.faces, region_colours(res), lines, legend)
+                    write_atlas(tmp / "segmentation.png", res.vertices, res.faces, region_colours(res), lines, legend)
                     files.append("segmentation.png")
-                    from fabsim.sim.preview import render_mesh_preview
-
                     col = res.colours if res.colours is not None else np.full((len(res.vertices), 3), 0.8)
                     col = np.where((res.segmentation.region >= 0)[:, None], col, 0.0)
                     render_mesh_preview(tmp / "preview.png", res.vertices, res.faces, col, size=(800, 600))
@@ -545,8 +437,6 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
                     # auto-directions hook (sim/hydrographics/auto_directions.py): the surface no candidate direction reaches
                     auto = (res.inputs.directions_info or {}).get("auto_directions")
                     if auto:
-                        from fabsim.sim.hydrographics.auto_directions import write_unreachable_map
-
                         write_unreachable_map(tmp / "unreachable.png", res.vertices, res.faces, auto)
                         files.append("unreachable.png")
                 except Exception as exc:  # no OpenGL context: the run itself is fine
@@ -556,10 +446,6 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
         (tmp / "report.json").write_text(rep.to_json())
     progress(1.0, "done")
     return data
-
-
-def _num(v) -> str:
-    return "-" if v is None else f"{v:.2f}"
 
 
 def run_multi_immersion(inputs: MultiImmersionInputs, out_dir, progress: Progress | None = None,

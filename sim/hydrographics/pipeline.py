@@ -32,36 +32,33 @@ The object moves straight down (§3.3: the motor is vertical).
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 
 from fabsim import _core
 
 from fabsim.sim import model_io, pattern_image
 from fabsim.sim.errors import Cancelled, InputError, SolverError
 from fabsim.sim.hydrographics.film import FilmFrame, boundary_values, mesh_film_domain, stokes_velocity
-from fabsim.sim.hydrographics.pixel_map import FLOATING, LANDED, LEFT, LOST, NEEDS_PARTICLE, Lattice, PixelGrid, area_ratio_on_grid, lattice_to_pixels, stretch_on_grid
+from fabsim.sim.hydrographics.film_colours import MM_PER_INCH, ink_thickness_field, model_vertex_colours, pattern_colours, pixel_grid
+from fabsim.sim.hydrographics.hydrograph_report import auto_reason, record_film_operators, record_film_sections, record_model_warnings, record_pattern_sections, record_setup_operators, record_warnings
+from fabsim.sim.hydrographics.placement import pose_model
+from fabsim.sim.hydrographics.pixel_map import FLOATING, LANDED, LEFT, LOST, NEEDS_PARTICLE, Lattice, area_ratio_on_grid, lattice_to_pixels, stretch_on_grid
 from fabsim.sim.hydrographics.section import MeshSlicer
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report
 from fabsim.sim.hydrographics.viscous_sheet import ViscousFilm
-from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
+from fabsim.sim.preview import render_mesh_preview
 
 Progress = Callable[[float, str], None]
-MM_PER_INCH = 25.4
 FILM_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0)}
-# the object's footprint must stay this far inside the taped frame
-FILM_MARGIN_MM = 2.0
 # the thesis' limit of the Stokes model (§3.3.5.2): local stretch rate σ1 - 1
 STOKES_STRETCH_LIMIT = 0.3
-# ink thickness per unit of total ink t = C+M+Y+K (§3.3.4)
-INK_MM_PER_UNIT = 0.05
 FILM_MODELS = ("stokes", "viscous", "auto")
 # the lattice tracked during the simulation is this much coarser than the map's
 COARSE_FACTOR = 4
@@ -201,154 +198,6 @@ def parse_film_size(text: str) -> tuple[float, float]:
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise InputError(None, f"--film-size must be positive (got '{text}')")
     return (w, h)
-
-
-def read_pose_file(path: str) -> dict:
-    """Calibration JSON -> {'pose': (RX,RY,RZ,TX,TY,TZ)} or {'matrix': (4,4)}.
-
-    Accepted forms (mm, degrees):
-      {"rotation_deg": [RX,RY,RZ], "translation_mm": [TX,TY,TZ]}  same meaning as --pose
-      {"pose": [RX,RY,RZ,TX,TY,TZ]}
-      {"matrix": [[...4...] x4]}  rigid transform model file (mm after --units/--scale)
-                                  -> film frame, e.g. from the depth-camera ICP (§3.4)
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "pose file not found")
-    try:
-        data = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(p, f"not a readable JSON pose file ({' '.join(str(exc).split())})") from None
-    if not isinstance(data, dict):
-        raise InputError(p, "pose file must hold a JSON object")
-
-    def nums(v, n, what):
-        try:
-            a = np.asarray(v, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise InputError(p, f"'{what}' must be {n} numbers") from None
-        if a.size != n or not np.all(np.isfinite(a)):
-            raise InputError(p, f"'{what}' must be {n} finite numbers")
-        return a
-
-    if "matrix" in data:
-        m = nums(data["matrix"], 16, "matrix").reshape(4, 4)
-        r = m[:3, :3]
-        if (np.abs(r.T @ r - np.eye(3)).max() > 1e-3 or np.linalg.det(r) < 0
-                or np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-9):
-            raise InputError(p, "'matrix' is not a rigid transform (rotation must be orthonormal with det +1, "
-                             "last row 0 0 0 1)")
-        return {"matrix": m}
-    if "pose" in data:
-        return {"pose": tuple(nums(data["pose"], 6, "pose"))}
-    if "rotation_deg" in data and "translation_mm" in data:
-        return {"pose": tuple(nums(data["rotation_deg"], 3, "rotation_deg"))
-                + tuple(nums(data["translation_mm"], 3, "translation_mm"))}
-    raise InputError(p, "pose file needs 'matrix', 'pose', or 'rotation_deg' with 'translation_mm'")
-
-
-def _euler_xyz(r: np.ndarray) -> tuple:
-    """Degrees (rx, ry, rz) with r = Rz Ry Rx (model_io._rotation_xyz's convention)."""
-    ry = -math.asin(max(-1.0, min(1.0, r[2, 0])))
-    if abs(r[2, 0]) < 1 - 1e-12:
-        rx, rz = math.atan2(r[2, 1], r[2, 2]), math.atan2(r[1, 0], r[0, 0])
-    else:  # gimbal lock: rz absorbs the x rotation
-        rx, rz = 0.0, math.atan2(-r[0, 1], r[1, 1])
-    return tuple(math.degrees(a) for a in (rx, ry, rz))
-
-
-def _check_normals(path: str) -> None:
-    """Eq 3.1 reads θ off the model's normals: a face without a normal (zero
-    area) or an inconsistently or inward oriented mesh is an input error here
-    (load_mold would repair the orientation silently; the film would then be
-    simulated on a model the user did not mean)."""
-    import trimesh
-
-    try:
-        raw = model_io.read_mesh_file(path)
-    except Exception:  # load_mold reports unreadable files with its own message
-        return
-    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0 or not np.all(np.isfinite(raw.vertices)):
-        return  # load_mold names these problems
-    m = trimesh.Trimesh(vertices=np.asarray(raw.vertices), faces=np.asarray(raw.faces), process=False)
-    m.merge_vertices(merge_tex=True, merge_norm=True)
-    ext = float(np.ptp(m.vertices, axis=0).max()) if len(m.vertices) else 0.0
-    deg = int(np.count_nonzero(m.area_faces <= 1e-12 * max(ext, 1e-300) ** 2))
-    if deg:
-        raise InputError(path, f"{deg} degenerate faces (zero area, no normal): eq 3.1 needs a normal on every "
-                         "face; remove them or repair the mesh")
-    if not m.is_winding_consistent:
-        raise InputError(path, "flipped normals: the faces are not consistently oriented (some face inwards); "
-                         "eq 3.1 needs outward normals")
-    if m.is_watertight and m.volume < 0:
-        raise InputError(path, "flipped normals: every face points inwards (negative enclosed volume); "
-                         "eq 3.1 needs outward normals")
-
-
-def _raw_scaled_vertices(path: str, units: str, scale: float) -> np.ndarray:
-    import trimesh
-
-    raw = model_io.read_mesh_file(path)
-    return np.asarray(raw.vertices, dtype=np.float64) * model_io.UNIT_SCALE_MM[units] * float(scale)
-
-
-def _pose_model(inp: HydrographInputs, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
-    """Load and place the model in the film frame; checks it against the film."""
-    pose_info = {"source": "--pose", "pose": list(inp.pose)}
-    matrix = None
-    pose = tuple(float(v) for v in inp.pose)
-    if inp.pose_file:
-        pf = read_pose_file(inp.pose_file)
-        if "matrix" in pf:
-            matrix = pf["matrix"]
-            pose = _euler_xyz(matrix[:3, :3]) + (0.0, 0.0, 0.0)
-            pose_info = {"source": str(inp.pose_file), "matrix": matrix.tolist(), "rotation_deg": list(pose[:3])}
-        else:
-            pose = pf["pose"]
-            pose_info = {"source": str(inp.pose_file), "pose": list(pose)}
-        if matrix is None and pose[5] < 0:
-            raise InputError(inp.pose_file, f"TZ = {pose[5]:g} mm: the object must start above the water (TZ >= 0)")
-    rx, ry, rz, tx, ty, tz = pose
-    # load_mold rotates about the bounding-box centre, centres the footprint at
-    # the offset and puts the lowest point on z = 0: exactly the pose's meaning.
-    # Its work-area check is the thermoformer's; the film check is below.
-    if Path(inp.model_path).is_file():  # (a missing file: load_mold says so)
-        _check_normals(inp.model_path)
-    mold = model_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
-                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9)
-    if matrix is None:
-        mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
-    else:
-        # the measured placement: the bounding box of R·v + t (load_mold
-        # centred it; only a translation separates the two)
-        placed = _raw_scaled_vertices(inp.model_path, inp.units, inp.scale) @ matrix[:3, :3].T + matrix[:3, 3]
-        lo_t, hi_t = placed.min(axis=0), placed.max(axis=0)
-        lo_m, hi_m = mold.vertices.min(axis=0), mold.vertices.max(axis=0)
-        shift = np.r_[0.5 * (lo_t[:2] + hi_t[:2]) - 0.5 * (lo_m[:2] + hi_m[:2]), lo_t[2] - lo_m[2]]
-        mold.vertices = mold.vertices + shift
-        if lo_t[2] < 0:
-            raise InputError(inp.pose_file, f"the calibrated pose puts the object's lowest point {-lo_t[2]:.1f} mm "
-                             "below the water: it must start above the film")
-    lo, hi = mold.bounds
-    ext = hi - lo
-    fw, fh = (frame.width_mm, frame.height_mm)
-    where = inp.pose_file or inp.model_path
-    if ext[0] > fw - 2 * FILM_MARGIN_MM or ext[1] > fh - 2 * FILM_MARGIN_MM:
-        raise InputError(where, f"object footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the film "
-                         f"({frame.describe()}, less {FILM_MARGIN_MM:g} mm margins)")
-    corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    if not np.all(frame.contains(corners, FILM_MARGIN_MM)):
-        raise InputError(where, f"the pose puts the object's footprint x {lo[0]:.1f}..{hi[0]:.1f}, "
-                         f"y {lo[1]:.1f}..{hi[1]:.1f} mm outside the film ({frame.describe()} centred on 0,0, "
-                         f"{FILM_MARGIN_MM:g} mm margin)")
-    if lo[2] >= inp.travel_mm:
-        raise InputError(where, f"the object starts {lo[2]:.1f} mm above the water but the motor travels only "
-                         f"{inp.travel_mm:g} mm (--travel): it never reaches the water")
-    if hi[2] > inp.travel_mm:
-        raise InputError(where, f"the object's top is {hi[2]:.1f} mm above the water but the motor travels only "
-                         f"{inp.travel_mm:g} mm (--travel): it never goes fully under")
-    pose_info["start_gap_mm"] = float(lo[2])
-    return mold, pose_info
 
 
 def _levels(zmin: float, zmax: float, step: float) -> np.ndarray:
@@ -619,13 +468,6 @@ def _immerse(inp, slicer, frame, film, P0, status0, bvh, rep, progress, cancel, 
     return tracked, history, steps, summ
 
 
-def _pixel_grid(frame: FilmFrame, dpi: int) -> PixelGrid:
-    px = MM_PER_INCH / float(dpi)
-    cols = int(round(frame.width_mm / px))
-    rows = int(round(frame.height_mm / px))
-    return PixelGrid(rows, cols, px, (-0.5 * cols * px, -0.5 * rows * px))
-
-
 def _make_film(model: str, inp: HydrographInputs, h0_at=None, frame=None):
     if model == "stokes":
         return StokesFilm()
@@ -656,7 +498,6 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
     """One immersion with `model` and the pixel map φ for every printer pixel."""
     max_edge = inp.lattice_max_stretch * inp.track_spacing_mm
     film = _make_film(model, inp, h0_at, frame)
-    n_px = grid.rows * grid.cols
     map_info = {"method": inp.pixel_map}
     if inp.pixel_map == "particles":
         P0 = grid.centres()
@@ -684,8 +525,6 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
         trc, history, steps, summ = _immerse(inp, slicer, frame, film, Pc, stc, bvh, rep, progress, cancel, True,
                                              frac, label)
         with rep.stage("lattice_replay"):
-            from scipy.ndimage import binary_dilation
-
             reach = binary_dilation((trc.status == LANDED).reshape(coarse.ny, coarse.nx), iterations=2)
             ci = np.clip(np.rint((P0[:, 0] - coarse.x0) / coarse.sx).astype(np.int64), 0, coarse.nx - 1)
             cj = np.clip(np.rint((P0[:, 1] - coarse.y0) / coarse.sy).astype(np.int64), 0, coarse.ny - 1)
@@ -735,101 +574,40 @@ def _simulate_pass(model, inp, mold, slicer, frame, grid, bvh, rep, progress, ca
     return _PassResult(model, status, point, face, bary, stretch, area, (sx, sy), gface, steps, summ, map_info)
 
 
-def _colours(mold, res: _PassResult, grid: PixelGrid, colour_weight=None) -> tuple[np.ndarray, np.ndarray]:
-    """The pattern: (rows,cols,3) uint8 RGB in image order (row 0 = largest y;
-    white where nothing lands) and the (n_px,) has-colour mask (core order).
-    colour_weight(face (k,), bary (k,3)) -> (k,) in [0,1]: multi-immersion's
-    hook (sim/multi_immersion, eq 3.7): the colour printed is w·c + (1 - w)·white
-    in CMYK; None (single immersion): w = 1."""
-    n = len(res.status)
-    img = np.full((n, 3), 255, dtype=np.uint8)
-    has = np.zeros(n, dtype=bool)
-    li = np.flatnonzero(res.status == LANDED)
-    if len(li):
-        hc = ~mold.capped_faces[res.face[li]]
-        if mold.colour_source == "uv-texture" and mold.projection is None:
-            c = np.asarray(_core.film_texture_colours(res.face[li].astype(np.int32), res.bary[li], mold.corner_uv,
-                                                      np.ascontiguousarray(mold.texture, dtype=np.uint8)))
-        else:
-            c, hc2 = model_io.mold_colors_at(mold, res.face[li], res.bary[li], res.point[li])
-            hc &= hc2
-            c = np.clip(np.round(c * 255), 0, 255).astype(np.uint8)
-        if colour_weight is not None:  # multi-immersion hook (additive; None leaves the pattern as it was)
-
-            w = np.clip(np.asarray(colour_weight(res.face[li], res.bary[li]), dtype=np.float64), 0.0, 1.0)
-            cm = rgb_to_cmyk(c.astype(np.float64) / 255.0) * w[:, None]
-            c = np.clip(np.round(cmyk_to_rgb(cm) * 255), 0, 255).astype(np.uint8)
-        img[li[hc]] = c[hc]
-        has[li] = hc
-    return img.reshape(grid.rows, grid.cols, 3)[::-1].copy(), has
-
-
-def _ink_thickness_field(pattern_rgb: np.ndarray, grid: PixelGrid, base_mm: float):
-    """h0(x) = base + 0.05·t mm (§3.3.4), t = C+M+Y+K of the pattern pixel at film
-    point x (nearest pixel; outside the pattern: base). Returns (callable, stats)."""
-    cmyk = rgb_to_cmyk(pattern_rgb[::-1].astype(np.float64) / 255.0)  # back to core row order
-    t = cmyk.sum(axis=2)
-    h = base_mm + INK_MM_PER_UNIT * t
-
-    def h0_at(xy):
-        xy = np.asarray(xy, dtype=np.float64)
-        c = np.floor((xy[:, 0] - grid.origin[0]) / grid.px).astype(np.int64)
-        r = np.floor((xy[:, 1] - grid.origin[1]) / grid.px).astype(np.int64)
-        ok = (c >= 0) & (c < grid.cols) & (r >= 0) & (r < grid.rows)
-        out = np.full(len(xy), base_mm)
-        out[ok] = h[r[ok], c[ok]]
-        return out
-
-    return h0_at, {"ink_total_max": float(t.max()), "ink_total_mean": float(t.mean()),
-                   "delta_h_max_mm": float(INK_MM_PER_UNIT * t.max()), "blank": bool(t.max() <= 1e-9)}
-
-
 def _stretch_rate(res: _PassResult) -> float:
     """Largest local stretch rate σ1 - 1 over the map (torn triangles left out)."""
     s = res.stretch[np.isfinite(res.stretch)]
     return float(s.max() - 1.0) if len(s) else 0.0
 
 
-def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
-               cancel: Callable[[], bool] | None = None, colour_weight=None) -> HydrographResult:
-    """Simulate one immersion and build the pattern.
+@dataclass
+class _FilmPasses:
+    """The simulated passes of one immersion and why they were run."""
 
-    colour_weight: multi-immersion's hook (see _colours): the pattern, and so
-    the ink thickness of the viscous pass (§3.3.4), is the weighted print of
-    one dip; None (the default) for a single immersion.
+    passes: list             # _PassResult per pass; the last one gives the pattern
+    reason: str              # why this film model ('requested', or the auto rule's reading)
+    rate1: float             # largest local stretch rate of the first pass
+    ink: dict | None         # the ink thickness field's stats, if the viscous pass used one
+    ink_blank: bool          # the ink pass was asked for but the pattern was blank
+    blank: bool              # the model has no colours
+    sim_time: float          # s, all passes
 
-    Raises InputError (bad model, pose, options), SolverError (the film solve
-    failed), Cancelled (cancel() returned True). Writes nothing.
-    """
-    progress = progress or (lambda f, m: None)
-    inp = inputs
-    inp.validate()
-    if inp.threads:
-        _core.set_num_threads(int(inp.threads))
-    frame = inp.frame()
-    rep = Report("hydrograph", asdict(inp))
-    rep.operator("boundary_velocity", True, "eq 3.1 on Γs, u = 0 on the taped frame Γv")
-    rep.operator("remesh_per_step", True, "§3.3.5.1: Ω re-triangulated every step with Triangle")
-    rep.operator("pixel_map", True, "§3.3.6: " + ("one particle per printer pixel" if inp.pixel_map == "particles"
-                 else f"a tracked lattice ({inp.track_spacing_mm:g} mm) interpolated to the pixels, one particle "
-                      "per pixel where the lattice triangle is torn or only partly landed"))
 
+def _load_scene(inp: HydrographInputs, frame: FilmFrame, rep: Report):
+    """The posed model and what the loop cuts and lands on: (mold, pose entry, BVH, slicer)."""
     with rep.stage("load"):
-        mold, pose_info = _pose_model(inp, frame)
-        if mold.colour_source == "none":
-            rep.warn("the model has no texture or colours: the pattern will be blank")
-        for note in mold.notes:
-            rep.warn(f"model: {note}")
+        mold, pose_info = pose_model(inp, frame)
+        record_model_warnings(rep, mold)
         bvh = _core.MeshBVH(mold.vertices, mold.faces)
         slicer = MeshSlicer(mold.vertices, mold.faces)
-    rep.set("pose", pose_info)
-    if cancel and cancel():
-        raise Cancelled("cancelled")
-    grid = _pixel_grid(frame, inp.dpi)
-    n_px = grid.rows * grid.cols
+    return mold, pose_info, bvh, slicer
 
-    passes = []
-    chosen = inp.film_model
+
+def _film_passes(inp: HydrographInputs, mold, slicer, frame, grid, bvh, rep, progress, cancel,
+                 colour_weight) -> _FilmPasses:
+    """The film models' passes (§3.3.5.2): Stokes first; the viscous sheet after it
+    when asked (or, for 'auto', when Stokes stretches beyond its limit), with the ink
+    thickness of the Stokes pattern (§3.3.4)."""
     reason = "requested"
     ink = None
     ink_blank = False
@@ -842,164 +620,68 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
         first = "viscous"
     res = _simulate_pass(first, inp, mold, slicer, frame, grid, bvh, rep, progress, cancel,
                          frac=(0.05, 0.85 if first == inp.film_model else 0.3), label="pass 1, ")
-    passes.append(res)
+    passes = [res]
     rate1 = _stretch_rate(res)
     need_viscous = (inp.film_model == "viscous" and first == "stokes") or \
                    (inp.film_model == "auto" and rate1 > inp.stokes_stretch_limit)
     if inp.film_model == "auto":
-        chosen = "viscous" if need_viscous else "stokes"
-        reason = (f"Stokes pass: largest local stretch rate {rate1:.3f} "
-                  f"{'>' if need_viscous else '<='} {inp.stokes_stretch_limit:g} (thesis §3.3.5.2)")
-        if forced and not need_viscous:
-            reason += "; --all-operators: the viscous sheet runs anyway"
+        reason = auto_reason(rate1, need_viscous, inp.stokes_stretch_limit, forced)
     need_viscous |= forced
     if need_viscous:
         h0_at = None
         if (inp.ink_thickness or forced) and (not blank or forced):
             with rep.stage("pattern"):
-                img1, _ = _colours(mold, res, grid, colour_weight)
-            h0_at, ink = _ink_thickness_field(img1, grid, inp.thickness_mm)
+                img1, _ = pattern_colours(mold, res, grid, colour_weight)
+            h0_at, ink = ink_thickness_field(img1, grid, inp.thickness_mm)
             if ink["blank"] and not forced:
                 h0_at, ink, ink_blank = None, None, True
         res = _simulate_pass("viscous", inp, mold, slicer, frame, grid, bvh, rep, progress, cancel, h0_at=h0_at,
                              frac=(0.35, 0.55), label="pass 2, ")
         passes.append(res)
-    sim_time = time.perf_counter() - t_start
-    used = res.model
-    rep.operator("stokes_film", any(p.model == "stokes" for p in passes),
-                 "eq 3.2: each velocity component solves Laplace (P1 FEM, LDLᵀ)"
-                 + (" — pass 1, to estimate the pattern and its ink thickness" if used == "viscous" else "")
-                 if any(p.model == "stokes" for p in passes) else "--film-model viscous without ink pass: the "
-                 "viscous sheet alone")
-    if used == "viscous":
-        rep.operator("viscous_sheet", True, "eq 3.3-3.5: membrane energy with Green strain (Batty et al.), one "
-                     "implicit Euler step per time step (Newton), Stokes-Rayleigh rest state = previous step")
-        rep.operator("thickness_update", True, "§3.3.4: h = h0·A0/A per triangle from the tracked rest position")
-        rep.operator("vertex_reuse", True, "§3.3.5.1: the previous step's film vertices seed the new "
-                     "triangulation; other vertices get the state interpolated (barycentric)")
-    else:
-        rep.operator("viscous_sheet", False, f"stretch stays small: {reason}" if inp.film_model == "auto"
-                     else "--film-model stokes")
-        rep.operator("thickness_update", False, "the Stokes model has no thickness term (§3.3.2)")
-        rep.operator("vertex_reuse", False, "the Stokes solve carries no state between steps: nothing to "
-                     "interpolate, so previous vertices need not be kept")
-    if ink is not None:
-        rep.operator("ink_thickness", True, f"§3.3.4 second pass: h0 = {inp.thickness_mm:g} + 0.05·t mm from the "
-                     f"Stokes pattern's CMYK (Δh up to {ink['delta_h_max_mm']:.3f} mm)"
-                     + (" — forced by --all-operators on a blank pattern" if ink["blank"] else ""))
-    elif used != "viscous":
-        rep.operator("ink_thickness", False, "ink thickness feeds only the viscous sheet (the Stokes model has no "
-                     "thickness term)")
-    elif blank or ink_blank:
-        rep.operator("ink_thickness", False, "the pattern is blank (no texture or colours): no ink, uniform film")
-    else:
-        rep.operator("ink_thickness", False, "switched off (--no-ink-thickness): uniform film")
+    return _FilmPasses(passes=passes, reason=reason, rate1=rate1, ink=ink, ink_blank=ink_blank, blank=blank,
+                       sim_time=time.perf_counter() - t_start)
 
+
+def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
+               cancel: Callable[[], bool] | None = None, colour_weight=None) -> HydrographResult:
+    """Simulate one immersion and build the pattern.
+
+    colour_weight: multi-immersion's hook (see film_colours.pattern_colours): the
+    pattern, and so the ink thickness of the viscous pass (§3.3.4), is the
+    weighted print of one dip; None (the default) for a single immersion.
+
+    Raises InputError (bad model, pose, options), SolverError (the film solve
+    failed), Cancelled (cancel() returned True). Writes nothing.
+    """
+    progress = progress or (lambda f, m: None)
+    inp = inputs
+    inp.validate()
+    if inp.threads:
+        _core.set_num_threads(int(inp.threads))
+    frame = inp.frame()
+    rep = Report("hydrograph", asdict(inp))
+    record_setup_operators(rep, inp.pixel_map, inp.track_spacing_mm)
+    mold, pose_info, bvh, slicer = _load_scene(inp, frame, rep)
+    rep.set("pose", pose_info)
+    if cancel and cancel():
+        raise Cancelled("cancelled")
+    grid = pixel_grid(frame, inp.dpi)
+    run = _film_passes(inp, mold, slicer, frame, grid, bvh, rep, progress, cancel, colour_weight)
+    res = run.passes[-1]
+    record_film_operators(rep, inp, run.passes, run.reason, run.ink, run.blank, run.ink_blank)
     with rep.stage("pattern"):
-        img, has = _colours(mold, res, grid, colour_weight)
-
-    st, summ = res.status, res.summ
-    landed = st == LANDED
-    floating = int(np.count_nonzero(st == FLOATING))
-    outside = int(np.count_nonzero(~frame.contains(grid.centres()))) if frame.kind == "circle" else 0
-    n_film = n_px - outside
-    area_f = model_io._face_areas(mold.vertices, mold.faces)
-    surf_area = float(np.sum(area_f[~mold.capped_faces]))
-    tri = summ["tri_counts"]
-    rep.set("mesh", {"model_vertices": len(mold.vertices), "model_faces": len(mold.faces),
-                     "film_triangles": {"min": int(min(tri)), "mean": float(np.mean(tri)), "max": int(max(tri))},
-                     "pixels": {"rows": grid.rows, "cols": grid.cols, "pixel_mm": grid.px, "count": n_px}})
-    rep.set("steps", res.steps)
-    rep.set("film_model", {"requested": inp.film_model, "used": used, "reason": reason,
-                           "stokes_stretch_rate_max": rate1 if passes[0].model == "stokes" else None,
-                           "passes": [p.model for p in passes],
-                           "rule": f"auto: Stokes while the local stretch rate stays <= {inp.stokes_stretch_limit:g}"})
-    if ink is not None:
-        rep.set("ink", ink)
-    rep.set("film", {"frame": frame.describe(), "area_mm2": frame.area_mm2,
-                     "youngs_modulus_mpa": inp.youngs_modulus_mpa, "poisson": inp.poisson,
-                     "density_kg_m3": inp.density_kg_m3, "thickness_mm": inp.thickness_mm,
-                     "thickness_min_mm": summ["thickness_min_mm"]})
-    rep.set("dip", {"speed_mm_s": inp.dip_speed_mm_s, "depth_mm": slicer.zmax - slicer.zmin,
-                    "time_s": (slicer.zmax - slicer.zmin) / inp.dip_speed_mm_s, "depth_step_mm": inp.depth_step_mm,
-                    "dt_s": inp.depth_step_mm / inp.dip_speed_mm_s, "steps": len(res.steps)})
-    rep.set("pixel_map", res.map_info)
-    rep.set("particles", {"landed": int(landed.sum()), "never_landed": floating, "lost": res.map_info["lost"],
-                          "landed_fraction_of_film": float(landed.sum() / max(n_film, 1)),
-                          "coloured": int(has.sum())})
-    fin = np.isfinite(res.stretch)
-    stretch_stats = ({"max": float(np.nanmax(res.stretch)), "mean": float(np.nanmean(res.stretch)),
-                      "p99": float(np.nanpercentile(res.stretch, 99)),
-                      "max_rate": float(np.nanmax(res.stretch)) - 1.0,
-                      "area_ratio_max": float(np.nanmax(res.area_ratio)),
-                      "area_ratio_mean": float(np.nanmean(res.area_ratio)),
-                      "definition": "largest singular value σ1 of the film->surface Jacobian of φ (eq 3.6) on the "
-                                    "tracking grid's triangles (torn ones at seams left out); stretch rate = σ1 - 1"}
-                     if fin.any() else None)
-    rep.set("stretch", stretch_stats)
-    faces_hit = np.unique(res.face[landed])
-    rep.set("coverage", {"surface_area_mm2": surf_area,
-                         "fraction": float(area_f[faces_hit].sum() / max(surf_area, 1e-300)) if len(faces_hit) else 0.0,
-                         "definition": "area fraction of the model's faces that film pixels landed on"})
-    rep.set("theta", {"max_deg": math.degrees(summ["theta_max_seen"]), "bound_deg": inp.theta_max_deg,
-                      "bounded_fraction_of_boundary_points": summ["bounded_pts"] / max(summ["total_pts"], 1),
-                      "first_bounded_depth_mm": summ["first_bound"]})
-    err = {"solver_relative_residual_max": summ["max_residual"],
-           "landing_projection_gap_max_mm": res.map_info["landing_gap_mm"],
-           "particles_lost": res.map_info["lost"],
-           "time_discretisation": f"explicit Euler particles, depth step {inp.depth_step_mm:g} mm "
-                                  "(first order: halve it to estimate)",
-           "contour_edge_mm": inp.contour_edge_mm}
-    if used == "stokes":
-        err["laplace_relative_residual_max"] = summ["max_residual"]
-    else:
-        err["newton_iterations_total"] = summ["newton_iterations"]
-        err["newton_steps_not_converged"] = summ["newton_not_converged"]
-        err["steps_with_inverted_triangles"] = summ["inverted_steps"]
-        err["boundary_move_per_step_max_mm"] = summ["boundary_move_max_mm"]
-    rep.set("error", err)
-    rep.update("timings_s", {"simulation_loop": sim_time})
-    if summ["first_bound"] is not None:
-        b, tot = summ["bounded_pts"], summ["total_pts"]
-        rep.warn(f"eq 3.1's θ exceeded {inp.theta_max_deg:g}° on {b} of {tot} boundary points "
-                 f"({100 * b / max(tot, 1):.1f} %), first at depth {summ['first_bound']:.1f} mm: the "
-                 "boundary speed was bounded there (thesis §3.6.1.3: expect larger errors where it happens)")
-    if summ["last_area"] > 4.0 * inp.contour_edge_mm ** 2:
-        rep.warn(f"the last cross-section before the object went under still covered {summ['last_area']:.0f} mm² "
-                 "(a flat top): the film closing over it is not simulated, that part stays uncovered")
-    if res.map_info["lost"]:
-        rep.warn(f"{res.map_info['lost']} particles left the film mesh away from the object and were dropped")
-    if stretch_stats and used == "stokes" and stretch_stats["max_rate"] > STOKES_STRETCH_LIMIT:
-        rep.warn(f"max film stretch σ1 = {stretch_stats['max']:.2f} (stretch rate {stretch_stats['max_rate']:.2f}) "
-                 f"exceeds the rate {STOKES_STRETCH_LIMIT} up to which the thesis trusts the Stokes model "
-                 "(§3.3.5.2); --film-model viscous or auto would be more accurate there")
-    if summ["inverted_steps"] and summ["boundary_move_max_mm"] > inp.contour_edge_mm:
-        rep.warn(f"the contact line pulled the viscous film by up to {summ['boundary_move_max_mm']:.2f} mm in one "
-                 f"step, more than the {inp.contour_edge_mm:g} mm film triangles next to it: triangles inverted in "
-                 f"{summ['inverted_steps']} steps; a smaller --depth-step keeps the viscous sheet well resolved")
-    if summ["newton_not_converged"]:
-        rep.warn(f"the viscous step's Newton solve stopped short of its tolerance in {summ['newton_not_converged']} "
-                 "steps (kept; see error.newton_*)")
-    if summ["thickness_min_mm"] is not None and summ["thickness_min_mm"] < 0.1 * inp.thickness_mm:
-        rep.warn(f"the film thinned to {summ['thickness_min_mm']:.2g} mm (< 10 % of {inp.thickness_mm:g} mm): "
-                 "it would likely tear there")
-    if not landed.any():
-        rep.warn("no particle landed on the object")
-    if not 1.0 <= inp.dip_speed_mm_s <= 10.0:
-        rep.warn(f"dip speed {inp.dip_speed_mm_s:g} mm/s is outside 1-10 mm/s (the thesis dips at 5 mm/s, its motor "
-                 "reaches 10): the Stokes map does not depend on the speed, and the viscous sheet's viscosity is "
-                 "fitted at 5 mm/s; the activated film's ageing over a slow dip is not modelled")
-    if inp.thickness_mm < 0.2 or inp.thickness_mm > 2.0:
-        rep.warn(f"film thickness {inp.thickness_mm:g} mm is far from the thesis' 0.5 mm PVA film; Y = "
-                 f"{inp.youngs_modulus_mpa:g} MPa was fitted for that film")
+        img, has = pattern_colours(mold, res, grid, colour_weight)
+    record_film_sections(rep, inp, mold, frame, grid, slicer, run.passes, run.reason, run.rate1, run.ink)
+    stretch_stats = record_pattern_sections(rep, inp, mold, frame, grid, res, has, run.sim_time)
+    record_warnings(rep, inp, res, stretch_stats, STOKES_STRETCH_LIMIT)
     progress(0.92, "pattern done")
     return HydrographResult(inputs=inp, report=rep, mold=mold, frame=frame, pixel_mm=grid.px,
                             shape=(grid.rows, grid.cols), origin_xy=grid.origin,
-                            status=st.reshape(grid.rows, grid.cols),
+                            status=res.status.reshape(grid.rows, grid.cols),
                             landed_point=res.point.reshape(grid.rows, grid.cols, 3),
                             landed_face=res.face.reshape(grid.rows, grid.cols), pattern_rgb=img,
-                            stretch=res.stretch, area_ratio=res.area_ratio, film_model_used=used,
-                            steps=res.steps, passes=passes)
+                            stretch=res.stretch, area_ratio=res.area_ratio, film_model_used=res.model,
+                            steps=res.steps, passes=run.passes)
 
 
 def _vertex_mean(mold, face: np.ndarray, value: np.ndarray) -> np.ndarray:
@@ -1017,19 +699,6 @@ def _vertex_mean(mold, face: np.ndarray, value: np.ndarray) -> np.ndarray:
         return np.where(vc > 0, vs / vc, np.nan)
 
 
-def _model_colours(mold) -> tuple[np.ndarray, np.ndarray]:
-    """Per-vertex texture colours (n,3) in [0,1] and has-colour mask."""
-    nv = len(mold.vertices)
-    f = mold.faces
-    vf = np.empty(nv, dtype=np.int64)
-    vc = np.empty(nv, dtype=np.int64)
-    vf[f.reshape(-1)] = np.repeat(np.arange(len(f)), 3)
-    vc[f.reshape(-1)] = np.tile(np.arange(3), len(f))
-    bary = np.zeros((nv, 3))
-    bary[np.arange(nv), vc] = 1.0
-    return model_io.mold_colors_at(mold, vf, bary, mold.vertices)
-
-
 def _reached_vertices(res: HydrographResult) -> np.ndarray:
     reached = np.zeros(len(res.mold.vertices), dtype=bool)
     faces_hit = np.unique(res.landed_face[res.landed_face >= 0])
@@ -1041,7 +710,7 @@ def _preview_colours(res: HydrographResult) -> np.ndarray:
     """The transferred pattern on the model: its texture where the film reached
     it, faded by the film's area stretch A'/A (the ink spreads over a larger
     area, §3.7), dark grey where no film arrived."""
-    rgb, has = _model_colours(res.mold)
+    rgb, has = model_vertex_colours(res.mold)
     rgb = np.where(has[:, None], rgb, 0.8)
     p = res.passes[-1]
     ratio = _vertex_mean(res.mold, p.grid_face.reshape(-1), p.area_ratio.reshape(-1))
@@ -1090,8 +759,6 @@ def write_hydrograph_outputs(res: HydrographResult, out_dir, progress: Progress 
         if res.inputs.preview:
             with rep.stage("preview"):
                 try:
-                    from fabsim.sim.preview import render_mesh_preview
-
                     render_mesh_preview(tmp / "preview.png", res.mold.vertices, res.mold.faces,
                                         _preview_colours(res), size=(800, 600))
                     render_mesh_preview(tmp / "coverage.png", res.mold.vertices, res.mold.faces,

@@ -25,7 +25,7 @@ import numpy as np
 from fabsim import _core
 
 from fabsim.sim.errors import SolverError
-from fabsim.sim.hydrographics.film import FilmMesh, _inside_even_odd
+from fabsim.sim.hydrographics.film import FilmMesh, inside_even_odd
 
 
 # Stokes-Rayleigh analogy (Batty et al.): an elastic step of modulus Y from
@@ -99,7 +99,7 @@ class ViscousFilm:
         if not len(idx):
             return None
         P = st.X[idx]
-        keep = ~_inside_even_odd(P, sec.loops)
+        keep = ~inside_even_odd(P, sec.loops)
         if self.frame is not None:  # Triangle fails on points (almost) on a segment
             keep &= self.frame.contains(P, 0.5 * self.edge)
         # away from the new contact line: the boundary's own points are spaced

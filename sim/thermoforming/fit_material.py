@@ -44,7 +44,7 @@ import numpy as np
 
 from fabsim.sim.errors import Cancelled, FabsimError, InputError
 from fabsim.sim.outputs import atomic_output_dir
-from fabsim.sim.report import Report, _plain
+from fabsim.sim.report import Report, plain
 from fabsim import __version__, _core
 from fabsim.sim import model_io
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
@@ -247,7 +247,7 @@ def _run_key(task: dict) -> str:
     """Hash of everything that determines a run's result (not the measured values)."""
     keyed = {k: v for k, v in task.items() if k not in ("mold_path",)}
     keyed["code"] = code_fingerprint()
-    blob = json.dumps(_plain(keyed), sort_keys=True, separators=(",", ":"))
+    blob = json.dumps(plain(keyed), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
@@ -407,7 +407,7 @@ class _Runner:
             return
         f.parent.mkdir(parents=True, exist_ok=True)
         tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(_plain({**result, "key": key}), allow_nan=False))
+        tmp.write_text(json.dumps(plain({**result, "key": key}), allow_nan=False))
         os.replace(tmp, f)
 
     # executors ---------------------------------------------------------
@@ -769,7 +769,7 @@ def _stage_record(name: str, axes, err: np.ndarray) -> dict:
     e = np.where(np.isfinite(err), err, np.nan)
     return {"name": name, "youngs_mpa": y_axis.tolist(), "sigma0_pa": s_axis.tolist(),
             "hardening_pa": k_axis.tolist(),
-            "error_mm": _plain(e),  # [iY][iσ0][iK]
+            "error_mm": plain(e),  # [iY][iσ0][iK]
             "error_layout": "error_mm[i_youngs][i_sigma0][i_hardening], mm; null: the run failed"}
 
 
@@ -876,7 +876,7 @@ def write_fit_outputs(result: FitResult, out_dir: str | Path, progress: Progress
     rep = result.report
     with atomic_output_dir(out_dir) as tmp:
         with rep.stage("write"):
-            (tmp / "fit.json").write_text(json.dumps(_plain(result.fit), indent=1, allow_nan=False))
+            (tmp / "fit.json").write_text(json.dumps(plain(result.fit), indent=1, allow_nan=False))
             plot_error_surface(result, tmp / "error_surface.png")
         rep.set("files", ["fit.json", "error_surface.png"])
         data = rep.finish(ok=True)

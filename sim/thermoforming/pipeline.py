@@ -13,7 +13,6 @@ elastic circle.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -33,6 +32,7 @@ from fabsim.sim.thermoforming.vented_vacuum import form_with_air
 from fabsim.sim.thermoforming.pattern import PatternResult, compute_pattern
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.hencky import hencky_apex_deflection
+from fabsim.sim.thermoforming.thermoform_report import record_air, record_forming, record_mold, record_operators, record_pattern, record_sheet_mesh, stats
 from fabsim.sim.thermoforming.vents import vented_mold, vents_json, VentSizes
 
 Progress = Callable[[float, str], None]
@@ -64,52 +64,126 @@ def _vertex_average(values_per_face: np.ndarray, faces: np.ndarray, weights: np.
     return num / np.maximum(face_values_to_vertices(weights, faces, n), 1e-300)
 
 
-def _stats(a: np.ndarray) -> dict:
-    a = np.asarray(a, dtype=np.float64)
-    return {"min": float(a.min()), "mean": float(a.mean()), "max": float(a.max())}
+def _material_and_settings(inputs: ThermoformInputs) -> tuple[SheetMaterial, FormingSettings]:
+    """The sheet's material (eq 4.1-4.7) and the solver's settings from the inputs."""
+    material = SheetMaterial(inputs.youngs_modulus_mpa, inputs.poisson, inputs.thickness_mm,
+                             inputs.yield_stress_pa, inputs.hardening_pa)
+    settings = FormingSettings(
+        contact_stiffness_n_mm3=inputs.contact_stiffness_n_m3 * N_M3_TO_N_MM3, friction=inputs.friction,
+        stick_on_contact=inputs.stick_on_contact, newton_max_iterations=inputs.newton_max_iterations,
+        newton_rtol=inputs.newton_rtol, linear_solver=inputs.linear_solver,
+        max_substep_depth=inputs.max_substep_depth, bending=inputs.resolved_bending())
+    return material, settings
 
 
-def _record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial, has_mold: bool,
-                      has_colour: bool) -> None:
-    rep.operator("membrane_elastic", True, "eq 4.1-4.2: every sheet needs its in-plane stress")
-    if material.plastic:
-        rep.operator("plasticity", True, f"eq 4.4-4.7: yield stress {inp.yield_stress_pa} Pa is finite")
-    else:
-        rep.operator("plasticity", False, "yield stress is inf: the sheet stays elastic")
-    p = inp.resolved_pressure_pa()
-    rep.operator("air_pressure", p > 0, "eq 4.10: pressure difference "
-                 + (f"{p} Pa" if p > 0 else "is 0: nothing pushes the sheet"))
-    if inp.resolved_bending():
-        rep.operator("bending", True, f"--bending: the sheet's own D = Y h^3/12(1-nu^2) = {material.bending_stiffness:.3g} "
-                     "N mm on interior edges; keeps the yielded membrane from folding at the element scale "
-                     "(core/sheet_bending.h)")
-    else:
-        rep.operator("bending", False, "neglected as in the thesis: Fig 4.5 shows pixel-level differences only")
-    rep.operator("gravity", False, "neglected as in the thesis §4.3.1.3: a 1 mm sheet is light against its "
-                 "internal stress")
-    if not has_mold:
-        for name in ("mold_contact", "friction", "loading_phase", "vacuum_attachment", "print_pattern"):
-            rep.operator(name, False, "free inflation: no mold in the scene")
-    else:
-        rep.operator("mold_contact", True, f"eq 4.8: SDF repulsion against the mold ({inp.sdf_voxel_mm} mm voxels, "
-                     f"{inp.sdf_interpolation}) and the bed (analytic plane)")
-        if inp.stick_on_contact:
-            rep.operator("friction", False, "--stick-on-contact: vertices stick at first contact, nothing slides")
-        elif inp.friction <= 0:
-            rep.operator("friction", False, "friction coefficient is 0")
+def _load_inputs(inputs: ThermoformInputs, rep: Report):
+    """The ICC profile checked up front (it is only used after the simulation) and
+    the mold placed on the bed; None for free inflation."""
+    with rep.stage("load"):
+        if inputs.icc_path:
+            pattern_image.open_cmyk_profile(inputs.icc_path)
+        if inputs.no_mold:
+            return None
+        mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
+                                  units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
+                                  offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm)
+        record_mold(rep, mold)
+    return mold
+
+
+def _mesh_sheet(inputs: ThermoformInputs, rep: Report) -> SheetMesh:
+    """The flat sheet: the clamp's shape for free inflation, else the work area's square."""
+    with rep.stage("mesh_sheet"):
+        if inputs.no_mold:
+            sheet = mesh_sheet(inputs.sheet_shape, inputs.resolved_sheet_size_mm(), inputs.max_area_mm2,
+                               inputs.min_angle_deg)
         else:
-            rep.operator("friction", True, f"eq 4.9: mu = {inp.friction} during the loading phase")
-        rep.operator("loading_phase", True, "the clamp descends onto the mold (§4.3.2)")
-        rep.operator("vacuum_attachment", True, "vertices reaching d = h0/2 stick for good (§4.3.1.3)")
-        if has_colour:
-            rep.operator("print_pattern", True, "§4.3.3: the mold has a texture or colours")
-            rep.operator("colour_correction", True, "§4.3.3: CMYK scaled by the area ratio A'/A")
-        else:
-            rep.operator("print_pattern", False, "the mold has no texture, vertex colours or projection: "
-                         "nothing to print")
-            rep.operator("colour_correction", False, "no pattern to correct")
-    if not has_mold:
-        rep.operator("air_pocket_tracking", False, "free inflation: no mold, nothing can trap air")
+            sheet = mesh_sheet("square", inputs.work_area_mm, inputs.max_area_mm2, inputs.min_angle_deg)
+        record_sheet_mesh(rep, mesh_quality(sheet))
+    return sheet
+
+
+def _clamp_travel(inputs: ThermoformInputs, mold) -> tuple[float, float]:
+    """(start, end) heights of the clamp in mm (§4.3.2: it descends onto the mold);
+    (0, 0) for free inflation."""
+    if mold is None:
+        return 0.0, 0.0
+    z_top = float(mold.vertices[:, 2].max())
+    z_start = inputs.clamp_start_mm if inputs.clamp_start_mm is not None else z_top + 5.0
+    z_end = float(inputs.clamp_end_mm)
+    if z_start < z_top:
+        raise InputError(None, f"--clamp-start {z_start} mm is below the mold top {z_top:.1f} mm")
+    if z_end > z_start:  # (a given start was checked against the end in validate())
+        raise InputError(None, f"--clamp-end {z_end:g} mm is above the clamp's start {z_start:.1f} mm (the mold "
+                               f"top + 5 mm): the clamp descends onto the mold; give a higher --clamp-start")
+    return z_start, z_end
+
+
+def _mold_distance(inputs: ThermoformInputs, mold, z_start: float, z_end: float, rep: Report):
+    """The mold's BVH and its signed distance field over the clamp's travel (eq 4.8)."""
+    z_top = float(mold.vertices[:, 2].max())
+    with rep.stage("sdf"):
+        bvh = mold_bvh(mold.vertices, mold.faces)
+        half = 0.5 * inputs.work_area_mm
+        sdf = mold_sdf_field(bvh, np.array([-half, -half, min(0.0, z_end) - inputs.thickness_mm]),
+                             np.array([half, half, max(z_top, z_start) + inputs.thickness_mm]),
+                             inputs.sdf_voxel_mm, order=3 if inputs.sdf_interpolation == "tricubic" else 1,
+                             bed_z=0.0, vertices=mold.vertices, faces=mold.faces)
+        rep.update("mesh", {"sdf_grid": list(sdf.values.shape[::-1]), "sdf_voxel_mm": sdf.h})
+    return bvh, sdf
+
+
+@dataclass
+class _Forming:
+    """One forming run and what was recorded along it."""
+
+    run: FormingRun
+    air: object | None                  # vented_vacuum.AirOutcome (None: free inflation)
+    pressures: list                     # Pa per step (free inflation)
+    apex: list                          # apex height above the clamp, mm per step (free inflation)
+    kept: list                          # (n,3) float32 per step (keep_step_positions)
+
+
+def _form(former: SheetFormer, inputs: ThermoformInputs, mold, bvh, z_start: float, z_end: float,
+          keep_step_positions: bool) -> _Forming:
+    """Loading and vacuum (§4.3.2); with a mold through the vented-vacuum passes."""
+    pressure = inputs.resolved_pressure_pa()
+    out = _Forming(run=None, air=None, pressures=[], apex=[], kept=[])
+
+    def on_step(phase, state):
+        if keep_step_positions:
+            out.kept.append(state.x.astype(np.float32))
+        if inputs.no_mold:
+            out.pressures.append(former.run.steps[-1].pressure_pa)
+            out.apex.append(float(np.abs(state.x[:, 2] - z_end).max()))
+
+    if mold is None:
+        out.run = former.form(z_start, z_end, inputs.load_step_mm, pressure, inputs.pressure_steps, 0,
+                              on_step=on_step)
+    else:
+        out.air = form_with_air(former, inputs, mold, bvh, z_start, z_end, pressure, on_step=on_step)
+        out.run = out.air.run
+    return out
+
+
+def _sheet_fields(former: SheetFormer, sheet: SheetMesh, x: np.ndarray, thickness_mm: float):
+    """Per-vertex area stretch A/A0 and thickness h0 A0/A (the thickness absorbs the volume)."""
+    faces = sheet.faces
+    a0 = former.area0
+    stretch_t = triangle_areas(x, faces) / a0
+    stretch_v = _vertex_average(stretch_t, faces, a0, len(x))
+    return stretch_v, thickness_mm / stretch_v
+
+
+def _pattern(inputs: ThermoformInputs, sheet: SheetMesh, x: np.ndarray, mold, bvh, rep: Report, progress):
+    """§4.3.3: the pre-distorted pattern printed on the flat sheet."""
+    progress(0.87, "computing the pattern")
+    with rep.stage("pattern"):
+        pattern = compute_pattern(sheet, x, mold, bvh, inputs.thickness_mm, inputs.resolved_sheet_size_mm(),
+                                  inputs.work_area_mm, inputs.dpi, icc_path=inputs.icc_path,
+                                  mirror=inputs.mirror, max_passes=inputs.max_print_passes)
+    record_pattern(rep, pattern, inputs)
+    return pattern
 
 
 def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
@@ -124,164 +198,38 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
     rep = Report("thermoform", inputs.as_dict())
     rep.update("mesh", {})
     rep.set("threads", _core.get_num_threads())
-    material = SheetMaterial(inputs.youngs_modulus_mpa, inputs.poisson, inputs.thickness_mm,
-                             inputs.yield_stress_pa, inputs.hardening_pa)
-    settings = FormingSettings(
-        contact_stiffness_n_mm3=inputs.contact_stiffness_n_m3 * N_M3_TO_N_MM3, friction=inputs.friction,
-        stick_on_contact=inputs.stick_on_contact, newton_max_iterations=inputs.newton_max_iterations,
-        newton_rtol=inputs.newton_rtol, linear_solver=inputs.linear_solver,
-        max_substep_depth=inputs.max_substep_depth, bending=inputs.resolved_bending())
-    mold = None
-    bvh = None
-    sdf = None
+    material, settings = _material_and_settings(inputs)
     progress(0.0, "loading inputs")
-    with rep.stage("load"):
-        if inputs.icc_path:  # checked up front: the profile is only used after the simulation
-
-            pattern_image.open_cmyk_profile(inputs.icc_path)
-        if not inputs.no_mold:
-            mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
-                                     units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
-                                     offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm)
-            rep.update("mesh", {"mold_vertices": len(mold.vertices), "mold_faces": len(mold.faces),
-                                "mold_capped_base_loops": int(mold.open_base_loops),
-                                "mold_extent_mm": (mold.vertices.max(0) - mold.vertices.min(0))})
-            if mold.genus != 0:
-                rep.warn(f"mold genus is {mold.genus}: the thesis' method assumes genus 0 (§4.7); the sheet "
-                         "cannot pass through handles")
-            for w in getattr(mold, "warnings", []) or []:
-                rep.warn(w)
+    mold = _load_inputs(inputs, rep)
     has_colour = mold is not None and (mold.texture is not None or mold.vertex_colors is not None)
-    _record_operators(rep, inputs, material, mold is not None, has_colour)
-    with rep.stage("mesh_sheet"):
-        if inputs.no_mold:
-            sheet = mesh_sheet(inputs.sheet_shape, inputs.resolved_sheet_size_mm(), inputs.max_area_mm2,
-                               inputs.min_angle_deg)
-        else:
-            sheet = mesh_sheet("square", inputs.work_area_mm, inputs.max_area_mm2, inputs.min_angle_deg)
-        q = mesh_quality(sheet)
-        rep.update("mesh", {"sheet_vertices": q["n_vertices"], "sheet_faces": q["n_faces"],
-                            "sheet_min_angle_deg": q["min_angle_deg"], "sheet_max_area_mm2": q["max_area_mm2"]})
-    z_top = 0.0
-    if mold is not None:
-        z_top = float(mold.vertices[:, 2].max())
-        z_start = inputs.clamp_start_mm if inputs.clamp_start_mm is not None else z_top + 5.0
-        z_end = float(inputs.clamp_end_mm)
-        if z_start < z_top:
-            raise InputError(None, f"--clamp-start {z_start} mm is below the mold top {z_top:.1f} mm")
-        if z_end > z_start:  # (a given start was checked against the end in validate())
-            raise InputError(None, f"--clamp-end {z_end:g} mm is above the clamp's start {z_start:.1f} mm (the mold "
-                                   f"top + 5 mm): the clamp descends onto the mold; give a higher --clamp-start")
-        with rep.stage("sdf"):
-            bvh = mold_bvh(mold.vertices, mold.faces)
-            half = 0.5 * inputs.work_area_mm
-            sdf = mold_sdf_field(bvh, np.array([-half, -half, min(0.0, z_end) - inputs.thickness_mm]),
-                                 np.array([half, half, max(z_top, z_start) + inputs.thickness_mm]),
-                                 inputs.sdf_voxel_mm, order=3 if inputs.sdf_interpolation == "tricubic" else 1,
-                                 bed_z=0.0, vertices=mold.vertices, faces=mold.faces)
-            rep.update("mesh", {"sdf_grid": list(sdf.values.shape[::-1]), "sdf_voxel_mm": sdf.h})
-    else:
-        z_start = z_end = 0.0
+    record_operators(rep, inputs, material, mold is not None, has_colour)
+    sheet = _mesh_sheet(inputs, rep)
+    z_start, z_end = _clamp_travel(inputs, mold)
+    bvh, sdf = _mold_distance(inputs, mold, z_start, z_end, rep) if mold is not None else (None, None)
     former = SheetFormer(sheet, material, settings, sdf,
                          progress=lambda f, m: progress(0.05 + 0.8 * f, m), cancel=cancel)
-    pressure = inputs.resolved_pressure_pa()
-    apex: list[float] = []
-    pressures: list[float] = []
-    kept: list[np.ndarray] = []
-
-    def on_step(phase, state):
-        if keep_step_positions:
-            kept.append(state.x.astype(np.float32))
-        if inputs.no_mold:
-            pressures.append(former.run.steps[-1].pressure_pa)
-            apex.append(float(np.abs(state.x[:, 2] - z_end).max()))
-
-    if mold is None:
-        run = former.form(z_start, z_end, inputs.load_step_mm, pressure, inputs.pressure_steps, 0, on_step=on_step)
-    else:
-        air = form_with_air(former, inputs, mold, bvh, z_start, z_end, pressure, on_step=on_step)
-        run = air.run
-        for k, v in air.sections.items():
-            rep.set(k, v)
-        for name, used, why in air.operators:
-            rep.operator(name, used, why)
-        for w in air.warnings:
-            rep.warn(w)
-    for k, v in run.timings.items():
-        rep.data["timings_s"][k] = v
-    state = run.state
-    x = state.x
+    forming = _form(former, inputs, mold, bvh, z_start, z_end, keep_step_positions)
+    run = forming.run
+    if forming.air is not None:
+        record_air(rep, forming.air)
+    x = run.state.x
     if not np.all(np.isfinite(x)):
         raise SolverError("the forming simulation produced non-finite positions; nothing was written")
-    # per-vertex stretch and thickness (thickness absorbs volume: h = h0 A0 / A)
-    faces = sheet.faces
-    a0 = former.area0
-    a1 = triangle_areas(x, faces)
-    stretch_t = a1 / a0
-    stretch_v = _vertex_average(stretch_t, faces, a0, len(x))
-    thick_v = inputs.thickness_mm / stretch_v
-    steps = [s.__dict__ for s in run.steps]
-    rep.set("steps", steps)
-    newton_iters = [s.newton_iterations for s in run.steps]
-    rep.update("solver", {
-        "linear_solver": inputs.linear_solver, "steps": len(run.steps),
-        "substeps_total": int(sum(s.substeps for s in run.steps)),
-        "newton_iterations_total": int(sum(newton_iters)),
-        "newton_iterations_max": int(max(newton_iters) if newton_iters else 0),
-        "linear_iterations_total": int(sum(s.linear_iterations for s in run.steps)),
-        **{k: round(v, 4) for k, v in former.newton_times.items()},
-    })
-    rel = [s.residual_relative for s in run.steps]
-    rep.update("error", {
-        "newton_residual_relative_max": float(max(rel)) if rel else 0.0,
-        "newton_residual_n_max": float(max(s.residual_n for s in run.steps)) if run.steps else 0.0,
-        "plastic_yield_residual_max": float(run.max_plastic_residual),
-    })
-    free = ~sheet.boundary
-    rep.update("sheet", {
-        "area_stretch": _stats(stretch_v[free]),
-        "thickness_mm": _stats(thick_v[free]),
-        "attached_fraction": float(state.attached[free].mean()),
-        "yielded_triangle_fraction": float(run.yielded_ever.mean()) if run.yielded_ever is not None else 0.0,
-        "fold_triangles_max": int(run.max_fold_faces),
-        "stalled_steps": int(run.stalled_steps),
-    })
-    if run.stalled_steps:
-        rep.warn(f"{run.stalled_steps} step(s) ended with a stalled line search even at the smallest sub-step "
-                 f"(residual up to {run.stalled_residual_max:.3g} N), typically on a kink of the trilinear SDF; they "
-                 f"were kept as inexact steps. --sdf-interpolation tricubic (C1) avoids the kinks")
-    if run.max_fold_faces:
-        rep.warn(f"up to {run.max_fold_faces} sheet triangles folded over during the vacuum phase (hoop compression, "
-                 f"e.g. at a concave foot); with no self-contact (thesis §4.7) they carried no air pressure, as a "
-                 f"layer inside a real fold does; the final sheet may show a web there")
+    stretch_v, thick_v = _sheet_fields(former, sheet, x, inputs.thickness_mm)
+    record_forming(rep, inputs, run, former.newton_times, ~sheet.boundary, stretch_v, thick_v)
     if bvh is not None:
         with rep.stage("error_estimates"):
-            _mold_error_estimates(rep, sheet, x, state.attached, mold, bvh, sdf, inputs)
+            _mold_error_estimates(rep, sheet, x, run.state.attached, mold, bvh, sdf, inputs)
     if inputs.no_mold:
-        _free_inflation_section(rep, inputs, pressures, apex)
-    pattern = None
-    if mold is not None and has_colour:
-        progress(0.87, "computing the pattern")
-        with rep.stage("pattern"):
-            pattern = compute_pattern(sheet, x, mold, bvh, inputs.thickness_mm, inputs.resolved_sheet_size_mm(),
-                                      inputs.work_area_mm, inputs.dpi, icc_path=inputs.icc_path,
-                                      mirror=inputs.mirror, max_passes=inputs.max_print_passes)
-        rep.update("pattern", pattern.stats)
-        rep.update("pattern", {"width_px": pattern.width, "height_px": pattern.height, "dpi": inputs.dpi,
-                               "physical_size_mm": pattern.width * pattern.pixel_mm})
-        if pattern.stats["ink_capped_pixel_fraction"] > 0:
-            rep.warn(f"{100 * pattern.stats['ink_capped_pixel_fraction']:.1f} % of the coloured pixels would need "
-                     f"more than {inputs.max_print_passes} print passes (area stretch above that): their colour "
-                     "will look faded")
-        if pattern.stats["needs_multiple_passes"]:
-            rep.warn(f"{100 * pattern.stats['multi_pass_pixel_fraction']:.1f} % of the coloured pixels need more "
-                     f"than one print pass ({pattern.stats['print_passes']} passes; files pattern_pass*.png)")
+        _free_inflation_section(rep, inputs, forming.pressures, forming.apex)
+    pattern = _pattern(inputs, sheet, x, mold, bvh, rep, progress) if mold is not None and has_colour else None
     progress(0.9, "simulation done")
-    return ThermoformResult(inputs=inputs, report=rep, sheet=sheet, x_formed=x, attached=state.attached,
+    air = forming.air
+    return ThermoformResult(inputs=inputs, report=rep, sheet=sheet, x_formed=x, attached=run.state.attached,
                             thickness_mm=thick_v, area_stretch=stretch_v, mold=mold, pattern=pattern, run=run,
-                            vents=air.vents if mold is not None else [],
-                            air_face_labels=air.face_labels if mold is not None else {},
-                            step_positions=np.stack(kept) if kept else None)
+                            vents=air.vents if air is not None else [],
+                            air_face_labels=air.face_labels if air is not None else {},
+                            step_positions=np.stack(forming.kept) if forming.kept else None)
 
 
 def _mold_error_estimates(rep: Report, sheet: SheetMesh, x: np.ndarray, attached: np.ndarray, mold, bvh, sdf,
@@ -297,7 +245,7 @@ def _mold_error_estimates(rep: Report, sheet: SheetMesh, x: np.ndarray, attached
         "max_penetration_over_h0": float(pen.max() / inputs.thickness_mm),
         "sdf_interpolation_error_mm": {"max": float(err.max()) if err.size else 0.0,
                                        "mean": float(err.mean()) if err.size else 0.0},
-        "attached_gap_mm": _stats(d_exact[attached]) if attached.any() else None,
+        "attached_gap_mm": stats(d_exact[attached]) if attached.any() else None,
     })
     cov = mold_coverage(mold, bvh, x, sheet.faces, attached, inputs.thickness_mm)
     rep.update("error", {"mold_coverage_above_2mm": cov})

@@ -150,7 +150,7 @@ def test_cli_calibrate_writes_the_hydrograph_pose_file(tmp_path):
     u = data["uncertainty"]
     assert u["centre_std_norm_mm"] < 1.0 and u["rotation_std_deg"] < 1.0 and not u["unobservable_rotation_axes"]
     assert "calibration: object RMS" in r.stderr
-    from fabsim.sim.hydrographics.pipeline import read_pose_file
+    from fabsim.sim.hydrographics.placement import read_pose_file
     m = read_pose_file(str(pose))["matrix"]
     assert np.allclose(m, data["matrix"])
     # bad input: one line, nothing written

@@ -19,9 +19,9 @@ def main(out: Path, frames: int) -> None:
 
     from fabsim import _core
     from fabsim.sim.droplets.simulation import DropletInputs
-    from fabsim.sim.droplets.view import DropsView, _vtk
+    from fabsim.sim.droplets.view import DropsView, vtk_modules
 
-    rc = _vtk()   # loads the OpenGL2 factory: a window made before it is an abstract one
+    rc = vtk_modules()   # loads the OpenGL2 factory: a window made before it is an abstract one
 
     _core.set_num_threads(1)
     win = rc.vtkRenderWindow()

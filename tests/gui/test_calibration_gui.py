@@ -32,7 +32,7 @@ def _run(qtbot, window, panel):
 
 def test_register_a_scan_show_residuals_save_and_use_the_pose(qtbot, window, tmp_path):
     from fabsim.devices import calibration as C
-    from fabsim.sim.hydrographics.pipeline import read_pose_file
+    from fabsim.sim.hydrographics.placement import read_pose_file
 
     model, path, scale, T_true, pts = cases.scene("box", tmp_path)
     scan = tmp_path / "scan.pcd"

@@ -1,0 +1,149 @@
+"""The report of a thermoforming run (thesis ch. 4): which operators ran and
+why, the mold's loading remarks, the solver's and the sheet's figures, and the
+warnings.
+
+Only turns results into report entries and prose: the forming
+(sim/thermoforming/pipeline.py) hands over its run, sheet fields and pattern;
+nothing here simulates. Units as in the report: mm, Pa, s.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fabsim.sim.report import Report
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
+from fabsim.sim.thermoforming.sheet_forming import SheetMaterial
+
+
+def stats(a: np.ndarray) -> dict:
+    """min, mean, max of a."""
+    a = np.asarray(a, dtype=np.float64)
+    return {"min": float(a.min()), "mean": float(a.mean()), "max": float(a.max())}
+
+
+def record_mold(rep: Report, mold) -> None:
+    """The loaded mold's size and its loading remarks: those that are warnings (a
+    blank pattern ahead, UVs ignored) as warnings, all of them under mesh.mold_notes."""
+    rep.update("mesh", {"mold_vertices": len(mold.vertices), "mold_faces": len(mold.faces),
+                        "mold_capped_base_loops": int(mold.open_base_loops),
+                        "mold_extent_mm": (mold.vertices.max(0) - mold.vertices.min(0)),
+                        "mold_notes": list(mold.notes)})
+    if mold.genus != 0:
+        rep.warn(f"mold genus is {mold.genus}: the thesis' method assumes genus 0 (§4.7); the sheet "
+                 "cannot pass through handles")
+    for w in mold.warnings:
+        rep.warn(f"mold: {w}")
+
+
+def record_sheet_mesh(rep: Report, q: dict) -> None:
+    """The sheet's triangulation (sheet_mesh.mesh_quality's figures)."""
+    rep.update("mesh", {"sheet_vertices": q["n_vertices"], "sheet_faces": q["n_faces"],
+                        "sheet_min_angle_deg": q["min_angle_deg"], "sheet_max_area_mm2": q["max_area_mm2"]})
+
+
+def record_air(rep: Report, air) -> None:
+    """The vented-vacuum outcome's sections, operators and warnings (sim/thermoforming/vented_vacuum.py)."""
+    for k, v in air.sections.items():
+        rep.set(k, v)
+    for name, used, why in air.operators:
+        rep.operator(name, used, why)
+    for w in air.warnings:
+        rep.warn(w)
+
+
+def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dict, free: np.ndarray,
+                   stretch_v: np.ndarray, thick_v: np.ndarray) -> None:
+    """`steps`, `solver`, `error` (Newton), `sheet` (stretch, thickness, attachment of
+    the free vertices) and the warnings of a stalled or folding run."""
+    for k, v in run.timings.items():
+        rep.data["timings_s"][k] = v
+    rep.set("steps", [s.__dict__ for s in run.steps])
+    newton_iters = [s.newton_iterations for s in run.steps]
+    rep.update("solver", {
+        "linear_solver": inputs.linear_solver, "steps": len(run.steps),
+        "substeps_total": int(sum(s.substeps for s in run.steps)),
+        "newton_iterations_total": int(sum(newton_iters)),
+        "newton_iterations_max": int(max(newton_iters) if newton_iters else 0),
+        "linear_iterations_total": int(sum(s.linear_iterations for s in run.steps)),
+        **{k: round(v, 4) for k, v in newton_times.items()},
+    })
+    rel = [s.residual_relative for s in run.steps]
+    rep.update("error", {
+        "newton_residual_relative_max": float(max(rel)) if rel else 0.0,
+        "newton_residual_n_max": float(max(s.residual_n for s in run.steps)) if run.steps else 0.0,
+        "plastic_yield_residual_max": float(run.max_plastic_residual),
+    })
+    rep.update("sheet", {
+        "area_stretch": stats(stretch_v[free]),
+        "thickness_mm": stats(thick_v[free]),
+        "attached_fraction": float(run.state.attached[free].mean()),
+        "yielded_triangle_fraction": float(run.yielded_ever.mean()) if run.yielded_ever is not None else 0.0,
+        "fold_triangles_max": int(run.max_fold_faces),
+        "stalled_steps": int(run.stalled_steps),
+    })
+    if run.stalled_steps:
+        rep.warn(f"{run.stalled_steps} step(s) ended with a stalled line search even at the smallest sub-step "
+                 f"(residual up to {run.stalled_residual_max:.3g} N), typically on a kink of the trilinear SDF; they "
+                 f"were kept as inexact steps. --sdf-interpolation tricubic (C1) avoids the kinks")
+    if run.max_fold_faces:
+        rep.warn(f"up to {run.max_fold_faces} sheet triangles folded over during the vacuum phase (hoop compression, "
+                 f"e.g. at a concave foot); with no self-contact (thesis §4.7) they carried no air pressure, as a "
+                 f"layer inside a real fold does; the final sheet may show a web there")
+
+
+def record_pattern(rep: Report, pattern, inputs: ThermoformInputs) -> None:
+    """The printed pattern's figures and the warnings of faded or multi-pass pixels."""
+    rep.update("pattern", pattern.stats)
+    rep.update("pattern", {"width_px": pattern.width, "height_px": pattern.height, "dpi": inputs.dpi,
+                           "physical_size_mm": pattern.width * pattern.pixel_mm})
+    if pattern.stats["ink_capped_pixel_fraction"] > 0:
+        rep.warn(f"{100 * pattern.stats['ink_capped_pixel_fraction']:.1f} % of the coloured pixels would need "
+                 f"more than {inputs.max_print_passes} print passes (area stretch above that): their colour "
+                 "will look faded")
+    if pattern.stats["needs_multiple_passes"]:
+        rep.warn(f"{100 * pattern.stats['multi_pass_pixel_fraction']:.1f} % of the coloured pixels need more "
+                 f"than one print pass ({pattern.stats['print_passes']} passes; files pattern_pass*.png)")
+
+
+def record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial, has_mold: bool,
+                      has_colour: bool) -> None:
+    """Each operator of the forming model (eq 4.1-4.10, §4.3) on or off, and why."""
+    rep.operator("membrane_elastic", True, "eq 4.1-4.2: every sheet needs its in-plane stress")
+    if material.plastic:
+        rep.operator("plasticity", True, f"eq 4.4-4.7: yield stress {inp.yield_stress_pa} Pa is finite")
+    else:
+        rep.operator("plasticity", False, "yield stress is inf: the sheet stays elastic")
+    p = inp.resolved_pressure_pa()
+    rep.operator("air_pressure", p > 0, "eq 4.10: pressure difference "
+                 + (f"{p} Pa" if p > 0 else "is 0: nothing pushes the sheet"))
+    if inp.resolved_bending():
+        rep.operator("bending", True, f"--bending: the sheet's own D = Y h^3/12(1-nu^2) = {material.bending_stiffness:.3g} "
+                     "N mm on interior edges; keeps the yielded membrane from folding at the element scale "
+                     "(core/sheet_bending.h)")
+    else:
+        rep.operator("bending", False, "neglected as in the thesis: Fig 4.5 shows pixel-level differences only")
+    rep.operator("gravity", False, "neglected as in the thesis §4.3.1.3: a 1 mm sheet is light against its "
+                 "internal stress")
+    if not has_mold:
+        for name in ("mold_contact", "friction", "loading_phase", "vacuum_attachment", "print_pattern"):
+            rep.operator(name, False, "free inflation: no mold in the scene")
+    else:
+        rep.operator("mold_contact", True, f"eq 4.8: SDF repulsion against the mold ({inp.sdf_voxel_mm} mm voxels, "
+                     f"{inp.sdf_interpolation}) and the bed (analytic plane)")
+        if inp.stick_on_contact:
+            rep.operator("friction", False, "--stick-on-contact: vertices stick at first contact, nothing slides")
+        elif inp.friction <= 0:
+            rep.operator("friction", False, "friction coefficient is 0")
+        else:
+            rep.operator("friction", True, f"eq 4.9: mu = {inp.friction} during the loading phase")
+        rep.operator("loading_phase", True, "the clamp descends onto the mold (§4.3.2)")
+        rep.operator("vacuum_attachment", True, "vertices reaching d = h0/2 stick for good (§4.3.1.3)")
+        if has_colour:
+            rep.operator("print_pattern", True, "§4.3.3: the mold has a texture or colours")
+            rep.operator("colour_correction", True, "§4.3.3: CMYK scaled by the area ratio A'/A")
+        else:
+            rep.operator("print_pattern", False, "the mold has no texture, vertex colours or projection: "
+                         "nothing to print")
+            rep.operator("colour_correction", False, "no pattern to correct")
+    if not has_mold:
+        rep.operator("air_pocket_tracking", False, "free inflation: no mold, nothing can trap air")
