@@ -2,6 +2,7 @@
 onto it and sucked on by vacuum, air pockets and vents, the pre-distorted print.
 
     pipeline.py      thermoform(inputs) / run_thermoform(inputs, out_dir): the one pipeline
+    thermoform_report.py  its report: operators, solver and sheet figures, warnings
     inputs.py        ThermoformInputs: every option with the thesis' default
     sheet_mesh.py    the clamped sheet's rest mesh (Triangle)
     mold_sdf.py      the solid the sheet meets (mold SDF + bed)
