@@ -14,7 +14,8 @@ from fabsim import _core
 from fabsim.resources import model_path
 from fabsim.app.cli.main import main as cli_main
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import LANDED, HydrographInputs, hydrograph, run_hydrograph
+from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph, run_hydrograph
+from fabsim.sim.hydrographics.pixel_map import LANDED
 
 DPI = 25  # ~1 mm pixels: 8k..60k particles, a few seconds per run
 

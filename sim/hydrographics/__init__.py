@@ -4,6 +4,7 @@ multi-immersion (§3.5) and the automatic choice of dipping directions.
 
     pipeline.py        hydrograph(inputs) / run_hydrograph(inputs, out_dir): one dip
     hydrograph_report.py  its report: operators, result sections, warnings
+    immersion.py       one simulated immersion (Algorithm 1) and its pixel map, per film model
     placement.py       the model's pose over the film, calibration files, checks (§3.3, §3.4)
     film_colours.py    the printer pixel grid, the pattern's colours, the ink thickness (§3.3.4)
     film.py            the film's 2D domain and its Stokes velocity (§3.3.2)

@@ -49,7 +49,8 @@ from fabsim.sim.hydrographics.atlas import write_atlas
 from fabsim.sim.hydrographics.auto_directions import write_unreachable_map
 from fabsim.sim.hydrographics.film_colours import model_vertex_colours, pattern_colours, pixel_grid
 from fabsim.sim.hydrographics.multi_immersion_report import atlas_title, full_run_info, record_blend, record_coverage_warnings, record_directions, record_full_run_operators, record_method_operators, record_segmentation
-from fabsim.sim.hydrographics.pipeline import FILM_MODELS, hydrograph, HydrographInputs, LANDED
+from fabsim.sim.hydrographics.pipeline import FILM_MODELS, hydrograph, HydrographInputs
+from fabsim.sim.hydrographics.pixel_map import LANDED
 from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
 from fabsim.sim.ply_io import write_ply
 from fabsim.sim.preview import render_mesh_preview

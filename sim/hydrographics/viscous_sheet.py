@@ -66,7 +66,7 @@ def stretch_from_rest(R: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray
 
 
 class ViscousFilm:
-    """Film state and the viscous step, used by hydrographics._immerse."""
+    """Film state and the viscous step, used by immersion.simulate_pass."""
 
     name = "viscous"
 
