@@ -26,7 +26,7 @@ MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp);;All files (*)"
 
 
-def _spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
+def spin(lo, hi, val, step=1.0, decimals=2, suffix=""):
     s = QDoubleSpinBox()
     s.setRange(lo, hi)
     s.setDecimals(decimals)
@@ -58,7 +58,7 @@ def option_spin(cls, name: str, step: float, decimals: int = 2, ceiling: float =
         s.setRange(int(lo), int(hi))
         s.setSingleStep(max(1, int(step)))
     else:
-        s = _spin(lo, hi, lo, step, decimals, unit_suffix(opt.unit))
+        s = spin(lo, hi, lo, step, decimals, unit_suffix(opt.unit))
     if is_int and opt.unit:
         s.setSuffix(unit_suffix(opt.unit))
     s.setToolTip(option_tooltip(cls, name))
@@ -146,13 +146,13 @@ class ImportPanel(QWidget):
         self.scale = option_spin(ThermoformInputs, "scale", 0.1, 4, ceiling=1e5)
         form.addRow("Scale", self.scale)
         # the model's placement: --rotate RX,RY,RZ and --offset DX,DY, as on the command line
-        self.rot = [_spin(-360, 360, v, 5, 1, "°") for v in default_of(ThermoformInputs, "rotate_deg")]
+        self.rot = [spin(-360, 360, v, 5, 1, "°") for v in default_of(ThermoformInputs, "rotate_deg")]
         row = QHBoxLayout()
         for s in self.rot:
             s.setToolTip(option_tooltip(ThermoformInputs, "rotate_deg"))
             row.addWidget(s)
         form.addRow("Rotate X,Y,Z", row)
-        self.off = [_spin(-200, 200, v, 1, 1, " mm") for v in default_of(ThermoformInputs, "offset_mm")]
+        self.off = [spin(-200, 200, v, 1, 1, " mm") for v in default_of(ThermoformInputs, "offset_mm")]
         row = QHBoxLayout()
         for s in self.off:
             s.setToolTip(option_tooltip(ThermoformInputs, "offset_mm"))
@@ -432,7 +432,7 @@ class DirectionsPanel(QWidget):
         self.list.currentRowChanged.connect(self._row)
         lay.addWidget(self.list, 1)
         row = QHBoxLayout()
-        self.comp = [_spin(-1, 1, v, 0.1, 3) for v in (0.0, 0.0, -1.0)]
+        self.comp = [spin(-1, 1, v, 0.1, 3) for v in (0.0, 0.0, -1.0)]
         for s in self.comp:
             row.addWidget(s)
         lay.addLayout(row)
@@ -572,8 +572,8 @@ class HydroPanel(QWidget):
         form.addRow("Film model", self.model)
         # the model's pose in the film frame (HydrographInputs.pose: RX,RY,RZ deg, TX,TY,TZ mm)
         pose = default_of(HydrographInputs, "pose")
-        self.rot = [_spin(-360, 360, v, 5, 0) for v in pose[:3]]
-        self.tr = [_spin(-500, 500, v, 1, 1) for v in pose[3:]]
+        self.rot = [spin(-360, 360, v, 5, 0) for v in pose[:3]]
+        self.tr = [spin(-500, 500, v, 1, 1) for v in pose[3:]]
         for label, spins in (("Pose R (°)", self.rot), ("Pose T (mm)", self.tr)):
             row = QHBoxLayout()
             for sp in spins:

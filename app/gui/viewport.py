@@ -15,7 +15,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
-from fabsim.sim.preview import _polydata, _texture, vertex_normals
+from fabsim.sim.preview import polydata, texture_of, vertex_normals
 
 FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached",
           "air_pocket": "air pocket (first pass)", "trapped_air": "trapped air at the end",
@@ -237,7 +237,7 @@ class Viewport(QWidget, _Base):
             if mold.corner_uv is not None and mold.texture is not None:
                 # one vertex per face corner, so UV seams stay sharp
                 vv = v[f].reshape(-1, 3)
-                poly = _polydata(vv, np.arange(len(vv)).reshape(-1, 3))
+                poly = polydata(vv, np.arange(len(vv)).reshape(-1, 3))
                 uv = np.asarray(mold.corner_uv, float).reshape(-1, 2) % 1.0
                 tc = ns.numpy_to_vtk(np.ascontiguousarray(uv), deep=True)
                 poly.GetPointData().SetTCoords(tc)
@@ -245,9 +245,9 @@ class Viewport(QWidget, _Base):
                 poly.GetPointData().SetNormals(nn)
                 img = mold.texture
                 step = max(1, int(np.ceil(max(img.shape[:2]) / 2048)))
-                tex = _texture(np.ascontiguousarray(img[::step, ::step]))
+                tex = texture_of(np.ascontiguousarray(img[::step, ::step]))
             else:
-                poly = _polydata(v, f)
+                poly = polydata(v, f)
                 if mold.vertex_colors is not None:
                     c = ns.numpy_to_vtk(np.ascontiguousarray(mold.vertex_colors[:, :3], dtype=np.uint8), deep=True)
                     c.SetName("rgb")
@@ -269,7 +269,7 @@ class Viewport(QWidget, _Base):
             self.picker.AddPickList(a)
             if np.any(mold.capped_faces):
                 # the mesh check's finding made visible: the open base loops it capped (orange edges)
-                cap = _polydata(v, f[np.asarray(mold.capped_faces, bool)])
+                cap = polydata(v, f[np.asarray(mold.capped_faces, bool)])
                 ca = self._actor(cap, (1.0, 0.55, 0.1), pickable=False)
                 ca.GetProperty().SetRepresentationToWireframe()
                 ca.GetProperty().SetLineWidth(2)
@@ -300,7 +300,7 @@ class Viewport(QWidget, _Base):
         n = vertex_normals(x, f)
         if n[:, 2].sum() < 0:
             n = -n
-        poly = _polydata(x + 0.3 * n, f)
+        poly = polydata(x + 0.3 * n, f)
         name = self.shown_field()
         vals = np.asarray(flds.get(name, np.zeros(len(x))), float)
         arr = ns.numpy_to_vtk(np.ascontiguousarray(vals), deep=True)
@@ -419,7 +419,7 @@ class Viewport(QWidget, _Base):
         bar.SetPosition(0.02, 0.1)
         self.scan_actors.append(bar)
         if model is not None:
-            self.scan_actors.append(self._actor(_polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)),
+            self.scan_actors.append(self._actor(polydata(np.asarray(model[0], float), np.asarray(model[1], np.int64)),
                                                 (0.85, 0.85, 0.8), opacity=0.35, pickable=False))
         for x in self.scan_actors:
             self.ren.AddViewProp(x)

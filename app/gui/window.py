@@ -33,9 +33,9 @@ from fabsim.app.gui.bench_plot import load_bench_series, make_bench_panel
 from fabsim.app.gui.printing import export_pdf, page_too_small, preview_dialog, print_dialog
 from fabsim.app.workbench.scrubber import face_fields, StepScrubber
 from fabsim.resources import RESOURCES_DIR
-from fabsim.sim.droplets.simulation import DropletInputs
+from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.errors import FabsimError
-from fabsim.sim.hydrographics.pipeline import HydrographInputs
+from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.model_io import MESH_SUFFIXES
 from fabsim.sim.ply_io import read_ply_fields
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh

@@ -37,10 +37,13 @@ from dataclasses import asdict
 from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
 from fabsim.app.workbench.scrubber import AIR_FILE, STEPS_FILE, write_run_extras
-from fabsim.sim.droplets.simulation import DropletInputs, droplets, write_droplet_outputs
+from fabsim.sim.droplets.inputs import DropletInputs
+from fabsim.sim.droplets.simulation import droplets, write_droplet_outputs
 from fabsim.sim.hydrographics.auto_directions import choose_directions
-from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs, multi_immersion, write_multi_immersion_outputs
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph, write_hydrograph_outputs
+from fabsim.sim.hydrographics.inputs import MultiImmersionInputs
+from fabsim.sim.hydrographics.multi_immersion import multi_immersion, write_multi_immersion_outputs
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.pipeline import hydrograph, write_hydrograph_outputs
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs

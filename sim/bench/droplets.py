@@ -30,7 +30,8 @@ import numpy as np
 
 from fabsim import _core
 
-from fabsim.sim.droplets.simulation import DropletInputs, DropSim, droplets
+from fabsim.sim.droplets.inputs import DropletInputs
+from fabsim.sim.droplets.simulation import DropSim, droplets
 from fabsim.sim.droplets.merge import rebuild_mesh
 from fabsim.sim.droplets.scenes import capsule_piece, sphere_piece
 from fabsim.sim.bench.tables import run_parts

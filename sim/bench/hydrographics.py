@@ -33,7 +33,8 @@ from fabsim import _core
 from fabsim.resources import model_path
 from fabsim.sim.bench.tables import bench_setup, generic_markdown, run_parts
 from fabsim.sim.hydrographics.film import boundary_values, FilmFrame, mesh_film_domain, stokes_velocity
-from fabsim.sim.hydrographics.pipeline import hydrograph, HydrographInputs
+from fabsim.sim.hydrographics.pipeline import hydrograph
+from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.pixel_map import LANDED
 from fabsim.sim.hydrographics.section import MeshSlicer
 

@@ -251,7 +251,7 @@ class MultiImmersionInputs:
                          film_model=self.film_model, ink_thickness=self.ink_thickness,
                          **{**self.film_settings, **self.full_settings}).validate()
         if self.texture_path is not None:
-            model_io._read_texture(self.texture_path)
+            model_io.read_texture(self.texture_path)
         return d
 
 
@@ -268,50 +268,6 @@ def parse_film_size(text: str) -> tuple[float, float]:
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise InputError(None, f"--film-size must be positive (got '{text}')")
     return (w, h)
-
-
-def read_pose_file(path: str) -> dict:
-    """Calibration JSON -> {'pose': (RX,RY,RZ,TX,TY,TZ)} or {'matrix': (4,4)}.
-
-    Accepted forms (mm, degrees):
-      {"rotation_deg": [RX,RY,RZ], "translation_mm": [TX,TY,TZ]}  same meaning as --pose
-      {"pose": [RX,RY,RZ,TX,TY,TZ]}
-      {"matrix": [[...4...] x4]}  rigid transform model file (mm after --units/--scale)
-                                  -> film frame, e.g. from the depth-camera ICP (§3.4)
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "pose file not found")
-    try:
-        data = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(p, f"not a readable JSON pose file ({' '.join(str(exc).split())})") from None
-    if not isinstance(data, dict):
-        raise InputError(p, "pose file must hold a JSON object")
-
-    def nums(v, n, what):
-        try:
-            a = np.asarray(v, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise InputError(p, f"'{what}' must be {n} numbers") from None
-        if a.size != n or not np.all(np.isfinite(a)):
-            raise InputError(p, f"'{what}' must be {n} finite numbers")
-        return a
-
-    if "matrix" in data:
-        m = nums(data["matrix"], 16, "matrix").reshape(4, 4)
-        r = m[:3, :3]
-        if (np.abs(r.T @ r - np.eye(3)).max() > 1e-3 or np.linalg.det(r) < 0
-                or np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-9):
-            raise InputError(p, "'matrix' is not a rigid transform (rotation must be orthonormal with det +1, "
-                             "last row 0 0 0 1)")
-        return {"matrix": m}
-    if "pose" in data:
-        return {"pose": tuple(nums(data["pose"], 6, "pose"))}
-    if "rotation_deg" in data and "translation_mm" in data:
-        return {"pose": tuple(nums(data["rotation_deg"], 3, "rotation_deg"))
-                + tuple(nums(data["translation_mm"], 3, "translation_mm"))}
-    raise InputError(p, "pose file needs 'matrix', 'pose', or 'rotation_deg' with 'translation_mm'")
 
 
 def parse_directions(text: str) -> tuple[list, str]:

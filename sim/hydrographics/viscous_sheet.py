@@ -25,7 +25,7 @@ import numpy as np
 from fabsim import _core
 
 from fabsim.sim.errors import SolverError
-from fabsim.sim.hydrographics.film import FilmMesh, _inside_even_odd
+from fabsim.sim.hydrographics.film import FilmMesh, inside_even_odd
 
 
 # Stokes-Rayleigh analogy (Batty et al.): an elastic step of modulus Y from
@@ -66,7 +66,7 @@ def stretch_from_rest(R: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray
 
 
 class ViscousFilm:
-    """Film state and the viscous step, used by hydrographics._immerse."""
+    """Film state and the viscous step, used by immersion.simulate_pass."""
 
     name = "viscous"
 
@@ -99,7 +99,7 @@ class ViscousFilm:
         if not len(idx):
             return None
         P = st.X[idx]
-        keep = ~_inside_even_odd(P, sec.loops)
+        keep = ~inside_even_odd(P, sec.loops)
         if self.frame is not None:  # Triangle fails on points (almost) on a segment
             keep &= self.frame.contains(P, 0.5 * self.edge)
         # away from the new contact line: the boundary's own points are spaced

@@ -16,7 +16,8 @@ import pytest
 
 from fabsim import _core
 from fabsim.sim.bench.droplets import column_mode_growth
-from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.inputs import DropletInputs
+from fabsim.sim.droplets.simulation import droplets
 
 
 @pytest.fixture(autouse=True)

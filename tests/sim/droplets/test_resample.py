@@ -7,7 +7,8 @@ import pytest
 
 from fabsim import _core
 from fabsim.sim.droplets.shapes import sphere_mesh
-from fabsim.sim.droplets.simulation import FOLD_CREASE_DEG, DropletInputs, droplets
+from fabsim.sim.droplets.simulation import FOLD_CREASE_DEG, droplets
+from fabsim.sim.droplets.inputs import DropletInputs
 
 from tests.sim.droplets.test_fold_repair import pleated_sphere
 

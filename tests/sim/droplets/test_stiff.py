@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.inputs import DropletInputs
+from fabsim.sim.droplets.simulation import droplets
 
 
 @pytest.fixture(autouse=True)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from fabsim import _core
-from fabsim.sim.droplets.simulation import DropletInputs, droplets
+from fabsim.sim.droplets.inputs import DropletInputs
+from fabsim.sim.droplets.simulation import droplets
 from fabsim.sim.droplets.shapes import cap_mesh, sphere_mesh
 from fabsim.sim.droplets.merge import merge_touching, rebuild_mesh
 from fabsim.sim.droplets.scenes import sphere_piece

@@ -13,7 +13,9 @@ import trimesh
 from fabsim.app.cli.main import main as cli_main
 from fabsim.sim.hydrographics.dip_stretch import DipStretch, dip_stretch, load_reference
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph, read_pose_file
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.pipeline import hydrograph
+from fabsim.sim.hydrographics.placement import read_pose_file
 from fabsim.sim.hydrographics.inputs import MultiImmersionInputs, parse_directions
 from fabsim.sim.hydrographics.multi_immersion import multi_immersion, run_multi_immersion, segment, write_multi_immersion_outputs
 from fabsim.sim.pattern_image import rgb_to_cmyk

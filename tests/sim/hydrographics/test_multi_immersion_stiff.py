@@ -11,7 +11,8 @@ import trimesh
 
 from fabsim.sim.hydrographics.dip_stretch import TEAR_STRETCH
 from fabsim.sim.errors import InputError
-from fabsim.sim.hydrographics.multi_immersion import MultiImmersionInputs, multi_immersion
+from fabsim.sim.hydrographics.inputs import MultiImmersionInputs
+from fabsim.sim.hydrographics.multi_immersion import multi_immersion
 
 FULL = {"dpi": 30, "depth_step_mm": 1.0, "contour_edge_mm": 1.5, "track_spacing_mm": 1.0}
 

@@ -9,7 +9,8 @@ import trimesh
 
 from fabsim.resources import model_path
 from fabsim.sim.hydrographics.pixel_map import LANDED
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.pipeline import hydrograph
 
 COARSE = dict(dpi=10, depth_step_mm=2.0, contour_edge_mm=2.0, preview=False)
 

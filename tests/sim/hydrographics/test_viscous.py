@@ -12,7 +12,8 @@ from fabsim.resources import model_path
 from fabsim.sim.hydrographics.film import FilmFrame, boundary_values, mesh_film_domain
 from fabsim.sim.hydrographics.pixel_map import LANDED, stretch_on_grid
 from fabsim.sim.hydrographics.section import MeshSlicer
-from fabsim.sim.hydrographics.pipeline import HydrographInputs, hydrograph
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.pipeline import hydrograph
 
 from tests.sim.hydrographics.test_laplace import l2_error, rates
 
