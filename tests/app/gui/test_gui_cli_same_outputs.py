@@ -57,7 +57,7 @@ def _cli(*argv) -> None:
 
 def test_thermoforming_gui_and_cli_write_the_same_folder(qtbot, window, tmp_path):
     from fabsim.app.workbench.project import Placement
-    from gui_helpers import COARSE, earth_dome
+    from tests.app.gui.gui_helpers import COARSE, earth_dome
 
     assert window.import_model(earth_dome(), None, Placement(scale=30.0))
     for k, v in COARSE.items():
