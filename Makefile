@@ -42,6 +42,8 @@ test: build
 	  apt-get install -y -q $(XVFB_PKGS) >/dev/null 2>&1 || \
 	  { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q $(XVFB_PKGS) >/dev/null 2>&1; } || \
 	  echo "make test: could not install Xvfb; the GUI tests that need a display will skip"
+	$(VENV)/bin/ruff check sim app devices packaging tests
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest -q tests
 
 bench: build

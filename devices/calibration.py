@@ -99,7 +99,7 @@ def _read_xyz(p: Path) -> np.ndarray:
 
 def _read_pcd(p: Path) -> np.ndarray:
     raw = p.read_bytes()
-    header, fields, n_points, data_at = {}, None, None, None
+    header, fields, data_at = {}, None, None
     pos = 0
     while pos < len(raw):
         end = raw.find(b"\n", pos)
@@ -272,7 +272,7 @@ class Pyramid:
         import trimesh
 
         h, b = self.height_mm, self.base_mm / 2
-        c = math.cos(math.radians(self.yaw_deg)); s = math.sin(math.radians(self.yaw_deg))
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
         base = np.array([[-b, -b], [b, -b], [b, b], [-b, b]]) @ np.array([[c, s], [-s, c]])
         v = np.vstack([np.c_[base, np.zeros(4)], [[0, 0, h]]]) + np.asarray(self.base_centre_mm, dtype=float)
         f = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4], [0, 2, 1], [0, 3, 2]])
@@ -656,7 +656,6 @@ def register_markers(points: np.ndarray, labels: np.ndarray, pyramids: list[Pyra
 def _cov(res: IcpResult) -> np.ndarray:
     """Covariance of the 6-vector (rotation vector about res.centre, translation), model frame."""
     H = res.H
-    n = max(res.n * res.inlier_fraction - 6, 1)
     s2 = res.rms_mm ** 2
     w, V = np.linalg.eigh(H)
     w = np.maximum(w, 1e-12 * max(w.max(), 1e-12))

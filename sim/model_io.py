@@ -337,7 +337,6 @@ def read_mesh_file(path: str | Path):
 
 def _load_trimesh(path: Path, check_materials: bool = True):
     """trimesh.Trimesh from a file (scenes concatenated), or InputError."""
-    import trimesh
 
     if not path.exists():
         raise InputError(path, "file not found")

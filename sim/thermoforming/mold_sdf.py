@@ -8,7 +8,6 @@ min(d_mold, z), the exact union of the two.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
