@@ -25,13 +25,27 @@ find_package(OpenMP)
 # (benchmarks). Parallelism stays in our coarse-grained loops.
 add_compile_definitions(EIGEN_DONT_PARALLELIZE)
 
-file(GLOB FABSIM_CORE_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp")
-nanobind_add_module(_core NB_STATIC ${FABSIM_CORE_SOURCES})
-target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/core")
-target_link_libraries(_core PRIVATE Eigen3::Eigen)
+# The C++ library: every source of core/ except core/bindings (geometry,
+# solvers, sheet, film, drops). It knows nothing of Python.
+file(GLOB_RECURSE FABSIM_CORE_LIB_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp")
+list(FILTER FABSIM_CORE_LIB_SOURCES EXCLUDE REGEX "/core/bindings/")
+add_library(fabsim_core_lib STATIC ${FABSIM_CORE_LIB_SOURCES})
+target_include_directories(fabsim_core_lib PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/core")
+target_link_libraries(fabsim_core_lib PUBLIC Eigen3::Eigen)
 if(OpenMP_CXX_FOUND)
-  target_link_libraries(_core PRIVATE OpenMP::OpenMP_CXX)
+  target_link_libraries(fabsim_core_lib PUBLIC OpenMP::OpenMP_CXX)
 endif()
+if(NOT MSVC)
+  # The code generation options nanobind_add_module gives the module's own
+  # sources, so library code compiles as it did inside the module.
+  target_compile_options(fabsim_core_lib PRIVATE -O3 -Wall -Wno-unused-parameter -fvisibility=hidden
+                         -fno-stack-protector -ffunction-sections -fdata-sections)
+endif()
+
+# The Python module fabsim._core: the bindings (core/bindings) over the library.
+file(GLOB FABSIM_BINDING_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/core/bindings/*.cpp")
+nanobind_add_module(_core NB_STATIC ${FABSIM_BINDING_SOURCES})
+target_link_libraries(_core PRIVATE fabsim_core_lib)
 if(NOT MSVC)
   target_compile_options(_core PRIVATE -O3 -Wall -Wno-unused-parameter)
 endif()

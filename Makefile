@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 BUILD_REQS := scikit-build-core nanobind cmeel-eigen ninja
 STAMP  := $(VENV)/.fabsim-installed
-CORE_SOURCES := $(wildcard core/*.cpp core/*.h) CMakeLists.txt pyproject.toml
+CORE_SOURCES := $(shell find core -name '*.cpp' -o -name '*.h') CMakeLists.txt pyproject.toml
 
 .PHONY: all demo test build bench bundle clean venv
 
