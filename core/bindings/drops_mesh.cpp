@@ -76,10 +76,10 @@ void bind_drop_mesh(nb::module_ &m) {
       .def_prop_ro("rigid_angular", [](const DropMesh &d) { return d.rigid_angular; })
       .def("volumes", [](const DropMesh &d) { return drops::drop_volumes(d); },
            "enclosed volume of each drop [mm³]")
-      .def("mixed_areas", [](const DropMesh &d) { return drops::mixed_areas(d.V, d.F); },
+      .def("mixed_areas", [](const DropMesh &d) { return geometry::mixed_areas(d.V, d.F); },
            "(n) mixed Voronoi vertex areas [mm²] (the lumped mass matrix M)")
-      .def("vertex_normals", [](const DropMesh &d) { return drops::vertex_normals(d.V, d.F); },
+      .def("vertex_normals", [](const DropMesh &d) { return geometry::vertex_normals(d.V, d.F); },
            "(n,3) unit area-weighted vertex normals")
-      .def("cotan_laplacian", [](const DropMesh &d) { return drops::cotan_laplacian(d.V, d.F); },
+      .def("cotan_laplacian", [](const DropMesh &d) { return drops::cotan_laplacian(d); },
            "(n,n) scipy.sparse cotangent Laplacian L of eq 2.6-2.7 (positive semi-definite)");
 }

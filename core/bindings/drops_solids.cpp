@@ -25,11 +25,9 @@ Eigen::Vector3d vec3_arg(nb::handle h, const char *name) {
 }
 }  // namespace
 
-void bind_drop_solids(nb::module_ &m) {
-  nb::class_<DropSolids>(m, "DropSolids",
-      "Solids drops rest on or hit: planes (half-spaces), boxes, closed triangle meshes.\n"
-      "Positions mm, solid velocities mm/s (constant translation).")
-      .def(nb::init<>())
+// The solids themselves: construction and the blade's motion.
+void def_solid_shapes(nb::class_<DropSolids> &cls) {
+  cls.def(nb::init<>())
       .def(
           "add_plane",
           [](DropSolids &s, nb::handle point, nb::handle normal, nb::handle velocity) {
@@ -87,8 +85,12 @@ void bind_drop_solids(nb::module_ &m) {
           },
           nb::arg("k"), nb::arg("target"), nb::arg("dt"), nb::arg("max_step") = 0.0,
           "move blade k towards `target` (new centre, mm) by at most `max_step` mm (<= 0: no bound);\n"
-          "its velocity becomes Δcentre/dt (eq 2.1's v_s). Returns the fraction of the way taken (1: reached).")
-      .def(
+          "its velocity becomes Δcentre/dt (eq 2.1's v_s). Returns the fraction of the way taken (1: reached).");
+}
+
+// Placements for drawing and the signed distance to the solids.
+void def_solid_queries(nb::class_<DropSolids> &cls) {
+  cls.def(
           "blade",
           [](const DropSolids &s, int k) {
             if (k < 0 || k >= (int)s.blades.size()) throw std::out_of_range("no blade " + std::to_string(k));
@@ -139,6 +141,14 @@ void bind_drop_solids(nb::module_ &m) {
             return s.signed_distances(P.data(), P.shape(0));
           },
           nb::arg("P"), "(k) signed distance to the nearest solid [mm], negative inside (inf: no solid)");
+}
+
+void bind_drop_solids(nb::module_ &m) {
+  nb::class_<DropSolids> cls(m, "DropSolids",
+      "Solids drops rest on or hit: planes (half-spaces), boxes, closed triangle meshes.\n"
+      "Positions mm, solid velocities mm/s (constant translation).");
+  def_solid_shapes(cls);
+  def_solid_queries(cls);
   m.def(
       "drop_blade_push",
       [](drops::DropMesh &mesh, const DropSolids &solids, int k, double dt, double tol) {

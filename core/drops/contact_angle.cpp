@@ -10,14 +10,15 @@ namespace drops {
 
 using Eigen::Vector3d;
 
-ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, double alpha, double dt, bool apply,
-                            double pin_speed) {
+namespace {
+
+// Contact points (attached vertices of a face with a free corner) and their
+// liquid normals: the area-weighted normals of their incident liquid faces
+// (faces touching the air: at least one corner not on a solid).
+void liquid_normals(const DropMesh &mesh, std::vector<char> &contact, RowMatX3d &nL) {
   const int n = mesh.n_vertices();
-  ContactAngles out;
-  std::vector<char> sliding(n, 0);  // inside the band but faster than pin_speed
-  // Liquid faces touch the air: at least one corner not on a solid.
-  RowMatX3d nL = RowMatX3d::Zero(n, 3);
-  std::vector<char> contact(n, 0);
+  nL = RowMatX3d::Zero(n, 3);
+  contact.assign(n, 0);
   const RowMatX3d FN = face_normals_x2(mesh.V, mesh.F);  // |FN| = 2 area: area weighting for free
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
     const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
@@ -31,20 +32,57 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
       nL.row(i) += FN.row(f);
     }
   }
-  // Tangential velocity of a vertex relative to its solid (the part eq 2.1 keeps).
-  auto tangential = [&](int i) {
-    const Vector3d ns = mesh.solid_normal.row(i);
-    const Vector3d w = Vector3d(mesh.vel.row(i)) - Vector3d(mesh.solid_velocity.row(i));
-    return Vector3d(w - w.dot(ns) * ns);
-  };
-  // Sets the tangential relative velocity of attached vertex i to u_t and moves x
-  // by the change (v_new - v_old) dt, the rule eq 2.2 uses for a velocity change
-  // after the position update: u_t = 0 undoes this step's slide along the solid.
-  auto set_tangential = [&](int i, const Vector3d &u_t) {
-    const Vector3d dv = u_t - tangential(i);
-    mesh.vel.row(i) += dv;
-    mesh.V.row(i) += dv * dt;
-  };
+}
+
+// Tangential velocity of a vertex relative to its solid (the part eq 2.1 keeps).
+Vector3d tangential(const DropMesh &mesh, int i) {
+  const Vector3d ns = mesh.solid_normal.row(i);
+  const Vector3d w = Vector3d(mesh.vel.row(i)) - Vector3d(mesh.solid_velocity.row(i));
+  return Vector3d(w - w.dot(ns) * ns);
+}
+
+// Sets the tangential relative velocity of attached vertex i to u_t and moves x
+// by the change (v_new - v_old) dt, the rule eq 2.2 uses for a velocity change
+// after the position update: u_t = 0 undoes this step's slide along the solid.
+void set_tangential(DropMesh &mesh, int i, const Vector3d &u_t, double dt) {
+  const Vector3d dv = u_t - tangential(mesh, i);
+  mesh.vel.row(i) += dv;
+  mesh.V.row(i) += dv * dt;
+}
+
+// The wetted patch inside a pinned contact line stays with it: when every contact
+// point of a drop is inside the band, its other attached vertices are pinned too.
+// Left to gravity, the patch slid under the pinned line and folded against its
+// front. A drop whose line moves anywhere keeps its patch's own velocities (as
+// without hysteresis): giving the patch the line's mean velocity instead folded
+// fast-sliding drops (rain-on-glass) where the front outran the back.
+void pin_wetted_patches(DropMesh &mesh, const ContactAngles &out, const std::vector<char> &contact,
+                        const std::vector<char> &sliding, double theta_r, double theta_a, double dt) {
+  const int n = mesh.n_vertices(), k = mesh.n_drops;
+  std::vector<char> line(k, 0), moving(k, 0);  // drop has contact points / one outside the band
+  for (size_t q = 0; q < out.vertex.size(); ++q) {
+    const int d = mesh.drop_of_vertex[out.vertex[q]];
+    if (d < 0 || d >= k) continue;
+    line[d] = 1;
+    if (out.theta[q] < theta_r || out.theta[q] > theta_a || sliding[out.vertex[q]]) moving[d] = 1;
+  }
+  for (int i = 0; i < n; ++i) {
+    const int d = mesh.drop_of_vertex[i];
+    if (!mesh.attached[i] || contact[i] || d < 0 || d >= k || !line[d] || moving[d]) continue;
+    set_tangential(mesh, i, Vector3d::Zero(), dt);
+  }
+}
+
+}  // namespace
+
+ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, double alpha, double dt, bool apply,
+                            double pin_speed) {
+  const int n = mesh.n_vertices();
+  ContactAngles out;
+  std::vector<char> sliding(n, 0);  // inside the band but faster than pin_speed
+  RowMatX3d nL;
+  std::vector<char> contact;
+  liquid_normals(mesh, contact, nL);
   const bool hysteresis = theta_r < theta_a;
   for (int i = 0; i < n; ++i) {
     if (!contact[i]) continue;
@@ -75,8 +113,8 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
       // would undo a slide of |v_t| dt in one step (0.3 mm, two edges, at 300 mm/s)
       // while the free surface above moved on, and fold the mesh at the line.
       if (hysteresis) {
-        if (tangential(i).norm() <= pin_speed) {
-          set_tangential(i, Vector3d::Zero());
+        if (tangential(mesh, i).norm() <= pin_speed) {
+          set_tangential(mesh, i, Vector3d::Zero(), dt);
         } else {
           sliding[i] = 1;
           ++out.sliding;
@@ -92,27 +130,7 @@ ContactAngles contact_angle(DropMesh &mesh, double theta_r, double theta_a, doub
     mesh.vel.row(i) += f * dt;
     mesh.V.row(i) += f * dt * dt;
   }
-  // The wetted patch inside a pinned contact line stays with it: when every contact
-  // point of a drop is inside the band, its other attached vertices are pinned too.
-  // Left to gravity, the patch slid under the pinned line and folded against its
-  // front. A drop whose line moves anywhere keeps its patch's own velocities (as
-  // without hysteresis): giving the patch the line's mean velocity instead folded
-  // fast-sliding drops (rain-on-glass) where the front outran the back.
-  if (apply && hysteresis && mesh.n_drops > 0) {
-    const int k = mesh.n_drops;
-    std::vector<char> line(k, 0), moving(k, 0);  // drop has contact points / one outside the band
-    for (size_t q = 0; q < out.vertex.size(); ++q) {
-      const int d = mesh.drop_of_vertex[out.vertex[q]];
-      if (d < 0 || d >= k) continue;
-      line[d] = 1;
-      if (out.theta[q] < theta_r || out.theta[q] > theta_a || sliding[out.vertex[q]]) moving[d] = 1;
-    }
-    for (int i = 0; i < n; ++i) {
-      const int d = mesh.drop_of_vertex[i];
-      if (!mesh.attached[i] || contact[i] || d < 0 || d >= k || !line[d] || moving[d]) continue;
-      set_tangential(i, Vector3d::Zero());
-    }
-  }
+  if (apply && hysteresis && mesh.n_drops > 0) pin_wetted_patches(mesh, out, contact, sliding, theta_r, theta_a, dt);
   return out;
 }
 

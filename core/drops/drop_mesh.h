@@ -9,41 +9,29 @@
 //
 // Units: positions mm, velocities mm/s, volumes mm³, time s.
 //
-// The geometry helpers below (areas, normals, cotangent Laplacian, volumes)
-// are shared by all operator files.
+// The mesh geometry (adjacency, normals, areas, the cotangent Laplacian) is
+// in core/geometry; the drop mesh caches its adjacency (topology()).
 #pragma once
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <Eigen/Sparse>
 #include <memory>
 #include <vector>
 
+#include "geometry/cotangent_laplacian.h"
+#include "geometry/mesh_adjacency.h"
+#include "geometry/surface_measures.h"
+
 namespace drops {
 
-using RowMatX3d = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
-using RowMatX3i = Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor>;
-using SpMat = Eigen::SparseMatrix<double>;
-
-// One-ring adjacency in CSR form: neighbours of i are nbr[off[i] .. off[i+1]).
-struct OneRing {
-  std::vector<int> off, nbr;
-};
-
-// Everything the per-step operators derive from the faces alone, built once
-// per topology (DropMesh::topology() rebuilds it only when F changed: the
-// remeshing changes F once per step, five operators read it).
-struct MeshTopology {
-  RowMatX3i F;                    // the faces it was built from
-  OneRing ring;                   // sorted neighbours of each vertex
-  // Pattern of the cotangent Laplacian (eq 2.6-2.7) in CSR: row i holds its
-  // sorted neighbours and i itself; diag[i] is the position of (i, i).
-  std::vector<int> lap_off, lap_col, lap_diag;
-  // slot(f, 2o), slot(f, 2o+1): positions of (i, j) in row i and of (j, i) in
-  // row j for the edge (i, j) opposite corner o of face f.
-  Eigen::Matrix<int, Eigen::Dynamic, 6, Eigen::RowMajor> slot;
-  RowMatX3i face_nbr;             // face across edge (F(f,k), F(f,k+1)), -1 unless exactly two faces
-  std::vector<int> vf_off, vf_corner;  // faces around each vertex, as 3 f + corner
-};
+using geometry::face_normals_x2;
+using geometry::laplacian_multiply;
+using geometry::MeshTopology;
+using geometry::mixed_areas;
+using geometry::OneRing;
+using geometry::RowMatX3d;
+using geometry::RowMatX3i;
+using geometry::SpMat;
+using geometry::vertex_normals;
 
 struct DropMesh {
   RowMatX3d V;    // (n,3) vertex positions [mm]
@@ -83,30 +71,14 @@ struct DropMesh {
   mutable std::shared_ptr<const MeshTopology> topo_;
 };
 
-// ---- geometry helpers (all take positions and faces, no state) ----
-
-// (m,3) face normals scaled by twice the face area (cross product of two edges).
-RowMatX3d face_normals_x2(const RowMatX3d &V, const RowMatX3i &F);
-
-// (n,3) unit vertex normals, area-weighted average of the incident face normals.
-RowMatX3d vertex_normals(const RowMatX3d &V, const RowMatX3i &F);
-
-// (n) mixed Voronoi areas (Meyer, Desbrun, Schröder & Barr 2003; the thesis'
-// ref [141]). They sum to the total area and are the lumped mass matrix M.
-Eigen::VectorXd mixed_areas(const RowMatX3d &V, const RowMatX3i &F);
-
-// (n,n) cotangent Laplacian L of eq 2.6-2.7: l_ij = -(cot a_ij + cot b_ij)/2,
-// l_ii = -sum_j l_ij. Symmetric positive semi-definite; M^-1 L X = -Δ_S X.
-// Cotangents are clamped to ±kCotClamp so a sliver triangle cannot blow up
-// the system (the remesher removes slivers; this only bounds a bad step).
-constexpr double kCotClamp = 1e3;
-SpMat cotan_laplacian(const RowMatX3d &V, const RowMatX3i &F);
-
-// The same L as values on the cached pattern (MeshTopology::lap_*), no
-// allocation of a sparse matrix; and Y = L X for (n,3) X.
-// areas (optional): the mixed Voronoi areas of mixed_areas(), from the same face loop.
+// The cotangent Laplacian L of eq 2.6-2.7 (geometry/cotangent_laplacian.h)
+// of the current positions on the cached pattern (mesh.topology()),
+// cotangents clamped to ±kCotClamp; areas (optional): the mixed Voronoi
+// areas (the lumped mass matrix M) from the same corner loop.
 void cotan_laplacian_values(const DropMesh &mesh, std::vector<double> &val, Eigen::VectorXd *areas = nullptr);
-void laplacian_multiply(const MeshTopology &t, const std::vector<double> &val, const RowMatX3d &X, RowMatX3d &Y);
+
+// The same L as an (n,n) sparse matrix (for the tests).
+SpMat cotan_laplacian(const DropMesh &mesh);
 
 // Enclosed volume of each drop [mm³] (divergence theorem; exact for closed meshes).
 std::vector<double> drop_volumes(const DropMesh &mesh);
@@ -120,19 +92,5 @@ std::vector<double> drop_volumes(const DropMesh &mesh);
 // new drops' volumes and sets parent[d] (-1: none).
 std::vector<double> inherit_rest_volumes(DropMesh &mesh, const std::vector<int> &origin,
                                          const std::vector<double> &old_rest, std::vector<int> &parent);
-
-OneRing one_ring(int n_vertices, const RowMatX3i &F);
-
-// Faces around each vertex in CSR form: faces of i are face[off[i] .. off[i+1]).
-// Built by counting (O(faces), no per-vertex allocation): the per-step
-// operators use it instead of sorting edges.
-struct VertexFaces {
-  std::vector<int> off, face;
-};
-VertexFaces vertex_faces(int n_vertices, const RowMatX3i &F);
-
-// The face across each edge: nbr(f,k) is the other face of edge
-// (F(f,k), F(f,k+1)), -1 when that edge does not have exactly two faces.
-RowMatX3i face_neighbours(int n_vertices, const RowMatX3i &F);
 
 }  // namespace drops

@@ -62,141 +62,169 @@ std::vector<int> folded_faces(const DropMesh &mesh) {
   return out;
 }
 
-static int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases, int grow_rings) {
-  const int n = mesh.n_vertices(), m = mesh.n_faces();
-  if (m == 0) return 0;
+namespace {
+
+// What one pass found: the folded triangles' corners (front) and, with the
+// creases, every vertex to move (move, flagged in corner).
+struct FoldPass {
+  std::vector<int> move, front;
+  std::vector<char> corner;
+  int folded = 0, creased = 0;
+  bool patch_fold = false;  // a contact-patch triangle (all corners attached) folded
+};
+
+void collect_folds(const DropMesh &mesh, const RowMatX3d &N, const RowMatX3i &nbr, FoldPass &fp) {
+  fp.corner.assign(mesh.n_vertices(), 0);
+  for (int f = 0; f < mesh.n_faces(); ++f) {
+    if (face_folded(N, nbr, f)) {
+      ++fp.folded;
+      const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
+      if (mesh.attached[a] && mesh.attached[b] && mesh.attached[c]) fp.patch_fold = true;
+      for (int k = 0; k < 3; ++k) {
+        fp.move.push_back(mesh.F(f, k));
+        fp.corner[mesh.F(f, k)] = 1;
+      }
+    }
+  }
+  fp.front = fp.move;  // the folded triangles' corners (creases are added below)
+}
+
+// near-folds: free-surface edges whose dihedral exceeds crease_deg (each edge once).
+// Faces at the contact line are left out of the crease test: at θ → 180° (lotus) the
+// free surface there meets the solid folded back, a real crease of the contact angle.
+void collect_creases(const DropMesh &mesh, const RowMatX3d &N, const RowMatX3i &nbr, double crease_cos,
+                     FoldPass &fp) {
+  auto touches = [&](int f) { return mesh.attached[mesh.F(f, 0)] || mesh.attached[mesh.F(f, 1)] || mesh.attached[mesh.F(f, 2)]; };
+  for (int f = 0; f < mesh.n_faces(); ++f) {
+    if (touches(f) || N.row(f).squaredNorm() == 0) continue;
+    for (int k = 0; k < 3; ++k) {
+      const int g = nbr(f, k);
+      if (g <= f || touches(g) || N.row(g).squaredNorm() == 0) continue;
+      if (Vector3d(N.row(f)).dot(Vector3d(N.row(g))) >= crease_cos) continue;
+      ++fp.creased;
+      for (int h : {f, g})
+        for (int j = 0; j < 3; ++j) {
+          fp.move.push_back(mesh.F(h, j));
+          fp.corner[mesh.F(h, j)] = 1;
+        }
+    }
+  }
+}
+
+// The region grown by `level` rings of free vertices around the folded corners.
+void grow_region(const DropMesh &mesh, const OneRing &ring, int level, FoldPass &fp) {
+  for (int r = 0; r < level; ++r) {
+    std::vector<int> next;
+    for (int i : fp.front)
+      for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
+        const int j = ring.nbr[q];
+        if (fp.corner[j] || mesh.attached[j]) continue;
+        fp.corner[j] = 1;
+        next.push_back(j);
+        fp.move.push_back(j);
+      }
+    fp.front.swap(next);
+  }
+}
+
+// A contact patch turned over in the solid's plane: one Jacobi sweep of
+// planar Laplacian smoothing over the attached vertices (neighbours on
+// the solid only), with the contact line fixed except where it is itself
+// a corner of a folded triangle (Tutte: the patch untangles inside its line).
+void smooth_patch(DropMesh &mesh, const OneRing &ring, const std::vector<char> &corner) {
+  RowMatX3d out = mesh.V;
+  for (int i = 0; i < mesh.n_vertices(); ++i) {
+    if (!mesh.attached[i]) continue;
+    bool contact = false;
+    Vector3d c = Vector3d::Zero();
+    int deg = 0;
+    for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
+      const int j = ring.nbr[q];
+      if (!mesh.attached[j]) {
+        contact = true;
+        continue;
+      }
+      c += Vector3d(mesh.V.row(j));
+      ++deg;
+    }
+    if (deg == 0 || (contact && !corner[i])) continue;
+    Vector3d d = c / deg - Vector3d(mesh.V.row(i));
+    const Vector3d ns = mesh.solid_normal.row(i);
+    d -= d.dot(ns) * ns;
+    out.row(i) += d;
+  }
+  mesh.V = out;
+}
+
+// The vertices to move go to their one-ring centroid and take the one-ring
+// mean velocity (attached ones within the solid plane).
+void move_to_centroids(DropMesh &mesh, const OneRing &ring, const std::vector<int> &move, bool patch_fold) {
+  for (int i : move) {
+    if (patch_fold && mesh.attached[i]) continue;  // done by the patch sweep
+    const int deg = ring.off[i + 1] - ring.off[i];
+    if (deg == 0) continue;
+    Vector3d c = Vector3d::Zero(), u = Vector3d::Zero();
+    for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
+      c += Vector3d(mesh.V.row(ring.nbr[q]));
+      u += Vector3d(mesh.vel.row(ring.nbr[q]));
+    }
+    c /= deg;
+    u /= deg;
+    Vector3d d = c - Vector3d(mesh.V.row(i));
+    // A point contact (attached, no attached neighbour) at a fold is the spike the
+    // curvature flow releases (mean_curvature_flow): it moves in 3D and is detached.
+    if (mesh.attached[i]) {
+      bool alone = true;
+      for (int q = ring.off[i]; q < ring.off[i + 1]; ++q)
+        if (mesh.attached[ring.nbr[q]]) alone = false;
+      if (alone) mesh.attached[i] = 0;
+    }
+    if (mesh.attached[i]) {
+      const Vector3d ns = mesh.solid_normal.row(i);
+      d -= d.dot(ns) * ns;
+      u -= (u - Vector3d(mesh.solid_velocity.row(i))).dot(ns) * ns;
+    }
+    mesh.V.row(i) += d;
+    mesh.vel.row(i) = u;
+  }
+}
+
+int repair_folds_passes(DropMesh &mesh, int passes, int *remaining, double crease_deg, int *creases, int grow_rings) {
+  if (mesh.n_faces() == 0) return 0;
   const RowMatX3i nbr = fold_neighbours(mesh);
   int first = -1;
   const OneRing &ring = mesh.topology().ring;  // topology is untouched here
-  RowMatX3d N(m, 3);
+  RowMatX3d N(mesh.n_faces(), 3);
   if (remaining) *remaining = 0;
   if (creases) *creases = 0;
   const bool test_creases = crease_deg < 180.0;
-  // faces at the contact line are left out of the crease test: at θ → 180° (lotus) the
-  // free surface there meets the solid folded back, a real crease of the contact angle
-  auto touches = [&](int f) { return mesh.attached[mesh.F(f, 0)] || mesh.attached[mesh.F(f, 1)] || mesh.attached[mesh.F(f, 2)]; };
   const double crease_cos = std::cos(crease_deg * M_PI / 180.0);
   for (int pass = 0; pass <= passes; ++pass) {  // the last pass only counts what is left
     unit_face_normals(mesh, N);
-    std::vector<int> move;
-    std::vector<char> corner(n, 0);
-    int folded = 0;
-    bool patch_fold = false;
-    for (int f = 0; f < m; ++f) {
-      if (face_folded(N, nbr, f)) {
-        ++folded;
-        const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
-        if (mesh.attached[a] && mesh.attached[b] && mesh.attached[c]) patch_fold = true;
-        for (int k = 0; k < 3; ++k) {
-          move.push_back(mesh.F(f, k));
-          corner[mesh.F(f, k)] = 1;
-        }
-      }
-    }
-    std::vector<int> front(move);  // the folded triangles' corners (creases are added below)
-    // near-folds: free-surface edges whose dihedral exceeds crease_deg (each edge once)
-    int creased = 0;
-    if (test_creases)
-      for (int f = 0; f < m; ++f) {
-        if (touches(f) || N.row(f).squaredNorm() == 0) continue;
-        for (int k = 0; k < 3; ++k) {
-          const int g = nbr(f, k);
-          if (g <= f || touches(g) || N.row(g).squaredNorm() == 0) continue;
-          if (Vector3d(N.row(f)).dot(Vector3d(N.row(g))) >= crease_cos) continue;
-          ++creased;
-          for (int h : {f, g})
-            for (int j = 0; j < 3; ++j) {
-              move.push_back(mesh.F(h, j));
-              corner[mesh.F(h, j)] = 1;
-            }
-        }
-      }
+    FoldPass fp;
+    collect_folds(mesh, N, nbr, fp);
+    if (test_creases) collect_creases(mesh, N, nbr, crease_cos, fp);
     if (first < 0) {
-      first = folded;
-      if (creases) *creases = creased;
+      first = fp.folded;
+      if (creases) *creases = fp.creased;
     }
-    if (move.empty()) break;
+    if (fp.move.empty()) break;
     if (pass == passes) {
-      if (remaining) *remaining = folded;
+      if (remaining) *remaining = fp.folded;
       break;
     }
     // grown region (repair_folds): rings 1 .. grow_rings over the passes
     const int level = grow_rings > 0 ? std::min(grow_rings, 1 + pass * grow_rings / (passes + 1)) : 0;
-    if (level > 0 && folded > 0) {
-      for (int r = 0; r < level; ++r) {
-        std::vector<int> next;
-        for (int i : front)
-          for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
-            const int j = ring.nbr[q];
-            if (corner[j] || mesh.attached[j]) continue;
-            corner[j] = 1;
-            next.push_back(j);
-            move.push_back(j);
-          }
-        front.swap(next);
-      }
-    }
-    std::sort(move.begin(), move.end());
-    move.erase(std::unique(move.begin(), move.end()), move.end());
-    if (patch_fold) {
-      // A contact patch turned over in the solid's plane: one Jacobi sweep of
-      // planar Laplacian smoothing over the attached vertices (neighbours on
-      // the solid only), with the contact line fixed except where it is itself
-      // a corner of a folded triangle (Tutte: the patch untangles inside its line).
-      RowMatX3d out = mesh.V;
-      for (int i = 0; i < n; ++i) {
-        if (!mesh.attached[i]) continue;
-        bool contact = false;
-        Vector3d c = Vector3d::Zero();
-        int deg = 0;
-        for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
-          const int j = ring.nbr[q];
-          if (!mesh.attached[j]) {
-            contact = true;
-            continue;
-          }
-          c += Vector3d(mesh.V.row(j));
-          ++deg;
-        }
-        if (deg == 0 || (contact && !corner[i])) continue;
-        Vector3d d = c / deg - Vector3d(mesh.V.row(i));
-        const Vector3d ns = mesh.solid_normal.row(i);
-        d -= d.dot(ns) * ns;
-        out.row(i) += d;
-      }
-      mesh.V = out;
-    }
-    for (int i : move) {
-      if (patch_fold && mesh.attached[i]) continue;  // done by the patch sweep
-      const int deg = ring.off[i + 1] - ring.off[i];
-      if (deg == 0) continue;
-      Vector3d c = Vector3d::Zero(), u = Vector3d::Zero();
-      for (int q = ring.off[i]; q < ring.off[i + 1]; ++q) {
-        c += Vector3d(mesh.V.row(ring.nbr[q]));
-        u += Vector3d(mesh.vel.row(ring.nbr[q]));
-      }
-      c /= deg;
-      u /= deg;
-      Vector3d d = c - Vector3d(mesh.V.row(i));
-      // A point contact (attached, no attached neighbour) at a fold is the spike the
-      // curvature flow releases (mean_curvature_flow): it moves in 3D and is detached.
-      if (mesh.attached[i]) {
-        bool alone = true;
-        for (int q = ring.off[i]; q < ring.off[i + 1]; ++q)
-          if (mesh.attached[ring.nbr[q]]) alone = false;
-        if (alone) mesh.attached[i] = 0;
-      }
-      if (mesh.attached[i]) {
-        const Vector3d ns = mesh.solid_normal.row(i);
-        d -= d.dot(ns) * ns;
-        u -= (u - Vector3d(mesh.solid_velocity.row(i))).dot(ns) * ns;
-      }
-      mesh.V.row(i) += d;
-      mesh.vel.row(i) = u;
-    }
+    if (level > 0 && fp.folded > 0) grow_region(mesh, ring, level, fp);
+    std::sort(fp.move.begin(), fp.move.end());
+    fp.move.erase(std::unique(fp.move.begin(), fp.move.end()), fp.move.end());
+    if (fp.patch_fold) smooth_patch(mesh, ring, fp.corner);
+    move_to_centroids(mesh, ring, fp.move, fp.patch_fold);
   }
   return std::max(first, 0);
 }
+
+}  // namespace
 
 // A fold that outlasts the corner moves is a crumpled patch (a fresh merge seam:
 // corners whose one-rings face every way), which moving the folded triangles'

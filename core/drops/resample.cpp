@@ -169,60 +169,102 @@ struct Resampled {
   int grid_nodes = 0;
 };
 
-// One drop (faces Fd on the positions V, velocities vel) resampled at spacing s.
-Resampled resample_one(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i &Fd, double s) {
-  Resampled out;
-  std::vector<int> vid;  // the drop's vertices
-  for (int f = 0; f < Fd.rows(); ++f)
-    for (int k = 0; k < 3; ++k) vid.push_back(Fd(f, k));
-  std::sort(vid.begin(), vid.end());
-  vid.erase(std::unique(vid.begin(), vid.end()), vid.end());
-  std::unordered_map<int, int> local;
-  for (size_t i = 0; i < vid.size(); ++i) local[vid[i]] = int(i);
-  RowMatX3d P(vid.size(), 3), W(vid.size(), 3);
-  for (size_t i = 0; i < vid.size(); ++i) {
-    P.row(i) = V.row(vid[i]);
-    W.row(i) = vel.row(vid[i]);
+// One drop (faces Fd on the positions V, velocities vel) resampled at
+// spacing s, step by step: the drop's own vertices, the grid, inside/outside
+// labels (winding numbers, cavities filled), the old faces bucketed for the
+// edge crossings, then marching tetrahedra with vertices welded by grid edge.
+class DropResampler {
+ public:
+  DropResampler(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i &Fd, double s) : s_(s) {
+    local_copy(V, vel, Fd);
+    size_grid();
   }
-  RowMatX3i Fl(Fd.rows(), 3);
-  for (int f = 0; f < Fd.rows(); ++f)
-    for (int k = 0; k < 3; ++k) Fl(f, k) = local[Fd(f, k)];
-  const Vector3d lo0 = P.colwise().minCoeff().transpose(), hi0 = P.colwise().maxCoeff().transpose();
-  // bound the grid (a drop spread over a long streak): at most ~4M nodes
-  for (;;) {
-    double nodes = 1;
-    for (int k = 0; k < 3; ++k) nodes *= std::ceil((hi0[k] - lo0[k]) / s) + 5;
-    if (nodes <= 4e6) break;
-    s *= 1.25;
+
+  Resampled run() {
+    out_.grid_nodes = int(N_);
+    label_nodes();
+    fill_cavities();
+    bucket_faces();
+    march_tetrahedra();
+    return std::move(out_);
   }
-  const Vector3d o = lo0 - Vector3d::Constant(2 * s);
-  int n[3];
-  for (int k = 0; k < 3; ++k) n[k] = int(std::ceil((hi0[k] - lo0[k]) / s)) + 5;
-  const long N = long(n[0]) * n[1] * n[2];
-  out.grid_nodes = int(N);
-  auto node = [&](int i, int j, int k) { return (long(k) * n[1] + j) * n[0] + i; };
-  auto pos = [&](long id) {
-    const int i = int(id % n[0]), j = int((id / n[0]) % n[1]), k = int(id / (long(n[0]) * n[1]));
-    return Vector3d(o[0] + i * s, o[1] + j * s, o[2] + k * s);
-  };
-  // winding numbers at the nodes; clusters of 4 cells
-  WindingField wf(P, Fl, 4 * s);
-  std::vector<double> w(N, 0.0);
+
+ private:
+  long node(int i, int j, int k) const { return (long(k) * n_[1] + j) * n_[0] + i; }
+  void ijk(long id, int &i, int &j, int &k) const {
+    i = int(id % n_[0]);
+    j = int((id / n_[0]) % n_[1]);
+    k = int(id / (long(n_[0]) * n_[1]));
+  }
+  Vector3d pos(long id) const {
+    int i, j, k;
+    ijk(id, i, j, k);
+    return Vector3d(o_[0] + i * s_, o_[1] + j * s_, o_[2] + k * s_);
+  }
+  bool on_border(int i, int j, int k) const {
+    return i == 0 || j == 0 || k == 0 || i == n_[0] - 1 || j == n_[1] - 1 || k == n_[2] - 1;
+  }
+  int bidx(const Vector3d &p, int k) const { return std::clamp(int((p[k] - o_[k]) / bc_), 0, nb_[k] - 1); }
+  const std::vector<int> &bucket(int x, int y, int z) const { return bucket_[(long(z) * nb_[1] + y) * nb_[0] + x]; }
+
+  // The drop's vertices P, velocities W and faces Fl in local numbering.
+  void local_copy(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i &Fd) {
+    std::vector<int> vid;  // the drop's vertices
+    for (int f = 0; f < Fd.rows(); ++f)
+      for (int k = 0; k < 3; ++k) vid.push_back(Fd(f, k));
+    std::sort(vid.begin(), vid.end());
+    vid.erase(std::unique(vid.begin(), vid.end()), vid.end());
+    std::unordered_map<int, int> local;
+    for (size_t i = 0; i < vid.size(); ++i) local[vid[i]] = int(i);
+    P_.resize(vid.size(), 3);
+    W_.resize(vid.size(), 3);
+    for (size_t i = 0; i < vid.size(); ++i) {
+      P_.row(i) = V.row(vid[i]);
+      W_.row(i) = vel.row(vid[i]);
+    }
+    Fl_.resize(Fd.rows(), 3);
+    for (int f = 0; f < Fd.rows(); ++f)
+      for (int k = 0; k < 3; ++k) Fl_(f, k) = local[Fd(f, k)];
+  }
+
+  // The grid over the drop's box + 2 cells, at most ~4M nodes (a drop spread
+  // over a long streak gets a coarser spacing).
+  void size_grid() {
+    const Vector3d lo0 = P_.colwise().minCoeff().transpose(), hi0 = P_.colwise().maxCoeff().transpose();
+    for (;;) {
+      double nodes = 1;
+      for (int k = 0; k < 3; ++k) nodes *= std::ceil((hi0[k] - lo0[k]) / s_) + 5;
+      if (nodes <= 4e6) break;
+      s_ *= 1.25;
+    }
+    o_ = lo0 - Vector3d::Constant(2 * s_);
+    for (int k = 0; k < 3; ++k) n_[k] = int(std::ceil((hi0[k] - lo0[k]) / s_)) + 5;
+    N_ = long(n_[0]) * n_[1] * n_[2];
+  }
+
+  // winding numbers at the nodes (clusters of 4 cells); the border is outside
+  void label_nodes() {
+    WindingField wf(P_, Fl_, 4 * s_);
+    w_.assign(N_, 0.0);
 #pragma omp parallel for schedule(dynamic, 256)
-  for (long id = 0; id < N; ++id) {
-    const int i = int(id % n[0]), j = int((id / n[0]) % n[1]), k = int(id / (long(n[0]) * n[1]));
-    if (i == 0 || j == 0 || k == 0 || i == n[0] - 1 || j == n[1] - 1 || k == n[2] - 1) continue;  // border: outside
-    w[id] = wf(pos(id));
+    for (long id = 0; id < N_; ++id) {
+      int i, j, k;
+      ijk(id, i, j, k);
+      if (on_border(i, j, k)) continue;  // border: outside
+      w_[id] = wf(pos(id));
+    }
+    in_.resize(N_);
+    for (long id = 0; id < N_; ++id) in_[id] = w_[id] > 0.5;
   }
-  std::vector<char> in(N);
-  for (long id = 0; id < N; ++id) in[id] = w[id] > 0.5;
+
   // cavities: outside nodes not reached from the border (6-neighbours) are filled
-  {
-    std::vector<char> seen(N, 0);
+  void fill_cavities() {
+    std::vector<char> seen(N_, 0);
     std::vector<long> stack;
-    for (long id = 0; id < N; ++id) {
-      const int i = int(id % n[0]), j = int((id / n[0]) % n[1]), k = int(id / (long(n[0]) * n[1]));
-      if ((i == 0 || j == 0 || k == 0 || i == n[0] - 1 || j == n[1] - 1 || k == n[2] - 1) && !in[id]) {
+    for (long id = 0; id < N_; ++id) {
+      int i, j, k;
+      ijk(id, i, j, k);
+      if (on_border(i, j, k) && !in_[id]) {
         seen[id] = 1;
         stack.push_back(id);
       }
@@ -230,45 +272,49 @@ Resampled resample_one(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i
     while (!stack.empty()) {
       const long id = stack.back();
       stack.pop_back();
-      const int i = int(id % n[0]), j = int((id / n[0]) % n[1]), k = int(id / (long(n[0]) * n[1]));
+      int i, j, k;
+      ijk(id, i, j, k);
       const int di[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
       for (auto &d : di) {
         const int a = i + d[0], b = j + d[1], c = k + d[2];
-        if (a < 0 || b < 0 || c < 0 || a >= n[0] || b >= n[1] || c >= n[2]) continue;
+        if (a < 0 || b < 0 || c < 0 || a >= n_[0] || b >= n_[1] || c >= n_[2]) continue;
         const long q = node(a, b, c);
-        if (in[q] || seen[q]) continue;
+        if (in_[q] || seen[q]) continue;
         seen[q] = 1;
         stack.push_back(q);
       }
     }
-    for (long id = 0; id < N; ++id)
-      if (!in[id] && !seen[id]) in[id] = 1;
+    for (long id = 0; id < N_; ++id)
+      if (!in_[id] && !seen[id]) in_[id] = 1;
   }
+
   // faces bucketed by box overlap into cells of 2 s for the edge crossings
-  const double bc = 2 * s;
-  int nb[3];
-  for (int k = 0; k < 3; ++k) nb[k] = int(std::ceil(n[k] * s / bc)) + 1;
-  std::vector<std::vector<int>> bucket(long(nb[0]) * nb[1] * nb[2]);
-  auto bidx = [&](const Vector3d &p, int k) { return std::clamp(int((p[k] - o[k]) / bc), 0, nb[k] - 1); };
-  for (int f = 0; f < Fl.rows(); ++f) {
-    Vector3d a = P.row(Fl(f, 0)), b = P.row(Fl(f, 0));
-    for (int k = 1; k < 3; ++k) {
-      a = a.cwiseMin(Vector3d(P.row(Fl(f, k))));
-      b = b.cwiseMax(Vector3d(P.row(Fl(f, k))));
+  void bucket_faces() {
+    bc_ = 2 * s_;
+    for (int k = 0; k < 3; ++k) nb_[k] = int(std::ceil(n_[k] * s_ / bc_)) + 1;
+    bucket_.assign(long(nb_[0]) * nb_[1] * nb_[2], {});
+    for (int f = 0; f < Fl_.rows(); ++f) {
+      Vector3d a = P_.row(Fl_(f, 0)), b = P_.row(Fl_(f, 0));
+      for (int k = 1; k < 3; ++k) {
+        a = a.cwiseMin(Vector3d(P_.row(Fl_(f, k))));
+        b = b.cwiseMax(Vector3d(P_.row(Fl_(f, k))));
+      }
+      for (int z = bidx(a, 2); z <= bidx(b, 2); ++z)
+        for (int y = bidx(a, 1); y <= bidx(b, 1); ++y)
+          for (int x = bidx(a, 0); x <= bidx(b, 0); ++x) bucket_[(long(z) * nb_[1] + y) * nb_[0] + x].push_back(f);
     }
-    for (int z = bidx(a, 2); z <= bidx(b, 2); ++z)
-      for (int y = bidx(a, 1); y <= bidx(b, 1); ++y)
-        for (int x = bidx(a, 0); x <= bidx(b, 0); ++x) bucket[(long(z) * nb[1] + y) * nb[0] + x].push_back(f);
   }
-  // vertex on the grid edge from an inside node pi to an outside node po
-  auto edge_vertex = [&](long pi, long po) {
+
+  // vertex (position, velocity) on the grid edge from an inside node pi to an
+  // outside node po: where it crosses the old mesh taking w through 1/2
+  std::pair<Vector3d, Vector3d> edge_vertex(long pi, long po) const {
     const Vector3d a = pos(pi), b = pos(po);
     std::vector<int> cand;
     const Vector3d lo = a.cwiseMin(b), hi = a.cwiseMax(b);
     for (int z = bidx(lo, 2); z <= bidx(hi, 2); ++z)
       for (int y = bidx(lo, 1); y <= bidx(hi, 1); ++y)
         for (int x = bidx(lo, 0); x <= bidx(hi, 0); ++x)
-          for (int f : bucket[(long(z) * nb[1] + y) * nb[0] + x]) cand.push_back(f);
+          for (int f : bucket(x, y, z)) cand.push_back(f);
     std::sort(cand.begin(), cand.end());
     cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
     struct Hit {
@@ -277,20 +323,20 @@ Resampled resample_one(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i
     };
     std::vector<Hit> hits;
     for (int f : cand) {
-      const Vector3d A = P.row(Fl(f, 0)), B = P.row(Fl(f, 1)), C = P.row(Fl(f, 2));
+      const Vector3d A = P_.row(Fl_(f, 0)), B = P_.row(Fl_(f, 1)), C = P_.row(Fl_(f, 2));
       double t, u, v;
       if (!segment_face(a, b, A, B, C, t, u, v)) continue;
       const double dn = (B - A).cross(C - A).dot(b - a);
       hits.push_back({t, u, v, f, dn > 0 ? 1 : -1});  // leaving through an outward face: w - 1
     }
     std::sort(hits.begin(), hits.end(), [](const Hit &p, const Hit &q) { return p.t < q.t; });
-    double ww = std::round(w[pi]) > 0.5 ? std::round(w[pi]) : 1.0;
+    double ww = std::round(w_[pi]) > 0.5 ? std::round(w_[pi]) : 1.0;
     for (const Hit &h : hits) {
       const double next = ww - h.sign;
       if (ww > 0.5 && next < 0.5) {
         const double t = std::clamp(h.t, 0.05, 0.95);
-        const Vector3d u = (1 - h.u - h.v) * Vector3d(W.row(Fl(h.f, 0))) + h.u * Vector3d(W.row(Fl(h.f, 1))) +
-                           h.v * Vector3d(W.row(Fl(h.f, 2)));
+        const Vector3d u = (1 - h.u - h.v) * Vector3d(W_.row(Fl_(h.f, 0))) + h.u * Vector3d(W_.row(Fl_(h.f, 1))) +
+                           h.v * Vector3d(W_.row(Fl_(h.f, 2)));
         return std::make_pair(Vector3d(a + t * (b - a)), u);
       }
       ww = next;
@@ -300,70 +346,99 @@ Resampled resample_one(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i
     const Vector3d x = 0.5 * (a + b);
     int best = 0;
     double bd = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < P.rows(); ++i) {
-      const double d = (Vector3d(P.row(i)) - x).squaredNorm();
+    for (int i = 0; i < P_.rows(); ++i) {
+      const double d = (Vector3d(P_.row(i)) - x).squaredNorm();
       if (d < bd) bd = d, best = i;
     }
-    return std::make_pair(x, Vector3d(W.row(best)));
-  };
-  std::unordered_map<long, int> vert_of_edge;
-  auto vertex = [&](long p, long q) {  // p, q: the two nodes (one inside), p + d = q or q + d = p
+    return std::make_pair(x, Vector3d(W_.row(best)));
+  }
+
+  // The output vertex on the grid edge p-q (one node inside; p + d = q or
+  // q + d = p), welded by the edge's id.
+  int vertex(long p, long q) {
     const long a = std::min(p, q), b = std::max(p, q);
-    const long dx = (b % n[0]) - (a % n[0]), dy = ((b / n[0]) % n[1]) - ((a / n[0]) % n[1]),
-               dz = b / (long(n[0]) * n[1]) - a / (long(n[0]) * n[1]);
+    const long dx = (b % n_[0]) - (a % n_[0]), dy = ((b / n_[0]) % n_[1]) - ((a / n_[0]) % n_[1]),
+               dz = b / (long(n_[0]) * n_[1]) - a / (long(n_[0]) * n_[1]);
     const long key = 7 * a + (dx + 2 * dy + 4 * dz) - 1;
-    auto it = vert_of_edge.find(key);
-    if (it != vert_of_edge.end()) return it->second;
-    auto xu = in[p] ? edge_vertex(p, q) : edge_vertex(q, p);
-    out.X.push_back(xu.first);
-    out.U.push_back(xu.second);
-    return vert_of_edge[key] = int(out.X.size()) - 1;
-  };
-  for (int k = 0; k + 1 < n[2]; ++k)
-    for (int j = 0; j + 1 < n[1]; ++j)
-      for (int i = 0; i + 1 < n[0]; ++i) {
-        long c[8];
-        int nin = 0;
-        for (int b = 0; b < 8; ++b) {
-          c[b] = node(i + (b & 1), j + ((b >> 1) & 1), k + ((b >> 2) & 1));
-          nin += in[c[b]];
-        }
-        if (nin == 0 || nin == 8) continue;
-        for (const auto &tet : kTets) {
-          long t[4];
-          Vector3d g[4];  // corners in grid units: the orientation is decided on the midpoints
-          std::vector<int> I, O;
-          for (int q = 0; q < 4; ++q) {
-            t[q] = c[tet[q]];
-            g[q] = Vector3d(tet[q] & 1, (tet[q] >> 1) & 1, (tet[q] >> 2) & 1);
-            (in[t[q]] ? I : O).push_back(q);
+    auto it = vert_of_edge_.find(key);
+    if (it != vert_of_edge_.end()) return it->second;
+    auto xu = in_[p] ? edge_vertex(p, q) : edge_vertex(q, p);
+    out_.X.push_back(xu.first);
+    out_.U.push_back(xu.second);
+    return vert_of_edge_[key] = int(out_.X.size()) - 1;
+  }
+
+  // The triangles of one tetrahedron t (grid corners g in cell units) cut by
+  // the inside/outside labels, oriented outwards.
+  void cut_tetrahedron(const long t[4], const Vector3d g[4]) {
+    std::vector<int> I, O;
+    for (int q = 0; q < 4; ++q) (in_[t[q]] ? I : O).push_back(q);
+    if (I.empty() || O.empty()) return;
+    Vector3d ci = Vector3d::Zero(), co = Vector3d::Zero();
+    for (int q : I) ci += g[q];
+    for (int q : O) co += g[q];
+    const Vector3d out_dir = co / double(O.size()) - ci / double(I.size());
+    auto emit = [&](std::array<std::pair<int, int>, 3> e) {
+      Vector3d m[3];
+      for (int r = 0; r < 3; ++r) m[r] = 0.5 * (g[e[r].first] + g[e[r].second]);
+      if ((m[1] - m[0]).cross(m[2] - m[0]).dot(out_dir) < 0) std::swap(e[1], e[2]);
+      std::array<int, 3> tri;
+      for (int r = 0; r < 3; ++r) tri[r] = vertex(t[e[r].first], t[e[r].second]);
+      out_.T.push_back(tri);
+    };
+    if (I.size() == 1 || O.size() == 1) {
+      const int apex = I.size() == 1 ? I[0] : O[0];
+      const std::vector<int> &rest = I.size() == 1 ? O : I;
+      emit({std::make_pair(apex, rest[0]), std::make_pair(apex, rest[1]), std::make_pair(apex, rest[2])});
+    } else {  // 2-2: the quad ik, il, jl, jk
+      const int a = I[0], b = I[1], p = O[0], q = O[1];
+      emit({std::make_pair(a, p), std::make_pair(a, q), std::make_pair(b, q)});
+      emit({std::make_pair(a, p), std::make_pair(b, q), std::make_pair(b, p)});
+    }
+  }
+
+  void march_tetrahedra() {
+    for (int k = 0; k + 1 < n_[2]; ++k)
+      for (int j = 0; j + 1 < n_[1]; ++j)
+        for (int i = 0; i + 1 < n_[0]; ++i) {
+          long c[8];
+          int nin = 0;
+          for (int b = 0; b < 8; ++b) {
+            c[b] = node(i + (b & 1), j + ((b >> 1) & 1), k + ((b >> 2) & 1));
+            nin += in_[c[b]];
           }
-          if (I.empty() || O.empty()) continue;
-          Vector3d ci = Vector3d::Zero(), co = Vector3d::Zero();
-          for (int q : I) ci += g[q];
-          for (int q : O) co += g[q];
-          const Vector3d out_dir = co / double(O.size()) - ci / double(I.size());
-          auto emit = [&](std::array<std::pair<int, int>, 3> e) {
-            Vector3d m[3];
-            for (int r = 0; r < 3; ++r) m[r] = 0.5 * (g[e[r].first] + g[e[r].second]);
-            if ((m[1] - m[0]).cross(m[2] - m[0]).dot(out_dir) < 0) std::swap(e[1], e[2]);
-            std::array<int, 3> tri;
-            for (int r = 0; r < 3; ++r) tri[r] = vertex(t[e[r].first], t[e[r].second]);
-            out.T.push_back(tri);
-          };
-          if (I.size() == 1 || O.size() == 1) {
-            const int apex = I.size() == 1 ? I[0] : O[0];
-            const std::vector<int> &rest = I.size() == 1 ? O : I;
-            emit({std::make_pair(apex, rest[0]), std::make_pair(apex, rest[1]), std::make_pair(apex, rest[2])});
-          } else {  // 2-2: the quad ik, il, jl, jk
-            const int a = I[0], b = I[1], p = O[0], q = O[1];
-            emit({std::make_pair(a, p), std::make_pair(a, q), std::make_pair(b, q)});
-            emit({std::make_pair(a, p), std::make_pair(b, q), std::make_pair(b, p)});
+          if (nin == 0 || nin == 8) continue;
+          for (const auto &tet : kTets) {
+            long t[4];
+            Vector3d g[4];  // corners in grid units: the orientation is decided on the midpoints
+            for (int q = 0; q < 4; ++q) {
+              t[q] = c[tet[q]];
+              g[q] = Vector3d(tet[q] & 1, (tet[q] >> 1) & 1, (tet[q] >> 2) & 1);
+            }
+            cut_tetrahedron(t, g);
           }
         }
-      }
-  return out;
+  }
+
+  double s_;
+  RowMatX3d P_, W_;
+  RowMatX3i Fl_;
+  Vector3d o_;
+  int n_[3];
+  long N_ = 0;
+  std::vector<double> w_;
+  std::vector<char> in_;
+  double bc_ = 0;
+  int nb_[3];
+  std::vector<std::vector<int>> bucket_;
+  std::unordered_map<long, int> vert_of_edge_;
+  Resampled out_;
+};
+
+Resampled resample_one(const RowMatX3d &V, const RowMatX3d &vel, const RowMatX3i &Fd, double s) {
+  return DropResampler(V, vel, Fd, s).run();
 }
+
 
 }  // namespace
 

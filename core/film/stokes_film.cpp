@@ -8,11 +8,13 @@
 
 #include <Eigen/SparseCholesky>
 
+#include "geometry/cotangent_laplacian.h"
+
 namespace film {
 
 SpMat p1_stiffness(const double *V2, int n, const int32_t *F, int m) {
-  std::vector<Eigen::Triplet<double>> trip;
-  trip.reserve(9 * (size_t)m);
+  // K_ij = (e_i·e_j)/(4|T|) summed over the triangles is the cotangent
+  // Laplacian; its gradients exist only on triangles with area.
   for (int f = 0; f < m; ++f) {
     const int id[3] = {F[3 * f], F[3 * f + 1], F[3 * f + 2]};
     double e[3][2];
@@ -26,13 +28,8 @@ SpMat p1_stiffness(const double *V2, int n, const int32_t *F, int m) {
     if (!(area > 1e-14 * scale * scale))
       throw std::invalid_argument("laplace_p1_dirichlet: triangle " + std::to_string(f) +
                                   " has zero area");
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j)
-        trip.emplace_back(id[i], id[j], (e[i][0] * e[j][0] + e[i][1] * e[j][1]) / (4.0 * area));
   }
-  SpMat K(n, n);
-  K.setFromTriplets(trip.begin(), trip.end());
-  return K;
+  return geometry::cotangent_laplacian_2d(V2, n, F, m, geometry::kNoClamp);
 }
 
 StokesSolution laplace_p1_dirichlet(const double *V2, int n, const int32_t *F, int nf, const int32_t *idx, int nb_,

@@ -5,7 +5,8 @@
 // and Fp 2x2 (eq 4.3). Green strain G = (Fe^T Fe - I)/2 (eq 4.1), membrane
 // stress resultant S = k_s [(1-nu) G + nu tr(G) I], k_s = Y h0 / (1 - nu^2)
 // (eq 4.2), units N/mm. Energy per element A0 * Psi(G) with
-// Psi = k_s/2 [(1-nu) G:G + nu tr(G)^2], so S = dPsi/dG (St. Venant-Kirchhoff).
+// Psi = k_s/2 [(1-nu) G:G + nu tr(G)^2], so S = dPsi/dG (St. Venant-Kirchhoff,
+// sheet/stvk_membrane.h, the energy the film's viscous sheet uses too).
 // Bending is neglected as in the thesis (Fig 4.5).
 #pragma once
 #include <Eigen/Dense>
@@ -13,17 +14,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "sheet/stvk_membrane.h"
+
 namespace sheet {
 
 using Mat32 = Eigen::Matrix<double, 3, 2>;
-using Mat22 = Eigen::Matrix2d;
 using Vec9 = Eigen::Matrix<double, 9, 1>;
 using Mat9 = Eigen::Matrix<double, 9, 9>;
-
-struct Material {
-  double ks = 1.0;  // Y h0 / (1 - nu^2), N/mm
-  double nu = 0.5;
-};
 
 // Ds = [x1 - x0, x2 - x0]
 inline Mat32 edge_matrix(const Eigen::Vector3d &x0, const Eigen::Vector3d &x1, const Eigen::Vector3d &x2) {
@@ -34,16 +31,7 @@ inline Mat32 edge_matrix(const Eigen::Vector3d &x0, const Eigen::Vector3d &x1, c
 }
 
 // eq 4.1 + 4.2: stress resultant S (N/mm) of an elastic deformation gradient Fe.
-inline Mat22 stress_resultant(const Mat32 &Fe, const Material &mat) {
-  Mat22 G = 0.5 * (Fe.transpose() * Fe - Mat22::Identity());
-  return mat.ks * ((1.0 - mat.nu) * G + mat.nu * G.trace() * Mat22::Identity());
-}
-
-inline double strain_energy_density(const Mat32 &Fe, const Material &mat) {
-  Mat22 G = 0.5 * (Fe.transpose() * Fe - Mat22::Identity());
-  double tr = G.trace();
-  return 0.5 * mat.ks * ((1.0 - mat.nu) * G.squaredNorm() + mat.nu * tr * tr);
-}
+inline Mat22 stress_resultant(const Mat32 &Fe, const Material &mat) { return stvk_stress(green_strain<3>(Fe), mat); }
 
 // eq 4.4: in-plane von Mises stress of a symmetric 2x2 stress.
 inline double von_mises(const Mat22 &S) {
@@ -62,11 +50,10 @@ inline double element_energy_grad_hess(const Eigen::Vector3d &x0, const Eigen::V
                                        const Eigen::Vector3d &x2, const Mat22 &B, double A0,
                                        const Material &mat, Vec9 *grad, Mat9 *hess) {
   Mat32 Fe = edge_matrix(x0, x1, x2) * B;
-  Mat22 G = 0.5 * (Fe.transpose() * Fe - Mat22::Identity());
-  double tr = G.trace();
-  double psi = 0.5 * mat.ks * ((1.0 - mat.nu) * G.squaredNorm() + mat.nu * tr * tr);
+  const Mat22 G = green_strain<3>(Fe);
+  const double psi = stvk_energy_density(G, mat);
   if (!grad && !hess) return A0 * psi;
-  Mat22 S = mat.ks * ((1.0 - mat.nu) * G + mat.nu * tr * Mat22::Identity());
+  const Mat22 S = stvk_stress(G, mat);
   // c(a, j) = dFe(:,j)/dx_a (times I3)
   double c[3][2];
   for (int j = 0; j < 2; ++j) {
@@ -80,22 +67,8 @@ inline double element_energy_grad_hess(const Eigen::Vector3d &x0, const Eigen::V
       grad->segment<3>(3 * a) = A0 * (P.col(0) * c[a][0] + P.col(1) * c[a][1]);
   }
   if (hess) {
-    // Hessian in f = [Fe(:,0); Fe(:,1)] (6 entries).
-    Eigen::Matrix<double, 6, 6> H6 = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> g11, g22, g12;
-    g11 << Fe.col(0), Eigen::Vector3d::Zero();
-    g22 << Eigen::Vector3d::Zero(), Fe.col(1);
-    g12 << 0.5 * Fe.col(1), 0.5 * Fe.col(0);
-    const double k = mat.ks, nu = mat.nu;
-    H6 += k * (g11 * g11.transpose() + g22 * g22.transpose());
-    H6 += k * nu * (g11 * g22.transpose() + g22 * g11.transpose());
-    H6 += 2.0 * k * (1.0 - nu) * (g12 * g12.transpose());  // d2Psi/dG12^2, Psi holds 2*G12^2
-    // geometric term with the tensile part of S
-    Eigen::SelfAdjointEigenSolver<Mat22> es(S);
-    Eigen::Vector2d lam = es.eigenvalues().cwiseMax(0.0);
-    Mat22 Sp = es.eigenvectors() * lam.asDiagonal() * es.eigenvectors().transpose();
-    for (int i = 0; i < 2; ++i)
-      for (int j = 0; j < 2; ++j) H6.block<3, 3>(3 * i, 3 * j) += Sp(i, j) * Eigen::Matrix3d::Identity();
+    // Hessian in f = [Fe(:,0); Fe(:,1)] (6 entries), mapped to the 9 vertex coordinates by D
+    const Eigen::Matrix<double, 6, 6> H6 = stvk_tension_field_hessian<3>(Fe, S, mat);
     Eigen::Matrix<double, 6, 9> D = Eigen::Matrix<double, 6, 9>::Zero();
     for (int j = 0; j < 2; ++j)
       for (int a = 0; a < 3; ++a) D.block<3, 3>(3 * j, 3 * a) = c[a][j] * Eigen::Matrix3d::Identity();

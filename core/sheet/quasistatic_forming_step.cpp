@@ -11,6 +11,9 @@
 #include <vector>
 
 #include "sheet/bending_hinges.h"
+#include "solvers/block_jacobi.h"
+#include "solvers/newton_line_search.h"
+#include "solvers/preconditioned_cg.h"
 
 namespace sheet {
 
@@ -41,50 +44,6 @@ inline void friction_f(double s, double eps, double *f0, double *f1_over_s, doub
     *f2 = -2.0 * s / (eps * eps) + 2.0 / eps;
   }
 }
-
-// 3x3 block-Jacobi preconditioner for Eigen's CG: one block per vertex. The
-// contact and pressure terms couple a vertex's x, y, z strongly, which plain
-// diagonal scaling ignores.
-class BlockJacobi3 {
- public:
-  typedef double Scalar;
-  typedef Eigen::Matrix<double, Eigen::Dynamic, 1> Vector;
-  BlockJacobi3() = default;
-  template <typename MatType>
-  explicit BlockJacobi3(const MatType &A) { compute(A); }
-  template <typename MatType>
-  BlockJacobi3 &analyzePattern(const MatType &) { return *this; }
-  template <typename MatType>
-  BlockJacobi3 &factorize(const MatType &A) { return compute(A); }
-  template <typename MatType>
-  BlockJacobi3 &compute(const MatType &A) {
-    const Eigen::Index nb = A.rows() / 3;
-    inv_.resize(nb);
-    for (Eigen::Index k = 0; k < nb; ++k) {
-      Eigen::Matrix3d B;
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) B(r, c) = A.coeff(3 * k + r, 3 * k + c);
-      Eigen::LLT<Eigen::Matrix3d> llt(B);
-      if (llt.info() == Eigen::Success) inv_[k] = llt.solve(Eigen::Matrix3d::Identity());
-      else inv_[k] = B.diagonal().cwiseMax(1e-300).cwiseInverse().asDiagonal();
-    }
-    ok_ = true;
-    return *this;
-  }
-  template <typename Rhs>
-  Vector solve(const Rhs &b) const {
-    Vector x(b.size());
-    for (size_t k = 0; k < inv_.size(); ++k) x.segment<3>(3 * k) = inv_[k] * b.template segment<3>(3 * k);
-    return x;
-  }
-  Eigen::ComputationInfo info() const { return ok_ ? Eigen::Success : Eigen::NumericalIssue; }
-  Eigen::Index rows() const { return 3 * (Eigen::Index)inv_.size(); }
-  Eigen::Index cols() const { return rows(); }
-
- private:
-  std::vector<Eigen::Matrix3d, Eigen::aligned_allocator<Eigen::Matrix3d>> inv_;
-  bool ok_ = false;
-};
 
 struct Assembly {
   // free-vertex numbering and the CSR pattern of the free-DOF Hessian
@@ -222,15 +181,12 @@ double swept_prism_volume(const double *x_start, const int *f, const Eigen::Vect
   return v / 6.0;
 }
 
-// Total potential at x; with g != nullptr also its gradient over all vertices
-// (3n), with hess also fills A.H's values (free DOFs only).
-EvalOut evaluate(const Problem &P, const std::vector<double> &x, std::vector<double> *g, Assembly *A,
-                 std::vector<double> &elem_g, std::vector<double> &elem_h) {
-  EvalOut out;
-  const bool want_g = g != nullptr, want_h = A != nullptr;
-  if (want_g) {
-    elem_g.resize((size_t)P.m * 9);
-  }
+// Membrane (eq 4.1-4.2) and pressure (eq 4.10) of every triangle: the
+// energies, and each triangle's gradient (9) and Hessian (81) into elem_g,
+// elem_h when asked for.
+void triangle_terms(const Problem &P, const std::vector<double> &x, bool want_g, bool want_h,
+                    std::vector<double> &elem_g, std::vector<double> &elem_h, double *membrane, double *pressure) {
+  if (want_g) elem_g.resize((size_t)P.m * 9);
   if (want_h) elem_h.resize((size_t)P.m * 81);
   double e_mem = 0.0, e_p = 0.0;
 #pragma omp parallel for reduction(+ : e_mem, e_p) schedule(static)
@@ -251,36 +207,78 @@ EvalOut evaluate(const Problem &P, const std::vector<double> &x, std::vector<dou
     if (want_g) { Eigen::Map<Vec9> dst(&elem_g[(size_t)t * 9]); dst = ge; }
     if (want_h) { Eigen::Map<Mat9> dst(&elem_h[(size_t)t * 81]); dst = he; }
   }
-  out.membrane = e_mem;
-  out.pressure = e_p;
-  if (want_g) {
-    g->assign((size_t)3 * P.n, 0.0);
-    scatter_gradient<3>(P.faces, P.m, elem_g, *g);
-  }
-  if (want_h) {
-    double *val = A->H.valuePtr();
-    std::fill(val, val + A->H.nonZeros(), 0.0);
-    scatter_hessian<3>(P.m, elem_h, A->face_slot, val);
-  }
-  // bending hinges
+  *membrane = e_mem;
+  *pressure = e_p;
+}
+
+// Bending of the hinges (sheet/bending_hinges.h), added into g and A's values.
+double hinge_terms(const Problem &P, const std::vector<double> &x, std::vector<double> *g, Assembly *A) {
+  const bool want_g = g != nullptr, want_h = A != nullptr;
   double e_b = 0.0;
-  if (P.nh > 0) {
-    std::vector<double> hg(want_g ? (size_t)P.nh * 12 : 0), hh(want_h ? (size_t)P.nh * 144 : 0);
+  std::vector<double> hg(want_g ? (size_t)P.nh * 12 : 0), hh(want_h ? (size_t)P.nh * 144 : 0);
 #pragma omp parallel for reduction(+ : e_b) schedule(static)
-    for (int h = 0; h < P.nh; ++h) {
-      const int *q = P.hinges + 4 * h;
-      Vec12 g12;
-      Mat12 h12;
-      e_b += hinge_energy_grad_hess(vtx(x, q[0]), vtx(x, q[1]), vtx(x, q[2]), vtx(x, q[3]), P.hinge_k[h],
-                                             want_g ? &g12 : nullptr, want_h ? &h12 : nullptr);
-      if (want_g) { Eigen::Map<Vec12> dst(&hg[(size_t)h * 12]); dst = g12; }
-      if (want_h) { Eigen::Map<Mat12> dst(&hh[(size_t)h * 144]); dst = h12; }
-    }
-    if (want_g) scatter_gradient<4>(P.hinges, P.nh, hg, *g);
-    if (want_h) scatter_hessian<4>(P.nh, hh, A->hinge_slot, A->H.valuePtr());
+  for (int h = 0; h < P.nh; ++h) {
+    const int *q = P.hinges + 4 * h;
+    Vec12 g12;
+    Mat12 h12;
+    e_b += hinge_energy_grad_hess(vtx(x, q[0]), vtx(x, q[1]), vtx(x, q[2]), vtx(x, q[3]), P.hinge_k[h],
+                                  want_g ? &g12 : nullptr, want_h ? &h12 : nullptr);
+    if (want_g) { Eigen::Map<Vec12> dst(&hg[(size_t)h * 12]); dst = g12; }
+    if (want_h) { Eigen::Map<Mat12> dst(&hh[(size_t)h * 144]); dst = h12; }
   }
-  out.membrane += e_b;
-  // per-vertex terms: contact and friction
+  if (want_g) scatter_gradient<4>(P.hinges, P.nh, hg, *g);
+  if (want_h) scatter_hessian<4>(P.nh, hh, A->hinge_slot, A->H.valuePtr());
+  return e_b;
+}
+
+// Mold contact of vertex v at xv (eq 4.8), and the bed as a second plane:
+// adds to the energy e_c, gradient gv and Hessian hv.
+void contact_penalty(const Problem &P, int v, const Eigen::Vector3d &xv, double &e_c, int &ncontact,
+                     Eigen::Vector3d &gv, Eigen::Matrix3d &hv) {
+  Eigen::Vector3d gd;
+  double d = P.sdf.eval(xv, &gd);
+  double pen = P.s.contact_offset - d;
+  double kM = P.s.contact_stiffness * P.vertex_area[v];
+  if (pen > 0) {
+    e_c += 0.5 * kM * pen * pen;
+    gv += -kM * pen * gd;
+    hv += kM * gd * gd.transpose();
+    ++ncontact;
+  }
+  // the bed is a separate penalty, not min(mold, bed) in one field: the
+  // sum stays C1 in the crease where the mold meets the bed
+  double pen_b = P.s.contact_offset - (xv[2] - P.s.bed_z);
+  if (P.s.bed_contact && pen_b > 0) {
+    e_c += 0.5 * kM * pen_b * pen_b;
+    gv[2] += -kM * pen_b;
+    hv(2, 2) += kM;
+    ++ncontact;
+  }
+}
+
+// Coulomb friction of vertex v (eq 4.9) as the smoothed slip potential.
+void friction_potential(const Problem &P, int v, const Eigen::Vector3d &xv, double &e_f, Eigen::Vector3d &gv,
+                        Eigen::Matrix3d &hv) {
+  Eigen::Vector3d nrm(P.fric_normal[3 * v], P.fric_normal[3 * v + 1], P.fric_normal[3 * v + 2]);
+  Eigen::Vector3d anc(P.fric_anchor[3 * v], P.fric_anchor[3 * v + 1], P.fric_anchor[3 * v + 2]);
+  Eigen::Matrix3d Pt = Eigen::Matrix3d::Identity() - nrm * nrm.transpose();
+  Eigen::Vector3d u = Pt * (xv - anc);
+  double s = u.norm(), f0, f1s, f2;
+  friction_f(s, P.s.friction_eps, &f0, &f1s, &f2);
+  double ml = P.s.friction_mu * P.fric_lambda[v];
+  e_f += ml * f0;
+  gv += ml * f1s * u;
+  if (s > 1e-14) {
+    Eigen::Vector3d uh = u / s;
+    hv += ml * Pt * (f2 * uh * uh.transpose() + f1s * (Eigen::Matrix3d::Identity() - uh * uh.transpose())) * Pt;
+  } else {
+    hv += ml * f1s * Pt;
+  }
+}
+
+// The per-vertex terms (contact, friction) of the free vertices.
+void vertex_terms(const Problem &P, const std::vector<double> &x, std::vector<double> *g, Assembly *A,
+                  EvalOut &out) {
   double e_c = 0.0, e_f = 0.0;
   int ncontact = 0;
   const bool contact_on = P.s.contact_stiffness > 0.0 && !P.sdf.empty();
@@ -291,47 +289,11 @@ EvalOut evaluate(const Problem &P, const std::vector<double> &x, std::vector<dou
       Eigen::Vector3d xv = vtx(x, v);
       Eigen::Vector3d gv = Eigen::Vector3d::Zero();
       Eigen::Matrix3d hv = Eigen::Matrix3d::Zero();
-      if (contact_on) {
-        Eigen::Vector3d gd;
-        double d = P.sdf.eval(xv, &gd);
-        double pen = P.s.contact_offset - d;
-        double kM = P.s.contact_stiffness * P.vertex_area[v];
-        if (pen > 0) {
-          e_c += 0.5 * kM * pen * pen;
-          gv += -kM * pen * gd;
-          hv += kM * gd * gd.transpose();
-          ++ncontact;
-        }
-        // the bed is a separate penalty, not min(mold, bed) in one field: the
-        // sum stays C1 in the crease where the mold meets the bed
-        double pen_b = P.s.contact_offset - (xv[2] - P.s.bed_z);
-        if (P.s.bed_contact && pen_b > 0) {
-          e_c += 0.5 * kM * pen_b * pen_b;
-          gv[2] += -kM * pen_b;
-          hv(2, 2) += kM;
-          ++ncontact;
-        }
-      }
-      if (friction_on && P.fric_lambda[v] > 0.0) {
-        Eigen::Vector3d nrm(P.fric_normal[3 * v], P.fric_normal[3 * v + 1], P.fric_normal[3 * v + 2]);
-        Eigen::Vector3d anc(P.fric_anchor[3 * v], P.fric_anchor[3 * v + 1], P.fric_anchor[3 * v + 2]);
-        Eigen::Matrix3d Pt = Eigen::Matrix3d::Identity() - nrm * nrm.transpose();
-        Eigen::Vector3d u = Pt * (xv - anc);
-        double s = u.norm(), f0, f1s, f2;
-        friction_f(s, P.s.friction_eps, &f0, &f1s, &f2);
-        double ml = P.s.friction_mu * P.fric_lambda[v];
-        e_f += ml * f0;
-        gv += ml * f1s * u;
-        if (s > 1e-14) {
-          Eigen::Vector3d uh = u / s;
-          hv += ml * Pt * (f2 * uh * uh.transpose() + f1s * (Eigen::Matrix3d::Identity() - uh * uh.transpose())) * Pt;
-        } else {
-          hv += ml * f1s * Pt;
-        }
-      }
-      if (want_g)
+      if (contact_on) contact_penalty(P, v, xv, e_c, ncontact, gv, hv);
+      if (friction_on && P.fric_lambda[v] > 0.0) friction_potential(P, v, xv, e_f, gv, hv);
+      if (g)
         for (int r = 0; r < 3; ++r) (*g)[3 * v + r] += gv[r];
-      if (want_h) {
+      if (A) {
         int k = A->free_id[v];
         double *val = A->H.valuePtr();
         for (int r = 0; r < 3; ++r)
@@ -342,7 +304,30 @@ EvalOut evaluate(const Problem &P, const std::vector<double> &x, std::vector<dou
   out.contact = e_c;
   out.friction = e_f;
   out.contacts = ncontact;
-  out.energy = e_mem + e_b + e_p + e_c + e_f;
+}
+
+// Total potential at x; with g != nullptr also its gradient over all vertices
+// (3n), with A also fills A->H's values (free DOFs only).
+EvalOut evaluate(const Problem &P, const std::vector<double> &x, std::vector<double> *g, Assembly *A,
+                 std::vector<double> &elem_g, std::vector<double> &elem_h) {
+  EvalOut out;
+  double e_mem = 0.0, e_p = 0.0;
+  triangle_terms(P, x, g != nullptr, A != nullptr, elem_g, elem_h, &e_mem, &e_p);
+  out.membrane = e_mem;
+  out.pressure = e_p;
+  if (g) {
+    g->assign((size_t)3 * P.n, 0.0);
+    scatter_gradient<3>(P.faces, P.m, elem_g, *g);
+  }
+  if (A) {
+    double *val = A->H.valuePtr();
+    std::fill(val, val + A->H.nonZeros(), 0.0);
+    scatter_hessian<3>(P.m, elem_h, A->face_slot, val);
+  }
+  const double e_b = P.nh > 0 ? hinge_terms(P, x, g, A) : 0.0;
+  out.membrane += e_b;
+  vertex_terms(P, x, g, A, out);
+  out.energy = e_mem + e_b + e_p + out.contact + out.friction;
   return out;
 }
 
@@ -357,146 +342,179 @@ double free_inf_norm(const std::vector<double> &g, const Assembly &A, int *worst
   return m;
 }
 
+// The linear solve of one Newton step, H dx = rhs on the free DOFs. A small
+// Tikhonov shift keeps the factorisation defined where the sheet has no
+// stiffness at all (flat, unstressed regions); it is raised on failure.
+class StepSolver {
+ public:
+  StepSolver(const Problem &P, NewtonInfo &info) : P_(P), info_(info) {}
+
+  // The mean of H's diagonal (the shift's and the fallback's scale).
+  static double diagonal_mean(const SpMatR &H) {
+    const int n = int(H.rows());
+    double diag_mean = 0.0;
+    for (int k = 0; k < n; ++k) diag_mean += H.coeff(k, k);
+    return diag_mean / n;
+  }
+
+  // false: every shift failed. gn, gn0: the residual now and at the start
+  // (the inexact Newton tolerance of the CG solvers).
+  bool solve(const SpMatR &H, const Eigen::VectorXd &rhs, double diag_mean, double gn, double gn0,
+             Eigen::VectorXd &dx) {
+    const int n = int(H.rows());
+    double shift = std::max(0.0, 1e-10 * diag_mean);
+    for (int attempt = 0; attempt < 6; ++attempt) {
+      SpMatR Hs = H;
+      for (int k = 0; k < n; ++k) Hs.coeffRef(k, k) += shift;
+      if (solve_shifted(Hs, rhs, gn, gn0, dx)) return true;
+      shift = std::max(shift * 100.0, 1e-6 * diag_mean);
+      ++info_.regularisations;
+    }
+    return false;
+  }
+
+ private:
+  bool solve_shifted(const SpMatR &Hs, const Eigen::VectorXd &rhs, double gn, double gn0, Eigen::VectorXd &dx) {
+    if (P_.s.linear_solver == "ldlt") {
+      SpMatC Hc = Hs;  // symmetric: same values, column-major storage for the factorisation
+      if (!ldlt_analysed_) {
+        ldlt_.analyzePattern(Hc);
+        ldlt_analysed_ = true;
+      }
+      ldlt_.factorize(Hc);
+      if (ldlt_.info() != Eigen::Success || !(ldlt_.vectorD().array() > 0).all()) return false;
+      dx = ldlt_.solve(rhs);
+      return dx.allFinite();
+    }
+    // inexact Newton: the CG tolerance follows the residual's decrease
+    const double eta = std::min(P_.s.cg_tolerance, std::max(1e-8, std::sqrt(gn / std::max(gn0, 1e-300))));
+    const solvers::PcgOptions opt = solvers::PcgOptions::eigen_compatible(eta, P_.s.cg_max_iterations);
+    dx.setZero(rhs.size());
+    solvers::PcgResult r;
+    if (P_.s.linear_solver == "cg_ic") {
+      SpMatC Hc = Hs;
+      Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::AMDOrdering<int>> ic;
+      ic.compute(Hc);
+      if (ic.info() != Eigen::Success) return false;
+      r = solvers::preconditioned_cg<1>(
+          [&](const Eigen::VectorXd &p, Eigen::VectorXd &q) { q.noalias() = Hc.transpose() * p; },
+          [&](const Eigen::VectorXd &res, Eigen::VectorXd &z) { z = ic.solve(res); }, rhs, dx, opt);
+    } else {
+      const solvers::BlockJacobi3 bj(Hs);
+      r = solvers::preconditioned_cg<1>([&](const Eigen::VectorXd &p, Eigen::VectorXd &q) { q.noalias() = Hs * p; },
+                                        [&](const Eigen::VectorXd &res, Eigen::VectorXd &z) { z = bj.solve(res); },
+                                        rhs, dx, opt);
+    }
+    info_.linear_iterations += r.iterations;
+    return dx.allFinite();
+  }
+
+  const Problem &P_;
+  NewtonInfo &info_;
+  Eigen::SimplicialLDLT<SpMatC, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt_;
+  bool ldlt_analysed_ = false;
+};
+
+// Pi of one load step as the problem of solvers::newton_backtracking: the
+// state is all 3n coordinates, the step lives on the free vertices.
+class LoadStep {
+ public:
+  LoadStep(const Problem &P, NewtonInfo &info) : P_(P), info_(info), solver_(P, info) {
+    build_pattern(P, A_);
+    nf_ = int(A_.free_vtx.size());
+  }
+  int free_vertices() const { return nf_; }
+
+  double evaluate(const std::vector<double> &x, bool hessian) {
+    ev_ = sheet::evaluate(P_, x, &g_, hessian ? &A_ : nullptr, elem_g_, elem_h_);
+    gn_ = free_inf_norm(g_, A_, &info_.worst_vertex);
+    return ev_.energy;
+  }
+  double residual() const { return gn_; }
+  void on_iterate(int it) {
+    if (it == 0) gn0_ = gn_;
+    info_.energy = ev_.energy;
+    info_.energy_membrane = ev_.membrane;
+    info_.energy_contact = ev_.contact;
+    info_.energy_friction = ev_.friction;
+    info_.energy_pressure = ev_.pressure;
+    info_.contacts = ev_.contacts;
+  }
+  bool converged(double r, double r0) const { return r <= std::max(P_.s.atol, P_.s.rtol * r0); }
+  bool direction(Eigen::VectorXd &dx) {
+    rhs_.resize(3 * nf_);
+    for (int k = 0; k < nf_; ++k)
+      for (int r = 0; r < 3; ++r) rhs_[3 * k + r] = -g_[3 * A_.free_vtx[k] + r];
+    const double diag_mean = StepSolver::diagonal_mean(A_.H);
+    if (!solver_.solve(A_.H, rhs_, diag_mean, gn_, gn0_, dx)) return false;
+    if (!(slope(dx) < 0)) dx = rhs_ / std::max(diag_mean, 1e-300);  // not a descent direction: steepest descent
+    return true;
+  }
+  double slope(const Eigen::VectorXd &dx) const { return -rhs_.dot(dx); }  // g . dx
+  double initial_step(const Eigen::VectorXd &dx) const {
+    if (!(P_.s.max_step > 0)) return 1.0;
+    double mx = 0.0;
+    for (int k = 0; k < nf_; ++k) mx = std::max(mx, dx.segment<3>(3 * k).norm());
+    return mx > P_.s.max_step ? P_.s.max_step / mx : 1.0;
+  }
+  void step(const std::vector<double> &x, double alpha, const Eigen::VectorXd &dx, std::vector<double> &out) const {
+    out = x;
+    for (int k = 0; k < nf_; ++k)
+      for (int r = 0; r < 3; ++r) out[3 * A_.free_vtx[k] + r] += alpha * dx[3 * k + r];
+  }
+  double energy(const std::vector<double> &x) { return sheet::evaluate(P_, x, nullptr, nullptr, elem_g_, elem_h_).energy; }
+  bool step_converged(double, const Eigen::VectorXd &, const std::vector<double> &) const { return false; }
+
+ private:
+
+  const Problem &P_;
+  NewtonInfo &info_;
+  StepSolver solver_;
+  Assembly A_;
+  int nf_ = 0;
+  EvalOut ev_;
+  double gn_ = 0.0, gn0_ = 0.0;
+  std::vector<double> g_, elem_g_, elem_h_;
+  Eigen::VectorXd rhs_;
+};
+
 NewtonInfo newton(const Problem &P, std::vector<double> &x) {
-  using clock = std::chrono::steady_clock;
-  auto secs = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
   NewtonInfo info;
-  Assembly A;
-  build_pattern(P, A);
-  const int nf = (int)A.free_vtx.size();
-  if (nf == 0) {
+  LoadStep step(P, info);
+  if (step.free_vertices() == 0) {
     info.converged = true;
     info.reason = "no free vertices";
     return info;
   }
-  std::vector<double> g, g_trial, elem_g, elem_h, x_trial;
-  Eigen::SimplicialLDLT<SpMatC, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
-  bool ldlt_analysed = false;
-  Eigen::VectorXd rhs(3 * nf), dx(3 * nf);
-  double reg = 0.0;
-  for (int it = 0; it <= P.s.max_iterations; ++it) {
-    auto t0 = clock::now();
-    const bool last = it == P.s.max_iterations;
-    EvalOut ev = evaluate(P, x, &g, last ? nullptr : &A, elem_g, elem_h);
-    auto t1 = clock::now();
-    info.time_assemble += secs(t0, t1);
-    double gn = free_inf_norm(g, A, &info.worst_vertex);
-    if (!std::isfinite(gn) || !std::isfinite(ev.energy)) {
-      info.reason = "non-finite energy or force";
-      info.grad_norm = gn;
-      return info;
-    }
-    if (it == 0) info.grad_norm_initial = gn;
-    info.residuals.push_back(gn);
-    info.grad_norm = gn;
-    info.energy = ev.energy;
-    info.energy_membrane = ev.membrane;
-    info.energy_contact = ev.contact;
-    info.energy_friction = ev.friction;
-    info.energy_pressure = ev.pressure;
-    info.contacts = ev.contacts;
-    info.iterations = it;
-    double target = std::max(P.s.atol, P.s.rtol * info.grad_norm_initial);
-    if (gn <= target) {
+  solvers::NewtonOptions opt;  // the sheet's rules (defaults): 40 halvings, stop on round-off or failure
+  opt.max_iterations = P.s.max_iterations;
+  opt.stall_energy_rtol = 1e-14;
+  opt.stall_alpha = 1e-3;
+  const solvers::NewtonReport rep = solvers::newton_backtracking(step, x, opt);
+  info.iterations = rep.iterations;
+  info.line_search_backtracks = rep.backtracks;
+  info.grad_norm_initial = rep.residual_initial;
+  info.grad_norm = rep.residual;
+  info.residuals = rep.residuals;
+  info.time_assemble = rep.time_evaluate;
+  info.time_solve = rep.time_direction;
+  info.time_line_search = rep.time_line_search;
+  switch (rep.stop) {
+    case solvers::NewtonStop::converged:
       info.converged = true;
       info.reason = "residual below tolerance";
-      return info;
-    }
-    if (last) break;
-    for (int k = 0; k < nf; ++k)
-      for (int r = 0; r < 3; ++r) rhs[3 * k + r] = -g[3 * A.free_vtx[k] + r];
-    // a small Tikhonov shift keeps the factorisation defined where the sheet
-    // has no stiffness at all (flat, unstressed regions); raised on failure
-    double diag_mean = 0.0;
-    for (int k = 0; k < 3 * nf; ++k) diag_mean += A.H.coeff(k, k);
-    diag_mean /= 3 * nf;
-    double shift = std::max(reg, 1e-10 * diag_mean);
-    bool solved = false;
-    for (int attempt = 0; attempt < 6 && !solved; ++attempt) {
-      SpMatR Hs = A.H;
-      for (int k = 0; k < 3 * nf; ++k) Hs.coeffRef(k, k) += shift;
-      if (P.s.linear_solver == "ldlt") {
-        SpMatC Hc = Hs;  // symmetric: same values, column-major storage for the factorisation
-        if (!ldlt_analysed) { ldlt.analyzePattern(Hc); ldlt_analysed = true; }
-        ldlt.factorize(Hc);
-        if (ldlt.info() == Eigen::Success && (ldlt.vectorD().array() > 0).all()) {
-          dx = ldlt.solve(rhs);
-          solved = dx.allFinite();
-        }
-      } else {
-        double eta = std::min(P.s.cg_tolerance, std::max(1e-8, std::sqrt(gn / std::max(info.grad_norm_initial, 1e-300))));
-        if (P.s.linear_solver == "cg_ic") {
-          SpMatC Hc = Hs;
-          Eigen::ConjugateGradient<SpMatC, Eigen::Lower | Eigen::Upper, Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::AMDOrdering<int>>> cg;
-          cg.setTolerance(eta);
-          cg.setMaxIterations(P.s.cg_max_iterations);
-          cg.compute(Hc);
-          if (cg.info() == Eigen::Success) {
-            dx = cg.solve(rhs);
-            info.linear_iterations += (int)cg.iterations();
-            solved = dx.allFinite() && cg.info() != Eigen::NumericalIssue;
-          }
-        } else {
-          Eigen::ConjugateGradient<SpMatR, Eigen::Lower | Eigen::Upper, BlockJacobi3> cg;
-          cg.setTolerance(eta);
-          cg.setMaxIterations(P.s.cg_max_iterations);
-          cg.compute(Hs);
-          dx = cg.solve(rhs);
-          info.linear_iterations += (int)cg.iterations();
-          solved = dx.allFinite() && cg.info() != Eigen::NumericalIssue;
-        }
-      }
-      if (!solved) {
-        shift = std::max(shift * 100.0, 1e-6 * diag_mean);
-        ++info.regularisations;
-      }
-    }
-    auto t2 = clock::now();
-    info.time_solve += secs(t1, t2);
-    if (!solved) {
-      info.reason = "linear solve failed";
-      return info;
-    }
-    reg = 0.0;
-    double slope = -rhs.dot(dx);  // g . dx
-    if (!(slope < 0)) {           // not a descent direction: fall back to steepest descent
-      dx = rhs / std::max(diag_mean, 1e-300);
-      slope = -rhs.dot(dx);
-    }
-    double alpha = 1.0;
-    if (P.s.max_step > 0) {
-      double mx = 0.0;
-      for (int k = 0; k < nf; ++k) mx = std::max(mx, dx.segment<3>(3 * k).norm());
-      if (mx > P.s.max_step) alpha = P.s.max_step / mx;
-    }
-    bool accepted = false, stalled = false;
-    for (int ls = 0; ls < 40; ++ls) {
-      x_trial = x;
-      for (int k = 0; k < nf; ++k)
-        for (int r = 0; r < 3; ++r) x_trial[3 * A.free_vtx[k] + r] += alpha * dx[3 * k + r];
-      EvalOut et = evaluate(P, x_trial, nullptr, nullptr, elem_g, elem_h);
-      if (std::isfinite(et.energy) && et.energy <= ev.energy + 1e-4 * alpha * slope) {
-        accepted = true;
-        // the energy no longer resolves the step (round-off of a sum of large
-        // terms): further iterations cannot make progress
-        stalled = std::abs(et.energy - ev.energy) <= 1e-14 * (std::abs(ev.energy) + 1.0) && alpha < 1e-3;
-        break;
-      }
-      alpha *= 0.5;
-      ++info.line_search_backtracks;
-    }
-    info.time_line_search += secs(t2, clock::now());
-    if (!accepted || stalled) {
+      break;
+    case solvers::NewtonStop::non_finite: info.reason = "non-finite energy or force"; break;
+    case solvers::NewtonStop::linear_solve_failed: info.reason = "linear solve failed"; break;
+    case solvers::NewtonStop::stalled:
+    case solvers::NewtonStop::line_search_failed:
       // the energy cannot decrease any further at machine precision: this is
       // convergence if the residual already fell by 10^3, else a stall
-      if (accepted) x.swap(x_trial);
-      info.converged = gn <= std::max(P.s.stall_rtol * info.grad_norm_initial, 10.0 * P.s.atol);
+      info.converged = rep.residual <= std::max(P.s.stall_rtol * rep.residual_initial, 10.0 * P.s.atol);
       info.reason = info.converged ? "converged to round-off" : "line search stalled";
-      return info;
-    }
-    x.swap(x_trial);
+      break;
+    default: info.reason = "iteration limit";
   }
-  info.reason = "iteration limit";
   return info;
 }
 
