@@ -1,4 +1,5 @@
-// Python bindings of the quasi-static forming step (sheet/quasistatic_forming_step.h):
+// Python bindings of the quasi-static forming step (sheet/quasistatic_forming_step.h,
+// sheet/forming_potential.h):
 // NewtonSettings, sheet_equilibrium, sheet_energy and swept_volume.
 #include <cstdint>
 #include <stdexcept>

@@ -1,5 +1,14 @@
 // Contact angle at the contact line (thesis §2.3.3, eq 2.8), the third
-// operator of a step (Fig 2.2). Angles in radians here (degrees in Python).
+// operator of a step (Fig 2.2):
+//
+//     f = α (θ - θr) n_p  for θ < θr,   f = α (θ - θa) n_p  for θ > θa,   0 between
+//
+// θ the angle between the solid normal and the liquid normal n_L at a contact
+// point, n_p the unit projection of n_L onto the solid.
+// Inputs: the drop mesh (X [mm], v [mm/s], attached vertices, solid normals
+// and velocities), θr, θa [rad], α [mm/s² per rad], dt [s], pin_speed [mm/s].
+// Outputs: v += f dt, x += f dt² in place (pinned points inside the band);
+// ContactAngles (the contact points and θ [rad]).
 #pragma once
 #include <vector>
 

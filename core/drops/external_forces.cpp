@@ -37,7 +37,7 @@ SolidContactStats solid_contact(DropMesh &mesh, const DropSolids &solids, double
     for (int i = 0; i < n; ++i) hit[i] = solids.contact(Vector3d(mesh.V.row(i)), tol, C[i], hint.data()) ? 1 : 0;
   }
   // Pass 2: a newly landing vertex may not close a patch face that faces out
-  // of the solid (see drop_operators.h). Rejections only shrink the set of
+  // of the solid (see drops/external_forces.h). Rejections only shrink the set of
   // patch faces, so a few sweeps settle it.
   std::vector<char> held(n, 0);
   std::vector<double> lift(n, 0.0);

@@ -1,8 +1,14 @@
 // External forces on the drop mesh (thesis §2.3.1, the first operator of a
 // step, Fig 2.2): gravity and inertia, solid contact with the inelastic update
-// (eq 2.1) and friction (eq 2.2), the rigid support of a resting drop (not in
-// the thesis), viscous damping (eq 2.3). Each updates the mesh's velocities v
-// [mm/s] and positions x [mm] in place; the next operator takes them as input.
+//
+//     v = v - ((v - v_s)·n) n                  (eq 2.1)
+//
+// and friction (eq 2.2), the rigid support of a resting drop (not in the
+// thesis), viscous damping v = (1 - μ dt) v + η dt Δv (eq 2.3).
+// Inputs: the drop mesh (X [mm], v [mm/s]), the solids, dt [s], g [mm/s²],
+// friction [mm/s²], μ [1/s], η [mm²/s]. Outputs: v and X in place (each
+// operator's output is the next one's input), the attached flags and solid
+// normals/velocities of the vertices on a solid.
 #pragma once
 #include <Eigen/Core>
 

@@ -6,7 +6,7 @@
 //
 // A triangle is folded when its unit normal points against the sum of the
 // unit normals of its edge neighbours, not compared across the contact line
-// (the same test as drop_mesh_check.cpp). Free corners move in 3D; attached corners move in the
+// (the same test as drops/mesh_health.cpp). Free corners move in 3D; attached corners move in the
 // solid's tangent plane (they stay on the solid). Velocities of the moved
 // vertices become their one-ring mean (the local η → ∞ limit of eq 2.3).
 // Topology is untouched, so the edge adjacency is built once per call.

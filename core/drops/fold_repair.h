@@ -8,8 +8,8 @@
 
 namespace drops {
 
-// The fold test of the repair (drop_fold_repair.cpp) and of the resampling trigger
-// (drop_resample.cpp), the same as mesh_health's: face f's unit normal points against
+// The fold test of the repair (drops/fold_repair.cpp) and of the resampling trigger
+// (drops/resample.cpp), the same as mesh_health's: face f's unit normal points against
 // the sum of its edge neighbours' unit normals. fold_neighbours: the topology's face
 // neighbours with pairs across the contact line (a patch face and a liquid face, a
 // crease of the contact angle) cut to -1. N: (m,3) unit face normals, zero rows for

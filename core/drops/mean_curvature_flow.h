@@ -1,5 +1,16 @@
 // Surface tension as implicit mean-curvature flow (thesis §2.3.2, eq 2.4-2.7),
-// the second operator of a step (Fig 2.2).
+// the second operator of a step (Fig 2.2):
+//
+//     ∂X/∂t = γ Δ_S X                         (eq 2.4)
+//     (M + γ dt L) D = -γ dt L X_old          (eq 2.5 for D = X_new - X_old)
+//
+// with M the mixed Voronoi areas and L the cotangent Laplacian (eq 2.6-2.7,
+// geometry/cotangent_laplacian.h) of X_old, solved by the conjugate gradients
+// of solvers/preconditioned_cg.h with IC(0) (solvers/incomplete_cholesky.h)
+// on the x, y, z columns at once.
+// Inputs: the drop mesh (X [mm], v [mm/s], attached vertices and their solid
+// normals), γ [mm²/s], dt [s], the CG tolerance and iteration cap.
+// Outputs: X += D, v += D/dt in place; CurvatureFlowStats.
 #pragma once
 
 #include "drops/drop_mesh.h"

@@ -1,4 +1,4 @@
-// Health of a drop mesh (drop_topology.h): what must hold after every step —
+// Health of a drop mesh (drops/mesh_health.h): what must hold after every step —
 // every edge shared by exactly two faces with opposite directions (closed,
 // oriented 2-manifold), no face turned over against its neighbours, no
 // degenerate face, no NaN. The tests and the pipeline's per-step check call it.

@@ -1,5 +1,5 @@
 // Remeshing of the drop mesh (thesis §2.4.1) with the pinch-off splitting of
-// §2.4.2 inside its short-edge removal (drop_topology.h).
+// §2.4.2 inside its short-edge removal (drops/remesh.h).
 //
 // Working form: faces as index triples with an alive flag and, per vertex, the
 // list of its incident faces. Valences on a drop mesh are ~6, so edge queries

@@ -2,7 +2,7 @@
 // fallback of surface trackers (Müller 2009, "Fast and robust tracking of
 // fluid surfaces"): when the explicit mesh degenerates, the surface is
 // re-extracted from an inside/outside field. Not in the thesis (its remedy for
-// a drop in mesh quality is the local η of §2.3.1, drop_fold_repair.cpp); a
+// a drop in mesh quality is the local η of §2.3.1, drops/fold_repair.cpp); a
 // big merged drop running off the plate can keep a crumpled patch that the
 // local repair leaves folded for many steps.
 //

@@ -1,4 +1,4 @@
-// Solids for the drop method: planes, boxes, triangle meshes (drop_solids.h).
+// Solids for the drop method: planes, boxes, triangle meshes (drops/solids.h).
 #include "drops/solids.h"
 
 #include <algorithm>

@@ -1,5 +1,14 @@
 // Volume correction (thesis §2.3.4, eq 2.9-2.11), the last deformation
-// operator of a step (Fig 2.2). Volumes mm³.
+// operator of a step (Fig 2.2):
+//
+//     a_i = u_i · n_i                          normal rate (eq 2.9)
+//     ā_i = Σ_{j ∈ ring(i) ∪ i} A_j a_j / Σ A_j  (eq 2.10)
+//     u_i -= ā_i n_i                           (eq 2.11)
+//
+// on the velocity u relative to each drop's rigid motion, then the global
+// correction d = (V_rest - V) / A along the normals.
+// Inputs: the drop mesh (X [mm], v [mm/s], rest volumes [mm³]), dt [s].
+// Outputs: X, v in place; the rigid velocities in mesh.rigid_*; VolumeStats.
 #pragma once
 #include <vector>
 
