@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 BUILD_REQS := scikit-build-core nanobind cmeel-eigen ninja
 STAMP  := $(VENV)/.fabsim-installed
-CORE_SOURCES := $(wildcard core/*.cpp core/*.h) CMakeLists.txt pyproject.toml
+CORE_SOURCES := $(shell find core -name '*.cpp' -o -name '*.h') CMakeLists.txt pyproject.toml
 # The editable install maps each Python file at install time: a file added, moved or
 # removed needs a reinstall, an edit does not. The list is rewritten only when it changes.
 PY_FILES := $(VENV)/.fabsim-py-files

@@ -1,0 +1,202 @@
+// Quasi-static equilibrium of the thermoforming sheet for one load step
+// (sheet/quasistatic_forming_step.h, thesis §4.3.2).
+#include "sheet/quasistatic_forming_step.h"
+
+#include <Eigen/IterativeLinearSolvers>
+#include <Eigen/Sparse>
+#include <Eigen/SparseCholesky>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "solvers/block_jacobi.h"
+#include "solvers/newton_line_search.h"
+#include "solvers/preconditioned_cg.h"
+
+namespace sheet {
+
+namespace {
+
+// The linear solve of one Newton step, H dx = rhs on the free DOFs. A small
+// Tikhonov shift keeps the factorisation defined where the sheet has no
+// stiffness at all (flat, unstressed regions); it is raised on failure.
+class StepSolver {
+ public:
+  StepSolver(const Problem &P, NewtonInfo &info) : P_(P), info_(info) {}
+
+  // The mean of H's diagonal (the shift's and the fallback's scale).
+  static double diagonal_mean(const SpMatR &H) {
+    const int n = int(H.rows());
+    double diag_mean = 0.0;
+    for (int k = 0; k < n; ++k) diag_mean += H.coeff(k, k);
+    return diag_mean / n;
+  }
+
+  // false: every shift failed. gn, gn0: the residual now and at the start
+  // (the inexact Newton tolerance of the CG solvers).
+  bool solve(const SpMatR &H, const Eigen::VectorXd &rhs, double diag_mean, double gn, double gn0,
+             Eigen::VectorXd &dx) {
+    const int n = int(H.rows());
+    double shift = std::max(0.0, 1e-10 * diag_mean);
+    for (int attempt = 0; attempt < 6; ++attempt) {
+      SpMatR Hs = H;
+      for (int k = 0; k < n; ++k) Hs.coeffRef(k, k) += shift;
+      if (solve_shifted(Hs, rhs, gn, gn0, dx)) return true;
+      shift = std::max(shift * 100.0, 1e-6 * diag_mean);
+      ++info_.regularisations;
+    }
+    return false;
+  }
+
+ private:
+  bool solve_shifted(const SpMatR &Hs, const Eigen::VectorXd &rhs, double gn, double gn0, Eigen::VectorXd &dx) {
+    if (P_.s.linear_solver == "ldlt") {
+      SpMatC Hc = Hs;  // symmetric: same values, column-major storage for the factorisation
+      if (!ldlt_analysed_) {
+        ldlt_.analyzePattern(Hc);
+        ldlt_analysed_ = true;
+      }
+      ldlt_.factorize(Hc);
+      if (ldlt_.info() != Eigen::Success || !(ldlt_.vectorD().array() > 0).all()) return false;
+      dx = ldlt_.solve(rhs);
+      return dx.allFinite();
+    }
+    // inexact Newton: the CG tolerance follows the residual's decrease
+    const double eta = std::min(P_.s.cg_tolerance, std::max(1e-8, std::sqrt(gn / std::max(gn0, 1e-300))));
+    const solvers::PcgOptions opt = solvers::PcgOptions::eigen_compatible(eta, P_.s.cg_max_iterations);
+    dx.setZero(rhs.size());
+    solvers::PcgResult r;
+    if (P_.s.linear_solver == "cg_ic") {
+      SpMatC Hc = Hs;
+      Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::AMDOrdering<int>> ic;
+      ic.compute(Hc);
+      if (ic.info() != Eigen::Success) return false;
+      r = solvers::preconditioned_cg<1>(
+          [&](const Eigen::VectorXd &p, Eigen::VectorXd &q) { q.noalias() = Hc.transpose() * p; },
+          [&](const Eigen::VectorXd &res, Eigen::VectorXd &z) { z = ic.solve(res); }, rhs, dx, opt);
+    } else {
+      const solvers::BlockJacobi3 bj(Hs);
+      r = solvers::preconditioned_cg<1>([&](const Eigen::VectorXd &p, Eigen::VectorXd &q) { q.noalias() = Hs * p; },
+                                        [&](const Eigen::VectorXd &res, Eigen::VectorXd &z) { z = bj.solve(res); },
+                                        rhs, dx, opt);
+    }
+    info_.linear_iterations += r.iterations;
+    return dx.allFinite();
+  }
+
+  const Problem &P_;
+  NewtonInfo &info_;
+  Eigen::SimplicialLDLT<SpMatC, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt_;
+  bool ldlt_analysed_ = false;
+};
+
+// Pi of one load step as the problem of solvers::newton_backtracking: the
+// state is all 3n coordinates, the step lives on the free vertices.
+class LoadStep {
+ public:
+  LoadStep(const Problem &P, NewtonInfo &info) : P_(P), info_(info), solver_(P, info) {
+    build_pattern(P, A_);
+    nf_ = int(A_.free_vtx.size());
+  }
+  int free_vertices() const { return nf_; }
+
+  double evaluate(const std::vector<double> &x, bool hessian) {
+    ev_ = sheet::evaluate(P_, x, &g_, hessian ? &A_ : nullptr, elem_g_, elem_h_);
+    gn_ = free_inf_norm(g_, A_, &info_.worst_vertex);
+    return ev_.energy;
+  }
+  double residual() const { return gn_; }
+  void on_iterate(int it) {
+    if (it == 0) gn0_ = gn_;
+    info_.energy = ev_.energy;
+    info_.energy_membrane = ev_.membrane;
+    info_.energy_contact = ev_.contact;
+    info_.energy_friction = ev_.friction;
+    info_.energy_pressure = ev_.pressure;
+    info_.contacts = ev_.contacts;
+  }
+  bool converged(double r, double r0) const { return r <= std::max(P_.s.atol, P_.s.rtol * r0); }
+  bool direction(Eigen::VectorXd &dx) {
+    rhs_.resize(3 * nf_);
+    for (int k = 0; k < nf_; ++k)
+      for (int r = 0; r < 3; ++r) rhs_[3 * k + r] = -g_[3 * A_.free_vtx[k] + r];
+    const double diag_mean = StepSolver::diagonal_mean(A_.H);
+    if (!solver_.solve(A_.H, rhs_, diag_mean, gn_, gn0_, dx)) return false;
+    if (!(slope(dx) < 0)) dx = rhs_ / std::max(diag_mean, 1e-300);  // not a descent direction: steepest descent
+    return true;
+  }
+  double slope(const Eigen::VectorXd &dx) const { return -rhs_.dot(dx); }  // g . dx
+  double initial_step(const Eigen::VectorXd &dx) const {
+    if (!(P_.s.max_step > 0)) return 1.0;
+    double mx = 0.0;
+    for (int k = 0; k < nf_; ++k) mx = std::max(mx, dx.segment<3>(3 * k).norm());
+    return mx > P_.s.max_step ? P_.s.max_step / mx : 1.0;
+  }
+  void step(const std::vector<double> &x, double alpha, const Eigen::VectorXd &dx, std::vector<double> &out) const {
+    out = x;
+    for (int k = 0; k < nf_; ++k)
+      for (int r = 0; r < 3; ++r) out[3 * A_.free_vtx[k] + r] += alpha * dx[3 * k + r];
+  }
+  double energy(const std::vector<double> &x) { return sheet::evaluate(P_, x, nullptr, nullptr, elem_g_, elem_h_).energy; }
+  bool step_converged(double, const Eigen::VectorXd &, const std::vector<double> &) const { return false; }
+
+ private:
+
+  const Problem &P_;
+  NewtonInfo &info_;
+  StepSolver solver_;
+  Assembly A_;
+  int nf_ = 0;
+  EvalOut ev_;
+  double gn_ = 0.0, gn0_ = 0.0;
+  std::vector<double> g_, elem_g_, elem_h_;
+  Eigen::VectorXd rhs_;
+};
+
+NewtonInfo newton(const Problem &P, std::vector<double> &x) {
+  NewtonInfo info;
+  LoadStep step(P, info);
+  if (step.free_vertices() == 0) {
+    info.converged = true;
+    info.reason = "no free vertices";
+    return info;
+  }
+  solvers::NewtonOptions opt;  // the sheet's rules (defaults): 40 halvings, stop on round-off or failure
+  opt.max_iterations = P.s.max_iterations;
+  opt.stall_energy_rtol = 1e-14;
+  opt.stall_alpha = 1e-3;
+  const solvers::NewtonReport rep = solvers::newton_backtracking(step, x, opt);
+  info.iterations = rep.iterations;
+  info.line_search_backtracks = rep.backtracks;
+  info.grad_norm_initial = rep.residual_initial;
+  info.grad_norm = rep.residual;
+  info.residuals = rep.residuals;
+  info.time_assemble = rep.time_evaluate;
+  info.time_solve = rep.time_direction;
+  info.time_line_search = rep.time_line_search;
+  switch (rep.stop) {
+    case solvers::NewtonStop::converged:
+      info.converged = true;
+      info.reason = "residual below tolerance";
+      break;
+    case solvers::NewtonStop::non_finite: info.reason = "non-finite energy or force"; break;
+    case solvers::NewtonStop::linear_solve_failed: info.reason = "linear solve failed"; break;
+    case solvers::NewtonStop::stalled:
+    case solvers::NewtonStop::line_search_failed:
+      // the energy cannot decrease any further at machine precision: this is
+      // convergence if the residual already fell by 10^3, else a stall
+      info.converged = rep.residual <= std::max(P.s.stall_rtol * rep.residual_initial, 10.0 * P.s.atol);
+      info.reason = info.converged ? "converged to round-off" : "line search stalled";
+      break;
+    default: info.reason = "iteration limit";
+  }
+  return info;
+}
+
+}  // namespace
+
+NewtonInfo solve_load_step(const Problem &P, std::vector<double> &x) { return newton(P, x); }
+
+}  // namespace sheet
