@@ -8,7 +8,7 @@ moves the blade towards where its time-stamped target is at the step's end time 
 gives it the velocity v_s = Δcentre/dt (`DropSolids.move_blade`), so the contact
 operator of eq 2.1 projects the drop vertices it touches out of it and carries them
 with it; then it passes the blade's push on to the whole of each drop it touches
-(`drop_blade_push`, not in the thesis, see core/drop_solids.h).
+(`drop_blade_push`, not in the thesis, see core/drops/solids.h).
 
 Tunnelling: a drop vertex deeper in the blade than its half-thickness would be projected
 out of the far side, so the blade's step is bounded to `max_step` (half of its smallest

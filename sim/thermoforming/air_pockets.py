@@ -80,7 +80,7 @@ def swept_volume(faces: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     """Signed volume (mm³) swept by the triangles `faces` (k,3) moving from
     positions a to b ((n,3) each): each triangle's closed prism, side walls
     split so shared ones cancel (the construction of the pressure potential,
-    core/quasistatic_newton.cpp). Negative when they move against their normals."""
+    core/sheet/quasistatic_forming_step.cpp). Negative when they move against their normals."""
     if len(faces) == 0:
         return 0.0
     return float(_core.swept_volume(np.ascontiguousarray(faces, dtype=np.int32),
@@ -339,7 +339,7 @@ class AirPocketForest:
 
 def mold_depressions(vertices: np.ndarray, faces: np.ndarray, work_area_mm: float, bed_z: float = 0.0,
                      cell_mm: float = 0.5, min_depth_mm: float = 0.05) -> dict:
-    """Depressions of the mold's top surface seen from above (core/mold_depressions.cpp):
+    """Depressions of the mold's top surface seen from above (core/sheet/mold_depressions.cpp):
     where water poured on the mold would stand. The sheet comes from above onto a
     perforated bed, so these are the only places it can seal air in. Returns
     `count`, `max_depth_mm`, `volumes_mm3` (largest first) of the connected

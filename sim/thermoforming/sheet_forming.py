@@ -137,7 +137,7 @@ class FormingSettings:
     settle_steps: int = 5             # ... or when nothing attached over this many steps
     settle_creep_mm: float = 0.05     #     while no vertex moved more than this per step
     predictor: bool = True            # extrapolate the last loading step as the next initial guess
-    bending: bool = True              # the sheet's physical bending stiffness (core/sheet_bending.h)
+    bending: bool = True              # the sheet's physical bending stiffness (core/sheet/bending_hinges.h)
 
 
 @dataclass

@@ -119,7 +119,7 @@ def record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial
     if inp.resolved_bending():
         rep.operator("bending", True, f"--bending: the sheet's own D = Y h^3/12(1-nu^2) = {material.bending_stiffness:.3g} "
                      "N mm on interior edges; keeps the yielded membrane from folding at the element scale "
-                     "(core/sheet_bending.h)")
+                     "(core/sheet/bending_hinges.h)")
     else:
         rep.operator("bending", False, "neglected as in the thesis: Fig 4.5 shows pixel-level differences only")
     rep.operator("gravity", False, "neglected as in the thesis §4.3.1.3: a 1 mm sheet is light against its "

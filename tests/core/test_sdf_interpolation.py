@@ -1,4 +1,4 @@
-"""SDF interpolation orders of SdfGridView (core/sdf_grid.h), through sdf_eval:
+"""SDF interpolation orders of SdfGridView (core/geometry/signed_distance_grid.h), through sdf_eval:
 trilinear (order 1, the thesis) and Catmull-Rom tricubic (order 3)."""
 import numpy as np
 import pytest

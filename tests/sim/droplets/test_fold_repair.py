@@ -1,4 +1,4 @@
-"""The local fold repair (core/drop_fold_repair.cpp) on hand-built meshes: a near-fold
+"""The local fold repair (core/drops/fold_repair.cpp) on hand-built meshes: a near-fold
 (a free-surface crease past the threshold) opens, and a pleat that moving the folded
 triangles' corners cannot untangle is untangled by the repair over a grown region."""
 import numpy as np

@@ -1,4 +1,4 @@
-"""The last-resort resampling of a folded drop (core/drop_resample.cpp, Müller 2009): the
+"""The last-resort resampling of a folded drop (core/drops/resample.cpp, Müller 2009): the
 generalized winding number against its exact values on a clean sphere, a pleated (self-
 overlapping, folded) sphere re-extracted by marching tetrahedra into a closed, oriented
 manifold of the untangled sphere's volume and centroid, and a clean run never resampling."""

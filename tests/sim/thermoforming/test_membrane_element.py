@@ -3,7 +3,7 @@
 Everything the core returns is re-derived here independently: the stress of
 eq 4.2 from F = Ds Dm^-1 and Fe = F Fp^-1, von Mises of eq 4.4, the hardening
 line of eq 4.5 from the returned Fp, and the flow rule Fp <- V S^gamma V^T Fp
-(eq 4.7 in the unnormalised form documented in core/sheet_membrane.h) from the
+(eq 4.7 in the unnormalised form documented in core/sheet/elastoplastic_membrane.h) from the
 SVD of the trial Fe and the returned gamma.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The air-pressure load of the sheet (eq 4.10) as a potential (core/quasistatic_newton.cpp).
+"""The air-pressure load of the sheet (eq 4.10) as a potential (core/sheet/quasistatic_forming_step.cpp).
 
 f = -p A n per triangle, split over its vertices, written as p times the volume each
 triangle sweeps from the solve's start. Checked against geometry, not against
