@@ -53,7 +53,7 @@ solvers::PcgResult solve_flow_system(const CsrMatrix &K, bool jacobi, const Bloc
   }
   solvers::IncompleteCholesky0 ic;
   ic.factor(K);
-  auto incomplete_cholesky = [&](const Block &R, Block &Z) { ic.apply<3>(K, R, Z); };
+  auto incomplete_cholesky = [&](const Block &R, Block &Z) { ic.apply(K, R, Z); };
   return solvers::preconditioned_cg<3>(product, incomplete_cholesky, B, X, opt);
 }
 

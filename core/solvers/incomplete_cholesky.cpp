@@ -33,4 +33,36 @@ void IncompleteCholesky0::factor(const CsrMatrix &K) {
   }
 }
 
+void IncompleteCholesky0::apply(const CsrMatrix &K, const Block<3> &R, Block<3> &Z) const {
+  Z = R;
+  for (int i = 0; i < K.n; ++i) {  // G y = r
+    double z0 = Z(i, 0), z1 = Z(i, 1), z2 = Z(i, 2);
+    for (int p = K.off[i]; p < K.diag[i]; ++p) {
+      const double v = g[p];
+      const double *y = Z.data() + 3 * K.col[p];
+      z0 -= v * y[0];
+      z1 -= v * y[1];
+      z2 -= v * y[2];
+    }
+    const double inv = 1.0 / gd[i];
+    Z(i, 0) = z0 * inv;
+    Z(i, 1) = z1 * inv;
+    Z(i, 2) = z2 * inv;
+  }
+  for (int i = K.n - 1; i >= 0; --i) {  // Gᵀ z = y, column-oriented on G's rows
+    const double inv = 1.0 / gd[i];
+    const double z0 = Z(i, 0) * inv, z1 = Z(i, 1) * inv, z2 = Z(i, 2) * inv;
+    Z(i, 0) = z0;
+    Z(i, 1) = z1;
+    Z(i, 2) = z2;
+    for (int p = K.off[i]; p < K.diag[i]; ++p) {
+      const double v = g[p];
+      double *y = Z.data() + 3 * K.col[p];
+      y[0] -= v * z0;
+      y[1] -= v * z1;
+      y[2] -= v * z2;
+    }
+  }
+}
+
 }  // namespace solvers

@@ -27,33 +27,9 @@ struct IncompleteCholesky0 {
 
   void factor(const CsrMatrix &K);
 
-  // Z = (G Gᵀ)^-1 R for every column of the (n,K) block R.
-  template <int C>
-  void apply(const CsrMatrix &K, const Block<C> &R, Block<C> &Z) const {
-    Z = R;
-    for (int i = 0; i < K.n; ++i) {  // G y = r
-      double z[C];
-      for (int a = 0; a < C; ++a) z[a] = Z(i, a);
-      for (int p = K.off[i]; p < K.diag[i]; ++p) {
-        const double v = g[p];
-        const double *y = Z.data() + C * K.col[p];
-        for (int a = 0; a < C; ++a) z[a] -= v * y[a];
-      }
-      const double inv = 1.0 / gd[i];
-      for (int a = 0; a < C; ++a) Z(i, a) = z[a] * inv;
-    }
-    for (int i = K.n - 1; i >= 0; --i) {  // Gᵀ z = y, column-oriented on G's rows
-      const double inv = 1.0 / gd[i];
-      double z[C];
-      for (int a = 0; a < C; ++a) z[a] = Z(i, a) * inv;
-      for (int a = 0; a < C; ++a) Z(i, a) = z[a];
-      for (int p = K.off[i]; p < K.diag[i]; ++p) {
-        const double v = g[p];
-        double *y = Z.data() + C * K.col[p];
-        for (int a = 0; a < C; ++a) y[a] -= v * z[a];
-      }
-    }
-  }
+  // Z = (G Gᵀ)^-1 R for the three columns of the (n,3) block R at once
+  // (the drops' x, y, z; one pass over the factor for all three).
+  void apply(const CsrMatrix &K, const Block<3> &R, Block<3> &Z) const;
 };
 
 }  // namespace solvers
