@@ -9,7 +9,7 @@ core (`fabsim._core.drop_*`):
 
 1. external forces (§2.3.1): gravity and inertia, solid projection with the
    inelastic update (eq 2.1) and friction (eq 2.2), the solid's support of a
-   resting drop (not in the thesis, see drop_operators.h), viscous damping (eq 2.3);
+   resting drop (not in the thesis, see core/drops/external_forces.h), viscous damping (eq 2.3);
 2. implicit mean-curvature flow (§2.3.2, eq 2.5), IC-preconditioned CG;
 3. contact angle (§2.3.3, eq 2.8), with receding/advancing hysteresis;
 4. volume correction (§2.3.4): rigid velocity removed, local (eq 2.9-2.11)
@@ -201,7 +201,7 @@ class DropSim:
         self.steps += 1
 
     def _resample_folded(self):
-        """Resample the free drops that hold folded faces (drop_resample.cpp: winding-number
+        """Resample the free drops that hold folded faces (core/drops/resample.cpp: winding-number
         inside/outside on a grid of RESAMPLE_SPACING h, marching tetrahedra), then remesh once (the
         extraction's slivers) and repair folds; attached drops are left alone."""
         m = self.mesh
@@ -467,13 +467,13 @@ FOLD_CREASE_DEG = 177.0
 
 # A fold that outlasts the corner moves (a crumpled fresh seam) is repaired again over a region
 # grown by up to this many rings of free vertices, kept only when it leaves fewer folds
-# (drop_fold_repair.cpp). Default runs, lotus-leaf seeds 0-19 / rain-on-glass seeds 0-8, bad steps:
+# (core/drops/fold_repair.cpp). Default runs, lotus-leaf seeds 0-19 / rain-on-glass seeds 0-8, bad steps:
 # 0 rings 8 / 17, 2 rings 3 / 8, 3 rings 1 / 6, 5 rings 1 / 6; growing without the keep-if-fewer
 # rule: 2 / 16 with one run of a seam pushed through itself (14 bad steps in a row).
 FOLD_GROW_RINGS = 3
 
 # A free drop whose folds outlast the repair for this many steps in a row is resampled
-# (drop_resample.cpp: generalized winding number on a grid of RESAMPLE_SPACING h, marching
+# (core/drops/resample.cpp: generalized winding number on a grid of RESAMPLE_SPACING h, marching
 # tetrahedra; the fallback of surface trackers, Müller 2009). The grid spacing is below the
 # remesher's l_max = 1.5 h so the extraction keeps every feature the mesh can hold. Default runs,
 # bad steps: rain-on-glass seeds 0-19 28 -> 10 (2 drops resampled, seeds 10 and 16; the 10 left

@@ -1,11 +1,11 @@
 """Water drops (thesis ch. 2, issue 6): after every step of every scene the drop mesh is a
 closed, consistently oriented 2-manifold with no NaN, and no triangle is turned over
-against its neighbours (the pipeline's per-step check, drop_mesh_check.cpp, recorded in
+against its neighbours (the pipeline's per-step check, core/drops/mesh_health.cpp, recorded in
 report.error.mesh_health_worst / mesh_bad_steps).
 
 Each scene runs a few hundred steps at a resolution a little coarser than its default so
-the whole file stays within a minute. The causes fixed for this (see drop_operators.h,
-drop_remesh.cpp): a free vertex landing on the drop's own wetted patch (held above it),
+the whole file stays within a minute. The causes fixed for this (see core/drops/external_forces.h,
+core/drops/remesh.cpp): a free vertex landing on the drop's own wetted patch (held above it),
 point contacts held under the flow (released), pinch-off fragments below the mesh
 resolution (deleted), the faucet's sliver-subdivided start mesh (latitude rings); a fold the
 local repair cannot undo gets the remeshing and the repair once or twice more
