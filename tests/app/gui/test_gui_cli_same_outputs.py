@@ -13,13 +13,9 @@ import pytest
 pytest.importorskip("PySide6", reason="PySide6 is not installed (pip install -e '.[gui]')")
 pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install -e '.[test]')")
 
+from tests.app.gui.gui_helpers import wait_for_run  # noqa: E402  (after the importorskips)
+
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-
-def _wait(qtbot, window, timeout=300000):
-    qtbot.waitUntil(lambda: not window.is_running(), timeout=timeout)
-    qtbot.wait(50)
-    assert not window.messages, window.messages
 
 
 def _files(folder) -> set[str]:
@@ -63,7 +59,7 @@ def test_thermoforming_gui_and_cli_write_the_same_folder(qtbot, window, tmp_path
     for k, v in COARSE.items():
         window.set_setting(k, v)
     assert window.run_thermoforming()
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     _cli("thermoform", earth_dome(), "--scale", 30, "--max-area", 16, "--pressure-steps", 4, "--hold-steps", 2,
          "--dpi", 50, "--no-preview", "--out", tmp_path / "cli")
     gui = window.project.results_dir
@@ -82,7 +78,7 @@ def test_hydrographics_gui_and_cli_write_the_same_folders(qtbot, window, tmp_pat
     window.workflow_actions["hydrographics"].trigger()
     window.hydro_panel.dpi.setValue(30)
     assert window.run_hydrographics()
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     _cli("hydrograph", sphere, "--scale", 30, "--dpi", 30, "--out", tmp_path / "dip")
     _same_folder(window.project.hydro_results_dir, tmp_path / "dip", "hydrographics")
 
@@ -90,7 +86,7 @@ def test_hydrographics_gui_and_cli_write_the_same_folders(qtbot, window, tmp_pat
     window.add_direction([np.cos(t), 0.0, -np.sin(t)])
     window.add_direction([-np.cos(t), 0.0, -np.sin(t)])
     assert window.run_multi_immersion()
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     dirs = ";".join(",".join(repr(float(c)) for c in d) for d in window.project.directions)
     _cli("hydrograph", sphere, "--scale", 30, "--dpi", 30, "--directions", dirs,
          "--film-model", window.directions_panel.mi_model.currentText(), "--out", tmp_path / "multi")
@@ -101,6 +97,6 @@ def test_drops_gui_and_cli_write_the_same_folder(qtbot, window, tmp_path):
     window.drops_panel.scene.setCurrentText("sessile")
     window.drops_panel.frames.setValue(5)
     assert window.run_drops()
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     _cli("droplets", "sessile", "--frames", 5, "--out", tmp_path / "cli")
     _same_folder(window.last_run_dir, tmp_path / "cli", "drops")

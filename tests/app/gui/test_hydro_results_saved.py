@@ -13,13 +13,9 @@ import pytest
 pytest.importorskip("PySide6", reason="PySide6 is not installed (pip install -e '.[gui]')")
 pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install -e '.[test]')")
 
+from tests.app.gui.gui_helpers import wait_for_run  # noqa: E402  (after the importorskips)
+
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-
-def _wait(qtbot, window, timeout=300000):
-    qtbot.waitUntil(lambda: not window.is_running(), timeout=timeout)
-    qtbot.wait(50)
-    assert not window.messages, window.messages
 
 
 def test_single_dip_and_multi_immersion_come_back_with_the_project(qtbot, window, tmp_path):
@@ -31,7 +27,7 @@ def test_single_dip_and_multi_immersion_come_back_with_the_project(qtbot, window
     window.workflow_actions["hydrographics"].trigger()
     window.hydro_panel.dpi.setValue(30)
     assert window.run_hydrographics()
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     hydro_summary = window.hydro_panel.summary.text()
     assert "248 × 351 px" in hydro_summary and "210.0 × 297.2 mm" in hydro_summary, hydro_summary
     assert window.pattern_path() is not None and window.pattern_panel.pixmap is not None
@@ -39,7 +35,7 @@ def test_single_dip_and_multi_immersion_come_back_with_the_project(qtbot, window
     window.add_direction([np.cos(t), 0.0, -np.sin(t)])
     window.add_direction([-np.cos(t), 0.0, -np.sin(t)])
     assert window.run_multi_immersion()
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     run = window.project.multi
     region = window.viewport.regions.copy()
     assert run is not None and (run.folder / FACE_REGION_FILE).is_file()
@@ -94,7 +90,7 @@ def test_the_automatic_choice_comes_back_with_the_project(qtbot, window, tmp_pat
     assert window.import_model(str(model_path("earth", "earth_sphere.obj")), None, Placement(scale=30.0))
     window.workflow_actions["hydrographics"].trigger()
     assert window.choose_directions_automatically(2, 0)   # the hand choice (±x, ±y, -z) only
-    _wait(qtbot, window)
+    wait_for_run(qtbot, window)
     ch = window.project.direction_choice
     region = window.viewport.regions.copy()
     summary = window.directions_panel.auto_summary.text()
