@@ -2,7 +2,9 @@
 
 Keys (documented in the README): pipeline, version, inputs, timings_s (total
 and one per stage), mesh, operators (used / left_out with reasons), error (the
-method's own estimates), warnings, ok, plus pipeline-specific sections.
+method's own estimates), warnings, ok, not_ok (why ok is false: an unconverged
+step, a result outside the method's validity; empty when ok), plus
+pipeline-specific sections.
 """
 from __future__ import annotations
 
@@ -59,6 +61,7 @@ class Report:
             "error": {},
             "warnings": [],
             "ok": False,
+            "not_ok": [],
         }
 
     @contextmanager
@@ -84,6 +87,14 @@ class Report:
         if message not in self.data["warnings"]:
             self.data["warnings"].append(message)
 
+    def not_ok(self, message: str) -> None:
+        """The run finished but its result cannot be trusted (a step that did not
+        converge, a result outside the method's validity): said in the warnings and
+        under `not_ok`, and `ok` is false whatever finish() is told."""
+        self.warn(message)
+        if message not in self.data["not_ok"]:
+            self.data["not_ok"].append(message)
+
     def set(self, key: str, value: Any) -> None:
         self.data[key] = plain(value)
 
@@ -92,7 +103,7 @@ class Report:
 
     def finish(self, ok: bool = True) -> dict[str, Any]:
         self.data["timings_s"]["total"] = time.perf_counter() - self._t0
-        self.data["ok"] = bool(ok)
+        self.data["ok"] = bool(ok) and not self.data["not_ok"]
         self.data = plain(self.data)
         return self.data
 

@@ -874,7 +874,7 @@ class PlotPanel(QWidget):
             return
         self.w.show_step(i, last=i == len(self.steps) - 1)
         s = self.steps[i]
-        flags = "" if s.get("converged") else (" inexact" if s.get("inexact") else " not converged")
+        flags = "" if s.get("converged") else " not converged"
         vp = self.w.viewport
         shown = "" if vp.shown_field() == vp.field else "; colours: this step's area stretch"
         self.step_label.setText(f"{i}: {s.get('phase')}, clamp {s.get('clamp_z_mm', 0):.1f} mm, "

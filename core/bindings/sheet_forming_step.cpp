@@ -131,6 +131,7 @@ void bind_quasistatic(nb::module_ &m) {
       .def_rw("sdf_order", &NewtonSettings::sdf_order)
       .def_rw("bed_contact", &NewtonSettings::bed_contact)
       .def_rw("bed_z", &NewtonSettings::bed_z)
+      .def_rw("frame_half", &NewtonSettings::frame_half)
       .def_rw("friction_mu", &NewtonSettings::friction_mu)
       .def_rw("friction_eps", &NewtonSettings::friction_eps)
       .def_rw("pressure", &NewtonSettings::pressure);

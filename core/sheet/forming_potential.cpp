@@ -2,6 +2,7 @@
 #include "sheet/forming_potential.h"
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include "sheet/bending_hinges.h"
@@ -176,6 +177,19 @@ void contact_penalty(const Problem &P, int v, const Eigen::Vector3d &xv, double 
     hv(2, 2) += kM;
     ++ncontact;
   }
+  // the chamber's side walls: planes like the bed, so a strip pressed flat on
+  // the bed between mold and clamp, compressed in its plane, cannot buckle out
+  // under the clamp frame (seen on real molds: a vertex on the bed 6 mm outside)
+  if (P.s.frame_half > 0.0)
+    for (int axis = 0; axis < 2; ++axis) {
+      const double pen_w = P.s.contact_offset - (P.s.frame_half - std::abs(xv[axis]));
+      if (pen_w <= 0) continue;
+      const double sgn = xv[axis] > 0 ? 1.0 : -1.0;
+      e_c += 0.5 * kM * pen_w * pen_w;
+      gv[axis] += kM * pen_w * sgn;
+      hv(axis, axis) += kM;
+      ++ncontact;
+    }
 }
 
 // Coulomb friction of vertex v (eq 4.9) as the smoothed slip potential.

@@ -5,6 +5,7 @@
 //   Π(x) = Σ_t A0 Ψ(Fe)                          membrane, eq 4.1-4.2 (sheet/stvk_membrane.h)
 //        + Σ_e 1/2 k_e θ_e²                       bending hinges, optional (sheet/bending_hinges.h)
 //        + Σ_v 1/2 k_r M_v (h0/2 - d(x_v))²₊      mold contact, eq 4.8 (d: geometry/signed_distance_grid.h)
+//                                                 (and the bed and the chamber's side walls, same penalty)
 //        + Σ_v μ λ_v f0(|u_t,v|)                  Coulomb friction, eq 4.9
 //        + p Σ_t w_t V_t(x; x_start)              air pressure, eq 4.10
 //
@@ -67,6 +68,9 @@ struct NewtonSettings {
   int sdf_order = 1;               // 1 trilinear (thesis), 3 Catmull-Rom tricubic (C1)
   bool bed_contact = false;        // the bed z = bed_z as a second, analytic contact plane
   double bed_z = 0.0;
+  // the forming chamber's side walls under the clamp frame, |x| = |y| = frame_half (mm): the sheet
+  // inside the frame cannot pass under the clamp; 0: no walls (free inflation has no chamber floor)
+  double frame_half = 0.0;
   // friction (eq 4.9)
   double friction_mu = 0.0;
   double friction_eps = 1e-2;      // slip (mm) below which the contact sticks

@@ -25,6 +25,12 @@ from fabsim.sim.errors import Cancelled, SolverError
 from fabsim.sim.thermoforming.sheet_mesh import SheetMesh, triangle_areas_mm2
 
 PA_TO_MPA = 1e-6
+# The divergence guard's stretch: a thermoforming sheet tears long before an
+# edge reaches this many times its rest length (draw ratios of hot PE, PS and
+# PETG stay below ~10); a longer edge is a numerical blow-up, not forming.
+MAX_EDGE_STRETCH = 25.0
+# Re-solves of one step after triangles turned over during it (_unload_new_folds)
+FOLD_REFINEMENTS = 2
 N_M3_TO_N_MM3 = 1e-9
 
 
@@ -131,7 +137,9 @@ class FormingSettings:
     newton_max_iterations: int = 50
     newton_rtol: float = 1e-6
     linear_solver: str = "cg"
-    max_substep_depth: int = 4
+    max_substep_depth: int = 4       # a step that does not converge is split in halves down to 2^-4 of it
+    newton_continuations: int = 3     # Newton restarted from its last iterate while it still makes progress
+    chamber_walls: bool = True        # the forming chamber's side walls under the clamp frame (contact planes)
     max_step_mm: float = 1.0          # cap on one Newton iteration's move when a solid is present
     settle_tol_mm: float = 1e-3       # hold phase ends when no vertex moves more than this
     settle_steps: int = 5             # ... or when nothing attached over this many steps
@@ -148,8 +156,7 @@ class StepLog:
     newton_iterations: int
     residual_n: float
     residual_relative: float
-    converged: bool
-    inexact: bool
+    converged: bool               # every sub-step of it reached Newton's tolerance
     substeps: int
     attached: int
     yielded: int
@@ -178,8 +185,9 @@ class FormingRun:
     timings: dict[str, float] = field(default_factory=dict)
     max_plastic_residual: float = 0.0
     max_fold_faces: int = 0       # most triangles at once turned over in a fold (no pressure on them)
-    stalled_steps: int = 0        # steps kept after the line search stalled at the deepest sub-step
-    stalled_residual_max: float = 0.0
+    # sub-steps that ended unconverged even at the deepest split: (step, phase, clamp z mm, pressure Pa,
+    # relative residual, residual N, worst vertex position mm); the run's report is then not ok
+    unconverged: list = field(default_factory=list)
     loaded_state: FormingState | None = None  # the state at the end of the loading phase
     yielded_ever: np.ndarray | None = None
 
@@ -218,6 +226,13 @@ def sheet_hinges(rest_xy: np.ndarray, faces: np.ndarray, bending_stiffness: floa
     return np.ascontiguousarray(hinges), np.ascontiguousarray(k)
 
 
+def unique_edges(faces: np.ndarray) -> np.ndarray:
+    """(k,2) int: each edge of the triangles (m,3) once, lower index first."""
+    f = np.asarray(faces, dtype=np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
+
+
 def triangle_areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
     e1 = x[faces[:, 1]] - x[faces[:, 0]]
     e2 = x[faces[:, 2]] - x[faces[:, 0]]
@@ -251,6 +266,11 @@ class SheetFormer:
         self.cancel = cancel or (lambda: False)
         self.boundary = sheet.boundary.astype(bool)
         self.edge_mm = float(np.sqrt(np.mean(self.area0)) * 1.52)  # mean edge of a near-equilateral mesh
+        # the clamp frame's opening: the sheet's square rest outline (its clamped rim)
+        self.frame_half = 0.5 * float(np.ptp(sheet.rest_xy[:, 0]))
+        self.ceiling_z: float | None = None  # the clamp's start height (form() sets it)
+        self.edges = unique_edges(self.faces)
+        self.rest_edge_mm = np.linalg.norm(sheet.rest_xy[self.edges[:, 0]] - sheet.rest_xy[self.edges[:, 1]], axis=1)
         if settings.bending:
             self.hinges, self.hinge_k = sheet_hinges(sheet.rest_xy, self.faces, material.bending_stiffness)
         else:
@@ -267,11 +287,12 @@ class SheetFormer:
 
     # ---- one Newton solve ------------------------------------------------
     def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
-                contact: bool, friction_data, pressure_weight: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+                contact: bool, friction_data, pressure_weight: np.ndarray | None = None,
+                atol: float | None = None) -> tuple[np.ndarray, dict]:
         s = _core.NewtonSettings()
         s.max_iterations = self.settings.newton_max_iterations
         s.rtol = self.settings.newton_rtol
-        s.atol = self.newton_atol
+        s.atol = self.newton_atol if atol is None else atol
         s.linear_solver = self.settings.linear_solver
         s.pressure = pressure_mpa
         if contact and self.sdf is not None:
@@ -282,6 +303,7 @@ class SheetFormer:
             if self.sdf.bed_z is not None:
                 s.bed_contact = True
                 s.bed_z = float(self.sdf.bed_z)
+                s.frame_half = self.frame_half if self.settings.chamber_walls else 0.0
         if friction_data is not None:
             s.friction_mu = self.settings.friction
             s.friction_eps = self.settings.friction_eps_mm
@@ -323,23 +345,35 @@ class SheetFormer:
         so a triangle crushed to a sliver cannot switch its vertices' contact off."""
         return np.maximum(vertex_areas(x, self.faces), self.rest_vertex_area)
 
-    def _check_in_chamber(self, state: FormingState, phase: str, z: float, p: float) -> None:
-        """The sheet cannot leave the former's chamber (above the bed, inside the
-        clamp frame); a vertex out there means the step blew up."""
-        half = 0.5 * float(np.ptp(self.sheet.rest_xy[:, 0])) + 2.0 * self.edge_mm
+    def divergence_guard(self, state: FormingState, phase: str, z: float, p: float) -> None:
+        """The divergence guard. The sheet cannot leave the former's chamber (above
+        the bed, inside the clamp frame's walls, below the clamp's start height),
+        and no edge of a sheet can stretch MAX_EDGE_STRETCH times its rest length
+        in one forming: either means the step blew up, and the run stops here
+        instead of writing a wrong sheet."""
         x = state.x
-        out = (np.abs(x[:, 0]) > half) | (np.abs(x[:, 1]) > half)
+        slack = self.delta + 0.5 * self.edge_mm  # within the contact offset of a wall, plus round-off
+        out = (np.abs(x[:, 0]) > self.frame_half + slack) | (np.abs(x[:, 1]) > self.frame_half + slack)
         if self.sdf is not None and self.sdf.bed_z is not None:
             out |= x[:, 2] < self.sdf.bed_z - self.material.thickness_mm
+        if self.ceiling_z is not None:
+            out |= x[:, 2] > self.ceiling_z + slack
+        place = f"step {self.step_index} (clamp z {z:.2f} mm, pressure {p:.0f} Pa)"
         if np.any(out):
             v = int(np.nonzero(out)[0][0])
             raise SolverError(
-                f"{phase} phase unstable at step {self.step_index} (clamp z {z:.2f} mm, pressure {p:.0f} Pa): "
-                f"{int(out.sum())} sheet vertices left the forming chamber (vertex {v} at "
-                f"{np.array2string(x[v], precision=1)} mm): the sheet found no support. This happens under "
-                f"undercuts and between thin parts, where a real sheet would fold onto itself (the method has "
-                f"no self-contact, thesis §4.7); height-field-like molds work best. Also try more "
-                f"--pressure-steps or a smaller --max-area")
+                f"{phase} phase diverged at {place}: {int(out.sum())} sheet vertices left the forming chamber "
+                f"(vertex {v} at {np.array2string(x[v], precision=1)} mm; the chamber is |x|, |y| <= "
+                f"{self.frame_half:.1f} mm between the bed and the clamp's start height); nothing was written")
+        e = self.edges
+        stretch = np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1) / self.rest_edge_mm
+        worst = int(np.argmax(stretch))
+        if stretch[worst] > MAX_EDGE_STRETCH:
+            mid = 0.5 * (x[e[worst, 0]] + x[e[worst, 1]])
+            raise SolverError(
+                f"{phase} phase diverged at {place}: a sheet edge near {np.array2string(mid, precision=1)} mm is "
+                f"{stretch[worst]:.0f} times its rest length (more than {MAX_EDGE_STRETCH:g}, which no sheet "
+                f"survives); nothing was written")
 
     def _friction_data(self, x: np.ndarray, fixed: np.ndarray):
         """Lagged normal force, normal and anchor of eq 4.9 at the step start."""
@@ -431,36 +465,23 @@ class SheetFormer:
                 w_air = self.air.pressure_weight(trial.x, p_to)
                 if w_air is not None:
                     weight = w_air if weight is None else weight * w_air
-        x_new, info = self._newton(guess, fixed, trial.Fp, p_to * PA_TO_MPA, contact, friction, weight)
-        # The thesis runs a fixed 50 Newton iterations per step (§4.3.2); a step
-        # that reaches the limit while the line search still lowers the energy
-        # is kept as an inexact step (logged) and the next step goes on from it.
-        # Anything else (non-finite values, a failed solve, a stalled line search
-        # far from equilibrium) is retried as two half steps.
-        inexact = info["reason"] == "iteration limit"
-        ok = (info["converged"] or inexact) and np.all(np.isfinite(x_new))
-        info["inexact"] = bool(inexact and not info["converged"])
-        if not ok and depth >= self.settings.max_substep_depth and info["reason"] == "line search stalled" \
-                and np.all(np.isfinite(x_new)):
-            # Even 2^depth sub-steps stall on a kink of the trilinear SDF (its
-            # gradient jumps across voxel faces; seen on vertical walls): the
-            # energy went down and nothing is non-finite, so, as the thesis'
-            # fixed 50 iterations would, the step is kept as inexact and counted.
-            ok = True
-            info["inexact"] = True
-            if self.run is not None:
-                self.run.stalled_steps += 1
-                self.run.stalled_residual_max = max(self.run.stalled_residual_max, float(info["grad_norm"]))
-        if not ok:
-            if depth >= self.settings.max_substep_depth:
+        x_new, info = self._converged_solve(guess, fixed, trial.Fp, p_to * PA_TO_MPA, contact, friction, weight)
+        if contact and p_to > 0:
+            x_new, info = self._unload_new_folds(x_new, info, fixed, trial.Fp, p_to, friction, weight)
+        finite = bool(np.all(np.isfinite(x_new)))
+        has_increment = z_to != z_from or p_to != p_from
+        if not (info["converged"] and finite):
+            if depth < self.settings.max_substep_depth and has_increment:
+                # smaller increments: the load interpolated, each half from its own equilibrium
+                zm, pm = 0.5 * (z_from + z_to), 0.5 * (p_from + p_to)
+                mid, _, n1 = self._step(state, phase, z_from, zm, p_from, pm, depth + 1)
+                end, info2, n2 = self._step(mid, phase, zm, z_to, pm, p_to, depth + 1)
+                return end, info2, n1 + n2
+            if not finite:
                 raise SolverError(
                     f"{phase} phase diverged at step {self.step_index} (clamp z {z_to:.2f} mm, pressure "
-                    f"{p_to:.1f} Pa): Newton stopped after {info['iterations']} iterations ({info['reason']}, "
-                    f"residual {info['grad_norm']:.3g} N) even after {2 ** depth} sub-steps")
-            zm, pm = 0.5 * (z_from + z_to), 0.5 * (p_from + p_to)
-            mid, _, n1 = self._step(state, phase, z_from, zm, p_from, pm, depth + 1)
-            end, info2, n2 = self._step(mid, phase, zm, z_to, pm, p_to, depth + 1)
-            return end, info2, n1 + n2
+                    f"{p_to:.1f} Pa): non-finite positions even after {2 ** depth} sub-steps ({info['reason']})")
+            self._record_unconverged(phase, z_to, p_to, info, x_new)
         if phase == "loading":
             self._last_load_increment = (dz, x_new - state.x)
         trial.x = x_new
@@ -468,6 +489,64 @@ class SheetFormer:
             self._attach(trial, x_prev)
         self._plastic(trial)
         return trial, info, 1
+
+    def _converged_solve(self, guess: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
+                         contact: bool, friction, weight) -> tuple[np.ndarray, dict]:
+        """Newton from `guess`; when it stops at the iteration limit while the
+        residual still falls, it goes on from its last iterate (the same load and
+        lagged data), measured against the first start's residual."""
+        x, info = self._newton(guess, fixed, Fp, pressure_mpa, contact, friction, weight)
+        g0 = float(info["grad_norm_initial"])
+        atol = max(self.newton_atol, self.settings.newton_rtol * g0)
+        for _ in range(self.settings.newton_continuations):
+            if info["converged"] or info["reason"] != "iteration limit" or not np.all(np.isfinite(x)):
+                break
+            before = float(info["grad_norm"])
+            x2, more = self._newton(x, fixed, Fp, pressure_mpa, contact, friction, weight, atol=atol)
+            more["iterations"] += info["iterations"]
+            more["linear_iterations"] += info["linear_iterations"]
+            more["grad_norm_initial"] = g0
+            x, info = x2, more
+            if not (float(info["grad_norm"]) < 0.5 * before):
+                break  # no longer making progress: smaller increments instead
+        return x, info
+
+    def _unload_new_folds(self, x: np.ndarray, info: dict, fixed: np.ndarray, Fp: np.ndarray, p_pa: float,
+                          friction, weight) -> tuple[np.ndarray, dict]:
+        """A triangle that turned over during the solve still carried the
+        pressure, now pushing it away from the solid: with no layer of sheet to
+        hold it (no self-contact) it is pumped further every step and a spike
+        grows (seen at a clamp corner and between a cat's legs). Such a triangle
+        is inside a fold, where no air reaches it: the step is solved again with
+        it unloaded, until the set of folds holds still (the load stays a
+        potential within each solve)."""
+        for _ in range(FOLD_REFINEMENTS):
+            if not (info["converged"] and np.all(np.isfinite(x))):
+                break
+            loaded = np.ones(len(self.faces), bool) if weight is None else weight > 0
+            turned = self._fold_faces(x, fixed) & loaded
+            if not turned.any():
+                break
+            weight = (loaded & ~turned).astype(np.float64) * (1.0 if weight is None else weight)
+            if self.run is not None:
+                self.run.max_fold_faces = max(self.run.max_fold_faces, int((weight == 0).sum()))
+            iterations, linear = info["iterations"], info["linear_iterations"]
+            x, info = self._converged_solve(x, fixed, Fp, p_pa * PA_TO_MPA, True, friction, weight)
+            info["iterations"] += iterations
+            info["linear_iterations"] += linear
+        return x, info
+
+    def _record_unconverged(self, phase: str, z: float, p: float, info: dict, x: np.ndarray) -> None:
+        """A sub-step kept although Newton did not reach its tolerance at the deepest split."""
+        if self.run is None:
+            return
+        g0 = max(float(info["grad_norm_initial"]), 1e3 * self.newton_atol)
+        v = int(info.get("worst_vertex", -1))
+        where = [round(float(c), 2) for c in x[v]] if 0 <= v < len(x) else None
+        self.run.unconverged.append({
+            "step": int(self.step_index), "phase": phase, "clamp_z_mm": float(z), "pressure_pa": float(p),
+            "residual_relative": float(info["grad_norm"]) / g0, "residual_n": float(info["grad_norm"]),
+            "reason": str(info["reason"]), "worst_vertex_mm": where})
 
     def _inflation_guess(self, x: np.ndarray, pressure_pa: float) -> np.ndarray:
         """A flat, unstressed membrane has no stiffness across its plane, so Newton
@@ -501,14 +580,15 @@ class SheetFormer:
                 res = np.abs(np.asarray(sv)[yielded] - np.asarray(sy)[yielded]) / np.asarray(sy)[yielded]
                 self.run.max_plastic_residual = max(self.run.max_plastic_residual, float(res.max()))
 
-    def _log(self, phase, z, p, info, nsub, state, x_before, t):
+    def _log(self, phase, z, p, info, nsub, state, x_before, t, unconverged_before: int):
         # relative to the step's own starting residual; a step that starts in
         # equilibrium (g0 at round-off) is measured against the absolute floor
         g0 = max(info["grad_norm_initial"], 1e3 * self.newton_atol)
         self.run.steps.append(StepLog(
             phase=phase, clamp_z_mm=float(z), pressure_pa=float(p), newton_iterations=int(info["iterations"]),
             residual_n=float(info["grad_norm"]), residual_relative=float(info["grad_norm"] / g0),
-            converged=bool(info["converged"]), inexact=bool(info.get("inexact", False)), substeps=int(nsub), attached=int(state.attached.sum()),
+            converged=bool(info["converged"]) and len(self.run.unconverged) == unconverged_before,
+            substeps=int(nsub), attached=int(state.attached.sum()),
             yielded=int(getattr(self, "_yielded_now", 0)),
             max_move_mm=float(np.abs(state.x - x_before).max()), linear_iterations=int(info["linear_iterations"]),
             time_s=float(t)))
@@ -533,6 +613,8 @@ class SheetFormer:
         import time
 
         state = initial if initial is not None else self.initial_state(z_start)
+        if initial is None and self.sdf is not None:
+            self.ceiling_z = max(z_start, float(state.x[:, 2].max()))
         self.run = FormingRun(state=state, yielded_ever=np.zeros(len(self.faces), bool))
         n_load = max(1, int(math.ceil(abs(z_start - z_end) / load_step_mm))) if z_start != z_end else 0
         total = n_load + pressure_steps + hold_steps
@@ -545,10 +627,10 @@ class SheetFormer:
             za = z_start + (z_end - z_start) * k / n_load
             zb = z_start + (z_end - z_start) * (k + 1) / n_load
             t = time.perf_counter()
-            before = state.x
+            before, n_unc = state.x, len(self.run.unconverged)
             state, info, nsub = self._step(state, "loading", za, zb, 0.0, 0.0)
-            self._log("loading", zb, 0.0, info, nsub, state, before, time.perf_counter() - t)
-            self._check_in_chamber(state, "loading", zb, 0.0)
+            self._log("loading", zb, 0.0, info, nsub, state, before, time.perf_counter() - t, n_unc)
+            self.divergence_guard(state, "loading", zb, 0.0)
             self.step_index += 1
             done += 1
             self.progress(done / total, f"loading: clamp at {zb:.1f} mm")
@@ -568,11 +650,11 @@ class SheetFormer:
                 raise Cancelled("cancelled during the vacuum phase")
             p = pressure_pa * min(1.0, (k + 1) / pressure_steps)
             t = time.perf_counter()
-            before = state.x
+            before, n_unc = state.x, len(self.run.unconverged)
             state, info, nsub = self._step(state, "vacuum", z_end, z_end, p_prev, p)
             self._log("vacuum" if k < pressure_steps else "hold", z_end, p, info, nsub, state, before,
-                      time.perf_counter() - t)
-            self._check_in_chamber(state, "vacuum", z_end, p)
+                      time.perf_counter() - t, n_unc)
+            self.divergence_guard(state, "vacuum", z_end, p)
             if air is not None:
                 air.update(self.step_index, state.x, state.attached, state.attach_step, p,
                            self._fold_faces(state.x, self.boundary | state.attached))

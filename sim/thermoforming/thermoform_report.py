@@ -54,7 +54,8 @@ def record_air(rep: Report, air) -> None:
 def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dict, free: np.ndarray,
                    stretch_v: np.ndarray, thick_v: np.ndarray) -> None:
     """`steps`, `solver`, `error` (Newton), `sheet` (stretch, thickness, attachment of
-    the free vertices) and the warnings of a stalled or folding run."""
+    the free vertices), and `unconverged` with a not-ok warning when any sub-step
+    missed Newton's tolerance."""
     for k, v in run.timings.items():
         rep.data["timings_s"][k] = v
     rep.set("steps", [s.__dict__ for s in run.steps])
@@ -79,16 +80,26 @@ def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dic
         "attached_fraction": float(run.state.attached[free].mean()),
         "yielded_triangle_fraction": float(run.yielded_ever.mean()) if run.yielded_ever is not None else 0.0,
         "fold_triangles_max": int(run.max_fold_faces),
-        "stalled_steps": int(run.stalled_steps),
+        "unconverged_substeps": len(run.unconverged),
     })
-    if run.stalled_steps:
-        rep.warn(f"{run.stalled_steps} step(s) ended with a stalled line search even at the smallest sub-step "
-                 f"(residual up to {run.stalled_residual_max:.3g} N), typically on a kink of the trilinear SDF; they "
-                 f"were kept as inexact steps. --sdf-interpolation tricubic (C1) avoids the kinks")
+    rep.set("unconverged", run.unconverged[:50])
+    if run.unconverged:
+        worst = max(run.unconverged, key=lambda u: u["residual_relative"])
+        rep.not_ok(
+            f"{len(run.unconverged)} sub-step(s) did not reach Newton's tolerance even after continued Newton and increments down to 1/"
+            f"{2 ** inputs.max_substep_depth} (first: {_where(run.unconverged[0])}; worst: relative residual "
+            f"{worst['residual_relative']:.2g}, {_where(worst)}): the formed sheet there is not an equilibrium")
     if run.max_fold_faces:
         rep.warn(f"up to {run.max_fold_faces} sheet triangles folded over during the vacuum phase (hoop compression, "
                  f"e.g. at a concave foot); with no self-contact (thesis §4.7) they carried no air pressure, as a "
                  f"layer inside a real fold does; the final sheet may show a web there")
+
+
+def _where(u: dict) -> str:
+    """One unconverged sub-step in words: step, phase, load and place."""
+    at = f" near ({', '.join(f'{c:.1f}' for c in u['worst_vertex_mm'])}) mm" if u.get("worst_vertex_mm") else ""
+    return (f"step {u['step']} ({u['phase']}, clamp z {u['clamp_z_mm']:.1f} mm, {u['pressure_pa']:.0f} Pa){at}, "
+            f"{u['reason']}")
 
 
 def record_pattern(rep: Report, pattern, inputs: ThermoformInputs) -> None:

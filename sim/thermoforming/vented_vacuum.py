@@ -134,8 +134,9 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
         run.yielded_ever = run.yielded_ever | r.yielded_ever
         run.max_fold_faces = max(run.max_fold_faces, r.max_fold_faces)
         run.max_plastic_residual = max(run.max_plastic_residual, r.max_plastic_residual)
-        run.stalled_steps += r.stalled_steps
-        run.stalled_residual_max = max(run.stalled_residual_max, r.stalled_residual_max)
+    # every pass counts: the vents of the last pass were placed from the earlier passes' sheets
+    run.unconverged = [{**u, "phase": (f"vented{i} " if i else "") + u["phase"]}
+                       for i, r in enumerate(passes) for u in r.unconverged]
     info["passes"] = history
     sections["air_pockets"]["second_pass"] = info
     ops.append(("second_vacuum_pass", True, f"{len(history)} vented pass(es), finally {len(vents)} vent(s) open, the "
