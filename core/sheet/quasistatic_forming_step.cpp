@@ -125,7 +125,28 @@ class LoadStep {
     const double diag_mean = StepSolver::diagonal_mean(A_.H);
     if (!solver_.solve(A_.H, rhs_, diag_mean, gn_, gn0_, dx)) return false;
     if (!(slope(dx) < 0)) dx = rhs_ / std::max(diag_mean, 1e-300);  // not a descent direction: steepest descent
+    clip_wild_vertices(dx);
     return true;
+  }
+  // A vertex with next to no stiffness (slack triangles, no contact) gets a
+  // huge Newton move from the Tikhonov shift alone; scaling the whole step to
+  // the motion bound would then freeze every other vertex (the line search
+  // "stalls" at alpha ~ 1e-4 with a large residual, seen on real molds). Such
+  // vertices are clipped to the bound one by one instead, as long as the
+  // clipped direction still descends; else the global scaling of
+  // initial_step() applies.
+  void clip_wild_vertices(Eigen::VectorXd &dx) const {
+    if (!(P_.s.max_step > 0)) return;
+    Eigen::VectorXd clipped = dx;
+    bool any = false;
+    for (int k = 0; k < nf_; ++k) {
+      const double len = dx.segment<3>(3 * k).norm();
+      if (len > P_.s.max_step) {
+        clipped.segment<3>(3 * k) *= P_.s.max_step / len;
+        any = true;
+      }
+    }
+    if (any && slope(clipped) < 0) dx = clipped;
   }
   double slope(const Eigen::VectorXd &dx) const { return -rhs_.dot(dx); }  // g . dx
   double initial_step(const Eigen::VectorXd &dx) const {

@@ -27,6 +27,13 @@ f. `vent_placement`  a dish with a spherical-cap cavity, max area 8/4/2 [8/4] mm
    error = distance of the nearest vent from the cavity's deepest point (analytic),
    with the air still trapped after the vented passes beside it.
 
+g. `real_molds`  the bundled models (Spot, Bob, the cat, the Earth sphere) as a user
+   brings them: scaled to 60 mm, stood upright from their files' y-up, default
+   settings at 2 mm² [8 mm²]; error = the worst step's relative Newton
+   residual, beside the steps retried, unconverged sub-steps, vents, trapped
+   air, web and undercut areas and warnings (a run the divergence guard stops
+   is a point with its message).
+
 Runs with identical inputs are simulated once and shared between cases (the
 hemisphere at the solver-case resolution with cg and μ = 0.8 is the same run
 in b, c and e).
@@ -42,7 +49,11 @@ from typing import Any, Callable
 
 import numpy as np
 
+import trimesh
+
+from fabsim.resources import model_path
 from fabsim.sim.bench.tables import dominant_stage, fmt_secs, fmt_value, stage_split
+from fabsim.sim.errors import SolverError
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pattern import pattern_difference_mm
 from fabsim.sim.thermoforming.pipeline import thermoform
@@ -149,11 +160,12 @@ class BenchConfig:
     speed_area: float
     operators_area: float
     vent_areas: tuple[float, ...] = (8.0, 4.0)
+    real_molds_area: float = 2.0
     sweep_dpi: int = SWEEP_DPI
     speed_dpi: int = 300
     overrides: dict[str, Any] = field(default_factory=dict)   # applied to every run (tests: fewer steps)
     cases: tuple[str, ...] = ("free_inflation_hencky", "hemisphere_refinement", "linear_solver",
-                              "speed_10k", "operators_left_out", "vent_placement")
+                              "speed_10k", "operators_left_out", "vent_placement", "real_molds")
 
 
 FULL = BenchConfig(hencky_areas=(16.0, 8.0, 4.0, 2.0), hemisphere_areas=(8.0, 4.0, 2.0, 1.0),
@@ -163,7 +175,21 @@ FULL = BenchConfig(hencky_areas=(16.0, 8.0, 4.0, 2.0), hemisphere_areas=(8.0, 4.
 # machine the CG solves slow down up to ~9x (same iteration counts), see
 # benchmarks/README.md.
 QUICK = BenchConfig(hencky_areas=(16.0, 8.0, 4.0), hemisphere_areas=(8.0, 4.0, 2.0),
-                    solver_area=4.0, speed_area=2.0, operators_area=4.0)
+                    solver_area=4.0, speed_area=2.0, operators_area=4.0, real_molds_area=8.0)
+
+# The bundled models as users bring them (resources/models): file, and the
+# rotation that stands the file's y-up model upright on the bed.
+REAL_MOLDS = {"spot": ("spot", "spot_triangulated.obj"), "bob": ("bob", "bob_tri.obj"),
+              "cat": ("cat", "cat-low-resolution.obj"), "earth": ("earth", "earth_sphere.obj")}
+REAL_MOLD_SIZE_MM = 60.0
+Y_UP_TO_Z_UP = (90.0, 0.0, 0.0)
+
+
+def real_mold_inputs(name: str, **kw) -> ThermoformInputs:
+    """A bundled model scaled to REAL_MOLD_SIZE_MM largest extent and stood upright."""
+    path = model_path(*REAL_MOLDS[name])
+    extent = float(np.max(trimesh.load(str(path), force="mesh", process=False).extents))
+    return ThermoformInputs(mold_path=str(path), scale=REAL_MOLD_SIZE_MM / extent, rotate_deg=Y_UP_TO_Z_UP, **kw)
 
 
 def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[BenchCase]:
@@ -238,6 +264,15 @@ def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[
                 {k: {"max_area_mm2": v.max_area_mm2, "pocket_threshold_mm3": v.pocket_threshold_mm3}
                  for k, v in runs.items()},
                 kind="vent"))
+        elif name == "real_molds":
+            runs = {m: real_mold_inputs(m, max_area_mm2=cfg.real_molds_area, **base) for m in REAL_MOLDS}
+            cases.append(BenchCase(
+                name, f"g. Real molds: the bundled models at {REAL_MOLD_SIZE_MM:g} mm, upright, "
+                      f"{cfg.real_molds_area:g} mm² sheet",
+                "worst step's relative Newton residual (converged: below the tolerance 1e-6)", runs,
+                {k: {"max_area_mm2": v.max_area_mm2, "scale": round(v.scale, 4), "rotate_deg": v.rotate_deg}
+                 for k, v in runs.items()},
+                kind="real_mold"))
         else:
             raise ValueError(f"unknown bench case {name!r}")
     return cases
@@ -257,8 +292,15 @@ def _inputs_key(inp: ThermoformInputs) -> str:
 
 
 def _run_one(inp: ThermoformInputs, progress: Progress) -> _Run:
+    """One run; a run the solver stops (SolverError) is kept as a report with
+    its message under `failed`, so a sweep over real molds shows it."""
     t = time.perf_counter()
-    res = thermoform(inp, progress=progress)
+    try:
+        res = thermoform(inp, progress=progress)
+    except SolverError as exc:
+        wall = time.perf_counter() - t
+        return _Run(report={"failed": exc.one_line(), "timings_s": {"total": wall}, "ok": False}, pattern=None,
+                    wall_s=wall)
     data = res.report.finish(ok=True)
     return _Run(report=data, pattern=res.pattern, wall_s=time.perf_counter() - t)
 
@@ -342,11 +384,31 @@ def _points_for_case(case: BenchCase, runs: dict[str, _Run]) -> list[dict]:
             second = r.report.get("air_pockets", {}).get("second_pass", {})
             pts.append(point(label, err, "the cavity's deepest point (0, 0, 12) mm, analytic",
                              {"vents": len(vents), "trapped_volume_at_end_mm3": second.get("trapped_volume_at_end_mm3")}))
+    elif case.kind == "real_mold":
+        for label, r in runs.items():
+            pts.append(point(label, r.report.get("error", {}).get("newton_residual_relative_max"),
+                             "Newton's tolerance (relative)", _real_mold_figures(r.report)))
     elif case.kind == "speed":
         for label, r in runs.items():
             err = r.report.get("error", {}).get("max_penetration_mm")
             pts.append(point(label, err, "exact mold distance (BVH)", {"target_s": 20.0}))
     return pts
+
+
+def _real_mold_figures(rep: dict) -> dict:
+    """What an operator asks of a run on a real mold: did it converge, what was
+    retried, what is left (air, webs, undercuts), what was said."""
+    solver, second = rep.get("solver", {}), rep.get("air_pockets", {}).get("second_pass", {})
+    web, undercut = rep.get("web") or {}, rep.get("undercut") or {}
+    return {"ok": rep.get("ok"), "failed": rep.get("failed"),
+            "steps": solver.get("steps"),
+            "steps_retried": (solver.get("substeps_total", 0) - solver.get("steps", 0)) if solver else None,
+            "unconverged_substeps": len(rep.get("unconverged", [])) if "failed" not in rep else None,
+            "vents": len(rep.get("vents", {}).get("vents", [])) if "vents" in rep else None,
+            "trapped_volume_at_end_mm3": second.get("trapped_volume_at_end_mm3"),
+            "web_area_mm2": web.get("area_mm2"), "undercut_area_mm2": undercut.get("area_mm2"),
+            "self_contact": rep.get("self_contact"),
+            "warnings_count": len(rep.get("warnings", []))}
 
 
 def run_cases(cases: list[BenchCase], progress: Progress | None = None) -> list[dict]:
@@ -439,6 +501,18 @@ def _case_summary(name: str, kind: str, pts: list[dict]) -> list[str]:
             out.append(f"{p['details'].get('sheet_faces')} triangles: **{p['runtime_s']:.1f} s** total "
                        f"({'meets' if ok else 'misses'} the 20 s target with {th}); "
                        f"split: {split}. Dominant: {st} ({100 * share:.0f} %).")
+    if kind == "real_mold":
+        out += ["", "| model | ok | run time (s) | steps | retried | unconverged | vents | trapped air (mm³) | "
+                    "web (mm²) | undercut (mm²) | warnings |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for p in pts:
+            d = p["details"]
+            if d.get("failed"):
+                out.append(f"| {p['label']} | stopped | {p['runtime_s']:.1f} | {d['failed']} |||||||")
+                continue
+            out.append("| " + " | ".join([p["label"], str(d.get("ok")), f"{p['runtime_s']:.1f}"] + [
+                fmt_value(d.get(k)) for k in ("steps", "steps_retried", "unconverged_substeps", "vents",
+                                              "trapped_volume_at_end_mm3", "web_area_mm2", "undercut_area_mm2",
+                                              "warnings_count")]) + " |")
     if name == "operators_left_out":
         for p in pts:
             why = p["details"].get("friction_left_out")

@@ -15,7 +15,7 @@ KEYS = {"pipeline", "case", "parameters", "runtime_s", "error", "error_kind", "r
 
 TINY = BenchConfig(
     hencky_areas=(80.0, 40.0), hemisphere_areas=(80.0, 40.0), solver_area=80.0, speed_area=80.0,
-    operators_area=80.0, vent_areas=(16.0,), sweep_dpi=25, speed_dpi=25,
+    operators_area=80.0, vent_areas=(16.0,), sweep_dpi=25, speed_dpi=25, real_molds_area=80.0,
     overrides=dict(pressure_steps=4, hold_steps=2, load_step_mm=6.0, newton_max_iterations=20))
 
 
@@ -38,6 +38,9 @@ def test_bench_json_schema(bench_out):
         assert p["pipeline"] == "thermoform"
         assert isinstance(p["parameters"], dict) and p["parameters"]
         assert math.isfinite(p["runtime_s"]) and p["runtime_s"] > 0
+        if p["details"].get("failed"):  # a real mold the divergence guard stopped: no residual to show
+            assert p["case"] == "real_molds" and p["error"] is None and "step" in p["details"]["failed"]
+            continue
         assert p["error"] is not None and math.isfinite(p["error"]) and p["error"] >= 0, p
         assert isinstance(p["error_kind"], str) and p["error_kind"]
         assert isinstance(p["reference"], str) and p["reference"]
@@ -65,6 +68,13 @@ def test_bench_cases_content(bench_out):
     assert ops["friction μ=0.8"]["details"]["depression_check_s"] > 0
     assert "air_pocket_tracking_left_out" not in ops["--all-operators"]["details"]
     assert ops["--all-operators"]["details"]["air_pocket_tracking_s"] > 0
+    # every bundled model, stood upright at 60 mm, with what an operator asks of the run
+    real = {p["label"]: p for p in by["real_molds"]}
+    assert set(real) == {"spot", "bob", "cat", "earth"}
+    for p in real.values():
+        assert list(p["parameters"]["rotate_deg"]) == [90.0, 0.0, 0.0]
+        d = p["details"]
+        assert d["failed"] or ((not d["ok"] or d["unconverged_substeps"] == 0) and d["steps_retried"] >= 0)
 
 
 def test_bench_markdown_and_plots(bench_out):
