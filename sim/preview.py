@@ -79,13 +79,31 @@ class _ErrorLog:
 
 def _render(path_png, actors, bounds: np.ndarray, size, tilt_deg=CAMERA_TILT_DEG, azimuth_deg=CAMERA_AZIMUTH_DEG):
     """Render actors offscreen into a PNG; bounds (2,3) frame the camera."""
+    _render_views(path_png, [(actors, (tilt_deg, azimuth_deg), None)], bounds, size)
+
+
+def _aim(cam, ren, bounds: np.ndarray, tilt_deg: float, azimuth_deg: float) -> None:
+    """Point the camera at the bounds' centre from `tilt_deg` off straight down
+    (beyond 90: from below the bed) at `azimuth_deg` about z."""
+    centre = bounds.mean(axis=0)
+    radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0])) or 1.0
+    t, az = np.radians(tilt_deg), np.radians(azimuth_deg)
+    direction = np.array([np.sin(t) * np.cos(az), np.sin(t) * np.sin(az), np.cos(t)])
+    cam.SetFocalPoint(*centre)
+    cam.SetPosition(*(centre + direction * radius * 4.0))
+    cam.SetViewUp(0.0, 0.0, 1.0) if 1 < tilt_deg < 179 else cam.SetViewUp(0.0, 1.0, 0.0)
+    cam.SetViewAngle(30.0)
+    ren.ResetCamera(*np.column_stack([bounds[0], bounds[1]]).ravel())
+    ren.ResetCameraClippingRange()
+
+
+def _render_views(path_png, panels, bounds: np.ndarray, size):
+    """Render panels side by side in one PNG of `size` (width, height) pixels,
+    each (actors, (tilt_deg, azimuth_deg), caption or None); bounds (2,3) frame
+    every panel's camera."""
     cc, dm, rc, io, ns = _vtk()
     log = _ErrorLog()
     try:
-        ren = rc.vtkRenderer()
-        ren.SetBackground(1.0, 1.0, 1.0)
-        for a in actors:
-            ren.AddActor(a)
         # EGL directly, not the process-wide VTK_DEFAULT_OPENGL_WINDOW switch:
         # that would also make the GUI's Qt-embedded VTK windows EGL, and abort
         import vtkmodules.vtkRenderingOpenGL2 as ogl
@@ -93,38 +111,54 @@ def _render(path_png, actors, bounds: np.ndarray, size, tilt_deg=CAMERA_TILT_DEG
         win = ogl.vtkEGLRenderWindow()
         win.SetOffScreenRendering(1)
         win.SetSize(int(size[0]), int(size[1]))
-        win.AddRenderer(ren)
+        k = len(panels)
+        for i, (actors, (tilt, az), caption) in enumerate(panels):
+            ren = rc.vtkRenderer()
+            ren.SetBackground(1.0, 1.0, 1.0)
+            ren.SetViewport(i / k, 0.0, (i + 1) / k, 1.0)
+            for a in actors:
+                ren.AddActor(a)
+            if caption:
+                ren.AddActor2D(_caption(caption))
+            win.AddRenderer(ren)
+            _aim(ren.GetActiveCamera(), ren, bounds, tilt, az)
         if hasattr(win, "SupportsOpenGL") and not win.SupportsOpenGL():
             raise RuntimeError(f"VTK cannot create an offscreen OpenGL render window: {log.text() or 'no reason given'}")
-        centre = bounds.mean(axis=0)
-        radius = 0.5 * float(np.linalg.norm(bounds[1] - bounds[0])) or 1.0
-        t, az = np.radians(tilt_deg), np.radians(azimuth_deg)
-        direction = np.array([np.sin(t) * np.cos(az), np.sin(t) * np.sin(az), np.cos(t)])
-        cam = ren.GetActiveCamera()
-        cam.SetFocalPoint(*centre)
-        cam.SetPosition(*(centre + direction * radius * 4.0))
-        cam.SetViewUp(0.0, 0.0, 1.0) if tilt_deg > 1 else cam.SetViewUp(0.0, 1.0, 0.0)
-        cam.SetViewAngle(30.0)
-        ren.ResetCamera(*np.column_stack([bounds[0], bounds[1]]).ravel())
-        ren.ResetCameraClippingRange()
         win.Render()
-        grab = rc.vtkWindowToImageFilter()
-        grab.SetInput(win)
-        grab.ReadFrontBufferOff()
-        grab.Update()
-        img = grab.GetOutput()
-        if img is None or img.GetNumberOfPoints() == 0:
-            raise RuntimeError(f"VTK rendered no image: {log.text() or 'no reason given'}")
-        Path(path_png).parent.mkdir(parents=True, exist_ok=True)
-        writer = io.vtkPNGWriter()
-        writer.SetFileName(str(path_png))
-        writer.SetInputData(img)
-        writer.Write()
-        win.Finalize()
-        if not Path(path_png).is_file():
-            raise RuntimeError(f"VTK could not write {path_png}: {log.text() or 'no reason given'}")
+        _write_window_png(win, path_png, log, rc, io)
     finally:
         log.close()
+
+
+def _caption(text: str):
+    """A line of dark text in the top left corner of a view."""
+    import vtkmodules.vtkRenderingFreeType  # noqa: F401  registers the text renderer
+    import vtkmodules.vtkRenderingCore as rc
+
+    t = rc.vtkTextActor()
+    t.SetInput(text)
+    t.GetTextProperty().SetFontSize(16)
+    t.GetTextProperty().SetColor(0.1, 0.1, 0.1)
+    t.SetPosition(10, 10)
+    return t
+
+
+def _write_window_png(win, path_png, log, rc, io) -> None:
+    grab = rc.vtkWindowToImageFilter()
+    grab.SetInput(win)
+    grab.ReadFrontBufferOff()
+    grab.Update()
+    img = grab.GetOutput()
+    if img is None or img.GetNumberOfPoints() == 0:
+        raise RuntimeError(f"VTK rendered no image: {log.text() or 'no reason given'}")
+    Path(path_png).parent.mkdir(parents=True, exist_ok=True)
+    writer = io.vtkPNGWriter()
+    writer.SetFileName(str(path_png))
+    writer.SetInputData(img)
+    writer.Write()
+    win.Finalize()
+    if not Path(path_png).is_file():
+        raise RuntimeError(f"VTK could not write {path_png}: {log.text() or 'no reason given'}")
 
 
 def texture_of(image_rgb: np.ndarray):
@@ -229,3 +263,40 @@ def render_mesh_preview(
         mapper.ScalarVisibilityOff()
         actor.GetProperty().SetColor(0.82, 0.82, 0.82)
     _render(path_png, [actor], np.stack([v.min(axis=0), v.max(axis=0)]), size)
+
+
+def face_coloured_actor(vertices: np.ndarray, faces: np.ndarray, face_rgb: np.ndarray, cull_back: bool = False):
+    """A vtkActor of a triangle mesh coloured per face: face_rgb (m,3) uint8.
+    cull_back: faces seen from behind are not drawn (a closed mold seen from
+    below the bed shows only its down-facing outside)."""
+    cc, dm, rc, io, ns = _vtk()
+    poly = polydata(vertices, faces)
+    c = np.asarray(face_rgb)
+    if c.shape != (len(faces), 3):
+        raise ValueError(f"face_rgb must be ({len(faces)},3), got {c.shape}")
+    arr = ns.numpy_to_vtk(np.ascontiguousarray(c.astype(np.uint8)), deep=True, array_type=cc.VTK_UNSIGNED_CHAR)
+    arr.SetName("rgb")
+    poly.GetCellData().SetScalars(arr)
+    mapper = rc.vtkPolyDataMapper()
+    mapper.SetInputData(poly)
+    mapper.SetScalarModeToUseCellData()
+    mapper.SetColorModeToDirectScalars()
+    mapper.ScalarVisibilityOn()
+    mapper.SetResolveCoincidentTopologyToPolygonOffset()
+    actor = rc.vtkActor()
+    actor.SetMapper(mapper)
+    actor.GetProperty().SetAmbient(0.3)
+    actor.GetProperty().SetDiffuse(0.75)
+    if cull_back:
+        actor.GetProperty().BackfaceCullingOn()
+    return actor
+
+
+def render_views(path_png: str | Path, panels: list, points: np.ndarray, size=(1400, 600)) -> None:
+    """Render panels side by side into one PNG: each panel (actors, (tilt_deg
+    from straight down, beyond 90 from below; azimuth_deg about z), caption
+    text or None), its actors e.g. face_coloured_actor's; points (k,3) mm frame
+    every panel's camera. Raises RuntimeError with VTK's reason when no
+    offscreen window can be made."""
+    p = np.asarray(points, dtype=np.float64)
+    _render_views(path_png, panels, np.stack([p.min(axis=0), p.max(axis=0)]), size)

@@ -261,6 +261,7 @@ class ThermoformPanel(QWidget):
         self.field.addItem("Attached", "attached")
         self.field.addItem("Air pockets", "air_pocket")
         self.field.addItem("Trapped air", "trapped_air")
+        self.field.addItem("Web (height)", "web")
         self.field.currentIndexChanged.connect(lambda i: self.w.viewport.set_field(self.field.itemData(i)))
         self.show_sheet = QCheckBox("show sheet")
         self.show_sheet.setChecked(True)
@@ -268,6 +269,9 @@ class ThermoformPanel(QWidget):
         gl.addWidget(self.field)
         gl.addWidget(self.show_sheet)
         lay.addWidget(g)
+        self.show_undercut = QCheckBox("Undercut on the mold (red: a sheet from above cannot reach it)")
+        self.show_undercut.toggled.connect(lambda on: self.w.show_undercut(on))
+        lay.addWidget(self.show_undercut)
         self.summary = QLabel("")
         self.summary.setWordWrap(True)
         self.summary.setTextInteractionFlags(Qt.TextSelectableByMouse)
@@ -304,6 +308,7 @@ class ThermoformPanel(QWidget):
                    f"{th.get('min', 0):.2f}–{th.get('max', 0):.2f} mm")
             if pat:
                 txt += f"; pattern {size_text(pat.get('physical_size_mm'), ' mm')} at {pat.get('dpi')} dpi"
+            txt += maps_text(r)
             for wmsg in r.get("warnings", [])[:3]:
                 txt += f"\n⚠ {wmsg}"
             self.summary.setText(txt)
@@ -311,6 +316,20 @@ class ThermoformPanel(QWidget):
     def set_running(self, running: bool):
         self.run_button.setEnabled(not running)
         self.cancel_button.setEnabled(running)
+
+
+def maps_text(report: dict) -> str:
+    """The undercut and web figures of a thermoforming report, as '; undercut … ; web …'
+    ('' when the report has neither)."""
+    txt = ""
+    u = report.get("undercut")
+    if u:
+        txt += f"; undercut {u['area_mm2']:.0f} mm² ({u['percent_of_surface']:.1f} % of the mold above the bed)"
+    w = report.get("web")
+    if w:
+        txt += (f"; web {w['area_mm2']:.0f} mm², up to {w['height_max_mm']:.1f} mm above the bed"
+                if w.get("area_mm2") else "; no web")
+    return txt
 
 
 PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "rotate_deg", "offset_mm"}

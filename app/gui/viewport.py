@@ -16,10 +16,11 @@ from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 from fabsim.sim.preview import polydata, texture_of, vertex_normals
+from fabsim.sim.thermoforming.map_images import undercut_colours
 
 FIELDS = {"area_stretch": "area stretch A/A0", "thickness_mm": "thickness (mm)", "attached": "attached",
           "air_pocket": "air pocket (first pass)", "trapped_air": "trapped air at the end",
-          "height_mm": "height (mm)"}
+          "height_mm": "height (mm)", "web": "web height above the bed (mm)"}
 BACKGROUND_DARK = (0.16, 0.17, 0.19)
 BACKGROUND_LIGHT = (0.86, 0.87, 0.89)
 VENT_COLOUR = (1.0, 0.25, 0.1)
@@ -111,6 +112,7 @@ class _Base:
         self.dark = True
         self.scan = None             # (points (k,3), residual (k,), posed model (V, F) or None)
         self.regions = None          # (F,) int per mold face: the dip that prints it (-1: none), or None
+        self.undercut = None         # (F,) per mold face: the fraction a sheet from above cannot reach, or None
 
     def shown_field(self) -> str:
         """The field the sheet is coloured by: the chosen one when the shown sheet has
@@ -129,7 +131,7 @@ class NullViewport(QLabel, _Base):
         self.setAlignment(Qt.AlignCenter)
         self._init_state()
 
-    def set_mold(self, mold, reset_camera=True): self.mold, self.regions = mold, None
+    def set_mold(self, mold, reset_camera=True): self.mold, self.regions, self.undercut = mold, None, None
     def set_sheet(self, x, faces, fields): self.sheet = None if x is None else (x, faces, fields)
     def set_field(self, name): self.field = name
     def set_vents(self, vents, selected=-1): self.vents, self.selected_vent = [np.asarray(v) for v in vents], selected
@@ -138,6 +140,7 @@ class NullViewport(QLabel, _Base):
     def set_vent_mode(self, on): self.vent_mode = on
     def set_direction_mode(self, on): self.direction_mode = on
     def set_sheet_visible(self, on): self.show_sheet = on
+    def set_undercut(self, face_undercut): self.undercut = None if face_undercut is None else np.asarray(face_undercut)
     def set_scan(self, points, residual=None, model=None): self.scan = None if points is None else (points, residual, model)
     def set_regions(self, region): self.regions = None if region is None else np.asarray(region)
     def reset_camera(self): pass
@@ -224,7 +227,7 @@ class Viewport(QWidget, _Base):
         from vtkmodules.util import numpy_support as ns
 
         self.mold = mold
-        self.regions = None
+        self.regions = self.undercut = None
         for a in (self.mold_actor, self.cap_actor):
             if a is not None:
                 self.ren.RemoveActor(a)
@@ -313,6 +316,7 @@ class Viewport(QWidget, _Base):
         lo, hi = colour_range(vals)
         lut.SetTableRange(lo, hi)
         lut.SetHueRange(0.66, 0.0)
+        lut.SetNanColor(0.85, 0.85, 0.82, 1.0)   # off a field defined only in places (the webs)
         lut.Build()
         m = self.rc.vtkPolyDataMapper()
         m.SetInputData(poly)
@@ -358,6 +362,26 @@ class Viewport(QWidget, _Base):
         col[ok] = (255 * REGION_COLOURS[self.regions[ok] % len(REGION_COLOURS)]).astype(np.uint8)
         arr = ns.numpy_to_vtk(np.ascontiguousarray(col), deep=True)
         arr.SetName("region")
+        m = self.mold_actor.GetMapper()
+        m.GetInput().GetCellData().SetScalars(arr)
+        m.ScalarVisibilityOn()
+        m.SetScalarModeToUseCellData()
+        m.SetColorModeToDirectScalars()
+        self.mold_actor.SetTexture(None)
+        self.render()
+
+    def set_undercut(self, face_undercut):
+        """Colour the mold red where a sheet coming down cannot reach it
+        (face_undercut (m,) in [0,1], sim/thermoforming/undercut.py); None: the
+        mold as loaded."""
+        from vtkmodules.util import numpy_support as ns
+
+        self.set_mold(self.mold, reset_camera=False)
+        self.undercut = None if face_undercut is None else np.asarray(face_undercut, float)
+        if self.undercut is None or self.mold_actor is None or len(self.undercut) != len(self.mold.faces):
+            return
+        arr = ns.numpy_to_vtk(np.ascontiguousarray(undercut_colours(self.undercut)), deep=True)
+        arr.SetName("undercut")
         m = self.mold_actor.GetMapper()
         m.GetInput().GetCellData().SetScalars(arr)
         m.ScalarVisibilityOn()

@@ -32,6 +32,7 @@ from fabsim.app.gui.worker import PipelineWorker
 from fabsim.app.gui.bench_plot import load_bench_series, make_bench_panel
 from fabsim.app.gui.printing import export_pdf, page_too_small, preview_dialog, print_dialog
 from fabsim.app.workbench.scrubber import face_fields, StepScrubber
+from fabsim.sim.thermoforming.undercut import undercut_map
 from fabsim.resources import RESOURCES_DIR
 from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.errors import FabsimError
@@ -507,6 +508,17 @@ class MainWindow(QMainWindow):
         self.viewport.set_mold(self.project.mold)
         self.viewport.set_vents(self.project.vents)
         self.viewport.set_directions(self.project.directions)
+        if self.thermo_panel.show_undercut.isChecked():
+            self.show_undercut(True)
+
+    def show_undercut(self, on: bool) -> None:
+        """The placed mold coloured by its undercut (sim/thermoforming/undercut.py): a
+        function of the placement alone, so it shows before any run."""
+        mold = self.project.mold
+        if not on or mold is None:
+            self.viewport.set_undercut(None)
+            return
+        self.viewport.set_undercut(undercut_map(mold.vertices, mold.faces).face_undercut)
 
     # ------------------------------------------------------------------ vents
     def add_vent(self, position):

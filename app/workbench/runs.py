@@ -7,8 +7,8 @@ the same inputs (the same file names, no subfolders but the command's own, the s
 report.json), and the GUI's own files beside them (not listed in the report's
 "files"):
 
-    thermoforming     air_pockets_faces.npz, step_positions.npz (scrubber.py: the
-                      step scrubber and the air-pocket colour maps);
+    thermoforming     air_pockets_faces.npz, step_positions.npz, web_faces.npz
+                      (scrubber.py: the step scrubber, the air-pocket and web colour maps);
                       vents_input.json (RUN_VENTS_FILE: the vents file the run read,
                       when it read one); artist_target.png, artist_predicted.png,
                       artist_delta_e.png, artist_delta_e.json (artist.py, with a
@@ -36,7 +36,7 @@ from dataclasses import asdict
 
 from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
-from fabsim.app.workbench.scrubber import AIR_FILE, STEPS_FILE, write_run_extras
+from fabsim.app.workbench.scrubber import AIR_FILE, STEPS_FILE, WEB_FILE, write_run_extras
 from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.droplets.simulation import droplets, write_droplet_outputs
 from fabsim.sim.hydrographics.auto_directions import choose_directions
@@ -49,7 +49,7 @@ from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
 
 # the GUI's own files beside a run's outputs (the module doc), by job kind
-GUI_OWN_FILES = {"thermoforming": (AIR_FILE, STEPS_FILE, RUN_VENTS_FILE, *ARTIST_FILES), "hydrographics": (),
+GUI_OWN_FILES = {"thermoforming": (AIR_FILE, STEPS_FILE, WEB_FILE, RUN_VENTS_FILE, *ARTIST_FILES), "hydrographics": (),
                  "multi-immersion": (FACE_REGION_FILE,), "drops": ()}
 
 # the single dip's settings a multi-immersion run takes, as `fabsim hydrograph --directions`

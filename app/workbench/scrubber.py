@@ -14,6 +14,9 @@ wrote (atomically each: temp file, then rename):
                             of report['steps']; rest_xy (n, 2) the flat sheet;
                             faces (m, 3); only when the run kept them
                             (thermoform(..., keep_step_positions=True))
+    web_faces.npz           height (m,) float64 mm: per sheet triangle in a
+                            web (ThermoformResult.web) its height above the
+                            bed, NaN elsewhere
 
 `face_fields(folder)` gives the per-triangle colour-map fields, `StepScrubber`
 the sheet at any step with its own area stretch.
@@ -28,6 +31,7 @@ import numpy as np
 
 AIR_FILE = "air_pockets_faces.npz"
 STEPS_FILE = "step_positions.npz"
+WEB_FILE = "web_faces.npz"
 
 
 def _save_npz(path: Path, **arrays) -> None:
@@ -42,7 +46,7 @@ def _save_npz(path: Path, **arrays) -> None:
 
 
 def write_run_extras(result, folder) -> list[str]:
-    """The air-pocket labels and (when kept) the per-step positions; returns the file names written."""
+    """The air-pocket labels, the web heights and (when kept) the per-step positions; returns the file names written."""
     folder = Path(folder)
     m = len(result.sheet.faces)
     labels = result.air_face_labels or {}
@@ -50,6 +54,9 @@ def write_run_extras(result, folder) -> list[str]:
     _save_npz(folder / AIR_FILE, pocket=np.asarray(labels.get("pocket", none), np.int32),
               trapped=np.asarray(labels.get("trapped", none), np.int32))
     written = [AIR_FILE]
+    if result.web is not None:
+        _save_npz(folder / WEB_FILE, height=np.where(result.web.face_web, result.web.face_height, np.nan))
+        written.append(WEB_FILE)
     if result.step_positions is not None:
         _save_npz(folder / STEPS_FILE, positions=np.asarray(result.step_positions, np.float32),
                   rest_xy=np.asarray(result.sheet.rest_xy, np.float64),
@@ -60,15 +67,21 @@ def write_run_extras(result, folder) -> list[str]:
 
 def face_fields(folder) -> dict:
     """Per-triangle colour-map fields of a run folder: 'air_pocket' (0 none, else
-    1 + node id mod 9: neighbouring pockets in different colours) and
-    'trapped_air' (1 where air is still trapped at the end). {} without the file."""
+    1 + node id mod 9: neighbouring pockets in different colours),
+    'trapped_air' (1 where air is still trapped at the end) and 'web' (the web's
+    height above the bed in mm, NaN off the webs); each only with its file."""
+    fields = {}
     f = Path(folder) / AIR_FILE
-    if not f.is_file():
-        return {}
-    with np.load(f) as z:
-        pocket, trapped = z["pocket"], z["trapped"]
-    return {"air_pocket": np.where(pocket >= 0, 1.0 + pocket % 9, 0.0),
-            "trapped_air": (trapped >= 0).astype(float)}
+    if f.is_file():
+        with np.load(f) as z:
+            pocket, trapped = z["pocket"], z["trapped"]
+        fields.update({"air_pocket": np.where(pocket >= 0, 1.0 + pocket % 9, 0.0),
+                       "trapped_air": (trapped >= 0).astype(float)})
+    w = Path(folder) / WEB_FILE
+    if w.is_file():
+        with np.load(w) as z:
+            fields["web"] = np.asarray(z["height"], float)
+    return fields
 
 
 def _areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -15,6 +15,8 @@ void bind_mesh_bvh(nb::module_ &m);              // geometry_bvh.cpp        geom
 void bind_sdf_grid(nb::module_ &m);              // geometry_sdf.cpp        geometry/signed_distance_grid.h (eq 4.8)
 void bind_pattern_map(nb::module_ &m);           // sheet_pattern_map.cpp   sheet/pattern_pixel_map.h (§4.3.3)
 void bind_mold_depressions(nb::module_ &m);      // sheet_mold_depressions.cpp sheet/mold_depressions.h (§4.4)
+void bind_mold_undercut(nb::module_ &m);         // sheet_forming_maps.cpp  sheet/mold_undercut.h (§4.3.2)
+void bind_sheet_webs(nb::module_ &m);            // sheet_forming_maps.cpp  sheet/sheet_webs.h (§4.7)
 void bind_film_stokes(nb::module_ &m);           // film_stokes.cpp         film/stokes_film.h (§3.3.2, eq 3.2)
 void bind_film_particles(nb::module_ &m);        // film_particles.cpp      film/pixel_particles.h (§3.3.6)
 void bind_film_pixel_map(nb::module_ &m);        // film_pixel_map.cpp      film/pixel_map.h (§3.3.6 φ)

@@ -11,6 +11,8 @@ NB_MODULE(_core, m) {
   bind_sdf_grid(m);
   bind_pattern_map(m);
   bind_mold_depressions(m);
+  bind_mold_undercut(m);
+  bind_sheet_webs(m);
   bind_film_stokes(m);
   bind_film_particles(m);
   bind_film_pixel_map(m);

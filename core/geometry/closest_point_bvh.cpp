@@ -280,6 +280,34 @@ double MeshBVH::signed_distance(const Vector3d &p, Hit *hit_out, int hint_face) 
   return d;
 }
 
+void MeshBVH::faces_within(const Vector3d &p, double radius, std::vector<Hit> &out) const {
+  if (nodes_.empty() || !p.allFinite() || !(radius > 0)) return;
+  const double r2 = radius * radius;
+  Vector3d bary, q;
+  int feature;
+  int stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const Node &nd = nodes_[stack[--top]];
+    if (box_sqr_dist(p, nd.lo, nd.hi) >= r2) continue;
+    if (nd.count > 0) {
+      for (int i = nd.first; i < nd.first + nd.count; ++i) {
+        const Tri &t = tris_[i];
+        const double d2 = closest_on_triangle(p, t.a, t.b, t.c, bary, q, feature);
+        if (d2 < r2) {
+          Hit h;
+          h.sqr_dist = d2; h.face = t.face; h.bary = bary; h.point = q; h.feature = feature;
+          out.push_back(h);
+        }
+      }
+    } else {
+      stack[top++] = nd.first;
+      stack[top++] = int(&nd - nodes_.data()) + 1;
+    }
+  }
+}
+
 void closest_points(const MeshBVH &bvh, const Eigen::Ref<const MeshBVH::RowMatX3d> &P, Eigen::VectorXd &dist,
                     Eigen::VectorXi &face, MeshBVH::RowMatX3d &bary, MeshBVH::RowMatX3d &point) {
   const Eigen::Index k = P.rows();

@@ -66,6 +66,19 @@ public:
   // Angle-weighted pseudonormal (not normalised) of the hit's feature.
   Eigen::Vector3d pseudonormal(const Hit &hit) const;
 
+  // Every face closer than `radius` [mm] to p, appended to `out` with its
+  // exact closest point (a Hit each), in no particular order. (The web map:
+  // all parts of the formed sheet near a point, filtered by the caller.)
+  void faces_within(const Eigen::Vector3d &p, double radius, std::vector<Hit> &out) const;
+
+  // First face the ray origin + t dir crosses for t in (t_min, t_max)
+  // (Möller–Trumbore, both sides of a face; faces parallel to the ray are
+  // not hit). Returns t [units of |dir|] and writes the face (-1: none, then
+  // t = inf). skip_face (optional) is never hit: the face the ray starts on.
+  // (The undercut map: is a mold point shadowed from above; mesh_ray_cast.cpp.)
+  double first_ray_hit(const Eigen::Vector3d &origin, const Eigen::Vector3d &dir, double t_min, double t_max,
+                       int &face, int skip_face = -1) const;
+
 private:
   struct Node {
     Eigen::Vector3d lo, hi;

@@ -32,7 +32,10 @@ from fabsim.sim.thermoforming.vented_vacuum import form_with_air
 from fabsim.sim.thermoforming.pattern import PatternResult, compute_pattern
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.hencky import hencky_apex_deflection
-from fabsim.sim.thermoforming.thermoform_report import record_air, record_forming, record_mold, record_operators, record_pattern, record_sheet_mesh, stats
+from fabsim.sim.thermoforming.thermoform_report import record_air, record_forming, record_maps, record_mold, record_operators, record_pattern, record_sheet_mesh, stats
+from fabsim.sim.thermoforming.map_images import render_undercut_png, render_web_png
+from fabsim.sim.thermoforming.undercut import UndercutMap, undercut_map
+from fabsim.sim.thermoforming.webs import WebMap, web_map
 from fabsim.sim.thermoforming.vents import vented_mold, vents_json, VentSizes
 
 Progress = Callable[[float, str], None]
@@ -57,6 +60,8 @@ class ThermoformResult:
     # (k, n, 3) float32 mm: the sheet after each of the k steps of report['steps'], in their order;
     # only with thermoform(..., keep_step_positions=True) (the GUI's step scrubber), else None
     step_positions: np.ndarray | None = None
+    undercut: UndercutMap | None = None   # the placed mold's undercut (None: free inflation)
+    web: WebMap | None = None             # where the formed sheet touches itself
 
 
 def _vertex_average(values_per_face: np.ndarray, faces: np.ndarray, weights: np.ndarray, n: int) -> np.ndarray:
@@ -222,6 +227,10 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
             _mold_error_estimates(rep, sheet, x, run.state.attached, mold, bvh, sdf, inputs)
     if inputs.no_mold:
         _free_inflation_section(rep, inputs, forming.pressures, forming.apex)
+    with rep.stage("maps"):
+        undercut = undercut_map(mold.vertices, mold.faces, 0.0, bvh) if mold is not None else None
+        web = web_map(x, sheet.rest_xy, sheet.faces, run.state.attached, inputs.thickness_mm)
+        record_maps(rep, undercut, web, inputs.thickness_mm)
     pattern = _pattern(inputs, sheet, x, mold, bvh, rep, progress) if mold is not None and has_colour else None
     progress(0.9, "simulation done")
     air = forming.air
@@ -229,7 +238,8 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
                             thickness_mm=thick_v, area_stretch=stretch_v, mold=mold, pattern=pattern, run=run,
                             vents=air.vents if air is not None else [],
                             air_face_labels=air.face_labels if air is not None else {},
-                            step_positions=np.stack(forming.kept) if forming.kept else None)
+                            step_positions=np.stack(forming.kept) if forming.kept else None,
+                            undercut=undercut, web=web)
 
 
 def _mold_error_estimates(rep: Report, sheet: SheetMesh, x: np.ndarray, attached: np.ndarray, mold, bvh, sdf,
@@ -327,6 +337,7 @@ def write_thermoform_outputs(result: ThermoformResult, out_dir: str | Path,
                 try:
                     _render(result, tmp / "preview.png")
                     files.append("preview.png")
+                    files += _render_maps(result, tmp)
                 except RuntimeError as exc:  # no OpenGL context on this machine
                     rep.warn(f"preview.png not rendered: {exc}")
         rep.set("files", files)
@@ -383,6 +394,20 @@ def _render(result: ThermoformResult, path: Path) -> None:
         v = (result.sheet.rest_xy[:, 1] + size / 2) / size
         tex = np.full((8, 8, 3), 235, np.uint8)
     preview.render_preview(path, result.mold, result.x_formed, result.sheet.faces, np.c_[u, v], tex)
+
+
+def _render_maps(result: ThermoformResult, tmp: Path) -> list[str]:
+    """undercut.png (with a mold) and web.png; the file names written."""
+    files = []
+    mold = result.mold
+    if mold is not None and result.undercut is not None:
+        render_undercut_png(tmp / "undercut.png", mold.vertices, mold.faces, result.undercut)
+        files.append("undercut.png")
+    if result.web is not None:
+        render_web_png(tmp / "web.png", None if mold is None else mold.vertices, None if mold is None else mold.faces,
+                       result.x_formed, result.sheet.faces, result.attached, result.web)
+        files.append("web.png")
+    return files
 
 
 def _stretch_colours(stretch: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ import numpy as np
 from fabsim.sim.report import Report
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.sheet_forming import SheetMaterial
+from fabsim.sim.thermoforming.webs import WEB_GAP_OVER_H0
 
 
 def stats(a: np.ndarray) -> dict:
@@ -147,3 +148,19 @@ def record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial
             rep.operator("colour_correction", False, "no pattern to correct")
     if not has_mold:
         rep.operator("air_pocket_tracking", False, "free inflation: no mold, nothing can trap air")
+
+
+def record_maps(rep: Report, undercut, web, thickness_mm: float) -> None:
+    """`undercut` (sim/thermoforming/undercut.py's UndercutMap of the placed mold, None
+    without a mold) and `web` (webs.py's WebMap of the formed sheet), and a warning
+    when the formed sheet touches itself."""
+    if undercut is not None:
+        rep.set("undercut", {"area_mm2": undercut.area_mm2, "percent_of_surface": 100.0 * undercut.fraction,
+                             "mold_surface_above_bed_mm2": undercut.surface_mm2})
+    rep.set("web", {"area_mm2": web.area_mm2, "height_max_mm": web.height_max_mm,
+                    "highest_at_mm": None if web.highest_at_mm is None else [float(c) for c in web.highest_at_mm],
+                    "triangles": int(web.face_web.sum()), "gap_mm": WEB_GAP_OVER_H0 * thickness_mm})
+    if web.area_mm2 > 0:
+        at = ", ".join(f"{c:.0f}" for c in web.highest_at_mm)
+        rep.warn(f"the formed sheet touches itself (a web) over {web.area_mm2:.0f} mm² of sheet, up to "
+                 f"{web.height_max_mm:.1f} mm above the bed at ({at}) mm: see web.png")
