@@ -119,7 +119,7 @@ def _render_views(path_png, panels, bounds: np.ndarray, size):
             for a in actors:
                 ren.AddActor(a)
             if caption:
-                ren.AddActor2D(_caption(caption))
+                ren.AddViewProp(_caption(caption))
             win.AddRenderer(ren)
             _aim(ren.GetActiveCamera(), ren, bounds, tilt, az)
         if hasattr(win, "SupportsOpenGL") and not win.SupportsOpenGL():
