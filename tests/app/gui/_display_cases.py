@@ -184,3 +184,29 @@ def test_vtk_viewport_multi_immersion_regions(qtbot, window):
     vp.set_regions(None)
     assert vp.mold_actor.GetTexture() is not None
     assert np.abs(vp.grab_image().astype(int) - textured.astype(int)).max() < 40
+
+
+def test_vtk_viewport_undercut_on_the_mold(qtbot, window, tmp_path):
+    """The undercut overlay: an inverted cone's side (it faces down) red, none without it."""
+    from manifold3d import Manifold
+
+    from tests import molds
+
+    window.show()
+    qtbot.waitExposed(window)
+    solid = Manifold.cylinder(25.0, 12.0, 15.0, 48)
+    assert window.import_model(str(molds.write_stl(solid, tmp_path / "cone.stl"))), window.messages
+    vp = window.viewport
+    vp.set_sheet(None, None, None)
+
+    def reddish():
+        img = vp.grab_image().astype(int)
+        return float(((img[..., 0] > img[..., 1] + 80) & (img[..., 0] > img[..., 2] + 80)).mean())
+
+    before = reddish()
+    window.thermo_panel.show_undercut.setChecked(True)
+    assert vp.mold_actor.GetMapper().GetScalarModeAsString() == "UseCellData"
+    with_undercut = reddish()
+    window.thermo_panel.show_undercut.setChecked(False)
+    assert with_undercut > before + 0.002, (before, with_undercut)
+    assert reddish() == before
