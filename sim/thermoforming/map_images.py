@@ -1,6 +1,6 @@
 """The images of the undercut map and the web map (undercut.png, web.png),
-drawn with sim/preview.py: two panels each, one from above as preview.png and
-one where the map's faces can be seen.
+drawn with sim/preview.py in panels: one from above as preview.png, and
+views where the map's faces can be seen.
 
 undercut.png  the mold, red where a sheet from above cannot reach it (blended
               by the face's undercut fraction), light grey elsewhere; right
@@ -8,8 +8,9 @@ undercut.png  the mold, red where a sheet from above cannot reach it (blended
               outside, so the mold's underside shows and its top is culled.
 web.png       the formed sheet over the mold, web triangles yellow (low) to
               red (high above the bed), attached sheet blue-grey, free sheet
-              light; right panel a low side view (webs hang under bellies and
-              between legs).
+              light; three panels: from above, a low side view (webs hang
+              under bellies and between legs) and from below without the sheet
+              lying on the bed.
 """
 from __future__ import annotations
 
@@ -27,6 +28,8 @@ WEB_LOW, WEB_HIGH = np.array([250, 210, 40]), np.array([210, 20, 20])
 ABOVE = (preview.CAMERA_TILT_DEG, preview.CAMERA_AZIMUTH_DEG)
 FROM_BELOW = (125.0, preview.CAMERA_AZIMUTH_DEG + 180.0)
 LOW_SIDE = (78.0, preview.CAMERA_AZIMUTH_DEG + 90.0)
+# sheet triangles lower than this above the bed lie on it [mm]
+SHEET_ON_BED_MM = 1.5
 
 
 def undercut_colours(face_undercut: np.ndarray) -> np.ndarray:
@@ -64,20 +67,27 @@ def render_web_png(path: str | Path, mold_vertices, mold_faces, x: np.ndarray, f
     """web.png: the formed sheet x (n,3) mm, faces (m,3), attached (n,) bool, its
     WebMap, over the mold (mold_vertices None: no mold)."""
     f = np.asarray(faces)
+    x = np.asarray(x, dtype=np.float64)
     on_mold = np.asarray(attached, bool)[f].all(axis=1)
     n = preview.vertex_normals(x, f)
     if n[:, 2].sum() < 0:  # lift towards the viewer, whatever the sheet's winding
         n = -n
-    actors = [preview.face_coloured_actor(np.asarray(x) + preview.SHEET_LIFT_MM * n, f,
-                                          web_colours(wmap.face_web, wmap.face_height, on_mold))]
-    pts = [np.asarray(x)]
+    lifted = x + preview.SHEET_LIFT_MM * n
+    col = web_colours(wmap.face_web, wmap.face_height, on_mold)
+    sheet = [preview.face_coloured_actor(lifted, f, col)]
+    # from below, the sheet lying on the bed would hide everything: only what stands above it
+    up = np.asarray(wmap.face_height) > SHEET_ON_BED_MM
+    sheet_up = [preview.face_coloured_actor(lifted, f[up], col[up])] if up.any() else []
+    mold = []
+    pts = [x]
     if mold_vertices is not None:
-        actors.append(preview.face_coloured_actor(mold_vertices, mold_faces,
-                                                  np.tile(MOLD_GREY, (len(mold_faces), 1))))
+        mold = [preview.face_coloured_actor(mold_vertices, mold_faces, np.tile(MOLD_GREY, (len(mold_faces), 1)))]
         pts.append(np.asarray(mold_vertices))
     if wmap.highest_at_mm is not None:
         at = ", ".join(f"{c:.0f}" for c in wmap.highest_at_mm)
         caption = f"web {wmap.area_mm2:.0f} mm^2, up to {wmap.height_max_mm:.1f} mm above the bed at ({at}) mm"
     else:
         caption = "no web: the sheet touches itself nowhere"
-    preview.render_views(path, [(actors, ABOVE, caption), (actors, LOW_SIDE, "low side view")], np.concatenate(pts))
+    panels = [(sheet + mold, ABOVE, caption), (sheet + mold, LOW_SIDE, "low side view"),
+              (sheet_up + mold, FROM_BELOW, "from below (the sheet on the bed left out)")]
+    preview.render_views(path, panels, np.concatenate(pts), size=(1800, 600))

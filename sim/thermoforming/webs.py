@@ -32,6 +32,9 @@ class WebMap:
     area_mm2       formed area of the web triangles (both layers)
     height_max_mm  the highest web centroid above the bed (0 without a web)
     highest_at_mm  (3,) where that centroid is, or None without a web
+    on_mold_area_mm2  formed area of the attached triangles close to another part: layers
+                   squeezed together on the mold (into a gap narrower than the sheet, or
+                   through each other without self-contact)
     """
 
     face_gap: np.ndarray
@@ -40,6 +43,7 @@ class WebMap:
     area_mm2: float
     height_max_mm: float
     highest_at_mm: np.ndarray | None
+    on_mold_area_mm2: float = 0.0
 
 
 def web_map(x: np.ndarray, rest_xy: np.ndarray, faces: np.ndarray, attached: np.ndarray, thickness_mm: float,
@@ -59,4 +63,5 @@ def web_map(x: np.ndarray, rest_xy: np.ndarray, faces: np.ndarray, attached: np.
     top = int(np.argmax(np.where(web, height, -np.inf))) if web.any() else -1
     return WebMap(face_gap=gap, face_web=web, face_height=height, area_mm2=float(area[web].sum()),
                   height_max_mm=float(height[top]) if top >= 0 else 0.0,
-                  highest_at_mm=x[f[top]].mean(axis=0) if top >= 0 else None)
+                  highest_at_mm=x[f[top]].mean(axis=0) if top >= 0 else None,
+                  on_mold_area_mm2=float(area[np.isfinite(gap) & on_mold].sum()))

@@ -66,6 +66,9 @@ def test_attached_layer_is_not_web():
     w = web_map(x, rest, f, attached, H0)
     assert not w.face_web[:m_a].any()
     assert w.face_web[m_a:].any()
+    # layer A's overlap is touching on the mold: the overlap widened by the reach, as above
+    reach = math.sqrt(R * R - H0 * H0)
+    assert w.on_mold_area_mm2 == pytest.approx((10.0 + reach) * 10.0, abs=0.25 * 10.0)
     assert w.height_max_mm == pytest.approx(5.0 + H0)
 
 
