@@ -19,31 +19,11 @@ import math
 import numpy as np
 import pytest
 
+from tests.sheet_grids import strip, two_layers
 from fabsim.sim.thermoforming.webs import REST_SEPARATION_OVER_GAP, WEB_GAP_OVER_H0, web_map
 
 H0 = 1.0
 R = WEB_GAP_OVER_H0 * H0
-
-
-def strip(length: float, width: float, h: float):
-    """(rest (n,2), faces (m,3)): a rectangle [0, length] x [0, width] in cells of side h."""
-    nx, ny = int(round(length / h)) + 1, int(round(width / h)) + 1
-    X, Y = np.meshgrid(np.linspace(0, length, nx), np.linspace(0, width, ny))
-    rest = np.c_[X.ravel(), Y.ravel()]
-    j, i = np.mgrid[0:ny - 1, 0:nx - 1]
-    a = (j * nx + i).ravel()
-    f = np.c_[np.c_[a, a + 1, a + nx + 1], np.c_[a, a + nx + 1, a + nx]].reshape(-1, 3)
-    return rest, f.astype(np.int32)
-
-
-def two_layers(gap: float, h: float = 0.25, length=20.0, width=10.0, shift=10.0, z=5.0):
-    """Layer A on [0, length] at height z, layer B (far away on the rest sheet)
-    on [shift, shift + length] at z + gap: they overlap on length - shift."""
-    ra, fa = strip(length, width, h)
-    rb = ra + [500.0, 0.0]
-    xa = np.c_[ra, np.full(len(ra), z)]
-    xb = np.c_[ra[:, 0] + shift, ra[:, 1], np.full(len(ra), z + gap)]
-    return np.r_[xa, xb], np.r_[ra, rb], np.r_[fa, fa + len(ra)], len(fa)
 
 
 def test_two_layers_at_one_thickness_are_a_web_over_their_overlap():
