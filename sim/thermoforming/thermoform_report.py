@@ -160,7 +160,9 @@ def record_maps(rep: Report, undercut, web, thickness_mm: float) -> None:
     rep.set("web", {"area_mm2": web.area_mm2, "height_max_mm": web.height_max_mm,
                     "highest_at_mm": None if web.highest_at_mm is None else [float(c) for c in web.highest_at_mm],
                     "triangles": int(web.face_web.sum()), "gap_mm": WEB_GAP_OVER_H0 * thickness_mm,
-                    "touching_on_mold_area_mm2": web.on_mold_area_mm2})
+                    "touching_on_mold_area_mm2": web.on_mold_area_mm2,
+                    "count": int(web.face_region.max()) + 1 if web.face_region is not None and web.face_region.size else 0,
+                    "largest": web.regions})
     if web.area_mm2 > 0:
         at = ", ".join(f"{c:.0f}" for c in web.highest_at_mm)
         rep.warn(f"the formed sheet touches itself (a web) over {web.area_mm2:.0f} mm² of sheet, up to "

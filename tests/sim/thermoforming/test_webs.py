@@ -37,6 +37,26 @@ def test_two_layers_at_one_thickness_are_a_web_over_their_overlap():
     assert np.all((g >= gap - 1e-9) & (g < R))
     assert w.height_max_mm == pytest.approx(5.0 + gap)
     assert shift - 1e-9 <= w.highest_at_mm[0] <= length + reach
+    # the two layers are one web
+    assert len(w.regions) == 1 and w.regions[0]["area_mm2"] == pytest.approx(w.area_mm2)
+    assert set(np.unique(w.face_region[w.face_web])) == {0} and np.all(w.face_region[~w.face_web] == -1)
+
+
+def test_two_webs_apart_are_listed_largest_first():
+    x1, r1, f1, _ = two_layers(H0, shift=10.0)
+    x2, r2, f2, _ = two_layers(H0, shift=15.0)      # a smaller overlap, somewhere else
+    x2 = x2 + [0.0, 40.0, 10.0]
+    r2 = r2 + [0.0, 1000.0]
+    x, rest, f = np.r_[x1, x2], np.r_[r1, r2], np.r_[f1, f2 + len(x1)]
+    w = web_map(x, rest, f, np.zeros(len(x), bool), H0)
+    assert len(w.regions) == 2
+    big, small = w.regions
+    reach = math.sqrt(R * R - H0 * H0)
+    assert big["area_mm2"] == pytest.approx(2 * (10.0 + reach) * 10.0, abs=2 * 0.25 * 10.0)
+    assert small["area_mm2"] == pytest.approx(2 * (5.0 + reach) * 10.0, abs=2 * 0.25 * 10.0)
+    assert big["height_max_mm"] == pytest.approx(5.0 + H0) and small["height_max_mm"] == pytest.approx(15.0 + H0)
+    assert small["highest_at_mm"][1] > 40.0 > big["highest_at_mm"][1]
+    assert w.height_max_mm == pytest.approx(15.0 + H0)
 
 
 def test_attached_layer_is_not_web():
@@ -90,6 +110,7 @@ def test_hairpin_fold_is_a_web_but_for_the_band_at_the_fold():
     assert not w.face_web[cx[:, 0] > leg].any()   # the bend itself is the crease, not a web
     to_bend = leg - cx[w.face_web, 0]
     assert u_min - h <= to_bend.min() <= u_min + h
+    assert len(w.regions) == 1   # the legs meet only across the gap: one web
     assert w.height_max_mm == pytest.approx(top)
 
 
