@@ -53,3 +53,26 @@ def undercut_map(vertices: np.ndarray, faces: np.ndarray, bed_z: float = 0.0, bv
     area = triangle_areas(v, f)
     return UndercutMap(face_undercut=under, face_above_bed=above, area_mm2=float(area @ under),
                        surface_mm2=float(area @ above))
+
+
+def rotation_to_up(up: np.ndarray) -> np.ndarray:
+    """(3,3) the rotation taking the unit direction `up` to +z (the shortest one;
+    a half turn about x for up = -z)."""
+    u = np.asarray(up, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(u @ z)
+    if c < -1.0 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    k = np.cross(u, z)
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + kx + kx @ kx / (1.0 + c)
+
+
+def undercut_with_up(vertices: np.ndarray, faces: np.ndarray, up) -> UndercutMap:
+    """The undercut of the mold (vertices (n,3) mm, faces (m,3)) stood on the bed with
+    its direction `up` (3,) pointing up: rotated so, then lowered onto the bed (z = 0).
+    For choosing an orientation: the one with the smallest area_mm2 or fraction."""
+    v = np.asarray(vertices, dtype=np.float64) @ rotation_to_up(up).T
+    v[:, 2] -= v[:, 2].min()
+    return undercut_map(v, faces, 0.0)

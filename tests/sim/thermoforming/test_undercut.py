@@ -8,7 +8,8 @@ reach, against analytic areas.
 - an inverted cone (wider at the top): its whole side faces down;
 - height fields and drafted walls (a hemisphere, the thesis' truncated cone, a
   block with a vertical-walled cavity): no undercut;
-- the base on the bed counts neither as undercut nor as surface.
+- the base on the bed counts neither as undercut nor as surface;
+- choosing the orientation: the mushroom stood on its cap has the least.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import pytest
 from manifold3d import Manifold
 
 from tests import molds
-from fabsim.sim.thermoforming.undercut import undercut_map
+from fabsim.sim.thermoforming.undercut import rotation_to_up, undercut_map, undercut_with_up
 
 N = 48  # polygon sides of the cylinders
 
@@ -95,3 +96,19 @@ def test_bed_height_leaves_the_base_out():
     u2 = undercut_map(v + [0.0, 0.0, 2.0], f, bed_z=0.0)
     assert u2.area_mm2 == pytest.approx(100.0, rel=1e-12)
     assert u2.surface_mm2 == pytest.approx(600.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("up", [(0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (1.0, 0.0, 0.0), (0.3, -0.5, 0.8)])
+def test_rotation_to_up_takes_up_to_z(up):
+    q = rotation_to_up(up)
+    assert np.allclose(q @ (np.asarray(up) / np.linalg.norm(up)), [0.0, 0.0, 1.0])
+    assert np.allclose(q @ q.T, np.eye(3)) and np.linalg.det(q) == pytest.approx(1.0)
+
+
+def test_orientation_with_least_undercut_is_the_mushroom_upside_down():
+    v, f = mesh(mushroom())
+    ups = {"up": (0, 0, 1), "down": (0, 0, -1), "side": (1, 0, 0)}
+    areas = {k: undercut_with_up(v, f, d).area_mm2 for k, d in ups.items()}
+    assert areas["down"] == 0.0
+    assert areas["up"] == pytest.approx(undercut_map(v, f).area_mm2, rel=1e-12)
+    assert min(areas, key=areas.get) == "down"
