@@ -3,6 +3,7 @@
 // it means mold overhangs the point and a sheet coming down cannot touch it.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "geometry/closest_point_bvh.h"
 
@@ -80,6 +81,21 @@ double MeshBVH::first_ray_hit(const Vector3d &origin, const Vector3d &dir, doubl
     }
   }
   return face >= 0 ? best : std::numeric_limits<double>::infinity();
+}
+
+void first_ray_hits(const MeshBVH &bvh, const Eigen::Ref<const MeshBVH::RowMatX3d> &O,
+                    const Eigen::Ref<const MeshBVH::RowMatX3d> &D, double t_min, Eigen::VectorXd &t,
+                    Eigen::VectorXi &face) {
+  const Eigen::Index k = O.rows();
+  t.resize(k);
+  face.resize(k);
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+#pragma omp parallel for schedule(dynamic, 256)
+  for (Eigen::Index i = 0; i < k; ++i) {
+    int f;
+    t[i] = bvh.first_ray_hit(O.row(i).transpose(), D.row(i).transpose(), t_min, kInf, f);
+    face[i] = f;
+  }
 }
 
 }  // namespace geometry

@@ -101,6 +101,57 @@ def test_closest_points_random_triangle_soup():
     np.testing.assert_allclose(np.einsum("ki,kij->kj", bary, V[F[face]]), point, atol=1e-10)
 
 
+def brute_first_hits(O, D, V, F, t_min=0.0):
+    """Plane crossing of every ray with every triangle, kept when inside it (barycentric)."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    n = np.cross(b - a, c - a)
+    t_out = np.full(len(O), np.inf)
+    for i, (o, d) in enumerate(zip(O, D)):
+        den = n @ d
+        ok = np.abs(den) > 1e-12
+        t = np.where(ok, np.einsum("ij,ij->i", n, a - o) / np.where(ok, den, 1.0), np.inf)
+        p = o + t[:, None] * d
+        area2 = np.einsum("ij,ij->i", n, n)
+        w0 = np.einsum("ij,ij->i", np.cross(b - p, c - p), n) / area2
+        w1 = np.einsum("ij,ij->i", np.cross(c - p, a - p), n) / area2
+        inside = ok & (w0 >= 0) & (w1 >= 0) & (1 - w0 - w1 >= 0) & (t > t_min)
+        if inside.any():
+            t_out[i] = t[inside].min()
+    return t_out
+
+
+def test_first_ray_hits_match_brute_force():
+    rng = np.random.default_rng(5)
+    V = rng.uniform(-5, 5, (300, 3))
+    F = rng.integers(0, 300, (120, 3)).astype(np.int32)
+    F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])]
+    O = rng.uniform(-7, 7, (300, 3))
+    D = rng.standard_normal((300, 3))
+    t, face = _core.MeshBVH(V, F).first_ray_hits(O, D, 1e-9)
+    ref = brute_first_hits(O, D, V, F, 1e-9)
+    assert face.dtype == np.int32 and np.isfinite(ref).sum() > 50
+    np.testing.assert_array_equal(np.isfinite(t), np.isfinite(ref))
+    np.testing.assert_allclose(t[np.isfinite(t)], ref[np.isfinite(ref)], rtol=1e-9, atol=1e-9)
+    assert np.all(face[~np.isfinite(t)] == -1) and np.all(face[np.isfinite(t)] >= 0)
+
+
+def test_first_ray_hits_sphere_from_inside_and_outside():
+    m = trimesh.creation.icosphere(subdivisions=4, radius=10.0)
+    V, F = as_mesh(m)
+    rng = np.random.default_rng(6)
+    D = rng.standard_normal((200, 3))
+    D /= np.linalg.norm(D, axis=1, keepdims=True)
+    bvh = _core.MeshBVH(V, F)
+    t_in, _ = bvh.first_ray_hits(np.zeros((200, 3)), D)
+    # from the centre every ray leaves through the inscribed polyhedron: between its in-radius and 10
+    assert np.all((t_in > 9.9) & (t_in <= 10.0 + 1e-9))
+    # from outside, aimed at the centre: the near side, at 20 - (about) 10; aimed away: nothing
+    t_to, _ = bvh.first_ray_hits(20.0 * D, -D)
+    t_away, f_away = bvh.first_ray_hits(20.0 * D, D)
+    assert np.all((t_to >= 10.0 - 1e-9) & (t_to < 10.1))
+    assert np.all(np.isinf(t_away)) and np.all(f_away == -1)
+
+
 def test_signed_distance_sphere_vs_analytic():
     R = 15.0
     m = trimesh.creation.icosphere(subdivisions=4, radius=R)
