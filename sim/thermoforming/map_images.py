@@ -79,10 +79,14 @@ def render_web_png(path: str | Path, mold_vertices, mold_faces, x: np.ndarray, f
     up = np.asarray(wmap.face_height) > SHEET_ON_BED_MM
     sheet_up = [preview.face_coloured_actor(lifted, f[up], col[up])] if up.any() else []
     mold = []
-    pts = [x]
+    # framed on the mold and the webs: the flat rest of the sheet, or a stray vertex of
+    # a failed step, would shrink what matters to a few pixels
+    pts = [x[f[np.asarray(wmap.face_web, bool)]].reshape(-1, 3)]
     if mold_vertices is not None:
         mold = [preview.face_coloured_actor(mold_vertices, mold_faces, np.tile(MOLD_GREY, (len(mold_faces), 1)))]
         pts.append(np.asarray(mold_vertices))
+    else:
+        pts.append(x)
     if wmap.highest_at_mm is not None:
         at = ", ".join(f"{c:.0f}" for c in wmap.highest_at_mm)
         caption = f"web {wmap.area_mm2:.0f} mm^2, up to {wmap.height_max_mm:.1f} mm above the bed at ({at}) mm"
