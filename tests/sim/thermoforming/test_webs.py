@@ -19,6 +19,7 @@ import math
 import numpy as np
 import pytest
 
+from fabsim import _core
 from tests.sheet_grids import strip, two_layers
 from fabsim.sim.thermoforming.webs import REST_SEPARATION_OVER_GAP, WEB_GAP_OVER_H0, web_map
 
@@ -134,3 +135,18 @@ def test_open_crease_and_flat_sheet_have_no_web():
     for x in (crease, flat):
         w = web_map(x, rest, f, np.zeros(len(x), bool), H0)
         assert w.area_mm2 == 0.0
+
+
+def test_same_webs_on_one_and_two_threads():
+    x, rest, f = hairpin(12.0, 3.0, H0, 0.2, 8.0)
+    n = _core.get_num_threads()
+    try:
+        out = []
+        for k in (1, 2):
+            _core.set_num_threads(k)
+            w = web_map(x, rest, f, np.zeros(len(x), bool), H0)
+            out.append((w.face_gap, w.face_region))
+    finally:
+        _core.set_num_threads(n)
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
