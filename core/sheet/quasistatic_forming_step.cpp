@@ -36,10 +36,11 @@ class StepSolver {
 
   // false: every shift failed. gn, gn0: the residual now and at the start
   // (the inexact Newton tolerance of the CG solvers).
+  // damping: the Levenberg term mu (relative to diag_mean) the caller keeps.
   bool solve(const SpMatR &H, const Eigen::VectorXd &rhs, double diag_mean, double gn, double gn0,
-             Eigen::VectorXd &dx) {
+             Eigen::VectorXd &dx, double damping = 0.0) {
     const int n = int(H.rows());
-    double shift = std::max(0.0, 1e-10 * diag_mean);
+    double shift = std::max(0.0, std::max(1e-10, damping) * diag_mean);
     for (int attempt = 0; attempt < 6; ++attempt) {
       SpMatR Hs = H;
       for (int k = 0; k < n; ++k) Hs.coeffRef(k, k) += shift;
@@ -123,7 +124,7 @@ class LoadStep {
     for (int k = 0; k < nf_; ++k)
       for (int r = 0; r < 3; ++r) rhs_[3 * k + r] = -g_[3 * A_.free_vtx[k] + r];
     const double diag_mean = StepSolver::diagonal_mean(A_.H);
-    if (!solver_.solve(A_.H, rhs_, diag_mean, gn_, gn0_, dx)) return false;
+    if (!solver_.solve(A_.H, rhs_, diag_mean, gn_, gn0_, dx, damping_)) return false;
     if (!(slope(dx) < 0)) dx = rhs_ / std::max(diag_mean, 1e-300);  // not a descent direction: steepest descent
     clip_wild_vertices(dx);
     return true;
@@ -161,7 +162,20 @@ class LoadStep {
       for (int r = 0; r < 3; ++r) out[3 * A_.free_vtx[k] + r] += alpha * dx[3 * k + r];
   }
   double energy(const std::vector<double> &x) { return sheet::evaluate(P_, x, nullptr, nullptr, elem_g_, elem_h_).energy; }
-  bool step_converged(double, const Eigen::VectorXd &, const std::vector<double> &) const { return false; }
+  // Levenberg damping, adapted after every accepted step: a full Newton step
+  // (alpha = 1) means the quadratic model held, and the damping decays to 0
+  // (pure Newton, quadratic convergence); a step shortened by the motion bound
+  // or the line search means it did not (a slack, wrinkled sheet whose
+  // tension-field Hessian has flat directions), and the damping grows, which
+  // shortens and turns the next direction towards steepest descent. The
+  // equilibrium is unchanged: the term is centred on the current iterate.
+  bool step_converged(double alpha, const Eigen::VectorXd &, const std::vector<double> &) {
+    if (alpha >= 1.0 - 1e-12)
+      damping_ = damping_ > kMinDamping ? 0.25 * damping_ : 0.0;
+    else
+      damping_ = std::min(kMaxDamping, std::max(kMinDamping, 4.0 * damping_));
+    return false;
+  }
 
  private:
 
@@ -172,6 +186,8 @@ class LoadStep {
   int nf_ = 0;
   EvalOut ev_;
   double gn_ = 0.0, gn0_ = 0.0;
+  double damping_ = 0.0;  // Levenberg mu, relative to the Hessian's mean diagonal
+  static constexpr double kMinDamping = 1e-6, kMaxDamping = 1e2;
   std::vector<double> g_, elem_g_, elem_h_;
   Eigen::VectorXd rhs_;
 };

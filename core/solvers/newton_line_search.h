@@ -23,8 +23,10 @@
 //   double initial_step(const Eigen::VectorXd &dx) const   α0 (1, or a cap)
 //   void step(const State &x, double a, const Eigen::VectorXd &dx, State &out) const
 //   double energy(const State &x)                  energy alone (line search)
-//   bool step_converged(double a, const Eigen::VectorXd &dx, const State &x) const
-//                                                   after an update: stop?
+//   bool step_converged(double a, const Eigen::VectorXd &dx, const State &x)
+//                                                   after an update: stop? (the
+//                                                   problem may adapt itself,
+//                                                   e.g. its damping)
 //
 // The two callers differ in their line-search rules; NewtonOptions keeps each
 // one's (see there). Timings are measured per phase.

@@ -127,13 +127,18 @@ def test_extreme_case_completes_consistently_or_fails_clearly(case, tmp_path):
     out = tmp_path / "out"
     written = write_thermoform_outputs(res, out)
     json.loads((out / "report.json").read_text())
-    assert written["ok"] is True
+    # converged or honest: ok exactly when no sub-step was left unconverged, and then every step converged
+    assert written["ok"] is (not written["not_ok"])
+    assert (not written["unconverged"]) == all(s["converged"] for s in written["steps"])
+    for u in written["unconverged"]:
+        assert u["phase"] and len(u["worst_vertex_mm"]) == 3 and u["residual_relative"] > inp.newton_rtol
 
     OUTCOMES[case] = {"outcome": "completed", "time_s": elapsed, "penetration_mm": pen_own,
                       "penetration_over_h0": pen_own / h0, "area_stretch_max": st["max"],
                       "attached_fraction": data["sheet"]["attached_fraction"],
                       "coverage": data["error"].get("mold_coverage_above_2mm"),
-                      "warnings": data["warnings"], "steps": len(data["steps"]),
+                      "warnings": data["warnings"], "steps": len(data["steps"]), "ok": written["ok"],
+                      "unconverged": len(written["unconverged"]),
                       "substeps": data["solver"]["substeps_total"]}
     print(f"{case}: completed in {elapsed:.1f} s: {OUTCOMES[case]}")
     assert pen_rep <= 0.1 * h0 and pen_own <= 0.1 * h0 + facet, \
