@@ -59,6 +59,9 @@ class PocketNode:
     volume_mm3: float = 0.0             # swept between start and end (own, before pruning)
     last_vertex: int | None = None      # last-attached vertex of the region (leaves)
     last_position: np.ndarray | None = None
+    # (k,3) mm its region's unclamped vertices where they are at its end: over (or on) the part
+    # of the mold the pocket covers, where a vent moved off last_position still vents it
+    region_positions: np.ndarray | None = None
     pruned: bool = False
     volume_with_pruned_mm3: float = 0.0
     # trapped air (second pass): absolute air pressure and gap volume at the start
@@ -242,6 +245,7 @@ class AirPocketForest:
         node.volume_mm3 = abs(swept_volume(self.faces[node.faces], node.x_start, x))
         verts = np.unique(self.faces[node.faces])
         verts = verts[~self.rim[verts]]
+        node.region_positions = x[verts].copy()
         if reason == "closed" or not (~attached[verts]).any():
             # the last to attach; among those of the same step, the one that travelled furthest
             last = attach_step[verts]

@@ -97,12 +97,52 @@ class _ProgressRange:
         self.former.progress = self.orig
 
 
+def _new_vents(proposed: list[Vent], vents: list[Vent], reach_mm: float) -> tuple[list[Vent], list[str]]:
+    """The proposed vents worth another pass: drillable and not within reach_mm of
+    a vent already there (a second vent there would change nothing). Returns them
+    and, per proposed vent, why it is left out ("" when kept)."""
+    have = np.array([v.position_mm for v in vents if v.drillable]).reshape(-1, 3)
+    extra, why = [], []
+    for v in proposed:
+        d = np.linalg.norm(have - v.position_mm, axis=1) if len(have) else np.zeros(0)
+        if not v.drillable:
+            why.append(f"no vent can be drilled under it: {v.note}")
+        elif len(d) and d.min() <= reach_mm:
+            near = have[int(np.argmin(d))]
+            why.append(f"the vent at {_mm(near)} mm is under it already: the sheet closes over that vent "
+                       "before this air reaches it")
+        else:
+            extra.append(v)
+            why.append("")
+    return extra, why
+
+
+def _mm(p) -> str:
+    return "(" + ", ".join(f"{float(c):.1f}" for c in p) + ")"
+
+
+def _left_pockets(still, info: dict, proposed: list[Vent], why: list[str], thr: float, last: bool) -> list[dict]:
+    """The pockets the last pass left with air above the threshold: where (the
+    sheet's point over the thickest air, mm), how much, and why no vent clears it."""
+    vol = {t["pocket"]: t["air_volume_mm3"] for t in info["trapped_at_end"]}
+    out = []
+    for node, v, w in zip(still, proposed, why):
+        if not w:
+            w = (f"a vent at {_mm(v.position_mm)} mm would be next; not checked: {MAX_VENTED_PASSES} vented passes "
+                 "done" if last else "")
+        out.append({"pocket": node.id, "position_mm": [float(c) for c in node.last_position],
+                    "air_volume_mm3": float(vol[node.id]), "why": w, "vent_tried": v.as_dict()})
+    return [p for p in out if p["air_volume_mm3"] >= thr]
+
+
 def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pressure_pa, on_step, sections,
                    warnings, ops, passes, labels=None):
     """Vacuum passes from the end of loading with the vents open and trapped air
     elsewhere; where a pocket still traps air above the threshold, a vent is
     added at it and the pass repeated (at most MAX_VENTED_PASSES)."""
     history = []
+    left: list[dict] = []
+    reach = former.edge_mm + former.delta
     for k in range(MAX_VENTED_PASSES):
         forest = _forest(former, vents, True)
         # pass k fills [1 - 2^-(k+1), 1 - 2^-(k+2)] of the run's bar: 0.5-0.75, then 0.75-0.875, ...
@@ -117,10 +157,14 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
                         "time_s": t_vac})
         passes.append(run)
         still = [forest.nodes[t["pocket"]] for t in info["trapped_at_end"] if t["air_volume_mm3"] >= thr]
-        if not still or k == MAX_VENTED_PASSES - 1:
+        if not still:
+            left = []
             break
-        extra = [v for v in vents_from_pockets(mold, bvh, still, sizes) if v.drillable]
-        if not extra:
+        proposed = vents_from_pockets(mold, bvh, still, sizes,
+                                      [t["air_volume_mm3"] for t in info["trapped_at_end"] if t["air_volume_mm3"] >= thr])
+        extra, why = _new_vents(proposed, vents, reach)
+        left = _left_pockets(still, info, proposed, why, thr, k == MAX_VENTED_PASSES - 1)
+        if not extra or k == MAX_VENTED_PASSES - 1:
             break
         for v in extra:
             v.source += f" (added after vented pass {k + 1})"
@@ -137,6 +181,7 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
         run.stalled_steps += r.stalled_steps
         run.stalled_residual_max = max(run.stalled_residual_max, r.stalled_residual_max)
     info["passes"] = history
+    info["pockets_left"] = left
     sections["air_pockets"]["second_pass"] = info
     ops.append(("second_vacuum_pass", True, f"{len(history)} vented pass(es), finally {len(vents)} vent(s) open, the "
                 "air of any other pocket trapped (isothermal)"))
@@ -144,6 +189,9 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
         warnings.append(f"with the vents open, {info['trapped_pockets_above_threshold']} pocket(s) still trap "
                         f"{info['trapped_volume_at_end_mm3']:.1f} mm³ of air (threshold {thr:g} mm³) after "
                         f"{len(history)} vented pass(es): move or add vents (--vents)")
+    for p in left:
+        warnings.append(f"air pocket {p['pocket']} at {_mm(p['position_mm'])} mm keeps {p['air_volume_mm3']:.1f} mm³: "
+                        f"{p['why']}")
     return run, vents
 
 
@@ -153,7 +201,7 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
     thr = float(inputs.pocket_threshold_mm3)
     warnings: list[str] = []
     ops: list[tuple[str, bool, str]] = []
-    user = read_vents_json(inputs.vents_path, mold, bvh) if inputs.vents_path else None
+    user = read_vents_json(inputs.vents_path, mold, bvh, sizes) if inputs.vents_path else None
     dep = mold_depressions(mold.vertices, mold.faces, inputs.work_area_mm)
     trap = [v for v in dep["volumes_mm3"] if v >= thr]
     if not trap and user is None and not inputs.all_operators:

@@ -1,11 +1,16 @@
 """Vents in the mold (thesis §4.4.3, Fig 4.11) and the vented, printable mold.
 
 A vent is a fine hole (Ø1 mm) from the mold's surface along its inward
-normal down to 3 mm depth, then a wide channel (Ø3 mm) running vertically
-down through the mold's base, where the machine's perforated plate takes the
-air away. Where that channel would break out through the visible surface
-(an overhang, a thin wall) the vent is moved to the nearest point of the mold
-where it does not, and the report says so.
+normal down to 3 mm depth, then a wide channel (Ø3 mm) running down through
+the mold's base, where the machine's perforated plate takes the air away:
+vertically (the thesis), or, where that would break out through the visible
+surface (an overhang: a chin, a tail, a ring's outer flank), with one bend: a
+straight leg inside the solid to a column that runs clear to the base
+(sim/thermoforming/vent_channels.py; `channel_mm` in the report). Where no
+channel is clear from the pocket's own point, the vent moves to the nearest
+point under the same pocket (where the sheet over that pocket lies at its
+end) that has one; a vent moved off its pocket would vent nothing. With no
+such point it is left undrilled and the report says where and why.
 
 The vents file (`--vents FILE.json`, written by `fabsim thermoform` as
 `vents.json` and by the GUI's vent editor) is JSON:
@@ -27,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.thermoforming.vent_channels import ChannelRouter
 
 ON_SURFACE_TOL_MM = 0.5
 
@@ -39,11 +45,15 @@ class Vent:
     moved_mm: float = 0.0       # how far it was moved to make the channel drillable
     drillable: bool = True
     note: str = ""
+    # (k,3) mm the wide channel's axis from the fine hole's end to the base (k = 2 vertical,
+    # 3 with a bend); None: vertical below the fine hole's end
+    channel_mm: np.ndarray | None = None
 
     def as_dict(self) -> dict:
         return {"position_mm": [float(v) for v in self.position_mm], "normal": [float(v) for v in self.normal],
                 "source": self.source, "moved_mm": float(self.moved_mm), "drillable": bool(self.drillable),
-                "note": self.note}
+                "note": self.note,
+                "channel_mm": None if self.channel_mm is None else np.asarray(self.channel_mm, float).tolist()}
 
 
 @dataclass
@@ -65,76 +75,80 @@ def surface_points(mold, bvh, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return np.asarray(cp), normals, np.asarray(dist)
 
 
-def channel_clear(bvh, p: np.ndarray, n: np.ndarray, sizes: VentSizes, base_z: float) -> tuple[bool, str]:
-    """Whether the vent at p (normal n) can be drilled: the fine hole's axis
-    stays inside the solid (near a concave corner its mouth may open onto both
-    faces: it still vents), and the vertical channel's axis stays inside, at
-    least a channel radius from any surface, down to the base."""
-    r1, r2 = 0.5 * sizes.surface_diameter_mm, 0.5 * sizes.channel_diameter_mm
-    d1 = sizes.surface_depth_mm
+def fine_hole_clear(bvh, p: np.ndarray, n: np.ndarray, sizes: VentSizes) -> bool:
+    """Whether the fine hole's axis from p along -n stays inside the solid (near a
+    concave corner its mouth may open onto both faces: it still vents)."""
+    r1, d1 = 0.5 * sizes.surface_diameter_mm, sizes.surface_depth_mm
     t = np.linspace(r1 + 0.25, d1, max(4, int(d1 / 0.25)))
     fine = p[None, :] - t[:, None] * n[None, :]
-    end = p - d1 * n
-    if end[2] <= base_z + r1:
-        return True, ""      # the fine hole itself reaches the base
-    zs = np.arange(end[2], base_z + r2, -0.5)
-    chan = np.c_[np.full(len(zs), end[0]), np.full(len(zs), end[1]), zs]
-    sd_f = np.asarray(bvh.signed_distance(np.ascontiguousarray(fine)))
-    if np.any(sd_f > 0.0):
-        return False, "the fine hole leaves the solid (wall thinner than its depth)"
-    if len(chan):
-        sd_c = np.asarray(bvh.signed_distance(np.ascontiguousarray(chan)))
-        # near its top the channel is still within r2 of the surface it starts under
-        deep = zs < end[2] - r2
-        if np.any(sd_c[deep] > -r2 * 0.9):
-            return False, "the vertical channel would break out through the surface"
-    return True, ""
+    return not np.any(np.asarray(bvh.signed_distance(np.ascontiguousarray(fine))) > 0.0)
 
 
-def make_drillable(mold, bvh, vent: Vent, sizes: VentSizes, search_mm: float = 15.0) -> Vent:
-    """Keep the vent if its channel is clear, else move it to the nearest point
-    of the visible surface whose channel is, searching rings of points around it
-    (in its tangent plane, projected back onto the mold) up to search_mm."""
-    base_z = float(mold.vertices[:, 2].min())
-    ok, why = channel_clear(bvh, vent.position_mm, vent.normal, sizes, base_z)
-    if ok:
+def drill(bvh, router: ChannelRouter, p: np.ndarray, n: np.ndarray, sizes: VentSizes) -> tuple[np.ndarray | None, str]:
+    """(the wide channel's axis (k,3) mm, "") for a vent at p (normal n), or (None, why not)."""
+    if not fine_hole_clear(bvh, p, n, sizes):
+        return None, "the fine hole leaves the solid (wall thinner than its depth)"
+    end = p - sizes.surface_depth_mm * n
+    if end[2] <= router.base_z + 0.5 * sizes.surface_diameter_mm:
+        return np.array([end, end]), ""     # the fine hole itself reaches the base
+    chan = router.route(end)
+    if chan is None:
+        return None, ("no channel runs clear inside the solid to the base (vertically or with one bend "
+                      "within 30 mm)")
+    return chan, ""
+
+
+def make_drillable(mold, bvh, vent: Vent, sizes: VentSizes, router: ChannelRouter | None = None,
+                   footprint: np.ndarray | None = None, max_tries: int = 200) -> Vent:
+    """Give the vent a clear channel; if its own point has none, move it to the
+    nearest of `footprint` ((k,3) mm points on the mold under the same pocket)
+    that has one; if none has, mark it undrillable with the reason."""
+    router = router or ChannelRouter(bvh, mold.vertices, 0.5 * sizes.channel_diameter_mm)
+    chan, why = drill(bvh, router, vent.position_mm, vent.normal, sizes)
+    if chan is not None:
+        vent.channel_mm = chan
+        if len(chan) == 3:
+            vent.note = f"channel bent {np.linalg.norm(chan[1] - chan[0]):.1f} mm sideways: straight down it would " \
+                        "break out through the surface"
         return vent
-    n = vent.normal / max(np.linalg.norm(vent.normal), 1e-300)
-    t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-    t1 /= np.linalg.norm(t1)
-    t2 = np.cross(n, t1)
-    ang = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
-    capped = np.asarray(mold.capped_faces, bool)
-    for r in np.arange(0.5, search_mm + 1e-9, 0.5):
-        ring = vent.position_mm + r * (np.cos(ang)[:, None] * t1 + np.sin(ang)[:, None] * t2)
-        dist, face, _, cp = bvh.closest_points(np.ascontiguousarray(ring))
-        cp, face = np.asarray(cp), np.asarray(face)
-        order = np.argsort(np.linalg.norm(cp - vent.position_mm, axis=1))
-        normals = _face_normals(mold.vertices, mold.faces)[face]
-        for i in order:
-            if capped[face[i]] or (normals[i][2] < -0.9 and cp[i][2] < base_z + 1e-6):
-                continue  # not on the base the mold stands on
-            if channel_clear(bvh, cp[i], normals[i], sizes, base_z)[0]:
-                moved = float(np.linalg.norm(cp[i] - vent.position_mm))
-                return Vent(cp[i].copy(), normals[i].copy(), vent.source, moved_mm=moved,
-                            note=f"moved {moved:.1f} mm: at the pocket's point {why}")
+    if footprint is not None and len(footprint):
+        cp, nrm, _ = surface_points(mold, bvh, footprint)
+        base_z = router.base_z
+        dist = np.linalg.norm(cp - vent.position_mm, axis=1)
+        tried = 0
+        for i in np.argsort(dist):
+            if dist[i] < 0.25 or (nrm[i][2] < -0.9 and cp[i][2] < base_z + 1e-6):
+                continue  # the point already tried, or the base the mold stands on
+            tried += 1
+            if tried > max_tries:
+                break
+            c, _ = drill(bvh, router, cp[i], nrm[i], sizes)
+            if c is not None:
+                return Vent(cp[i].copy(), nrm[i].copy(), vent.source, moved_mm=float(dist[i]), channel_mm=c,
+                            note=f"moved {dist[i]:.1f} mm within its pocket: at the pocket's point {why}")
     vent.drillable = False
-    vent.note = f"{why}; no drillable point within {search_mm:g} mm: place this vent by hand"
+    vent.note = (f"at {np.array2string(np.asarray(vent.position_mm), precision=1, separator=', ')} mm {why}, "
+                 "nor at any point under the same pocket: place this vent by hand")
     return vent
 
 
-def vents_from_pockets(mold, bvh, leaves, sizes: VentSizes) -> list[Vent]:
-    """One vent at the last-attached vertex of each surviving leaf (§4.4.3)."""
+def vents_from_pockets(mold, bvh, leaves, sizes: VentSizes, volumes_mm3: list[float] | None = None) -> list[Vent]:
+    """One vent at the last-attached vertex of each surviving leaf (§4.4.3),
+    moved within the leaf's region when its channel is not clear there.
+    volumes_mm3: the air each leaf holds (for the vent's source; default its swept volume)."""
     if not leaves:
         return []
     pts = np.array([leaf.last_position for leaf in leaves])
     cp, nrm, _ = surface_points(mold, bvh, pts)
-    return [make_drillable(mold, bvh, Vent(cp[i], nrm[i], f"air pocket {leaf.id}"), sizes)
+    router = ChannelRouter(bvh, mold.vertices, 0.5 * sizes.channel_diameter_mm)
+    vols = volumes_mm3 if volumes_mm3 is not None else [leaf.volume_with_pruned_mm3 for leaf in leaves]
+    return [make_drillable(mold, bvh, Vent(cp[i], nrm[i], f"air pocket {leaf.id}, {vols[i]:.1f} mm³"), sizes,
+                           router, leaf.region_positions)
             for i, leaf in enumerate(leaves)]
 
 
-def read_vents_json(path: str | Path, mold, bvh) -> list[Vent]:
-    """Vents from a user's file (format in the module docstring)."""
+def read_vents_json(path: str | Path, mold, bvh, sizes: VentSizes | None = None) -> list[Vent]:
+    """Vents from a user's file (format in the module docstring), each with its channel routed."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -169,7 +183,17 @@ def read_vents_json(path: str | Path, mold, bvh) -> list[Vent]:
         raise InputError(path, f"vent entry {i} (line {_line_of(text, int(i))}) at "
                                f"{np.array2string(pts[i], precision=2)} mm is {dist[i]:.2f} mm off the mold's "
                                f"surface (tolerance {ON_SURFACE_TOL_MM} mm; positions are in the placed mold's frame)")
-    return [Vent(cp[i], nrm[i], f"vents file entry {i}") for i in range(len(pts))]
+    sizes = sizes or VentSizes()
+    router = ChannelRouter(bvh, mold.vertices, 0.5 * sizes.channel_diameter_mm)
+    vents = []
+    for i in range(len(pts)):
+        v = Vent(cp[i], nrm[i], f"vents file entry {i}")
+        chan, why = drill(bvh, router, cp[i], nrm[i], sizes)
+        v.channel_mm = chan
+        if chan is None:  # the user's choice stands: drilled straight down, as placed
+            v.note = f"{why}: drilled straight down as placed, check the mold"
+        vents.append(v)
+    return vents
 
 
 def _line_of(text: str, index: int) -> int:
@@ -190,7 +214,8 @@ def vented_mold(mold, vents: list[Vent], sizes: VentSizes, segments: int = 24):
     """The mold with every drillable vent subtracted (manifold3d). Returns
     (vertices, faces, stats): stats has the volumes before/after and the
     vents' own volume inside the solid (cylinders, the overlap of the two
-    parts of each vent counted once)."""
+    parts of each vent counted once; at a bend the elbow's overlap is not
+    taken off)."""
     from manifold3d import Manifold, Mesh
 
     solid = Manifold(Mesh(vert_properties=np.ascontiguousarray(mold.vertices, dtype=np.float32),
@@ -207,16 +232,24 @@ def vented_mold(mold, vents: list[Vent], sizes: VentSizes, segments: int = 24):
         p, n = np.asarray(v.position_mm, float), np.asarray(v.normal, float)
         # the fine hole starts 0.5 mm outside the surface so the cut is clean
         cutters.append(_cylinder(p + 0.5 * n, p - d1 * n, r1, segments))
+        expected += np.pi * r1 ** 2 * d1
         end = p - d1 * n
-        cutters.append(_cylinder(end, np.array([end[0], end[1], base_z - 1.0]), r2, segments))
-        expected += np.pi * r1 ** 2 * d1 + np.pi * r2 ** 2 * max(0.0, end[2] - base_z)
+        chan = v.channel_mm if v.channel_mm is not None else np.array([end, [end[0], end[1], base_z]])
+        chan = np.asarray(chan, float).copy()
+        chan[-1, 2] = base_z - 1.0                      # out through the base
+        legs = np.linalg.norm(np.diff(chan, axis=0), axis=1)
+        for k in np.nonzero(legs > 1e-9)[0]:
+            cutters.append(_cylinder(chan[k], chan[k + 1], r2, segments))
+        expected += np.pi * r2 ** 2 * max(0.0, legs.sum() - 1.0)   # the last millimetre is below the base
+        for elbow in chan[1:-1]:                        # a round elbow where the channel bends
+            cutters.append(Manifold.sphere(r2, segments).translate(elbow.tolist()))
     vol0 = solid.volume()
     out = solid
     if cutters:
         out = solid - Manifold.batch_boolean(cutters, _union_op()) if len(cutters) > 1 else solid - cutters[0]
     mesh = out.to_mesh()
     stats = {"volume_mm3": float(vol0), "vented_volume_mm3": float(out.volume()),
-             "vents_volume_estimate_mm3": float(expected), "vents_cut": int(len(cutters) // 2),
+             "vents_volume_estimate_mm3": float(expected), "vents_cut": int(sum(v.drillable for v in vents)),
              "genus": int(out.genus())}
     return np.asarray(mesh.vert_properties)[:, :3].astype(np.float64), np.asarray(mesh.tri_verts, np.int64), stats
 
