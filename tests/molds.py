@@ -60,6 +60,29 @@ def dish_solid(radius: float = 30.0, height: float = 20.0, cavities: tuple = ((0
     return block
 
 
+def table_solid(r_pillar: float = 6.0, height: float = 20.0, r_top: float = 14.0, top: float = 8.0,
+                segments: int = 128) -> Manifold:
+    """A pillar on the bed under a wider disc (a mushroom, a table with a thick
+    top): the disc's underside overhangs the bed by r_top - r_pillar all round."""
+    pillar = Manifold.cylinder(height + 1.0, r_pillar, r_pillar, segments)
+    disc = Manifold.cylinder(top, r_top, r_top, segments).translate((0.0, 0.0, height))
+    return pillar + disc
+
+
+def sd_table(points: np.ndarray, r_pillar: float = 6.0, height: float = 20.0, r_top: float = 14.0,
+             top: float = 8.0) -> np.ndarray:
+    """An upper bound of table_solid's signed distance inside it: the min of the two
+    cylinders' exact distances, the pillar taken up through the disc (the same solid),
+    so that inside the larger depth counts; the true depth is at least as large.
+    (k,3) mm -> (k,) mm, negative inside."""
+    def cyl(p, r, z0, z1):
+        dr = np.hypot(p[:, 0], p[:, 1]) - r
+        dz = np.maximum(z0 - p[:, 2], p[:, 2] - z1)
+        out = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
+        return np.where((dr > 0) | (dz > 0), out, np.maximum(dr, dz))
+    return np.minimum(cyl(points, r_pillar, 0.0, height + top), cyl(points, r_top, height, height + top))
+
+
 def cube_solid(side: float) -> Manifold:
     return Manifold.cube((side, side, side)).translate((-side / 2, -side / 2, 0.0))
 

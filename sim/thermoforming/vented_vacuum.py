@@ -22,7 +22,7 @@ import numpy as np
 
 from fabsim.sim.thermoforming.air_pockets import AirPocketForest, mold_depressions
 from fabsim.sim.thermoforming.sheet_forming import FormingRun, SheetFormer
-from fabsim.sim.thermoforming.vents import Vent, VentSizes, read_vents_json, vents_from_pockets
+from fabsim.sim.thermoforming.vents import Vent, VentSizes, format_mm, read_vents_json, vents_from_pockets
 
 
 @dataclass
@@ -97,7 +97,7 @@ class _ProgressRange:
         self.former.progress = self.orig
 
 
-def _new_vents(proposed: list[Vent], vents: list[Vent], reach_mm: float) -> tuple[list[Vent], list[str]]:
+def vents_worth_a_pass(proposed: list[Vent], vents: list[Vent], reach_mm: float) -> tuple[list[Vent], list[str]]:
     """The proposed vents worth another pass: drillable and not within reach_mm of
     a vent already there (a second vent there would change nothing). Returns them
     and, per proposed vent, why it is left out ("" when kept)."""
@@ -109,16 +109,12 @@ def _new_vents(proposed: list[Vent], vents: list[Vent], reach_mm: float) -> tupl
             why.append(f"no vent can be drilled under it: {v.note}")
         elif len(d) and d.min() <= reach_mm:
             near = have[int(np.argmin(d))]
-            why.append(f"the vent at {_mm(near)} mm is under it already: the sheet closes over that vent "
+            why.append(f"the vent at {format_mm(near)} mm is under it already: the sheet closes over that vent "
                        "before this air reaches it")
         else:
             extra.append(v)
             why.append("")
     return extra, why
-
-
-def _mm(p) -> str:
-    return "(" + ", ".join(f"{float(c):.1f}" for c in p) + ")"
 
 
 def _left_pockets(still, info: dict, proposed: list[Vent], why: list[str], thr: float, last: bool) -> list[dict]:
@@ -128,7 +124,7 @@ def _left_pockets(still, info: dict, proposed: list[Vent], why: list[str], thr: 
     out = []
     for node, v, w in zip(still, proposed, why):
         if not w:
-            w = (f"a vent at {_mm(v.position_mm)} mm would be next; not checked: {MAX_VENTED_PASSES} vented passes "
+            w = (f"a vent at {format_mm(v.position_mm)} mm would be next; not checked: {MAX_VENTED_PASSES} vented passes "
                  "done" if last else "")
         out.append({"pocket": node.id, "position_mm": [float(c) for c in node.last_position],
                     "air_volume_mm3": float(vol[node.id]), "why": w, "vent_tried": v.as_dict()})
@@ -162,7 +158,7 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
             break
         proposed = vents_from_pockets(mold, bvh, still, sizes,
                                       [t["air_volume_mm3"] for t in info["trapped_at_end"] if t["air_volume_mm3"] >= thr])
-        extra, why = _new_vents(proposed, vents, reach)
+        extra, why = vents_worth_a_pass(proposed, vents, reach)
         left = _left_pockets(still, info, proposed, why, thr, k == MAX_VENTED_PASSES - 1)
         if not extra or k == MAX_VENTED_PASSES - 1:
             break
@@ -190,7 +186,7 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
                         f"{info['trapped_volume_at_end_mm3']:.1f} mm³ of air (threshold {thr:g} mm³) after "
                         f"{len(history)} vented pass(es): move or add vents (--vents)")
     for p in left:
-        warnings.append(f"air pocket {p['pocket']} at {_mm(p['position_mm'])} mm keeps {p['air_volume_mm3']:.1f} mm³: "
+        warnings.append(f"air pocket {p['pocket']} at {format_mm(p['position_mm'])} mm keeps {p['air_volume_mm3']:.1f} mm³: "
                         f"{p['why']}")
     return run, vents
 

@@ -63,6 +63,11 @@ class VentSizes:
     channel_diameter_mm: float = 3.0
 
 
+def format_mm(p) -> str:
+    """A point for a message: "(x, y, z)" in mm, 0.1 mm."""
+    return "(" + ", ".join(f"{float(c):.1f}" for c in p) + ")"
+
+
 def _face_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
@@ -127,7 +132,7 @@ def make_drillable(mold, bvh, vent: Vent, sizes: VentSizes, router: ChannelRoute
                 return Vent(cp[i].copy(), nrm[i].copy(), vent.source, moved_mm=float(dist[i]), channel_mm=c,
                             note=f"moved {dist[i]:.1f} mm within its pocket: at the pocket's point {why}")
     vent.drillable = False
-    vent.note = (f"at {np.array2string(np.asarray(vent.position_mm), precision=1, separator=', ')} mm {why}, "
+    vent.note = (f"at {format_mm(vent.position_mm)} mm {why}, "
                  "nor at any point under the same pocket: place this vent by hand")
     return vent
 
