@@ -8,6 +8,9 @@ Three ways to run, from the inputs:
   pass from the end of the loading phase runs with them open and with the air
   of every other pocket trapped (isothermal). The formed sheet is the second
   pass's. No vents needed: the second pass is left out (it would repeat the first).
+  A pocket still holding air gets a vent and another pass (at most three), unless
+  its vent cannot be drilled or one is open under it already; each pocket left
+  is reported (`second_pass.pockets_left`: where, how much air, why) and warned of.
 - `--vents FILE`: one pass with those vents open, trapped air elsewhere.
 - `--no-vents`: one pass with trapped air everywhere (what an unvented mold gives).
 
@@ -250,7 +253,7 @@ def form_with_air(former: SheetFormer, inputs, mold, bvh, z_start: float, z_end:
             needed = vents_from_pockets(mold, bvh, forest1.surviving_leaves(), sizes)
             sections["air_pockets"]["vents_that_would_help"] = [v.as_dict() for v in needed]
     for v in vents:
-        if v.note:
+        if v.worth_a_warning:
             warnings.append(f"vent ({v.source}): {v.note}")
     sections["vents"] = {"count": len(vents), "sizes": sizes.__dict__, "vents": [v.as_dict() for v in vents]}
     return AirOutcome(final, vents, sections, warnings, ops, passes, labels)

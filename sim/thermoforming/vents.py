@@ -49,6 +49,12 @@ class Vent:
     # 3 with a bend); None: vertical below the fine hole's end
     channel_mm: np.ndarray | None = None
 
+    @property
+    def worth_a_warning(self) -> bool:
+        """Moved, undrilled, or drilled as the user placed it through a surface; a
+        bent channel alone is noted in the vents file, not warned about."""
+        return bool(self.note) and (not self.drillable or self.moved_mm > 0 or self.channel_mm is None)
+
     def as_dict(self) -> dict:
         return {"position_mm": [float(v) for v in self.position_mm], "normal": [float(v) for v in self.normal],
                 "source": self.source, "moved_mm": float(self.moved_mm), "drillable": bool(self.drillable),
