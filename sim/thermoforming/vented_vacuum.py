@@ -120,7 +120,7 @@ def vents_worth_a_pass(proposed: list[Vent], vents: list[Vent], reach_mm: float)
     return extra, why
 
 
-def _left_pockets(still, info: dict, proposed: list[Vent], why: list[str], thr: float, last: bool) -> list[dict]:
+def pockets_left(still, info: dict, proposed: list[Vent], why: list[str], thr: float, last: bool) -> list[dict]:
     """The pockets the last pass left with air above the threshold: where (the
     sheet's point over the thickest air, mm), how much, and why no vent clears it."""
     vol = {t["pocket"]: t["air_volume_mm3"] for t in info["trapped_at_end"]}
@@ -162,7 +162,7 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
         proposed = vents_from_pockets(mold, bvh, still, sizes,
                                       [t["air_volume_mm3"] for t in info["trapped_at_end"] if t["air_volume_mm3"] >= thr])
         extra, why = vents_worth_a_pass(proposed, vents, reach)
-        left = _left_pockets(still, info, proposed, why, thr, k == MAX_VENTED_PASSES - 1)
+        left = pockets_left(still, info, proposed, why, thr, k == MAX_VENTED_PASSES - 1)
         if not extra or k == MAX_VENTED_PASSES - 1:
             break
         for v in extra:

@@ -225,8 +225,9 @@ def vented_mold(mold, vents: list[Vent], sizes: VentSizes, segments: int = 24):
     """The mold with every drillable vent subtracted (manifold3d). Returns
     (vertices, faces, stats): stats has the volumes before/after and the
     vents' own volume inside the solid (cylinders, the overlap of the two
-    parts of each vent counted once; at a bend the elbow's overlap is not
-    taken off)."""
+    parts of each vent counted once; not taken off: the elbow's overlap at a
+    bend, and two vents' channels dropping down neighbouring columns, as
+    under Bob's chin, where the drop is ~0.89 of the estimate)."""
     from manifold3d import Manifold, Mesh
 
     solid = Manifold(Mesh(vert_properties=np.ascontiguousarray(mold.vertices, dtype=np.float32),

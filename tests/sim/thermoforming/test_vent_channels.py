@@ -12,7 +12,8 @@ wider disc, tests/molds.py), checked against the analytic distance:
   channel's volume;
 - a vent whose own point cannot be drilled moves only to a point under its
   pocket; with none drillable there it stays put, undrilled, and says where;
-- a vent proposed again where one is already open is not added twice.
+- a vent proposed again where one is already open is not added twice, and
+  each pocket left is reported with where, how much air and why.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ import trimesh
 from tests import molds
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 from fabsim.sim.thermoforming.vent_channels import CLEARANCE, ChannelRouter, vertical_clear
-from fabsim.sim.thermoforming.vented_vacuum import vents_worth_a_pass
+from fabsim.sim.thermoforming.vented_vacuum import pockets_left, vents_worth_a_pass
 from fabsim.sim.thermoforming.vents import Vent, VentSizes, drill, make_drillable, vented_mold
 
 R_PILLAR, HEIGHT, R_TOP, TOP = 6.0, 20.0, 14.0, 8.0
@@ -107,3 +108,21 @@ def test_a_vent_already_open_is_not_proposed_again():
     extra, why = vents_worth_a_pass([again, new, stuck], [here], reach_mm=2.0)
     assert extra == [new]
     assert "(6.0, 0.0, 10.0)" in why[0] and why[1] == "" and "place this vent by hand" in why[2]
+
+
+def test_each_pocket_left_says_where_how_much_and_why():
+    """The report's pockets_left: every pocket the last pass left above the
+    threshold, at the sheet's point over its thickest air, with its reason; the
+    one under the threshold is not listed."""
+    nodes = [SimpleNamespace(id=i, last_position=np.array([float(i), 2.0, 3.0])) for i in (4, 5, 6)]
+    info = {"trapped_at_end": [{"pocket": 4, "air_volume_mm3": 9.3}, {"pocket": 5, "air_volume_mm3": 0.4},
+                               {"pocket": 6, "air_volume_mm3": 2.5}]}
+    proposed = [Vent(np.array([4.0, 2.0, 2.0]), np.array([0.0, 0.0, 1.0]), "air pocket 4") for _ in nodes]
+    why = ["no vent can be drilled under it: place this vent by hand", "", ""]
+    left = pockets_left(nodes, info, proposed, why, thr=1.0, last=True)
+    assert [p["pocket"] for p in left] == [4, 6]
+    assert left[0]["position_mm"] == [4.0, 2.0, 3.0] and left[0]["air_volume_mm3"] == 9.3
+    assert left[0]["why"] == why[0]
+    assert "(4.0, 2.0, 2.0)" in left[1]["why"] and "not checked" in left[1]["why"]
+    # not the last pass: a new vent goes in and another pass follows, nothing to explain yet
+    assert [p["why"] for p in pockets_left(nodes, info, proposed, why, thr=1.0, last=False)] == [why[0], ""]
