@@ -60,6 +60,16 @@ def dish_solid(radius: float = 30.0, height: float = 20.0, cavities: tuple = ((0
     return block
 
 
+def hollow_dish_solid(radius: float = 30.0, height: float = 20.0, cavity_radius: float = 12.0,
+                      cavity_depth: float = 8.0, hollow_radius: float = 20.0, hollow_height: float = 6.0,
+                      segments: int = 96) -> Manifold:
+    """dish_solid (one cavity at the centre) hollowed from below, as prints are to
+    save material: a cylindrical hollow open to the bed under the cavity, so that
+    straight down from the cavity's floor the channel breaks into the hollow."""
+    hollow = Manifold.cylinder(hollow_height + 1.0, hollow_radius, hollow_radius, segments).translate((0, 0, -1.0))
+    return dish_solid(radius, height, ((0.0, 0.0),), cavity_radius, cavity_depth, segments) - hollow
+
+
 def table_solid(r_pillar: float = 6.0, height: float = 20.0, r_top: float = 14.0, top: float = 8.0,
                 segments: int = 128) -> Manifold:
     """A pillar on the bed under a wider disc (a mushroom, a table with a thick
@@ -108,6 +118,10 @@ def deep_bowl(path: Path, **kw) -> Path:
 
 def dish(path: Path, **kw) -> Path:
     return write_stl(dish_solid(**kw), path)
+
+
+def hollow_dish(path: Path, **kw) -> Path:
+    return write_stl(hollow_dish_solid(**kw), path)
 
 
 def cube(path: Path, side: float) -> Path:

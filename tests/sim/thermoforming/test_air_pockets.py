@@ -5,7 +5,8 @@
   and the swept volume is the analytic prism volume;
 - forming (thesis defaults, 4 mm²): a dish with one cavity gets a vent and, with
   it open, no air stays trapped; without vents its air stays and keeps the
-  sheet off the cavity; two separate cavities get one vent each; a convex
+  sheet off the cavity; two separate cavities get one vent each; a dish
+  hollowed from below gets its vent through a bent channel; a convex
   dome (the thesis' turtle) gets none (tests/sim/thermoforming/test_molds.py);
 - the vented mold: watertight, its volume drops by the vents' volume within
   5 %, readable as 3MF; the vents file round-trips through `--vents`, and a bad
@@ -26,6 +27,7 @@ from tests.sheet_grids import flat_grid
 from fabsim.sim.thermoforming.air_pockets import AirPocketForest, swept_volume
 from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
+from fabsim.sim.thermoforming.vents import VentSizes, vented_mold
 
 AREA = 4.0
 
@@ -219,6 +221,32 @@ def test_a_deep_vertical_walled_bowl_is_vented_until_no_air_stays(workdir):
     assert inside, "a vent must be in the cavity"
     assert ap["second_pass"]["trapped_volume_at_end_mm3"] < ap["threshold_mm3"]
     assert all(v["drillable"] for v in d["vents"]["vents"])
+
+
+def test_a_hollowed_mold_is_vented_through_a_bent_channel(workdir):
+    """The dish hollowed from below (tests/molds.hollow_dish_solid): straight down
+    from the cavity's floor the channel would break into the hollow, and no point
+    of the cavity has a vertical channel clear to the base (the thesis' rule left
+    this vent to the user, and the pocket's air under the sheet). The channel
+    bends instead, out to the hollow's wall and down inside it; with it open
+    no air stays, and the drilled mold is one closed solid with one tunnel."""
+    path = molds.hollow_dish(workdir / "hollow.stl", hollow_radius=20.0, hollow_height=6.0)
+    res = _form(path)
+    d = res.report.data
+    assert len(d["air_pockets"]["first_pass"]["surviving_leaves"]) == 1 and d["vents"]["count"] == 1
+    vent = d["vents"]["vents"][0]
+    p, chan = np.array(vent["position_mm"]), np.array(vent["channel_mm"])
+    assert vent["drillable"] and vent["moved_mm"] == 0.0
+    assert np.hypot(p[0], p[1]) < 4.0 and p[2] == pytest.approx(12.0, abs=0.3)   # the cavity's floor
+    r2 = 0.5 * d["vents"]["sizes"]["channel_diameter_mm"]
+    assert chan.shape == (3, 3) and chan[1][2] > 6.0 + r2 and chan[2][2] == pytest.approx(0.0)
+    assert 20.0 + 0.9 * r2 <= np.hypot(*chan[2][:2]) <= 30.0 - 0.9 * r2   # down inside the hollow's wall
+    second = d["air_pockets"]["second_pass"]
+    assert second["trapped_volume_at_end_mm3"] < d["air_pockets"]["threshold_mm3"]
+    assert second["pockets_left"] == []
+    v, f, _ = vented_mold(res.mold, res.vents, VentSizes(**d["vents"]["sizes"]))
+    m = trimesh.Trimesh(v, f, process=True)
+    assert m.is_watertight and m.is_volume and m.euler_number == 0
 
 
 def test_vented_mold_is_watertight_and_loses_the_vents_volume(dish):
