@@ -11,6 +11,7 @@ namespace nb = nanobind;
 void bind_threads(nb::module_ &m);               // threads.cpp
 void bind_sheet_membrane(nb::module_ &m);        // sheet_membrane.cpp      sheet/elastoplastic_membrane.h (eq 4.1-4.7)
 void bind_quasistatic(nb::module_ &m);           // sheet_forming_step.cpp  sheet/quasistatic_forming_step.h (§4.3.2)
+void bind_sheet_self_contact(nb::module_ &m);    // sheet_self_contact.cpp  sheet/sheet_self_contact.h (§4.7: not in the thesis)
 void bind_mesh_bvh(nb::module_ &m);              // geometry_bvh.cpp        geometry/closest_point_bvh.h
 void bind_sdf_grid(nb::module_ &m);              // geometry_sdf.cpp        geometry/signed_distance_grid.h (eq 4.8)
 void bind_pattern_map(nb::module_ &m);           // sheet_pattern_map.cpp   sheet/pattern_pixel_map.h (§4.3.3)

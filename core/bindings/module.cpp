@@ -7,6 +7,7 @@ NB_MODULE(_core, m) {
   bind_threads(m);
   bind_sheet_membrane(m);
   bind_quasistatic(m);
+  bind_sheet_self_contact(m);
   bind_mesh_bvh(m);
   bind_sdf_grid(m);
   bind_pattern_map(m);

@@ -36,6 +36,10 @@ nb::dict info_dict(const NewtonInfo &in) {
   d["energy_friction"] = in.energy_friction;
   d["energy_pressure"] = in.energy_pressure;
   d["contacts"] = in.contacts;
+  d["energy_self_contact"] = in.energy_self_contact;
+  d["self_contact_max_active"] = in.self_contact_max_active;
+  d["self_contact_min_distance"] = in.self_contact_min_distance;
+  d["self_contact_capped_steps"] = in.self_contact_capped_steps;
   d["time_assemble_s"] = in.time_assemble;
   d["time_solve_s"] = in.time_solve;
   d["time_line_search_s"] = in.time_line_search;
@@ -133,7 +137,9 @@ void bind_quasistatic(nb::module_ &m) {
       .def_rw("bed_z", &NewtonSettings::bed_z)
       .def_rw("friction_mu", &NewtonSettings::friction_mu)
       .def_rw("friction_eps", &NewtonSettings::friction_eps)
-      .def_rw("pressure", &NewtonSettings::pressure);
+      .def_rw("pressure", &NewtonSettings::pressure)
+      .def_rw("self_contact_dhat", &NewtonSettings::self_contact_dhat)
+      .def_rw("self_contact_kappa", &NewtonSettings::self_contact_kappa);
 
   m.def(
       "sheet_equilibrium",

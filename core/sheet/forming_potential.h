@@ -72,6 +72,9 @@ struct NewtonSettings {
   double friction_eps = 1e-2;      // slip (mm) below which the contact sticks
   // pressure (eq 4.10)
   double pressure = 0.0;           // N/mm^2, positive pushes along -n
+  // self-contact (sheet/sheet_self_contact.h); either <= 0 switches it off
+  double self_contact_dhat = 0.0;  // activation distance d̂, mm
+  double self_contact_kappa = 0.0; // barrier stiffness κ, N/mm
 };
 
 // One load step's data, by pointer into the caller's arrays (row-major).
@@ -100,6 +103,7 @@ struct Problem {
 struct EvalOut {
   double energy = 0.0;
   double membrane = 0.0, contact = 0.0, friction = 0.0, pressure = 0.0;
+  double self_contact = 0.0;  // added by the Newton solve (sheet/sheet_self_contact.h)
   int contacts = 0;
 };
 

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "sheet/sheet_self_contact.h"
 #include "solvers/block_jacobi.h"
 #include "solvers/newton_line_search.h"
 #include "solvers/preconditioned_cg.h"
@@ -25,6 +26,8 @@ namespace {
 class StepSolver {
  public:
   StepSolver(const Problem &P, NewtonInfo &info) : P_(P), info_(info) {}
+  // The Hessian's pattern changed (self-contact pairs come and go): LDLᵀ analyses it again.
+  void pattern_changed() { ldlt_analysed_ = false; }
 
   // The mean of H's diagonal (the shift's and the fallback's scale).
   static double diagonal_mean(const SpMatR &H) {
@@ -99,11 +102,18 @@ class LoadStep {
   LoadStep(const Problem &P, NewtonInfo &info) : P_(P), info_(info), solver_(P, info) {
     build_pattern(P, A_);
     nf_ = int(A_.free_vtx.size());
+    sc_.begin(P.n, P.m, P.faces, P.fixed, P.x0, P.s.self_contact_dhat, P.s.self_contact_kappa);
   }
+  const SelfContactTerm &self_contact() const { return sc_; }
   int free_vertices() const { return nf_; }
 
   double evaluate(const std::vector<double> &x, bool hessian) {
     ev_ = sheet::evaluate(P_, x, &g_, hessian ? &A_ : nullptr, elem_g_, elem_h_);
+    if (sc_.on()) {
+      x_ = x;
+      ev_.self_contact = sc_.add(x, &g_, hessian ? &A_.free_id : nullptr, 3 * nf_);
+      ev_.energy += ev_.self_contact;
+    }
     gn_ = free_inf_norm(g_, A_, &info_.worst_vertex);
     return ev_.energy;
   }
@@ -115,6 +125,7 @@ class LoadStep {
     info_.energy_contact = ev_.contact;
     info_.energy_friction = ev_.friction;
     info_.energy_pressure = ev_.pressure;
+    info_.energy_self_contact = ev_.self_contact;
     info_.contacts = ev_.contacts;
   }
   bool converged(double r, double r0) const { return r <= std::max(P_.s.atol, P_.s.rtol * r0); }
@@ -122,24 +133,41 @@ class LoadStep {
     rhs_.resize(3 * nf_);
     for (int k = 0; k < nf_; ++k)
       for (int r = 0; r < 3; ++r) rhs_[3 * k + r] = -g_[3 * A_.free_vtx[k] + r];
-    const double diag_mean = StepSolver::diagonal_mean(A_.H);
-    if (!solver_.solve(A_.H, rhs_, diag_mean, gn_, gn0_, dx)) return false;
+    const SpMatR *H = &A_.H;
+    if (sc_.hessian()) {  // contact pairs couple vertices that share no triangle
+      H_sum_ = A_.H + *sc_.hessian();
+      H = &H_sum_;
+    }
+    if (sc_.hessian() || sc_had_h_) solver_.pattern_changed();
+    sc_had_h_ = sc_.hessian() != nullptr;
+    const double diag_mean = StepSolver::diagonal_mean(*H);
+    if (!solver_.solve(*H, rhs_, diag_mean, gn_, gn0_, dx)) return false;
     if (!(slope(dx) < 0)) dx = rhs_ / std::max(diag_mean, 1e-300);  // not a descent direction: steepest descent
     return true;
   }
   double slope(const Eigen::VectorXd &dx) const { return -rhs_.dot(dx); }  // g . dx
-  double initial_step(const Eigen::VectorXd &dx) const {
-    if (!(P_.s.max_step > 0)) return 1.0;
-    double mx = 0.0;
-    for (int k = 0; k < nf_; ++k) mx = std::max(mx, dx.segment<3>(3 * k).norm());
-    return mx > P_.s.max_step ? P_.s.max_step / mx : 1.0;
+  double initial_step(const Eigen::VectorXd &dx) {
+    double a0 = 1.0;
+    if (P_.s.max_step > 0) {
+      double mx = 0.0;
+      for (int k = 0; k < nf_; ++k) mx = std::max(mx, dx.segment<3>(3 * k).norm());
+      a0 = mx > P_.s.max_step ? P_.s.max_step / mx : 1.0;
+    }
+    if (!sc_.on()) return a0;
+    dx_full_.assign(3 * (size_t)P_.n, 0.0);
+    for (int k = 0; k < nf_; ++k)
+      for (int r = 0; r < 3; ++r) dx_full_[3 * A_.free_vtx[k] + r] = dx[3 * k + r];
+    return sc_.cap_step(x_, dx_full_, a0);  // continuous collision detection: no layer passes another
   }
   void step(const std::vector<double> &x, double alpha, const Eigen::VectorXd &dx, std::vector<double> &out) const {
     out = x;
     for (int k = 0; k < nf_; ++k)
       for (int r = 0; r < 3; ++r) out[3 * A_.free_vtx[k] + r] += alpha * dx[3 * k + r];
   }
-  double energy(const std::vector<double> &x) { return sheet::evaluate(P_, x, nullptr, nullptr, elem_g_, elem_h_).energy; }
+  double energy(const std::vector<double> &x) {
+    const double e = sheet::evaluate(P_, x, nullptr, nullptr, elem_g_, elem_h_).energy;
+    return sc_.on() ? e + sc_.add(x, nullptr, nullptr, 0) : e;
+  }
   bool step_converged(double, const Eigen::VectorXd &, const std::vector<double> &) const { return false; }
 
  private:
@@ -153,6 +181,10 @@ class LoadStep {
   double gn_ = 0.0, gn0_ = 0.0;
   std::vector<double> g_, elem_g_, elem_h_;
   Eigen::VectorXd rhs_;
+  SelfContactTerm sc_;
+  bool sc_had_h_ = false;
+  SpMatR H_sum_;
+  std::vector<double> x_, dx_full_;
 };
 
 NewtonInfo newton(const Problem &P, std::vector<double> &x) {
@@ -168,6 +200,9 @@ NewtonInfo newton(const Problem &P, std::vector<double> &x) {
   opt.stall_energy_rtol = 1e-14;
   opt.stall_alpha = 1e-3;
   const solvers::NewtonReport rep = solvers::newton_backtracking(step, x, opt);
+  info.self_contact_max_active = step.self_contact().max_active;
+  info.self_contact_min_distance = step.self_contact().min_distance;
+  info.self_contact_capped_steps = step.self_contact().capped_steps;
   info.iterations = rep.iterations;
   info.line_search_backtracks = rep.backtracks;
   info.grad_norm_initial = rep.residual_initial;

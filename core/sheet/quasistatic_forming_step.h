@@ -14,6 +14,7 @@
 // Outputs: x the equilibrium [mm] (fixed vertices unchanged), NewtonInfo
 // (converged, iterations, residuals |g|_inf [N], energies [N mm], timings [s]).
 #pragma once
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -32,6 +33,10 @@ struct NewtonInfo {
   double energy = 0.0;
   double energy_membrane = 0.0, energy_contact = 0.0, energy_friction = 0.0, energy_pressure = 0.0;
   int contacts = 0;
+  double energy_self_contact = 0.0;  // Π_sc (sheet/sheet_self_contact.h) [N mm]
+  int self_contact_max_active = 0;   // most pairs within d̂ at an iterate
+  double self_contact_min_distance = std::numeric_limits<double>::infinity();  // [mm]
+  int self_contact_capped_steps = 0; // iterations whose step CCD shortened
   double time_assemble = 0.0, time_solve = 0.0, time_line_search = 0.0;
   std::vector<double> residuals;
   std::string reason;

@@ -83,6 +83,9 @@ class ThermoformInputs:
         cli="--sdf-interpolation", group=CONTACT)
     stick_on_contact: bool = option(False, help="rough (FDM) molds: stick at first contact, no sliding",
                                     cli="--stick-on-contact", group=CONTACT)
+    self_contact: bool = option(
+        True, help="leave out the sheet's self-contact (on with a mold: keeps folds from passing through "
+                   "themselves; not in the thesis, §4.7)", cli="--no-self-contact", group=CONTACT)
     bending: bool = option(
         False, help="add the sheet's bending stiffness (the thesis neglects it, Fig 4.5): keeps a yielded sheet from "
                     "folding at the element scale under pressure; see README", cli="--bending", group=CONTACT)

@@ -72,7 +72,8 @@ def _material_and_settings(inputs: ThermoformInputs) -> tuple[SheetMaterial, For
         contact_stiffness_n_mm3=inputs.contact_stiffness_n_m3 * N_M3_TO_N_MM3, friction=inputs.friction,
         stick_on_contact=inputs.stick_on_contact, newton_max_iterations=inputs.newton_max_iterations,
         newton_rtol=inputs.newton_rtol, linear_solver=inputs.linear_solver,
-        max_substep_depth=inputs.max_substep_depth, bending=inputs.resolved_bending())
+        max_substep_depth=inputs.max_substep_depth, bending=inputs.resolved_bending(),
+        self_contact=inputs.self_contact)
     return material, settings
 
 

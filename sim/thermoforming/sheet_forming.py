@@ -22,6 +22,7 @@ import numpy as np
 from fabsim import _core
 
 from fabsim.sim.errors import Cancelled, SolverError
+from fabsim.sim.thermoforming.self_contact import SelfContactStats, safe_moves, safe_start, self_contact_scale
 from fabsim.sim.thermoforming.sheet_mesh import SheetMesh, triangle_areas_mm2
 
 PA_TO_MPA = 1e-6
@@ -138,6 +139,7 @@ class FormingSettings:
     settle_creep_mm: float = 0.05     #     while no vertex moved more than this per step
     predictor: bool = True            # extrapolate the last loading step as the next initial guess
     bending: bool = True              # the sheet's physical bending stiffness (core/sheet/bending_hinges.h)
+    self_contact: bool = True         # the sheet's self-contact barrier where a mold can fold it (self_contact.py)
 
 
 @dataclass
@@ -182,6 +184,7 @@ class FormingRun:
     stalled_residual_max: float = 0.0
     loaded_state: FormingState | None = None  # the state at the end of the loading phase
     yielded_ever: np.ndarray | None = None
+    self_contact: SelfContactStats | None = None  # None: self-contact off
 
 
 def rest_geometry(sheet: SheetMesh) -> tuple[np.ndarray, np.ndarray]:
@@ -264,6 +267,7 @@ class SheetFormer:
         self.run = None
         self.newton_times: dict[str, float] = {}  # where Newton's time goes, summed over the run
         self.air = None  # AirPocketForest of the current vacuum phase (sim/thermoforming/air_pockets.py)
+        self.self_contact = None  # SelfContactScale while forming with self-contact (set by form())
 
     # ---- one Newton solve ------------------------------------------------
     def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
@@ -282,6 +286,9 @@ class SheetFormer:
             if self.sdf.bed_z is not None:
                 s.bed_contact = True
                 s.bed_z = float(self.sdf.bed_z)
+        if self.self_contact is not None:
+            s.self_contact_dhat = self.self_contact.dhat_mm
+            s.self_contact_kappa = self.self_contact.kappa_n_mm
         if friction_data is not None:
             s.friction_mu = self.settings.friction
             s.friction_eps = self.settings.friction_eps_mm
@@ -302,6 +309,8 @@ class SheetFormer:
             np.zeros(0) if pressure_weight is None else np.ascontiguousarray(pressure_weight, dtype=np.float64), s)
         for key in ("time_assemble_s", "time_solve_s", "time_line_search_s"):
             self.newton_times[key] = self.newton_times.get(key, 0.0) + float(info[key])
+        if self.self_contact is not None and self.run is not None:
+            self.run.self_contact.add_newton(info)
         return np.asarray(x), dict(info)
 
     def _fold_faces(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
@@ -382,6 +391,8 @@ class SheetFormer:
         # because the grid's interpolation error near edges (~0.4 mm at 2 mm
         # voxels) exceeds h0/2 for thin sheets.
         b = self.sdf.project_to_offset(state.x[hit], self.delta)
+        if self.self_contact is not None:
+            hit, b = self._safe_attachment(state, hit, b)
         state.x[hit] = b
         state.attached[hit] = True
         state.attach_step[hit] = self.step_index
@@ -417,6 +428,8 @@ class SheetFormer:
                 guess[free] = sub
             else:
                 guess[free] = cand
+        if self.self_contact is not None and dz != 0.0:
+            guess = self._safe_guess(trial.x, guess, fixed, dz)
         if self.sdf is None and p_to > 0 and np.ptp(guess[:, 2]) < 1e-9:
             guess = self._inflation_guess(guess, p_to)
         friction = self._friction_data(trial.x, fixed) if phase == "loading" else None
@@ -468,6 +481,23 @@ class SheetFormer:
             self._attach(trial, x_prev)
         self._plastic(trial)
         return trial, info, 1
+
+    def _safe_guess(self, x: np.ndarray, guess: np.ndarray, fixed: np.ndarray, dz: float) -> np.ndarray:
+        """The loading predictor if the sheet reaches it from x without a layer
+        crossing another, else the step start with the clamp moved by dz."""
+        base = x.copy()
+        base[self.boundary, 2] += dz
+        out, k = safe_start(x, [guess, base], self.faces, fixed, self.self_contact.dhat_mm)
+        self.run.self_contact.predictor_fallbacks += int(k > 0)
+        return out
+
+    def _safe_attachment(self, state: FormingState, hit: np.ndarray, b: np.ndarray):
+        """The vertices of `hit` whose projection b onto the offset surface
+        crosses no other layer, and their targets; the others attach later."""
+        keep = safe_moves(state.x, hit, b, self.faces, self.boundary | state.attached, self.self_contact.dhat_mm)
+        if self.run is not None:
+            self.run.self_contact.attachments_deferred += int((~keep).sum())
+        return hit[keep], b[keep]
 
     def _inflation_guess(self, x: np.ndarray, pressure_pa: float) -> np.ndarray:
         """A flat, unstressed membrane has no stiffness across its plane, so Newton
@@ -522,6 +552,17 @@ class SheetFormer:
         Fp = np.tile(np.eye(2), (len(self.faces), 1, 1))
         return FormingState(x, Fp, np.zeros(n, bool), np.full(n, -1, np.int64))
 
+    def _begin_self_contact(self, pressure_pa: float) -> None:
+        """Self-contact is on where a mold can fold the sheet (it always can, at a
+        concave foot); a free bubble cannot touch itself."""
+        if not self.settings.self_contact or self.sdf is None:
+            self.self_contact = None
+            return
+        m = self.material
+        self.self_contact = self_contact_scale(self.sheet.rest_xy, self.faces, m.thickness_mm,
+                                               pressure_pa * PA_TO_MPA, m.youngs_mpa, self.rest_vertex_area)
+        self.run.self_contact = SelfContactStats(self.self_contact.dhat_mm, self.self_contact.kappa_n_mm)
+
     def form(self, z_start: float, z_end: float, load_step_mm: float, pressure_pa: float, pressure_steps: int,
              hold_steps: int, initial: FormingState | None = None,
              on_step: Callable[[str, FormingState], None] | None = None, air=None) -> FormingRun:
@@ -534,6 +575,7 @@ class SheetFormer:
 
         state = initial if initial is not None else self.initial_state(z_start)
         self.run = FormingRun(state=state, yielded_ever=np.zeros(len(self.faces), bool))
+        self._begin_self_contact(pressure_pa)
         n_load = max(1, int(math.ceil(abs(z_start - z_end) / load_step_mm))) if z_start != z_end else 0
         total = n_load + pressure_steps + hold_steps
         done = 0

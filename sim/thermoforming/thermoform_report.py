@@ -81,6 +81,8 @@ def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dic
         "fold_triangles_max": int(run.max_fold_faces),
         "stalled_steps": int(run.stalled_steps),
     })
+    if run.self_contact is not None:
+        rep.update("self_contact", run.self_contact.as_dict())
     if run.stalled_steps:
         rep.warn(f"{run.stalled_steps} step(s) ended with a stalled line search even at the smallest sub-step "
                  f"(residual up to {run.stalled_residual_max:.3g} N), typically on a kink of the trilinear SDF; they "
@@ -125,6 +127,7 @@ def record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial
     rep.operator("gravity", False, "neglected as in the thesis §4.3.1.3: a 1 mm sheet is light against its "
                  "internal stress")
     if not has_mold:
+        rep.operator("self_contact", False, "free inflation: a bubble pushed by the pressure cannot touch itself")
         for name in ("mold_contact", "friction", "loading_phase", "vacuum_attachment", "print_pattern"):
             rep.operator(name, False, "free inflation: no mold in the scene")
     else:
@@ -138,6 +141,13 @@ def record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial
             rep.operator("friction", True, f"eq 4.9: mu = {inp.friction} during the loading phase")
         rep.operator("loading_phase", True, "the clamp descends onto the mold (§4.3.2)")
         rep.operator("vacuum_attachment", True, "vertices reaching d = h0/2 stick for good (§4.3.1.3)")
+        if inp.self_contact:
+            rep.operator("self_contact", True, "a mold can fold the sheet onto itself (between legs, under a "
+                         "belly, at a concave foot): a barrier keeps the layers apart as a web (not in the thesis, "
+                         "§4.7; core/sheet/sheet_self_contact.h)")
+        else:
+            rep.operator("self_contact", False, "--no-self-contact: folded layers may pass through each other "
+                         "(thesis §4.7)")
         if has_colour:
             rep.operator("print_pattern", True, "§4.3.3: the mold has a texture or colours")
             rep.operator("colour_correction", True, "§4.3.3: CMYK scaled by the area ratio A'/A")

@@ -1,0 +1,439 @@
+// Self-contact barrier of the thermoforming sheet (sheet/sheet_self_contact.h).
+#include "sheet/sheet_self_contact.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <tuple>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace sheet {
+
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+
+inline Vec3 at(const double *x, int i) { return Vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2]); }
+
+struct Box {
+  Vec3 lo, hi;
+  void grow(const Vec3 &p) { lo = lo.cwiseMin(p); hi = hi.cwiseMax(p); }
+};
+
+// The box of vertices vs[0..k) over the motion xa -> xb, widened by r.
+Box motion_box(const int *vs, int k, const double *xa, const double *xb, double r) {
+  Box b{at(xa, vs[0]), at(xa, vs[0])};
+  for (int i = 0; i < k; ++i) { b.grow(at(xa, vs[i])); b.grow(at(xb, vs[i])); }
+  b.lo.array() -= r;
+  b.hi.array() += r;
+  return b;
+}
+
+inline bool overlap(const Box &a, const Box &b) {
+  return (a.lo.array() <= b.hi.array()).all() && (b.lo.array() <= a.hi.array()).all();
+}
+
+// A uniform grid of boxes (CSR of cell -> items); the cell is the boxes' mean
+// extent, so a box covers a few cells and a cell holds a few boxes.
+class BoxGrid {
+ public:
+  explicit BoxGrid(const std::vector<Box> &boxes) : boxes_(boxes) {
+    if (boxes.empty()) return;
+    Box all = boxes[0];
+    double ext = 0.0;
+    for (const Box &b : boxes) { all.grow(b.lo); all.grow(b.hi); ext += (b.hi - b.lo).maxCoeff(); }
+    lo_ = all.lo;
+    cell_ = std::max(ext / boxes.size(), 1e-9);
+    for (;;) {  // bounded memory however spread the sheet is
+      for (int k = 0; k < 3; ++k) dim_[k] = std::max(1, (int)std::ceil((all.hi[k] - lo_[k]) / cell_) + 1);
+      if ((double)dim_[0] * dim_[1] * dim_[2] <= 4e6) break;
+      cell_ *= 1.5;
+    }
+    const size_t nc = (size_t)dim_[0] * dim_[1] * dim_[2];
+    start_.assign(nc + 1, 0);
+    for (const Box &b : boxes) for_cells(b, [&](size_t c) { ++start_[c + 1]; });
+    for (size_t c = 0; c < nc; ++c) start_[c + 1] += start_[c];
+    items_.resize(start_[nc]);
+    std::vector<int> fill(start_.begin(), start_.end() - 1);
+    for (int i = 0; i < (int)boxes.size(); ++i) for_cells(boxes[i], [&](size_t c) { items_[fill[c]++] = i; });
+  }
+  // f(item) for every item whose box overlaps q (an item may come more than once).
+  template <class F>
+  void query(const Box &q, F f) const {
+    if (boxes_.empty()) return;
+    for_cells(q, [&](size_t c) {
+      for (int k = start_[c]; k < start_[c + 1]; ++k)
+        if (overlap(q, boxes_[items_[k]])) f(items_[k]);
+    });
+  }
+
+ private:
+  template <class F>
+  void for_cells(const Box &b, F f) const {
+    int i0[3], i1[3];
+    for (int k = 0; k < 3; ++k) {
+      i0[k] = std::clamp((int)std::floor((b.lo[k] - lo_[k]) / cell_), 0, dim_[k] - 1);
+      i1[k] = std::clamp((int)std::floor((b.hi[k] - lo_[k]) / cell_), 0, dim_[k] - 1);
+    }
+    for (int z = i0[2]; z <= i1[2]; ++z)
+      for (int y = i0[1]; y <= i1[1]; ++y)
+        for (int x = i0[0]; x <= i1[0]; ++x) f(((size_t)z * dim_[1] + y) * dim_[0] + x);
+  }
+  const std::vector<Box> &boxes_;
+  Vec3 lo_ = Vec3::Zero();
+  double cell_ = 1.0;
+  int dim_[3] = {1, 1, 1};
+  std::vector<int> start_, items_;
+};
+
+inline bool is_fixed(const SelfContactMesh &M, int v) { return M.fixed && M.fixed[v]; }
+
+// Closest point of the triangle (a, b, c) to p (Ericson §5.1.5) as barycentrics.
+void closest_on_triangle(const Vec3 &p, const Vec3 &a, const Vec3 &b, const Vec3 &c, double bc[3]) {
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) { bc[0] = 1; bc[1] = 0; bc[2] = 0; return; }
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) { bc[0] = 0; bc[1] = 1; bc[2] = 0; return; }
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) { const double v = d1 / (d1 - d3); bc[0] = 1 - v; bc[1] = v; bc[2] = 0; return; }
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) { bc[0] = 0; bc[1] = 0; bc[2] = 1; return; }
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) { const double w = d2 / (d2 - d6); bc[0] = 1 - w; bc[1] = 0; bc[2] = w; return; }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    bc[0] = 0; bc[1] = 1 - w; bc[2] = w;
+    return;
+  }
+  const double den = va + vb + vc;
+  if (!(den > 0)) { bc[0] = 1; bc[1] = 0; bc[2] = 0; return; }  // degenerate: cannot be reached past the edge tests
+  bc[1] = vb / den;
+  bc[2] = vc / den;
+  bc[0] = 1 - bc[1] - bc[2];
+}
+
+// Closest points of the segments p1-q1 and p2-q2 (Ericson §5.1.9): parameters s, t.
+void closest_on_segments(const Vec3 &p1, const Vec3 &q1, const Vec3 &p2, const Vec3 &q2, double *s, double *t) {
+  const Vec3 d1 = q1 - p1, d2 = q2 - p2, r = p1 - p2;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  const double tiny = 1e-30;
+  if (a <= tiny && e <= tiny) { *s = *t = 0; return; }
+  if (a <= tiny) { *s = 0; *t = std::clamp(f / e, 0.0, 1.0); return; }
+  const double c = d1.dot(r);
+  if (e <= tiny) { *t = 0; *s = std::clamp(-c / a, 0.0, 1.0); return; }
+  const double b = d1.dot(d2), den = a * e - b * b;
+  // parallel segments: any s is a minimiser of the line distance, the clamps below find the segments'
+  *s = den > 1e-14 * a * e ? std::clamp((b * f - c * e) / den, 0.0, 1.0) : 0.0;
+  *t = (b * *s + f) / e;
+  if (*t < 0) { *t = 0; *s = std::clamp(-c / a, 0.0, 1.0); }
+  else if (*t > 1) { *t = 1; *s = std::clamp((b - c) / a, 0.0, 1.0); }
+}
+
+// A pair's bound on how fast its distance can shrink along dx: the largest
+// motion of either side relative to the pair's mean motion (translations do
+// not change a distance), summed.
+double relative_motion_bound(const ContactPair &c, const double *dx) {
+  Vec3 mean = Vec3::Zero();
+  for (int i = 0; i < 4; ++i) mean += at(dx, c.v[i]);
+  mean /= 4.0;
+  const int split = c.kind == 0 ? 1 : 2;  // side one: the vertex, or the first edge
+  double l1 = 0.0, l2 = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    const double l = (at(dx, c.v[i]) - mean).norm();
+    if (i < split) l1 = std::max(l1, l); else l2 = std::max(l2, l);
+  }
+  return l1 + l2;
+}
+
+// Conservative advancement of one pair along x + s dx, s in [0, t_max]: d is
+// 1-Lipschitz in t with constant L, so an advance of 0.9 (d - f) / L keeps
+// d > f = floor(d0); the advances shrink as the pair nears f, and the t
+// reached after a bounded number of them is returned (still d > f).
+template <class Floor>
+double pair_step_bound(const ContactPair &c, const double *x, const double *dx, double t_max,
+                       std::vector<double> &xt, Floor floor) {
+  const double L = relative_motion_bound(c, dx);
+  double w[4];
+  const double d0 = pair_distance(c, x, w, nullptr);
+  if (!(d0 > 0)) return 0.0;
+  if (!(L > 0)) return t_max;
+  const double f = floor(d0);
+  ContactPair local = c;
+  for (int i = 0; i < 4; ++i) local.v[i] = i;
+  xt.resize(12);
+  double t = 0.0, d = d0;
+  for (int it = 0; it < 100; ++it) {
+    const double step = 0.9 * (d - f) / L;
+    if (t + step >= t_max) return t_max;
+    if (step < 1e-4 * t_max) break;  // converging onto the floor: this pair decides the step
+    t += step;
+    for (int i = 0; i < 4; ++i)
+      for (int r = 0; r < 3; ++r) xt[3 * i + r] = x[3 * c.v[i] + r] + t * dx[3 * c.v[i] + r];
+    d = pair_distance(local, xt.data(), w, nullptr);
+  }
+  return t;
+}
+
+std::vector<Box> edge_boxes(const SelfContactMesh &M, const double *xa, const double *xb) {
+  std::vector<Box> b(M.edges.size() / 2);
+  for (size_t e = 0; e < b.size(); ++e) b[e] = motion_box(&M.edges[2 * e], 2, xa, xb, 0.0);
+  return b;
+}
+
+// The candidate pairs found by thread-local scans, merged and sorted.
+void merge_sorted(std::vector<std::vector<ContactPair>> &local, std::vector<ContactPair> &out) {
+  out.clear();
+  for (auto &l : local) out.insert(out.end(), l.begin(), l.end());
+  auto key = [](const ContactPair &c) { return std::make_tuple(c.kind, c.v[0], c.v[1], c.v[2], c.v[3]); };
+  std::sort(out.begin(), out.end(), [&](const ContactPair &a, const ContactPair &b) { return key(a) < key(b); });
+  out.erase(std::unique(out.begin(), out.end(), [&](const ContactPair &a, const ContactPair &b) { return key(a) == key(b); }),
+            out.end());
+}
+
+int thread_count() {
+#ifdef _OPENMP
+  return omp_get_max_threads();
+#else
+  return 1;
+#endif
+}
+
+int thread_id() {
+#ifdef _OPENMP
+  return omp_get_thread_num();
+#else
+  return 0;
+#endif
+}
+
+}  // namespace
+
+void build_self_contact_mesh(int n, int m, const int *faces, const bool *fixed, SelfContactMesh &M) {
+  M.n = n;
+  M.m = m;
+  M.faces = faces;
+  M.fixed = fixed;
+  std::vector<std::pair<int, int>> e;
+  e.reserve((size_t)3 * m);
+  for (int t = 0; t < m; ++t)
+    for (int k = 0; k < 3; ++k) {
+      const int a = faces[3 * t + k], b = faces[3 * t + (k + 1) % 3];
+      e.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  std::sort(e.begin(), e.end());
+  e.erase(std::unique(e.begin(), e.end()), e.end());
+  M.edges.resize(2 * e.size());
+  for (size_t i = 0; i < e.size(); ++i) { M.edges[2 * i] = e[i].first; M.edges[2 * i + 1] = e[i].second; }
+}
+
+void self_contact_candidates(const SelfContactMesh &M, const double *xa, const double *xb, double inflate,
+                             std::vector<ContactPair> &out) {
+  std::vector<Box> tri(M.m);
+  for (int t = 0; t < M.m; ++t) tri[t] = motion_box(M.faces + 3 * t, 3, xa, xb, 0.0);
+  const std::vector<Box> edg = edge_boxes(M, xa, xb);
+  const BoxGrid tri_grid(tri), edge_grid(edg);
+  const int ne = (int)edg.size();
+  std::vector<std::vector<ContactPair>> local(thread_count());
+#pragma omp parallel
+  {
+    auto &mine = local[thread_id()];
+#pragma omp for schedule(dynamic, 256) nowait
+    for (int v = 0; v < M.n; ++v) {
+      const Box q = motion_box(&v, 1, xa, xb, inflate);
+      tri_grid.query(q, [&](int t) {
+        const int *f = M.faces + 3 * t;
+        if (f[0] == v || f[1] == v || f[2] == v) return;
+        if (is_fixed(M, v) && is_fixed(M, f[0]) && is_fixed(M, f[1]) && is_fixed(M, f[2])) return;
+        mine.push_back({0, {v, f[0], f[1], f[2]}});
+      });
+    }
+#pragma omp for schedule(dynamic, 256)
+    for (int e = 0; e < ne; ++e) {
+      const int a = M.edges[2 * e], b = M.edges[2 * e + 1];
+      Box q = edg[e];
+      q.lo.array() -= inflate;
+      q.hi.array() += inflate;
+      edge_grid.query(q, [&](int o) {
+        if (o <= e) return;  // each pair once
+        const int c = M.edges[2 * o], d = M.edges[2 * o + 1];
+        if (a == c || a == d || b == c || b == d) return;
+        if (is_fixed(M, a) && is_fixed(M, b) && is_fixed(M, c) && is_fixed(M, d)) return;
+        mine.push_back({1, {a, b, c, d}});
+      });
+    }
+  }
+  merge_sorted(local, out);
+}
+
+double pair_distance(const ContactPair &c, const double *x, double w[4], Eigen::Vector3d *n) {
+  const Vec3 x0 = at(x, c.v[0]), x1 = at(x, c.v[1]), x2 = at(x, c.v[2]), x3 = at(x, c.v[3]);
+  if (c.kind == 0) {
+    double bc[3];
+    closest_on_triangle(x0, x1, x2, x3, bc);
+    w[0] = 1; w[1] = -bc[0]; w[2] = -bc[1]; w[3] = -bc[2];
+  } else {
+    double s, t;
+    closest_on_segments(x0, x1, x2, x3, &s, &t);
+    w[0] = 1 - s; w[1] = s; w[2] = -(1 - t); w[3] = -t;
+  }
+  const Vec3 r = w[0] * x0 + w[1] * x1 + w[2] * x2 + w[3] * x3;
+  const double d = r.norm();
+  if (n) *n = d > 0 ? Vec3(r / d) : Vec3(0, 0, 1);
+  return d;
+}
+
+double barrier(double d, double dhat, double kappa, double *db, double *d2b) {
+  if (db) *db = 0.0;
+  if (d2b) *d2b = 0.0;
+  if (!(d > 0)) return std::numeric_limits<double>::infinity();
+  if (d >= dhat) return 0.0;
+  const double u = d - dhat, l = std::log(d / dhat);
+  if (db) *db = -kappa * (2 * u * l + u * u / d);
+  if (d2b) *d2b = -kappa * (2 * l + 4 * u / d - u * u / (d * d));
+  return -kappa * u * u * l;
+}
+
+BarrierSum self_contact_barrier(const std::vector<ContactPair> &pairs, const double *x, double dhat, double kappa,
+                                std::vector<double> *g, std::vector<Eigen::Triplet<double, int>> *H,
+                                const std::vector<int> *free_id) {
+  BarrierSum out;
+  const int np = (int)pairs.size();
+  std::vector<double> dist(np);
+  double e = 0.0, dmin = std::numeric_limits<double>::infinity();
+  int active = 0;
+#pragma omp parallel for reduction(+ : e, active) reduction(min : dmin) schedule(static)
+  for (int k = 0; k < np; ++k) {
+    double w[4];
+    const double d = pair_distance(pairs[k], x, w, nullptr);
+    dist[k] = d;
+    dmin = std::min(dmin, d);
+    if (d < dhat) { ++active; e += barrier(d, dhat, kappa); }
+  }
+  out.energy = e;
+  out.active = active;
+  out.min_distance = dmin;
+  if (!std::isfinite(e) || (!g && !H)) return out;
+  for (int k = 0; k < np; ++k) {  // the few active pairs, in order: a deterministic sum
+    if (dist[k] >= dhat) continue;
+    const ContactPair &c = pairs[k];
+    double w[4], db, d2b;
+    Vec3 n;
+    pair_distance(c, x, w, &n);
+    barrier(dist[k], dhat, kappa, &db, &d2b);
+    if (g)
+      for (int i = 0; i < 4; ++i)
+        for (int r = 0; r < 3; ++r) (*g)[3 * c.v[i] + r] += db * w[i] * n[r];
+    if (!H) continue;
+    const Eigen::Matrix3d nn = d2b * n * n.transpose();
+    for (int i = 0; i < 4; ++i) {
+      const int fi = (*free_id)[c.v[i]];
+      if (fi < 0) continue;
+      for (int j = 0; j < 4; ++j) {
+        const int fj = (*free_id)[c.v[j]];
+        if (fj < 0) continue;
+        for (int r = 0; r < 3; ++r)
+          for (int s = 0; s < 3; ++s) H->emplace_back(3 * fi + r, 3 * fj + s, w[i] * w[j] * nn(r, s));
+      }
+    }
+  }
+  return out;
+}
+
+double self_contact_step_bound(const std::vector<ContactPair> &pairs, const double *x, const double *dx,
+                               double t_max) {
+  double t = t_max;
+  const int np = (int)pairs.size();
+#pragma omp parallel
+  {
+    std::vector<double> xt;
+#pragma omp for reduction(min : t) schedule(dynamic, 512)
+    for (int k = 0; k < np; ++k)
+      t = std::min(t, pair_step_bound(pairs[k], x, dx, t_max, xt, [](double d0) { return 0.1 * d0; }));
+  }
+  return t;
+}
+
+double self_contact_motion_bound(const SelfContactMesh &M, const double *xa, const double *xb, double dhat,
+                                 std::vector<char> *blocked) {
+  std::vector<ContactPair> pairs;
+  self_contact_candidates(M, xa, xb, dhat, pairs);
+  std::vector<double> dx((size_t)3 * M.n);
+  for (size_t i = 0; i < dx.size(); ++i) dx[i] = xb[i] - xa[i];
+  if (blocked) blocked->assign(M.n, 0);
+  double t = 1.0;
+  std::vector<double> xt;
+  // the move may bring a pair into contact, not deep into the barrier
+  auto floor = [dhat](double d0) { return 0.5 * std::min(d0, dhat); };
+  for (const ContactPair &c : pairs) {
+    const double tc = pair_step_bound(c, xa, dx.data(), 1.0, xt, floor);
+    t = std::min(t, tc);
+    if (tc < 1.0 && blocked)
+      for (int i = 0; i < 4; ++i)
+        if (at(dx.data(), c.v[i]).squaredNorm() > 0) (*blocked)[c.v[i]] = 1;
+  }
+  return t;
+}
+
+double self_contact_min_distance(const SelfContactMesh &M, const double *x, double radius, int *count) {
+  std::vector<ContactPair> pairs;
+  self_contact_candidates(M, x, x, radius, pairs);
+  double dmin = std::numeric_limits<double>::infinity();
+  int k = 0;
+  for (const ContactPair &c : pairs) {
+    double w[4];
+    const double d = pair_distance(c, x, w, nullptr);
+    if (d < radius) { ++k; dmin = std::min(dmin, d); }
+  }
+  if (count) *count = k;
+  return dmin;
+}
+
+void SelfContactTerm::begin(int n, int m, const int *faces, const bool *fixed, const double *x0, double dhat,
+                            double kappa) {
+  on_ = dhat > 0 && kappa > 0;
+  if (!on_) return;
+  dhat_ = dhat;
+  kappa_ = kappa;
+  build_self_contact_mesh(n, m, faces, fixed, mesh_);
+  self_contact_candidates(mesh_, x0, x0, dhat, pairs_);
+}
+
+double SelfContactTerm::add(const std::vector<double> &x, std::vector<double> *g, const std::vector<int> *free_id,
+                            int nfree3) {
+  has_h_ = false;
+  if (!on_) return 0.0;
+  trip_.clear();
+  const BarrierSum b = self_contact_barrier(pairs_, x.data(), dhat_, kappa_, g, free_id ? &trip_ : nullptr, free_id);
+  if (free_id) {  // an iterate (not a line-search trial): its figures count
+    max_active = std::max(max_active, b.active);
+    min_distance = std::min(min_distance, b.min_distance);
+    if (!trip_.empty()) {
+      H_.resize(nfree3, nfree3);
+      H_.setFromTriplets(trip_.begin(), trip_.end());
+      has_h_ = true;
+    }
+  }
+  return b.energy;
+}
+
+double SelfContactTerm::cap_step(const std::vector<double> &x, const std::vector<double> &dx, double alpha0) {
+  if (!on_) return alpha0;
+  xb_.resize(x.size());
+  for (size_t i = 0; i < x.size(); ++i) xb_[i] = x[i] + alpha0 * dx[i];
+  self_contact_candidates(mesh_, x.data(), xb_.data(), dhat_, pairs_);
+  const double a = self_contact_step_bound(pairs_, x.data(), dx.data(), alpha0);
+  if (a < alpha0) ++capped_steps;
+  return a;
+}
+
+}  // namespace sheet
