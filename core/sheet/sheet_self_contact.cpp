@@ -43,13 +43,14 @@ inline bool overlap(const Box &a, const Box &b) {
 // extent, so a box covers a few cells and a cell holds a few boxes.
 class BoxGrid {
  public:
-  explicit BoxGrid(const std::vector<Box> &boxes) : boxes_(boxes) {
-    if (boxes.empty()) return;
-    Box all = boxes[0];
+  // The boxes of the items ids (indices into boxes).
+  BoxGrid(const std::vector<Box> &boxes, const std::vector<int> &ids) : boxes_(boxes) {
+    if (ids.empty()) return;
+    Box all = boxes[ids[0]];
     double ext = 0.0;
-    for (const Box &b : boxes) { all.grow(b.lo); all.grow(b.hi); ext += (b.hi - b.lo).maxCoeff(); }
+    for (int i : ids) { all.grow(boxes[i].lo); all.grow(boxes[i].hi); ext += (boxes[i].hi - boxes[i].lo).maxCoeff(); }
     lo_ = all.lo;
-    cell_ = std::max(ext / boxes.size(), 1e-9);
+    cell_ = std::max(ext / ids.size(), 1e-9);
     for (;;) {  // bounded memory however spread the sheet is
       for (int k = 0; k < 3; ++k) dim_[k] = std::max(1, (int)std::ceil((all.hi[k] - lo_[k]) / cell_) + 1);
       if ((double)dim_[0] * dim_[1] * dim_[2] <= 4e6) break;
@@ -57,16 +58,17 @@ class BoxGrid {
     }
     const size_t nc = (size_t)dim_[0] * dim_[1] * dim_[2];
     start_.assign(nc + 1, 0);
-    for (const Box &b : boxes) for_cells(b, [&](size_t c) { ++start_[c + 1]; });
+    for (int i : ids) for_cells(boxes[i], [&](size_t c) { ++start_[c + 1]; });
     for (size_t c = 0; c < nc; ++c) start_[c + 1] += start_[c];
     items_.resize(start_[nc]);
     std::vector<int> fill(start_.begin(), start_.end() - 1);
-    for (int i = 0; i < (int)boxes.size(); ++i) for_cells(boxes[i], [&](size_t c) { items_[fill[c]++] = i; });
+    for (int i : ids) for_cells(boxes[i], [&](size_t c) { items_[fill[c]++] = i; });
+    empty_ = false;
   }
   // f(item) for every item whose box overlaps q (an item may come more than once).
   template <class F>
   void query(const Box &q, F f) const {
-    if (boxes_.empty()) return;
+    if (empty_) return;
     for_cells(q, [&](size_t c) {
       for (int k = start_[c]; k < start_[c + 1]; ++k)
         if (overlap(q, boxes_[items_[k]])) f(items_[k]);
@@ -86,6 +88,7 @@ class BoxGrid {
         for (int x = i0[0]; x <= i1[0]; ++x) f(((size_t)z * dim_[1] + y) * dim_[0] + x);
   }
   const std::vector<Box> &boxes_;
+  bool empty_ = true;
   Vec3 lo_ = Vec3::Zero();
   double cell_ = 1.0;
   int dim_[3] = {1, 1, 1};
@@ -93,6 +96,23 @@ class BoxGrid {
 };
 
 inline bool is_fixed(const SelfContactMesh &M, int v) { return M.fixed && M.fixed[v]; }
+
+// The primitives (k vertices each) of `vs` (count k * n_items) that move: at least one free vertex.
+std::vector<int> moving_items(const SelfContactMesh &M, const int *vs, int k, int n_items) {
+  std::vector<int> out;
+  for (int i = 0; i < n_items; ++i) {
+    bool moving = false;
+    for (int j = 0; j < k; ++j) moving |= !is_fixed(M, vs[k * i + j]);
+    if (moving) out.push_back(i);
+  }
+  return out;
+}
+
+std::vector<int> all_items(int n_items) {
+  std::vector<int> out(n_items);
+  for (int i = 0; i < n_items; ++i) out[i] = i;
+  return out;
+}
 
 // Closest point of the triangle (a, b, c) to p (Ericson §5.1.5) as barycentrics.
 void closest_on_triangle(const Vec3 &p, const Vec3 &a, const Vec3 &b, const Vec3 &c, double bc[3]) {
@@ -241,8 +261,12 @@ void self_contact_candidates(const SelfContactMesh &M, const double *xa, const d
   std::vector<Box> tri(M.m);
   for (int t = 0; t < M.m; ++t) tri[t] = motion_box(M.faces + 3 * t, 3, xa, xb, 0.0);
   const std::vector<Box> edg = edge_boxes(M, xa, xb);
-  const BoxGrid tri_grid(tri), edge_grid(edg);
   const int ne = (int)edg.size();
+  // a fixed primitive only meets moving ones: most of the sheet is fixed once attached
+  const BoxGrid tri_all(tri, all_items(M.m)), tri_moving(tri, moving_items(M, M.faces, 3, M.m));
+  const BoxGrid edge_all(edg, all_items(ne));
+  std::vector<char> edge_moving(ne, 0);
+  for (int e : moving_items(M, M.edges.data(), 2, ne)) edge_moving[e] = 1;
   std::vector<std::vector<ContactPair>> local(thread_count());
 #pragma omp parallel
   {
@@ -250,7 +274,7 @@ void self_contact_candidates(const SelfContactMesh &M, const double *xa, const d
 #pragma omp for schedule(dynamic, 256) nowait
     for (int v = 0; v < M.n; ++v) {
       const Box q = motion_box(&v, 1, xa, xb, inflate);
-      tri_grid.query(q, [&](int t) {
+      (is_fixed(M, v) ? tri_moving : tri_all).query(q, [&](int t) {
         const int *f = M.faces + 3 * t;
         if (f[0] == v || f[1] == v || f[2] == v) return;
         if (is_fixed(M, v) && is_fixed(M, f[0]) && is_fixed(M, f[1]) && is_fixed(M, f[2])) return;
@@ -259,15 +283,15 @@ void self_contact_candidates(const SelfContactMesh &M, const double *xa, const d
     }
 #pragma omp for schedule(dynamic, 256)
     for (int e = 0; e < ne; ++e) {
+      if (!edge_moving[e]) continue;  // found from the moving edge's side
       const int a = M.edges[2 * e], b = M.edges[2 * e + 1];
       Box q = edg[e];
       q.lo.array() -= inflate;
       q.hi.array() += inflate;
-      edge_grid.query(q, [&](int o) {
-        if (o <= e) return;  // each pair once
+      edge_all.query(q, [&](int o) {
+        if (edge_moving[o] && o <= e) return;  // each pair once
         const int c = M.edges[2 * o], d = M.edges[2 * o + 1];
         if (a == c || a == d || b == c || b == d) return;
-        if (is_fixed(M, a) && is_fixed(M, b) && is_fixed(M, c) && is_fixed(M, d)) return;
         mine.push_back({1, {a, b, c, d}});
       });
     }
@@ -404,8 +428,28 @@ void SelfContactTerm::begin(int n, int m, const int *faces, const bool *fixed, c
   if (!on_) return;
   dhat_ = dhat;
   kappa_ = kappa;
+  margin_ = dhat;
   build_self_contact_mesh(n, m, faces, fixed, mesh_);
-  self_contact_candidates(mesh_, x0, x0, dhat, pairs_);
+  x_built_.assign(x0, x0 + 3 * (size_t)n);
+  self_contact_candidates(mesh_, x0, x0, dhat_ + margin_, pairs_);
+  reusable_ = true;
+  zero_.assign(3 * (size_t)n, 0.0);
+  select_near(x_built_, zero_, 0.0);
+}
+
+// The pairs that can come within d̂ on x + t dx, t <= alpha0: d(x) - alpha0 L < d̂.
+void SelfContactTerm::select_near(const std::vector<double> &x, const std::vector<double> &dx, double alpha0) {
+  const int np = (int)pairs_.size();
+  std::vector<char> keep(np);
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < np; ++k) {
+    double w[4];
+    const double d = pair_distance(pairs_[k], x.data(), w, nullptr);
+    keep[k] = d - alpha0 * relative_motion_bound(pairs_[k], dx.data()) < dhat_;
+  }
+  near_.clear();
+  for (int k = 0; k < np; ++k)
+    if (keep[k]) near_.push_back(pairs_[k]);
 }
 
 double SelfContactTerm::add(const std::vector<double> &x, std::vector<double> *g, const std::vector<int> *free_id,
@@ -413,7 +457,7 @@ double SelfContactTerm::add(const std::vector<double> &x, std::vector<double> *g
   has_h_ = false;
   if (!on_) return 0.0;
   trip_.clear();
-  const BarrierSum b = self_contact_barrier(pairs_, x.data(), dhat_, kappa_, g, free_id ? &trip_ : nullptr, free_id);
+  const BarrierSum b = self_contact_barrier(near_, x.data(), dhat_, kappa_, g, free_id ? &trip_ : nullptr, free_id);
   if (free_id) {  // an iterate (not a line-search trial): its figures count
     max_active = std::max(max_active, b.active);
     min_distance = std::min(min_distance, b.min_distance);
@@ -426,12 +470,31 @@ double SelfContactTerm::add(const std::vector<double> &x, std::vector<double> *g
   return b.energy;
 }
 
+// The candidates are a Verlet list: built with a margin beyond d̂, they hold
+// every pair within d̂ as long as no vertex has moved, including the step
+// swept now, more than half the margin since the build.
 double SelfContactTerm::cap_step(const std::vector<double> &x, const std::vector<double> &dx, double alpha0) {
   if (!on_) return alpha0;
-  xb_.resize(x.size());
-  for (size_t i = 0; i < x.size(); ++i) xb_[i] = x[i] + alpha0 * dx[i];
-  self_contact_candidates(mesh_, x.data(), xb_.data(), dhat_, pairs_);
-  const double a = self_contact_step_bound(pairs_, x.data(), dx.data(), alpha0);
+  double moved = 0.0, step = 0.0;
+  for (int i = 0; i < mesh_.n; ++i) {
+    moved = std::max(moved, (at(x.data(), i) - at(x_built_.data(), i)).norm());
+    step = std::max(step, alpha0 * at(dx.data(), i).norm());
+  }
+  if (!reusable_ || 2 * (moved + step) >= margin_) {
+    if (2 * step < margin_) {
+      x_built_ = x;
+      self_contact_candidates(mesh_, x.data(), x.data(), dhat_ + margin_, pairs_);
+      reusable_ = true;
+    } else {  // a long step: the boxes it sweeps, for this step only
+      xb_.resize(x.size());
+      for (size_t i = 0; i < x.size(); ++i) xb_[i] = x[i] + alpha0 * dx[i];
+      self_contact_candidates(mesh_, x.data(), xb_.data(), dhat_, pairs_);
+      reusable_ = false;
+    }
+    ++rebuilds;
+  }
+  select_near(x, dx, alpha0);
+  const double a = self_contact_step_bound(near_, x.data(), dx.data(), alpha0);
   if (a < alpha0) ++capped_steps;
   return a;
 }

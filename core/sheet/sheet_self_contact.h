@@ -96,35 +96,37 @@ double self_contact_motion_bound(const SelfContactMesh &M, const double *xa, con
 double self_contact_min_distance(const SelfContactMesh &M, const double *x, double radius, int *count);
 
 // Π_sc as a term of one load step's Newton solve (sheet/quasistatic_forming_step.cpp).
-// One candidate set serves a whole iteration: built from the boxes swept by
-// the iteration's step (inflated by d̂), it holds every pair that can come
-// within d̂ for any α in the line search, so the trials' energies and the next
-// iterate's gradient and Hessian see every active pair.
+// Each iteration's step selects, from a Verlet list of candidates (built with
+// a margin beyond d̂ and rebuilt once the sheet has moved half of it), the
+// pairs that can come within d̂ for some α of the line search: the trials'
+// energies and the next iterate's gradient and Hessian see every active pair.
 class SelfContactTerm {
  public:
   using SpMat = Eigen::SparseMatrix<double, Eigen::RowMajor, int>;
   // dhat <= 0 or kappa <= 0: off. x0 (n,3) the solve's start.
   void begin(int n, int m, const int *faces, const bool *fixed, const double *x0, double dhat, double kappa);
   bool on() const { return on_; }
-  // Π_sc at x over the current candidates; adds the gradient into g (3n) when
+  // Π_sc at x over the selected pairs; adds the gradient into g (3n) when
   // given; with free_id, also the free-DOF Hessian (size nfree3) as hessian().
   double add(const std::vector<double> &x, std::vector<double> *g, const std::vector<int> *free_id, int nfree3);
   // The Hessian of the last add with free_id (null: no active pair).
   const SpMat *hessian() const { return has_h_ ? &H_ : nullptr; }
   // The step α in [0, alpha0] along dx (3n, zero on fixed vertices) from x
-  // that keeps every pair apart; rebuilds the candidates for this sweep.
+  // that keeps every pair apart; selects the pairs of this step.
   double cap_step(const std::vector<double> &x, const std::vector<double> &dx, double alpha0);
   int max_active = 0;                                             // most pairs within d̂ at an iterate
   double min_distance = std::numeric_limits<double>::infinity();  // smallest pair distance at an iterate [mm]
   int capped_steps = 0;                                           // iterations whose step CCD shortened
+  int rebuilds = 0;                                               // candidate searches after the first
 
  private:
-  bool on_ = false, has_h_ = false;
-  double dhat_ = 0.0, kappa_ = 0.0;
+  void select_near(const std::vector<double> &x, const std::vector<double> &dx, double alpha0);
+  bool on_ = false, has_h_ = false, reusable_ = false;
+  double dhat_ = 0.0, kappa_ = 0.0, margin_ = 0.0;
   SelfContactMesh mesh_;
-  std::vector<ContactPair> pairs_;
+  std::vector<ContactPair> pairs_, near_;
   std::vector<Eigen::Triplet<double, int>> trip_;
-  std::vector<double> xb_;
+  std::vector<double> xb_, x_built_, zero_;
   SpMat H_;
 };
 

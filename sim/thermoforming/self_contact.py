@@ -45,7 +45,7 @@ def self_contact_scale(rest_xy: np.ndarray, faces: np.ndarray, thickness_mm: flo
     x = np.zeros((len(rest_xy), 3))
     x[:, :2] = rest_xy
     gap, _ = _core.self_contact_min_distance(x, np.ascontiguousarray(faces, dtype=np.int32), float(thickness_mm))
-    dhat = min(float(thickness_mm), 0.5 * float(gap)) if math.isfinite(gap) else float(thickness_mm)
+    dhat = min(float(thickness_mm), 0.8 * float(gap)) if math.isfinite(gap) else float(thickness_mm)
     p = pressure_mpa if pressure_mpa > 0 else 0.01 * modulus_mpa
     kappa = p * float(np.mean(vertex_area_mm2)) / dhat
     return SelfContactScale(dhat_mm=dhat, kappa_n_mm=kappa, rest_gap_mm=float(gap))
