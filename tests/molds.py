@@ -175,3 +175,17 @@ def facet_tolerance(solid: Manifold, sd_fn, samples: int = 50000) -> float:
     tm = to_trimesh(solid)
     pts, _ = trimesh.sample.sample_surface(tm, samples, seed=0)
     return float(np.abs(sd_fn(pts)).max())
+
+
+def two_posts_solid(height: float = 30.0, radius: float = 6.0, gap: float = 8.0, segments: int = 48) -> Manifold:
+    """Two upright cylinders on the bed, `gap` mm apart along x: the sheet drawn
+    down between them folds onto itself in a web."""
+    post = Manifold.cylinder(height, radius, radius, segments)
+    c = radius + 0.5 * gap
+    return post.translate((-c, 0.0, 0.0)) + post.translate((c, 0.0, 0.0))
+
+
+def blade_solid(length: float = 40.0, width: float = 3.0, height: float = 25.0) -> Manifold:
+    """A thin upright wall on the bed: the sheet draped over it folds into a web
+    at each of its ends."""
+    return Manifold.cube((width, length, height)).translate((-width / 2, -length / 2, 0.0))

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <tuple>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -210,16 +209,6 @@ std::vector<Box> edge_boxes(const SelfContactMesh &M, const double *xa, const do
   return b;
 }
 
-// The candidate pairs found by thread-local scans, merged and sorted.
-void merge_sorted(std::vector<std::vector<ContactPair>> &local, std::vector<ContactPair> &out) {
-  out.clear();
-  for (auto &l : local) out.insert(out.end(), l.begin(), l.end());
-  auto key = [](const ContactPair &c) { return std::make_tuple(c.kind, c.v[0], c.v[1], c.v[2], c.v[3]); };
-  std::sort(out.begin(), out.end(), [&](const ContactPair &a, const ContactPair &b) { return key(a) < key(b); });
-  out.erase(std::unique(out.begin(), out.end(), [&](const ContactPair &a, const ContactPair &b) { return key(a) == key(b); }),
-            out.end());
-}
-
 int thread_count() {
 #ifdef _OPENMP
   return omp_get_max_threads();
@@ -267,21 +256,31 @@ void self_contact_candidates(const SelfContactMesh &M, const double *xa, const d
   const BoxGrid edge_all(edg, all_items(ne));
   std::vector<char> edge_moving(ne, 0);
   for (int e : moving_items(M, M.edges.data(), 2, ne)) edge_moving[e] = 1;
+  // static boxes: the list keeps only pairs truly closer than `inflate`
+  const bool exact = xa == xb;
+  auto near_enough = [&](const ContactPair &c) {
+    double w[4];
+    return !exact || pair_distance(c, xa, w, nullptr) < inflate;
+  };
   std::vector<std::vector<ContactPair>> local(thread_count());
 #pragma omp parallel
   {
     auto &mine = local[thread_id()];
-#pragma omp for schedule(dynamic, 256) nowait
+    std::vector<int> seen_tri(M.m, -1), seen_edge(ne, -1);  // an item found in several cells counts once
+#pragma omp for schedule(static) nowait
     for (int v = 0; v < M.n; ++v) {
       const Box q = motion_box(&v, 1, xa, xb, inflate);
       (is_fixed(M, v) ? tri_moving : tri_all).query(q, [&](int t) {
+        if (seen_tri[t] == v) return;
+        seen_tri[t] = v;
         const int *f = M.faces + 3 * t;
         if (f[0] == v || f[1] == v || f[2] == v) return;
         if (is_fixed(M, v) && is_fixed(M, f[0]) && is_fixed(M, f[1]) && is_fixed(M, f[2])) return;
-        mine.push_back({0, {v, f[0], f[1], f[2]}});
+        const ContactPair c{0, {v, f[0], f[1], f[2]}};
+        if (near_enough(c)) mine.push_back(c);
       });
     }
-#pragma omp for schedule(dynamic, 256)
+#pragma omp for schedule(static)
     for (int e = 0; e < ne; ++e) {
       if (!edge_moving[e]) continue;  // found from the moving edge's side
       const int a = M.edges[2 * e], b = M.edges[2 * e + 1];
@@ -289,14 +288,18 @@ void self_contact_candidates(const SelfContactMesh &M, const double *xa, const d
       q.lo.array() -= inflate;
       q.hi.array() += inflate;
       edge_all.query(q, [&](int o) {
+        if (seen_edge[o] == e) return;
+        seen_edge[o] = e;
         if (edge_moving[o] && o <= e) return;  // each pair once
         const int c = M.edges[2 * o], d = M.edges[2 * o + 1];
         if (a == c || a == d || b == c || b == d) return;
-        mine.push_back({1, {a, b, c, d}});
+        const ContactPair cp{1, {a, b, c, d}};
+        if (near_enough(cp)) mine.push_back(cp);
       });
     }
   }
-  merge_sorted(local, out);
+  out.clear();  // in thread order: the same list for the same thread count
+  for (auto &l : local) out.insert(out.end(), l.begin(), l.end());
 }
 
 double pair_distance(const ContactPair &c, const double *x, double w[4], Eigen::Vector3d *n) {

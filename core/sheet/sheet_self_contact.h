@@ -53,7 +53,8 @@ struct ContactPair {
 // equal xa: static boxes) come closer than `inflate` [mm] in the max-norm: a
 // superset of every pair whose distance drops below `inflate` somewhere on the
 // linear motion xa -> xb. Incident pairs and pairs of fixed vertices only are
-// left out. Sorted, without duplicates.
+// left out; static boxes (xa == xb, the same pointer) keep only the pairs
+// closer than `inflate`. Without duplicates.
 void self_contact_candidates(const SelfContactMesh &M, const double *xa, const double *xb, double inflate,
                              std::vector<ContactPair> &out);
 
