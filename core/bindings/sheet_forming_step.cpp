@@ -40,6 +40,10 @@ nb::dict info_dict(const NewtonInfo &in) {
   d["self_contact_max_active"] = in.self_contact_max_active;
   d["self_contact_min_distance"] = in.self_contact_min_distance;
   d["self_contact_capped_steps"] = in.self_contact_capped_steps;
+  d["self_contact_searches"] = in.self_contact_searches;
+  d["time_self_contact_search_s"] = in.time_self_contact_search;
+  d["time_self_contact_ccd_s"] = in.time_self_contact_ccd;
+  d["time_self_contact_barrier_s"] = in.time_self_contact_barrier;
   d["time_assemble_s"] = in.time_assemble;
   d["time_solve_s"] = in.time_solve;
   d["time_line_search_s"] = in.time_line_search;

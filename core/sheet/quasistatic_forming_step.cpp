@@ -203,6 +203,10 @@ NewtonInfo newton(const Problem &P, std::vector<double> &x) {
   info.self_contact_max_active = step.self_contact().max_active;
   info.self_contact_min_distance = step.self_contact().min_distance;
   info.self_contact_capped_steps = step.self_contact().capped_steps;
+  info.self_contact_searches = step.self_contact().rebuilds + (step.self_contact().on() ? 1 : 0);
+  info.time_self_contact_search = step.self_contact().time_search;
+  info.time_self_contact_ccd = step.self_contact().time_ccd;
+  info.time_self_contact_barrier = step.self_contact().time_barrier;
   info.iterations = rep.iterations;
   info.line_search_backtracks = rep.backtracks;
   info.grad_norm_initial = rep.residual_initial;

@@ -37,6 +37,8 @@ struct NewtonInfo {
   int self_contact_max_active = 0;   // most pairs within d̂ at an iterate
   double self_contact_min_distance = std::numeric_limits<double>::infinity();  // [mm]
   int self_contact_capped_steps = 0; // iterations whose step CCD shortened
+  int self_contact_searches = 0;     // candidate searches
+  double time_self_contact_search = 0.0, time_self_contact_ccd = 0.0, time_self_contact_barrier = 0.0;  // s
   double time_assemble = 0.0, time_solve = 0.0, time_line_search = 0.0;
   std::vector<double> residuals;
   std::string reason;

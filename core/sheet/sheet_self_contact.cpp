@@ -2,6 +2,7 @@
 #include "sheet/sheet_self_contact.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -19,6 +20,14 @@ namespace {
 using Vec3 = Eigen::Vector3d;
 
 inline Vec3 at(const double *x, int i) { return Vec3(x[3 * i], x[3 * i + 1], x[3 * i + 2]); }
+
+// Adds the seconds of its lifetime to `sum`.
+struct Timer {
+  explicit Timer(double &sum) : sum_(sum), t0_(std::chrono::steady_clock::now()) {}
+  ~Timer() { sum_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(); }
+  double &sum_;
+  std::chrono::steady_clock::time_point t0_;
+};
 
 struct Box {
   Vec3 lo, hi;
@@ -459,6 +468,7 @@ double SelfContactTerm::add(const std::vector<double> &x, std::vector<double> *g
                             int nfree3) {
   has_h_ = false;
   if (!on_) return 0.0;
+  const Timer timer(time_barrier);
   trip_.clear();
   const BarrierSum b = self_contact_barrier(near_, x.data(), dhat_, kappa_, g, free_id ? &trip_ : nullptr, free_id);
   if (free_id) {  // an iterate (not a line-search trial): its figures count
@@ -479,6 +489,7 @@ double SelfContactTerm::add(const std::vector<double> &x, std::vector<double> *g
 double SelfContactTerm::cap_step(const std::vector<double> &x, const std::vector<double> &dx, double alpha0) {
   if (!on_) return alpha0;
   double moved = 0.0, step = 0.0;
+  auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < mesh_.n; ++i) {
     moved = std::max(moved, (at(x.data(), i) - at(x_built_.data(), i)).norm());
     step = std::max(step, alpha0 * at(dx.data(), i).norm());
@@ -496,6 +507,9 @@ double SelfContactTerm::cap_step(const std::vector<double> &x, const std::vector
     }
     ++rebuilds;
   }
+  auto t1 = std::chrono::steady_clock::now();
+  time_search += std::chrono::duration<double>(t1 - t0).count();
+  const Timer timer(time_ccd);
   select_near(x, dx, alpha0);
   const double a = self_contact_step_bound(near_, x.data(), dx.data(), alpha0);
   if (a < alpha0) ++capped_steps;

@@ -119,6 +119,7 @@ class SelfContactTerm {
   double min_distance = std::numeric_limits<double>::infinity();  // smallest pair distance at an iterate [mm]
   int capped_steps = 0;                                           // iterations whose step CCD shortened
   int rebuilds = 0;                                               // candidate searches after the first
+  double time_search = 0.0, time_ccd = 0.0, time_barrier = 0.0;  // s: candidates, step caps, energy terms
 
  private:
   void select_near(const std::vector<double> &x, const std::vector<double> &dx, double alpha0);

@@ -62,11 +62,19 @@ class SelfContactStats:
     ccd_capped_iterations: int = 0     # Newton iterations whose step the CCD shortened
     predictor_fallbacks: int = 0       # loading predictors dropped: they would have crossed a layer
     attachments_deferred: int = 0      # vertex attachments deferred: the projection would have crossed a layer
+    candidate_searches: int = 0        # spatial searches for pairs (the Verlet list's rebuilds)
+    time_search_s: float = 0.0         # in the candidate searches
+    time_ccd_s: float = 0.0            # in selecting each step's pairs and capping it (CCD)
+    time_barrier_s: float = 0.0        # in the barrier's energy, gradient and Hessian
 
     def add_newton(self, info: dict) -> None:
         self.max_active_pairs = max(self.max_active_pairs, int(info["self_contact_max_active"]))
         self.min_distance_mm = min(self.min_distance_mm, float(info["self_contact_min_distance"]))
         self.ccd_capped_iterations += int(info["self_contact_capped_steps"])
+        self.candidate_searches += int(info["self_contact_searches"])
+        self.time_search_s += float(info["time_self_contact_search_s"])
+        self.time_ccd_s += float(info["time_self_contact_ccd_s"])
+        self.time_barrier_s += float(info["time_self_contact_barrier_s"])
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
