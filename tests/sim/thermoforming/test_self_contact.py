@@ -7,6 +7,8 @@ self-intersection test and the sheet's own pair distances:
   faces; without self-contact the same scene gives 55 at max area 8);
 - Spot (60 mm, upright) on a coarse sheet (max area 8 mm²): 0 self-intersecting
   faces (152 without self-contact);
+- the moves made outside Newton: a vertex whose move would cross another layer
+  is held back, the others go; a predictor that would cross falls back;
 - the scale: d̂ never reaches the rest sheet's smallest gap, and the free
   inflation leaves self-contact out.
 """
@@ -22,7 +24,7 @@ from tests import molds
 from fabsim import _core
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform
-from fabsim.sim.thermoforming.self_contact import self_contact_scale
+from fabsim.sim.thermoforming.self_contact import safe_moves, safe_start, self_contact_scale
 from fabsim.sim.thermoforming.sheet_mesh import mesh_sheet
 
 SPOT = Path("/work/shared/data/models/spot/spot_triangulated.obj")
@@ -79,3 +81,25 @@ def test_dhat_stays_below_the_rest_gap_and_free_inflation_has_no_self_contact():
     res = thermoform(ThermoformInputs(no_mold=True, max_area_mm2=8.0, pressure_steps=2, preview=False))
     assert "self_contact" in res.report.data["operators"]["left_out"]
     assert "self_contact" not in res.report.data
+
+
+def _two_layers():
+    """A lower triangle on z = 0 and, 0.6 mm above it, a small upright triangle
+    whose lowest vertex (3) hangs over the lower one's interior."""
+    x = np.array([[0, 0, 0], [6, 0, 0], [0, 6, 0], [2, 2, 0.6], [2, 2, 3.6], [3, 2, 3.6]], float)
+    return x, np.array([[0, 1, 2], [3, 4, 5]], np.int32)
+
+
+def test_moves_outside_newton_never_cross_a_layer():
+    x, f = _two_layers()
+    fixed = np.zeros(len(x), bool)
+    moved = np.array([3, 4])
+    targets = np.array([[2.0, 2.0, -0.4], [2.0, 2.5, 3.6]])  # 3 would pass through the lower triangle
+    keep = safe_moves(x, moved, targets, f, fixed, 0.5)
+    assert keep.tolist() == [False, True]
+    # a predictor through the layer falls back to the other candidate
+    through = x.copy()
+    through[3, 2] = -0.4
+    out, k = safe_start(x, [through, x], f, fixed, 0.5)
+    assert k == 1 and np.array_equal(out, x)
+    assert self_intersecting_faces(out, f) == 0 and self_intersecting_faces(through, f) > 0
