@@ -350,8 +350,6 @@ class Viewport(QWidget, _Base):
     def set_regions(self, region):
         """Colour each mold face by its multi-immersion region (the position of the
         dip that prints it; -1 black: no dip reaches it); None: the mold as loaded."""
-        from vtkmodules.util import numpy_support as ns
-
         mold = self.mold
         self.set_mold(mold, reset_camera=False)  # rebuilds the actor as loaded (texture back)
         self.regions = None if region is None else np.asarray(region, np.int64)
@@ -360,28 +358,24 @@ class Viewport(QWidget, _Base):
         col = np.zeros((len(self.regions), 3), np.uint8)
         ok = self.regions >= 0
         col[ok] = (255 * REGION_COLOURS[self.regions[ok] % len(REGION_COLOURS)]).astype(np.uint8)
-        arr = ns.numpy_to_vtk(np.ascontiguousarray(col), deep=True)
-        arr.SetName("region")
-        m = self.mold_actor.GetMapper()
-        m.GetInput().GetCellData().SetScalars(arr)
-        m.ScalarVisibilityOn()
-        m.SetScalarModeToUseCellData()
-        m.SetColorModeToDirectScalars()
-        self.mold_actor.SetTexture(None)
-        self.render()
+        self._paint_mold_faces(col, "region")
 
     def set_undercut(self, face_undercut):
         """Colour the mold red where a sheet coming down cannot reach it
         (face_undercut (m,) in [0,1], sim/thermoforming/undercut.py); None: the
         mold as loaded."""
-        from vtkmodules.util import numpy_support as ns
-
         self.set_mold(self.mold, reset_camera=False)
         self.undercut = None if face_undercut is None else np.asarray(face_undercut, float)
         if self.undercut is None or self.mold_actor is None or len(self.undercut) != len(self.mold.faces):
             return
-        arr = ns.numpy_to_vtk(np.ascontiguousarray(undercut_colours(self.undercut)), deep=True)
-        arr.SetName("undercut")
+        self._paint_mold_faces(undercut_colours(self.undercut), "undercut")
+
+    def _paint_mold_faces(self, colours, name: str) -> None:
+        """The mold drawn in one RGB colour (m,3) uint8 per face, its texture off."""
+        from vtkmodules.util import numpy_support as ns
+
+        arr = ns.numpy_to_vtk(np.ascontiguousarray(colours), deep=True)
+        arr.SetName(name)
         m = self.mold_actor.GetMapper()
         m.GetInput().GetCellData().SetScalars(arr)
         m.ScalarVisibilityOn()
