@@ -93,9 +93,11 @@ def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dic
     if run.self_contact is not None:
         rep.update("self_contact", run.self_contact.as_dict())
     if run.max_fold_faces:
+        held = ("the sheet's self-contact kept the layers apart" if run.self_contact is not None
+                else "with self-contact off the layers may pass through each other")
         rep.warn(f"up to {run.max_fold_faces} sheet triangles folded over during the vacuum phase (hoop compression, "
-                 f"e.g. at a concave foot); with no self-contact (thesis §4.7) they carried no air pressure, as a "
-                 f"layer inside a real fold does; the final sheet may show a web there")
+                 f"e.g. at a concave foot); they carried no air pressure, as a layer inside a real fold does, and "
+                 f"{held}; the final sheet may show a web there (web.png)")
 
 
 def _where(u: dict) -> str:
