@@ -20,6 +20,7 @@ from fabsim.app.cli.hydrograph import add_hydrograph_command
 from fabsim.app.cli.thermoform import add_thermoform_options, cmd_demo, cmd_thermoform
 from fabsim.app.gui.main import add_gui_arguments, run as run_gui  # Qt-free until `fabsim gui` runs
 from fabsim.sim.bench.runner import run_bench
+from fabsim.sim.bench.thermoforming import CASES as THERMOFORM_CASES, config_for as thermoform_bench_config
 from fabsim.sim.errors import Cancelled, FabsimError
 from fabsim.sim.outputs import check_output_dir
 
@@ -43,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--pipeline", action="append",
                    choices=("thermoform", "droplets", "hydrographics", "multi_immersion"),
                    help="benchmark only this pipeline (repeatable; default: every pipeline)")
+    b.add_argument("--case", action="append", choices=THERMOFORM_CASES,
+                   help="thermoform only: run only this case (repeatable), e.g. real_molds")
     b.set_defaults(func=cmd_bench)
     add_hydrograph_command(sub)
     add_droplets_command(sub)
@@ -55,8 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_bench(args) -> int:
     out_dir = Path(args.out or "out/bench")
+    pipelines, configs = args.pipeline, None
+    if args.case:  # the thermoforming sweeps named, at the chosen resolution
+        pipelines = ["thermoform"]
+        configs = {"thermoform": thermoform_bench_config(args.quick, args.case)}
     run_bench(out_dir, quick=args.quick, progress=ProgressPrinter(args.quiet), threads=args.threads,
-              pipelines=args.pipeline)
+              pipelines=pipelines, configs=configs)
     if not args.quiet:
         sys.stderr.write(f"fabsim: bench done; results in {out_dir}\n")
     return 0

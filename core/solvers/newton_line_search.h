@@ -58,7 +58,7 @@ struct NewtonOptions {
   // When no trial is accepted, take the last (smallest) one and go on (film);
   // else stop with NewtonStop::line_search_failed, x unchanged (sheet).
   bool keep_failed_trial = false;
-  // An accepted step with |E_t - E| <= tol (|E| + 1) at α < stall_alpha stops
+  // An accepted step with |E_t - E| <= tol (|E| + 1) at α < stall_alpha α0 stops
   // as NewtonStop::stalled (sheet: 1e-14, 1e-3: round-off of a sum of large
   // terms, no further progress possible); < 0: off (film).
   double stall_energy_rtol = -1;
@@ -128,7 +128,8 @@ NewtonReport newton_backtracking(Problem &p, State &x, const NewtonOptions &o) {
       return rep;
     }
     const double slope = p.slope(dx);
-    double alpha = p.initial_step(dx);
+    const double alpha0 = p.initial_step(dx);
+    double alpha = alpha0;
     bool accepted = false, stalled = false;
     for (int ls = 0; ls < o.max_backtracks; ++ls) {
       p.step(x, alpha, dx, x_trial);
@@ -137,8 +138,10 @@ NewtonReport newton_backtracking(Problem &p, State &x, const NewtonOptions &o) {
       const bool flat = o.flat_energy_rtol >= 0 && std::abs(Et - E) <= o.flat_energy_rtol * std::abs(E);
       if ((!o.require_finite_trial || std::isfinite(Et)) && (armijo || flat)) {
         accepted = true;
+        // a step the problem capped (motion bound, collision) is short by design, not a stall:
+        // only a step the backtracking itself cut below stall_alpha of its start counts
         stalled = o.stall_energy_rtol >= 0 && std::abs(Et - E) <= o.stall_energy_rtol * (std::abs(E) + 1.0) &&
-                  alpha < o.stall_alpha;
+                  alpha < o.stall_alpha * alpha0;
         break;
       }
       alpha *= 0.5;

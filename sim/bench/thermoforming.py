@@ -177,6 +177,17 @@ FULL = BenchConfig(hencky_areas=(16.0, 8.0, 4.0, 2.0), hemisphere_areas=(8.0, 4.
 QUICK = BenchConfig(hencky_areas=(16.0, 8.0, 4.0), hemisphere_areas=(8.0, 4.0, 2.0),
                     solver_area=4.0, speed_area=2.0, operators_area=4.0, real_molds_area=8.0)
 
+CASES = BenchConfig.__dataclass_fields__["cases"].default
+
+
+def config_for(quick: bool, cases) -> BenchConfig:
+    """The quick or full configuration restricted to the named cases."""
+    unknown = set(cases) - set(CASES)
+    if unknown:
+        raise ValueError(f"unknown thermoforming bench case(s) {sorted(unknown)} (known: {', '.join(CASES)})")
+    return replace(QUICK if quick else FULL, cases=tuple(dict.fromkeys(cases)))
+
+
 # The bundled models as users bring them (resources/models): file, and the
 # rotation that stands the file's y-up model upright on the bed.
 REAL_MOLDS = {"spot": ("spot", "spot_triangulated.obj"), "bob": ("bob", "bob_tri.obj"),

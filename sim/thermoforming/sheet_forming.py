@@ -139,7 +139,7 @@ class FormingSettings:
     newton_rtol: float = 1e-6
     linear_solver: str = "cg"
     max_substep_depth: int = 4       # a step that does not converge is split in halves down to 2^-4 of it
-    newton_continuations: int = 3     # Newton restarted from its last iterate while it still makes progress
+    newton_continuations: int = 9     # Newton restarted from its last iterate while it still makes progress
     chamber_walls: bool = True        # the forming chamber's side walls under the clamp frame (contact planes)
     max_step_mm: float = 1.0          # cap on one Newton iteration's move when a solid is present
     settle_tol_mm: float = 1e-3       # hold phase ends when no vertex moves more than this

@@ -9,7 +9,7 @@ import math
 import pytest
 
 from fabsim.sim.bench.runner import run_bench
-from fabsim.sim.bench.thermoforming import BenchConfig
+from fabsim.sim.bench.thermoforming import BenchConfig, config_for
 
 KEYS = {"pipeline", "case", "parameters", "runtime_s", "error", "error_kind", "reference"}
 
@@ -105,3 +105,11 @@ def test_generic_tables_and_plots_for_other_pipelines(tmp_path):
     assert not plot_case([dict(pts[0], error=None)], tmp_path / "q.png")
     with pytest.raises(ValueError, match="unknown bench pipeline"):
         bench_module("nope")
+
+
+def test_a_thermoforming_case_can_be_run_alone():
+    cfg = config_for(True, ["real_molds", "real_molds"])
+    assert cfg.cases == ("real_molds",) and cfg.real_molds_area == 8.0
+    assert config_for(False, ["real_molds"]).real_molds_area == 2.0  # the default sheet
+    with pytest.raises(ValueError, match="unknown thermoforming bench case"):
+        config_for(False, ["nope"])
