@@ -371,12 +371,12 @@ BarrierSum self_contact_barrier(const std::vector<ContactPair> &pairs, const dou
         for (int r = 0; r < 3; ++r) (*g)[3 * c.v[i] + r] += db * w[i] * n[r];
     if (!H) continue;
     const Eigen::Matrix3d nn = d2b * n * n.transpose();
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; ++i) {  // w_i = 0 (closest point on an edge or a vertex): no coupling
       const int fi = (*free_id)[c.v[i]];
-      if (fi < 0) continue;
+      if (fi < 0 || w[i] == 0.0) continue;
       for (int j = 0; j < 4; ++j) {
         const int fj = (*free_id)[c.v[j]];
-        if (fj < 0) continue;
+        if (fj < 0 || w[j] == 0.0) continue;
         for (int r = 0; r < 3; ++r)
           for (int s = 0; s < 3; ++s) H->emplace_back(3 * fi + r, 3 * fj + s, w[i] * w[j] * nn(r, s));
       }
