@@ -234,6 +234,43 @@ int thread_id() {
 #endif
 }
 
+// The Gauss-Newton blocks d2b w_i w_j n nᵀ of the active pairs act (weights
+// W (4 per pair), normals N (3 per pair)) as triplets on the free DOFs, filled
+// in parallel into slots counted beforehand. w_i = 0 (closest point on an
+// edge or a vertex) couples nothing.
+void append_hessian(const std::vector<ContactPair> &pairs, const std::vector<int> &act, const std::vector<double> &W,
+                    const std::vector<double> &N, const std::vector<double> &D2B, const std::vector<int> &free_id,
+                    std::vector<Eigen::Triplet<double, int>> &H) {
+  const int na = (int)act.size();
+  auto live = [&](int a, int i) { return free_id[pairs[act[a]].v[i]] >= 0 && W[4 * a + i] != 0.0; };
+  std::vector<size_t> start(na + 1, 0);
+  for (int a = 0; a < na; ++a) {
+    int k = 0;
+    for (int i = 0; i < 4; ++i) k += live(a, i);
+    start[a + 1] = start[a] + 9 * (size_t)k * k;
+  }
+  const size_t base = H.size();
+  H.resize(base + start[na]);
+#pragma omp parallel for schedule(static)
+  for (int a = 0; a < na; ++a) {
+    const ContactPair &c = pairs[act[a]];
+    const Vec3 n(N[3 * a], N[3 * a + 1], N[3 * a + 2]);
+    const Eigen::Matrix3d nn = D2B[a] * n * n.transpose();
+    size_t o = base + start[a];
+    for (int i = 0; i < 4; ++i) {
+      if (!live(a, i)) continue;
+      const int fi = free_id[c.v[i]];
+      for (int j = 0; j < 4; ++j) {
+        if (!live(a, j)) continue;
+        const int fj = free_id[c.v[j]];
+        const double ww = W[4 * a + i] * W[4 * a + j];
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q) H[o++] = Eigen::Triplet<double, int>(3 * fi + r, 3 * fj + q, ww * nn(r, q));
+      }
+    }
+  }
+}
+
 }  // namespace
 
 void build_self_contact_mesh(int n, int m, const int *faces, const bool *fixed, SelfContactMesh &M) {
@@ -359,29 +396,23 @@ BarrierSum self_contact_barrier(const std::vector<ContactPair> &pairs, const dou
   out.active = active;
   out.min_distance = dmin;
   if (!std::isfinite(e) || (!g && !H)) return out;
-  for (int k = 0; k < np; ++k) {  // the few active pairs, in order: a deterministic sum
-    if (dist[k] >= dhat) continue;
-    const ContactPair &c = pairs[k];
-    double w[4], db, d2b;
+  std::vector<int> act;  // the active pairs, in order: a deterministic sum
+  for (int k = 0; k < np; ++k)
+    if (dist[k] < dhat) act.push_back(k);
+  const int na = (int)act.size();
+  std::vector<double> W(4 * (size_t)na), N(3 * (size_t)na), DB(na), D2B(na);
+#pragma omp parallel for schedule(static)
+  for (int a = 0; a < na; ++a) {
     Vec3 n;
-    pair_distance(c, x, w, &n);
-    barrier(dist[k], dhat, kappa, &db, &d2b);
-    if (g)
-      for (int i = 0; i < 4; ++i)
-        for (int r = 0; r < 3; ++r) (*g)[3 * c.v[i] + r] += db * w[i] * n[r];
-    if (!H) continue;
-    const Eigen::Matrix3d nn = d2b * n * n.transpose();
-    for (int i = 0; i < 4; ++i) {  // w_i = 0 (closest point on an edge or a vertex): no coupling
-      const int fi = (*free_id)[c.v[i]];
-      if (fi < 0 || w[i] == 0.0) continue;
-      for (int j = 0; j < 4; ++j) {
-        const int fj = (*free_id)[c.v[j]];
-        if (fj < 0 || w[j] == 0.0) continue;
-        for (int r = 0; r < 3; ++r)
-          for (int s = 0; s < 3; ++s) H->emplace_back(3 * fi + r, 3 * fj + s, w[i] * w[j] * nn(r, s));
-      }
-    }
+    pair_distance(pairs[act[a]], x, &W[4 * a], &n);
+    barrier(dist[act[a]], dhat, kappa, &DB[a], &D2B[a]);
+    for (int r = 0; r < 3; ++r) N[3 * a + r] = n[r];
   }
+  if (g)
+    for (int a = 0; a < na; ++a)
+      for (int i = 0; i < 4; ++i)
+        for (int r = 0; r < 3; ++r) (*g)[3 * pairs[act[a]].v[i] + r] += DB[a] * W[4 * a + i] * N[3 * a + r];
+  if (H) append_hessian(pairs, act, W, N, D2B, *free_id, *H);
   return out;
 }
 
