@@ -175,11 +175,13 @@ class LoadStep {
       for (int k = 0; k < nf_; ++k) mx = std::max(mx, dx.segment<3>(3 * k).norm());
       a0 = mx > P_.s.max_step ? P_.s.max_step / mx : 1.0;
     }
+    motion_capped_ = a0 < 1.0;
     if (!sc_.on()) return a0;
     dx_full_.assign(3 * (size_t)P_.n, 0.0);
     for (int k = 0; k < nf_; ++k)
       for (int r = 0; r < 3; ++r) dx_full_[3 * A_.free_vtx[k] + r] = dx[3 * k + r];
-    return sc_.cap_step(x_, dx_full_, a0);  // continuous collision detection: no layer passes another
+    last_cap_ = sc_.cap_step(x_, dx_full_, a0);  // continuous collision detection: no layer passes another
+    return last_cap_;
   }
   void step(const std::vector<double> &x, double alpha, const Eigen::VectorXd &dx, std::vector<double> &out) const {
     out = x;
@@ -198,7 +200,8 @@ class LoadStep {
   // shortens and turns the next direction towards steepest descent. The
   // equilibrium is unchanged: the term is centred on the current iterate.
   bool step_converged(double alpha, const Eigen::VectorXd &, const std::vector<double> &) {
-    if (alpha >= 1.0 - 1e-12)
+    // a step only the collision check shortened says nothing about the model: it keeps the damping
+    if (alpha >= 1.0 - 1e-12 || (!motion_capped_ && alpha >= last_cap_ * (1.0 - 1e-12)))
       damping_ = damping_ > kMinDamping ? 0.25 * damping_ : 0.0;
     else
       damping_ = std::min(kMaxDamping, std::max(kMinDamping, 4.0 * damping_));
@@ -215,6 +218,8 @@ class LoadStep {
   EvalOut ev_;
   double gn_ = 0.0, gn0_ = 0.0;
   double damping_ = 0.0;  // Levenberg mu, relative to the Hessian's mean diagonal
+  bool motion_capped_ = false;  // the last direction was shortened by the motion bound
+  double last_cap_ = 1.0;       // the last step's start alpha after the collision check
   static constexpr double kMinDamping = 1e-6, kMaxDamping = 1e2;
   std::vector<double> g_, elem_g_, elem_h_;
   Eigen::VectorXd rhs_;

@@ -30,9 +30,9 @@ PA_TO_MPA = 1e-6
 # edge reaches this many times its rest length (draw ratios of hot PE, PS and
 # PETG stay below ~10); a longer edge is a numerical blow-up, not forming.
 MAX_EDGE_STRETCH = 25.0
-# A continued Newton round must lower the residual by this factor, else the
+# A continued Newton round must halve the residual, else the
 # step is split instead (slow but steady rounds are seen on wrinkled sheets)
-PROGRESS_PER_CONTINUATION = 0.8
+PROGRESS_PER_CONTINUATION = 0.5
 # Re-solves of one step after triangles turned over during it (_unload_new_folds)
 FOLD_REFINEMENTS = 2
 N_M3_TO_N_MM3 = 1e-9
