@@ -339,12 +339,12 @@ class SheetFormer:
         return np.asarray(x), dict(info)
 
     def _fold_faces(self, x: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-        """(m,) bool: free triangles whose outer side faces the solid. The sheet
-        has no self-contact (thesis §4.7), so where hoop compression at a
-        concave foot folds it, a layer turns over; in a real fold that layer is
-        sandwiched between two others and no air reaches it. Loaded with the
-        pressure it would be pushed away from the mold and, being yielded,
-        flow without bound (seen on the truncated cone at 2 mm²)."""
+        """(m,) bool: free triangles whose outer side faces the solid. Where hoop
+        compression at a concave foot folds the sheet, a layer turns over; in a
+        real fold that layer is sandwiched between two others and no air
+        reaches it. Loaded with the pressure it would be pushed away from the
+        mold and, being yielded, flow without bound (seen on the truncated cone
+        at 2 mm² before the sheet had self-contact, thesis §4.7)."""
         f = self.faces
         e1 = x[f[:, 1]] - x[f[:, 0]]
         e2 = x[f[:, 2]] - x[f[:, 0]]
@@ -530,9 +530,9 @@ class SheetFormer:
     def _unload_new_folds(self, x: np.ndarray, info: dict, fixed: np.ndarray, Fp: np.ndarray, p_pa: float,
                           friction, weight) -> tuple[np.ndarray, dict]:
         """A triangle that turned over during the solve still carried the
-        pressure, now pushing it away from the solid: with no layer of sheet to
-        hold it (no self-contact) it is pumped further every step and a spike
-        grows (seen at a clamp corner and between a cat's legs). Such a triangle
+        pressure, now pushing it away from the solid: where no layer of sheet
+        holds it (self-contact off, or no layer above) it is pumped further every
+        step and a spike grows (seen at a clamp corner and between a cat's legs). Such a triangle
         is inside a fold, where no air reaches it: the step is solved again with
         it unloaded, until the set of folds holds still (the load stays a
         potential within each solve)."""
