@@ -31,6 +31,7 @@ nb::dict info_dict(const NewtonInfo &in) {
   d["grad_norm_initial"] = in.grad_norm_initial;
   d["grad_norm"] = in.grad_norm;
   d["energy"] = in.energy;
+  d["energy_initial"] = in.energy_initial;
   d["energy_membrane"] = in.energy_membrane;
   d["energy_contact"] = in.energy_contact;
   d["energy_friction"] = in.energy_friction;

@@ -120,7 +120,10 @@ class LoadStep {
   }
   double residual() const { return gn_; }
   void on_iterate(int it) {
-    if (it == 0) gn0_ = gn_;
+    if (it == 0) {
+      gn0_ = gn_;
+      info_.energy_initial = ev_.energy;
+    }
     info_.energy = ev_.energy;
     info_.energy_membrane = ev_.membrane;
     info_.energy_contact = ev_.contact;

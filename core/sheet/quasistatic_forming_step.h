@@ -31,6 +31,7 @@ struct NewtonInfo {
   double grad_norm_initial = 0.0;
   double grad_norm = 0.0;
   double energy = 0.0;
+  double energy_initial = 0.0;  // Π at the start iterate [N mm]: the solve's descent is energy_initial - energy
   double energy_membrane = 0.0, energy_contact = 0.0, energy_friction = 0.0, energy_pressure = 0.0;
   int contacts = 0;
   double energy_self_contact = 0.0;  // Π_sc (sheet/sheet_self_contact.h) [N mm]

@@ -196,6 +196,17 @@ class FormingRun:
     loaded_state: FormingState | None = None  # the state at the end of the loading phase
     yielded_ever: np.ndarray | None = None
     self_contact: SelfContactStats | None = None  # None: self-contact off
+    direct_solver_retries: int = 0   # solves the iterative solver left unconverged, tried again with LDLᵀ
+    direct_solver_rescues: int = 0   # of those, solves LDLᵀ brought to the tolerance
+
+
+def _add_counts(more: dict, before: dict, g0: float) -> dict:
+    """`more`, the info of a solve continuing `before`, with the work of both
+    and the residual measured against the first start's."""
+    more["iterations"] += before["iterations"]
+    more["linear_iterations"] += before["linear_iterations"]
+    more["grad_norm_initial"] = g0
+    return more
 
 
 def rest_geometry(sheet: SheetMesh) -> tuple[np.ndarray, np.ndarray]:
@@ -295,12 +306,12 @@ class SheetFormer:
     # ---- one Newton solve ------------------------------------------------
     def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
                 contact: bool, friction_data, pressure_weight: np.ndarray | None = None,
-                atol: float | None = None) -> tuple[np.ndarray, dict]:
+                atol: float | None = None, linear_solver: str | None = None) -> tuple[np.ndarray, dict]:
         s = _core.NewtonSettings()
         s.max_iterations = self.settings.newton_max_iterations
         s.rtol = self.settings.newton_rtol
         s.atol = self.newton_atol if atol is None else atol
-        s.linear_solver = self.settings.linear_solver
+        s.linear_solver = linear_solver or self.settings.linear_solver
         s.pressure = pressure_mpa
         if contact and self.sdf is not None:
             s.contact_stiffness = self.settings.contact_stiffness_n_mm3
@@ -508,24 +519,62 @@ class SheetFormer:
 
     def _converged_solve(self, guess: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
                          contact: bool, friction, weight) -> tuple[np.ndarray, dict]:
-        """Newton from `guess`; when it stops at the iteration limit while the
-        residual still falls, it goes on from its last iterate (the same load and
-        lagged data), measured against the first start's residual."""
+        """Newton from `guess`, continued while it makes progress, with the
+        settings' linear solver and, if that does not converge, with the direct
+        one (LDLᵀ) from the best iterate so far. Returns the best iterate (the
+        smallest residual) and its solve info, measured against the first
+        start's residual."""
         x, info = self._newton(guess, fixed, Fp, pressure_mpa, contact, friction, weight)
         g0 = float(info["grad_norm_initial"])
         atol = max(self.newton_atol, self.settings.newton_rtol * g0)
+        x, info = self._continued(x, info, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight)
+        if info["converged"] or self.settings.linear_solver == "ldlt" or not np.all(np.isfinite(x)):
+            return x, info
+        # Block-Jacobi CG gives inexact directions along a slack sheet's flat
+        # (wrinkled, tension-field) directions; there Newton wanders at a linear
+        # rate, its residual even growing while the energy falls (the demo
+        # dome's first vacuum step near the bed). An exact factorisation
+        # converges there; it is slower per iteration, so only failing solves use it.
+        if self.run is not None:
+            self.run.direct_solver_retries += 1
+        x2, more = self._newton(x, fixed, Fp, pressure_mpa, contact, friction, weight, atol=atol,
+                                linear_solver="ldlt")
+        _add_counts(more, info, g0)
+        x2, more = self._continued(x2, more, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight,
+                                   linear_solver="ldlt")
+        if self.run is not None and more["converged"]:
+            self.run.direct_solver_rescues += 1
+        return (x2, more) if more["converged"] or more["grad_norm"] < info["grad_norm"] else (x, info)
+
+    def _continued(self, x, info, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight,
+                   linear_solver: str | None = None) -> tuple[np.ndarray, dict]:
+        """A solve stopped at the iteration limit goes on from its last iterate
+        (the same load and lagged data) while each round at least halves the
+        residual; the best iterate is kept, since a round can end worse than it began."""
+        best = (x, info)
         for _ in range(self.settings.newton_continuations):
             if info["converged"] or info["reason"] != "iteration limit" or not np.all(np.isfinite(x)):
                 break
             before = float(info["grad_norm"])
-            x2, more = self._newton(x, fixed, Fp, pressure_mpa, contact, friction, weight, atol=atol)
-            more["iterations"] += info["iterations"]
-            more["linear_iterations"] += info["linear_iterations"]
-            more["grad_norm_initial"] = g0
-            x, info = x2, more
-            if not (float(info["grad_norm"]) < PROGRESS_PER_CONTINUATION * before):
+            x, more = self._newton(x, fixed, Fp, pressure_mpa, contact, friction, weight, atol=atol,
+                                   linear_solver=linear_solver)
+            info = _add_counts(more, info, g0)
+            if np.all(np.isfinite(x)) and (info["converged"] or info["grad_norm"] < best[1]["grad_norm"]):
+                best = (x, info)
+            if not (float(info["grad_norm"]) < PROGRESS_PER_CONTINUATION * before
+                    or self._snapping_through(info)):
                 break  # no longer making progress: smaller increments instead
-        return x, info
+        best[1]["iterations"], best[1]["linear_iterations"] = info["iterations"], info["linear_iterations"]
+        return best
+
+    def _snapping_through(self, info: dict) -> bool:
+        """Did the round lower Π by more than the tolerance residual's work over
+        one motion bound? A sheet leaving an unstable equilibrium (a slack
+        region snapping onto the mold) has a residual that grows for many
+        iterations while the energy falls: it is going somewhere, and
+        halving the load would not spare it the trip."""
+        descent = float(info.get("energy_initial", info["energy"])) - float(info["energy"])
+        return descent > self.newton_atol * self.settings.max_step_mm
 
     def _unload_new_folds(self, x: np.ndarray, info: dict, fixed: np.ndarray, Fp: np.ndarray, p_pa: float,
                           friction, weight) -> tuple[np.ndarray, dict]:

@@ -67,6 +67,9 @@ def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dic
         "newton_iterations_total": int(sum(newton_iters)),
         "newton_iterations_max": int(max(newton_iters) if newton_iters else 0),
         "linear_iterations_total": int(sum(s.linear_iterations for s in run.steps)),
+        # solves the iterative solver left unconverged, tried again with LDLᵀ, and those it brought home
+        "direct_solver_retries": int(run.direct_solver_retries),
+        "direct_solver_rescues": int(run.direct_solver_rescues),
         **{k: round(v, 4) for k, v in newton_times.items()},
     })
     rel = [s.residual_relative for s in run.steps]

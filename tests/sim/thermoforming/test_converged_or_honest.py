@@ -49,6 +49,22 @@ def test_a_run_that_cannot_converge_says_where_and_is_not_ok(tmp_path):
     assert len(u["worst_vertex_mm"]) == 3 and u["phase"] in ("loading", "vacuum", "hold")
     msg = data["not_ok"][0]
     assert f"step {u['step']}" in msg and "Pa" in msg and "near (" in msg
+    # every solve block-Jacobi CG left unconverged was tried again with the exact factorisation
+    solver = data["solver"]
+    assert solver["direct_solver_retries"] >= len(data["unconverged"])
+    assert 0 <= solver["direct_solver_rescues"] <= solver["direct_solver_retries"]
+
+
+def test_newton_continued_from_its_last_iterate_converges_where_one_short_solve_cannot(tmp_path):
+    # a free bubble (Hencky): 4 iterations per solve reach the tolerance only when
+    # solves go on from where they stopped; nothing is split, nothing is left unconverged
+    path = molds.hemisphere(tmp_path / "hemisphere.stl", radius=25.0)
+    short = dict(mold_path=str(path), max_area_mm2=8.0, preview=False, newton_max_iterations=4,
+                 max_substep_depth=0, linear_solver="ldlt")
+    data = thermoform(ThermoformInputs(**short)).report.finish(ok=True)
+    assert data["unconverged"] == [] and data["ok"] is True
+    assert data["solver"]["newton_iterations_max"] > 4  # some solve needed more than one round
+    assert data["solver"]["direct_solver_retries"] == 0  # already the direct solver
 
 
 def _flat_former(sdf=None) -> SheetFormer:
