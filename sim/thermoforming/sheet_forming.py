@@ -561,20 +561,10 @@ class SheetFormer:
             info = _add_counts(more, info, g0)
             if np.all(np.isfinite(x)) and (info["converged"] or info["grad_norm"] < best[1]["grad_norm"]):
                 best = (x, info)
-            if not (float(info["grad_norm"]) < PROGRESS_PER_CONTINUATION * before
-                    or self._snapping_through(info)):
+            if not (float(info["grad_norm"]) < PROGRESS_PER_CONTINUATION * before):
                 break  # no longer making progress: smaller increments instead
         best[1]["iterations"], best[1]["linear_iterations"] = info["iterations"], info["linear_iterations"]
         return best
-
-    def _snapping_through(self, info: dict) -> bool:
-        """Did the round lower Π by more than the tolerance residual's work over
-        one motion bound? A sheet leaving an unstable equilibrium (a slack
-        region snapping onto the mold) has a residual that grows for many
-        iterations while the energy falls: it is going somewhere, and
-        halving the load would not spare it the trip."""
-        descent = float(info.get("energy_initial", info["energy"])) - float(info["energy"])
-        return descent > self.newton_atol * self.settings.max_step_mm
 
     def _unload_new_folds(self, x: np.ndarray, info: dict, fixed: np.ndarray, Fp: np.ndarray, p_pa: float,
                           friction, weight) -> tuple[np.ndarray, dict]:
