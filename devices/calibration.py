@@ -39,6 +39,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import check_input_file, read_input_bytes, read_input_text, SCAN_FILE_LIMIT
 from fabsim.sim.model_io import load_mold, read_mesh_file
 from fabsim.sim.outputs import atomic_output_dir
 
@@ -53,9 +54,7 @@ class CalibrationError(InputError):
 def load_scan(path: str | Path, units: str = "mm") -> np.ndarray:
     """Point cloud -> (N, 3) float64 in mm. PLY (ASCII or binary), PCD (ASCII),
     XYZ (x y z [more columns] per line, '#' comments). NaN points (no depth) dropped."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "scan file not found")
+    p = check_input_file(path, "scan file", SCAN_FILE_LIMIT)
     ext = p.suffix.lower()
     try:
         if ext == ".ply":
@@ -84,7 +83,7 @@ def load_scan(path: str | Path, units: str = "mm") -> np.ndarray:
 
 def _read_xyz(p: Path) -> np.ndarray:
     rows = []
-    for i, line in enumerate(p.read_text(errors="strict").splitlines(), 1):
+    for i, line in enumerate(read_input_text(p, "scan file", SCAN_FILE_LIMIT).splitlines(), 1):
         s = line.split("#", 1)[0].replace(",", " ").split()
         if not s:
             continue
@@ -98,7 +97,7 @@ def _read_xyz(p: Path) -> np.ndarray:
 
 
 def _read_pcd(p: Path) -> np.ndarray:
-    raw = p.read_bytes()
+    raw = read_input_bytes(p, "scan file", SCAN_FILE_LIMIT)
     header, fields, data_at = {}, None, None
     pos = 0
     while pos < len(raw):
@@ -290,13 +289,12 @@ def load_markers(path: str | Path | None) -> list[Pyramid]:
     if path is None:
         return list(DEFAULT_MARKERS)
     p = Path(path)
+    text = read_input_text(p, "markers file")
     try:
-        data = json.loads(p.read_text())
+        data = json.loads(text)
         out = [Pyramid(tuple(float(v) for v in d["base_centre_mm"]), float(d.get("base_mm", 30.0)),
                        float(d.get("height_mm", 20.0)), float(d.get("yaw_deg", 0.0))) for d in data["pyramids"]]
-    except FileNotFoundError:
-        raise InputError(p, "markers file not found") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, RecursionError) as exc:
         raise InputError(p, f"not a markers file ({' '.join(str(exc).split())[:120]}): expected "
                          '{"pyramids": [{"base_centre_mm": [x,y,z], ...}]}') from None
     if len(out) < 3 or any(len(m.base_centre_mm) != 3 for m in out):

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import check_output_file, make_parents, os_problem, read_input_text, replace_file
 from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.options import NON_NEGATIVE, POSITIVE, between, option, same_option
 
@@ -33,19 +34,53 @@ from fabsim.devices.common import DeviceError, SimClock, StopRequested
 from fabsim.devices.grbl import alarm_message, GrblStage, GrblStatus
 
 
+def is_job_log(path: Path) -> bool:
+    """Is the existing file `path` a job log (its first line one of JobLog's records), or empty?"""
+    try:
+        with open(path, "rb") as fh:
+            first = fh.readline(65536)
+        if not first:
+            return True  # empty: nothing to lose
+        rec = json.loads(first)
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(rec, dict) and {"t_s", "wall", "event"} <= rec.keys()
+
+
+def check_log_path(path: str | Path, option: str = "--log") -> Path:
+    """The log's target (links followed) if a job may write it: a new name, or a
+    job log written before (is_job_log); InputError naming `option` otherwise
+    (a folder, a device, someone else's file). Checked before the job starts."""
+    return check_output_file(path, option, ours=is_job_log, what="a fabsim job log")
+
+
 class JobLog:
     """JSON lines, one object per event: {"t_s": sim seconds since start, "wall": ISO time, "event": ...}."""
 
-    def __init__(self, path: str | Path, clock: SimClock):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+    def __init__(self, path: str | Path, clock: SimClock, option: str = "--log"):
+        self.given = f"{option} {path}"
+        self.path = check_log_path(path, option)
+        make_parents(self.path.parent, self.given)
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.clock = clock
         self.t0 = clock.now()
-        self._f = open(self.partial, "w", encoding="utf-8")
+        self._f = self._open_partial()
         self._lock = threading.Lock()
         self.closed = False
         self.records: list[dict] = []
+
+    def _open_partial(self):
+        # a .partial left by a killed job is ours to replace; a link there is removed,
+        # never written through
+        try:
+            if os.path.lexists(self.partial):
+                if not (self.partial.is_symlink() or self.partial.is_file()):
+                    raise InputError(self.given, f"{self.partial.name} beside it is not a file fabsim can replace")
+                self.partial.unlink()
+            fd = os.open(self.partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
+        except OSError as exc:
+            raise InputError(self.given, f"cannot write the log ({os_problem(exc)})") from None
+        return os.fdopen(fd, "w", encoding="utf-8")
 
     def write(self, event: str, **data) -> None:
         rec = {"t_s": round(self.clock.now() - self.t0, 4),
@@ -61,6 +96,7 @@ class JobLog:
             os.fsync(self._f.fileno())
 
     def close(self) -> Path:
+        """Rename the finished log over its target (only a regular file, see replace_file)."""
         with self._lock:
             if self.closed:
                 return self.path
@@ -68,7 +104,7 @@ class JobLog:
             self._f.flush()
             os.fsync(self._f.fileno())
             self._f.close()
-            os.replace(self.partial, self.path)
+            replace_file(self.partial, self.path, self.given, kept=f"the log is kept as {self.partial}")
         return self.path
 
 
@@ -153,15 +189,14 @@ def dip_params_from_report(path: str | Path, **overrides) -> DipParams:
     depth (dip.depth_mm: first contact to fully under) and the start gap
     (pose.start_gap_mm); `overrides` (not None) win."""
     p = Path(path)
+    text = read_input_text(p, "report")
     try:
-        rep = json.loads(p.read_text())
+        rep = json.loads(text)
         kw = {"speed_mm_s": float(rep["dip"]["speed_mm_s"]), "depth_mm": float(rep["dip"]["depth_mm"])}
         gap = rep.get("pose", {}).get("start_gap_mm")
         if gap is not None:
             kw["start_gap_mm"] = float(gap)
-    except FileNotFoundError:
-        raise InputError(p, "report not found") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
         raise InputError(p, f"not a hydrograph report.json with dip.speed_mm_s and dip.depth_mm "
                          f"({type(exc).__name__}: {' '.join(str(exc).split())[:80]})") from None
     kw.update({k: v for k, v in overrides.items() if v is not None})

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import check_input_file, PROFILE_FILE_LIMIT
 
 
 def rgb_to_cmyk(rgb: np.ndarray) -> np.ndarray:
@@ -40,9 +41,7 @@ def open_cmyk_profile(icc_path: str | Path):
     run starts, so a bad --icc stops it at once, not after the simulation."""
     from PIL import ImageCms
 
-    p = Path(icc_path)
-    if not p.is_file():
-        raise InputError(p, "ICC profile not found" if not p.exists() else "ICC profile is not a file")
+    p = check_input_file(icc_path, "ICC profile", PROFILE_FILE_LIMIT)
     try:
         prof = ImageCms.getOpenProfile(str(p))
     except (ImageCms.PyCMSError, OSError, ValueError) as exc:

@@ -21,7 +21,7 @@ from fabsim.devices.common import SimClock
 from fabsim.devices.grbl import GrblStage
 from fabsim.devices.grbl_emulator import GrblEmulator
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
-from fabsim.devices.jobs import DIP, dip_params_from_report, DipJob, DipParams, FORMING, ThermoformJob, ThermoformParams
+from fabsim.devices.jobs import check_log_path, DIP, dip_params_from_report, DipJob, DipParams, FORMING, ThermoformJob, ThermoformParams
 from fabsim.sim.errors import InputError
 
 EXIT_DEVICE_FAULT = 3
@@ -152,9 +152,11 @@ class _Session:
 
 
 def _log_path(args, job: str) -> Path:
-    if args.log:
-        return Path(args.log)
-    return Path("out/device") / f"{job}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+    """The job's log, checked before any device is opened: a bad --log is found now,
+    not after the whole job ran."""
+    path = Path(args.log) if args.log else Path("out/device") / f"{job}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+    check_log_path(path)
+    return path
 
 
 def _run_job(job, args) -> int:
@@ -217,10 +219,11 @@ def cmd_dip(args) -> int:
                              "--from-report report.json")
         params = DipParams(**{k: v for k, v in over.items() if v is not None})
     params.validate()
+    log = _log_path(args, "dip")
     with _Session(args, bath_temp=params.bath_temp_c) as s:
         if s.bath is None and not args.quiet:
             sys.stderr.write("fabsim: warning: no --bath-port: the bath temperature is not checked\n")
-        job = DipJob(params, _log_path(args, "dip"), s.clock, s.stage, s.bath)
+        job = DipJob(params, log, s.clock, s.stage, s.bath)
         return _run_job(job, args)
 
 
@@ -229,8 +232,9 @@ def cmd_thermoform(args) -> int:
     params.validate()
     if not args.emulate and not args.bath_port:
         raise InputError(None, "give --former-port (the former's controller) or --emulate")
+    log = _log_path(args, "thermoform")
     with _Session(args, stage=not args.no_stage, bath_role="FORMER", bath_temp=20.0) as s:
-        job = ThermoformJob(params, _log_path(args, "thermoform"), s.clock, s.bath, s.stage)
+        job = ThermoformJob(params, log, s.clock, s.bath, s.stage)
         return _run_job(job, args)
 
 

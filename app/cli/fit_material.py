@@ -14,6 +14,7 @@ from pathlib import Path
 from fabsim.app.cli.common import ProgressPrinter, add_common, finish
 from fabsim.app.cli.options import add_options, inputs_from_args
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import kind_of
 from fabsim.sim.options import default_of, format_value, meta
 from fabsim.sim.thermoforming.fit_material import default_cache_dir, EXECUTION, FitInputs, run_fit_material, RUN, SEARCH
 
@@ -70,6 +71,9 @@ def fit_inputs_from_args(a: argparse.Namespace, out_dir: Path):
         raise InputError(None, "--threads: fit-material runs one single-threaded simulation per worker; "
                                "use --workers N")
     cache = Path(a.cache_dir).resolve() if a.cache_dir else default_cache_dir(out_dir)
+    if cache.exists() and not cache.is_dir():  # found now, not when the first run is stored
+        raise InputError(a.cache_dir or str(cache), "the cache folder's name is taken by something else "
+                         f"({kind_of(cache.stat().st_mode)}); give a folder")
     return inputs_from_args(FitInputs, a, measurement_path=a.measurement, sigma0_steps=a.grid[0],
                             hardening_steps=a.grid[1], cache_dir=str(cache))
 

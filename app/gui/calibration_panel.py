@@ -15,6 +15,7 @@ from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayo
 
 from fabsim.app.gui.panels import path_row
 from fabsim.app.workbench.calibration_job import run_calibration, write_pose_file
+from fabsim.sim.errors import InputError
 
 SCAN_FILTER = "Point clouds (*.ply *.pcd *.xyz *.txt);;All files (*)"
 
@@ -160,8 +161,8 @@ class CalibrationPanel(QWidget):
                 return None
         try:
             out = write_pose_file(self.outcome.result, path)
-        except OSError as exc:
-            self.w.show_message("Cannot save the pose", f"{path}: {exc}")
+        except InputError as exc:
+            self.w.show_message("Cannot save the pose", exc.one_line())
             return None
         self.pose_path = out
         self.w.log(f"pose written: {out}")

@@ -18,6 +18,8 @@ import os
 import sys
 
 from fabsim.app.gui.xvfb import start_xvfb, stop_xvfb, xvfb_available
+from fabsim.sim.errors import InputError
+from fabsim.sim.files import atomic_output_file, check_output_file
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,6 +53,12 @@ def add_gui_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    if args.screenshot:  # a --screenshot that cannot be written is found before the window opens
+        try:
+            check_output_file(args.screenshot, "--screenshot")
+        except InputError as exc:
+            sys.stderr.write(f"fabsim gui: error: {exc.one_line()}\n")
+            return 2
     xvfb = None
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and not os.environ.get("QT_QPA_PLATFORM"):
         if args.screenshot and xvfb_available():
@@ -147,8 +155,9 @@ def take_screenshot(win, path) -> dict:
     _settle(app)
     screen = win.screen() or app.primaryScreen()
     pix = screen.grabWindow(win.winId())
-    if not pix.save(str(path), "PNG"):
-        raise OSError(f"cannot write {path}")
+    with atomic_output_file(path, "--screenshot") as tmp:
+        if not pix.save(str(tmp), "PNG"):
+            raise OSError(f"cannot write {path}")
     vp = win.viewport
     tl = vp.mapTo(win, QPoint(0, 0))
     dpr = pix.devicePixelRatio() or 1.0

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from fabsim.devices import calibration as C
 from fabsim.sim.errors import Cancelled
+from fabsim.sim.files import atomic_output_file
 
 MAX_SHOWN_POINTS = 80_000   # the viewport shows at most this many scan points (every k-th)
 RESIDUAL_REACH_MM = 5.0      # farther than this from the object and the markers: not part of either (NaN)
@@ -91,17 +91,13 @@ def run_calibration(scan_path: str, model_path: str, units: str = "mm", scale: f
 
 def write_pose_file(result: dict, path: str | Path) -> Path:
     """The calibration JSON (`{"matrix": 4x4 model -> film, ...diagnostics}`) that
-    `fabsim hydrograph --pose-file` reads; temp file in the same folder, then rename."""
+    `fabsim hydrograph --pose-file` reads; temp file beside it, then renamed over it
+    (sim/files.atomic_output_file: only a regular file is replaced, a link's target).
+    InputError naming the file when it cannot be written."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
+    with atomic_output_file(path, "pose file") as tmp:
+        with open(tmp, "w") as fh:
             json.dump(result, fh, indent=2)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path

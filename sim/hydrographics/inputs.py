@@ -28,6 +28,7 @@ import numpy as np
 from fabsim.sim import model_io
 from fabsim.sim.model_io import UNIT_SCALE_MM
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM
 from fabsim.sim.options import POSITIVE, between, comma_floats, option
@@ -277,11 +278,10 @@ def parse_directions(text: str) -> tuple[list, str]:
     t = (text or "").strip()
     p = Path(t)
     if t.lower().endswith(".json") or p.is_file():
-        if not p.is_file():
-            raise InputError(p, "directions file not found")
+        text = read_input_text(p, "directions file")
         try:
-            data = json.loads(p.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            data = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
             raise InputError(p, f"not a readable JSON directions file ({' '.join(str(exc).split())})") from None
         if isinstance(data, dict):
             data = data.get("directions")

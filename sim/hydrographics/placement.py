@@ -24,6 +24,7 @@ import trimesh
 
 from fabsim.sim import model_io
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
 
 # the object's footprint must stay this far inside the taped frame
@@ -40,11 +41,10 @@ def read_pose_file(path: str) -> dict:
                                   -> film frame, e.g. from the depth-camera ICP (§3.4)
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "pose file not found")
+    text = read_input_text(p, "pose file")
     try:
-        data = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise InputError(p, f"not a readable JSON pose file ({' '.join(str(exc).split())})") from None
     if not isinstance(data, dict):
         raise InputError(p, "pose file must hold a JSON object")

@@ -43,6 +43,7 @@ from typing import Any, Callable
 import numpy as np
 
 from fabsim.sim.errors import Cancelled, FabsimError, InputError
+from fabsim.sim.files import read_input_text, TABLE_FILE_LIMIT
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report, plain
 from fabsim import __version__, _core
@@ -174,12 +175,7 @@ class FitResult:
 def read_measurement(path: str | Path) -> Measurement:
     """Read a measurement CSV; every problem is an InputError naming the file and line."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such measurement file")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise InputError(path, f"not a UTF-8 text CSV ({exc.reason} at byte {exc.start})") from None
+    text = read_input_text(path, "measurement file", TABLE_FILE_LIMIT, encoding="utf-8-sig")
     rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))]
     rows = [(n, [c.strip() for c in r]) for n, r in rows if r and any(c.strip() for c in r)
             and not r[0].lstrip().startswith("#")]

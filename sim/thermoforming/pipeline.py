@@ -25,6 +25,7 @@ from fabsim.sim import model_io, pattern_image, ply_io, preview
 from fabsim.sim.errors import InputError, SolverError
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh, mold_sdf_field
 from fabsim.sim.outputs import atomic_output_dir
+from fabsim.sim.files import check_input_file, SETTINGS_FILE_LIMIT
 from fabsim.sim.report import Report
 from fabsim.sim.thermoforming.sheet_forming import FormingRun, FormingSettings, SheetFormer, SheetMaterial, N_M3_TO_N_MM3, face_values_to_vertices, triangle_areas
 from fabsim.sim.thermoforming.sheet_mesh import SheetMesh, mesh_quality, mesh_sheet
@@ -83,11 +84,13 @@ def _material_and_settings(inputs: ThermoformInputs) -> tuple[SheetMaterial, For
 
 
 def _load_inputs(inputs: ThermoformInputs, rep: Report):
-    """The ICC profile checked up front (it is only used after the simulation) and
-    the mold placed on the bed; None for free inflation."""
+    """The ICC profile and the vents file checked up front (they are only read after
+    the forming) and the mold placed on the bed; None for free inflation."""
     with rep.stage("load"):
         if inputs.icc_path:
             pattern_image.open_cmyk_profile(inputs.icc_path)
+        if inputs.vents_path:
+            check_input_file(inputs.vents_path, "vents file", SETTINGS_FILE_LIMIT)
         if inputs.no_mold:
             return None
         mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.files import read_input_text
 from fabsim.sim.thermoforming.vent_channels import ChannelRouter
 
 ON_SURFACE_TOL_MM = 0.5
@@ -161,16 +162,13 @@ def vents_from_pockets(mold, bvh, leaves, sizes: VentSizes, volumes_mm3: list[fl
 def read_vents_json(path: str | Path, mold, bvh, sizes: VentSizes | None = None) -> list[Vent]:
     """Vents from a user's file (format in the module docstring), each with its channel routed."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputError(path, f"cannot read the vents file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise InputError(path, f"not a UTF-8 text (JSON) vents file ({exc.reason} at byte {exc.start})") from None
+    text = read_input_text(path, "vents file")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(path, f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise InputError(path, "malformed JSON: nested too deeply") from None
     if not isinstance(data, dict) or not isinstance(data.get("vents"), list):
         raise InputError(path, 'expected an object with a list "vents" of {"position_mm": [x, y, z]}')
     if data.get("units", "mm") != "mm":

@@ -17,6 +17,7 @@ runs as a child process (it may start its own Xvfb and leave by os._exit).
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -25,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from fabsim.sim.outputs import RESULT_MANIFEST
 
 ERROR_LINE = re.compile(r"^fabsim( gui)?: error: \S")
 
@@ -355,9 +358,10 @@ def _skip_unreadable_as_root(kind: str) -> None:
 
 
 def _checked_run(argv, capfd, d: Path, out: Path, names, problem=None, existing: bool = False) -> str:
-    if existing:
+    if existing:  # an earlier result: its manifest lists what fabsim wrote there
         out.mkdir()
         (out / "keep.txt").write_text("an earlier result\n")
+        (out / RESULT_MANIFEST).write_text(json.dumps({"files": ["keep.txt"]}))
     before = listing(d)
     rc, err = run_cli(argv, capfd)
     line = check_one_error_line(rc, err, names, problem)

@@ -29,6 +29,7 @@ import pytest
 from tests import molds
 from fabsim.app.cli import main as cli
 from fabsim.sim.errors import Cancelled, InputError
+from fabsim.sim.outputs import RESULT_MANIFEST
 from fabsim.sim.thermoforming.fit_material import FitInputs, fit_material, locate_points, read_measurement, run_fit_material
 from fabsim.sim.thermoforming.pipeline import thermoform
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
@@ -84,7 +85,7 @@ def test_free_inflation_fit_recovers_known_parameters(tmp_path):
     assert {r["threads"] for r in fit["runs"] if not r["cached"]} == {1}
     # outputs and report
     out = tmp_path / "out"
-    assert sorted(p.name for p in out.iterdir()) == ["error_surface.png", "fit.json", "report.json"]
+    assert sorted(p.name for p in out.iterdir()) == [RESULT_MANIFEST, "error_surface.png", "fit.json", "report.json"]
     from PIL import Image
 
     with Image.open(out / "error_surface.png") as im:
