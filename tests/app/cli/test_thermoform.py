@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fabsim.sim.outputs import RESULT_MANIFEST
 from tests import molds
 
 TIMEOUT_S = 600
@@ -168,7 +169,8 @@ def test_open_base_on_the_bed_runs_and_writes_a_complete_report(dirs):
     files = set(rep.get("files", []))
     assert {"formed_sheet.ply", "pattern.png", "pattern_cmyk.tif"} <= files
     on_disk = {p.name for p in out.iterdir()}
-    assert files | {"report.json"} == on_disk, f"report lists {files}, folder has {on_disk}"
+    # the manifest of what fabsim wrote there (sim/outputs.py) comes last, after the report
+    assert files | {"report.json", RESULT_MANIFEST} == on_disk, f"report lists {files}, folder has {on_disk}"
     assert "preview.png" not in on_disk
     with Image.open(out / "pattern.png") as im:
         dpi = im.info.get("dpi")
