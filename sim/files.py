@@ -68,7 +68,7 @@ def _check_stat(p: Path, st: os.stat_result, what: str, limit: int) -> None:
     if not stat.S_ISREG(st.st_mode):
         raise InputError(p, f"the {what} is {kind_of(st.st_mode)}, not a regular file")
     if st.st_size > limit:
-        raise InputError(p, f"the {what} is {_size_text(st.st_size)}, over the limit of {_size_text(limit)}")
+        raise InputError(p, f"the {what} is {st.st_size:,} bytes, over the limit of {_size_text(limit)}")
 
 
 def read_input_bytes(path: str | Path, what: str, limit: int) -> bytes:

@@ -160,7 +160,7 @@ def _remove_old(out_dir: Path, old: set[str], keep: set[str]) -> None:
         try:
             if not stat.S_ISDIR(p.lstat().st_mode):
                 p.unlink()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # gone already, or a new file took its folder's name
             pass
         folders.update(q for q in Path(name).parents if str(q) != ".")
     for q in sorted(folders, key=lambda q: -len(q.parts)):
@@ -193,7 +193,7 @@ def _stage_into_existing(tmp: Path, out_dir: Path, old: set[str]) -> list[str]:
     old, new and staged files, so a run killed in between leaves a folder the next
     run recognises as fabsim's."""
     new = [n for n in _tree_files(tmp) if n != RESULT_MANIFEST]
-    staged = {f"{tmp.name}/{n}" for n in new}
+    staged = {f"{tmp.name}/{n}" for n in [*new, RESULT_MANIFEST]}
     _write_manifest(out_dir, (old | set(new) | staged) - {RESULT_MANIFEST})
     return new
 

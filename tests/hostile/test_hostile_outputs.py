@@ -380,3 +380,66 @@ def test_files_read_from_options_are_bounded_regular_files(case, work, tmp_path)
         argv = [*argv, "--out", str(out)]
     refused(argv, work, tmp_path, [name], problem)
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- the replacement itself
+
+def test_an_earlier_results_folder_and_file_names_swap(tmp_path):
+    """The new result has a file where the earlier one had a folder, and a folder
+    where it had a file: each earlier entry goes, the new one comes, nothing else."""
+    from fabsim.sim.outputs import atomic_output_dir
+
+    out = tmp_path / "res"
+    with atomic_output_dir(out) as tmp:
+        (tmp / "frames").mkdir()
+        (tmp / "frames" / "0.ply").write_text("old frame")
+        (tmp / "pose").write_text("old pose")
+        (tmp / "stale.png").write_text("old")
+    with atomic_output_dir(out) as tmp:
+        (tmp / "frames").write_text("now a file")
+        (tmp / "pose").mkdir()
+        (tmp / "pose" / "1.json").write_text("{}")
+    assert snapshot(out) == {RESULT_MANIFEST: snapshot(out)[RESULT_MANIFEST],
+                             "frames": ("file", hashlib.sha256(b"now a file").hexdigest()),
+                             "pose": ("dir",), "pose/1.json": ("file", hashlib.sha256(b"{}").hexdigest())}
+    assert json.loads((out / RESULT_MANIFEST).read_text())["files"] == ["frames", "pose/1.json"]
+    no_temp_left(tmp_path)
+
+
+def test_a_replacement_cut_short_leaves_a_folder_the_next_run_recognises(tmp_path, monkeypatch):
+    """Killed between moving the new files in and removing the stale ones: the
+    manifest then lists both runs' files, so the next run replaces them all."""
+    from fabsim.sim import outputs
+
+    out = tmp_path / "res"
+    with outputs.atomic_output_dir(out) as tmp:
+        (tmp / "a.txt").write_text("1")
+        (tmp / "stale.txt").write_text("1")
+
+    def cut_short(*args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(outputs, "_remove_old", cut_short)
+    with pytest.raises(KeyboardInterrupt):
+        with outputs.atomic_output_dir(out) as tmp:
+            (tmp / "a.txt").write_text("2")
+    monkeypatch.undo()
+    outputs.check_output_dir(out)  # still recognised as fabsim's
+    with outputs.atomic_output_dir(out) as tmp:
+        (tmp / "b.txt").write_text("3")
+    assert sorted(p.name for p in out.iterdir()) == [RESULT_MANIFEST, "b.txt"]
+
+
+def test_the_pose_file_the_gui_saves_follows_a_link_and_refuses_a_folder(tmp_path):
+    from fabsim.app.workbench.calibration_job import write_pose_file
+    from fabsim.sim.errors import InputError
+
+    real = tmp_path / "poses" / "pose.json"
+    real.parent.mkdir()
+    real.write_text("{}")
+    link = tmp_path / "pose.json"
+    link.symlink_to(real)
+    write_pose_file({"matrix": [[1, 0, 0, 0]] * 4}, link)
+    assert link.is_symlink() and json.loads(real.read_text())["matrix"][0] == [1, 0, 0, 0]
+    with pytest.raises(InputError, match="is a folder"):
+        write_pose_file({}, real.parent)
+    assert sorted(p.name for p in real.parent.iterdir()) == ["pose.json"]

@@ -271,7 +271,7 @@ def test_bad_grid_node_measurements(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == cli.EXIT_BAD_INPUT and len(err) == 1 and "--mold" in err[0], err
     # a missing file
-    with pytest.raises(InputError, match="no such"):
+    with pytest.raises(InputError, match="measurement file not found"):
         read_measurement(tmp_path / "nope.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cone.stl", "nodes.csv"]
 
