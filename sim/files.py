@@ -24,7 +24,7 @@ from typing import Callable
 from fabsim.sim.errors import InputError
 
 MIB = 1024 * 1024
-# the documented limits (README, "Limits on files"): far above any real file of
+# the documented limits (README, "Output folders and file options"): far above any real file of
 # the kind, far below what would exhaust memory
 SETTINGS_FILE_LIMIT = 16 * MIB      # JSON: vents, pose, markers, directions, report.json
 TABLE_FILE_LIMIT = 64 * MIB         # CSV: fit-material measurements
