@@ -446,9 +446,9 @@ def test_the_pose_file_the_gui_saves_follows_a_link_and_refuses_a_folder(tmp_pat
 
 
 def test_a_cache_folder_that_is_not_a_folder_is_refused_up_front(work, tmp_path):
-    """fit-material's --cache-dir: a pipe (or file) there is found before the first run, not when it is stored."""
+    """fit-material's --cache: a pipe (or file) there is found before the first run, not when it is stored."""
     fifo = tmp_path / "cache"
     os.mkfifo(fifo)
     argv = ["fit-material", str(grid_node_csv(work)), "--mold", str(work / "mold.obj"), "--grid", "1",
-            "--workers", "1", "--cache-dir", str(fifo), "--out", str(tmp_path / "res")]
+            "--workers", "1", "--cache", str(fifo), "--out", str(tmp_path / "res")]
     refused(argv, work, tmp_path, [str(fifo)], "named pipe")
