@@ -13,7 +13,13 @@ from fabsim import _core
 from fabsim.sim.errors import SolverError
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform
-from fabsim.sim.thermoforming.sheet_forming import MAX_EDGE_STRETCH, FormingSettings, SheetFormer, SheetMaterial
+from fabsim.sim.thermoforming.sheet_forming import (
+    MAX_EDGE_STRETCH,
+    PA_TO_MPA,
+    FormingSettings,
+    SheetFormer,
+    SheetMaterial,
+)
 from fabsim.sim.thermoforming.sheet_mesh import mesh_sheet
 from tests import molds
 from tests.sheet_grids import flat_grid
@@ -55,16 +61,20 @@ def test_a_run_that_cannot_converge_says_where_and_is_not_ok(tmp_path):
     assert 0 <= solver["direct_solver_rescues"] <= solver["direct_solver_retries"]
 
 
-def test_newton_continued_from_its_last_iterate_converges_where_one_short_solve_cannot(tmp_path):
-    # a free bubble (Hencky): 4 iterations per solve reach the tolerance only when
-    # solves go on from where they stopped; nothing is split, nothing is left unconverged
-    path = molds.hemisphere(tmp_path / "hemisphere.stl", radius=25.0)
-    short = dict(mold_path=str(path), max_area_mm2=8.0, preview=False, newton_max_iterations=4,
-                 max_substep_depth=0, linear_solver="ldlt")
-    data = thermoform(ThermoformInputs(**short)).report.finish(ok=True)
-    assert data["unconverged"] == [] and data["ok"] is True
-    assert data["solver"]["newton_iterations_max"] > 4  # some solve needed more than one round
-    assert data["solver"]["direct_solver_retries"] == 0  # already the direct solver
+@pytest.mark.parametrize("continuations, converged", [(9, True), (0, False)])
+def test_newton_goes_on_from_its_last_iterate_while_the_residual_falls(continuations, converged):
+    # a free bubble (Hencky) at 2 kPa from the inflation guess: 3 iterations are
+    # one short of the tolerance; a continued round reaches it, none leaves it short
+    sheet = mesh_sheet("square", 40.0, 8.0, 30.0)
+    settings = FormingSettings(newton_max_iterations=3, newton_continuations=continuations, linear_solver="ldlt")
+    former = SheetFormer(sheet, SheetMaterial(1.0, 0.5, 1.0, 220.0, 1000.0), settings, None)
+    start = former.initial_state(0.0)
+    guess = former._inflation_guess(start.x, 2000.0)
+    x, info = former._converged_solve(guess, former.boundary, start.Fp, 2000.0 * PA_TO_MPA, False, None, None)
+    assert info["converged"] is converged
+    assert info["iterations"] == (4 if converged else 3)
+    assert info["grad_norm"] < info["grad_norm_initial"] * (1e-6 if converged else 1e-3)
+    assert np.all(np.isfinite(x))
 
 
 def _flat_former(sdf=None) -> SheetFormer:
