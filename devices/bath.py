@@ -5,7 +5,10 @@ heating rod, thesis §3.4, 30 °C; or the former's sheet heater, §4.5, 5 min),
 a temperature sensor, the vacuum pump relay and a heating timer. The protocol is
 ASCII lines: each command gets exactly one `OK ...` or `ERR n text` line; lines
 starting with `!` are events (watchdog, over-temperature, sensor fault, timer
-done, boot). A line that is none of these is reported as malformed and ignored.
+done, boot). A line that is none of these is reported as malformed and ignored,
+as is a second reply to one command. Events and malformed lines are kept in
+BoundedLogs (the first DEVICE_LOG_KEEP of each go to on_event, then one
+'flood' event).
 """
 from __future__ import annotations
 
@@ -13,7 +16,7 @@ import threading
 import time
 from typing import Callable
 
-from fabsim.devices.common import DeviceError, SerialLink, SimClock
+from fabsim.devices.common import BoundedLog, DEVICE_LOG_KEEP, DeviceError, SerialLink, SimClock
 
 ERRORS = {1: "unknown command", 2: "bad number", 3: "value out of range", 4: "sensor fault: heater refused",
           5: "line too long", 6: "over-temperature latched: send STOP first"}
@@ -44,8 +47,8 @@ class BathController:
         self.ser = None
         self.ident: str | None = None
         self.role: str | None = None
-        self.events: list[str] = []
-        self.malformed: list[str] = []
+        self.events = BoundedLog(DEVICE_LOG_KEEP)
+        self.malformed = BoundedLog(DEVICE_LOG_KEEP)
         self.port_lost: str | None = None
         self.last_status: dict | None = None
         self._cv = threading.Condition()
@@ -58,14 +61,18 @@ class BathController:
         return self.port if isinstance(self.port, str) else "bath controller"
 
     def connect(self) -> str:
-        self._link = SerialLink(self.port, self.baudrate, "bath-reader", self._handle, self._lost, self._bad)
+        self._link = SerialLink(self.port, self.baudrate, "bath-reader", self._handle, self._lost, self._bad,
+                                write_timeout_s=self.timeout_s)
         self.ser = self._link.open()
         reply = self.command("ID?")
         f = reply.split()
         if len(f) < 3 or f[0] != "ID":
             raise DeviceError("protocol", f"{self._name()}: not a fabsim bath controller (ID? -> '{reply}')")
         self.ident = " ".join(f[1:3])
-        self.role = parse_fields(" ".join(f[3:])).get("ROLE", "BATH") if len(f) > 3 else "BATH"
+        try:
+            self.role = parse_fields(" ".join(f[3:])).get("ROLE", "BATH") if len(f) > 3 else "BATH"
+        except ValueError as exc:
+            raise DeviceError("protocol", f"{self._name()}: bad ID? reply '{reply}' ({exc})") from None
         return self.ident
 
     def close(self) -> None:
@@ -79,19 +86,34 @@ class BathController:
         self.on_event("port_lost", {"device": "bath", "why": why})
 
     def _bad(self, raw: bytes) -> None:
-        text = raw.decode("ascii", "backslashreplace")
-        self.malformed.append(text)
-        self.on_event("malformed", {"device": "bath", "line": text})
+        self._keep(self.malformed, "malformed", raw.decode("ascii", "backslashreplace"))
+
+    def _keep(self, log: BoundedLog, kind: str, line: str) -> None:
+        said = log.append(line)
+        if said == "forward":
+            self.on_event(kind, {"device": "bath", "line": line})
+        elif said == "flood":
+            self.on_event("flood", {"device": "bath", "what": kind, "logged": log.keep,
+                                    "note": f"more than {log.keep} {kind} lines: the rest are only counted"})
+
+    def counts(self) -> dict:
+        """What the controller sent unasked, for the job log's end."""
+        return {"events": self.events.total, "malformed": self.malformed.total}
+
+    def listen(self, on_event: Callable[[str, dict], None]) -> None:
+        """Send events to `on_event` from now on (a job's log), with bounds of its own."""
+        self.on_event = on_event
+        self.events.new_listener()
+        self.malformed.new_listener()
 
     def _handle(self, line: str, raw: bytes) -> None:
         """One printable line from the link (SerialLink): an event, the answer awaited, or malformed."""
         if line.startswith("!"):
-            self.events.append(line)
-            self.on_event("bath_event", {"line": line})
+            self._keep(self.events, "bath_event", line)
             return
         if line.startswith("OK") or line.startswith("ERR "):
             with self._cv:
-                if not self._waiting:
+                if not self._waiting or self._reply is not None:  # unasked, or a second reply
                     self._bad(raw)
                     return
                 self._reply = line
@@ -109,8 +131,7 @@ class BathController:
                 self._reply = None
                 self._waiting = True
             try:
-                self.ser.write((cmd + "\n").encode("ascii"))
-                self.ser.flush()
+                self._link.write((cmd + "\n").encode("ascii"))
             except Exception as exc:
                 self.port_lost = f"write failed: {' '.join(str(exc).split()) or type(exc).__name__}"
                 self.on_event("port_lost", {"device": "bath", "why": self.port_lost})
@@ -126,7 +147,8 @@ class BathController:
             if reply is None:
                 if self.port_lost:
                     raise DeviceError("port_lost", f"{self._name()}: port lost ({self.port_lost})")
-                raise DeviceError("timeout", f"{self._name()}: no answer to '{cmd}' within {timeout:g} s")
+                noise = f", meanwhile {self.malformed.total} malformed lines" if self.malformed.total else ""
+                raise DeviceError("timeout", f"{self._name()}: no answer to '{cmd}' within {timeout:g} s{noise}")
             if reply.startswith("ERR"):
                 f = reply.split(maxsplit=2)
                 code = int(f[1]) if len(f) > 1 and f[1].isdigit() else 0

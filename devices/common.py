@@ -9,6 +9,7 @@ timeouts (a device must answer a command) are always wall-clock.
 """
 from __future__ import annotations
 
+import collections
 import os
 import threading
 import time
@@ -55,6 +56,69 @@ class StopRequested(DeviceError):
         super().__init__("stopped", message)
 
 
+class BoundedLog:
+    """The last `keep` items of what a device sends unasked (messages, events,
+    malformed lines): a device flooding them must not grow memory. `total`
+    counts every item, `dropped` those no longer kept. `append` says whether to
+    forward the item to the job log (the first `keep` since `new_listener()`)
+    and, once, when the first one beyond that arrives (say so, then stay quiet)."""
+
+    def __init__(self, keep: int):
+        self._items: collections.deque = collections.deque(maxlen=keep)
+        self.keep = keep
+        self.total = 0
+        self._forwarded = 0
+        self._flood_said = False
+
+    def new_listener(self) -> None:
+        """A new job log listens: it gets its own first `keep` items."""
+        self._forwarded, self._flood_said = 0, False
+
+    @property
+    def dropped(self) -> int:
+        return self.total - len(self._items)
+
+    def append(self, item) -> str:
+        """'forward' for the first `keep` items, 'flood' for the next one, '' after that."""
+        self._items.append(item)
+        self.total += 1
+        if self._forwarded < self.keep:
+            self._forwarded += 1
+            return "forward"
+        if not self._flood_said:
+            self._flood_said = True
+            return "flood"
+        return ""
+
+    def __iter__(self):
+        return iter(list(self._items))
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, i):
+        return list(self._items)[i]
+
+    def summary(self) -> dict:
+        return {"total": self.total, "kept": len(self._items), "dropped": self.dropped}
+
+
+# Device lines kept, and forwarded to the job log, per kind. A sane GRBL sends a
+# few messages per job; this many of one kind means the device is misbehaving.
+DEVICE_LOG_KEEP = 200
+
+# The longest line either protocol sends is a GRBL status report or settings
+# line (< 100 characters; the bath's replies < 80); twice what GRBL's own
+# 80-character line buffer holds is a generous bound. A longer run without a
+# line end is noise or a wrong baud rate: it is cut, reported once, and dropped
+# up to the next line end, so it cannot grow memory.
+MAX_LINE_BYTES = 256
+
+# Every read on the port returns after this long, so the reader notices a
+# close; writes give up after the device's reply timeout.
+READ_POLL_S = 0.05
+
+
 def printable_line(raw: bytes) -> str | None:
     """One line off the wire (without its line end) as text: ASCII, stripped of
     surrounding blanks; None when it is not printable ASCII (line noise, a
@@ -75,11 +139,16 @@ class SerialLink:
     arrives into lines; each printable one (`printable_line`) goes to
     on_line(line str, raw bytes without its CR/LF), blank ones are dropped, and
     any other to on_malformed(raw bytes). A failing read, or a port found
-    closed, is reported once to on_lost(why); 1 kB without a line end (a device
-    streaming garbage) goes to on_malformed too."""
+    closed, is reported once to on_lost(why). A run of more than
+    MAX_LINE_BYTES without a line end (a device streaming garbage) goes to
+    on_malformed once, cut, and the rest of it up to the next line end is
+    dropped. Reads return every READ_POLL_S; a write that the port does not take
+    within `write_timeout_s` fails (DeviceError 'port_lost')."""
 
-    def __init__(self, port, baudrate: int, thread_name: str, on_line, on_lost, on_malformed):
+    def __init__(self, port, baudrate: int, thread_name: str, on_line, on_lost, on_malformed,
+                 write_timeout_s: float = 2.0):
         self.port, self.baudrate, self.thread_name = port, baudrate, thread_name
+        self.write_timeout_s = write_timeout_s
         self.on_line, self.on_lost, self.on_malformed = on_line, on_lost, on_malformed
         self.ser = None
         self._reader: threading.Thread | None = None
@@ -90,14 +159,20 @@ class SerialLink:
 
         if isinstance(self.port, str):
             try:
-                self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
-            except (serial.SerialException, OSError, ValueError) as exc:
+                self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=READ_POLL_S,
+                                                 write_timeout=self.write_timeout_s)
+            except (serial.SerialException, OSError, ValueError, OverflowError) as exc:
                 # pyserial repeats the port and the errno in its text: say the port once, then why
                 code = getattr(exc, "errno", None)
                 why = os.strerror(code) if isinstance(code, int) else " ".join(str(exc).split())
                 raise DeviceError("port_lost", f"{self.port}: cannot open the serial port ({why})") from None
         else:
             self.ser = self.port
+            # a port opened elsewhere may block forever on read or write
+            if getattr(self.ser, "timeout", READ_POLL_S) is None:
+                self.ser.timeout = READ_POLL_S
+            if getattr(self.ser, "write_timeout", 0) is None:
+                self.ser.write_timeout = self.write_timeout_s
         self._reader = threading.Thread(target=self._read_loop, name=self.thread_name, daemon=True)
         self._reader.start()
         return self.ser
@@ -112,8 +187,17 @@ class SerialLink:
         if self._reader is not None:
             self._reader.join(timeout=1.0)
 
+    def write(self, data: bytes) -> None:
+        """Hand `data` to the port; raises whatever the port raises (the driver
+        reports it as the port lost). No flush: on a pseudo-terminal it waits
+        for the other side to read, with no timeout."""
+        n = self.ser.write(data)
+        if n is not None and n != len(data):
+            raise OSError(f"wrote {n} of {len(data)} bytes")
+
     def _read_loop(self) -> None:
         buf = b""
+        skipping = False   # inside an over-long line: drop up to its end
         while not self._closing:
             try:
                 chunk = self.ser.read(self.ser.in_waiting or 1)
@@ -130,9 +214,17 @@ class SerialLink:
             buf += chunk
             while b"\n" in buf:
                 raw, buf = buf.split(b"\n", 1)
+                if skipping:
+                    skipping = False
+                    continue
+                if len(raw) > MAX_LINE_BYTES:
+                    self.on_malformed(raw[:80] + b"... (a line of %d bytes)" % len(raw))
+                    continue
                 self._deliver(raw.rstrip(b"\r"))
-            if len(buf) > 1024:
-                self.on_malformed(buf[:80])
+            if len(buf) > MAX_LINE_BYTES:
+                if not skipping:
+                    self.on_malformed(buf[:80] + b"... (over %d bytes without a line end)" % MAX_LINE_BYTES)
+                skipping = True
                 buf = b""
 
     def _deliver(self, raw: bytes) -> None:
@@ -152,17 +244,22 @@ class PtyEmulator:
 
     Fault hooks shared by the emulators: `answering = False` (the firmware
     hangs), `malformed_every = N` (every N-th line out is preceded by the
-    subclass' MALFORMED burst), `inject(data)` (raw bytes to the host), and
-    `_close()` (the cable is pulled)."""
+    subclass' MALFORMED burst), `inject(data)` (raw bytes to the host),
+    `flood(data)` (a hostile device repeating bytes as fast as the host reads
+    them) and `_close()` (the cable is pulled)."""
 
     THREAD_NAME = "emulator"
     POLL_S = 0.005
     MALFORMED = b"#@!garbage\r\n"
+    FLOOD_PER_POLL = 4     # flood writes per poll: a few thousand lines a second, more than 115200 baud carries
 
     def _init_wire(self) -> None:
         self.answering = True
         self.malformed_every = 0
         self._n_out = 0
+        self._flood: bytes | None = None
+        self._flood_rest = b""     # the part of a flood line the host's buffer did not take yet
+        self.flooded = 0           # flood repetitions written
         self._stop = threading.Event()
         self._lock = threading.RLock()
         self.master = self.slave = None
@@ -209,6 +306,32 @@ class PtyEmulator:
         """Send raw bytes to the host (noise, a cut status report, ...)."""
         self._out(data)
 
+    def flood(self, data: bytes | None) -> None:
+        """From now on send `data` again and again, interleaved with the
+        firmware's own lines, as fast as the host takes it (b"ok\r\n": stray
+        answers; a run without a line end: an endless line); None stops."""
+        with self._lock:
+            self._flood = data or None
+
+    def _flood_some(self) -> None:
+        import os
+        import select
+
+        fd = self.master
+        if fd is None or self._flood is None:
+            return
+        for _ in range(self.FLOOD_PER_POLL):
+            try:
+                if not select.select([], [fd], [], 0)[1]:
+                    return
+                data = self._flood_rest or self._flood
+                n = os.write(fd, data)
+            except OSError:
+                return
+            self._flood_rest = data[n:]
+            if not self._flood_rest:
+                self.flooded += 1
+
     def _out(self, data: bytes) -> None:
         import os
 
@@ -216,6 +339,9 @@ class PtyEmulator:
         if fd is None:
             return
         try:
+            if self._flood_rest:   # finish the cut flood line first: the firmware's line stays whole
+                os.write(fd, self._flood_rest)
+                self._flood_rest = b""
             os.write(fd, data)
         except OSError:
             pass
@@ -253,3 +379,4 @@ class PtyEmulator:
                 t = self.clock.now()
                 self._tick(t)
                 self._receive(data, t)
+                self._flood_some()

@@ -14,7 +14,15 @@ Everything the device sends is parsed by one reader thread; a line that is not
 GRBL (noise, a cut status report) is reported through `on_event('malformed',
 ...)`, counted in `malformed`, and otherwise ignored: it is never fatal. A lost
 port (read/write fails, the pty closes) fails every pending and later call with
-DeviceError('port_lost').
+DeviceError('port_lost'). What the device sends unasked (`messages`,
+`malformed`) is kept in BoundedLogs: the first DEVICE_LOG_KEEP of each kind go
+to on_event, then one 'flood' event, then only the count grows.
+
+Settings: `$$` is answered by `$n=value` lines and then `ok` (interface.md); an
+`ok` before any setting line is not that answer and is ignored. A job uses only
+settings the controller reported, checked against SETTING_RANGES
+(`setting(n)` raises DeviceError('settings') naming the setting and its value):
+a real machine's limits are never assumed.
 """
 from __future__ import annotations
 
@@ -25,7 +33,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from fabsim.devices.common import DeviceError, SerialLink, SimClock, StopRequested
+from fabsim.devices.common import BoundedLog, DEVICE_LOG_KEEP, DeviceError, SerialLink, SimClock, StopRequested
 
 RX_BUFFER_SIZE = 128
 
@@ -100,6 +108,15 @@ SETTING_NAMES = {
     130: "x max travel, mm", 131: "y max travel, mm", 132: "z max travel, mm",
 }
 
+# What a setting must be before fabsim plans with it (GRBL 1.1 settings.md;
+# GRBL itself accepts 0 for each): (lowest, lowest allowed?) — rates, accelerations,
+# travels and steps/mm divide, a zero or a negative would plan nonsense.
+_FLOAT32_MAX = 3.4028235e38   # GRBL stores settings as 32-bit floats
+SETTING_RANGES = {n: (0.0, False) for n in (24, 25, 100, 101, 102, 110, 111, 112, 120, 121, 122, 130, 131, 132)}
+SETTING_RANGES[27] = (0.0, True)
+MOTION_SETTINGS = (112, 122, 132)    # what planning a Z move reads: max rate, acceleration, travel
+HOMING_SETTINGS = (25, 132)          # and a homing cycle's timeout: seek rate, travel
+
 STATES = ("Idle", "Run", "Hold", "Jog", "Alarm", "Door", "Check", "Home", "Sleep")
 
 _BANNER = re.compile(r"^Grbl (\d+\.\d+[a-z]?)\s*\['\$' for help\]\s*$")
@@ -156,12 +173,11 @@ def parse_status(line: str, last_wco: tuple | None = None) -> GrblStatus:
 
     for f in fields[1:]:
         key, _, val = f.partition(":")
-        if key == "MPos":
-            s.mpos = nums(val)
-        elif key == "WPos":
-            s.wpos = nums(val)
-        elif key == "WCO":
-            s.wco = nums(val)
+        if key in ("MPos", "WPos", "WCO"):
+            xyz = nums(val)
+            if len(xyz) < 3:   # fabsim drives Z, the third
+                raise ValueError(f"{key} with {len(xyz)} axes")
+            setattr(s, {"MPos": "mpos", "WPos": "wpos", "WCO": "wco"}[key], xyz)
         elif key in ("FS", "F"):
             s.feed_mm_min = nums(val)[0]
         elif key == "Bf":
@@ -209,9 +225,12 @@ class GrblStage:
         self.settings: dict[int, float] = {}
         self.status: GrblStatus | None = None
         self.alarm: int | None = None
-        self.messages: list[str] = []
-        self.malformed: list[str] = []
-        self.sent: list[tuple[float, str]] = []        # (sim time, line) of every line/realtime char issued
+        self.messages = BoundedLog(DEVICE_LOG_KEEP)   # [MSG:...] and other bracketed push messages
+        self.malformed = BoundedLog(DEVICE_LOG_KEEP)
+        self.stray_ok = 0                            # ok / error:N answering nothing sent
+        self._stray_since_banner = 0                 # of those, after GRBL's (re)start: the answers are out of step
+        # (sim time, line) of the last lines/realtime chars issued: a long job polls `?` every few ms
+        self.sent: collections.deque = collections.deque(maxlen=20000)
         self.port_lost: str | None = None
         self._wco = None
         self._lock = threading.RLock()               # writers
@@ -220,6 +239,7 @@ class GrblStage:
         self._banner_seen = 0
         self._status_seq = 0
         self._settings_buf: dict[int, float] = {}
+        self._settings_lines = 0                     # `$n=` lines since `$$` was sent
         self._link: SerialLink | None = None
 
     # ---------------------------------------------------------------- connection
@@ -228,7 +248,7 @@ class GrblStage:
         resets when the port opens and prints it after its boot loader), else ask
         for it with a soft reset; then read `$$` and one status report."""
         self._link = SerialLink(self.port, self.baudrate, "grbl-reader", self._handle_line, self._lost,
-                                self._malformed)
+                                self._malformed, write_timeout_s=self.timeout_s)
         self.ser = self._link.open()
         if not self._wait(lambda: self._banner_seen > 0, banner_wait_s):
             # no banner (already running, or opened without a DTR reset): ask for one
@@ -236,7 +256,7 @@ class GrblStage:
             if not self._wait(lambda: self._banner_seen > 0, banner_timeout_s):
                 self._raise_lost()
                 raise DeviceError("timeout", f"{self._name()}: no GRBL welcome banner within "
-                                  f"{banner_timeout_s:g} s (wrong port or baud rate?)")
+                                  f"{banner_timeout_s:g} s{self._noise()} (wrong port or baud rate?)")
         self.read_settings()
         self.query_status()
         return self.version or "?"
@@ -251,8 +271,30 @@ class GrblStage:
     # ------------------------------------------------------------------- reader
     def _malformed(self, raw: bytes) -> None:
         text = raw.decode("ascii", "backslashreplace")
-        self.malformed.append(text)
-        self.on_event("malformed", {"line": text})
+        self._keep(self.malformed, "malformed", {"line": text})
+
+    def _keep(self, log: BoundedLog, kind: str, data: dict) -> None:
+        said = log.append(data.get("line"))
+        if said == "forward":
+            self.on_event(kind, data)
+        elif said == "flood":
+            self.on_event("flood", {"what": kind, "logged": log.keep,
+                                    "note": f"more than {log.keep} {kind} lines: the rest are only counted"})
+
+    def _noise(self) -> str:
+        """', meanwhile N malformed lines' for a timeout's message, when there were any."""
+        n = self.malformed.total + self.stray_ok
+        return f", meanwhile {n} malformed or unasked-for lines" if n else ""
+
+    def counts(self) -> dict:
+        """What the device sent unasked, for the job log's end."""
+        return {"messages": self.messages.total, "malformed": self.malformed.total, "stray_ok": self.stray_ok}
+
+    def listen(self, on_event: Callable[[str, dict], None]) -> None:
+        """Send events to `on_event` from now on (a job's log), with bounds of its own."""
+        self.on_event = on_event
+        self.messages.new_listener()
+        self.malformed.new_listener()
 
     def _handle_line(self, line: str, raw: bytes) -> None:
         """One printable line from the link (SerialLink): an answer, a status report, an alarm, ..."""
@@ -264,8 +306,13 @@ class GrblStage:
                     except ValueError:
                         self._malformed(raw)
                         return
-                if not self._inflight:
-                    self._malformed(raw)  # an answer to nothing
+                if not self._inflight or (line == "ok" and self._inflight[0][0] == "$$"
+                                          and self._settings_lines == 0):
+                    # an answer to nothing, or an ok before `$$` printed a single setting
+                    self.stray_ok += 1
+                    if self._banner_seen:
+                        self._stray_since_banner += 1
+                    self._malformed(raw)
                     return
                 item = self._inflight.popleft()
                 item[2] = "ok" if line == "ok" else code
@@ -304,9 +351,9 @@ class GrblStage:
             elif _SETTING.match(line):
                 m = _SETTING.match(line)
                 self._settings_buf[int(m.group(1))] = float(m.group(2))
+                self._settings_lines += 1
             elif line.startswith("[") and line.endswith("]"):
-                self.messages.append(line)
-                self.on_event("message", {"line": line})
+                self._keep(self.messages, "message", {"line": line})
             elif line.startswith(">") and line.endswith(":ok"):
                 pass  # startup-line echo
             else:
@@ -341,8 +388,7 @@ class GrblStage:
         self._raise_lost()
         with self._lock:
             try:
-                self.ser.write(data)
-                self.ser.flush()
+                self._link.write(data)
             except Exception as exc:
                 self._lost(f"write failed: {' '.join(str(exc).split()) or type(exc).__name__}")
                 self._raise_lost()
@@ -356,6 +402,7 @@ class GrblStage:
         would overflow; `wait=True` then waits for this line's ok. Raises
         DeviceError('error', ...) on error:N, ('port_lost'|'timeout'|'alarm')."""
         line = line.strip()
+        self.check_in_step()
         data = (line + "\n").encode("ascii")
         if len(data) > RX_BUFFER_SIZE - 1:
             raise ValueError(f"line longer than GRBL's {RX_BUFFER_SIZE}-byte buffer: {line}")
@@ -365,7 +412,7 @@ class GrblStage:
         if not self._wait(room, timeout):
             self._raise_lost()
             raise DeviceError("timeout", f"{self._name()}: no answer within {timeout:g} s "
-                              f"(waiting for buffer room to send '{line}')")
+                              f"(waiting for buffer room to send '{line}'){self._noise()}")
         item = [line, len(data), None]
         with self._cv:
             self._inflight.append(item)
@@ -377,7 +424,8 @@ class GrblStage:
     def _result(self, item, timeout_s: float):
         if not self._wait(lambda: item[2] is not None, timeout_s):
             self._raise_lost()
-            raise DeviceError("timeout", f"{self._name()}: no answer to '{item[0]}' within {timeout_s:g} s")
+            raise DeviceError("timeout", f"{self._name()}: no answer to '{item[0]}' within {timeout_s:g} s"
+                              f"{self._noise()}")
         r = item[2]
         if r == "ok":
             return "ok"
@@ -395,14 +443,59 @@ class GrblStage:
 
     # ----------------------------------------------------------------- commands
     def read_settings(self) -> dict[int, float]:
+        """`$$`, send-response: nothing else in flight, so its ok ends the listing."""
+        if not self._wait(lambda: not self._inflight, self.timeout_s):
+            self._raise_lost()
+            raise DeviceError("timeout", f"{self._name()}: earlier lines still unanswered after "
+                              f"{self.timeout_s:g} s; cannot read the settings")
         with self._cv:
             self._settings_buf = {}
+            self._settings_lines = 0
         self.send("$$")
         self.settings = dict(self._settings_buf)
         return self.settings
 
-    def setting(self, n: int, default: float) -> float:
-        return float(self.settings.get(n, default))
+    def setting(self, n: int) -> float:
+        """Setting $n as the controller reported it; DeviceError('settings') when it
+        did not report it or the value is outside SETTING_RANGES."""
+        what = SETTING_NAMES.get(n, "setting")
+        if n not in self.settings:
+            got = f"{len(self.settings)} settings" if self.settings else "no settings"
+            raise DeviceError("settings", f"{self._name()}: the controller did not report ${n} ({what}) in its "
+                              f"$$ listing ({got}{self._noise()}): refusing to plan with assumed limits")
+        v = float(self.settings[n])
+        lo, lo_ok = SETTING_RANGES.get(n, (-_FLOAT32_MAX, True))
+        if not (v > lo or (lo_ok and v == lo)) or abs(v) > _FLOAT32_MAX:
+            need = f"{'>=' if lo_ok else '>'} {lo:g}"
+            raise DeviceError("settings", f"{self._name()}: the controller reports ${n}={v:g} ({what}); it must be "
+                              f"{need}: set it on the controller (${n}=<value>) before running a job")
+        return v
+
+    def check_settings(self, numbers) -> None:
+        """Raise DeviceError('settings') for the first of `numbers` missing or out
+        of range, DeviceError('protocol') when the answers are out of step."""
+        self.check_in_step()
+        for n in numbers:
+            self.setting(n)
+
+    def check_in_step(self) -> None:
+        """GRBL answers each line once, in order; an answer to nothing since it
+        started means an ok can no longer be matched to its line (a second program
+        on the port, or not a GRBL), so no ok can be trusted to mean a move was taken."""
+        if self._stray_since_banner:
+            raise DeviceError("protocol", f"{self._name()}: the controller sent {self._stray_since_banner} "
+                              "'ok'/'error' answers to nothing: its answers cannot be matched to the lines sent "
+                              "(another program on the port, or not a GRBL?)")
+
+    def settings_problems(self, numbers) -> list[str]:
+        """One line per setting of `numbers` that `setting(n)` would refuse."""
+        out = []
+        for n in dict.fromkeys(numbers):
+            try:
+                self.setting(n)
+            except DeviceError as exc:
+                out.append(str(exc))
+        return out
 
     def query_status(self, timeout_s: float | None = None) -> GrblStatus:
         seq = self._status_seq
@@ -437,8 +530,8 @@ class GrblStage:
     def home(self, timeout_s: float | None = None) -> GrblStatus:
         """$H; waits for its ok (GRBL answers when the cycle is over)."""
         if timeout_s is None:
-            travel = abs(self.setting(132, 400.0))
-            seek = max(self.setting(25, 500.0), 1.0) / 60.0
+            travel = self.setting(132)
+            seek = self.setting(25) / 60.0
             timeout_s = self.timeout_s + 3.0 * self.clock.wall(1.5 * travel / seek + 5.0)
         self.alarm = None
         self.send("$H", timeout_s=timeout_s)

@@ -18,7 +18,9 @@ it does not. Homing ($22=1) seeks up at $25, sets MPos Z = -$27; soft limits
 ($20=1) keep Z in [-$132, 0]; a hard limit switch sits at `limit_low_mm`.
 
 Faults for tests (`vanish`, `hang`, `inject`, `malformed_every`,
-`trigger_limit`): see each method. `history` keeps every motion segment so
+`trigger_limit`, and `flood` from PtyEmulator: `[MSG:]` lines, stray `ok`s, an
+endless line): see each method; `settings={122: 0}` reports that value (GRBL
+itself accepts it), `{122: None}` leaves $122 out of `$$`. `history` keeps every motion segment so
 `z_at(t)` gives the simulated position at any past time.
 """
 from __future__ import annotations
@@ -379,6 +381,8 @@ class GrblEmulator(PtyEmulator):
         if s == "$$":
             for k in sorted(self.settings):
                 v = self.settings[k]
+                if v is None:   # a firmware that does not list this one
+                    continue
                 self._line(f"${k}={v:.3f}" if isinstance(v, float) else f"${k}={v}")
             self._line("ok")
             return

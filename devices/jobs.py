@@ -26,11 +26,11 @@ from pathlib import Path
 
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
-from fabsim.sim.options import NON_NEGATIVE, POSITIVE, between, option, same_option
+from fabsim.sim.options import NON_NEGATIVE, POSITIVE, Range, between, option, options, same_option
 
 from fabsim.devices.bath import BathController
 from fabsim.devices.common import DeviceError, SimClock, StopRequested
-from fabsim.devices.grbl import alarm_message, GrblStage, GrblStatus
+from fabsim.devices.grbl import alarm_message, GrblStage, GrblStatus, HOMING_SETTINGS, MOTION_SETTINGS
 
 
 class JobLog:
@@ -45,7 +45,6 @@ class JobLog:
         self._f = open(self.partial, "w", encoding="utf-8")
         self._lock = threading.Lock()
         self.closed = False
-        self.records: list[dict] = []
 
     def write(self, event: str, **data) -> None:
         rec = {"t_s": round(self.clock.now() - self.t0, 4),
@@ -55,7 +54,6 @@ class JobLog:
         with self._lock:
             if self.closed:
                 return
-            self.records.append(rec)
             self._f.write(json.dumps(rec, default=str) + "\n")
             self._f.flush()
             os.fsync(self._f.fileno())
@@ -89,6 +87,26 @@ class JobResult:
 DIP = "dip"
 FORMING = "forming"
 
+# Waits the firmware can time (the bath controller's TIMER takes at most a day)
+# and a job can sensibly hold the machine for; the thesis' are 5 s to 5 min.
+MAX_WAIT_S = 86400.0
+# Feeds GRBL can be sent in a line (it clamps them to $112 anyway)
+FEED_RANGE = between(0, 1e5, lo_open=True)
+FINITE = Range()
+
+
+def check_option_ranges(params) -> None:
+    """Every field of a job's parameters inside its Option.range, named as the
+    command line spells it (InputError, one line)."""
+    for f, opt in options(type(params)):
+        v = getattr(params, f.name)
+        if opt.range is None or isinstance(v, bool) or opt.range.contains(v):
+            continue
+        text = opt.range.text()
+        where = f"in {text}" if text[0] in "[(" else text
+        unit = f" {opt.unit}" if opt.unit else ""
+        raise InputError(None, f"{opt.cli or f.name} must be {where}{unit} (got {v!r})")
+
 
 @dataclass
 class DipParams:
@@ -99,7 +117,7 @@ class DipParams:
     depth_mm: float = option(60.0, unit="mm", range=POSITIVE, default_text="the simulation's dip.depth_mm",
                              help="immersion depth from first contact (first contact -> fully under)", cli="--depth",
                              group=DIP)
-    start_z_mm: float = option(-100.0, unit="mm", cli="--start-z", group=DIP,
+    start_z_mm: float = option(-100.0, unit="mm", cli="--start-z", group=DIP, range=FINITE,
                                help="stage Z (machine mm, negative down) with the object at its calibrated pose "
                                     "({default})")
     start_gap_mm: float = option(5.0, unit="mm", range=NON_NEGATIVE, cli="--gap", group=DIP,
@@ -107,12 +125,14 @@ class DipParams:
                                       "pose.start_gap_mm; {default})")
     overtravel_mm: float = option(2.0, unit="mm", range=NON_NEGATIVE, cli="--overtravel", group=DIP,
                                   help="go this much deeper at the same speed")
-    activation_s: float = option(20.0, unit="s", range=NON_NEGATIVE, cli="--activation", group=DIP,
+    activation_s: float = option(20.0, unit="s", range=between(0, MAX_WAIT_S), cli="--activation", group=DIP,
                                  help="wait after spraying the activator (§3.6.1)")
-    hold_s: float = option(5.0, unit="s", range=NON_NEGATIVE, help="stay down", cli="--hold", group=DIP)
-    approach_feed_mm_min: float = option(600.0, unit="mm/min", range=POSITIVE, help="feed to the start height")
-    raise_feed_mm_min: float = option(600.0, unit="mm/min", range=POSITIVE, help="feed raising the object")
-    bath_temp_c: float = option(30.0, unit="°C", help="bath temperature (§3.4)", cli="--bath-temp", group=DIP)
+    hold_s: float = option(5.0, unit="s", range=between(0, MAX_WAIT_S), help="stay down", cli="--hold", group=DIP)
+    approach_feed_mm_min: float = option(600.0, unit="mm/min", range=FEED_RANGE, help="feed to the start height")
+    raise_feed_mm_min: float = option(600.0, unit="mm/min", range=FEED_RANGE, help="feed raising the object")
+    # the bath controller's set-point range (devices/PROTOCOL.md)
+    bath_temp_c: float = option(30.0, unit="°C", help="bath temperature (§3.4)", cli="--bath-temp", group=DIP,
+                                range=between(0, 60))
     bath_tol_c: float = option(2.0, unit="°C", range=POSITIVE, help="allowed deviation", cli="--bath-tolerance",
                                group=DIP)
     home: bool = option(True, help="skip homing ($H)", cli="--no-home", group=DIP)
@@ -138,6 +158,7 @@ class DipParams:
         if self.activation_s < 0 or self.hold_s < 0 or self.overtravel_mm < 0:
             raise InputError(None, f"--activation, --hold and --overtravel must be >= 0 (got {self.activation_s:g}, "
                              f"{self.hold_s:g}, {self.overtravel_mm:g})")
+        check_option_ranges(self)
 
     @property
     def contact_z(self) -> float:
@@ -148,11 +169,19 @@ class DipParams:
         return self.start_z_mm - self.start_gap_mm - self.depth_mm - self.overtravel_mm
 
 
+REPORT_MAX_BYTES = 16 * 2**20   # a hydrograph report.json is a few kB
+
+
 def dip_params_from_report(path: str | Path, **overrides) -> DipParams:
     """DipParams from `fabsim hydrograph`'s report.json: speed (dip.speed_mm_s),
     depth (dip.depth_mm: first contact to fully under) and the start gap
     (pose.start_gap_mm); `overrides` (not None) win."""
     p = Path(path)
+    if p.exists() and not p.is_file():
+        raise InputError(p, "not a regular file (--from-report takes fabsim hydrograph's report.json)")
+    if p.is_file() and p.stat().st_size > REPORT_MAX_BYTES:
+        raise InputError(p, f"{p.stat().st_size} bytes: larger than any report.json "
+                         f"(limit {REPORT_MAX_BYTES // 2**20} MiB)")
     try:
         rep = json.loads(p.read_text())
         kw = {"speed_mm_s": float(rep["dip"]["speed_mm_s"]), "depth_mm": float(rep["dip"]["depth_mm"])}
@@ -254,7 +283,7 @@ class _Job:
                                 "bath": getattr(self.bath, "port", None) if self.bath else None})
         for dev in (self.stage, self.bath):
             if dev is not None:
-                dev.on_event = self._device_event
+                dev.listen(self._device_event)
         status, message, kind, safe = "done", "", None, []
         try:
             self._steps()
@@ -275,7 +304,8 @@ class _Job:
             if self.stage is not None and self.stage.port_lost:
                 message += ("; the stage's port is gone, so it could not be told to stop: check the machine "
                             "(a controller that lost its USB power has stopped; one with its own supply may not)")
-        self.log.write("end", status=status, message=message)
+        counts = {name: dev.counts() for name, dev in (("stage", self.stage), ("bath", self.bath)) if dev is not None}
+        self.log.write("end", status=status, message=message, device_lines=counts)
         path = self.log.close()
         return JobResult(self.name, status, message, str(path), kind, safe)
 
@@ -304,9 +334,10 @@ class DipJob(_Job):
     def plan(self) -> dict:
         """The moves the dip will issue, checked against the controller's settings."""
         p, st = self.params, self.stage
-        a = st.setting(122, 10.0)
-        vmax = st.setting(112, 600.0) / 60.0
-        travel = st.setting(132, 400.0)
+        st.check_settings(MOTION_SETTINGS + (HOMING_SETTINGS if p.home else ()))
+        a = st.setting(122)
+        vmax = st.setting(112) / 60.0
+        travel = st.setting(132)
         if p.speed_mm_s > vmax:
             raise InputError(None, f"--speed {p.speed_mm_s:g} mm/s exceeds the stage's max rate $112 = "
                              f"{vmax * 60:g} mm/min")
@@ -346,7 +377,7 @@ class DipJob(_Job):
         dist = abs(z - (s.z or 0.0))
         self.log.write("command", line=f"G21 G90 G1 Z{z:.3f} F{feed:.1f}", what=what)
         self.stage.move_z(z, feed)
-        a = self.stage.setting(122, 10.0)
+        a = self.stage.setting(122)
         expect = dist / (feed / 60.0) + 2 * (feed / 60.0) / a
         self.stage.wait_idle(1.5 * expect + 2.0, poll_s=max(0.01, self.clock.wall(min(0.25, self.params.poll_s))),
                              stop=self.stop, on_status=self._log_status, doing=what)
@@ -387,27 +418,31 @@ class DipJob(_Job):
 @dataclass
 class ThermoformParams:
     """Vacuum forming on the former (thesis §4.5.3)."""
-    heat_s: float = option(300.0, unit="s", range=POSITIVE, cli="--heat-time", group=FORMING,
+    heat_s: float = option(300.0, unit="s", range=between(0, MAX_WAIT_S, lo_open=True), cli="--heat-time",
+                           group=FORMING,
                            help="heating time, s ({default}; §4.5.3: 5 min, as when the material was measured)")
-    heater_c: float = option(150.0, unit="°C", help="heater set-point", cli="--heater-temp", group=FORMING)
-    min_sheet_c: float = option(0.0, unit="°C", cli="--min-temp", group=FORMING,
+    # the former controller's set-point range (devices/PROTOCOL.md)
+    heater_c: float = option(150.0, unit="°C", help="heater set-point", cli="--heater-temp", group=FORMING,
+                             range=between(0, 250))
+    min_sheet_c: float = option(0.0, unit="°C", cli="--min-temp", group=FORMING, range=between(0, 250),
                                 help="the reading must reach this before lowering, °C ({default}: off)")
     max_c: float = option(250.0, unit="°C", help="above this at any time: fault")
-    up_z_mm: float = option(-10.0, unit="mm", help="clamp Z while heating", cli="--up-z", group=FORMING)
-    work_z_mm: float = option(-120.0, unit="mm", help="clamp Z on the mold", cli="--work-z", group=FORMING)
-    lower_feed_mm_min: float = option(600.0, unit="mm/min", range=POSITIVE, help="clamp feed", cli="--lower-feed",
+    up_z_mm: float = option(-10.0, unit="mm", help="clamp Z while heating", cli="--up-z", group=FORMING,
+                            range=FINITE)
+    work_z_mm: float = option(-120.0, unit="mm", help="clamp Z on the mold", cli="--work-z", group=FORMING,
+                              range=FINITE)
+    lower_feed_mm_min: float = option(600.0, unit="mm/min", range=FEED_RANGE, help="clamp feed", cli="--lower-feed",
                                       group=FORMING)
-    cool_s: float = option(60.0, unit="s", range=NON_NEGATIVE, help="vacuum on while cooling", cli="--cool-time",
+    cool_s: float = option(60.0, unit="s", range=between(0, MAX_WAIT_S), help="vacuum on while cooling", cli="--cool-time",
                            group=FORMING)
     home: bool = option(True, help="skip homing ($H)", cli="--no-home", group=FORMING)
     poll_s: float = option(1.0, unit="s", help="simulated seconds between status polls while waiting")
 
     def validate(self) -> None:
+        check_option_ranges(self)
         for name, v in asdict(self).items():
             if isinstance(v, float) and not math.isfinite(v):
                 raise InputError(None, f"{name} must be finite (got {v})")
-        if self.heat_s <= 0 or self.cool_s < 0 or self.lower_feed_mm_min <= 0:
-            raise InputError(None, "--heat-time must be > 0, --cool-time >= 0, --lower-feed > 0")
 
 
 class ThermoformJob(_Job):
@@ -418,6 +453,16 @@ class ThermoformJob(_Job):
         params.validate()
         super().__init__(log_path, clock, stage, former, stop)
         self.params = params
+
+    def preflight(self) -> None:
+        p, st = self.params, self.stage
+        if st is None:
+            return
+        st.check_settings(MOTION_SETTINGS + (HOMING_SETTINGS if p.home else ()))
+        travel = st.setting(132)
+        for opt, z in (("--up-z", p.up_z_mm), ("--work-z", p.work_z_mm)):
+            if not -travel <= z <= 0:
+                raise InputError(None, f"{opt} {z:g} mm is outside the stage's travel 0..-{travel:g} mm ($132)")
 
     def _check_heater(self, st: dict) -> None:
         if st.get("FAULT", "NONE") != "NONE":

@@ -8,6 +8,7 @@ Exit codes: 0 done, 2 bad input (one line, nothing written), 3 device fault
 """
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -18,13 +19,46 @@ from fabsim.devices import calibration as cal
 from fabsim.devices.bath import BathController
 from fabsim.devices.bath_emulator import BathEmulator
 from fabsim.devices.common import SimClock
-from fabsim.devices.grbl import GrblStage
+from fabsim.devices.grbl import GrblStage, HOMING_SETTINGS, MOTION_SETTINGS
 from fabsim.devices.grbl_emulator import GrblEmulator
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
 from fabsim.devices.jobs import DIP, dip_params_from_report, DipJob, DipParams, FORMING, ThermoformJob, ThermoformParams
 from fabsim.sim.errors import InputError
 
 EXIT_DEVICE_FAULT = 3
+
+# Connection option ranges. Baud: POSIX's lowest rate to Linux's highest
+# (B4000000); GRBL and the bath controller run at 115200. Time scale: beyond
+# these the emulators' waits overflow the wall clock or poll faster than they tick.
+BAUD_RANGE = (50, 4_000_000)
+TIMEOUT_RANGE = (0.0, 3600.0)
+TIME_SCALE_RANGE = (1e-3, 1e5)
+EMULATE_SECONDS_MAX = 30 * 86400.0
+
+
+def _whole(lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number in {lo}..{hi}, got '{text}'") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"expected a whole number in {lo}..{hi}, got '{text}'")
+        return v
+    return parse
+
+
+def _seconds(lo: float, hi: float, what: str):
+    """A number in (lo, hi]: argparse names the option when it is not."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not (lo < v <= hi):
+            raise argparse.ArgumentTypeError(f"expected {what} > {lo:g} and <= {hi:g}, got '{text}'")
+        return v
+    return parse
 
 
 def _xyz(text: str):
@@ -48,11 +82,12 @@ def add_device_command(sub) -> None:
         g = p.add_argument_group("connection")
         g.add_argument("--port", help="the stage's GRBL serial port (e.g. /dev/ttyUSB0)")
         g.add_argument(bath_name, dest="bath_port", help="the bath/former controller's serial port")
-        g.add_argument("--baud", type=int, default=115200, help="baud rate (115200)")
-        g.add_argument("--timeout", type=float, default=2.0, help="seconds a device may take to answer (2)")
+        g.add_argument("--baud", type=_whole(*BAUD_RANGE), default=115200, help="baud rate (115200)")
+        g.add_argument("--timeout", type=_seconds(*TIMEOUT_RANGE, "seconds"), default=2.0,
+                       help="seconds a device may take to answer (2)")
         g.add_argument("--emulate", action="store_true", help="run against the built-in emulators (pseudo-terminals)")
-        g.add_argument("--time-scale", type=float, default=None,
-                       help="emulated time runs this many times faster (default 20 with --emulate, else 1)")
+        g.add_argument("--time-scale", type=_seconds(*TIME_SCALE_RANGE, "a speed-up factor"), default=None,
+                       help="emulated time runs this many times faster (default 20; --emulate only)")
         g.add_argument("--log", help="job log, JSON lines (default out/device/<job>-<time>.jsonl)")
         g.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -93,28 +128,27 @@ def add_device_command(sub) -> None:
     c.set_defaults(func=cmd_calibrate)
 
     e = ds.add_parser("emulate", help="run the stage and bath emulators and print their ports (Ctrl-C ends)")
-    e.add_argument("--time-scale", type=float, default=1.0)
-    e.add_argument("--seconds", type=float, default=None, help="stop after this many wall seconds")
+    e.add_argument("--time-scale", type=_seconds(*TIME_SCALE_RANGE, "a speed-up factor"), default=1.0,
+                   help="emulated time runs this many times faster (1)")
+    e.add_argument("--seconds", type=_seconds(0.0, EMULATE_SECONDS_MAX, "wall seconds"), default=None,
+                   help="stop after this many wall seconds")
     e.set_defaults(func=cmd_emulate)
 
 
 class _Session:
     """Opens the devices (or emulators) and closes everything at the end."""
 
-    def __init__(self, args, stage=True, bath=True, bath_role="BATH", bath_temp=30.0):
+    def __init__(self, args, stage=True, bath=True, bath_role="BATH", bath_temp=30.0, any_role=False):
+        if args.time_scale is not None and args.time_scale != 1.0 and not args.emulate:
+            # a real machine's waits (activation, heating) would be cut short
+            raise InputError(None, f"--time-scale {args.time_scale:g} needs --emulate: real devices run in real time")
         scale = args.time_scale if args.time_scale is not None else (20.0 if args.emulate else 1.0)
-        if not (scale > 0 and math.isfinite(scale)):
-            raise InputError(None, f"--time-scale must be > 0 (got {scale})")
-        if not (args.timeout > 0 and math.isfinite(args.timeout)):
-            raise InputError(None, f"--timeout must be a positive number of seconds (got {args.timeout})")
-        if args.baud < 1:
-            raise InputError(None, f"--baud must be a positive baud rate (got {args.baud})")
         if not args.emulate and stage and not args.port:
             raise InputError(None, "give --port (the stage's serial port) or --emulate")
         self.clock = SimClock(scale)
         self.args = args
         self.want_stage, self.want_bath = stage, bath
-        self.bath_role, self.bath_temp = bath_role, bath_temp
+        self.bath_role, self.bath_temp, self.any_role = bath_role, bath_temp, any_role
         self.emus = []
         self.stage = self.bath = None
 
@@ -138,6 +172,10 @@ class _Session:
             if self.want_bath and bport:
                 self.bath = BathController(bport, baudrate=a.baud, timeout_s=a.timeout, clock=self.clock)
                 self.bath.connect()
+                if self.bath.role != self.bath_role and not self.any_role:   # ports swapped: the bath's rod is no sheet heater
+                    opt = "--former-port" if self.bath_role == "FORMER" else "--bath-port"
+                    raise InputError(None, f"{opt} {bport}: that controller is ROLE={self.bath.role}, "
+                                     f"not {self.bath_role}")
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -186,21 +224,22 @@ def _run_job(job, args) -> int:
     if "error" in out:
         raise out["error"]
     r = out["result"]
-    if not args.quiet:
-        sys.stderr.write(f"fabsim: {r.job}: {r.status}: {r.message}; log {r.log_path}\n")
-        for a in r.safe_stop:
-            sys.stderr.write(f"fabsim:   safe stop: {a}\n")
+    if not args.quiet or not r.ok:
+        # one line however it ended: what happened, what the safe stop did, where the log is
+        safe = f"; safe stop: {'; '.join(r.safe_stop)}" if r.safe_stop else ""
+        sys.stderr.write(f"fabsim: {r.job}: {r.status}: {' '.join(r.message.split())}{safe}; log {r.log_path}\n")
     if interrupted or r.status == "stopped":
         return 130
     return 0 if r.ok else EXIT_DEVICE_FAULT
 
 
 def cmd_status(args) -> int:
-    with _Session(args, bath=bool(args.bath_port) or args.emulate) as s:
+    with _Session(args, bath=bool(args.bath_port) or args.emulate, any_role=True) as s:
         st = s.stage.query_status()
         info = {"grbl": s.stage.version, "state": st.state, "z_mm": st.z, "alarm": s.stage.alarm,
                 "settings": {str(k): v for k, v in sorted(s.stage.settings.items())},
-                "messages": s.stage.messages}
+                "settings_problems": s.stage.settings_problems(MOTION_SETTINGS + HOMING_SETTINGS),
+                "messages": list(s.stage.messages), "device_lines": s.stage.counts()}
         if s.bath is not None:
             info["bath"] = {"id": s.bath.ident, "role": s.bath.role, **s.bath.status()}
         print(json.dumps(info, indent=2))

@@ -309,7 +309,7 @@ class DeviceController:
         finally:
             for d in drivers:
                 if d is not None:
-                    d.on_event = self._device_event
+                    d.listen(self._device_event)
         self.last_job = r
         if r.status == "done":
             return f"{what} done; log {r.log_path}"
