@@ -256,7 +256,7 @@ class GrblStage:
             if not self._wait(lambda: self._banner_seen > 0, banner_timeout_s):
                 self._raise_lost()
                 raise DeviceError("timeout", f"{self._name()}: no GRBL welcome banner within "
-                                  f"{banner_timeout_s:g} s{self._noise()} (wrong port or baud rate?)")
+                                  f"{banner_timeout_s:g} s{self._noise() or ' (wrong port or baud rate?)'}")
         self.read_settings()
         self.query_status()
         return self.version or "?"
@@ -284,7 +284,7 @@ class GrblStage:
     def _noise(self) -> str:
         """', meanwhile N malformed lines' for a timeout's message, when there were any."""
         n = self.malformed.total + self.stray_ok
-        return f", meanwhile {n} malformed or unasked-for lines" if n else ""
+        return f", meanwhile {n} malformed or unasked-for lines (line noise or a wrong baud rate?)" if n else ""
 
     def counts(self) -> dict:
         """What the device sent unasked, for the job log's end."""
@@ -503,7 +503,7 @@ class GrblStage:
         timeout = self.timeout_s if timeout_s is None else timeout_s
         if not self._wait(lambda: self._status_seq > seq, timeout):
             self._raise_lost()
-            raise DeviceError("timeout", f"{self._name()}: no status report within {timeout:g} s")
+            raise DeviceError("timeout", f"{self._name()}: no status report within {timeout:g} s{self._noise()}")
         return self.status
 
     def feed_hold(self) -> None:
@@ -521,7 +521,7 @@ class GrblStage:
         self.realtime(b"\x18", "0x18")
         if not self._wait(lambda: self._banner_seen > n, self.timeout_s if timeout_s is None else timeout_s):
             self._raise_lost()
-            raise DeviceError("timeout", f"{self._name()}: no banner after soft reset")
+            raise DeviceError("timeout", f"{self._name()}: no banner after soft reset{self._noise()}")
 
     def unlock(self) -> None:
         self.send("$X")

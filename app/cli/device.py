@@ -28,11 +28,12 @@ from fabsim.sim.errors import InputError
 EXIT_DEVICE_FAULT = 3
 
 # Connection option ranges. Baud: POSIX's lowest rate to Linux's highest
-# (B4000000); GRBL and the bath controller run at 115200. Time scale: beyond
-# these the emulators' waits overflow the wall clock or poll faster than they tick.
+# (B4000000); GRBL and the bath controller run at 115200. Time scale: below it
+# the emulators' waits overflow the wall clock; above it a status round trip (a
+# few ms) outlasts the bath controller's 10 s watchdog in simulated time.
 BAUD_RANGE = (50, 4_000_000)
 TIMEOUT_RANGE = (0.0, 3600.0)
-TIME_SCALE_RANGE = (1e-3, 1e5)
+TIME_SCALE_RANGE = (1e-3, 500.0)
 EMULATE_SECONDS_MAX = 30 * 86400.0
 
 
@@ -257,9 +258,10 @@ def cmd_dip(args) -> int:
         params = DipParams(**{k: v for k, v in over.items() if v is not None})
     params.validate()
     with _Session(args, bath_temp=params.bath_temp_c) as s:
+        job = DipJob(params, _log_path(args, "dip"), s.clock, s.stage, s.bath)
+        job.preflight()   # (a refused plan is the only line on stderr)
         if s.bath is None and not args.quiet:
             sys.stderr.write("fabsim: warning: no --bath-port: the bath temperature is not checked\n")
-        job = DipJob(params, _log_path(args, "dip"), s.clock, s.stage, s.bath)
         return _run_job(job, args)
 
 

@@ -50,7 +50,7 @@ def test_dip_reproduces_simulated_depth_profile(grbl, bath, clock, tmp_path):
     assert np.abs(depth - p.speed_mm_s * t_sim).max() < 1e-3
     assert seg.vp == pytest.approx(5.0)
     # and the planner's prediction agrees
-    tp, dp = dip_depth_profile(p, st.setting(122, 0))
+    tp, dp = dip_depth_profile(p, st.setting(122))
     assert np.abs(dp - p.speed_mm_s * tp).max() < 1e-6
     # log: JSON lines, every step, stage states during the dip, kept under the final name
     recs = read_log(log)

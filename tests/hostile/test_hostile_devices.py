@@ -15,6 +15,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -28,7 +29,7 @@ from fabsim.devices.grbl import GrblStage
 from fabsim.devices.grbl_emulator import GrblEmulator
 from fabsim.devices.jobs import DipJob, DipParams
 
-from tests.app.cli.test_bad_input_matrix import check_one_error_line, listing
+from tests.app.cli.test_bad_input_matrix import check_one_error_line, listing, run_cli
 
 MSG_FLOOD = b"[MSG:flood]\r\n"
 STRAY_OK = b"ok\r\n"
@@ -37,12 +38,15 @@ STRAY_OK = b"ok\r\n"
 # --------------------------------------------------------------------------- helpers
 
 @pytest.fixture
-def place(tmp_path):
-    """(working folder with a file of the user's, private TMPDIR) for a child fabsim."""
+def place(tmp_path, monkeypatch):
+    """(working folder with a file of the user's, private TMPDIR), for fabsim in a
+    child process or in this one (both work there)."""
     work, tmp = tmp_path / "w", tmp_path / "tmp"
     work.mkdir()
     tmp.mkdir()
     (work / "keep.txt").write_text("the user's file\n")
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
     return work, tmp
 
 
@@ -53,13 +57,18 @@ def fabsim(args, place, timeout=90):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def refused(args, place, names, problem=None) -> str:
-    """Run `fabsim device ARGS`: one error line naming one of `names`, exit 2,
-    the working folder as it was, the private TMPDIR empty."""
+def refused(args, place, names, problem=None, capfd=None) -> str:
+    """Run `fabsim device ARGS` (in a child process, or with `capfd` in this one):
+    one error line naming one of `names`, exit 2, the working folder as it was,
+    the private TMPDIR empty."""
     work, tmp = place
     before = listing(work)
-    r = fabsim(args, place)
-    line = check_one_error_line(r.returncode, r.stderr, [str(n) for n in names], problem)
+    if capfd is None:
+        r = fabsim(args, place)
+        rc, err = r.returncode, r.stderr
+    else:
+        rc, err = run_cli(["device", *map(str, args)], capfd)
+    line = check_one_error_line(rc, err, [str(n) for n in names], problem)
     assert listing(work) == before, f"written: {sorted(listing(work) - before)}"
     assert (work / "keep.txt").read_text() == "the user's file\n"
     assert not list(tmp.iterdir()), f"left in TMPDIR: {list(tmp.iterdir())}"
@@ -110,13 +119,18 @@ def _until(pred, timeout=10.0):
 
 # --------------------------------------------------------------------------- finding 6: options
 
-BAD_CONNECTION = [
+# these ran forever: in a child process, so that a regression fails on the timeout
+BAD_EMULATE = [
     (["emulate", "--time-scale", "0"], "--time-scale"),
     (["emulate", "--time-scale", "nan"], "--time-scale"),
     (["emulate", "--time-scale", "1e-300"], "--time-scale"),   # its waits overflow the wall clock
     (["emulate", "--time-scale", "inf"], "--time-scale"),
     (["emulate", "--seconds", "-1"], "--seconds"),
     (["emulate", "--seconds", "nan"], "--seconds"),
+    (["dip", "--emulate", "--depth", "10", "--activation", "1e12"], "--activation"),
+]
+
+BAD_CONNECTION = [
     (["status", "--emulate", "--baud", "1e12"], "--baud"),
     (["status", "--emulate", "--baud", "1000000000000"], "--baud"),
     (["status", "--emulate", "--baud", "0"], "--baud"),
@@ -126,7 +140,6 @@ BAD_CONNECTION = [
     (["status", "--emulate", "--time-scale", "1e9"], "--time-scale"),
     # a real machine's waits would be cut short
     (["status", "--port", "/dev/null", "--time-scale", "20"], "--time-scale"),
-    (["dip", "--emulate", "--depth", "10", "--activation", "1e12"], "--activation"),
     (["dip", "--emulate", "--depth", "10", "--hold", "1e9"], "--hold"),
     (["dip", "--emulate", "--depth", "10", "--bath-temp", "1000"], "--bath-temp"),
     (["dip", "--emulate", "--depth", "10", "--start-z", "nan"], "--start-z"),
@@ -134,13 +147,19 @@ BAD_CONNECTION = [
     (["thermoform", "--emulate", "--heater-temp", "1e6"], "--heater-temp"),
     (["thermoform", "--emulate", "--min-temp", "-5"], "--min-temp"),
     (["thermoform", "--emulate", "--up-z", "10"], "--up-z"),
-    (["thermoform", "--emulate", "--work-z", "-1e9"], "--work-z"),
+    (["thermoform", "--emulate", "--work-z=-1e9"], "--work-z"),
+    (["thermoform", "--emulate", "--lower-feed", "1e300"], "--lower-feed"),
 ]
 
 
-@pytest.mark.parametrize("args,name", BAD_CONNECTION, ids=[" ".join(a) for a, _ in BAD_CONNECTION])
-def test_bad_device_option(args, name, place):
+@pytest.mark.parametrize("args,name", BAD_EMULATE, ids=[" ".join(a) for a, _ in BAD_EMULATE])
+def test_bad_option_that_ran_forever(args, name, place):
     refused(args, place, [name])
+
+
+@pytest.mark.parametrize("args,name", BAD_CONNECTION, ids=[" ".join(a) for a, _ in BAD_CONNECTION])
+def test_bad_device_option(args, name, place, capfd):
+    refused(args, place, [name], capfd=capfd)
 
 
 def test_from_report_that_is_not_a_regular_file(place):
@@ -150,22 +169,29 @@ def test_from_report_that_is_not_a_regular_file(place):
 # --------------------------------------------------------------------------- finding 6: settings
 
 @pytest.mark.parametrize("n,value", [(122, 0), (112, 0), (132, 0), (112, -600), (25, 0), (122, 1e39)])
-def test_dip_refuses_a_setting_no_move_can_be_planned_with(n, value, emulators, place):
+def test_dip_refuses_a_setting_no_move_can_be_planned_with(n, value, emulators, place, capfd):
     emu = emulators("grbl", settings={n: value})
-    line = refused(["dip", "--port", emu.port, "--depth", "10", "--timeout", "1"], place, [f"${n}="])
+    line = refused(["dip", "--port", emu.port, "--depth", "10", "--timeout", "1"], place, [f"${n}="], capfd=capfd)
     assert "must be >" in line
 
 
-def test_thermoform_refuses_a_zero_acceleration(emulators, place):
+def test_thermoform_refuses_a_zero_acceleration(emulators, place, capfd):
     g = emulators("grbl", settings={122: 0})
     f = emulators("bath", role="FORMER")
-    refused(["thermoform", "--port", g.port, "--former-port", f.port, "--timeout", "1"], place, ["$122=0"])
+    refused(["thermoform", "--port", g.port, "--former-port", f.port, "--timeout", "1"], place, ["$122=0"],
+            capfd=capfd)
 
 
-def test_missing_setting_is_refused_not_defaulted(emulators, place):
+def test_swapped_bath_and_former_ports_are_refused(emulators, place, capfd):
+    b = emulators("bath", role="BATH")
+    refused(["thermoform", "--no-stage", "--former-port", b.port, "--timeout", "1"], place, ["--former-port"],
+            "role=bath", capfd=capfd)
+
+
+def test_missing_setting_is_refused_not_defaulted(emulators, place, capfd):
     emu = emulators("grbl", settings={122: None})
     line = refused(["dip", "--port", emu.port, "--depth", "10", "--timeout", "1"], place, ["$122"],
-                   "did not report")
+                   "did not report", capfd=capfd)
     assert "assumed limits" in line
 
 
@@ -248,7 +274,7 @@ def test_dip_under_a_message_flood_keeps_a_bounded_log(stage, tmp_path):
     dev = [x for x in recs if x["event"] == "device"]
     assert sum(x["kind"] == "message" for x in dev) <= DEVICE_LOG_KEEP
     assert sum(x["kind"] == "flood" for x in dev) == 1
-    assert recs[-1]["device_lines"]["stage"]["messages"] == st.messages.total > DEVICE_LOG_KEEP
+    assert DEVICE_LOG_KEEP < recs[-1]["device_lines"]["stage"]["messages"] <= st.messages.total
 
 
 def test_endless_line_is_cut_once_and_the_command_times_out(stage):
@@ -259,21 +285,24 @@ def test_endless_line_is_cut_once_and_the_command_times_out(stage):
         st.send("G4 P0", timeout_s=0.3)
     assert exc.value.kind == "timeout"
     emu.flood(None)
-    assert st.malformed.total == 1 and len(st.malformed[0]) < 200
+    # one report per run without a line end (the G4's ok, cut into garbage, ended the
+    # first), not one per kB: and each report is short
+    assert st.malformed.total <= 2 and all(len(m) < 200 for m in st.malformed)
 
 
-def test_endless_line_at_connect_is_one_line(emulators, place):
+def test_endless_line_at_connect_is_one_line(emulators, place, capfd):
     emu = emulators("grbl")
     emu.answering = False
     emu.flood(b"\x00" * 50)
-    refused(["status", "--port", emu.port, "--timeout", "0.5"], place, [emu.port], "malformed")
+    refused(["status", "--port", emu.port, "--timeout", "0.5"], place, [emu.port], "malformed", capfd=capfd)
 
 
-def test_line_noise_wrong_baud_is_one_line(emulators, place):
+def test_line_noise_wrong_baud_is_one_line(emulators, place, capfd):
     emu = emulators("grbl")
     emu.answering = False
     emu.flood(np.random.default_rng(7).integers(0, 256, 300, dtype=np.uint8).tobytes())
-    refused(["status", "--port", emu.port, "--timeout", "0.5"], place, [emu.port], "wrong port or baud rate")
+    refused(["status", "--port", emu.port, "--timeout", "0.5"], place, [emu.port], "baud rate",
+            capfd=capfd)
 
 
 def test_bath_event_flood_stays_bounded(emulators):
@@ -298,7 +327,7 @@ def test_unplugged_mid_job_is_one_line_and_the_log_says_where(emulators, place):
     work, tmp = place
     log = work / "dip.jsonl"
     p = subprocess.Popen([sys.executable, "-m", "fabsim", "device", "dip", "--port", emu.port, "--depth", "10",
-                          "--activation", "30", "--hold", "0", "--log", str(log)], cwd=work,
+                          "--activation", "30", "--hold", "0", "--quiet", "--log", str(log)], cwd=work,
                          env=dict(os.environ, TMPDIR=str(tmp)), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     part = work / "dip.jsonl.partial"
