@@ -188,9 +188,9 @@ class SerialLink:
             self._reader.join(timeout=1.0)
 
     def write(self, data: bytes) -> None:
-        """Hand `data` to the port; raises whatever the port raises (the driver
-        reports it as the port lost). No flush: on a pseudo-terminal it waits
-        for the other side to read, with no timeout."""
+        """Hand `data` to the port within the write timeout; raises whatever the
+        port raises (the driver reports it as the port lost). No flush: tcdrain
+        has no timeout, and a wedged USB adapter would hang it."""
         n = self.ser.write(data)
         if n is not None and n != len(data):
             raise OSError(f"wrote {n} of {len(data)} bytes")
