@@ -10,6 +10,7 @@ timeouts (a device must answer a command) are always wall-clock.
 from __future__ import annotations
 
 import collections
+import errno
 import os
 import threading
 import time
@@ -159,12 +160,15 @@ class SerialLink:
 
         if isinstance(self.port, str):
             try:
+                # exclusive: a second sender on the port would answer our lines' oks
                 self.ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=READ_POLL_S,
-                                                 write_timeout=self.write_timeout_s)
+                                                 write_timeout=self.write_timeout_s, exclusive=True)
             except (serial.SerialException, OSError, ValueError, OverflowError) as exc:
                 # pyserial repeats the port and the errno in its text: say the port once, then why
                 code = getattr(exc, "errno", None)
                 why = os.strerror(code) if isinstance(code, int) else " ".join(str(exc).split())
+                if code in (errno.EAGAIN, errno.EWOULDBLOCK) and "lock" in str(exc):
+                    why = "in use by another program"
                 raise DeviceError("port_lost", f"{self.port}: cannot open the serial port ({why})") from None
         else:
             self.ser = self.port

@@ -93,6 +93,8 @@ ALARM_CODES = {
         "setting or check wiring."),
     9: ("Homing fail", "Homing fail. Could not find limit switch within search distances. Try increasing max "
         "travel, decreasing pull-off distance, or check wiring."),
+    10: ("Homing fail", "Homing fail: the second switch of a dual-motor axis did not trigger within the search "
+         "distance after the first; check its wiring and the trigger distance."),
 }
 
 # the settings fabsim reads (GRBL 1.1 $-settings)
@@ -257,6 +259,10 @@ class GrblStage:
                 self._raise_lost()
                 raise DeviceError("timeout", f"{self._name()}: no GRBL welcome banner within "
                                   f"{banner_timeout_s:g} s{self._noise() or ' (wrong port or baud rate?)'}")
+        major_minor = tuple(int(x) for x in re.match(r"(\d+)\.(\d+)", self.version or "0.0").groups())
+        if major_minor < (1, 1):   # 0.9's `$$` lines carry text and its errors are words, not codes
+            raise DeviceError("protocol", f"{self._name()}: Grbl {self.version}: fabsim speaks GRBL 1.1's "
+                              "protocol; update the controller's firmware")
         self.read_settings()
         self.query_status()
         return self.version or "?"

@@ -39,7 +39,8 @@ DEFAULT_SETTINGS = {
 }
 PLANNER_BLOCKS = 15
 RX_BUFFER = 128
-BANNER = b"\r\nGrbl 1.1h ['$' for help]\r\n"
+def banner(version: str = "1.1h") -> bytes:
+    return b"\r\nGrbl " + version.encode("ascii") + b" ['$' for help]\r\n"
 
 
 @dataclass
@@ -99,13 +100,14 @@ class GrblEmulator(PtyEmulator):
     POLL_S = 0.002
     MALFORMED = b"<Run|MPos:0.00\r\n\xff\xfegarbage\r\nokk\r\n"
     def __init__(self, clock: SimClock | None = None, settings: dict | None = None, z0_mm: float = -50.0,
-                 limit_low_mm: float | None = None, homing_s: float = 2.0):
+                 limit_low_mm: float | None = None, homing_s: float = 2.0, version: str = "1.1h"):
         self.clock = clock or SimClock(1.0)
         self.settings = dict(DEFAULT_SETTINGS)
         self.settings.update(settings or {})
         self.z = float(z0_mm)            # machine Z, mm
         self.limit_low_mm = limit_low_mm if limit_low_mm is not None else -float(self.settings[132]) - 2.0
         self.homing_s = homing_s         # fixed part of a homing cycle (locate, debounce), sim s
+        self.banner = banner(version)    # (another version: a host must refuse what it does not speak)
         self.state = "Alarm" if self.settings[22] else "Idle"
         self.substate: int | None = None
         self.alarm: int | None = None
@@ -183,7 +185,7 @@ class GrblEmulator(PtyEmulator):
 
     # ------------------------------------------------------------------ output
     def _boot(self) -> None:
-        self._out(BANNER)
+        self._out(self.banner)
         if self.state == "Alarm":
             self._line("[MSG:'$H'|'$X' to unlock]")
 
@@ -352,7 +354,7 @@ class GrblEmulator(PtyEmulator):
             self._line(f"ALARM:{self.alarm}")
         elif self.state != "Alarm":
             self.state = "Idle"
-        self._out(BANNER)
+        self._out(self.banner)
         if self.state == "Alarm":
             self._line("[MSG:'$H'|'$X' to unlock]")
 

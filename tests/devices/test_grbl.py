@@ -27,7 +27,7 @@ def test_parse_status_fields():
 
 
 def test_error_and_alarm_tables():
-    assert len(ERROR_CODES) == 36 and len(ALARM_CODES) == 9
+    assert len(ERROR_CODES) == 36 and len(ALARM_CODES) == 10   # doc/csv/alarm_codes_en_US.csv: 1..10
     assert error_message(9).startswith("error:9 G-code lock")
     assert "Hard limit" in alarm_message(1) and "Re-homing" in alarm_message(3)
     assert "Unknown" in error_message(99)

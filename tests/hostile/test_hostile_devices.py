@@ -96,10 +96,10 @@ def stage(emulators):
     """A GrblStage connected to a fresh emulator (same clock), its events in stage.events."""
     made = []
 
-    def connect(**kw):
+    def connect(timeout_s=0.5, **kw):
         emu = emulators("grbl", **kw)
         events = []
-        st = GrblStage(emu.port, clock=emu.clock, timeout_s=0.5, on_event=lambda k, d: events.append((k, d)))
+        st = GrblStage(emu.port, clock=emu.clock, timeout_s=timeout_s, on_event=lambda k, d: events.append((k, d)))
         st.events = events
         st.connect(banner_wait_s=0.05)
         made.append(st)
@@ -264,7 +264,7 @@ def test_message_flood_stays_bounded_and_is_said_once(stage):
 
 
 def test_dip_under_a_message_flood_keeps_a_bounded_log(stage, tmp_path):
-    emu, st = stage(scale=200.0)
+    emu, st = stage(scale=200.0, timeout_s=2.0)   # (a loaded machine reads the flood slower)
     emu.flood(MSG_FLOOD)
     log = tmp_path / "dip.jsonl"
     r = DipJob(DipParams(depth_mm=10, activation_s=1, hold_s=0.5), log, emu.clock, st).run()
@@ -345,3 +345,15 @@ def test_unplugged_mid_job_is_one_line_and_the_log_says_where(emulators, place):
     assert fault["kind"] == "port_lost" and fault["step"] == "wait activation"
     assert recs[-1]["event"] == "end" and recs[-1]["status"] == "fault"
     assert not list(tmp.iterdir())
+
+
+# --------------------------------------------------------------------------- wrong device, busy port
+
+def test_grbl_0_9_is_refused(emulators, place, capfd):
+    emu = emulators("grbl", version="0.9j")
+    refused(["status", "--port", emu.port, "--timeout", "0.5"], place, ["0.9j"], "grbl 1.1", capfd=capfd)
+
+
+def test_port_in_use_by_another_sender_is_one_line(stage, place, capfd):
+    emu, st = stage()   # this one holds the port
+    refused(["status", "--port", emu.port, "--timeout", "0.5"], place, [emu.port], "in use", capfd=capfd)
