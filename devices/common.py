@@ -168,7 +168,7 @@ class SerialLink:
                 code = getattr(exc, "errno", None)
                 why = os.strerror(code) if isinstance(code, int) else " ".join(str(exc).split())
                 if code in (errno.EAGAIN, errno.EWOULDBLOCK) and "lock" in str(exc):
-                    why = "in use by another program"
+                    why = "in use by another program, or given twice"
                 raise DeviceError("port_lost", f"{self.port}: cannot open the serial port ({why})") from None
         else:
             self.ser = self.port

@@ -538,7 +538,8 @@ class GrblStage:
         if timeout_s is None:
             travel = self.setting(132)
             seek = self.setting(25) / 60.0
-            timeout_s = self.timeout_s + 3.0 * self.clock.wall(1.5 * travel / seek + 5.0)
+            # (capped: a $132 of 1e30 mm is "> 0" but no cycle takes more than an hour)
+            timeout_s = self.timeout_s + min(3600.0, 3.0 * self.clock.wall(1.5 * travel / seek + 5.0))
         self.alarm = None
         self.send("$H", timeout_s=timeout_s)
         self._check_alarm("homing")
