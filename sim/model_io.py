@@ -151,13 +151,11 @@ def reader_path(model_path: str | Path, name: str) -> Path | None:
 
 
 def _not_found(model: Path, name: str, what: str, who: str) -> InputError:
-    """The InputError for a file the reader does not find: named where the
-    model says it is, and why the reader would not take it when it is there."""
-    p = model.parent / name.strip()
-    if p.exists():  # there, but outside the model's folder (absolute, '../', or a symlink out)
-        return InputError(p, f"{what} is outside the folder of {model.name} ({who}): the mesh reader takes only "
-                             "files in the model's folder or below; copy it there")
-    return InputError(p, f"{what} not found ({who})")
+    """The InputError for a file the reader does not find: named where the model says it
+    is, and where the reader looks. The same words whether or not a file is there outside
+    the model's folder (a model from someone else must not tell what exists elsewhere)."""
+    return InputError(model.parent / name.strip(), f"{what} not found in the folder of {model.name} or below "
+                                                   f"({who}): the mesh reader takes only files there")
 
 
 def _gltf_json(path: Path) -> dict | None:

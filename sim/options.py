@@ -227,3 +227,49 @@ def preview_preset(cls) -> dict:
 def pipeline_preset(cls) -> dict:
     """{field name: default} of the fields the preview preset changes: the pipeline's own values."""
     return {name: default_of(cls, name) for name in preview_preset(cls)}
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def value_problem(cls, name: str, value) -> str | None:
+    """Why `value` (as JSON gives it: a list for a tuple) cannot be field `name` of dataclass
+    `cls`, from the field's declaration alone: its type (None only where the field may be
+    None), its Range (finite numbers where it has none), its choices, a tuple's length;
+    None when it can. For stored settings (a project file) that never went through the
+    command line's parser or the GUI's spin boxes; `cls.validate()` still judges the whole set."""
+    hint = typing.get_type_hints(cls)[name]
+    args = typing.get_args(hint)
+    optional = type(None) in args
+    kind = next((a for a in args if a is not type(None)), hint) if args and optional else hint
+    if value is None:
+        return None if optional or default_of(cls, name) is None else "is not set (null)"
+    opt = option_of(field_named(cls, name)) or Option()
+    default = default_of(cls, name)
+    base = typing.get_origin(kind) or kind
+    if base is tuple or isinstance(default, tuple):
+        items = typing.get_args(kind)
+        n = len(items) if items and Ellipsis not in items else (len(default) if isinstance(default, tuple) else None)
+        if not isinstance(value, (list, tuple)) or (n is not None and len(value) != n):
+            return f"is not {n or 'a list of'} numbers"
+        if not all(_is_number(v) and math.isfinite(v) for v in value):
+            return f"is not {n or 'a list of'} finite numbers"
+        return None
+    if base is bool:
+        return None if isinstance(value, bool) else "is not true or false"
+    if base is str:
+        if not isinstance(value, str):
+            return "is not a text"
+        if opt.choices is not None and value not in opt.choices:
+            return f"is not one of {', '.join(map(str, opt.choices))}"
+        return None
+    if base is int and not (isinstance(value, int) and not isinstance(value, bool)):
+        return "is not a whole number"
+    if base is float and not _is_number(value):
+        return "is not a number"
+    if base in (int, float):
+        if opt.range is None:
+            return None if Range().contains(value) else "is not a finite number"
+        return None if opt.range.contains(value) else f"is out of range (valid: {opt.range.text()})"
+    return None

@@ -91,14 +91,14 @@ def _run(args) -> int:
         w, h = (int(v) for v in args.size.lower().split("x"))
         win.resize(w, h)
     proj = args.project or args.project_file
-    if proj and not win.open_project(proj):
-        sys.stderr.write(f"fabsim gui: error: {win.messages[-1][1]}\n")
-        if shot:
-            return 2
-    if args.model and not win.import_model(args.model):
-        sys.stderr.write(f"fabsim gui: error: {win.messages[-1][1]}\n")
-        if shot:
-            return 2
+    steps = ((proj, win.open_project), (args.model, win.import_model))
+    for given, step in steps:
+        if given and not step(given):
+            sys.stderr.write(f"fabsim gui: error: {win.messages[-1][1]}\n")
+            if shot:  # closed, so that its temporary run folder goes too
+                win.project.dirty = False
+                win.close()
+                return 2
     win.show()
     if getattr(args, "emulate", False):
         if not (args.time_scale > 0):

@@ -70,9 +70,9 @@ manifest.json keys:
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
-import tempfile
 import time
 import zipfile
 from dataclasses import dataclass, fields
@@ -80,9 +80,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from fabsim.app.workbench.project_file import ProjectError, check_directory, inside, shown, unpack
 from fabsim.sim import model_io
-from fabsim.sim.hydrographics.inputs import HydrographInputs
-from fabsim.sim.options import default_of, pipeline_preset, preview_preset
+from fabsim.sim.atomic_file import atomic_file
+from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
+from fabsim.sim.options import default_of, pipeline_preset, preview_preset, value_problem
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 
@@ -131,10 +133,6 @@ class Signal:
     def emit(self, *args) -> None:
         for s in list(self._slots):
             s(*args)
-
-
-class ProjectError(Exception):
-    """A project file that cannot be read or written (one clear message)."""
 
 
 @dataclass
@@ -448,17 +446,15 @@ class Project:
                 "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
     def save(self, path: str | Path, as_autosave: bool = False) -> Path:
-        """Write the project atomically (temp file in the same folder + rename).
-        An autosave does not change the project's path, name or dirty flag."""
+        """Write the project atomically (sim.atomic_file: temp file in the target's folder +
+        rename; a link followed, the file's mode kept). An autosave does not change the
+        project's path, name or dirty flag."""
         path = Path(path)
         if path.suffix != ".fabsim":
             path = path.with_suffix(".fabsim")
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".fabsim.tmp", dir=path.parent)
-        os.close(fd)
-        tmp = Path(tmp_name)
         name = self.name if as_autosave else path.stem
-        try:
+        with atomic_file(path) as tmp:
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
                 model_file = texture_file = None
                 if self.model_path is not None:
@@ -489,12 +485,7 @@ class Project:
                     self.name = old_name
                 z.writestr("manifest.json", json.dumps(m, indent=2))
                 z.writestr("README.txt", __doc__ or "")
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+                check_directory(z, path)  # a project this fabsim could not open again is not written
         if not as_autosave:
             self.path, self.name = path, path.stem
             self.dirty = False
@@ -573,79 +564,128 @@ class Project:
 
 
 def _unpack(path: Path) -> tuple[dict, Path]:
-    """A .fabsim file's manifest (checked: format, version) and a new temporary folder
-    holding its assets/; ProjectError when it is not a project this fabsim reads."""
-    try:
-        z = zipfile.ZipFile(path)
-    except OSError as exc:
-        raise ProjectError(f"{path}: cannot read the project ({exc.strerror or exc})") from None
-    except zipfile.BadZipFile as exc:
-        raise ProjectError(f"{path}: not a fabsim project ({exc})") from None
-    with z:
-        try:
-            m = json.loads(z.read("manifest.json"))
-        except (KeyError, json.JSONDecodeError) as exc:
-            raise ProjectError(f"{path}: manifest.json missing or malformed ({exc})") from None
+    """A .fabsim file's manifest (checked: format, version, before anything is unpacked) and a
+    new temporary folder holding its assets/ (project_file.unpack: within its limits);
+    ProjectError when it is not a project this fabsim reads, with nothing left behind."""
+    def check(m: dict) -> None:
         if m.get("format") != FORMAT:
-            raise ProjectError(f"{path}: not a fabsim project (format {m.get('format')!r})")
-        if not isinstance(m.get("version", 0), int):
-            raise ProjectError(f"{path}: manifest.json: version {m.get('version')!r} is not a number")
-        if int(m.get("version", 0)) > VERSION:
-            raise ProjectError(f"{path}: made by a newer fabsim (version {m.get('version')})")
-        work = Path(tempfile.mkdtemp(prefix=f"fabsim-{path.stem}-"))
-        for n in z.namelist():
-            if n.startswith("assets/") and ".." not in Path(n).parts:
-                z.extract(n, work)
-    return m, work
+            raise ProjectError(f"{path}: not a fabsim project (format {shown(m.get('format'))})")
+        v = m.get("version")
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ProjectError(f"{path}: manifest.json: version {shown(v)} is not a whole number")
+        if v > VERSION:
+            raise ProjectError(f"{path}: made by a newer fabsim (version {shown(v)}; this one reads up to {VERSION})")
+        if v < 1:
+            raise ProjectError(f"{path}: manifest.json: version {v} is not a project version (1..{VERSION})")
+
+    return unpack(path, prefix=f"fabsim-{path.stem[:40]}-", check=check)
+
+
+def _table(v, where: str) -> dict:
+    """A manifest section that is a table of keys (null: an empty one)."""
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise ValueError(f"{where}: {shown(v)} is not a table of keys")
+    return v
+
+
+def _items(v, where: str) -> list:
+    """A manifest section that is a list (null: an empty one)."""
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise ValueError(f"{where}: {shown(v)} is not a list")
+    return v
+
+
+def _text(v, where: str, optional: bool = True) -> str | None:
+    if v is None and optional:
+        return None
+    if not isinstance(v, str):
+        raise ValueError(f"{where}: {shown(v)} is not a text")
+    return v
+
+
+def _checked(cls, section: str, name: str, value):
+    """A stored setting: field `name` of the input dataclass `cls` as its declaration
+    allows (sim.options.value_problem: type, range, choices; the one definition the
+    command line and the GUI's forms use too); a list as the field's tuple."""
+    problem = value_problem(cls, name, value)
+    if problem is not None:
+        raise ValueError(f"{section}.{name}: {shown(value)} {problem}")
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _read_state(m: dict, work: Path, path: Path) -> dict:
     """The Project attributes the manifest `m` gives (name -> value), its files in
-    `work`; KeyError/TypeError/ValueError for a malformed manifest, ProjectError
+    `work`; KeyError/ValueError for a malformed manifest, ProjectError
     (or the model's InputError) for a missing or unreadable model."""
-    thermo = _checked_thermoform(m.get("thermoform") or {})
+    _text(m.get("name"), "name")
+    thermo = _checked_thermoform(m.get("thermoform"))
     workflow = m.get("workflow", "thermoforming")
     if workflow not in WORKFLOWS:
-        raise ValueError(f"workflow {workflow!r} is not one of {', '.join(WORKFLOWS)}")
+        raise ValueError(f"workflow {shown(workflow)} is not one of {', '.join(WORKFLOWS)}")
     state = {"workflow": workflow, "thermoform_settings": thermo,
-             "vents": [_vector3(v["position_mm"], "vents") for v in m.get("vents", [])],
-             "directions": [_vector3(d, "directions") for d in m.get("directions", [])],
-             "hydro_settings": _read_hydro_settings(m.get("hydrographics") or {}, work)}
-    state.update(_read_model(m.get("model"), work, path, float(thermo.get("work_area_mm", default_of(ThermoformInputs, "work_area_mm")))))
+             "vents": [_vector3(_table(v, "vents")["position_mm"], "vents")
+                       for v in _items(m.get("vents"), "vents")],
+             "directions": [_vector3(d, "directions") for d in _items(m.get("directions"), "directions")],
+             "hydro_settings": _read_hydro_settings(_table(m.get("hydrographics"), "hydrographics"), work)}
+    work_area = thermo.get("work_area_mm", default_of(ThermoformInputs, "work_area_mm"))
+    state.update(_read_model(m.get("model"), work, path, float(work_area)))
     state.update(_read_results(m, work))
     return state
 
 
 def _read_hydro_settings(hy: dict, work: Path) -> dict:
     """The Hydrographics panel's inputs (HYDRO_KEYS, checked); pose_file: its copy in `work`."""
-    hy = dict(hy)
-    pf = hy.pop("pose_file", None)
-    hy.pop("original_pose_file", None)
-    hydro_settings = {k: (tuple(v) if isinstance(v, list) else v) for k, v in hy.items() if k in HYDRO_KEYS}
-    _check_hydro(hydro_settings)
-    if pf:
-        hydro_settings["pose_file"] = str(work / pf)
-    return hydro_settings
+    out = {}
+    for k, v in hy.items():
+        if k == "original_pose_file":
+            _text(v, "hydrographics.original_pose_file")
+        elif k == "pose_file":
+            if v is not None:
+                out[k] = str(inside(work, v, "hydrographics.pose_file"))
+        elif k in HYDRO_KEYS:
+            out[k] = _checked(HydrographInputs, "hydrographics", k, v)
+        else:
+            raise ValueError(f"hydrographics.{k}: no such input")
+    return out
 
 
-def _read_model(model: dict | None, work: Path, path: Path, work_area_mm: float) -> dict:
+def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
     """model_path, texture_path (in `work`), placement and the loaded mold of the manifest's model."""
+    model = _table(model, "model")
     if not model:
         return {"model_path": None, "texture_path": None, "placement": Placement(), "mold": None}
+    _text(model.get("original_path"), "model.original_path")
+    _text(model.get("original_texture"), "model.original_texture")
     start = Placement()
-    if not isinstance(model.get("scale", start.scale), (int, float)):
-        raise ValueError(f"model.scale: {model['scale']!r} is not a number")
-    placement = Placement(model.get("units", start.units), float(model.get("scale", start.scale)),
-                          tuple(model.get("rotate_deg", start.rotate_deg)), tuple(model.get("offset_mm", start.offset_mm)))
-    model_path = str(work / model["file"])
-    texture_path = str(work / model["texture"]) if model.get("texture") else None
+    placement = Placement(*(_checked(ThermoformInputs, "model", k, model.get(k, getattr(start, k)))
+                            for k in ("units", "scale", "rotate_deg", "offset_mm")))
+    model_path = str(inside(work, model["file"], "model.file"))
+    texture_path = None if model.get("texture") is None else str(inside(work, model["texture"], "model.texture"))
     for key, f in (("file", model_path), ("texture", texture_path)):
         if f is not None and not Path(f).is_file():
-            raise ProjectError(f"{path}: the model's {key} {model[key]} is missing from the project")
+            raise ProjectError(f"{path}: the model's {key} {shown(model[key])} is missing from the project")
     mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units, scale=placement.scale,
                               rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
                               work_area_mm=work_area_mm)
     return {"model_path": model_path, "texture_path": texture_path, "placement": placement, "mold": mold}
+
+
+def _run_section(m: dict, key: str, work: Path) -> tuple[dict, Path | None]:
+    """A saved run's manifest section (checked: its folder inside the project, its file
+    list) and that folder; ({}, None) when there is none."""
+    sec = _table(m.get(key), key)
+    if not sec:
+        return {}, None
+    folder = inside(work, sec.get("folder"), f"{key}.folder")
+    for i, f in enumerate(_items(sec.get("files"), f"{key}.files")):
+        _text(f, f"{key}.files[{i}]", optional=False)
+    if sec.get("face_region") is not None and sec["face_region"] != FACE_REGION_FILE:
+        raise ValueError(f"{key}.face_region: {shown(sec['face_region'])} is not {FACE_REGION_FILE}")
+    return sec, folder
 
 
 def _read_results(m: dict, work: Path) -> dict:
@@ -653,28 +693,34 @@ def _read_results(m: dict, work: Path) -> dict:
     single dip, the multi-immersion run and the automatic choice of directions."""
     out = {"results_dir": None, "report": None, "results_vents_file": None, "results_vents_original": None,
            "hydro_results_dir": None, "hydro_report": None, "multi": None, "direction_choice": None}
-    if m.get("results"):
-        out["results_dir"] = work / m["results"]["folder"]
-        out["report"] = _read_report(out["results_dir"])
-        if m["results"].get("vents_file") and (work / m["results"]["vents_file"]).is_file():
-            out["results_vents_file"] = work / m["results"]["vents_file"]
-            out["results_vents_original"] = m["results"].get("vents_file_original")
-    hr = m.get("hydrographics_results")
-    if hr and (work / hr["folder"]).is_dir():
-        out["hydro_results_dir"] = work / hr["folder"]
-        out["hydro_report"] = _read_report(out["hydro_results_dir"])
-    mi = m.get("multi_immersion")
-    if mi and (work / mi["folder"]).is_dir():
-        out["multi"] = MultiImmersionRun(work / mi["folder"], _read_report(work / mi["folder"]) or {},
-                                         [_vector3(d, "multi_immersion.directions") for d in mi.get("directions", [])],
-                                         str(mi.get("film_model", "stokes")),
-                                         tuple(int(k) for k in mi.get("patterns", [])))
-    dc = m.get("direction_choice")
-    if dc and (work / dc["folder"]).is_dir():
-        out["direction_choice"] = DirectionChoice(
-            work / dc["folder"], _read_report(work / dc["folder"]) or {},
-            [_vector3(d, "direction_choice.directions") for d in dc.get("directions", [])],
-            str(dc.get("summary", "")))
+    res, folder = _run_section(m, "results", work)
+    if folder is not None:
+        out["results_dir"], out["report"] = folder, _read_report(folder)
+        original = _text(res.get("vents_file_original"), "results.vents_file_original")
+        if res.get("vents_file") is not None:
+            vents = inside(work, res["vents_file"], "results.vents_file")
+            if vents.is_file():
+                out["results_vents_file"], out["results_vents_original"] = vents, original
+    _, folder = _run_section(m, "hydrographics_results", work)
+    if folder is not None and folder.is_dir():
+        out["hydro_results_dir"], out["hydro_report"] = folder, _read_report(folder)
+    mi, folder = _run_section(m, "multi_immersion", work)
+    if folder is not None:
+        directions = [_vector3(d, "multi_immersion.directions")
+                      for d in _items(mi.get("directions"), "multi_immersion.directions")]
+        film = _checked(MultiImmersionInputs, "multi_immersion", "film_model", mi.get("film_model", "stokes"))
+        patterns = _items(mi.get("patterns"), "multi_immersion.patterns")
+        if not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= len(directions) for k in patterns):
+            raise ValueError(f"multi_immersion.patterns: {shown(patterns)} are not dip numbers")
+        if folder.is_dir():
+            out["multi"] = MultiImmersionRun(folder, _read_report(folder) or {}, directions, film, tuple(patterns))
+    dc, folder = _run_section(m, "direction_choice", work)
+    if folder is not None:
+        directions = [_vector3(d, "direction_choice.directions")
+                      for d in _items(dc.get("directions"), "direction_choice.directions")]
+        summary = _text(dc.get("summary", ""), "direction_choice.summary", optional=False)
+        if folder.is_dir():
+            out["direction_choice"] = DirectionChoice(folder, _read_report(folder) or {}, directions, summary)
     return out
 
 
@@ -685,44 +731,21 @@ def _unit(d) -> np.ndarray:
 
 
 def _vector3(v, where: str) -> np.ndarray:
-    a = np.asarray(v, float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{where}: {v!r} is not three numbers")
-    return a
+    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                          and math.isfinite(x) for x in v)):
+        raise ValueError(f"{where}: {shown(v)} is not three numbers")
+    return np.asarray(v, float)
 
 
-def _check_hydro(h: dict) -> None:
-    """The Hydrographics inputs' kinds (dpi a whole number, film_model a name, pose six numbers)."""
-    if "dpi" in h and (isinstance(h["dpi"], bool) or not isinstance(h["dpi"], int)):
-        raise ValueError(f"hydrographics.dpi: {h['dpi']!r} is not a whole number")
-    if "film_model" in h and not isinstance(h["film_model"], str):
-        raise ValueError(f"hydrographics.film_model: {h['film_model']!r} is not a name")
-    if "pose" in h and (not isinstance(h["pose"], tuple) or len(h["pose"]) != 6
-                        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in h["pose"])):
-        raise ValueError(f"hydrographics.pose: {h['pose']!r} is not six numbers")
-
-
-def _checked_thermoform(d: dict) -> dict:
-    """The manifest's thermoform settings, each a ThermoformInputs field of its
-    default's kind (a number for a number, ...); ValueError naming the first that is not."""
-    if not isinstance(d, dict):
-        raise ValueError("thermoform: not a table of settings")
-    defaults = ThermoformInputs()
+def _checked_thermoform(d) -> dict:
+    """The manifest's thermoform settings, each a ThermoformInputs field as its declaration
+    allows (_checked); ValueError naming the first that is not."""
+    names = {f.name for f in fields(ThermoformInputs)}
     out = {}
-    for k, v in d.items():
-        if not hasattr(defaults, k):
+    for k, v in _table(d, "thermoform").items():
+        if k not in names:
             raise ValueError(f"thermoform.{k}: no such input")
-        v = tuple(v) if isinstance(v, list) else v
-        dv = getattr(defaults, k)
-        ok = (v is None or (isinstance(dv, bool) and isinstance(v, bool))
-              or (isinstance(dv, (int, float)) and not isinstance(dv, bool) and isinstance(v, (int, float))
-                  and not isinstance(v, bool))
-              or (isinstance(dv, str) and isinstance(v, str))
-              or (isinstance(dv, tuple) and isinstance(v, tuple) and all(isinstance(x, (int, float)) for x in v))
-              or dv is None)
-        if not ok:
-            raise ValueError(f"thermoform.{k}: {v!r} is not a {type(dv).__name__}")
-        out[k] = v
+        out[k] = _checked(ThermoformInputs, "thermoform", k, v)
     return out
 
 
