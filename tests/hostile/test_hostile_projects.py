@@ -172,6 +172,12 @@ def test_a_member_name_outside_the_project_is_refused(name, good, tmp_path, tmp)
     open_fails(tmp_path, tmp, bad, "is not a plain relative name")
 
 
+@pytest.mark.filterwarnings("ignore:Duplicate name")
+def test_a_member_twice_is_refused(good, tmp_path, tmp):
+    bad = rewrite(good, tmp_path / "bad.fabsim", extra=[("assets/model/cube.obj", b"v 0 0 0\n")])
+    open_fails(tmp_path, tmp, bad, "is in the project twice")
+
+
 def test_a_model_naming_a_file_outside_says_the_same_whether_it_exists(good, tmp_path, tmp):
     """An OBJ inside the project whose mtllib points outside: the mesh reader's line names
     where it looks, never whether the file outside is there."""
