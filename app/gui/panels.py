@@ -19,7 +19,7 @@ from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.droplets.simulation import SCENE_DEFAULTS
 from fabsim.sim.hydrographics.auto_directions import SPIRAL_COUNT
 from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
-from fabsim.sim.options import default_of, field_type, help_text, meta, preview_preset, Range
+from fabsim.sim.options import Range, default_of, field_type, help_text, meta, preview_preset, value_problem
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
 MESH_FILTER = "Meshes (*.obj *.ply *.stl *.off *.glb *.gltf);;All files (*)"
@@ -363,7 +363,8 @@ def parse_setting(text: str, default):
 class AllSettingsPanel(QWidget):
     """Every ThermoformInputs field (sim/thermoforming/inputs.py) as an editable
     table: name, value (the default shown until changed). Edits are undoable;
-    values are checked by ThermoformInputs.validate() when a run starts."""
+    each value is checked against its field's declaration when typed (sim.options.value_problem),
+    the whole set by ThermoformInputs.validate() when a run starts."""
 
     def __init__(self, window):
         from dataclasses import fields as dc_fields
@@ -420,6 +421,13 @@ class AllSettingsPanel(QWidget):
             v = parse_setting(item.text(), self.defaults[n])
         except ValueError as exc:
             self.w.show_message("Bad value", f"{n}: {exc}")
+            self.refresh()
+            return
+        # the field's own declaration (what a project file is checked against when opened):
+        # a value it refuses would make the saved project one that cannot be opened again
+        problem = value_problem(ThermoformInputs, n, list(v) if isinstance(v, tuple) else v)
+        if problem is not None:
+            self.w.show_message("Bad value", f"{n}: {item.text().strip()!r} {problem}")
             self.refresh()
             return
         if v != self.w.project.setting(n):

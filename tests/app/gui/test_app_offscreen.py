@@ -393,10 +393,14 @@ def test_all_inputs_table_edits_and_bad_settings(window):
     r2 = t.names.index("mirror")
     t.table.item(r2, 1).setText("maybe")
     assert "mirror" in window.messages[-1][1] and window.project.setting("mirror") is False
-    t.table.item(t.names.index("dpi"), 1).setText("5")  # out of range: the pipeline's validate() says so
+    t.table.item(t.names.index("dpi"), 1).setText("5")  # out of the field's range: refused as typed
+    assert window.messages[-1][0] == "Bad value" and "dpi: '5' is out of range" in window.messages[-1][1]
+    assert window.project.setting("dpi") == 300
+    # each in range, together not: the pipeline's validate() says so when the run starts
+    t.table.item(t.names.index("vent_surface_diameter_mm"), 1).setText("5")
     before = window.project.report
     assert not window.run_thermoforming()
-    assert window.messages[-1][0] == "Bad settings" and "--dpi" in window.messages[-1][1]
+    assert window.messages[-1][0] == "Bad settings" and "--vent-diameter" in window.messages[-1][1]
     assert window.project.report is before and not window.is_running()
 
 
