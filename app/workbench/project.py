@@ -158,11 +158,18 @@ class RegionResult:
     directions: list
 
     def face_region(self):
-        """(F,) int64: the index of the dip that prints each model face (-1: none), or None."""
+        """(F,) int64: the index of the dip that prints each model face (-1: none), or None
+        (also for a file that is not such an array: it may come from someone's project file)."""
         f = Path(self.folder) / FACE_REGION_FILE
         if not f.is_file():
             return None
-        return np.asarray(np.load(f, allow_pickle=False), np.int64)
+        try:  # mapped: a header claiming more than the file holds is an error, not an allocation
+            a = np.load(f, mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError, EOFError):
+            return None
+        if a.ndim != 1 or a.dtype.kind not in "iu":
+            return None
+        return np.array(a, np.int64)
 
     def made_with(self, directions) -> bool:
         """True while `directions` are the ones this result was made for (its regions still apply)."""
@@ -769,11 +776,14 @@ def _folder_files(folder) -> dict | None:
 
 
 def _read_report(folder: Path) -> dict | None:
+    """A run's report.json, or None when there is none or it is not a JSON table (the
+    results are shown without it; a project file's report may be anything)."""
     rp = Path(folder) / "report.json"
     try:
-        return json.loads(rp.read_text()) if rp.is_file() else None
-    except json.JSONDecodeError:
+        report = json.loads(rp.read_bytes().decode("utf-8")) if rp.is_file() else None
+    except (OSError, ValueError, RecursionError):
         return None
+    return report if isinstance(report, dict) else None
 
 
 def _carry_points(old_mold, new_mold, points):

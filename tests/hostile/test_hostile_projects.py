@@ -360,6 +360,39 @@ def test_a_setting_of_the_wrong_kind_or_range(case, change, words, good, tmp_pat
     assert len(line) < 400, line
 
 
+@pytest.mark.parametrize("report", [b"[1, 2]", b"[" * 100_000, b'{"ok": "\xff"}', b"{not json"])
+def test_a_broken_report_of_a_saved_run_opens_without_it(report, good, tmp_path, tmp):
+    def change(m):
+        m["results"] = {"folder": "assets/results", "files": ["report.json"]}
+    bad = rewrite(good, tmp_path / "bad.fabsim", change, extra=[("assets/results/report.json", report)])
+    p = Project()
+    p.open(bad)
+    assert p.results_dir is not None and p.report is None
+    p.cleanup()
+    assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("header", ["{'descr': '<i8', 'fortran_order': False, 'shape': (1000000000000,), }",
+                                    "{'descr': '<f8', 'fortran_order': False, 'shape': (3,), }",
+                                    "{'descr': '|O', 'fortran_order': False, 'shape': (3,), }", "garbage"])
+def test_a_broken_face_region_is_no_region(header, good, tmp_path, tmp):
+    """A face_region.npy claiming 10^12 faces, of floats, of objects, or no .npy at all: no regions,
+    nothing allocated, no traceback."""
+    h = header.encode().ljust(118) + b"\n"
+    npy = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(h)) + h + b"\0" * 24
+
+    def change(m):
+        m["directions"] = [[0, 0, 1]]
+        m["multi_immersion"] = {"folder": "assets/multi_immersion", "files": ["face_region.npy"],
+                                "directions": [[0, 0, 1]], "film_model": "stokes", "patterns": [],
+                                "face_region": "face_region.npy"}
+    bad = rewrite(good, tmp_path / "bad.fabsim", change, extra=[("assets/multi_immersion/face_region.npy", npy)])
+    p = Project()
+    p.open(bad)
+    assert p.multi is not None and p.multi.face_region() is None
+    p.cleanup()
+
+
 def test_the_good_project_opens_and_leaves_nothing_when_closed(good, tmp_path, tmp):
     p = Project()
     p.open(good)
