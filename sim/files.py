@@ -149,17 +149,39 @@ def replace_file(tmp: Path, target: Path, given: str, kept: str = "nothing was r
         raise InputError(given, f"cannot write the file ({os_problem(exc)}); {kept}") from None
 
 
+def _umask_mode() -> int:
+    """0o666 less the process' umask (read by setting it, so set it back at once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _settle(tmp: Path, mode: int) -> None:
+    """`tmp` with the mode the replaced file had (a new file: the umask's, not a
+    temporary file's private 0600), its content on disk before the rename."""
+    os.chmod(tmp, mode)
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
 @contextmanager
 def atomic_output_file(path: str | Path, option: str, ours: Callable[[Path], bool] | None = None):
     """Yield a temporary path beside `path`'s target (check_output_file); when
-    the block ends normally it replaces the target, otherwise it is removed. An
-    OSError in the block (disk full, ...) becomes one InputError naming the option."""
+    the block ends normally it replaces the target (keeping the target's mode),
+    otherwise it is removed and the target stays as it was. An OSError in the
+    block (disk full, ...) becomes one InputError naming the option."""
     given = f"{option} {path}"
     target = check_output_file(path, option, ours)
+    try:
+        mode = stat.S_IMODE(os.stat(target).st_mode)
+    except FileNotFoundError:
+        mode = _umask_mode()
     created = make_parents(target.parent, given)
     tmp = temp_name(target)
     try:
         yield tmp
+        if tmp.exists():
+            _settle(tmp, mode)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         remove_empty(created)

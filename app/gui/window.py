@@ -1020,7 +1020,7 @@ class MainWindow(QMainWindow):
     def save_as(self, path) -> bool:
         try:
             out = self.project.save(path)
-        except ProjectError as exc:  # a project past the limits it could be opened again with
+        except FabsimError as exc:  # past the limits it could be opened again with; disk full; not a file
             self.show_message("Cannot save the project", exc.one_line())
             return False
         except OSError as exc:
@@ -1069,7 +1069,7 @@ class MainWindow(QMainWindow):
                 "pid": os.getpid(), "session": self.session_id, "name": self.project.name,
                 "original": None if self.project.path is None else str(self.project.path),
                 "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}))
-        except (OSError, ProjectError) as exc:
+        except (OSError, FabsimError) as exc:
             self.log(f"autosave failed: {exc}")
             return None
         return path

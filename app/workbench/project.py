@@ -82,7 +82,7 @@ from typing import Any, Callable
 import numpy as np
 from fabsim.app.workbench.project_file import ProjectError, check_directory, inside, shown, unpack
 from fabsim.sim import model_io
-from fabsim.sim.atomic_file import atomic_file
+from fabsim.sim.files import atomic_output_file
 from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
 from fabsim.sim.options import default_of, pipeline_preset, preview_preset, value_problem
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
@@ -453,15 +453,15 @@ class Project:
                 "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
     def save(self, path: str | Path, as_autosave: bool = False) -> Path:
-        """Write the project atomically (sim.atomic_file: temp file in the target's folder +
-        rename; a link followed, the file's mode kept). An autosave does not change the
+        """Write the project atomically (sim.files.atomic_output_file: temp file in the
+        target's folder + rename; a link followed, the file's mode kept; an OSError is
+        one InputError line). An autosave does not change the
         project's path, name or dirty flag."""
         path = Path(path)
         if path.suffix != ".fabsim":
             path = path.with_suffix(".fabsim")
-        path.parent.mkdir(parents=True, exist_ok=True)
         name = self.name if as_autosave else path.stem
-        with atomic_file(path) as tmp:
+        with atomic_output_file(path, "project file") as tmp:
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
                 model_file = texture_file = None
                 if self.model_path is not None:

@@ -28,6 +28,7 @@ import pytest
 
 from fabsim.app.workbench import project_file
 from fabsim.app.workbench.project import Placement, Project, ProjectError
+from fabsim.sim.errors import FabsimError
 from tests.app.cli.test_bad_input_matrix import check_one_error_line, cube_obj, listing
 
 SECRET = "secret.txt"
@@ -440,7 +441,7 @@ def test_a_failed_save_keeps_the_old_file_and_leaves_no_temporary_file(good, tmp
     p.set_setting("max_area_mm2", 7.0)
     before = good.read_bytes()
     Path(p.model_path).unlink()   # the model vanished: the save fails half-way
-    with pytest.raises(OSError):
+    with pytest.raises((OSError, FabsimError)):
         p.save(good)
     assert good.read_bytes() == before
     assert sorted(f.name for f in tmp_path.iterdir() if f.name.startswith(".")) == []
