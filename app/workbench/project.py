@@ -33,7 +33,9 @@ manifest.json keys:
                              "scale": 1.0, "rotate_deg": [rx, ry, rz],
                              "offset_mm": [dx, dy]} or null
     thermoform              the ThermoformInputs fields the user changed
-                            (name -> value; units in the names)
+                            (name -> value; units in the names); a file
+                            (vents_path, icc_path) as its copy in the
+                            project, "assets/inputs/<field>/NAME"
     vents                   [{"position_mm": [x, y, z]}, ...] (placed mold frame)
     directions              [[dx, dy, dz], ...] dipping directions (multi-immersion)
     hydrographics           the Hydrographics panel's inputs the user set: "dpi",
@@ -94,6 +96,11 @@ FACE_REGION_FILE = "face_region.npy"  # the GUI's own file in a multi-immersion 
 HYDRO_RESULTS = "assets/hydrographics_results"   # zip folders of the hydrographics runs' outputs
 MULTI_RESULTS = "assets/multi_immersion"
 CHOICE_RESULTS = "assets/direction_choice"
+# ThermoformInputs fields naming a file of the user's (the vents JSON, the ICC profile): a project
+# carries a copy under assets/inputs/<field>/ and its manifest names the copy, never a path on
+# the disk it came from (one that did could pull any file into the next save)
+SETTING_FILES = tuple(f.name for f in fields(ThermoformInputs)
+                      if f.name.endswith("_path") and f.name not in ("mold_path", "texture_path"))
 HYDRO_KEYS = ("dpi", "film_model", "pose", "pose_file")   # HydrographInputs fields the Hydrographics panel sets
 # the Hydrographics panel's named presets: 'preview' (its start: a draft in seconds) and 'print' (the
 # pipeline's own values); each sets the HydrographInputs fields with a preview value (Option.preview: dpi)
@@ -419,7 +426,8 @@ class Project:
     # ------------------------------------------------------------------ files
     def manifest(self, model_file: str | None, texture_file: str | None, results_files: list[str] | None,
                  pose_file: str | None = None, hydro_files: list[str] | None = None,
-                 multi_files: list[str] | None = None, choice_files: list[str] | None = None) -> dict:
+                 multi_files: list[str] | None = None, choice_files: list[str] | None = None,
+                 setting_files: dict[str, str] | None = None) -> dict:
         hydro = {k: _plain(v) for k, v in self.hydro_settings.items() if k != "pose_file"}
         if self.hydro_settings.get("pose_file"):
             hydro["pose_file"] = pose_file
@@ -429,7 +437,7 @@ class Project:
             model = {"file": model_file, "original_path": self.model_path, "texture": texture_file,
                      "original_texture": self.texture_path, **self.placement.as_dict()}
         return {"format": FORMAT, "version": VERSION, "name": self.name, "workflow": self.workflow,
-                "model": model, "thermoform": _plain(self.thermoform_settings),
+                "model": model, "thermoform": {**_plain(self.thermoform_settings), **(setting_files or {})},
                 "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents],
                 "directions": [[float(c) for c in d] for d in self.directions],
                 "hydrographics": hydro,
@@ -479,6 +487,12 @@ class Project:
                 multi_files = None if self.multi is None else _zip_folder(z, self.multi.folder, MULTI_RESULTS)
                 choice_files = (None if self.direction_choice is None
                                 else _zip_folder(z, self.direction_choice.folder, CHOICE_RESULTS))
+                setting_files = {}
+                for key in SETTING_FILES:
+                    f = self.thermoform_settings.get(key)
+                    if f:
+                        setting_files[key] = f"assets/inputs/{key}/{Path(f).name}"
+                        z.write(f, setting_files[key])
                 pose_file = None
                 pf = self.hydro_settings.get("pose_file")
                 if pf and Path(pf).is_file():
@@ -487,7 +501,7 @@ class Project:
                 old_name, self.name = self.name, name
                 try:
                     m = self.manifest(model_file, texture_file, results_files, pose_file, hydro_files, multi_files,
-                                      choice_files)
+                                      choice_files, setting_files)
                 finally:
                     self.name = old_name
                 z.writestr("manifest.json", json.dumps(m, indent=2))
@@ -630,6 +644,12 @@ def _read_state(m: dict, work: Path, path: Path) -> dict:
     (or the model's InputError) for a missing or unreadable model."""
     _text(m.get("name"), "name")
     thermo = _checked_thermoform(m.get("thermoform"))
+    for key in SETTING_FILES:
+        if thermo.get(key) is not None:
+            copy = inside(work, thermo[key], f"thermoform.{key}")
+            if not copy.is_file():
+                raise ValueError(f"thermoform.{key}: {shown(thermo[key])} is not a file in the project")
+            thermo[key] = str(copy)
     workflow = m.get("workflow", "thermoforming")
     if workflow not in WORKFLOWS:
         raise ValueError(f"workflow {shown(workflow)} is not one of {', '.join(WORKFLOWS)}")

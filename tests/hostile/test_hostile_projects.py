@@ -138,6 +138,7 @@ ESCAPES = [  # (case, manifest section, key)
     ("results-folder", "results", "folder"), ("results-vents-file", "results", "vents_file"),
     ("hydro-results-folder", "hydrographics_results", "folder"), ("pose-file", "hydrographics", "pose_file"),
     ("multi-folder", "multi_immersion", "folder"), ("choice-folder", "direction_choice", "folder"),
+    ("vents-path", "thermoform", "vents_path"), ("icc-path", "thermoform", "icc_path"),
 ]
 
 
@@ -152,6 +153,30 @@ def test_a_manifest_path_outside_the_project_is_refused(case, section, key, how,
     # finding 7: the same words whether or not the file outside is there
     (tmp_path / SECRET).unlink()
     assert open_fails(tmp_path, tmp, bad, f"{section}.{key}") == line
+
+
+def test_a_settings_file_travels_as_a_copy_inside_the_project(good, tmp_path, tmp):
+    # the vents JSON set in All inputs is saved into the project and read from there on
+    # opening, so the manifest never names a file on the disk it came from
+    vents = tmp_path / "my_vents.json"
+    vents.write_text(json.dumps({"vents": [{"position_mm": [0.0, 0.0, 5.0]}]}))
+    p = Project()
+    p.open(good)
+    p.set_setting("vents_path", str(vents))
+    saved = p.save(tmp_path / "with_vents.fabsim")
+    p.cleanup()
+    assert manifest_of(saved)["thermoform"]["vents_path"] == "assets/inputs/vents_path/my_vents.json"
+    vents.unlink()   # the original is gone: the project still has its copy
+    q = Project()
+    q.open(saved)
+    copy = Path(q.setting("vents_path"))
+    assert copy.is_relative_to(tmp) and json.loads(copy.read_text())["vents"][0]["position_mm"] == [0.0, 0.0, 5.0]
+    q.cleanup()
+
+
+def test_a_settings_file_missing_from_the_project_is_refused(good, tmp_path, tmp):
+    bad = rewrite(good, tmp_path / "bad.fabsim", _set("thermoform", "vents_path", "assets/inputs/vents_path/v.json"))
+    assert "is not a file in the project" in open_fails(tmp_path, tmp, bad, "thermoform.vents_path")
 
 
 def test_a_link_in_the_zip_is_refused(good, tmp_path, tmp):
