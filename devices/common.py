@@ -17,6 +17,10 @@ import time
 
 from fabsim.sim.errors import FabsimError
 
+# how much faster than the wall clock an emulated device's time may run (--time-scale):
+# below 1/1000 a dip's waits become days, above 500 the emulators' threads cannot keep up
+TIME_SCALE_RANGE = (1e-3, 500.0)
+
 
 class SimClock:
     """Simulated seconds = scale × wall seconds since creation."""

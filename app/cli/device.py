@@ -18,7 +18,7 @@ from pathlib import Path
 from fabsim.devices import calibration as cal
 from fabsim.devices.bath import BathController
 from fabsim.devices.bath_emulator import BathEmulator
-from fabsim.devices.common import SimClock
+from fabsim.devices.common import TIME_SCALE_RANGE, SimClock
 from fabsim.devices.grbl import GrblStage, HOMING_SETTINGS, MOTION_SETTINGS
 from fabsim.devices.grbl_emulator import GrblEmulator
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
@@ -33,7 +33,6 @@ EXIT_DEVICE_FAULT = 3
 # few ms) outlasts the bath controller's 10 s watchdog in simulated time.
 BAUD_RANGE = (50, 4_000_000)
 TIMEOUT_RANGE = (0.0, 3600.0)
-TIME_SCALE_RANGE = (1e-3, 500.0)
 EMULATE_SECONDS_MAX = 30 * 86400.0
 
 

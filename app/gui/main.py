@@ -18,6 +18,7 @@ import os
 import sys
 
 from fabsim.app.gui.xvfb import start_xvfb, stop_xvfb, xvfb_available
+from fabsim.devices.common import TIME_SCALE_RANGE
 from fabsim.sim.errors import InputError
 from fabsim.sim.files import atomic_output_file, check_output_file
 
@@ -109,8 +110,10 @@ def _run(args) -> int:
                 return 2
     win.show()
     if getattr(args, "emulate", False):
-        if not (args.time_scale > 0):
-            sys.stderr.write(f"fabsim gui: error: --time-scale must be > 0 (got {args.time_scale})\n")
+        low, high = TIME_SCALE_RANGE
+        if not (low <= args.time_scale <= high):
+            sys.stderr.write(f"fabsim gui: error: --time-scale must be between {low:g} and {high:g} "
+                             f"(got {args.time_scale})\n")
             return 2
         win.device_panel.emulate(args.time_scale)
         if shot:  # the screenshot shows the connected session
