@@ -26,7 +26,6 @@ being what the window needs from the result (see each run).
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import numpy as np
 
 from dataclasses import asdict
 
+from fabsim.sim.files import atomic_output_file
 from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
 from fabsim.app.workbench.scrubber import AIR_FILE, STEPS_FILE, WEB_FILE, write_run_extras
@@ -128,7 +128,5 @@ def direction_choice_run(model_path: str, n: int, candidates: int, units: str, s
 
 def _save_face_region(path: Path, face_region) -> None:
     """(F,) int64 .npy, written to a temporary name first and renamed into place."""
-    tmp = path.parent / f".{path.name}.tmp"
-    with open(tmp, "wb") as fh:
+    with atomic_output_file(path, "run file") as tmp, open(tmp, "wb") as fh:
         np.save(fh, np.asarray(face_region, np.int64))
-    os.replace(tmp, path)

@@ -23,11 +23,11 @@ the sheet at any step with its own area stretch.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from fabsim.sim.files import atomic_output_file
 
 AIR_FILE = "air_pockets_faces.npz"
 STEPS_FILE = "step_positions.npz"
@@ -35,14 +35,8 @@ WEB_FILE = "web_faces.npz"
 
 
 def _save_npz(path: Path, **arrays) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_output_file(path, "run file") as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def write_run_extras(result, folder) -> list[str]:
