@@ -4,6 +4,7 @@ run (the pipelines' own options: app/cli/options.py). Exit codes: 2 bad input, 1
 from __future__ import annotations
 
 import argparse
+import re
 import json
 import sys
 import time
@@ -26,7 +27,14 @@ def threads_option(text: str) -> int:
 
 class OneLineParser(argparse.ArgumentParser):
     """argparse with the house rule for bad options: one line on stderr, exit 2
-    (argparse's own error prints the usage block first). Subcommands inherit it."""
+    (argparse's own error prints the usage block first). Subcommands inherit it.
+
+    A negative number in exponent form (`--work-z -1e3`) is a value too: argparse's
+    own pattern knows only -12 and -1.5 and took it for an unknown option."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
     def error(self, message: str):
         cmd = self.prog[len("fabsim "):] if self.prog.startswith("fabsim ") else self.prog
