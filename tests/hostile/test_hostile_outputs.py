@@ -264,7 +264,7 @@ def test_a_write_the_system_refuses_is_one_line(work, tmp_path):
 
 # --------------------------------------------------------------------------- --log and --screenshot
 
-DIP = ["device", "dip", "--emulate", "--time-scale", "1000", "--depth", "5", "--activation", "0", "--hold", "0",
+DIP = ["device", "dip", "--emulate", "--time-scale", "500", "--depth", "5", "--activation", "0", "--hold", "0",
        "--quiet"]
 
 
