@@ -26,7 +26,7 @@ from pathlib import Path
 
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
-from fabsim.sim.options import NON_NEGATIVE, POSITIVE, between, option, same_option
+from fabsim.sim.options import NON_NEGATIVE, POSITIVE, between, option, option_name, same_option
 
 from fabsim.devices.bath import BathController
 from fabsim.devices.common import DeviceError, SimClock, StopRequested
@@ -122,14 +122,12 @@ class DipParams:
         for name in ("speed_mm_s", "depth_mm", "approach_feed_mm_min", "raise_feed_mm_min", "bath_tol_c"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(None, f"--{name.split('_mm')[0].split('_s')[0].replace('_', '-')} must be a "
+                raise InputError(None, f"{option_name(DipParams, name)} must be a "
                                  f"positive number (got {v})")
         for name in ("start_z_mm", "start_gap_mm", "overtravel_mm", "activation_s", "hold_s", "bath_temp_c"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                opt = {"start_z_mm": "--start-z", "start_gap_mm": "--gap", "bath_temp_c": "--bath-temp"}.get(
-                    name, "--" + name.rsplit("_", 1)[0])
-                raise InputError(None, f"{opt} must be a finite number (got {v})")
+                raise InputError(None, f"{option_name(DipParams, name)} must be a finite number (got {v})")
         if self.start_gap_mm < 0:
             raise InputError(None, f"start gap {self.start_gap_mm:g} mm: the object must start above the water")
         if self.speed_mm_s > 10:

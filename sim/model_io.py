@@ -11,6 +11,8 @@ xy bounding box centred on the work area's centre (0, 0) plus an offset.
 """
 from __future__ import annotations
 
+import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,13 +20,22 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from fabsim import _core
+from fabsim.sim import resource_guard
 from fabsim.sim.errors import InputError
+from fabsim.sim.resource_guard import IMAGE_MAX_PIXELS, image_pixels_ok
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 UNIT_SCALE_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 PROJECTIONS = ("top",)
 # A boundary loop is an "open base" when all its vertices are this close to the bed.
 BASE_TOLERANCE_MM = 0.5
+# decoding a texture: PIL's buffer, its RGB conversion and our copy, and the
+# float images the pattern samples from it
+DECODED_BYTES_PER_PIXEL = 40
+# a model larger than this is a unit mistake or a corrupt coordinate (1e308 would
+# overflow every area and volume computed from it)
+MAX_EXTENT_MM = 1e7
 # The footprint must keep this far inside the work square in total (half per side).
 WORK_AREA_MARGIN_MM = 2.0
 
@@ -82,9 +93,22 @@ def read_texture(path: str | Path) -> np.ndarray:
     if not p.is_file():
         raise InputError(p, "texture is a folder, not an image file" if p.is_dir() else "texture file not found")
     try:
-        with Image.open(p) as im:
-            im.load()
-            rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+        with warnings.catch_warnings():
+            # the header is checked against our own, lower limit below; PIL's warning
+            # would be a second line on stderr
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(p) as im:
+                image_pixels_ok(p, *im.size)
+                resource_guard.check([resource_guard.Need(
+                    f"texture {p.name} ({im.size[0]} x {im.size[1]} pixels)", im.size[0] * im.size[1], "pixels",
+                    DECODED_BYTES_PER_PIXEL, indexed=False)])
+                im.load()
+                rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except Image.DecompressionBombError as exc:  # over twice PIL's limit: refused while reading the header
+        n = re.search(r"\((\d+) pixels\)", str(exc))
+        size = f"{int(n.group(1)) / 1e6:.0f} Mpx" if n else "more pixels than PIL opens"
+        raise InputError(p, f"image of {size} is over the limit of {IMAGE_MAX_PIXELS / 1e6:.0f} Mpx (8192 x 8192); "
+                            "scale it down") from None
     except (UnidentifiedImageError, OSError, ValueError) as exc:
         raise InputError(p, f"cannot read texture image ({exc.__class__.__name__}: {exc})") from None
     if rgb.ndim != 3 or rgb.shape[0] < 1 or rgb.shape[1] < 1:
@@ -335,6 +359,69 @@ def read_mesh_file(path: str | Path):
                         resolver=trimesh.resolvers.FilePathResolver(str(path)))
 
 
+# the fewest bytes an element can take in a file: (binary, text) per PLY property
+# type, and per OFF line
+_PLY_TYPE_BYTES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+                   "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+_OFF_VERTEX_BYTES, _OFF_FACE_BYTES = 6, 8   # '0 0 0\n', '3 0 1 2\n'
+
+
+def _ply_min_bytes(header: list[str]) -> tuple[int, str]:
+    """The fewest bytes the body of a PLY with this header can have, and what it declares."""
+    binary = any(ln.split()[:2] in (["format", "binary_little_endian"], ["format", "binary_big_endian"])
+                 for ln in header)
+    total, declared, count, size = 0, [], 0, 0
+
+    def flush():
+        nonlocal total
+        total += count * size
+
+    for ln in header:
+        tok = ln.split()
+        if tok[:1] == ["element"] and len(tok) >= 3:
+            flush()
+            count, size = int(tok[2]), 0
+            declared.append(f"{count} {tok[1]}")
+        elif tok[:1] == ["property"] and len(tok) >= 3:
+            if tok[1] == "list" and len(tok) >= 5:  # its count, and a face has 3 entries at least
+                size += (_PLY_TYPE_BYTES.get(tok[2], 1) + 3 * _PLY_TYPE_BYTES.get(tok[3], 1)) if binary else 8
+            else:
+                size += _PLY_TYPE_BYTES.get(tok[1], 1) if binary else 2
+    flush()
+    return total, " and ".join(declared)
+
+
+def _check_declared_counts(path: Path, suffix: str, size: int) -> None:
+    """InputError when a header declares more vertices or faces than the file has room
+    for (a truncated file, or a hostile count the reader would allocate first)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+    except OSError:
+        return  # the reader says why
+    need, declared = 0, ""
+    try:
+        if suffix == ".stl" and len(head) >= 84 and not head.lstrip().startswith(b"solid"):
+            n = int(np.frombuffer(head[80:84], dtype="<u4")[0])
+            need, declared = 84 + 50 * n, f"{n} triangles"
+        elif suffix == ".ply" and head.startswith(b"ply"):
+            end = head.find(b"end_header")
+            if end < 0:
+                return
+            body, declared = _ply_min_bytes(head[:end].decode("latin-1").splitlines())
+            need = end + len("end_header") + 1 + body
+        elif suffix == ".off":
+            words = re.sub(rb"#[^\n]*", b"", head).split()
+            if words and words[0].endswith(b"OFF"):
+                nv, nf = int(words[1]), int(words[2])
+                need, declared = nv * _OFF_VERTEX_BYTES + nf * _OFF_FACE_BYTES, f"{nv} vertices and {nf} faces"
+    except (ValueError, IndexError):
+        return  # not a count: the reader names the problem
+    if need > size:
+        raise InputError(path, f"truncated or corrupt {suffix[1:].upper()}: the header declares {declared}, which "
+                               f"take at least {need} bytes, but the file has {size}")
+
+
 def _load_trimesh(path: Path, check_materials: bool = True):
     """trimesh.Trimesh from a file (scenes concatenated), or InputError."""
 
@@ -353,6 +440,7 @@ def _load_trimesh(path: Path, check_materials: bool = True):
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise InputError(path, f"unsupported mesh format '{suffix}'; use one of {', '.join(MESH_SUFFIXES)}")
+    _check_declared_counts(path, suffix, size)
     if suffix == ".obj" and check_materials:
         _check_obj_materials(path)
     if suffix in (".gltf", ".glb"):
@@ -584,9 +672,13 @@ def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: 
     InputError on a bad scale or a mesh too small to be a mold."""
     if not (np.isfinite(scale) and scale > 0):
         raise InputError(path, f"--scale must be a positive number (got {scale})")
-    raw_v = raw_v * (UNIT_SCALE_MM[units] * float(scale))
-    used_v = raw_v[np.unique(raw_f)]
-    largest = float(np.ptp(used_v, axis=0).max())
+    with np.errstate(over="ignore", invalid="ignore"):  # (an overflow is reported below, not warned about)
+        raw_v = raw_v * (UNIT_SCALE_MM[units] * float(scale))
+        used_v = raw_v[np.unique(raw_f)]
+        largest = float(np.ptp(used_v, axis=0).max())
+    if not largest <= MAX_EXTENT_MM:
+        raise InputError(path, f"largest extent is {largest:.4g} mm, too large for any model (over "
+                               f"{MAX_EXTENT_MM:g} mm): wrong --units or --scale, or a corrupt coordinate")
     if largest <= 0.0:
         raise InputError(path, "all vertices coincide: the mesh has no size")
     if largest < 1.0:
@@ -737,6 +829,35 @@ def _orient_outward(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_
     return faces, corner_uv, n_comp
 
 
+def crossing_edges(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray) -> int:
+    """How many of the mesh's `edges` (e,2) pass through one of its faces: 0 for a surface
+    that does not cross itself. Two triangles that cross have an edge of one through the
+    other, so each edge is cast as a segment both ways (the core's BVH); a hit on a face
+    that shares one of the edge's vertices is where they meet, not a crossing."""
+    if not len(edges):
+        return 0
+    bvh = _core.MeshBVH(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int32))
+    crossing = np.zeros(len(edges), dtype=bool)
+    eps = 1e-6  # of the edge's length: its own end faces lie at 0 and 1
+    for a, b in ((0, 1), (1, 0)):
+        o = np.ascontiguousarray(vertices[edges[:, a]], dtype=np.float64)
+        d = np.ascontiguousarray(vertices[edges[:, b]] - o)
+        t, f = (np.asarray(x) for x in bvh.first_ray_hits(o, d, eps))
+        hit = (f >= 0) & (t < 1 - eps)
+        fv = faces[np.where(hit, f, 0)]
+        touches = (fv == edges[:, :1]).any(axis=1) | (fv == edges[:, 1:]).any(axis=1)
+        crossing |= hit & ~touches
+    return int(np.count_nonzero(crossing))
+
+
+def _warn_self_intersections(vertices: np.ndarray, faces: np.ndarray, uedges: np.ndarray, remarks: _Remarks) -> None:
+    n = crossing_edges(vertices, faces, uedges)
+    if n:
+        remarks.warn(f"the surface crosses itself ({n} edges pass through other faces): inside and outside are "
+                     "ambiguous there, so contact, distances and landing points near it are unreliable; repair "
+                     "the mesh")
+
+
 def _colour_source(projection: str | None, corner_uv, tex_override, file_tex, vertex_colors, remarks: _Remarks):
     """UVs+texture, else vertex colours, else a top projection of a given texture;
     none of them is fine (blank pattern), not an error.
@@ -808,6 +929,7 @@ def load_mold(
     uedges, counts = _check_manifold_edges(path, vertices, faces)
     faces, capped, corner_uv, n_base, uedges = _close_base(path, vertices, faces, corner_uv, uedges, counts, remarks)
     faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)
+    _warn_self_intersections(vertices, faces, uedges, remarks)
     chi = len(vertices) - len(uedges) + len(faces)
     genus = int(round((2 * n_comp - chi) / 2))
     tex, proj, source_kind, vertex_colors = _colour_source(projection, corner_uv, tex_override, file_tex,

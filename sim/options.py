@@ -20,6 +20,8 @@ import typing
 from dataclasses import MISSING, dataclass
 from typing import Any, Callable
 
+import numpy as np
+
 from fabsim.sim.errors import InputError
 
 # the key of our metadata in a dataclass field's `metadata` mapping
@@ -146,6 +148,14 @@ def meta(cls, name: str) -> Option:
     return opt
 
 
+def option_name(cls, name: str) -> str:
+    """What an error calls field `name` of `cls`: its command-line spelling ('--max-area'),
+    or the field name where it has none (a setting of the GUI or a project file only)."""
+    f = field_named(cls, name)
+    opt = option_of(f)
+    return opt.cli if opt is not None and opt.cli else name
+
+
 def format_value(value) -> str:
     """A default as --help and the GUI show it: 2.0 -> '2', 5e8 -> '5e+08', (0, 0, 0) -> '0,0,0'."""
     if isinstance(value, bool) or value is None:
@@ -159,6 +169,17 @@ def format_value(value) -> str:
     if isinstance(value, (tuple, list)):
         return ",".join(format_value(v) for v in value)
     return str(value)
+
+
+def plain_decimal(value) -> str:
+    """A finite number as positional decimal digits, every digit kept (5e-05 -> '0.00005',
+    1e20 -> '100000000000000000000'): for switch strings and command lines whose parsers
+    read digits and '.' only. Triangle reads `a5e-05` as area 5 and then switch `e`,
+    so an exponent there silently changes the mesh. ValueError for inf and nan."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{value} has no decimal digits")
+    return np.format_float_positional(value, trim="-")
 
 
 def default_text(cls, name: str) -> str:

@@ -39,10 +39,12 @@ import numpy as np
 
 from fabsim import _core
 
+from fabsim.sim import resource_guard
 from fabsim.sim.errors import Cancelled, InputError, SolverError
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report, plain
 from fabsim.sim.droplets.inputs import DropletInputs, PIN_SPEED_MM_S
+from fabsim.sim.options import format_value, option_name
 from fabsim.sim.droplets.merge import merge_touching, rebuild_mesh
 from fabsim.sim.droplets.scenes import BUILDERS
 from fabsim.sim.ply_io import write_ply
@@ -256,6 +258,9 @@ class DropSim:
 # α of eq 2.8 per mm of drop radius [1/s² per rad]: the contact line of a 1 mm drop
 # accelerates at 1000 mm/s² per radian of angle error.
 CONTACT_GAIN_PER_MM = 1000.0
+# bytes per surface triangle (resource_guard): the mesh, its operators and the CG's vectors,
+# a measured peak with margin
+DROP_BYTES_PER_TRIANGLE = 3000
 G_MM_S2 = 9810.0
 
 # One place for each scene's defaults (the user's options override them).
@@ -310,7 +315,7 @@ def _validate(inp: DropletInputs) -> dict:
               ("stretch_rate", p["stretch_rate"] is None or (p["stretch_rate"] >= 0 and math.isfinite(p["stretch_rate"])))]
     for name, ok in checks:
         if not ok:
-            raise InputError(None, f"--{name.replace('_', '-')}: out of range")
+            raise InputError(None, f"{option_name(DropletInputs, name)}: out of range")
     if inp.volume_correction not in ("none", "global", "local+global"):
         raise InputError(None, "--volume-correction must be none, global or local+global")
     size = p["column_radius"] if inp.scene == "faucet" else inp.radius
@@ -325,7 +330,24 @@ def _validate(inp: DropletInputs) -> dict:
     p["contact"] = (th_r, th_a)
     if p["remesh"] is None:
         p["remesh"] = True
+    resource_guard.check([surface_need(inp, p)])
     return p
+
+
+def surface_need(inp: DropletInputs, p: dict) -> resource_guard.Need:
+    """The drops' surface mesh (resource_guard): area over the area of a triangle of
+    edge --edge-length, with room for the remesher's shorter edges."""
+    h, mm = p["edge_length"], format_value
+    if inp.scene == "faucet":
+        rc, length = p["column_radius"], p["column_length"]
+        area = 2 * math.pi * rc * (length + 2 * rc)
+        what = f"--column-radius {mm(rc)} mm, --column-length {mm(length)} mm"
+    else:
+        n = p["drops"] or (2 if inp.scene == "two-drops" else 1)
+        area, what = n * 4 * math.pi * inp.radius ** 2, f"{n} drop(s) of --radius {mm(inp.radius)} mm"
+    triangles = 2 * area / (math.sqrt(3) / 4 * h * h)
+    return resource_guard.Need(f"the drop surface (--edge-length {mm(h)} mm over {what})", triangles, "triangles",
+                               DROP_BYTES_PER_TRIANGLE)
 
 
 def build_drop_sim(inputs: DropletInputs, p: dict | None = None):

@@ -17,6 +17,7 @@ import numpy as np
 from fabsim import _core
 
 from fabsim.sim.errors import SolverError
+from fabsim.sim.options import plain_decimal
 
 MARK_FRAME = 1   # Triangle segment/vertex marker of Γv
 MARK_LOOP0 = 2   # marker of the first Γs loop; loop i has MARK_LOOP0 + i
@@ -133,7 +134,8 @@ def mesh_film_domain(frame_outline: np.ndarray, loops: list[np.ndarray], max_are
         if np.any(solid):
             pslg["holes"] = cen[solid]
     try:
-        out = triangle.triangulate(pslg, f"pq{min_angle_deg:g}a{max_area_mm2:g}Q")
+        # (Triangle reads a switch's number as digits and '.' only: no exponent)
+        out = triangle.triangulate(pslg, f"pq{plain_decimal(min_angle_deg)}a{plain_decimal(max_area_mm2)}Q")
     except Exception as exc:  # Triangle reports bad PSLGs (crossing loops) this way
         raise SolverError(f"film triangulation failed ({exc}): the contact line crosses itself or the frame")
     V2 = np.ascontiguousarray(out["vertices"], dtype=np.float64)

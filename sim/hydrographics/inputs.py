@@ -25,18 +25,23 @@ from pathlib import Path
 
 import numpy as np
 
-from fabsim.sim import model_io
+from fabsim.sim import model_io, resource_guard
 from fabsim.sim.model_io import UNIT_SCALE_MM
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.film import FilmFrame
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM
-from fabsim.sim.options import POSITIVE, between, comma_floats, option
+from fabsim.sim.options import POSITIVE, between, comma_floats, format_value, option
 
 FILM_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0)}
 # the thesis' limit of the Stokes model (§3.3.5.2): local stretch rate σ1 - 1
 STOKES_STRETCH_LIMIT = 0.3
 FILM_MODELS = ("stokes", "viscous", "auto")
 PIXEL_MAPS = ("lattice", "particles")
+# resource estimates (sim/resource_guard.py), measured peaks of small runs with margin
+PATTERN_BYTES_PER_PIXEL = 200       # per-pixel landing state, colour and stretch maps
+PARTICLE_BYTES = 200                # a tracked particle's position, face, stretch and their step copies
+FILM_BYTES_PER_TRIANGLE = 2000      # the film mesh, its FEM system and the per-step remesh
+CONTOUR_TRIANGLES_PER_VERTEX = 6    # Triangle's grading from the fine Γs out to --max-area
 # d_z must be below -this after normalisation (d_z = 0 is a sideways dip: the clamp side would go in level
 # with the first part)
 UP_TOLERANCE = 1e-9
@@ -153,7 +158,7 @@ class HydrographInputs:
             raise InputError(None, "--film-size must be WxH in mm")
         if isinstance(self.dip_speed_mm_s, (int, float)) and self.dip_speed_mm_s == 0:
             raise InputError(None, "--dip-speed 0: the object never reaches the water")
-        for name, v in (("film width", self.film_size_mm[0]), ("film height", self.film_size_mm[1]),
+        for name, v in (("--film-size width", self.film_size_mm[0]), ("--film-size height", self.film_size_mm[1]),
                         ("--dip-speed", self.dip_speed_mm_s), ("--depth-step", self.depth_step_mm),
                         ("--contour-edge", self.contour_edge_mm), ("--max-area", self.max_area_mm2),
                         ("--scale", self.scale), ("--thickness", self.thickness_mm), ("--travel", self.travel_mm),
@@ -179,6 +184,28 @@ class HydrographInputs:
         if self.dip_speed_mm_s > 50:
             raise InputError(None, f"--dip-speed {self.dip_speed_mm_s} mm/s is far outside the thesis' 0-10 mm/s")
         self.frame()
+        resource_guard.check(self.resource_needs())
+
+    def resource_needs(self) -> list:
+        """The run's largest arrays (resource_guard.Need): the pattern's pixels, the tracked
+        film particles and the film mesh, whose Γs is at most about twice the frame's outline."""
+        fr, mm = self.frame(), format_value
+        w, h = fr.width_mm, fr.height_mm
+        film = f"--film-frame {self.film_frame}" if fr.kind == "circle" else f"--film-size {mm(w)}x{mm(h)} mm"
+        pixels = (w / 25.4 * self.dpi) * (h / 25.4 * self.dpi)
+        s = self.track_spacing_mm
+        particles = pixels if self.pixel_map == "particles" else (w / s + 2) * (h / s + 2)
+        tracked = (f"--pixel-map particles at --dpi {self.dpi}" if self.pixel_map == "particles"
+                   else f"--track-spacing {mm(s)} mm")
+        contour = 2 * 2 * (w + h) / self.contour_edge_mm
+        triangles = w * h / (0.5 * self.max_area_mm2) + CONTOUR_TRIANGLES_PER_VERTEX * contour
+        return [resource_guard.Need(f"the pattern (--dpi {self.dpi} over {film})", pixels, "pixels",
+                                    PATTERN_BYTES_PER_PIXEL),
+                resource_guard.Need(f"the tracked film ({tracked} over {film})", particles, "particles",
+                                    PARTICLE_BYTES),
+                resource_guard.Need(f"the film mesh (--max-area {mm(self.max_area_mm2)} mm² and --contour-edge "
+                                    f"{mm(self.contour_edge_mm)} mm over {film})", triangles, "triangles",
+                                    FILM_BYTES_PER_TRIANGLE)]
 
 
 

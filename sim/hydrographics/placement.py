@@ -182,10 +182,11 @@ def pose_model(inp, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
     # load_mold rotates about the bounding-box centre, centres the footprint at
     # the offset and puts the lowest point on z = 0: exactly the pose's meaning.
     # Its work-area check is the thermoformer's; the film check is below.
-    if Path(inp.model_path).is_file():  # (a missing file: load_mold says so)
-        check_normals(inp.model_path)
     mold = model_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
                              rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9)
+    # the normals of the file as it is, once the loader has found it sound (its face
+    # indices in range, its numbers finite): load_mold repairs orientation silently
+    check_normals(inp.model_path)
     if matrix is None:
         mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
     else:

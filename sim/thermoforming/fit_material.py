@@ -46,8 +46,8 @@ from fabsim.sim.errors import Cancelled, FabsimError, InputError
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report, plain
 from fabsim import __version__, _core
-from fabsim.sim import model_io
-from fabsim.sim.options import at_least, default_of, option, same_option
+from fabsim.sim import model_io, resource_guard
+from fabsim.sim.options import at_least, default_of, option, option_name, same_option
 from fabsim.sim.thermoforming.inputs import FORMING_PRESSURE_PA, PRINTED_SHEET_MM, ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform
 
@@ -57,6 +57,10 @@ INFLATION_COLUMNS = ("pressure_pa", "apex_height_mm")
 GRID_COLUMNS = ("u_mm", "v_mm", "x_mm", "y_mm", "z_mm")
 # bump when the meaning of a cached run changes (observable, sampling, error)
 CACHE_FORMAT = 1
+# memory of one run of the search (resource_guard): its task and result dicts, and
+# per measured point the formed position kept in the result
+RUN_BYTES = 4000
+RUN_BYTES_PER_POINT = 200
 SEARCH = (f"search (log-spaced; thesis σ0 = {default_of(ThermoformInputs, 'yield_stress_pa'):g} Pa, "
           f"K = {default_of(ThermoformInputs, 'hardening_pa'):g} Pa, Y = {default_of(ThermoformInputs, 'youngs_modulus_mpa'):g} MPa)")
 RUN = "simulation of each run (coarse sheet by default: each run must be cheap)"
@@ -130,12 +134,12 @@ class FitInputs:
     def validate(self) -> None:
         for name in ("sigma0_range_pa", "hardening_range_pa", "youngs_range_mpa"):
             lo, hi = getattr(self, name)
-            opt = "--" + name.rsplit("_", 1)[0].replace("_", "-")
+            opt = option_name(FitInputs, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
                 raise InputError(None, f"{opt} must be LO,HI with 0 < LO <= HI, finite (got {lo},{hi})")
         for name in ("sigma0_steps", "hardening_steps", "youngs_steps"):
             if getattr(self, name) < 1:
-                raise InputError(None, f"--{name.replace('_', '-')} must be >= 1")
+                raise InputError(None, f"{option_name(FitInputs, name)} must be >= 1")
         if self.refine_steps < 0:
             raise InputError(None, "--refine must be >= 0")
         if self.workers is not None and self.workers < 1:
@@ -379,6 +383,35 @@ def map_nodes_to_formed(rest_xy: np.ndarray, faces: np.ndarray, x_formed: np.nda
         np.ascontiguousarray(tri, dtype=np.int32), np.ascontiguousarray(bary, dtype=np.float64)))
 
 
+def _finite_rows(value, n: int | None, width: int | None) -> bool:
+    """`value` is a list of n (any n >= 1 when None) finite numbers, or of lists of `width` of them."""
+    if not isinstance(value, list) or not value or (n is not None and len(value) != n):
+        return False
+    rows = value if width is not None else [value]
+    return all(isinstance(r, list) and (width is None or len(r) == width)
+               and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in r)
+               for r in rows)
+
+
+def cached_run_fits(data, key: str, task: dict) -> bool:
+    """A cache entry is used only when it is the run of this task: its key (the hash of
+    every input of the run, _run_key) and its parameters are the task's, and its result
+    has the shape this measurement needs. Anything else (an entry of another fit copied
+    in, an edited or truncated one) is redone, as a damaged entry is."""
+    if not (isinstance(data, dict) and data.get("key") == key and data.get("params") == task["params"]
+            and isinstance(data.get("ok"), bool)):
+        return False
+    if not data["ok"]:
+        return isinstance(data.get("failure"), str)
+    obs = data.get("observable")
+    if not isinstance(obs, dict) or not isinstance(data.get("warnings", []), list):
+        return False
+    if task["kind"] == "inflation":
+        p, w = obs.get("pressure_pa"), obs.get("apex_height_mm")
+        return _finite_rows(p, None, None) and _finite_rows(w, len(p), None)
+    return _finite_rows(obs.get("nodes_xyz_mm"), len(task["nodes_uv_mm"]), 3)
+
+
 # --------------------------------------------------------------------------- error of one run
 
 
@@ -422,15 +455,15 @@ class _Runner:
     def _cache_file(self, key: str) -> Path | None:
         return None if self.cache is None else self.cache / f"{key}.json"
 
-    def _load_cached(self, key: str) -> dict | None:
+    def _load_cached(self, key: str, task: dict) -> dict | None:
         f = self._cache_file(key)
         if f is None or not f.is_file():
             return None
         try:
             data = json.loads(f.read_text())
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):
             return None   # a damaged entry is simply redone
-        return data if data.get("key") == key else None
+        return data if cached_run_fits(data, key, task) else None
 
     def _store(self, key: str, result: dict) -> None:
         f = self._cache_file(key)
@@ -493,7 +526,7 @@ class _Runner:
         todo = []
         for i, t in enumerate(tasks):
             key = _run_key(t)
-            hit = self.memo.get(key) or self._load_cached(key)
+            hit = self.memo.get(key) or self._load_cached(key, t)
             if hit is not None:
                 hit = {**hit, "cached": True}
                 self.memo[key] = hit
@@ -653,6 +686,17 @@ def _check_setup(inputs: FitInputs, meas: Measurement, tf: dict) -> tuple[bytes 
     return data, hashlib.sha256(data).hexdigest()
 
 
+def grid_need(inputs: FitInputs, measured_points: int) -> resource_guard.Need:
+    """The search's runs (resource_guard): each keeps its task and its result in memory."""
+    n_fine = inputs.refine_steps if inputs.refine_steps > 1 else 0
+    runs = inputs.sigma0_steps * inputs.hardening_steps * (inputs.youngs_steps if inputs.fit_youngs else 1) \
+        + n_fine * n_fine * (n_fine if inputs.fit_youngs else 1)
+    grid = f"{inputs.sigma0_steps},{inputs.hardening_steps}"
+    what = (f"the fit grid (--grid {grid}" + (f", --youngs-steps {inputs.youngs_steps}" if inputs.fit_youngs else "")
+            + f", --refine {inputs.refine_steps})")
+    return resource_guard.Need(what, runs, "runs", RUN_BYTES + RUN_BYTES_PER_POINT * measured_points, indexed=False)
+
+
 def _tasks(kind: str, tf: dict, points: list[tuple[float, float, float]], extra: dict) -> list[dict]:
     tasks = []
     for s0, k, y in points:
@@ -680,6 +724,7 @@ def fit_material(inputs: FitInputs, progress: Progress | None = None,
         if meas.kind == "inflation" and inputs.mold_path:
             rep.warn("--mold is ignored for a free-inflation measurement (the bubble test has no mold)")
         tf = _thermoform_fields(inputs, meas)
+        resource_guard.check([grid_need(inputs, meas.n)])
         mold_bytes, mold_sha = _check_setup(inputs, meas, tf)
     progress(0.01, f"read {meas.n} measured {'pressures' if meas.kind == 'inflation' else 'grid nodes'}")
     extra: dict[str, Any] = {}

@@ -12,9 +12,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from fabsim.sim import resource_guard
 from fabsim.sim.errors import InputError
 from fabsim.sim.model_io import UNIT_SCALE_MM
-from fabsim.sim.options import NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, between, comma_floats, option
+from fabsim.sim.options import (NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, between, comma_floats, format_value,
+                               meta, option)
 
 
 # defaults resolved from other inputs (the None defaults below)
@@ -22,6 +24,13 @@ PRINTED_SHEET_MM = 130.0          # printed sheet side over a mold (thesis §4.3
 FORMING_PRESSURE_PA = 80_000.0    # final pressure difference over a mold
 FREE_INFLATION_PRESSURE_PA = 100.0
 CLAMP_START_ABOVE_MOLD_MM = 5.0   # the clamp starts this far above the mold top
+
+# resource estimates (sim/resource_guard.py), measured peaks of small runs with margin:
+# Triangle's q30 mesh averages about half the area bound per triangle
+TRIANGLE_AREA_FILL = 0.5
+SHEET_BYTES_PER_TRIANGLE = 4000     # FEM state, Hessian and its factor, contact, air pockets
+SDF_BYTES_PER_VOXEL = 16            # the grid and its copy
+PATTERN_BYTES_PER_PIXEL = 500       # the pattern's float64 per-pixel arrays (landing, colour, passes)
 
 MOLD = "mold and texture"
 SHEET = "sheet and machine"
@@ -163,7 +172,7 @@ class ThermoformInputs:
         def positive(name: str, value: float, allow_inf: bool = False) -> None:
             ok = value is not None and (value > 0) and (allow_inf or math.isfinite(value))
             if not ok:
-                raise InputError(None, f"--{name.replace('_', '-')} must be a positive number (got {value})")
+                raise InputError(None, f"{meta(ThermoformInputs, name).cli} must be a positive number (got {value})")
 
         if not self.no_mold and not self.mold_path:
             raise InputError(None, "a MOLD file is needed (or --no-mold for free inflation)")
@@ -225,7 +234,38 @@ class ThermoformInputs:
         if not (1 <= self.max_print_passes <= 16):
             raise InputError(None, f"--max-passes must be between 1 and 16 (got {self.max_print_passes})")
         if self.max_substep_depth < 0:
-            raise InputError(None, "--max-substep-depth must be >= 0")
+            raise InputError(None, f"max_substep_depth must be >= 0 (got {self.max_substep_depth})")
+        # (the mold's own colours are known once it is loaded: the pipeline checks again then)
+        resource_guard.check(self.resource_needs(coloured=self.texture_path is not None))
+
+    def resource_needs(self, mold_top_mm: float | None = None, coloured: bool = True) -> list:
+        """The run's largest arrays (resource_guard.Need): the sheet mesh, the mold's SDF
+        grid and the pattern's pixels. Before the mold is loaded (mold_top_mm None) the
+        SDF counts only the clamp's travel it knows of; `coloured` False: no pattern."""
+        mm = format_value
+        side = self.work_area_mm if not self.no_mold else self.resolved_sheet_size_mm()
+        area = side * side * (math.pi / 4 if self.no_mold and self.sheet_shape == "circle" else 1.0)
+        where = f"--work-area {mm(side)} mm" if not self.no_mold else f"--sheet-size {mm(side)} mm"
+        needs = [resource_guard.Need(f"the sheet mesh (--max-area {mm(self.max_area_mm2)} mm² over {where})",
+                                     area / (TRIANGLE_AREA_FILL * self.max_area_mm2), "triangles",
+                                     SHEET_BYTES_PER_TRIANGLE)]
+        if self.no_mold:
+            return needs
+        # the grid spans the clamp's travel and the sheet's thickness either side (pipeline._mold_distance)
+        top = max(mold_top_mm or 0.0, self.clamp_start_mm or 0.0)
+        height = top + CLAMP_START_ABOVE_MOLD_MM * (self.clamp_start_mm is None) + 2 * self.thickness_mm
+        h = self.sdf_voxel_mm
+        voxels = (side / h + 5) ** 2 * (height / h + 5)  # (+5: the grid's margins and end points)
+        known = "" if mold_top_mm is not None else "at least "
+        needs.append(resource_guard.Need(
+            f"the mold's distance field (--sdf-voxel {mm(h)} mm over --work-area {mm(side)} mm and {known}"
+            f"{mm(height)} mm of height with --thickness {mm(self.thickness_mm)} mm)", voxels, "voxels",
+            SDF_BYTES_PER_VOXEL))
+        if coloured:
+            sheet = self.resolved_sheet_size_mm()
+            needs.append(resource_guard.Need(f"the pattern (--dpi {self.dpi} over --sheet-size {mm(sheet)} mm)",
+                                             (sheet / 25.4 * self.dpi) ** 2, "pixels", PATTERN_BYTES_PER_PIXEL))
+        return needs
 
     def as_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}

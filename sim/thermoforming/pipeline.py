@@ -21,7 +21,7 @@ import numpy as np
 
 from fabsim import _core
 
-from fabsim.sim import model_io, pattern_image, ply_io, preview
+from fabsim.sim import model_io, pattern_image, ply_io, preview, resource_guard
 from fabsim.sim.errors import InputError, SolverError
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh, mold_sdf_field
 from fabsim.sim.outputs import atomic_output_dir
@@ -208,6 +208,8 @@ def thermoform(inputs: ThermoformInputs, progress: Progress | None = None,
     progress(0.0, "loading inputs")
     mold = _load_inputs(inputs, rep)
     has_colour = mold is not None and (mold.texture is not None or mold.vertex_colors is not None)
+    if mold is not None:  # the SDF's height and whether a pattern is made are known now
+        resource_guard.check(inputs.resource_needs(float(mold.vertices[:, 2].max()), has_colour))
     record_operators(rep, inputs, material, mold is not None, has_colour)
     sheet = _mesh_sheet(inputs, rep)
     z_start, z_end = _clamp_travel(inputs, mold)

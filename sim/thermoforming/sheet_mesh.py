@@ -31,6 +31,7 @@ import numpy as np
 import triangle
 
 from fabsim.sim.errors import InputError
+from fabsim.sim.options import plain_decimal
 
 SHAPES = ("square", "circle")
 
@@ -85,8 +86,8 @@ def _ring(points: np.ndarray) -> dict:
 
 
 def _triangulate(pslg: dict, min_angle_deg: float, max_area_mm2: float, extra: str = "") -> dict:
-    # repr() keeps every digit of the numbers; Triangle parses them with strtod.
-    return triangle.triangulate(pslg, f"pq{min_angle_deg!r}a{max_area_mm2!r}{extra}")
+    # Triangle reads a switch's number as digits and '.' only (no exponent)
+    return triangle.triangulate(pslg, f"pq{plain_decimal(min_angle_deg)}a{plain_decimal(max_area_mm2)}{extra}")
 
 
 def mesh_sheet(shape: str = "square", size_mm: float = 110.0, max_area_mm2: float = 2.0,
