@@ -648,6 +648,17 @@ def _raw_arrays(path: Path, mesh) -> tuple[np.ndarray, np.ndarray]:
     return raw_v, raw_f
 
 
+def read_raw_mesh(path: str | Path, units: str = "mm", scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The file's own vertices (n,3) in mm (after units and scale; not welded, placed or
+    repaired) and faces (m,3), checked as load_mold checks them first: readable, faces
+    in range, finite coordinates, a size a model can have. InputError otherwise, with
+    load_mold's message. The materials are not read."""
+    path = Path(path)
+    raw_v, raw_f = _raw_arrays(path, _load_trimesh(path, check_materials=False))
+    raw_v, _ = _to_mm(path, raw_v, raw_f, units, scale)
+    return raw_v, raw_f
+
+
 def _raw_colours(mesh, n_raw: int, remarks: _Remarks):
     """Colour sources per raw vertex (trimesh splits vertices along UV seams):
     (uv (n,2) or None, the file's texture or None, vertex colours (n,3) uint8 or None)."""

@@ -740,7 +740,7 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     if not (isinstance(refine, (int, np.integer)) and refine >= 0):
         raise InputError(None, f"refine must be a whole number of rounds >= 0 (got {refine})")
     area, _ = printable_face_areas(model_path, units, scale)
-    check_normals(model_path)   # the model's own faults once, not once per candidate
+    check_normals(model_path, units, scale)   # the model's own faults once, not once per candidate
     workers = _resolve_workers(workers, threads)
     per_worker = max(1, (threads or os.cpu_count() or 1) // workers) if workers > 1 else threads
     pool = _worker_pool(workers)

@@ -84,18 +84,15 @@ def euler_xyz(r: np.ndarray) -> tuple:
     return tuple(math.degrees(a) for a in (rx, ry, rz))
 
 
-def check_normals(path: str) -> None:
+def check_normals(path: str, units: str = "mm", scale: float = 1.0) -> None:
     """Eq 3.1 reads θ off the model's normals: a face without a normal (zero
     area) or an inconsistently or inward oriented mesh is an input error here
     (load_mold would repair the orientation silently; the film would then be
-    simulated on a model the user did not mean)."""
-    try:
-        raw = model_io.read_mesh_file(path)
-    except Exception:  # load_mold reports unreadable files with its own message
-        return
-    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0 or not np.all(np.isfinite(raw.vertices)):
-        return  # load_mold names these problems
-    m = trimesh.Trimesh(vertices=np.asarray(raw.vertices), faces=np.asarray(raw.faces), process=False)
+    simulated on a model the user did not mean). The file is read as load_mold
+    reads it first (model_io.read_raw_mesh): a face index out of range or an
+    overflowing coordinate is its one-line error, not a failure in here."""
+    raw_v, raw_f = model_io.read_raw_mesh(path, units, scale)
+    m = trimesh.Trimesh(vertices=raw_v, faces=raw_f, process=False)
     m.merge_vertices(merge_tex=True, merge_norm=True)
     ext = float(np.ptp(m.vertices, axis=0).max()) if len(m.vertices) else 0.0
     deg = int(np.count_nonzero(m.area_faces <= 1e-12 * max(ext, 1e-300) ** 2))
@@ -182,11 +179,9 @@ def pose_model(inp, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
     # load_mold rotates about the bounding-box centre, centres the footprint at
     # the offset and puts the lowest point on z = 0: exactly the pose's meaning.
     # Its work-area check is the thermoformer's; the film check is below.
+    check_normals(inp.model_path, inp.units, inp.scale)
     mold = model_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
                              rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9)
-    # the normals of the file as it is, once the loader has found it sound (its face
-    # indices in range, its numbers finite): load_mold repairs orientation silently
-    check_normals(inp.model_path)
     if matrix is None:
         mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
     else:

@@ -659,7 +659,9 @@ def _thermoform_fields(inputs: FitInputs, meas: Measurement) -> dict:
 
 def _check_setup(inputs: FitInputs, meas: Measurement, tf: dict) -> tuple[bytes | None, str | None]:
     """Validate everything the runs need before any run starts: the mold loads,
-    the sheet options make sense, every node lies on the simulated sheet."""
+    the sheet options make sense, every node lies on the simulated sheet, the
+    search's runs fit in memory."""
+    resource_guard.check([grid_need(inputs, meas.n)])
     probe = ThermoformInputs(mold_path=inputs.mold_path if meas.kind == "grid" else None,
                              yield_stress_pa=220.0, hardening_pa=1000.0,
                              youngs_modulus_mpa=inputs.youngs_modulus_mpa, preview=False, **{
@@ -724,7 +726,6 @@ def fit_material(inputs: FitInputs, progress: Progress | None = None,
         if meas.kind == "inflation" and inputs.mold_path:
             rep.warn("--mold is ignored for a free-inflation measurement (the bubble test has no mold)")
         tf = _thermoform_fields(inputs, meas)
-        resource_guard.check([grid_need(inputs, meas.n)])
         mold_bytes, mold_sha = _check_setup(inputs, meas, tf)
     progress(0.01, f"read {meas.n} measured {'pressures' if meas.kind == 'inflation' else 'grid nodes'}")
     extra: dict[str, Any] = {}

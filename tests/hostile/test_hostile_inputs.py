@@ -145,7 +145,7 @@ def test_guard_message_gives_estimate_and_limit():
 
 def test_defaults_and_bench_pass_the_guards():
     """The guards refuse what would not fit; the defaults, the demo and the bench's
-    settings fit in a 8 GB machine's memory."""
+    settings fit in an 8 GB machine's memory."""
     from fabsim.app.cli.thermoform import demo_inputs
     from fabsim.sim.bench.thermoforming import CASES, config_for
     from fabsim.sim.droplets import simulation
@@ -165,9 +165,15 @@ def test_defaults_and_bench_pass_the_guards():
         inp = DropletInputs(scene=scene)
         check([simulation.surface_need(inp, simulation._validate(inp))], available=small)
     check([grid_need(FitInputs(measurement_path="m.csv"), 400)], available=small)
-    for case in CASES:
-        cfg = config_for(False, [case])
-        assert cfg is not None
+    # the bench's finest levels (sim/bench): thermoforming 1 mm² at 300 DPI, the
+    # hydrographics sphere at 0.25 mm edges and 6.25 mm², drops at 0.05 mm
+    assert min(min(config_for(False, CASES).hemisphere_areas), config_for(False, CASES).real_molds_area) == 1.0
+    check(ThermoformInputs(mold_path="m.obj", max_area_mm2=1.0, texture_path="t.png").resource_needs(60.0),
+          available=small)
+    check(HydrographInputs(model_path="m.obj", contour_edge_mm=0.25, max_area_mm2=6.25, dpi=300).resource_needs(),
+          available=small)
+    inp = DropletInputs(scene="shrinking-sphere", edge_length=0.05)
+    check([simulation.surface_need(inp, simulation._validate(inp))], available=small)
 
 
 # --------------------------------------------------------------------------- numbers in switch strings
@@ -337,6 +343,19 @@ def _obj_face_out_of_range(d: Path) -> Path:
     return p
 
 
+def _ply_face_out_of_range(d: Path) -> Path:
+    """The reader takes a PLY face index past the vertices without a word."""
+    v = [(20 * (x - 0.5), 20 * (y - 0.5), 20 * z) for x, y, z in
+         [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]]
+    f = [(0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),
+         (3, 7, 6), (3, 6, 2), (0, 4, 7), (0, 7, 3), (1, 2, 6), (1, 6, 99)]
+    p = d / "bad_index.ply"
+    p.write_text("ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
+                 "element face 12\nproperty list uchar int vertex_indices\nend_header\n"
+                 + "".join(f"{a} {b} {c}\n" for a, b, c in v) + "".join(f"3 {a} {b} {c}\n" for a, b, c in f))
+    return p
+
+
 def _obj_huge_vertex(d: Path) -> Path:
     p = d / "huge_vertex.obj"
     p.write_text(_cube_lines().replace("v 10.0 10.0 20", "v 1e308 10.0 20", 1))
@@ -373,6 +392,7 @@ def _off_declaring(d: Path) -> Path:
 
 MESHES = {
     "obj face index out of range": (_obj_face_out_of_range, None),
+    "ply face index out of range": (_ply_face_out_of_range, "vertices that do not exist"),
     "obj vertex 1e308": (_obj_huge_vertex, "too large"),
     "binary ply declaring 1e9 faces": (_ply_declaring, "truncated"),
     "ascii ply declaring 1e9 faces": (_ascii_ply_declaring, "truncated"),
