@@ -359,8 +359,8 @@ def read_mesh_file(path: str | Path):
                         resolver=trimesh.resolvers.FilePathResolver(str(path)))
 
 
-# the fewest bytes an element can take in a file: (binary, text) per PLY property
-# type, and per OFF line
+# the fewest bytes an element can take in a file: a binary PLY property of each type
+# (a text one takes 2, a digit and a separator), an OFF line
 _PLY_TYPE_BYTES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
                    "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
 _OFF_VERTEX_BYTES, _OFF_FACE_BYTES = 6, 8   # '0 0 0\n', '3 0 1 2\n'
@@ -383,12 +383,14 @@ def _ply_min_bytes(header: list[str]) -> tuple[int, str]:
             count, size = int(tok[2]), 0
             declared.append(f"{count} {tok[1]}")
         elif tok[:1] == ["property"] and len(tok) >= 3:
-            if tok[1] == "list" and len(tok) >= 5:  # its count, and a face has 3 entries at least
-                size += (_PLY_TYPE_BYTES.get(tok[2], 1) + 3 * _PLY_TYPE_BYTES.get(tok[3], 1)) if binary else 8
+            if tok[1] == "list" and len(tok) >= 5:  # its count, and a face's corners: 3 at least
+                corners = 3 if tok[4] in ("vertex_indices", "vertex_index") else 0
+                size += (_PLY_TYPE_BYTES.get(tok[2], 1) + corners * _PLY_TYPE_BYTES.get(tok[3], 1) if binary
+                         else 2 + 2 * corners)
             else:
                 size += _PLY_TYPE_BYTES.get(tok[1], 1) if binary else 2
     flush()
-    return total, " and ".join(declared)
+    return total, " and ".join(declared) + " elements"
 
 
 def _check_declared_counts(path: Path, suffix: str, size: int) -> None:

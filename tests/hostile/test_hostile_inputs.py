@@ -312,16 +312,20 @@ def test_huge_mtl_texture(kind, workdir):
     refused(["thermoform", model, "--out", workdir / "out", "--quiet"], workdir, [tex.name, "8192 x 8192"])
 
 
-def test_texture_at_the_limit_is_read(tmp_path):
-    """Not refused: a texture of exactly IMAGE_MAX_PIXELS pixels' shape class (a wide strip)."""
+def test_texture_limit_is_inclusive(tmp_path):
+    """8192 x 8192 is allowed, one row more is not; a small texture still reads."""
     from PIL import Image
 
+    from fabsim.sim.errors import InputError
     from fabsim.sim.model_io import read_texture
-    from fabsim.sim.resource_guard import IMAGE_MAX_PIXELS
+    from fabsim.sim.resource_guard import image_pixels_ok
 
+    image_pixels_ok("t.png", 8192, 8192)
+    with pytest.raises(InputError, match="8192 x 8193 pixels"):
+        image_pixels_ok("t.png", 8192, 8193)
     p = tmp_path / "strip.png"
-    Image.fromarray(np.zeros((1, IMAGE_MAX_PIXELS // 2**16, 3), np.uint8)).save(p)
-    assert read_texture(p).shape == (1, IMAGE_MAX_PIXELS // 2**16, 3)
+    Image.fromarray(np.zeros((2, 1024, 3), np.uint8)).save(p)
+    assert read_texture(p).shape == (2, 1024, 3)
 
 
 # --------------------------------------------------------------------------- meshes
