@@ -141,7 +141,7 @@ def check_option_ranges(params) -> None:
         text = opt.range.text()
         where = f"in {text}" if text[0] in "[(" else text
         unit = f" {opt.unit}" if opt.unit else ""
-        raise InputError(None, f"{opt.cli or f.name} must be {where}{unit} (got {v!r})")
+        raise InputError(None, f"{option_name(type(params), f.name)} must be {where}{unit} (got {v!r})")
 
 
 @dataclass
