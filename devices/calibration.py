@@ -184,9 +184,10 @@ def sample_mesh(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int = 10000,
-               cap_holes: bool = True) -> SurfaceModel:
+               cap_holes: bool = True, up: str | None = None) -> SurfaceModel:
     """The object's model in the model file's frame (mm after units/scale, as
-    `fabsim hydrograph` reads the pose matrix)."""
+    `fabsim hydrograph` reads the pose matrix). up: the axis the check below stands
+    the model on, as --up of `fabsim hydrograph` (an open base caps on the bed only)."""
     import trimesh
 
     p = Path(path)
@@ -195,7 +196,7 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     # units): a model it refuses has no pose worth calibrating, and the surface
     # sampled below must be a real one. (Its placement is not used: the pose is
     # in the model file's own frame.)
-    load_mold(p, units=units, scale=scale, work_area_mm=1e9)
+    load_mold(p, units=units, scale=scale, work_area_mm=1e9, up=up)
     if not p.is_file():
         raise InputError(p, "model file not found")
     try:

@@ -8,6 +8,8 @@ capped. Every way an input can be wrong raises `InputError(path, problem)`.
 
 Units: mm after loading; z is up; the mold rests on the bed (min z = 0) with its
 xy bounding box centred on the work area's centre (0, 0) plus an offset.
+Placement order: units and scale, then the up axis (the file's axis `up` turned
+to +z: a quarter or half turn), then the finer rotation (tilt), then the offset.
 """
 from __future__ import annotations
 
@@ -28,6 +30,14 @@ from fabsim.sim.resource_guard import IMAGE_MAX_PIXELS, image_pixels_ok
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 UNIT_SCALE_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 PROJECTIONS = ("top",)
+# the file's axis that becomes the machine's up (+z), as --up names it
+UP_AXES = {"z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+           "x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0)}
+# glTF 2.0 (§3.4 of its specification) is Y-up; the other formats carry no convention: z
+Y_UP_SUFFIXES = (".glb", ".gltf")
+UP_DEFAULT_TEXT = "z; glTF/GLB: y"
+UP_HELP = ("the model file's axis that points up (turned to +z before --rotate's finer tilt; Y-up modelling "
+           "tools and scans: y)")
 # A boundary loop is an "open base" when all its vertices are this close to the bed.
 BASE_TOLERANCE_MM = 0.5
 # decoding a texture: PIL's buffer, its RGB conversion and our copy, and the
@@ -56,6 +66,7 @@ class MoldMesh:
     open_base_loops  how many boundary loops on the base were capped
     capped_faces   (m,) bool, True for faces added to close an open base
     genus          sum of the genera of the closed components
+    up             the file's axis turned to +z (UP_AXES)
     notes          what loading noticed (welded, capped, projected, ignored, blank)
     warnings       the notes that are warnings (a blank pattern ahead, UVs ignored)
     """
@@ -71,6 +82,7 @@ class MoldMesh:
     capped_faces: np.ndarray
     genus: int
     units: str = "mm"
+    up: str = "z"           # the file's axis that was turned to +z
     degenerate_faces_removed: int = 0
     colour_source: str = "none"  # 'uv-texture' | 'vertex-colors' | 'top-projection' | 'none'
     notes: list[str] = field(default_factory=list)      # every remark of the loading, in order
@@ -468,6 +480,42 @@ def rotation_xyz(deg) -> np.ndarray:
     return rz @ ry @ rx
 
 
+def rotation_to_up(up) -> np.ndarray:
+    """(3,3) the rotation taking the unit direction `up` to +z (the shortest one;
+    a half turn about x for up = -z). For the six axes: y -> rotation_xyz((90, 0, 0)),
+    x -> rotation_xyz((0, -90, 0))."""
+    u = np.asarray(up, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(u @ z)
+    if c < -1.0 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    k = np.cross(u, z)
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + kx + kx @ kx / (1.0 + c)
+
+
+def default_up(path: str | Path) -> str:
+    """The up axis a file has when --up is not given: y for glTF/GLB (Y-up by their
+    specification), z for OBJ, PLY, STL and OFF."""
+    return "y" if Path(path).suffix.lower() in Y_UP_SUFFIXES else "z"
+
+
+def resolve_up(path: str | Path, up: str | None) -> str:
+    """`up` checked (one of UP_AXES), or the file's default_up for None."""
+    if up is None:
+        return default_up(path)
+    if up not in UP_AXES:
+        raise InputError(None, f"--up must be one of {', '.join(UP_AXES)} (got '{up}')")
+    return up
+
+
+def up_matrix(up: str) -> np.ndarray:
+    """(3,3) the exact signed permutation turning the file's axis `up` (UP_AXES) to +z:
+    rotation_to_up rounded, so --up y and --rotate 90,0,0 place the same vertices."""
+    return np.round(rotation_to_up(UP_AXES[up]))
+
+
 def _merge_by_position(vertices: np.ndarray, faces: np.ndarray):
     """Weld vertices at the same position; returns (unique_vertices, faces, first_index).
 
@@ -724,8 +772,11 @@ def _weld(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, raw_uv, raw_vc, larg
     return vertices, faces, corner_uv, vertex_colors, n_degenerate
 
 
-def _place(vertices: np.ndarray, rotate_deg: np.ndarray, offset_mm: np.ndarray) -> np.ndarray:
-    """Rotate about the bounding-box centre, centre the footprint at the offset, rest on the bed (min z = 0)."""
+def _place(vertices: np.ndarray, up: str, rotate_deg: np.ndarray, offset_mm: np.ndarray) -> np.ndarray:
+    """Turn axis `up` to +z, rotate about the bounding-box centre, centre the footprint at
+    the offset, rest on the bed (min z = 0)."""
+    if up != "z":
+        vertices = vertices @ up_matrix(up).T
     if np.any(rotate_deg != 0):
         c = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
         vertices = (vertices - c) @ rotation_xyz(rotate_deg).T + c
@@ -905,6 +956,7 @@ def load_mold(
     rotate_deg=(0.0, 0.0, 0.0),
     offset_mm=(0.0, 0.0),
     work_area_mm: float = 110.0,
+    up: str | None = None,
 ) -> MoldMesh:
     """Read, validate, place and close a mold mesh.
 
@@ -919,10 +971,13 @@ def load_mold(
                   the bounding-box centre
     offset_mm     (dx, dy) of the footprint centre from the work-area centre
     work_area_mm  side of the machine's square work area
+    up            the file's axis that becomes +z ('z', '-z', 'y', '-y', 'x', '-x'),
+                  turned before rotate_deg; None: the file's convention (default_up)
     Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
     """
     path = Path(path)
     rotate_deg, offset_mm = _check_arguments(path, units, projection, rotate_deg, offset_mm, work_area_mm)
+    up = resolve_up(path, up)
     # the texture override is checked first: a missing texture is the user's typo,
     # cheaper to report than anything about the mesh
     tex_override = read_texture(texture) if texture is not None else None
@@ -934,7 +989,7 @@ def load_mold(
     raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale)
     vertices, faces, corner_uv, vertex_colors, n_degenerate = _weld(path, raw_v, raw_f, raw_uv, raw_vc, largest,
                                                                     remarks)
-    vertices = _place(vertices, rotate_deg, offset_mm)
+    vertices = _place(vertices, up, rotate_deg, offset_mm)
     # (the work area is checked before topology: cheaper, and clearer first)
     _check_work_area(path, vertices, work_area_mm, offset_mm)
     uedges, counts = _check_manifold_edges(path, vertices, faces)
@@ -957,6 +1012,7 @@ def load_mold(
         capped_faces=capped,
         genus=genus,
         units=units,
+        up=up,
         degenerate_faces_removed=n_degenerate,
         colour_source=source_kind,
         notes=remarks.notes,

@@ -13,6 +13,7 @@ from pathlib import Path
 from fabsim.app.cli.common import ProgressPrinter, add_common, finish
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
 from fabsim.sim.errors import InputError
+from fabsim.sim.model_io import resolve_up, up_matrix
 from fabsim.sim.hydrographics.auto_directions import check_n, choose_directions, directions_info, REFINE_ROUNDS, SPIRAL_COUNT
 from fabsim.sim.hydrographics.inputs import FILM, HYDROGRAPH_GROUPS, HydrographInputs, MULTI, MultiImmersionInputs, parse_directions, POSE
 from fabsim.sim.hydrographics.multi_immersion import run_multi_immersion
@@ -26,7 +27,7 @@ FILM_FIELDS = ("film_size_mm", "film_frame", "dip_speed_mm_s", "travel_mm", "the
 FULL_FIELDS = ("stokes_stretch_limit", "youngs_modulus_mpa", "poisson", "density_kg_m3", "thickness_mm", "dpi",
                "pixel_map", "track_spacing_mm", "depth_step_mm", "contour_edge_mm", "max_area_mm2", "all_operators")
 # the placement of a model: the spelling thermoform and fit-material use too; --pose (both in one) stays
-ROTATE_HELP = ("RX,RY,RZ degrees about the model's bounding-box centre (x, then y, then z); with --offset the "
+ROTATE_HELP = ("after --up, RX,RY,RZ degrees about the model's bounding-box centre (x, then y, then z); with --offset the "
                "canonical spelling of --pose (default {})")
 OFFSET_HELP = ("TX,TY[,TZ] mm: footprint centre from the film centre, lowest point TZ above the water "
                "(default {})")
@@ -165,4 +166,6 @@ def _auto_directions_from_args(args):
     choice = choose_directions(args.model, n, candidates=args.auto_candidates, units=args.units, scale=args.scale,
                                threads=args.threads, refine=args.auto_refine, settings=args.auto_settings,
                                progress=lambda f, m: printer(f, f"auto directions: {m}"), **film)
-    return [d.tolist() for d in choice.directions], "auto", directions_info(choice)
+    # the search works in the file's own frame; MultiImmersionInputs.directions are in the frame after --up
+    to_up = up_matrix(resolve_up(args.model, args.up))
+    return [(to_up @ d).tolist() for d in choice.directions], "auto", directions_info(choice)

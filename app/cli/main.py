@@ -22,6 +22,7 @@ from fabsim.app.gui.main import add_gui_arguments, run as run_gui  # Qt-free unt
 from fabsim.sim.bench.runner import run_bench
 from fabsim.sim.bench.thermoforming import CASES as THERMOFORM_CASES, config_for as thermoform_bench_config
 from fabsim.sim.errors import Cancelled, FabsimError
+from fabsim.sim.model_io import UP_AXES
 from fabsim.sim.outputs import check_output_dir
 
 
@@ -72,6 +73,8 @@ def cmd_bench(args) -> int:
 # options whose value is a comma list that may start with a minus sign ("-1,0,-1;..."),
 # which argparse would otherwise take for an option
 _SIGNED_LIST_OPTIONS = ("--directions", "--pose", "--offset", "--rotate", "--gravity-dir")
+# options with a choice that starts with a minus sign (--up -y)
+_SIGNED_CHOICES = {"--up": tuple(a for a in UP_AXES if a.startswith("-"))}
 
 
 def _join_signed_lists(argv: list[str]) -> list[str]:
@@ -80,6 +83,10 @@ def _join_signed_lists(argv: list[str]) -> list[str]:
         a = argv[i]
         if a in _SIGNED_LIST_OPTIONS and i + 1 < len(argv) and argv[i + 1][:1] == "-" and \
                 len(argv[i + 1]) > 1 and (argv[i + 1][1].isdigit() or argv[i + 1][1] == "."):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        if i + 1 < len(argv) and argv[i + 1] in _SIGNED_CHOICES.get(a, ()):
             out.append(f"{a}={argv[i + 1]}")
             i += 2
             continue

@@ -3,6 +3,7 @@ sim/thermoforming/pipeline.py (thesis ch. 4)."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from fabsim.app.cli.common import ProgressPrinter, finish, float_or_inf
@@ -32,6 +33,9 @@ def cmd_thermoform(args) -> int:
     inputs = thermoform_inputs_from_args(args)
     out_dir = Path(args.out or "out/thermoform")
     report = run_thermoform(inputs, out_dir, progress=ProgressPrinter(args.quiet))
+    auto = report.get("model", {}).get("up_auto")
+    if auto and not args.quiet:
+        sys.stderr.write(f"fabsim: {auto['text']}\n")
     return finish(report, out_dir, args)
 
 

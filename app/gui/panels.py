@@ -19,6 +19,7 @@ from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.droplets.simulation import SCENE_DEFAULTS
 from fabsim.sim.hydrographics.auto_directions import SPIRAL_COUNT
 from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
+from fabsim.sim.model_io import UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.options import Range, default_of, field_type, help_text, meta, preview_preset, value_problem
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 
@@ -145,7 +146,15 @@ class ImportPanel(QWidget):
         form.addRow("Units", self.units)
         self.scale = option_spin(ThermoformInputs, "scale", 0.1, 4, ceiling=1e5)
         form.addRow("Scale", self.scale)
-        # the model's placement: --rotate RX,RY,RZ and --offset DX,DY, as on the command line
+        # the model's placement: --up, then --rotate RX,RY,RZ and --offset DX,DY, as on the command line
+        self.up = QComboBox()
+        self.up.addItem(f"file's own ({UP_DEFAULT_TEXT})", None)
+        for axis in UP_AXES:
+            self.up.addItem(axis, axis)
+        self.up.setToolTip(f"{UP_HELP}; the tilt below applies after it")
+        # a choice places the model at once (one undoable step), so it shows before anything runs
+        self.up.activated.connect(lambda _i: self.apply_placement())
+        form.addRow("Up axis", self.up)
         self.rot = [spin(-360, 360, v, 5, 1, "°") for v in default_of(ThermoformInputs, "rotate_deg")]
         row = QHBoxLayout()
         for s in self.rot:
@@ -176,7 +185,7 @@ class ImportPanel(QWidget):
 
     def placement(self) -> Placement:
         return Placement(self.units.currentText(), self.scale.value(), tuple(s.value() for s in self.rot),
-                         tuple(s.value() for s in self.off))
+                         tuple(s.value() for s in self.off), self.up.currentData())
 
     def refresh(self):
         p = self.w.project
@@ -185,6 +194,7 @@ class ImportPanel(QWidget):
         pl = p.placement
         self.units.setCurrentText(pl.units)
         self.scale.setValue(pl.scale)
+        self.up.setCurrentIndex(max(0, self.up.findData(pl.up)))
         for s, v in zip(self.rot, pl.rotate_deg):
             s.setValue(v)
         for s, v in zip(self.off, pl.offset_mm):
@@ -332,7 +342,7 @@ def maps_text(report: dict) -> str:
     return txt
 
 
-PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "rotate_deg", "offset_mm"}
+PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "up", "rotate_deg", "offset_mm"}
 
 
 def parse_setting(text: str, default):

@@ -37,7 +37,7 @@ from fabsim.resources import RESOURCES_DIR
 from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.errors import FabsimError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
-from fabsim.sim.model_io import MESH_SUFFIXES
+from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up
 from fabsim.sim.ply_io import read_ply_fields
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 from fabsim.sim.thermoforming.vents import read_vents_json, vented_mold, VentSizes
@@ -554,6 +554,10 @@ class MainWindow(QMainWindow):
         if not self._model_in_file_frame("Choose directions", "The automatic choice works in the model file's frame: "
                                          "set the model's rotation to 0 (the dip directions turn the model themselves)."):
             return False
+        if resolve_up(p.model_path, p.placement.up) != "z":
+            self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
+                              "model's up axis to z.")
+            return False
         path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
         return self.start_pipeline("direction choice", lambda inputs, out, progress, cancel: direction_choice_run(
             path, n, candidates, units, scale, out, progress, cancel))
@@ -740,8 +744,8 @@ class MainWindow(QMainWindow):
         """The single dip of the project's model with the Hydrographics panel's settings."""
         p, hp = self.project, self.hydro_panel
         return HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
-                                scale=p.placement.scale, dpi=hp.dpi.value(), pose=hp.pose(), pose_file=hp.pose_file(),
-                                film_model=hp.model.currentText())
+                                scale=p.placement.scale, up=p.placement.up, dpi=hp.dpi.value(), pose=hp.pose(),
+                                pose_file=hp.pose_file(), film_model=hp.model.currentText())
 
     def run_drops(self) -> bool:
         dp = self.drops_panel

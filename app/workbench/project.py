@@ -31,7 +31,9 @@ manifest.json keys:
                              "texture": "assets/texture/NAME" | null,
                              "original_texture": ..., "units": "mm",
                              "scale": 1.0, "rotate_deg": [rx, ry, rz],
-                             "offset_mm": [dx, dy]} or null
+                             "offset_mm": [dx, dy], "up": "y" | ... | null}
+                            or null (up null or missing, as in older
+                            projects: the file's own convention)
     thermoform              the ThermoformInputs fields the user changed
                             (name -> value; units in the names); a file
                             (vents_path, icc_path) as its copy in the
@@ -144,15 +146,17 @@ class Signal:
 
 @dataclass
 class Placement:
-    """Where the model sits (ThermoformInputs' units, scale, rotate_deg, offset_mm; the same defaults)."""
+    """Where the model sits (ThermoformInputs' units, scale, rotate_deg, offset_mm, up; the same defaults;
+    up None: the file's own convention, model_io.default_up)."""
     units: str = default_of(ThermoformInputs, "units")
     scale: float = default_of(ThermoformInputs, "scale")
     rotate_deg: tuple = default_of(ThermoformInputs, "rotate_deg")
     offset_mm: tuple = default_of(ThermoformInputs, "offset_mm")
+    up: str | None = default_of(ThermoformInputs, "up")
 
     def as_dict(self) -> dict:
         return {"units": self.units, "scale": float(self.scale), "rotate_deg": [float(v) for v in self.rotate_deg],
-                "offset_mm": [float(v) for v in self.offset_mm]}
+                "offset_mm": [float(v) for v in self.offset_mm], "up": self.up}
 
 
 
@@ -285,7 +289,7 @@ class Project:
             raise ValueError("no model file")
         mold = model_io.load_mold(path, texture=texture, units=placement.units, scale=placement.scale,
                                  rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
-                                 work_area_mm=float(self.setting("work_area_mm")))
+                                 work_area_mm=float(self.setting("work_area_mm")), up=placement.up)
         same_model = str(path) == self.model_path and texture == self.texture_path
         old_mold = self.mold
         self.model_path, self.texture_path, self.placement, self.mold = str(path), texture, placement, mold
@@ -419,7 +423,7 @@ class Project:
         kw = dict(self.thermoform_settings)
         kw.update(mold_path=self.model_path, texture_path=self.texture_path, units=self.placement.units,
                   scale=self.placement.scale, rotate_deg=tuple(self.placement.rotate_deg),
-                  offset_mm=tuple(self.placement.offset_mm))
+                  offset_mm=tuple(self.placement.offset_mm), up=self.placement.up)
         kw.update(overrides)
         return ThermoformInputs(**kw)
 
@@ -689,7 +693,9 @@ def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
     _text(model.get("original_texture"), "model.original_texture")
     start = Placement()
     placement = Placement(*(_checked(ThermoformInputs, "model", k, model.get(k, getattr(start, k)))
-                            for k in ("units", "scale", "rotate_deg", "offset_mm")))
+                            for k in ("units", "scale", "rotate_deg", "offset_mm", "up")))
+    if placement.up not in (None, *model_io.UP_AXES):   # (auto is a thermoforming run's choice, not a placement)
+        raise ValueError(f"model.up: {shown(placement.up)} is not one of {', '.join(model_io.UP_AXES)}")
     model_path = str(inside(work, model["file"], "model.file"))
     texture_path = None if model.get("texture") is None else str(inside(work, model["texture"], "model.texture"))
     for key, f in (("file", model_path), ("texture", texture_path)):
@@ -697,7 +703,7 @@ def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
             raise ProjectError(f"{path}: the model's {key} {shown(model[key])} is missing from the project")
     mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units, scale=placement.scale,
                               rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
-                              work_area_mm=work_area_mm)
+                              work_area_mm=work_area_mm, up=placement.up)
     return {"model_path": model_path, "texture_path": texture_path, "placement": placement, "mold": mold}
 
 

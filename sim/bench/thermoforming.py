@@ -188,19 +188,19 @@ def config_for(quick: bool, cases) -> BenchConfig:
     return replace(QUICK if quick else FULL, cases=tuple(dict.fromkeys(cases)))
 
 
-# The bundled models as users bring them (resources/models): file, and the
-# rotation that stands the file's y-up model upright on the bed.
+# The bundled models as users bring them (resources/models): file; each is Y-up
+# (as most modelling tools write), stood upright on the bed with --up y.
 REAL_MOLDS = {"spot": ("spot", "spot_triangulated.obj"), "bob": ("bob", "bob_tri.obj"),
               "cat": ("cat", "cat-low-resolution.obj"), "earth": ("earth", "earth_sphere.obj")}
 REAL_MOLD_SIZE_MM = 60.0
-Y_UP_TO_Z_UP = (90.0, 0.0, 0.0)
+REAL_MOLD_UP = "y"
 
 
 def real_mold_inputs(name: str, **kw) -> ThermoformInputs:
     """A bundled model scaled to REAL_MOLD_SIZE_MM largest extent and stood upright."""
     path = model_path(*REAL_MOLDS[name])
     extent = float(np.max(trimesh.load(str(path), force="mesh", process=False).extents))
-    return ThermoformInputs(mold_path=str(path), scale=REAL_MOLD_SIZE_MM / extent, rotate_deg=Y_UP_TO_Z_UP, **kw)
+    return ThermoformInputs(mold_path=str(path), scale=REAL_MOLD_SIZE_MM / extent, up=REAL_MOLD_UP, **kw)
 
 
 def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[BenchCase]:
@@ -281,7 +281,7 @@ def build_cases(cfg: BenchConfig, scene_dir: Path, threads: int | None) -> list[
                 name, f"g. Real molds: the bundled models at {REAL_MOLD_SIZE_MM:g} mm, upright, "
                       f"{cfg.real_molds_area:g} mm² sheet",
                 "worst step's relative Newton residual (converged: below the tolerance 1e-6)", runs,
-                {k: {"max_area_mm2": v.max_area_mm2, "scale": round(v.scale, 4), "rotate_deg": v.rotate_deg}
+                {k: {"max_area_mm2": v.max_area_mm2, "scale": round(v.scale, 4), "up": v.up}
                  for k, v in runs.items()},
                 kind="real_mold"))
         else:

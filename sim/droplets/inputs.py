@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fabsim.sim.model_io import UNIT_SCALE_MM
+from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.options import NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, Range, at_least, between, option
 
 # The hysteresis pin (eq 2.8 band) holds a contact line at rest; a contact point already sliding
@@ -105,6 +105,8 @@ class DropletInputs:
                               cli="--units", group=SCENES)
     model_scale: float = option(1.0, range=POSITIVE, help="drop-on-model: extra uniform scale of the model",
                                 cli="--scale", group=SCENES)
+    model_up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up",
+                                  group=SCENES, help="drop-on-model: " + UP_HELP + " ({default})")
     seed: int = option(0, help="random placement of drops", cli="--seed", group=SCENES)
     preconditioner: str = option(
         "ic", choices=("ic", "jacobi"), cli="--preconditioner", group=NUMERICS,

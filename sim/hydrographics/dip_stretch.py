@@ -167,7 +167,8 @@ def dip_pose(vertices: np.ndarray, direction, film_size_mm=(210.0, 297.0), start
 
 def load_reference(model_path: str, units: str = "mm", scale: float = 1.0) -> "model_io.MoldMesh":
     """The model as every direction's results index it (model frame, model_io.load_mold)."""
-    return model_io.load_mold(model_path, units=units, scale=scale, work_area_mm=1e9)
+    # the file's own frame (up z), which the dips' poses turn
+    return model_io.load_mold(model_path, units=units, scale=scale, work_area_mm=1e9, up="z")
 
 
 def model_vertices(model_path: str, units: str = "mm", scale: float = 1.0) -> np.ndarray:
@@ -271,7 +272,7 @@ def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True,
     settings.update(hydrograph_overrides)
     film_size = settings.get("film_size_mm", FILM_SIZES_MM["a4"])
     pose = dip_pose(model_vertices(model_path, units, scale), d, film_size)
-    inp = HydrographInputs(model_path=str(model_path), units=units, scale=scale, pose=tuple(pose["pose"]),
+    inp = HydrographInputs(model_path=str(model_path), units=units, scale=scale, up="z", pose=tuple(pose["pose"]),
                            threads=threads, **settings)
     res = hydrograph(inp, progress, cancel)
     if not _same_triangles(res.mold.faces, ref.faces):

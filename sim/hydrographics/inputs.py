@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fabsim.sim import model_io, resource_guard
-from fabsim.sim.model_io import UNIT_SCALE_MM
+from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.errors import InputError
 from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
@@ -49,7 +49,7 @@ UP_TOLERANCE = 1e-9
 # two directions closer than this are the same dip
 SAME_DIRECTION_DEG = 1.0
 # HydrographInputs fields a multi-immersion run sets itself
-MULTI_IMMERSION_OWN_FIELDS = ("model_path", "texture_path", "units", "scale", "pose", "pose_file", "threads",
+MULTI_IMMERSION_OWN_FIELDS = ("model_path", "texture_path", "units", "scale", "up", "pose", "pose_file", "threads",
                               "preview")
 
 POSE = "model and pose"
@@ -68,9 +68,11 @@ class HydrographInputs:
     texture_path: str | None = option(None, help="texture image (with the model's UVs)", cli="--texture", group=POSE)
     units: str = option("mm", choices=tuple(UNIT_SCALE_MM), help="units of the model file", cli="--units", group=POSE)
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", cli="--scale", group=POSE)
+    up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up", group=POSE,
+                            help=UP_HELP + "; with --directions, their frame ({default})")
     pose: tuple = option(
         (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), unit="°, mm", parse=comma_floats(6, "--pose"), cli="--pose",
-        help="RX,RY,RZ,TX,TY,TZ: degrees about the model's bounding-box centre (x, then y, then z), then footprint "
+        help="after --up, RX,RY,RZ,TX,TY,TZ: degrees about the model's bounding-box centre (x, then y, then z), then footprint "
              "centre at TX,TY mm from the film centre and lowest point TZ mm above the water (default {default}); "
              "the older spelling of --rotate RX,RY,RZ --offset TX,TY,TZ", group=POSE)
     pose_file: str | None = option(
@@ -226,6 +228,8 @@ class MultiImmersionInputs:
     texture_path: str | None = option(None, help="texture image (with the model's UVs)", group=POSE)
     units: str = option("mm", choices=tuple(UNIT_SCALE_MM), help="units of the model file", group=POSE)
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", group=POSE)
+    up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, group=POSE,
+                            help=UP_HELP + "; the directions' frame")
     seam_width_mm: float = option(
         SEAM_WIDTH_MM, unit="mm", range=POSITIVE, cli="--seam-width", group=MULTI,
         help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region ({default})")
@@ -241,6 +245,11 @@ class MultiImmersionInputs:
     threads: int | None = option(None, default_text="all cores", help="cap the native threads (>= 1)")
     directions_source: str | None = option(None, help="'--directions', a file name, or 'auto'")
     directions_info: dict | None = option(None, help="how they were chosen (a search's account), into the report")
+
+    def file_directions(self, d: np.ndarray) -> np.ndarray:
+        """(k,3) directions given in the frame after --up, in the model file's own frame
+        (where the dips are computed: dip_stretch places the file's vertices)."""
+        return np.asarray(d, dtype=np.float64) @ model_io.up_matrix(model_io.resolve_up(self.model_path, self.up))
 
     def unit_directions(self) -> np.ndarray:
         """(k,3) unit directions; InputError on a bad, repeated or missing one."""

@@ -224,8 +224,9 @@ def _full_dip(inp: MultiImmersionInputs, i: int, dips: list, weights_i: np.ndarr
               cancel):
     """§3.5.2: direction i's full simulation, its pattern printed with the dip's eq 3.7 weights."""
     full = {**inp.film_settings, **inp.full_settings}
+    # (the dip's pose turns the file's own frame: no --up on top of it)
     hin = HydrographInputs(model_path=inp.model_path, texture_path=inp.texture_path, units=inp.units,
-                           scale=inp.scale, pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
+                           scale=inp.scale, up="z", pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
                            ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads, **full)
 
     def colour_weight(face, bary):
@@ -275,8 +276,10 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
     Raises InputError (bad directions, model, options), SolverError, Cancelled."""
     progress = progress or (lambda f, m: None)
     inp = inputs
-    dirs = inp.validate()
+    dirs = inp.file_directions(inp.validate())
     rep = _start_report(inp)
+    # the directions are in the frame after --up; the dips (and the report's per-dip directions) in the file's
+    rep.set("model", {"up": model_io.resolve_up(inp.model_path, inp.up), "directions_frame": "file"})
     with rep.stage("load"):
         ref = load_reference(inp.model_path, inp.units, inp.scale)
     V, F, capped = ref.vertices, ref.faces, ref.capped_faces

@@ -152,6 +152,7 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
     record_setup_operators(rep, inp.pixel_map, inp.track_spacing_mm)
     mold, pose_info, bvh, slicer = _load_scene(inp, frame, rep)
     rep.set("pose", pose_info)
+    rep.set("model", {"up": mold.up})
     if cancel and cancel():
         raise Cancelled("cancelled")
     grid = pixel_grid(frame, inp.dpi)

@@ -180,8 +180,15 @@ def pose_model(inp, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
     # the offset and puts the lowest point on z = 0: exactly the pose's meaning.
     # Its work-area check is the thermoformer's; the film check is below.
     check_normals(inp.model_path, inp.units, inp.scale)
+    up = inp.up
+    if matrix is not None:
+        # a measured matrix turns the file's own frame: nothing to stand up before it
+        if up not in (None, "z"):
+            raise InputError(inp.pose_file, f"the pose file's matrix places the model file's own frame: drop --up {up}")
+        up = "z"
     mold = model_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
-                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9)
+                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9, up=up)
+    pose_info["up"] = mold.up
     if matrix is None:
         mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
     else:

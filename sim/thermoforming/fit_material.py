@@ -113,8 +113,11 @@ class FitInputs:
                                          help="grid nodes: rough (FDM) mold")
     units: str = same_option(ThermoformInputs, "units", group=RUN)
     scale: float = same_option(ThermoformInputs, "scale", group=RUN)
+    # (no auto: the measured nodes are in the frame of one orientation, the one the user gives)
+    up: str | None = same_option(ThermoformInputs, "up", group=RUN, choices=tuple(model_io.UP_AXES),
+                                 help=model_io.UP_HELP + " ({default})")
     rotate_deg: tuple[float, float, float] = same_option(
-        ThermoformInputs, "rotate_deg", group=RUN, help="RX,RY,RZ degrees applied to the mold before placement ({default})")
+        ThermoformInputs, "rotate_deg", group=RUN, help="RX,RY,RZ degrees applied to the mold after --up, before placement ({default})")
     offset_mm: tuple[float, float] = same_option(
         ThermoformInputs, "offset_mm", group=RUN, help="DX,DY mm of the mold from the work-area centre ({default})")
     # execution
@@ -642,13 +645,13 @@ def _thermoform_fields(inputs: FitInputs, meas: Measurement) -> dict:
     if meas.kind == "inflation":
         p_max = float(meas.pressure_pa.max()) if inputs.pressure_pa is None else float(inputs.pressure_pa)
         common.update(no_mold=True, sheet_shape="circle", sheet_size_mm=inputs.sheet_size_mm,
-                      pressure_pa=p_max, hold_steps=0, units="mm", scale=1.0,
+                      pressure_pa=p_max, hold_steps=0, units="mm", scale=1.0, up=None,
                       rotate_deg=(0.0, 0.0, 0.0), offset_mm=(0.0, 0.0))
     else:
         common.update(no_mold=False, sheet_shape="square", sheet_size_mm=inputs.sheet_size_mm,
                       pressure_pa=inputs.pressure_pa, hold_steps=inputs.hold_steps, friction=inputs.friction,
                       sdf_voxel_mm=inputs.sdf_voxel_mm, stick_on_contact=inputs.stick_on_contact,
-                      units=inputs.units, scale=inputs.scale, rotate_deg=tuple(inputs.rotate_deg),
+                      units=inputs.units, scale=inputs.scale, up=inputs.up, rotate_deg=tuple(inputs.rotate_deg),
                       offset_mm=tuple(inputs.offset_mm))
     return common
 
@@ -672,7 +675,7 @@ def _check_setup(inputs: FitInputs, meas: Measurement, tf: dict) -> tuple[bytes 
         return None, None
 
     model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
-                      offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm)
+                      offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm, up=inputs.up)
     half = 0.5 * inputs.work_area_mm
     out = np.nonzero(np.any(np.abs(meas.uv_mm) > half, axis=1))[0]
     if out.size:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 from fabsim.sim import resource_guard
 from fabsim.sim.errors import InputError
-from fabsim.sim.model_io import UNIT_SCALE_MM
+from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.options import (NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, between, comma_floats, format_value,
                                meta, option)
 
@@ -31,6 +31,9 @@ TRIANGLE_AREA_FILL = 0.5
 SHEET_BYTES_PER_TRIANGLE = 4000     # FEM state, Hessian and its factor, contact, air pockets
 SDF_BYTES_PER_VOXEL = 16            # the grid and its copy
 PATTERN_BYTES_PER_PIXEL = 500       # the pattern's float64 per-pixel arrays (landing, colour, passes)
+
+# --up auto: the up axis with the least undercut (pipeline.choose_up)
+UP_AUTO = "auto"
 
 MOLD = "mold and texture"
 SHEET = "sheet and machine"
@@ -52,8 +55,12 @@ class ThermoformInputs:
                                     cli="--projection", group=MOLD)
     units: str = option("mm", choices=tuple(UNIT_SCALE_MM), help="units of the mold file", cli="--units", group=MOLD)
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the mold", cli="--scale", group=MOLD)
+    up: str | None = option(
+        None, choices=(*UP_AXES, UP_AUTO), default_text=UP_DEFAULT_TEXT, cli="--up", group=MOLD,
+        help=UP_HELP + "; auto: of the six, the one with the least undercut area ({default})")
     rotate_deg: tuple[float, float, float] = option(
-        (0.0, 0.0, 0.0), unit="°", help="RX,RY,RZ degrees applied before placement ({default})", cli="--rotate",
+        (0.0, 0.0, 0.0), unit="°", help="RX,RY,RZ degrees applied after --up, before placement ({default})",
+        cli="--rotate",
         metavar="ROTATE", parse=comma_floats(3, "--rotate"), group=MOLD)
     offset_mm: tuple[float, float] = option(
         (0.0, 0.0), unit="mm", help="DX,DY mm from the work-area centre ({default})", cli="--offset",

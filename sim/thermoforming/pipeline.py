@@ -31,11 +31,11 @@ from fabsim.sim.thermoforming.sheet_forming import FormingRun, FormingSettings, 
 from fabsim.sim.thermoforming.sheet_mesh import SheetMesh, mesh_quality, mesh_sheet
 from fabsim.sim.thermoforming.vented_vacuum import form_with_air
 from fabsim.sim.thermoforming.pattern import PatternResult, compute_pattern
-from fabsim.sim.thermoforming.inputs import ThermoformInputs
+from fabsim.sim.thermoforming.inputs import ThermoformInputs, UP_AUTO
 from fabsim.sim.thermoforming.hencky import hencky_apex_deflection
 from fabsim.sim.thermoforming.thermoform_report import record_air, record_forming, record_maps, record_mold, record_operators, record_pattern, record_sheet_mesh, stats
 from fabsim.sim.thermoforming.map_images import render_undercut_png, render_web_png
-from fabsim.sim.thermoforming.undercut import UndercutMap, undercut_map
+from fabsim.sim.thermoforming.undercut import choose_up, UndercutMap, undercut_map
 from fabsim.sim.thermoforming.webs import WebMap, web_map
 from fabsim.sim.thermoforming.vents import vented_mold, vents_json, VentSizes
 
@@ -93,10 +93,22 @@ def _load_inputs(inputs: ThermoformInputs, rep: Report):
             check_input_file(inputs.vents_path, "vents file", SETTINGS_FILE_LIMIT)
         if inputs.no_mold:
             return None
-        mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
-                                  units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
-                                  offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm)
+        def load(up, work_area_mm=inputs.work_area_mm):
+            return model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
+                                      units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
+                                      offset_mm=inputs.offset_mm, work_area_mm=work_area_mm, up=up)
+
+        choice = None
+        if inputs.up == UP_AUTO:
+            # the candidates are judged on one load standing on its own axes (the work area is
+            # checked on the chosen one: another orientation may not fit, that is no reason to stop)
+            choice = choose_up(model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale,
+                                                  work_area_mm=1e9, up="z"), inputs.rotate_deg)
+            mold = load(choice.up)
+        else:
+            mold = load(inputs.up)
         record_mold(rep, mold)
+        rep.set("model", {"up": mold.up, **({"up_auto": choice.as_dict()} if choice is not None else {})})
     return mold
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fabsim import _core
+from fabsim.sim.model_io import rotation_to_up, rotation_xyz, UP_AXES
 
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 from fabsim.sim.thermoforming.sheet_forming import triangle_areas
@@ -55,20 +56,6 @@ def undercut_map(vertices: np.ndarray, faces: np.ndarray, bed_z: float = 0.0, bv
                        surface_mm2=float(area @ above))
 
 
-def rotation_to_up(up: np.ndarray) -> np.ndarray:
-    """(3,3) the rotation taking the unit direction `up` to +z (the shortest one;
-    a half turn about x for up = -z)."""
-    u = np.asarray(up, dtype=np.float64)
-    u = u / np.linalg.norm(u)
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(u @ z)
-    if c < -1.0 + 1e-12:
-        return np.diag([1.0, -1.0, -1.0])
-    k = np.cross(u, z)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + kx + kx @ kx / (1.0 + c)
-
-
 def undercut_with_up(vertices: np.ndarray, faces: np.ndarray, up) -> UndercutMap:
     """The undercut of the mold (vertices (n,3) mm, faces (m,3)) stood on the bed with
     its direction `up` (3,) pointing up: rotated so, then lowered onto the bed (z = 0).
@@ -76,3 +63,40 @@ def undercut_with_up(vertices: np.ndarray, faces: np.ndarray, up) -> UndercutMap
     v = np.asarray(vertices, dtype=np.float64) @ rotation_to_up(up).T
     v[:, 2] -= v[:, 2].min()
     return undercut_map(v, faces, 0.0)
+
+
+@dataclass
+class UpChoice:
+    """--up auto's account: the chosen axis and every candidate's undercut area."""
+
+    up: str
+    undercut_mm2: dict          # {axis: undercut area mm² with that axis up (and --rotate's tilt after it)}
+    surface_mm2: dict           # {axis: surface above the bed, mm²}
+
+    def as_dict(self) -> dict:
+        return {"chosen": self.up, "why": "least undercut area (mold surface the sheet cannot reach from above)",
+                "text": self.text(),
+                "candidates": {a: {"undercut_mm2": self.undercut_mm2[a], "surface_mm2": self.surface_mm2[a]}
+                               for a in self.undercut_mm2}}
+
+    def text(self) -> str:
+        areas = ", ".join(f"{a} {v:.4g}" for a, v in self.undercut_mm2.items())
+        return f"--up auto chose {self.up}: the least undercut area (mm²: {areas})"
+
+
+def choose_up(mold, rotate_deg=(0.0, 0.0, 0.0)) -> UpChoice:
+    """Of the six axes of the file (model_io.UP_AXES), the one that, turned up and then
+    tilted by rotate_deg as load_mold places it, leaves the least undercut area; the
+    first of UP_AXES on a tie (z before the others). `mold` is the file loaded with any
+    up axis `mold.up` (its closed surface; the same solid in every orientation)."""
+    tilt = rotation_xyz(rotate_deg)
+    loaded = rotation_to_up(UP_AXES[mold.up])
+    under, surface = {}, {}
+    for axis, direction in UP_AXES.items():
+        # the loaded frame's direction that ends up as +z: undercut is unchanged by a turn about z,
+        # so undercut_with_up's shortest rotation stands for load_mold's
+        up = loaded @ (tilt @ rotation_to_up(direction)).T @ np.array([0.0, 0.0, 1.0])
+        m = undercut_with_up(mold.vertices, mold.faces, up)
+        under[axis], surface[axis] = m.area_mm2, m.surface_mm2
+    best = min(under, key=lambda a: (under[a], list(UP_AXES).index(a)))
+    return UpChoice(up=best, undercut_mm2=under, surface_mm2=surface)

@@ -25,6 +25,8 @@ CASES = [  # (name, change to the manifest, files left out, words in the message
     ("directions", lambda m: m.__setitem__("directions", [[1, 2]]), (), "directions: [1, 2]"),
     ("model_key", lambda m: m["model"].pop("file"), (), "missing key 'file'"),
     ("model_scale", lambda m: m["model"].__setitem__("scale", "big"), (), "model.scale"),
+    ("model_up", lambda m: m["model"].__setitem__("up", "sideways"), (), "model.up"),
+    ("model_up_auto", lambda m: m["model"].__setitem__("up", "auto"), (), "model.up"),
     ("model_missing", lambda m: None, ("assets/model/earth_north_dome.obj",), "missing from the project"),
     ("version", lambda m: m.__setitem__("version", "one"), (), "version 'one'"),
 ]
