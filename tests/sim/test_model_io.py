@@ -207,6 +207,10 @@ def test_round_trip_formats(tmp_path, spot_mm, ext):
     assert tm.volume == pytest.approx(ref_volume, rel=1e-5)
     _placed(m)
     if ext == "glb":
+        # glTF is Y-up (Spot's OBJ is too): the GLB stands up by default, as the OBJ with --up y
+        assert m.up == "y"
+        d = _models_dir() / "spot"
+        ref = load_mold(d / "spot_triangulated.obj", texture=d / "spot_texture.png", units="cm", up="y")
         # texture and UVs survive: same colour at the same surface points
         assert m.colour_source == "uv-texture"
         from scipy.spatial import cKDTree
