@@ -69,7 +69,7 @@ class HydrographInputs:
     units: str = option("mm", choices=tuple(UNIT_SCALE_MM), help="units of the model file", cli="--units", group=POSE)
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", cli="--scale", group=POSE)
     up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up", group=POSE,
-                            help=UP_HELP + "; with --directions, their frame ({default})")
+                            help=UP_HELP + "; with --directions, their frame (default {default})")
     pose: tuple = option(
         (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), unit="°, mm", parse=comma_floats(6, "--pose"), cli="--pose",
         help="after --up, RX,RY,RZ,TX,TY,TZ: degrees about the model's bounding-box centre (x, then y, then z), then footprint "

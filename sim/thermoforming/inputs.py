@@ -57,7 +57,7 @@ class ThermoformInputs:
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the mold", cli="--scale", group=MOLD)
     up: str | None = option(
         None, choices=(*UP_AXES, UP_AUTO), default_text=UP_DEFAULT_TEXT, cli="--up", group=MOLD,
-        help=UP_HELP + "; auto: of the six, the one with the least undercut area ({default})")
+        help=UP_HELP + "; auto: of the six, the one with the least undercut area (default {default})")
     rotate_deg: tuple[float, float, float] = option(
         (0.0, 0.0, 0.0), unit="°", help="RX,RY,RZ degrees applied after --up, before placement ({default})",
         cli="--rotate",

@@ -93,23 +93,31 @@ def _load_inputs(inputs: ThermoformInputs, rep: Report):
             check_input_file(inputs.vents_path, "vents file", SETTINGS_FILE_LIMIT)
         if inputs.no_mold:
             return None
-        def load(up, work_area_mm=inputs.work_area_mm):
-            return model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
-                                      units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
-                                      offset_mm=inputs.offset_mm, work_area_mm=work_area_mm, up=up)
-
-        choice = None
-        if inputs.up == UP_AUTO:
-            # the candidates are judged on one load standing on its own axes (the work area is
-            # checked on the chosen one: another orientation may not fit, that is no reason to stop)
-            choice = choose_up(model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale,
-                                                  work_area_mm=1e9, up="z"), inputs.rotate_deg)
-            mold = load(choice.up)
-        else:
-            mold = load(inputs.up)
+        choice = _auto_up(inputs) if inputs.up == UP_AUTO else None
+        mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
+                                  units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
+                                  offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm,
+                                  up=choice.up if choice is not None else inputs.up)
         record_mold(rep, mold)
         rep.set("model", {"up": mold.up, **({"up_auto": choice.as_dict()} if choice is not None else {})})
     return mold
+
+
+def _auto_up(inputs: ThermoformInputs):
+    """--up auto: the undercut of the six orientations (undercut.choose_up), judged on one
+    load of the mold on the first axis it loads standing on (an open base closes on the bed
+    only); the work area is checked on the chosen one (another orientation may not fit,
+    which is no reason to stop). The first axis' error when it loads on none."""
+    first = None
+    for axis in model_io.UP_AXES:
+        try:
+            mold = model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale, work_area_mm=1e9,
+                                      up=axis)
+        except InputError as exc:
+            first = first or exc
+            continue
+        return choose_up(mold, inputs.rotate_deg)
+    raise first
 
 
 def _mesh_sheet(inputs: ThermoformInputs, rep: Report) -> SheetMesh:

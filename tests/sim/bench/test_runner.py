@@ -72,7 +72,7 @@ def test_bench_cases_content(bench_out):
     real = {p["label"]: p for p in by["real_molds"]}
     assert set(real) == {"spot", "bob", "cat", "earth"}
     for p in real.values():
-        assert list(p["parameters"]["rotate_deg"]) == [90.0, 0.0, 0.0]
+        assert p["parameters"]["up"] == "y"   # Y-up files stood up with --up y
         d = p["details"]
         assert d["failed"] or ((not d["ok"] or d["unconverged_substeps"] == 0) and d["steps_retried"] >= 0)
 
