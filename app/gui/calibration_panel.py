@@ -121,8 +121,10 @@ class CalibrationPanel(QWidget):
                 self.w.show_message("Calibration", f"Viewpoint must be X,Y,Z (mm, scan frame) or none (got '{vp}').")
                 return False
         markers = self.markers_edit.text().strip() or None
+        # the project's model is checked standing as it is placed (an open base closes on the bed only)
+        up = self.w.project.placement.up if model == self.w.project.model_path else None
         kw = dict(units=units, scale=scale, scan_units=self.scan_units.currentText(), markers_path=markers,
-                  voxel_mm=self.voxel.value(), viewpoint=view)
+                  voxel_mm=self.voxel.value(), viewpoint=view, up=up)
 
         def register(_inputs, out, progress, cancel):
             oc = run_calibration(scan, model, progress=progress, cancel=cancel, **kw)

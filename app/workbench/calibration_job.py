@@ -60,7 +60,7 @@ def scan_residuals(points_film: np.ndarray, model, T_model_to_film: np.ndarray, 
 
 def run_calibration(scan_path: str, model_path: str, units: str = "mm", scale: float = 1.0,
                     scan_units: str = "mm", markers_path: str | None = None, voxel_mm: float = 1.5,
-                    viewpoint=(0.0, 0.0, 0.0), progress=None, cancel=None) -> CalibrationOutcome:
+                    viewpoint=(0.0, 0.0, 0.0), progress=None, cancel=None, up: str | None = None) -> CalibrationOutcome:
     """Scan + model (+ markers file) -> CalibrationOutcome. InputError /
     CalibrationError (one line naming the file) on bad input or a scan that does
     not show the object."""
@@ -69,7 +69,7 @@ def run_calibration(scan_path: str, model_path: str, units: str = "mm", scale: f
     progress(0.02, "reading the scan")
     pyr = C.load_markers(markers_path)
     pts = C.load_scan(scan_path, units=scan_units)
-    model = C.load_model(model_path, units=units, scale=scale)
+    model = C.load_model(model_path, units=units, scale=scale, up=up)
     if cancel():
         raise Cancelled("cancelled")
     progress(0.1, f"registering {len(pts)} scan points (markers, then the object)")
