@@ -16,6 +16,9 @@ Cases (bench.json schema in sim/bench/runner.py):
   against ``--all-operators`` (Stokes pass + ink field + viscous pass), the time
   saved and the largest landing-point difference (the same result: the ink field
   of a blank pattern is uniform).
+- ``film_auto``: each bundled model (Y-up, stood up, 60 mm at its largest) as a
+  plain run: what ``--film-model auto``, the default, chose and why, its run
+  time and warnings (quick: 50 dpi, 1 mm depth step; full: the pipeline's own).
 - ``speed_sphere``: the sphere at 300 dpi (A4, 8.7 million pixels) with the
   Stokes model and with the viscous sheet; no error (timings; the difference
   between the two models is in details).
@@ -37,10 +40,16 @@ from fabsim.sim.hydrographics.pipeline import hydrograph
 from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.pixel_map import LANDED
 from fabsim.sim.hydrographics.section import MeshSlicer
+from fabsim.sim.model_io import read_raw_mesh
 
 PIPELINE = "hydrographics"
 Progress = Callable[[float, str], None]
 SPHERE_RADIUS_MM = 40.0
+# the bundled models (Y-up) as a user stands them up: 60 mm tall
+BUNDLED_MODELS = (("spot", "spot_triangulated.obj"), ("bob", "bob_tri.obj"), ("cat", "cat-low-resolution.obj"),
+                  ("earth", "earth_sphere.obj"))
+BUNDLED_SIZE_MM = 60.0
+Y_UP_POSE = (90.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -56,13 +65,17 @@ class BenchConfig:
     left_out_level: tuple = (2.0, 400.0, 1.0)                 # edge, max area, depth step
     speed_depth_step_mm: float = 0.5
     speed_contour_edge_mm: float = 1.0
+    # film_auto: the bundled models' plain runs; None = the pipeline's own value (as `fabsim hydrograph`)
+    auto_models: tuple = BUNDLED_MODELS
+    auto_dpi: int | None = 50
+    auto_depth_step_mm: float | None = 1.0
 
 
 QUICK = BenchConfig()
 FULL = BenchConfig(annulus_edges=(4.0, 2.0, 1.0, 0.5),
                    sphere_levels=((2.0, 400.0, 2.0), (1.0, 100.0, 1.0), (0.5, 25.0, 0.5), (0.25, 6.25, 0.25)),
                    pixel_map_dpi=300, speed_models=("stokes", "viscous"), viscous_speed_dpi=300,
-                   left_out_dpi=50, left_out_level=(1.0, 100.0, 0.5))
+                   left_out_dpi=50, left_out_level=(1.0, 100.0, 0.5), auto_dpi=None, auto_depth_step_mm=None)
 
 
 def _point(case, title, label, params, runtime, error, kind, reference, details):
@@ -165,7 +178,7 @@ def _sphere_refinement(cfg: BenchConfig, threads, progress) -> list[dict]:
     for i, (edge, area, step) in enumerate(cfg.sphere_levels):
         t0 = time.perf_counter()
         res = hydrograph(_sphere_inputs(dpi=cfg.sphere_dpi, contour_edge_mm=edge, max_area_mm2=area,
-                                        depth_step_mm=step, threads=threads))
+                                        depth_step_mm=step, film_model="stokes", threads=threads))
         runs.append((edge, area, step, res, time.perf_counter() - t0))
         progress((i + 1) / len(cfg.sphere_levels), f"sphere level {i + 1}: {runs[-1][4]:.1f} s")
     finest = runs[-1][3]
@@ -189,7 +202,8 @@ def _pixel_map(cfg: BenchConfig, threads, progress) -> list[dict]:
     out = {}
     for j, method in enumerate(("particles", "lattice")):
         t0 = time.perf_counter()
-        out[method] = (hydrograph(_sphere_inputs(dpi=cfg.pixel_map_dpi, pixel_map=method, threads=threads)),
+        out[method] = (hydrograph(_sphere_inputs(dpi=cfg.pixel_map_dpi, pixel_map=method, film_model="stokes",
+                                                 threads=threads)),
                        time.perf_counter() - t0)
         progress((j + 1) / 2, f"pixel map {method}: {out[method][1]:.1f} s")
     per, lat = out["particles"][0], out["lattice"][0]
@@ -285,6 +299,30 @@ def _speed(cfg: BenchConfig, threads, progress) -> list[dict]:
     return pts
 
 
+def _film_auto(cfg: BenchConfig, threads, progress) -> list[dict]:
+    """What a plain `fabsim hydrograph MODEL --scale S --pose 90,0,0,0,0,0` chooses
+    under --film-model auto (the default) on each bundled model, 60 mm at its largest."""
+    coarse = {k: v for k, v in (("dpi", cfg.auto_dpi), ("depth_step_mm", cfg.auto_depth_step_mm)) if v is not None}
+    pts = []
+    for j, (folder, name) in enumerate(cfg.auto_models):
+        path = str(model_path(folder, name))
+        v, _ = read_raw_mesh(path)
+        scale = BUNDLED_SIZE_MM / float(np.max(v.max(axis=0) - v.min(axis=0)))
+        t0 = time.perf_counter()
+        res = hydrograph(HydrographInputs(model_path=path, scale=scale, pose=Y_UP_POSE, preview=False,
+                                          threads=threads, **coarse))
+        rt = time.perf_counter() - t0
+        rep = res.report.finish(ok=True)
+        det = _details(rep, threads)
+        det.update({"warnings": rep["warnings"], "ok": rep["ok"], "not_ok": rep["not_ok"],
+                    "stretch_max_rate": (rep["stretch"] or {}).get("max_rate")})
+        pts.append(_point("film_auto", f"Bundled models at {BUNDLED_SIZE_MM:g} mm, upright: what --film-model auto "
+                          "(the default) chose", folder, {"model": folder, "scale": scale, **coarse}, rt, None, "none",
+                          "the Stokes stretch-rate limit (§3.3.5.2)", det))
+        progress((j + 1) / len(cfg.auto_models), f"{folder}: {rep['film_model']['used']}, {rt:.1f} s")
+    return pts
+
+
 def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | None = None,
         config: BenchConfig | None = None) -> list[dict]:
     """The hydrographics points (bench.json schema, sim/bench/runner.py)."""
@@ -293,7 +331,8 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
              ("sphere refinement", lambda p: _sphere_refinement(cfg, threads, p)),
              ("pixel map", lambda p: _pixel_map(cfg, threads, p)),
              ("operators left out", lambda p: _left_out(cfg, threads, p, scene_dir)),
-             ("speed", lambda p: _speed(cfg, threads, p))]
+             ("speed", lambda p: _speed(cfg, threads, p)),
+             ("film auto", lambda p: _film_auto(cfg, threads, p))]
 
     return run_parts(parts, progress, "hydrographics done")
 
@@ -331,6 +370,18 @@ def markdown(points: list[dict]) -> str:
                 f"{d['scene_driven_runtime_s']:.2f} s, --all-operators {forced[0]['runtime_s']:.2f} s "
                 f"({d['saving_s']:+.2f} s); landing points differ by at most {d['difference_max_mm']:.2g} mm "
                 f"({d['landed_differently']} pixels landed differently)."]
+    auto = [p for p in points if p["case"] == "film_auto"]
+    if auto:
+        out += ["", "Plain runs (`--film-model auto`, the default) on the bundled models, 60 mm upright:", "",
+                "| model | Stokes rate max | beyond 0.3 from depth (mm) | auto ran | run time (s) | ok | warnings |",
+                "|---|---|---|---|---|---|---|"]
+        for p in auto:
+            fm, d = p["details"]["film_model"], p["details"]
+            beyond = [q["depth_mm"][0] for q in fm["parts"] if q["stokes_stretch_rate_max"] is not None
+                      and q["stokes_stretch_rate_max"] > fm["stokes_stretch_limit"]]
+            out.append(f"| {p['label']} | {fm['stokes_stretch_rate_max']:.2f} | "
+                       f"{f'{beyond[0]:.1f}' if beyond else '-'} | {' + '.join(fm['passes'])} | "
+                       f"{p['runtime_s']:.1f} | {d['ok']} | {len(d['warnings'])} |")
     for p in (p for p in points if p["case"] == "speed_sphere"):
         d = p["details"]
         ok = "meets" if p["runtime_s"] <= d["target_s"] else "misses"

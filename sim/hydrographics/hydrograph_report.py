@@ -42,6 +42,47 @@ def auto_reason(rate: float, need_viscous: bool, limit: float, forced: bool) -> 
     return reason
 
 
+# why --film-model auto decides per dip, not per depth step
+AUTO_SWITCH_RULE = ("per dip: the viscous sheet carries its state (velocity, rest position, thickness h = h0·A0/A) "
+                    "from the film's first touch and the Stokes solve has none to hand over, so the model cannot "
+                    "change mid-dip; auto runs Stokes first and, if its largest local stretch rate anywhere exceeds "
+                    "the limit, the viscous sheet for the whole dip")
+
+
+def film_parts(inp, passes: list, crossing: dict | None, depth_mm: float) -> list:
+    """The dip's parts (depth ranges below the object's lowest point) and the film
+    model that made the map in each, split where the Stokes pass first stretched
+    beyond the limit (`crossing`, immersion.stretch_limit_depth; None without a
+    Stokes pass), each with whether it stayed within its model's validity and why."""
+    used, limit = passes[-1].model, inp.stokes_stretch_limit
+    if crossing is None:
+        return [{"depth_mm": [0.0, depth_mm], "model": used, "stokes_stretch_rate_max": None,
+                 "within_validity": True, "why": "--film-model viscous on a pattern without ink: no Stokes pass"}]
+    first = crossing["first_depth_mm"]
+    spans = [(0.0, depth_mm, crossing["rate_max_before"], False)] if first is None else \
+        [(0.0, first, crossing["rate_max_before"], False), (first, depth_mm, crossing["rate_max_after"], True)]
+    parts = []
+    for lo, hi, rate, beyond in spans:
+        if hi <= lo:
+            continue
+        if used == "stokes":
+            why = (f"Stokes stretches at rate up to {rate:.3f} {'>' if beyond else '<='} {limit:g} here"
+                   + (": beyond the rate up to which the thesis trusts the Stokes model (§3.3.5.2)" if beyond
+                      else ": within the Stokes model's validity (§3.3.5.2)"))
+        elif beyond:
+            why = f"the Stokes pass stretched at rate up to {rate:.3f} > {limit:g} here (§3.3.5.2): the viscous sheet"
+        elif inp.film_model == "viscous":
+            why = "--film-model viscous"
+        else:
+            why = (f"Stokes stayed within {limit:g} here (rate up to {rate:.3f}), but "
+                   + ("--all-operators runs the viscous sheet anyway" if first is None else
+                      "the viscous sheet ran the whole dip: it carries its state from the film's first touch and "
+                      "cannot take over mid-dip"))
+        parts.append({"depth_mm": [lo, hi], "model": used, "stokes_stretch_rate_max": rate,
+                      "within_validity": not (beyond and used == "stokes"), "why": why})
+    return parts
+
+
 def record_film_operators(rep: Report, inp, passes: list, reason: str, ink: dict | None, blank: bool,
                           ink_blank: bool) -> None:
     """The film model's operators: Stokes, the viscous sheet, its thickness, vertex
@@ -49,12 +90,15 @@ def record_film_operators(rep: Report, inp, passes: list, reason: str, ink: dict
     used = passes[-1].model
     rep.operator("stokes_film", any(p.model == "stokes" for p in passes),
                  "eq 3.2: each velocity component solves Laplace (P1 FEM, LDLᵀ)"
-                 + (" — pass 1, to estimate the pattern and its ink thickness" if used == "viscous" else "")
+                 + (" — pass 1, to estimate the pattern and its ink thickness"
+                    + (" and to measure the stretch rate auto decides on" if inp.film_model == "auto" else "")
+                    if used == "viscous" else "")
                  if any(p.model == "stokes" for p in passes) else "--film-model viscous without ink pass: the "
                  "viscous sheet alone")
     if used == "viscous":
         rep.operator("viscous_sheet", True, "eq 3.3-3.5: membrane energy with Green strain (Batty et al.), one "
-                     "implicit Euler step per time step (Newton), Stokes-Rayleigh rest state = previous step")
+                     "implicit Euler step per time step (Newton), Stokes-Rayleigh rest state = previous step"
+                     + (f" — auto: {reason}" if inp.film_model == "auto" else ""))
         rep.operator("thickness_update", True, "§3.3.4: h = h0·A0/A per triangle from the tracked rest position")
         rep.operator("vertex_reuse", True, "§3.3.5.1: the previous step's film vertices seed the new "
                      "triangulation; other vertices get the state interpolated (barycentric)")
@@ -110,7 +154,7 @@ def _error_section(inp, res, used: str) -> dict:
 
 
 def record_film_sections(rep: Report, inp, mold, frame, grid, slicer, passes: list, reason: str, rate1: float,
-                         ink: dict | None) -> None:
+                         ink: dict | None, crossing: dict | None) -> None:
     """`mesh`, `steps`, `film_model`, `ink`, `film`, `dip`: the scene and how the film was simulated."""
     res = passes[-1]
     tri = res.summ["tri_counts"]
@@ -122,7 +166,10 @@ def record_film_sections(rep: Report, inp, mold, frame, grid, slicer, passes: li
     rep.set("film_model", {"requested": inp.film_model, "used": res.model, "reason": reason,
                            "stokes_stretch_rate_max": rate1 if passes[0].model == "stokes" else None,
                            "passes": [p.model for p in passes],
-                           "rule": f"auto: Stokes while the local stretch rate stays <= {inp.stokes_stretch_limit:g}"})
+                           "parts": film_parts(inp, passes, crossing, slicer.zmax - slicer.zmin),
+                           "stokes_stretch_limit": inp.stokes_stretch_limit,
+                           "rule": f"auto: Stokes while the local stretch rate stays <= {inp.stokes_stretch_limit:g}, "
+                                   f"else the viscous sheet; {AUTO_SWITCH_RULE}"})
     if ink is not None:
         rep.set("ink", ink)
     rep.set("film", {"frame": frame.describe(), "area_mm2": frame.area_mm2,
@@ -163,9 +210,10 @@ def record_pattern_sections(rep: Report, inp, mold, frame, grid, res, has: np.nd
     return stretch_stats
 
 
-def record_warnings(rep: Report, inp, res, stretch_stats: dict | None, stokes_limit: float) -> None:
+def record_warnings(rep: Report, inp, res, stretch_stats: dict | None, crossing: dict | None) -> None:
     """What the user should know about the last pass `res`: bounded θ, a flat top,
-    lost particles, a Stokes map beyond its limit, a strained viscous sheet, inputs far
+    lost particles, a Stokes map beyond its limit (not ok: outside the model's
+    validity; `crossing` says from which depth), a strained viscous sheet, inputs far
     from the thesis'."""
     summ, used = res.summ, res.model
     if summ["first_bound"] is not None:
@@ -178,10 +226,13 @@ def record_warnings(rep: Report, inp, res, stretch_stats: dict | None, stokes_li
                  "(a flat top): the film closing over it is not simulated, that part stays uncovered")
     if res.map_info["lost"]:
         rep.warn(f"{res.map_info['lost']} particles left the film mesh away from the object and were dropped")
-    if stretch_stats and used == "stokes" and stretch_stats["max_rate"] > stokes_limit:
-        rep.warn(f"max film stretch σ1 = {stretch_stats['max']:.2f} (stretch rate {stretch_stats['max_rate']:.2f}) "
-                 f"exceeds the rate {stokes_limit} up to which the thesis trusts the Stokes model "
-                 "(§3.3.5.2); --film-model viscous or auto would be more accurate there")
+    limit = inp.stokes_stretch_limit
+    if stretch_stats and used == "stokes" and stretch_stats["max_rate"] > limit:
+        where = (f" from depth {crossing['first_depth_mm']:.1f} mm of the dip on"
+                 if crossing and crossing["first_depth_mm"] is not None else "")
+        rep.not_ok(f"--film-model stokes: max film stretch σ1 = {stretch_stats['max']:.2f} (stretch rate "
+                   f"{stretch_stats['max_rate']:.2f}){where} exceeds the rate {limit:g} up to which the thesis trusts "
+                   "the Stokes model (§3.3.5.2); --film-model auto (the default) runs the viscous sheet there")
     if summ["inverted_steps"] and summ["boundary_move_max_mm"] > inp.contour_edge_mm:
         rep.warn(f"the contact line pulled the viscous film by up to {summ['boundary_move_max_mm']:.2f} mm in one "
                  f"step, more than the {inp.contour_edge_mm:g} mm film triangles next to it: triangles inverted in "

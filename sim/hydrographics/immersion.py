@@ -426,3 +426,23 @@ def stretch_rate(res: PassResult) -> float:
     """Largest local stretch rate σ1 - 1 over the map (torn triangles left out)."""
     s = res.stretch[np.isfinite(res.stretch)]
     return float(s.max() - 1.0) if len(s) else 0.0
+
+
+def stretch_limit_depth(res: PassResult, mold, zmin: float, limit: float) -> dict:
+    """Where in the dip the map `res` stretches beyond `limit` (σ1 - 1): the depth
+    (mm below the object's lowest point, so the dip's depth when the film landed
+    there) of the first such landing, and the largest rate before and from it on.
+    A landing point's depth is its face's centroid height above `zmin`."""
+    rate = res.stretch - 1.0
+    ok = np.isfinite(rate) & (res.grid_face >= 0)
+    r = rate[ok]
+    if not len(r):
+        return {"first_depth_mm": None, "rate_max_before": 0.0, "rate_max_after": None}
+    depth = mold.vertices[mold.faces[res.grid_face[ok]]][:, :, 2].mean(axis=1) - zmin
+    over = r > limit
+    if not over.any():
+        return {"first_depth_mm": None, "rate_max_before": float(r.max()), "rate_max_after": None}
+    first = float(depth[over].min())
+    before = r[depth < first]
+    return {"first_depth_mm": first, "rate_max_before": float(before.max()) if len(before) else 0.0,
+            "rate_max_after": float(r[depth >= first].max())}

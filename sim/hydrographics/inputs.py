@@ -85,11 +85,13 @@ class HydrographInputs:
                                    cli="--dip-speed", group=FILM)
     travel_mm: float = option(400.0, unit="mm", range=POSITIVE, help="the vertical motor's stroke", cli="--travel",
                               group=POSE)
+    # auto by default: every bundled model at 60 mm stretches Stokes far past its limit, a plain run
+    # should not hand back a map the thesis does not trust
     film_model: str = option(
-        "stokes", choices=FILM_MODELS, cli="--film-model", group=FILM,
+        "auto", choices=FILM_MODELS, cli="--film-model", group=FILM,
         help="stokes (§3.3.2, Laplace), viscous (§3.3.3, nonlinear viscous sheet after a Stokes pass for the ink "
-             f"thickness), auto (Stokes while the local stretch rate stays <= {STOKES_STRETCH_LIMIT:g}, else viscous; "
-             "§3.3.5.2)")
+             "thickness), auto (Stokes if its largest local stretch rate stays <= --stokes-stretch-limit, else the "
+             "viscous sheet for the whole dip; §3.3.5.2)")
     ink_thickness: bool = option(
         True, help="viscous sheet with uniform thickness (no Δh = 0.05·t mm from the pattern, §3.3.4)",
         cli="--no-ink-thickness", group=FILM)

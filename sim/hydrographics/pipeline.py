@@ -10,9 +10,9 @@ Its stages: the model posed over the film (placement.py), the film's passes
 (immersion.py: Algorithm 1 per pass, and the pixel map φ), the pattern's
 colours (film_colours.py), the report (hydrograph_report.py).
 
-Film models (`film_model`): 'stokes', 'viscous', or 'auto' = the thesis' rule
-(§3.3.5.2): Stokes first; if its largest local stretch rate exceeds 0.3 the
-viscous sheet is run again, with the ink thickness of the Stokes pattern
+Film models (`film_model`): 'stokes', 'viscous', or 'auto' (the default) = the
+thesis' rule (§3.3.5.2), decided per dip: Stokes first; if its largest local
+stretch rate exceeds 0.3 the viscous sheet is run again, with the ink thickness of the Stokes pattern
 (§3.3.4, Δh = 0.05·t mm). The pixel map (pixel_map.py) interpolates a
 tracked lattice to the printer pixels, or moves one particle per pixel.
 
@@ -39,8 +39,8 @@ from fabsim.sim import model_io, pattern_image
 from fabsim.sim.errors import Cancelled
 from fabsim.sim.hydrographics.film import FilmFrame
 from fabsim.sim.hydrographics.film_colours import MM_PER_INCH, ink_thickness_field, model_vertex_colours, pattern_colours, pixel_grid
-from fabsim.sim.hydrographics.immersion import simulate_pass, stretch_rate
-from fabsim.sim.hydrographics.inputs import STOKES_STRETCH_LIMIT, HydrographInputs
+from fabsim.sim.hydrographics.immersion import simulate_pass, stretch_limit_depth, stretch_rate
+from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.hydrograph_report import auto_reason, record_film_operators, record_film_sections, record_model_warnings, record_pattern_sections, record_setup_operators, record_warnings
 from fabsim.sim.hydrographics.placement import pose_model
 from fabsim.sim.hydrographics.section import MeshSlicer
@@ -160,9 +160,11 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
     record_film_operators(rep, inp, run.passes, run.reason, run.ink, run.blank, run.ink_blank)
     with rep.stage("pattern"):
         img, has = pattern_colours(mold, res, grid, colour_weight)
-    record_film_sections(rep, inp, mold, frame, grid, slicer, run.passes, run.reason, run.rate1, run.ink)
+    crossing = (stretch_limit_depth(run.passes[0], mold, slicer.zmin, inp.stokes_stretch_limit)
+                if run.passes[0].model == "stokes" else None)
+    record_film_sections(rep, inp, mold, frame, grid, slicer, run.passes, run.reason, run.rate1, run.ink, crossing)
     stretch_stats = record_pattern_sections(rep, inp, mold, frame, grid, res, has, run.sim_time)
-    record_warnings(rep, inp, res, stretch_stats, STOKES_STRETCH_LIMIT)
+    record_warnings(rep, inp, res, stretch_stats, crossing)
     progress(0.92, "pattern done")
     return HydrographResult(inputs=inp, report=rep, mold=mold, frame=frame, pixel_mm=grid.px,
                             shape=(grid.rows, grid.cols), origin_xy=grid.origin,

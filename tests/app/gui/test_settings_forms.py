@@ -45,7 +45,8 @@ def test_hydrographics_preview_is_a_named_preset(window):
     assert preview == {"dpi": 50} and HYDRO_PRESETS["print"] == {"dpi": default_of(HydrographInputs, "dpi")}
     # the start: the preview preset, shown as such
     assert hp.preset.currentData() == "preview" and hp.dpi.value() == preview["dpi"]
-    assert hp.model.currentText() == default_of(HydrographInputs, "film_model")
+    assert hp.model.currentText() == default_of(HydrographInputs, "film_model") == "auto"
+    assert [hp.model.itemText(i) for i in range(hp.model.count())] == list(meta(HydrographInputs, "film_model").choices)
     assert hp.pose() == default_of(HydrographInputs, "pose")
     # the print preset: the pipeline's (and the command line's) 300 dpi
     hp.preset.setCurrentIndex(hp.preset.findData("print"))

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from fabsim.sim.bench import hydrographics as bh
 from fabsim.sim.report import plain
 
@@ -16,7 +18,8 @@ def test_tiny_bench(tmp_path):
     cfg = bh.BenchConfig(annulus_edges=(4.0, 2.0), sphere_levels=((4.0, 400.0, 4.0), (2.0, 100.0, 2.0)),
                          sphere_dpi=8, pixel_map_dpi=10, speed_dpi=10, speed_models=("stokes", "viscous"),
                          viscous_speed_dpi=10, speed_depth_step_mm=4.0, speed_contour_edge_mm=4.0,
-                         left_out_dpi=10, left_out_level=(4.0, 400.0, 2.0))
+                         left_out_dpi=10, left_out_level=(4.0, 400.0, 2.0),
+                         auto_models=(("earth", "earth_sphere.obj"),), auto_dpi=8, auto_depth_step_mm=4.0)
     seen = []
     pts = bh.run(True, tmp_path, 1, lambda f, m: seen.append(f), config=cfg)
     assert seen and max(seen) == 1.0
@@ -25,7 +28,8 @@ def test_tiny_bench(tmp_path):
         assert KEYS <= set(p) and p["pipeline"] == "hydrographics"
         assert p["runtime_s"] >= 0 and "timings_s" in p["details"]
     cases = {p["case"] for p in pts}
-    assert cases == {"annulus_laplace", "sphere_refinement", "pixel_map", "operators_left_out", "speed_sphere"}
+    assert cases == {"annulus_laplace", "sphere_refinement", "pixel_map", "operators_left_out", "speed_sphere",
+                     "film_auto"}
     ann = [p for p in pts if p["case"] == "annulus_laplace" and p["parameters"]["model"] == "stokes"]
     rate = math.log(ann[0]["error"] / ann[1]["error"]) / math.log(2.0)
     assert rate > 1.7
@@ -44,6 +48,12 @@ def test_tiny_bench(tmp_path):
     assert lo[True]["details"]["film_model"]["passes"] == ["stokes", "viscous"]
     assert lo[True]["details"]["operators_left_out"] == {}
     assert lo[True]["error"] < 1e-6 and lo[True]["details"]["landed_differently"] == 0
+    # the 60 mm globe stretches Stokes beyond 0.3: a plain run (auto) runs the viscous sheet and stays ok
+    auto = [p for p in pts if p["case"] == "film_auto"]
+    assert len(auto) == 1 and auto[0]["parameters"]["scale"] == pytest.approx(30.0)
+    fm = auto[0]["details"]["film_model"]
+    assert fm["requested"] == "auto" and fm["passes"] == ["stokes", "viscous"] and auto[0]["details"]["ok"]
     md = bh.markdown(pts)
+    assert "| earth | " in md and "stokes + viscous" in md
     assert "--all-operators" in md
     assert "southern half" in md and "Pixel map at 10 dpi" in md and "target" in md

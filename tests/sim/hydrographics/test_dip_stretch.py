@@ -104,7 +104,9 @@ def test_flat_bottom_dipped_flat_lands_unstretched(tmp_path):
     # the sides and the top are stretched (the film climbs them from the rim)
     side = ~bottom & r.face_covered
     assert np.nanmedian(r.face_stretch[side]) > 1.2
-    assert r.report["ok"] and r.runtime_s > 0
+    # the fast runs are Stokes: ok only while it stays within its stretch limit (§3.3.5.2)
+    rep = r.report
+    assert rep["ok"] is (rep["stretch"]["max_rate"] <= rep["film_model"]["stokes_stretch_limit"]) and r.runtime_s > 0
 
 
 def test_direction_equals_turning_the_model(tmp_path):

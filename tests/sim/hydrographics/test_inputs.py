@@ -16,7 +16,7 @@ from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.pipeline import hydrograph, run_hydrograph
 from fabsim.sim.hydrographics.placement import pose_model
 
-FAST = dict(dpi=10, depth_step_mm=2.0, preview=False)
+FAST = dict(dpi=10, depth_step_mm=2.0, film_model="stokes", preview=False)
 
 
 @pytest.fixture(scope="module")

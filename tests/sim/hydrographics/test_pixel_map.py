@@ -13,7 +13,7 @@ from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.pipeline import hydrograph
 
 # lattice spacing 1.5 mm is 2.4 pixels at 40 dpi: the interpolation is exercised
-SPHERE = dict(scale=40.0, pose=(180, 0, 0, 0, 0, 0), dpi=40, depth_step_mm=1.0, preview=False)
+SPHERE = dict(film_model="stokes", scale=40.0, pose=(180, 0, 0, 0, 0, 0), dpi=40, depth_step_mm=1.0, preview=False)
 
 
 @pytest.fixture(scope="module")

@@ -34,13 +34,13 @@ def plate_path(tmp_path_factory):
 @pytest.fixture(scope="module")
 def plate_run(plate_path):
     return hydrograph(HydrographInputs(model_path=str(plate_path), pose=(30, 0, 0, 0, 0, 0), dpi=DPI,
-                                       preview=False))
+                                       film_model="stokes", preview=False))
 
 
 @pytest.fixture(scope="module")
 def sphere_run():
     return hydrograph(HydrographInputs(model_path=str(model_path("earth", "earth_sphere.obj")), scale=40.0,
-                                       pose=(180, 0, 0, 0, 0, 0), dpi=DPI, preview=False))
+                                       pose=(180, 0, 0, 0, 0, 0), dpi=DPI, film_model="stokes", preview=False))
 
 
 def _on_surface_distance(res):

@@ -58,7 +58,7 @@ def test_south_pole_theta_to_180():
     """North pole first: the last point (the south pole) has θ -> 180°, where eq 3.1
     is singular; the factor is bounded, counted and reported, nothing blows up."""
     for bound in (150.0, 170.0):
-        res = _sphere(theta_max_deg=bound, contour_edge_mm=1.0)
+        res = _sphere(film_model="stokes", theta_max_deg=bound, contour_edge_mm=1.0)
         rep = _finite(res)
         th = rep["theta"]
         assert th["max_deg"] > bound and th["bound_deg"] == bound
