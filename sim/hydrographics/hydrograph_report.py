@@ -230,9 +230,9 @@ def record_warnings(rep: Report, inp, res, stretch_stats: dict | None, crossing:
     if stretch_stats and used == "stokes" and stretch_stats["max_rate"] > limit:
         where = (f" from depth {crossing['first_depth_mm']:.1f} mm of the dip on"
                  if crossing and crossing["first_depth_mm"] is not None else "")
-        rep.not_ok(f"--film-model stokes: max film stretch σ1 = {stretch_stats['max']:.2f} (stretch rate "
-                   f"{stretch_stats['max_rate']:.2f}){where} exceeds the rate {limit:g} up to which the thesis trusts "
-                   "the Stokes model (§3.3.5.2); --film-model auto (the default) runs the viscous sheet there")
+        rep.not_ok(f"--film-model stokes: the film stretches at rate up to {stretch_stats['max_rate']:.2f} (σ1 = "
+                   f"{stretch_stats['max']:.2f}){where}, beyond the rate {limit:g} up to which the thesis trusts the "
+                   "Stokes model (§3.3.5.2); --film-model auto (the default) runs the viscous sheet there")
     if summ["inverted_steps"] and summ["boundary_move_max_mm"] > inp.contour_edge_mm:
         rep.warn(f"the contact line pulled the viscous film by up to {summ['boundary_move_max_mm']:.2f} mm in one "
                  f"step, more than the {inp.contour_edge_mm:g} mm film triangles next to it: triangles inverted in "

@@ -32,10 +32,10 @@ def stokes_sphere():
 
 
 def test_plain_run_switches_where_stokes_leaves_its_validity(stokes_sphere):
-    """The Ø80 mm sphere north pole first: the film near the pole lands almost by
-    vertical projection (eq 3.1 vanishes there), a stretch of about 1/cos of the
-    polar angle, so Stokes stays within 0.3 over the first millimetres of the dip
-    and leaves it well before the equator (40 mm)."""
+    """The Ø80 mm sphere north pole first: round the pole the film lands nearly
+    where it lies (eq 3.1 vanishes there), so Stokes stays within 0.3 over the
+    first part of the dip; its southern half stretches far beyond (test_viscous),
+    so Stokes leaves its validity before the equator (40 mm)."""
     plain = hydrograph(HydrographInputs(**COARSE))
     rep = plain.report.finish(ok=True)
     fm = rep["film_model"]
@@ -44,7 +44,6 @@ def test_plain_run_switches_where_stokes_leaves_its_validity(stokes_sphere):
     assert [p["model"] for p in parts] == ["viscous", "viscous"]
     first = parts[1]["depth_mm"][0]
     assert parts[0]["depth_mm"] == [0.0, first] and parts[1]["depth_mm"][1] == pytest.approx(80.0, abs=0.1)
-    # vertical projection reaches rate 0.3 at cos θ = 1/1.3: depth 40·(1 - 1/1.3) = 9.2 mm
     assert 2.0 < first < 40.0
     assert parts[0]["stokes_stretch_rate_max"] <= STOKES_STRETCH_LIMIT < parts[1]["stokes_stretch_rate_max"]
     assert parts[1]["stokes_stretch_rate_max"] == pytest.approx(fm["stokes_stretch_rate_max"])

@@ -138,4 +138,7 @@ def test_outputs(tmp_path, box_path):
         assert (out / "coverage.png").is_file()
     assert rep["coverage"]["fraction"] > 0.5
     assert {"steps", "film_model", "stretch", "coverage", "theta", "pixel_map"} <= set(rep)
-    assert rep["film_model"]["used"] == "stokes"
+    # a plain run: auto, and the tilted box's edges stretch Stokes past its limit
+    fm = rep["film_model"]
+    assert fm["requested"] == "auto" and fm["stokes_stretch_rate_max"] > fm["stokes_stretch_limit"]
+    assert fm["used"] == "viscous" and rep["ok"] is True
