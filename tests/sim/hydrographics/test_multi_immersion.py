@@ -325,7 +325,8 @@ def test_single_dip_cli_unchanged(box_path, tmp_path):
     rc = cli_main(["hydrograph", str(box_path), "--dpi", "25", "--no-preview", "--quiet", "--out", str(out)])
     assert rc == 0
     rep = json.loads((out / "report.json").read_text())
-    assert rep["pipeline"] == "hydrograph" and rep["film_model"]["used"] == "stokes"
+    # the single dip's own default film model (auto), not the multi-immersion's (viscous)
+    assert rep["pipeline"] == "hydrograph" and rep["film_model"]["requested"] == "auto"
     assert (out / "pattern.png").is_file()
 
 
