@@ -57,7 +57,8 @@ def film_parts(inp, passes: list, crossing: dict | None, depth_mm: float) -> lis
     used, limit = passes[-1].model, inp.stokes_stretch_limit
     if crossing is None:
         return [{"depth_mm": [0.0, depth_mm], "model": used, "stokes_stretch_rate_max": None,
-                 "within_validity": True, "why": "--film-model viscous on a pattern without ink: no Stokes pass"}]
+                 "within_validity": True, "why": "--film-model viscous without the ink pass (blank pattern or --no-ink-thickness): no "
+                        "Stokes pass"}]
     first = crossing["first_depth_mm"]
     spans = [(0.0, depth_mm, crossing["rate_max_before"], False)] if first is None else \
         [(0.0, first, crossing["rate_max_before"], False), (first, depth_mm, crossing["rate_max_after"], True)]

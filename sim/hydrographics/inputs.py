@@ -97,7 +97,8 @@ class HydrographInputs:
         cli="--no-ink-thickness", group=FILM)
     stokes_stretch_limit: float = option(
         STOKES_STRETCH_LIMIT, range=POSITIVE, cli="--stokes-stretch-limit", group=FILM,
-        help="auto: largest local stretch rate σ1-1 the Stokes result is kept with ({default}, §3.3.5.2)")
+        help="auto: largest local stretch rate σ1-1 the Stokes result is kept with ({default}, §3.3.5.2); a Stokes "
+             "map beyond it is not ok")
     # the GUI's preview preset prints at 50 dpi: a draft in seconds (the pipeline's 300 dpi is the print)
     dpi: int = option(300, range=between(1, 2400), help="printer resolution", cli="--dpi", group=PRINT, preview=50)
     pixel_map: str = option(

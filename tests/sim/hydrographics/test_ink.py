@@ -55,6 +55,9 @@ def test_ink_pass_makes_the_pattern_larger(tmp_path):
     assert "ink_thickness" in rep["operators"]["used"] and rep["ink"]["delta_h_max_mm"] == pytest.approx(0.05)
     assert "ink_thickness" in plain.report.data["operators"]["left_out"]
     assert plain.report.data["film_model"]["passes"] == ["viscous"]
+    # no Stokes pass: one part, the whole dip, nothing measured against the Stokes limit
+    (part,) = plain.report.data["film_model"]["parts"]
+    assert part["model"] == "viscous" and part["stokes_stretch_rate_max"] is None and part["depth_mm"][0] == 0.0
     # the stiffer inked centre stretches less: a latitude reaches farther out on the film
     for lat in (60.0, 85.0):
         assert _film_radius_at(ink, lat) > _film_radius_at(plain, lat) + 0.02
