@@ -239,8 +239,9 @@ def record_warnings(rep: Report, inp, res, stretch_stats: dict | None, crossing:
                  f"step, more than the {inp.contour_edge_mm:g} mm film triangles next to it: triangles inverted in "
                  f"{summ['inverted_steps']} steps; a smaller --depth-step keeps the viscous sheet well resolved")
     if summ["newton_not_converged"]:
-        rep.warn(f"the viscous step's Newton solve stopped short of its tolerance in {summ['newton_not_converged']} "
-                 "steps (kept; see error.newton_*)")
+        rep.not_ok(f"the viscous step's Newton solve stopped short of its tolerance in {summ['newton_not_converged']} "
+                   f"steps (largest relative residual {summ['max_residual']:.1e}; see error.newton_*): the film's "
+                   "motion there is not the model's solution")
     if summ["thickness_min_mm"] is not None and summ["thickness_min_mm"] < 0.1 * inp.thickness_mm:
         rep.warn(f"the film thinned to {summ['thickness_min_mm']:.2g} mm (< 10 % of {inp.thickness_mm:g} mm): "
                  "it would likely tear there")

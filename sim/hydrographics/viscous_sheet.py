@@ -65,13 +65,20 @@ def stretch_from_rest(R: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray
     return out
 
 
+# Most viscous steps converge in 3-5 Newton iterations; the steps where the contact line
+# drags the film by several triangles took up to ~70 on the bundled models at 60 mm (Bob
+# and the cat; a cap of 15 left 9 and 15 steps short, 50 still one). The cap only bounds a
+# solve that stalls: an unconverged step makes the run not ok.
+VISCOUS_NEWTON_MAX_ITER = 100
+
+
 class ViscousFilm:
     """Film state and the viscous step, used by immersion.simulate_pass."""
 
     name = "viscous"
 
     def __init__(self, youngs_modulus_mpa=1.82, poisson=0.5, density_kg_m3=1300.0, thickness_mm=0.5,
-                 h0_at=None, contour_edge_mm=1.0, newton_tol=1e-5, newton_max_iter=15,
+                 h0_at=None, contour_edge_mm=1.0, newton_tol=1e-5, newton_max_iter=None,
                  reference_dt_s=REFERENCE_DT_S, frame=None):
         self.Y = float(youngs_modulus_mpa)
         self.dt_ref = float(reference_dt_s)
@@ -82,7 +89,7 @@ class ViscousFilm:
         self.h0_at = h0_at
         self.edge = float(contour_edge_mm)
         self.tol = newton_tol
-        self.max_iter = newton_max_iter
+        self.max_iter = VISCOUS_NEWTON_MAX_ITER if newton_max_iter is None else int(newton_max_iter)
         self.state: _State | None = None
         self._steiner: np.ndarray | None = None  # indices into state of the reused vertices
 

@@ -11,6 +11,7 @@ from fabsim.app.cli.main import build_parser
 from fabsim.app.cli.hydrograph import hydrograph_inputs_from_args
 from fabsim.resources import model_path
 from fabsim.sim.hydrographics.inputs import STOKES_STRETCH_LIMIT, HydrographInputs
+from fabsim.sim.hydrographics import viscous_sheet
 from fabsim.sim.hydrographics.pipeline import hydrograph
 from fabsim.sim.options import default_of, meta
 
@@ -49,7 +50,7 @@ def test_plain_run_switches_where_stokes_leaves_its_validity(stokes_sphere):
     assert parts[1]["stokes_stretch_rate_max"] == pytest.approx(fm["stokes_stretch_rate_max"])
     assert all(p["within_validity"] for p in parts)
     assert "mid-dip" in parts[0]["why"] and "per dip" in fm["rule"]
-    assert rep["ok"] is True and rep["not_ok"] == []
+    assert rep["ok"] is True and rep["not_ok"] == [] and rep["error"]["newton_steps_not_converged"] == 0
     assert "viscous_sheet" in rep["operators"]["used"] and "auto" in rep["operators"]["used"]["viscous_sheet"]
     # the same Stokes pass as --film-model stokes: the same first depth beyond the limit
     st = stokes_sphere.report.data["film_model"]["parts"]
@@ -82,3 +83,15 @@ def test_auto_keeps_stokes_within_a_raised_limit(stokes_sphere):
     assert "stretch stays small" in data["operators"]["left_out"]["viscous_sheet"]
     # the same Stokes map as --film-model stokes
     assert np.array_equal(res.status, stokes_sphere.status)
+
+
+def test_a_viscous_step_short_of_its_tolerance_is_not_ok(monkeypatch):
+    """Converged or honest: the plain run above converges every viscous step (its
+    report is ok); with Newton cut to one iteration the same dip leaves steps short
+    of the tolerance, and the report says so in `ok` and `not_ok`, not only in a warning."""
+    monkeypatch.setattr(viscous_sheet, "VISCOUS_NEWTON_MAX_ITER", 1)
+    rep = hydrograph(HydrographInputs(**COARSE)).report.finish(ok=True)
+    assert rep["film_model"]["used"] == "viscous"
+    short = rep["error"]["newton_steps_not_converged"]
+    assert short > 0 and rep["ok"] is False
+    assert any("Newton solve stopped short" in m and f"in {short} steps" in m for m in rep["not_ok"])
