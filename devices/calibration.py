@@ -38,6 +38,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from fabsim.sim.base_cut import BASE_CUT_AUTO
 from fabsim.sim.errors import InputError
 from fabsim.sim.files import check_input_file, read_input_bytes, read_input_text, SCAN_FILE_LIMIT
 from fabsim.sim.model_io import load_mold, read_mesh_file
@@ -184,10 +185,11 @@ def sample_mesh(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int = 10000,
-               cap_holes: bool = True, up: str | None = None) -> SurfaceModel:
+               cap_holes: bool = True, up: str | None = None, base_cut: str = BASE_CUT_AUTO) -> SurfaceModel:
     """The object's model in the model file's frame (mm after units/scale, as
     `fabsim hydrograph` reads the pose matrix). up: the axis the check below stands
-    the model on, as --up of `fabsim hydrograph` (an open base caps on the bed only)."""
+    the model on, as --up of `fabsim hydrograph` (an open base caps on the bed only);
+    base_cut: its --base-cut (sim/base_cut.py)."""
     import trimesh
 
     p = Path(path)
@@ -196,7 +198,7 @@ def load_model(path: str | Path, units: str = "mm", scale: float = 1.0, n: int =
     # units): a model it refuses has no pose worth calibrating, and the surface
     # sampled below must be a real one. (Its placement is not used: the pose is
     # in the model file's own frame.)
-    load_mold(p, units=units, scale=scale, work_area_mm=1e9, up=up)
+    load_mold(p, units=units, scale=scale, work_area_mm=1e9, up=up, base_cut_setting=base_cut)
     if not p.is_file():
         raise InputError(p, "model file not found")
     try:

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from fabsim import _core
-from fabsim.sim import resource_guard
+from fabsim.sim import base_cut, resource_guard
 from fabsim.sim.errors import InputError
 from fabsim.sim.resource_guard import IMAGE_MAX_PIXELS, image_pixels_ok
 
@@ -40,6 +40,10 @@ UP_HELP = ("the model file's axis that points up (turned to +z before --rotate's
            "tools and scans: y)")
 # A boundary loop is an "open base" when all its vertices are this close to the bed.
 BASE_TOLERANCE_MM = 0.5
+# A hole elsewhere is filled when its patch is at most this part of the bounding-box
+# diagonal squared (60 mm figure: about 80 mm², a 10 mm wide hole); a larger one is a
+# missing part of the model, not a scanner's missed spot, and is refused.
+HOLE_MAX_AREA_FRACTION = 0.01
 # decoding a texture: PIL's buffer, its RGB conversion and our copy, and the
 # float images the pattern samples from it
 DECODED_BYTES_PER_PIXEL = 40
@@ -614,10 +618,13 @@ def _signed_volumes(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     return np.bincount(labels, weights=v, minlength=n_comp)
 
 
-def _cap_base_loops(path, vertices: np.ndarray, loop_edges: list[np.ndarray]) -> np.ndarray:
-    """Triangulate the planar base region bounded by the given loops (plan view).
+def _cap_base_loops(path, points_2d: np.ndarray, loop_edges: list[np.ndarray], what: str = "the open base",
+                    view: str = "in plan view") -> np.ndarray:
+    """Triangulate the planar region bounded by the given loops, seen in 2D.
 
+    points_2d: (n,2) every vertex projected onto the region's plane (the base: x, y).
     loop_edges: list of (k,2) vertex-index edges, one array per loop.
+    what, view: how an error names the region and the projection.
     Returns (c,3) int cap faces over existing vertices (orientation arbitrary;
     fixed afterwards with the rest of the mesh). All loops are triangulated
     together and triangles kept by the even-odd rule, so nested loops (an
@@ -628,14 +635,14 @@ def _cap_base_loops(path, vertices: np.ndarray, loop_edges: list[np.ndarray]) ->
     edges = np.concatenate(loop_edges)
     used = np.unique(edges)
     local = np.searchsorted(used, edges)
-    xy = vertices[used, :2]
+    xy = points_2d[used]
     try:
         out = triangle.triangulate({"vertices": xy, "segments": local.astype(np.int32)}, "pYQ")
     except Exception as exc:
-        raise InputError(path, f"could not cap the open base ({exc})") from None
+        raise InputError(path, f"could not cap {what} ({exc})") from None
     tris = np.asarray(out.get("triangles", np.zeros((0, 3), int)), dtype=np.int64)
     if len(out["vertices"]) != len(xy) or len(tris) == 0:
-        raise InputError(path, "could not cap the open base: its outline crosses itself in plan view")
+        raise InputError(path, f"could not cap {what}: its outline crosses itself {view}")
     # even-odd point-in-polygon of each triangle's centroid against all loop edges
     cen = xy[tris].mean(axis=1)
     p0, p1 = xy[local[:, 0]], xy[local[:, 1]]
@@ -819,9 +826,9 @@ def _check_manifold_edges(path: Path, vertices: np.ndarray, faces: np.ndarray):
     return uedges, counts
 
 
-def _base_loops(path: Path, vertices: np.ndarray, boundary: np.ndarray) -> list[np.ndarray]:
-    """The boundary edges (k,2) split into hole loops; InputError unless every hole
-    lies on the base (within BASE_TOLERANCE_MM of the bed) and no two touch."""
+def _hole_loops(path: Path, vertices: np.ndarray, boundary: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The boundary edges (k,2) split into hole loops: [(edges (j,2), their vertices' points (i,3))];
+    InputError when two holes touch at a vertex."""
     nv = len(vertices)
     deg = np.bincount(boundary.ravel(), minlength=nv)
     if np.any(deg > 2):
@@ -831,45 +838,128 @@ def _base_loops(path: Path, vertices: np.ndarray, boundary: np.ndarray) -> list[
             f"holes touch each other at a vertex near ({where[0]:.1f}, {where[1]:.1f}, {where[2]:.1f}) mm; "
             "the surface must be a manifold",
         )
+    return _boundary_parts(vertices, boundary)
+
+
+def _boundary_parts(vertices: np.ndarray, boundary: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The boundary edges (k,2) grouped by connection: [(edges (j,2), their vertices' points (i,3))];
+    holes touching at a vertex are one part."""
+    nv = len(vertices)
     g = sp.coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(nv, nv))
     _, vlabel = connected_components(g, directed=False)
     loop_of_edge = vlabel[boundary[:, 0]]
-    zmin = vertices[:, 2].min()
-    base_loops, other_loops = [], []
+    loops = []
     for lid in np.unique(loop_of_edge):  # per hole, not per face: a handful at most
         e = boundary[loop_of_edge == lid]
-        pts = vertices[np.unique(e)]
-        (base_loops if np.all(pts[:, 2] - zmin <= BASE_TOLERANCE_MM) else other_loops).append((e, pts))
-    if other_loops:
-        where = "; ".join(_bbox_text(p) for _, p in other_loops[:3])
-        more = f" (and {len(other_loops) - 3} more)" if len(other_loops) > 3 else ""
-        raise InputError(
-            path,
-            f"mesh is not closed: {len(other_loops)} hole(s) not on the base: {where}{more}; "
-            f"only an open base (within {BASE_TOLERANCE_MM:g} mm of the bed) can be capped",
-        )
-    return [e for e, _ in base_loops]
+        loops.append((e, vertices[np.unique(e)]))
+    return loops
+
+
+def _fill_side_holes(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, loops, remarks: _Remarks):
+    """Fill the holes that are not on the base (a scan's missed spots), each capped flat
+    across its best-fitting plane; InputError with its place for one larger than
+    HOLE_MAX_AREA_FRACTION of the bounding-box diagonal squared.
+    loops: [(edges (j,2), points (i,3))]. Returns (patch faces (c,3), their corner UVs (c,3,2) or None):
+    each patch corner takes a UV its vertex has in the surface around the hole."""
+    diag2 = float(np.sum(np.ptp(vertices, axis=0) ** 2))
+    patches, too_big = [], []
+    for edges, pts in loops:
+        centre = pts.mean(axis=0)
+        # the plane of the rim: its two main directions (a small hole is nearly flat)
+        basis = np.linalg.svd(pts - centre, full_matrices=False)[2][:2]
+        where = f"centred at ({centre[0]:.1f}, {centre[1]:.1f}, {centre[2]:.1f}) mm"
+        patch = _cap_base_loops(path, (vertices - centre) @ basis.T, [edges], f"the hole {where}",
+                                "seen across it")
+        area = float(face_areas(vertices, patch).sum())
+        rim = float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).sum())
+        if area > HOLE_MAX_AREA_FRACTION * diag2:
+            too_big.append(f"{where}, {area:.1f} mm² ({_bbox_text(pts)})")
+            continue
+        remarks.warn(f"filled a hole {where}: {area:.2f} mm², rim {rim:.1f} mm, {len(patch)} triangles; its "
+                     "surface is flat there, not the scanned one")
+        patches.append(patch)
+    if too_big:
+        raise InputError(path, f"mesh is not closed: {len(too_big)} hole(s) not on the base too large to fill "
+                               f"(over {100 * HOLE_MAX_AREA_FRACTION:g} % of the bounding-box diagonal squared, "
+                               f"{HOLE_MAX_AREA_FRACTION * diag2:.0f} mm²): " + "; ".join(too_big[:3]))
+    patch = np.concatenate(patches) if patches else np.zeros((0, 3), np.int64)
+    if corner_uv is None:
+        return patch, None
+    uv_of_vertex = np.zeros((len(vertices), 2))
+    uv_of_vertex[faces.ravel()] = corner_uv.reshape(-1, 2)
+    return patch, uv_of_vertex[patch]
 
 
 def _close_base(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, uedges: np.ndarray,
                 counts: np.ndarray, remarks: _Remarks):
-    """Cap an open base so the surface is closed.
-    Returns (faces, capped (m,) bool, corner_uv, loops capped, unique edges)."""
+    """Close the surface: cap an open base (holes within BASE_TOLERANCE_MM of the bed)
+    and fill small holes elsewhere (_fill_side_holes).
+    Returns (faces, capped (m,) bool: the base's cap, corner_uv, base loops capped, unique edges)."""
     capped = np.zeros(len(faces), dtype=bool)
     boundary = uedges[counts == 1]
     if not len(boundary):
         return faces, capped, corner_uv, 0, uedges
-    loops = _base_loops(path, vertices, boundary)
-    cap = _cap_base_loops(path, vertices, loops)
-    remarks.note(f"capped {len(loops)} open base loop(s) with {len(cap)} triangles")
-    faces = np.concatenate([faces, cap])
-    capped = np.r_[capped, np.ones(len(cap), dtype=bool)]
+    loops = _hole_loops(path, vertices, boundary)
+    zmin = vertices[:, 2].min()
+    on_base = [np.all(pts[:, 2] - zmin <= BASE_TOLERANCE_MM) for _, pts in loops]
+    base = [e for (e, _), b in zip(loops, on_base) if b]
+    patch, patch_uv = _fill_side_holes(path, vertices, faces, corner_uv, [lp for lp, b in zip(loops, on_base)
+                                                                          if not b], remarks)
+    cap = _cap_base_loops(path, vertices[:, :2], base) if base else np.zeros((0, 3), np.int64)
+    if base:
+        remarks.note(f"capped {len(base)} open base loop(s) with {len(cap)} triangles")
+    faces = np.concatenate([faces, patch, cap])
+    capped = np.r_[capped, np.zeros(len(patch), dtype=bool), np.ones(len(cap), dtype=bool)]
     if corner_uv is not None:
-        corner_uv = np.concatenate([corner_uv, np.zeros((len(cap), 3, 2))])
+        corner_uv = np.concatenate([corner_uv, patch_uv, np.zeros((len(cap), 3, 2))])
     _, uedges, _, counts = _undirected_edges(faces)
     if np.any(counts != 2):
         raise InputError(path, "could not cap the open base into a closed surface (base outline overlaps the mold)")
-    return faces, capped, corner_uv, len(loops), uedges
+    return faces, capped, corner_uv, len(base), uedges
+
+
+def _cut_ragged_base(path: Path, setting: str, mesh: tuple, largest: float, offset_mm: np.ndarray,
+                     remarks: _Remarks) -> tuple:
+    """Cut an open, ragged base flat (sim/base_cut.py) and place the rest back on the bed.
+    mesh: (vertices, faces, corner_uv or None, vertex_colors or None, unique edges, edge counts),
+    returned so, changed only when cut."""
+    vertices, faces, corner_uv, vertex_colors, uedges, counts = mesh
+    zmin = vertices[:, 2].min()
+    height = float(vertices[:, 2].max() - zmin)
+    boundary = uedges[counts == 1]
+    # (a scan's ragged rim may pinch at a vertex: it is cut away, so it is no reason to refuse)
+    rims = [pts[:, 2] - zmin for _, pts in _boundary_parts(vertices, boundary)] if len(boundary) else []
+    low = [z.max() for z in rims if z.min() <= base_cut.BASE_BAND_FRACTION * height]
+    rim_top = max(low) if low else None
+    setting = base_cut.parse_base_cut(setting)
+    if rim_top is not None and rim_top <= BASE_TOLERANCE_MM and setting == base_cut.BASE_CUT_AUTO:
+        rim_top = None  # flat enough: capped as it is
+    if rim_top is not None and setting == base_cut.BASE_CUT_OFF:
+        raise InputError(path, f"the open base is not flat: its rim reaches {rim_top:.2f} mm above the lowest point "
+                               f"(--base-cut off; only a base within {BASE_TOLERANCE_MM:g} mm of the bed is capped "
+                               "as it is)")
+    z_cut = base_cut.cut_height(path, setting, rim_top, height)
+    if z_cut is None:
+        return mesh
+    m = len(faces)
+    parts = [np.zeros((m, 3, 0))]
+    if corner_uv is not None:
+        parts.append(corner_uv)
+    if vertex_colors is not None:
+        parts.append(vertex_colors[faces].astype(np.float64))
+    corners, attrs = base_cut.clip_above(vertices[faces], np.concatenate(parts, axis=2), zmin + z_cut)
+    k = len(corners)
+    raw_uv = attrs[:, :, :2].reshape(-1, 2) if corner_uv is not None else None
+    raw_vc = (np.clip(np.rint(attrs[:, :, -3:]), 0, 255).astype(np.uint8).reshape(-1, 3)
+              if vertex_colors is not None else None)
+    vertices, faces, corner_uv, vertex_colors, _ = _weld(path, corners.reshape(-1, 3), np.arange(3 * k).reshape(k, 3),
+                                                         raw_uv, raw_vc, largest, remarks)
+    vertices = _place(vertices, "z", np.zeros(3), offset_mm)
+    uedges, counts = _check_manifold_edges(path, vertices, faces)
+    what = f"its rim reached {rim_top:.2f} mm" if rim_top is not None else "it had no holes"
+    remarks.warn(f"open base cut flat {z_cut:.2f} mm above the lowest point ({what}) and capped: the model is "
+                 f"{z_cut:.2f} mm shorter; --base-cut MM sets the height, --base-cut off refuses instead")
+    return vertices, faces, corner_uv, vertex_colors, uedges, counts
 
 
 def _orient_outward(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, largest: float):
@@ -957,6 +1047,7 @@ def load_mold(
     offset_mm=(0.0, 0.0),
     work_area_mm: float = 110.0,
     up: str | None = None,
+    base_cut_setting: str = base_cut.BASE_CUT_AUTO,
 ) -> MoldMesh:
     """Read, validate, place and close a mold mesh.
 
@@ -973,6 +1064,7 @@ def load_mold(
     work_area_mm  side of the machine's square work area
     up            the file's axis that becomes +z ('z', '-z', 'y', '-y', 'x', '-x'),
                   turned before rotate_deg; None: the file's convention (default_up)
+    base_cut_setting  an open, ragged base: 'auto', 'off' or a height in mm (sim/base_cut.py)
     Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
     """
     path = Path(path)
@@ -989,11 +1081,17 @@ def load_mold(
     raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale)
     vertices, faces, corner_uv, vertex_colors, n_degenerate = _weld(path, raw_v, raw_f, raw_uv, raw_vc, largest,
                                                                     remarks)
-    vertices = _place(vertices, up, rotate_deg, offset_mm)
+    # the base is cut and closed standing upright (after --up, before the finer tilt): a
+    # scan's base is its bottom as it stands, and a tilted dip keeps the same surface
+    upright = _place(vertices, up, np.zeros(3), offset_mm)
     # (the work area is checked before topology: cheaper, and clearer first)
-    _check_work_area(path, vertices, work_area_mm, offset_mm)
-    uedges, counts = _check_manifold_edges(path, vertices, faces)
-    faces, capped, corner_uv, n_base, uedges = _close_base(path, vertices, faces, corner_uv, uedges, counts, remarks)
+    _check_work_area(path, _place(upright, "z", rotate_deg, offset_mm), work_area_mm, offset_mm)
+    uedges, counts = _check_manifold_edges(path, upright, faces)
+    upright, faces, corner_uv, vertex_colors, uedges, counts = _cut_ragged_base(
+        path, base_cut_setting, (upright, faces, corner_uv, vertex_colors, uedges, counts), largest, offset_mm,
+        remarks)
+    faces, capped, corner_uv, n_base, uedges = _close_base(path, upright, faces, corner_uv, uedges, counts, remarks)
+    vertices = _place(upright, "z", rotate_deg, offset_mm)
     faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)
     _warn_self_intersections(vertices, faces, uedges, remarks)
     chi = len(vertices) - len(uedges) + len(faces)

@@ -22,6 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fabsim.sim import base_cut
 from fabsim.sim.errors import InputError
 
 # the key of our metadata in a dataclass field's `metadata` mapping
@@ -111,6 +112,13 @@ def option(default=MISSING, *, default_factory=MISSING, **meta) -> Any:
         meta["choices"] = tuple(meta["choices"])
     opt = Option(**meta)
     return dataclasses.field(default=default, default_factory=default_factory, metadata={METADATA_KEY: opt})
+
+
+def base_cut_option(group: str, cli: str | None = "--base-cut") -> Any:
+    """The field of every input that loads a mold: what to do with an open, ragged base
+    ('auto', 'off' or a height in mm, as text; sim/base_cut.py), one declaration for all."""
+    return option(base_cut.BASE_CUT_AUTO, help=base_cut.BASE_CUT_HELP, cli=cli, metavar="auto|off|MM",
+                  parse=base_cut.parse_base_cut, group=group)
 
 
 def option_of(f: dataclasses.Field) -> Option | None:

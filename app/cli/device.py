@@ -24,6 +24,7 @@ from fabsim.devices.grbl_emulator import GrblEmulator
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
 from fabsim.devices.jobs import check_log_path, DIP, dip_params_from_report, DipJob, DipParams, FORMING, ThermoformJob, ThermoformParams
 from fabsim.sim.errors import InputError
+from fabsim.sim.base_cut import BASE_CUT_AUTO, BASE_CUT_HELP, parse_base_cut
 from fabsim.sim.model_io import UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 
 EXIT_DEVICE_FAULT = 3
@@ -122,6 +123,8 @@ def add_device_command(sub) -> None:
     c.add_argument("--up", default=None, choices=list(UP_AXES),
                    help=f"{UP_HELP}, as for hydrograph: the model is checked standing so ({UP_DEFAULT_TEXT}; the "
                         "pose is measured in the model file's own frame)")
+    c.add_argument("--base-cut", default=BASE_CUT_AUTO, metavar="auto|off|MM",
+                   help=BASE_CUT_HELP.replace("{default}", BASE_CUT_AUTO) + ", as for hydrograph")
     c.add_argument("--scan-units", default="mm", choices=["mm", "cm", "m", "in"], help="units of the scan (mm)")
     c.add_argument("--markers", help="markers JSON (the frame's pyramids in the film frame; default: the built-in "
                    "layout, see devices/PROTOCOL.md)")
@@ -290,7 +293,8 @@ def cmd_calibrate(args) -> int:
     view = _xyz(args.viewpoint)
     pyr = cal.load_markers(args.markers)
     pts = cal.load_scan(args.scan, units=args.scan_units)
-    model = cal.load_model(args.model, units=args.units, scale=args.scale, up=args.up)
+    model = cal.load_model(args.model, units=args.units, scale=args.scale, up=args.up,
+                           base_cut=parse_base_cut(args.base_cut))
     res = cal.calibrate(pts, model, pyr, voxel_mm=args.voxel, scan_name=args.scan, viewpoint=view)
     res["model_file"] = str(args.model)
     res["model_units"], res["model_scale"] = args.units, args.scale

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
-from fabsim.sim.options import NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, Range, at_least, between, option
+from fabsim.sim.options import NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, Range, at_least, base_cut_option, between, option
 
 # The hysteresis pin (eq 2.8 band) holds a contact line at rest; a contact point already sliding
 # faster than this [mm/s] is not stopped by it (contact_angle.cpp). A resting drop's line gains
@@ -107,6 +107,7 @@ class DropletInputs:
                                 cli="--scale", group=SCENES)
     model_up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up",
                                   group=SCENES, help="drop-on-model: " + UP_HELP + " ({default})")
+    model_base_cut: str = base_cut_option(SCENES)
     seed: int = option(0, help="random placement of drops", cli="--seed", group=SCENES)
     preconditioner: str = option(
         "ic", choices=("ic", "jacobi"), cli="--preconditioner", group=NUMERICS,

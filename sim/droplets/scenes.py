@@ -389,7 +389,8 @@ MODEL_SIZE_MAX_MM = 1000.0  # drop-on-model: a model larger than a metre is take
 def drop_on_model(p, inp):
     if not inp.model:
         raise InputError(None, "drop-on-model needs --model FILE")
-    mold = load_mold(inp.model, units=inp.model_units, scale=inp.model_scale, work_area_mm=1e6, up=inp.model_up)
+    mold = load_mold(inp.model, units=inp.model_units, scale=inp.model_scale, work_area_mm=1e6, up=inp.model_up,
+                     base_cut_setting=inp.model_base_cut)
     size = float(np.ptp(mold.vertices, axis=0).max())
     if size > MODEL_SIZE_MAX_MM:  # mm-sized drops on a model metres across: the file's units are not what was said
         raise InputError(inp.model, f"model is {size:.0f} mm across, larger than {MODEL_SIZE_MAX_MM:g} mm for mm-sized "

@@ -67,6 +67,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from fabsim.sim import model_io
+from fabsim.sim.base_cut import BASE_CUT_AUTO
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.inputs import FILM_SIZES_MM, format_direction, HydrographInputs, parse_direction
 from fabsim.sim.hydrographics.pipeline import hydrograph
@@ -165,10 +166,13 @@ def dip_pose(vertices: np.ndarray, direction, film_size_mm=(210.0, 297.0), start
                        "centre, z up, water at z = 0); the dipping direction of the model frame points to -z"}
 
 
-def load_reference(model_path: str, units: str = "mm", scale: float = 1.0) -> "model_io.MoldMesh":
-    """The model as every direction's results index it (model frame, model_io.load_mold)."""
+def load_reference(model_path: str, units: str = "mm", scale: float = 1.0,
+                   base_cut: str = BASE_CUT_AUTO) -> "model_io.MoldMesh":
+    """The model as every direction's results index it (model frame, model_io.load_mold);
+    base_cut as HydrographInputs.base_cut (the dips must cut the same base)."""
     # the file's own frame (up z), which the dips' poses turn
-    return model_io.load_mold(model_path, units=units, scale=scale, work_area_mm=1e9, up="z")
+    return model_io.load_mold(model_path, units=units, scale=scale, work_area_mm=1e9, up="z",
+                              base_cut_setting=base_cut)
 
 
 def model_vertices(model_path: str, units: str = "mm", scale: float = 1.0) -> np.ndarray:
@@ -263,7 +267,7 @@ def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True,
     bad = sorted(set(hydrograph_overrides) - allowed)
     if bad:
         raise InputError(None, f"unknown hydrograph setting(s): {', '.join(bad)}")
-    ref = load_reference(model_path, units, scale)
+    ref = load_reference(model_path, units, scale, hydrograph_overrides.get("base_cut", BASE_CUT_AUTO))
     if ref.open_base_loops and not np.allclose(d, [0.0, 0.0, -1.0]):
         raise InputError(model_path, f"the model has an open base ({ref.open_base_loops} loop(s), capped for a "
                          f"straight dip); dipped towards {format_direction(d)} the cap would not lie at the bottom: close the "

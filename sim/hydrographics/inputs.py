@@ -31,7 +31,7 @@ from fabsim.sim.errors import InputError
 from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM
-from fabsim.sim.options import POSITIVE, between, comma_floats, format_value, option
+from fabsim.sim.options import POSITIVE, base_cut_option, between, comma_floats, format_value, option
 
 FILM_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0)}
 # the thesis' limit of the Stokes model (§3.3.5.2): local stretch rate σ1 - 1
@@ -70,6 +70,7 @@ class HydrographInputs:
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", cli="--scale", group=POSE)
     up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up", group=POSE,
                             help=UP_HELP + "; with --directions, their frame (default {default})")
+    base_cut: str = base_cut_option(POSE)
     pose: tuple = option(
         (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), unit="°, mm", parse=comma_floats(6, "--pose"), cli="--pose",
         help="after --up, RX,RY,RZ,TX,TY,TZ: degrees about the model's bounding-box centre (x, then y, then z), then footprint "
@@ -233,6 +234,7 @@ class MultiImmersionInputs:
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", group=POSE)
     up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, group=POSE,
                             help=UP_HELP + "; the directions' frame")
+    base_cut: str = base_cut_option(POSE, cli=None)
     seam_width_mm: float = option(
         SEAM_WIDTH_MM, unit="mm", range=POSITIVE, cli="--seam-width", group=MULTI,
         help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region ({default})")

@@ -216,7 +216,7 @@ def _fast_dips(inp: MultiImmersionInputs, dirs: np.ndarray, progress: Progress, 
         dips.append(dip_stretch(inp.model_path, d, units=inp.units, scale=inp.scale, fast=True, threads=inp.threads,
                                 progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k,
                                               f"dip {i + 1}/{k} (fast Stokes), "),
-                                cancel=cancel, **fast))
+                                cancel=cancel, base_cut=inp.base_cut, **fast))
     return dips
 
 
@@ -226,7 +226,8 @@ def _full_dip(inp: MultiImmersionInputs, i: int, dips: list, weights_i: np.ndarr
     full = {**inp.film_settings, **inp.full_settings}
     # (the dip's pose turns the file's own frame: no --up on top of it)
     hin = HydrographInputs(model_path=inp.model_path, texture_path=inp.texture_path, units=inp.units,
-                           scale=inp.scale, up="z", pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
+                           scale=inp.scale, up="z", base_cut=inp.base_cut, pose=tuple(dips[i].pose["pose"]),
+                           film_model=inp.film_model,
                            ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads, **full)
 
     def colour_weight(face, bary):
@@ -281,7 +282,7 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
     # the directions are in the frame after --up; the dips (and the report's per-dip directions) in the file's
     rep.set("model", {"up": model_io.resolve_up(inp.model_path, inp.up), "directions_frame": "file"})
     with rep.stage("load"):
-        ref = load_reference(inp.model_path, inp.units, inp.scale)
+        ref = load_reference(inp.model_path, inp.units, inp.scale, inp.base_cut)
     V, F, capped = ref.vertices, ref.faces, ref.capped_faces
     rep.set("mesh", {"model_vertices": len(V), "model_faces": len(F), "capped_faces": int(capped.sum())})
     record_method_operators(rep, inp.seam_width_mm)

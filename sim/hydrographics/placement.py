@@ -187,7 +187,8 @@ def pose_model(inp, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
             raise InputError(inp.pose_file, f"the pose file's matrix places the model file's own frame: drop --up {up}")
         up = "z"
     mold = model_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
-                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9, up=up)
+                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9, up=up,
+                             base_cut_setting=inp.base_cut)
     pose_info["up"] = mold.up
     if matrix is None:
         mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])

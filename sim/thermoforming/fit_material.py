@@ -116,6 +116,7 @@ class FitInputs:
     # (no auto: the measured nodes are in the frame of one orientation, the one the user gives)
     up: str | None = same_option(ThermoformInputs, "up", group=RUN, choices=tuple(model_io.UP_AXES),
                                  help=model_io.UP_HELP + " ({default})")
+    base_cut: str = same_option(ThermoformInputs, "base_cut", group=RUN)
     rotate_deg: tuple[float, float, float] = same_option(
         ThermoformInputs, "rotate_deg", group=RUN, help="RX,RY,RZ degrees applied to the mold after --up, before placement ({default})")
     offset_mm: tuple[float, float] = same_option(
@@ -651,8 +652,8 @@ def _thermoform_fields(inputs: FitInputs, meas: Measurement) -> dict:
         common.update(no_mold=False, sheet_shape="square", sheet_size_mm=inputs.sheet_size_mm,
                       pressure_pa=inputs.pressure_pa, hold_steps=inputs.hold_steps, friction=inputs.friction,
                       sdf_voxel_mm=inputs.sdf_voxel_mm, stick_on_contact=inputs.stick_on_contact,
-                      units=inputs.units, scale=inputs.scale, up=inputs.up, rotate_deg=tuple(inputs.rotate_deg),
-                      offset_mm=tuple(inputs.offset_mm))
+                      units=inputs.units, scale=inputs.scale, up=inputs.up, base_cut=inputs.base_cut,
+                      rotate_deg=tuple(inputs.rotate_deg), offset_mm=tuple(inputs.offset_mm))
     return common
 
 
@@ -675,7 +676,8 @@ def _check_setup(inputs: FitInputs, meas: Measurement, tf: dict) -> tuple[bytes 
         return None, None
 
     model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
-                      offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm, up=inputs.up)
+                      offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm, up=inputs.up,
+                      base_cut_setting=inputs.base_cut)
     half = 0.5 * inputs.work_area_mm
     out = np.nonzero(np.any(np.abs(meas.uv_mm) > half, axis=1))[0]
     if out.size:

@@ -15,8 +15,8 @@ from dataclasses import dataclass, fields
 from fabsim.sim import resource_guard
 from fabsim.sim.errors import InputError
 from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
-from fabsim.sim.options import (NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, between, comma_floats, format_value,
-                               meta, option)
+from fabsim.sim.options import (NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, base_cut_option, between,
+                               comma_floats, format_value, meta, option)
 
 
 # defaults resolved from other inputs (the None defaults below)
@@ -58,6 +58,7 @@ class ThermoformInputs:
     up: str | None = option(
         None, choices=(*UP_AXES, UP_AUTO), default_text=UP_DEFAULT_TEXT, cli="--up", group=MOLD,
         help=UP_HELP + "; auto: of the six, the one with the least undercut area (default {default})")
+    base_cut: str = base_cut_option(MOLD)
     rotate_deg: tuple[float, float, float] = option(
         (0.0, 0.0, 0.0), unit="°", help="RX,RY,RZ degrees applied after --up, before placement ({default})",
         cli="--rotate",

@@ -97,7 +97,8 @@ def _load_inputs(inputs: ThermoformInputs, rep: Report):
         mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
                                   units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
                                   offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm,
-                                  up=choice.up if choice is not None else inputs.up)
+                                  up=choice.up if choice is not None else inputs.up,
+                                  base_cut_setting=inputs.base_cut)
         record_mold(rep, mold)
         rep.set("model", {"up": mold.up, **({"up_auto": choice.as_dict()} if choice is not None else {})})
     return mold
@@ -112,7 +113,7 @@ def _auto_up(inputs: ThermoformInputs):
     for axis in model_io.UP_AXES:
         try:
             mold = model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale, work_area_mm=1e9,
-                                      up=axis)
+                                      up=axis, base_cut_setting=inputs.base_cut)
         except InputError as exc:
             first = first or exc
             continue

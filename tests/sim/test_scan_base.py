@@ -1,0 +1,174 @@
+"""Scans as they come: an open, ragged base is cut flat and capped (--base-cut), small
+holes elsewhere are filled, large ones refused (issue 17 part 2). References are
+constructed: a 60 mm sphere whose bottom faces below a jagged height of 0..1.1 mm
+are removed, spheres with a hole punched in their side, and linear fields that a
+plane cut must carry over exactly."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from fabsim.sim import base_cut, model_io
+from fabsim.sim.errors import InputError
+from fabsim.sim.hydrographics.hydrograph_report import record_model_warnings
+from fabsim.sim.report import Report
+from fabsim.sim.thermoforming.inputs import ThermoformInputs
+from fabsim.sim.thermoforming.pipeline import thermoform
+
+R = 30.0  # the sphere's radius: a 60 mm figure
+
+
+def _colour(p: np.ndarray) -> np.ndarray:
+    """A vertex colour that is a function of position (uint8 RGB)."""
+    return np.stack([(p[:, 0] + R) * 4, (p[:, 1] + R) * 4, (p[:, 2] + R) * 4], axis=1).astype(np.uint8)
+
+
+def _ragged_sphere(path: Path, top_mm: float = 1.1, seed: int = 0) -> tuple[Path, float, float]:
+    """A sphere with its faces below a jagged, noisy height (0..top_mm above its lowest
+    point) removed, with vertex colours; returns (file, the rim's highest point above the
+    scan's lowest point, the scan's lowest point above the sphere's)."""
+    s = trimesh.creation.icosphere(subdivisions=5, radius=R)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    c = v[f].mean(axis=1)
+    rng = np.random.default_rng(seed)
+    ang = np.arctan2(c[:, 1], c[:, 0])
+    jag = 0.5 * top_mm * (1 + np.sin(7 * ang)) * rng.uniform(0.6, 1.0, len(f))
+    keep = c[:, 2] - v[:, 2].min() > jag
+    m = trimesh.Trimesh(v, f[keep], vertex_colors=_colour(v), process=False)
+    m.remove_unreferenced_vertices()
+    m.export(path)
+    rim = np.unique(m.edges[trimesh.grouping.group_rows(m.edges_sorted, require_count=1)])
+    low = float(m.vertices[:, 2].min())
+    return path, float(m.vertices[rim, 2].max() - low), low + R
+
+
+def _closed(m: model_io.MoldMesh) -> trimesh.Trimesh:
+    tm = trimesh.Trimesh(m.vertices, m.faces, process=False)
+    assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0
+    return tm
+
+
+def _cap_volume(h: float) -> float:
+    """Volume of the sphere's cap of height h (the part the cut removes)."""
+    return np.pi * h * h * (3 * R - h) / 3
+
+
+def test_ragged_base_is_cut_just_above_its_rim_and_capped(tmp_path):
+    path, rim, low = _ragged_sphere(tmp_path / "bust.ply")
+    assert 0.5 < rim < 1.5  # (faces were dropped by their centres: the rim passes 1.1 mm a little)
+    m = model_io.load_mold(path)
+    z_cut = rim + base_cut.BASE_CUT_MARGIN_MM
+    tm = _closed(m)
+    assert m.vertices[:, 2].max() == pytest.approx(2 * R - low - z_cut, abs=1e-3)
+    assert tm.volume == pytest.approx(4 / 3 * np.pi * R**3 - _cap_volume(low + z_cut), rel=3e-3)
+    # the cap is the flat disc on the bed, facing down
+    cap = m.faces[m.capped_faces]
+    assert m.open_base_loops == 1 and len(cap)
+    assert np.allclose(m.vertices[cap][..., 2], 0.0)
+    assert np.all(tm.face_normals[m.capped_faces][:, 2] < -0.999)
+    assert any(f"open base cut flat {z_cut:.2f} mm" in w for w in m.warnings), m.warnings
+    # the kept part's colours are the file's (the cut keeps the equator: same xy box)
+    f = trimesh.load(path, process=False)
+    fv = np.asarray(f.vertices)
+    shift = np.r_[-0.5 * (fv[:, :2].min(axis=0) + fv[:, :2].max(axis=0)), -(fv[:, 2].min() + z_cut)]
+    assert fv[:, 2].min() == pytest.approx(low - R)
+    d, i = cKDTree(fv + shift).query(m.vertices)
+    above = m.vertices[:, 2] > 1e-6  # not on the cut outline
+    assert np.all(d[above] < 1e-6)
+    np.testing.assert_array_equal(m.vertex_colors[above], np.asarray(f.visual.vertex_colors)[i[above], :3])
+    # the cut outline's colours lie between their edge's ends' (interpolated, not made up)
+    assert np.all(m.vertex_colors[~above].astype(int) <= np.asarray(f.visual.vertex_colors)[:, :3].max(axis=0))
+
+
+def test_ragged_base_thermoforms(tmp_path):
+    path, _, _ = _ragged_sphere(tmp_path / "bust.ply")
+    res = thermoform(ThermoformInputs(mold_path=str(path), max_area_mm2=16.0, pressure_steps=6, hold_steps=1,
+                                      dpi=50, preview=False, threads=1))
+    rep = res.report.data
+    assert any("open base cut flat" in w for w in rep["warnings"]), rep["warnings"]
+    assert rep["mesh"]["mold_capped_base_loops"] == 1
+
+
+def test_base_cut_setting_height_off_and_limits(tmp_path):
+    path, rim, low = _ragged_sphere(tmp_path / "bust.ply")
+    m = model_io.load_mold(path, base_cut_setting="2.5")
+    assert m.vertices[:, 2].max() == pytest.approx(2 * R - low - 2.5, abs=1e-4)
+    with pytest.raises(InputError, match=f"rim reaches {rim:.2f} mm.*--base-cut off"):
+        model_io.load_mold(path, base_cut_setting="off")
+    with pytest.raises(InputError, match="leaves the base open"):
+        model_io.load_mold(path, base_cut_setting="0.3")
+    with pytest.raises(InputError, match="not below the model's top"):
+        model_io.load_mold(path, base_cut_setting="70")
+    # a rim reaching past the lowest 5 % (3 mm of 60) is not cut unasked
+    deep, deep_rim, _ = _ragged_sphere(tmp_path / "deep.ply", top_mm=3.4)
+    assert deep_rim > 3.0 - base_cut.BASE_CUT_MARGIN_MM
+    with pytest.raises(InputError, match=f"rim reaches {deep_rim:.2f} mm.*lowest 5 %") as ei:
+        model_io.load_mold(deep)
+    assert "deep.ply" in str(ei.value)
+    assert base_cut.parse_base_cut(" AUTO ") == "auto" and base_cut.parse_base_cut("1.50") == "1.5"
+    for bad in ("-1", "0", "nan", "inf", "flat"):
+        with pytest.raises(InputError, match="--base-cut"):
+            base_cut.parse_base_cut(bad)
+
+
+def test_flat_open_base_is_capped_without_a_cut(tmp_path):
+    c = trimesh.creation.cylinder(radius=20.0, height=30.0, sections=64)
+    p = tmp_path / "cup.stl"
+    trimesh.Trimesh(c.vertices, c.faces[c.face_normals[:, 2] > -0.99], process=False).export(p)
+    m = model_io.load_mold(p)
+    assert m.vertices[:, 2].max() == pytest.approx(30.0) and not m.warnings
+
+
+def test_clip_carries_linear_fields_exactly():
+    """A field linear in position, cut by the plane, stays that field; areas above add up."""
+    rng = np.random.default_rng(1)
+    corners = rng.uniform(-1, 1, (200, 3, 3))
+    field = corners @ np.array([[1.0, 2.0], [-3.0, 0.5], [0.25, 4.0]])
+    kept, f2 = base_cut.clip_above(corners, field, 0.1)
+    np.testing.assert_allclose(f2, kept @ np.array([[1.0, 2.0], [-3.0, 0.5], [0.25, 4.0]]), atol=1e-12)
+    assert np.all(kept[:, :, 2] >= 0.1 - 1e-15)
+    # the winding is the face's: every kept triangle's normal points as its face's does
+    n0 = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    n1 = np.cross(kept[:, 1] - kept[:, 0], kept[:, 2] - kept[:, 0])
+    big = np.linalg.norm(n1, axis=1) > 1e-9
+    # each kept triangle comes from a face whose normal it shares in direction
+    unit0 = n0 / np.linalg.norm(n0, axis=1)[:, None]
+    unit1 = n1[big] / np.linalg.norm(n1[big], axis=1)[:, None]
+    assert np.all(np.max(unit1 @ unit0.T, axis=1) > 1 - 1e-9)
+
+
+def _holed_sphere(path: Path, radius_mm: float) -> Path:
+    """A closed sphere with the faces within radius_mm of a point on its equator removed."""
+    s = trimesh.creation.icosphere(subdivisions=4, radius=R)
+    c = s.triangles_center
+    keep = np.linalg.norm(c - [R, 0.0, 0.0], axis=1) > radius_mm
+    trimesh.Trimesh(s.vertices, s.faces[keep], process=False).export(path)
+    return path
+
+
+def test_small_side_hole_is_filled_with_a_warning(tmp_path):
+    m = model_io.load_mold(_holed_sphere(tmp_path / "holed.stl", 3.0))
+    tm = _closed(m)
+    assert tm.volume == pytest.approx(4 / 3 * np.pi * R**3, rel=0.01)
+    assert m.open_base_loops == 0 and not m.capped_faces.any()
+    w = [w for w in m.warnings if w.startswith("filled a hole")]
+    assert len(w) == 1, m.warnings
+    assert re.search(r"centred at \(2\d\.\d, -?0\.\d, 30\.\d\) mm: \d+\.\d\d mm²", w[0]), w
+
+
+def test_large_side_hole_is_refused_with_its_place(tmp_path):
+    with pytest.raises(InputError, match=r"too large to fill.*centred at \(2\d\.\d, -?0\.\d, 30\.\d\) mm") as ei:
+        model_io.load_mold(_holed_sphere(tmp_path / "torn.stl", 12.0))
+    assert "torn.stl" in str(ei.value)
+
+
+def test_hydrograph_says_the_open_base_is_not_dipped(tmp_path):
+    path, _, _ = _ragged_sphere(tmp_path / "bust.ply")
+    rep = Report("hydrograph", {})
+    record_model_warnings(rep, model_io.load_mold(path, rotate_deg=(30.0, 0.0, 0.0), work_area_mm=1e9))
+    assert any("open base" in w and "not dipped" in w for w in rep.data["warnings"]), rep.data["warnings"]
