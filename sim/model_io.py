@@ -88,6 +88,7 @@ class MoldMesh:
     units: str = "mm"
     up: str = "z"           # the file's axis that was turned to +z
     degenerate_faces_removed: int = 0
+    base_cut_mm: float | None = None  # the height cut off an open, ragged base (sim/base_cut.py), or None
     colour_source: str = "none"  # 'uv-texture' | 'vertex-colors' | 'top-projection' | 'none'
     notes: list[str] = field(default_factory=list)      # every remark of the loading, in order
     warnings: list[str] = field(default_factory=list)   # those of `notes` the user should act on
@@ -921,8 +922,8 @@ def _close_base(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, 
 def _cut_ragged_base(path: Path, setting: str, mesh: tuple, largest: float, offset_mm: np.ndarray,
                      remarks: _Remarks) -> tuple:
     """Cut an open, ragged base flat (sim/base_cut.py) and place the rest back on the bed.
-    mesh: (vertices, faces, corner_uv or None, vertex_colors or None, unique edges, edge counts),
-    returned so, changed only when cut."""
+    mesh: (vertices, faces, corner_uv or None, vertex_colors or None, unique edges, edge counts).
+    Returns (mesh so, changed only when cut; the height cut off in mm, or None)."""
     vertices, faces, corner_uv, vertex_colors, uedges, counts = mesh
     zmin = vertices[:, 2].min()
     height = float(vertices[:, 2].max() - zmin)
@@ -940,7 +941,7 @@ def _cut_ragged_base(path: Path, setting: str, mesh: tuple, largest: float, offs
                                "as it is)")
     z_cut = base_cut.cut_height(path, setting, rim_top, height)
     if z_cut is None:
-        return mesh
+        return mesh, None
     m = len(faces)
     parts = [np.zeros((m, 3, 0))]
     if corner_uv is not None:
@@ -959,7 +960,7 @@ def _cut_ragged_base(path: Path, setting: str, mesh: tuple, largest: float, offs
     what = f"its rim reached {rim_top:.2f} mm" if rim_top is not None else "it had no holes"
     remarks.warn(f"open base cut flat {z_cut:.2f} mm above the lowest point ({what}) and capped: the model is "
                  f"{z_cut:.2f} mm shorter; --base-cut MM sets the height, --base-cut off refuses instead")
-    return vertices, faces, corner_uv, vertex_colors, uedges, counts
+    return (vertices, faces, corner_uv, vertex_colors, uedges, counts), z_cut
 
 
 def _orient_outward(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, largest: float):
@@ -1087,7 +1088,7 @@ def load_mold(
     # (the work area is checked before topology: cheaper, and clearer first)
     _check_work_area(path, _place(upright, "z", rotate_deg, offset_mm), work_area_mm, offset_mm)
     uedges, counts = _check_manifold_edges(path, upright, faces)
-    upright, faces, corner_uv, vertex_colors, uedges, counts = _cut_ragged_base(
+    (upright, faces, corner_uv, vertex_colors, uedges, counts), cut_mm = _cut_ragged_base(
         path, base_cut_setting, (upright, faces, corner_uv, vertex_colors, uedges, counts), largest, offset_mm,
         remarks)
     faces, capped, corner_uv, n_base, uedges = _close_base(path, upright, faces, corner_uv, uedges, counts, remarks)
@@ -1112,6 +1113,7 @@ def load_mold(
         units=units,
         up=up,
         degenerate_faces_removed=n_degenerate,
+        base_cut_mm=cut_mm,
         colour_source=source_kind,
         notes=remarks.notes,
         warnings=remarks.warnings,

@@ -19,6 +19,7 @@ from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.droplets.simulation import SCENE_DEFAULTS
 from fabsim.sim.hydrographics.auto_directions import SPIRAL_COUNT
 from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
+from fabsim.sim.base_cut import BASE_CUT_AUTO, BASE_CUT_OFF
 from fabsim.sim.model_io import UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.options import Range, default_of, field_type, help_text, meta, preview_preset, value_problem
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
@@ -119,6 +120,8 @@ def mold_findings(mold, work_area_mm: float = default_of(ThermoformInputs, "work
              f"colour: {mold.colour_source}",
              f"genus: {mold.genus}" + ("  ⚠ the thesis' method assumes genus 0" if mold.genus else ""),
              f"open base loops capped: {mold.open_base_loops}"]
+    if mold.base_cut_mm is not None:
+        lines.append(f"open base cut flat: {mold.base_cut_mm:.2f} mm removed (the orange plane)")
     if mold.degenerate_faces_removed:
         lines.append(f"degenerate faces removed: {mold.degenerate_faces_removed}")
     lines += [f"note: {n}" for n in mold.notes]
@@ -155,6 +158,14 @@ class ImportPanel(QWidget):
         # a choice places the model at once (one undoable step), so it shows before anything runs
         self.up.activated.connect(lambda _i: self.apply_placement())
         form.addRow("Up axis", self.up)
+        # --base-cut: auto, off, or a height typed in mm
+        self.base_cut = QComboBox()
+        self.base_cut.setEditable(True)
+        self.base_cut.addItems([BASE_CUT_AUTO, BASE_CUT_OFF])
+        self.base_cut.setCurrentText(default_of(ThermoformInputs, "base_cut"))
+        self.base_cut.setToolTip(option_tooltip(ThermoformInputs, "base_cut"))
+        self.base_cut.activated.connect(lambda _i: self.apply_placement())
+        form.addRow("Base cut", self.base_cut)
         self.rot = [spin(-360, 360, v, 5, 1, "°") for v in default_of(ThermoformInputs, "rotate_deg")]
         row = QHBoxLayout()
         for s in self.rot:
@@ -185,7 +196,7 @@ class ImportPanel(QWidget):
 
     def placement(self) -> Placement:
         return Placement(self.units.currentText(), self.scale.value(), tuple(s.value() for s in self.rot),
-                         tuple(s.value() for s in self.off), self.up.currentData())
+                         tuple(s.value() for s in self.off), self.up.currentData(), self.base_cut.currentText())
 
     def refresh(self):
         p = self.w.project
@@ -195,6 +206,7 @@ class ImportPanel(QWidget):
         self.units.setCurrentText(pl.units)
         self.scale.setValue(pl.scale)
         self.up.setCurrentIndex(max(0, self.up.findData(pl.up)))
+        self.base_cut.setCurrentText(pl.base_cut)
         for s, v in zip(self.rot, pl.rotate_deg):
             s.setValue(v)
         for s, v in zip(self.off, pl.offset_mm):
@@ -342,7 +354,7 @@ def maps_text(report: dict) -> str:
     return txt
 
 
-PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "up", "rotate_deg", "offset_mm"}
+PLACEMENT_FIELDS = {"mold_path", "texture_path", "units", "scale", "up", "base_cut", "rotate_deg", "offset_mm"}
 
 
 def parse_setting(text: str, default):

@@ -189,6 +189,7 @@ class Viewport(QWidget, _Base):
         self.picker.PickFromListOn()
         self.mold_actor = None
         self.cap_actor = None
+        self.cut_actor = None  # the plane an open, ragged base was cut at (translucent)
         self.sheet_actor = None
         self.bar = None
         self.vent_actors: list = []
@@ -228,10 +229,10 @@ class Viewport(QWidget, _Base):
 
         self.mold = mold
         self.regions = self.undercut = None
-        for a in (self.mold_actor, self.cap_actor):
+        for a in (self.mold_actor, self.cap_actor, self.cut_actor):
             if a is not None:
                 self.ren.RemoveActor(a)
-        self.mold_actor = self.cap_actor = None
+        self.mold_actor = self.cap_actor = self.cut_actor = None
         self.picker.InitializePickList()
         if mold is not None:
             v, f = np.asarray(mold.vertices, float), np.asarray(mold.faces, np.int64)
@@ -278,6 +279,9 @@ class Viewport(QWidget, _Base):
                 ca.GetProperty().SetLineWidth(2)
                 self.ren.AddActor(ca)
                 self.cap_actor = ca
+                if mold.base_cut_mm is not None:
+                    self.cut_actor = self._cut_plane(v, f[np.asarray(mold.capped_faces, bool)])
+                    self.ren.AddActor(self.cut_actor)
         if reset_camera:
             self.reset_camera()
         else:
@@ -459,6 +463,21 @@ class Viewport(QWidget, _Base):
         s.SetThetaResolution(16)
         s.SetPhiResolution(12)
         return self._actor(s, colour)
+
+    def _cut_plane(self, v: np.ndarray, cap: np.ndarray):
+        """A translucent square in the plane of the base's cap (v (n,3) mm, cap (c,3) faces), a
+        quarter wider than the model's footprint: where --base-cut cut the scan."""
+        tri = v[cap]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]).sum(axis=0)
+        n = n / (np.linalg.norm(n) or 1.0)
+        a = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(n, a)
+        half = 0.625 * float(np.ptp(v[:, :2], axis=0).max())
+        c = tri.reshape(-1, 3).mean(axis=0)
+        corners = np.array([c + half * (sa * a + sb * b) for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        return self._actor(polydata(corners, np.array([[0, 1, 2], [0, 2, 3]])), (1.0, 0.55, 0.1), opacity=0.3,
+                           pickable=False)
 
     def _actor(self, data, colour, opacity: float | None = None, pickable: bool = True):
         """An actor drawing `data` (a vtkPolyData, or a VTK source read by its output port)

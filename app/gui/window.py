@@ -744,7 +744,8 @@ class MainWindow(QMainWindow):
         """The single dip of the project's model with the Hydrographics panel's settings."""
         p, hp = self.project, self.hydro_panel
         return HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
-                                scale=p.placement.scale, up=p.placement.up, dpi=hp.dpi.value(), pose=hp.pose(),
+                                scale=p.placement.scale, up=p.placement.up, base_cut=p.placement.base_cut,
+                                dpi=hp.dpi.value(), pose=hp.pose(),
                                 pose_file=hp.pose_file(), film_model=hp.model.currentText())
 
     def run_drops(self) -> bool:

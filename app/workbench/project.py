@@ -31,9 +31,11 @@ manifest.json keys:
                              "texture": "assets/texture/NAME" | null,
                              "original_texture": ..., "units": "mm",
                              "scale": 1.0, "rotate_deg": [rx, ry, rz],
-                             "offset_mm": [dx, dy], "up": "y" | ... | null}
+                             "offset_mm": [dx, dy], "up": "y" | ... | null,
+                             "base_cut": "auto" | "off" | "1.5"}
                             or null (up null or missing, as in older
-                            projects: the file's own convention)
+                            projects: the file's own convention; base_cut
+                            missing: auto)
     thermoform              the ThermoformInputs fields the user changed
                             (name -> value; units in the names); a file
                             (vents_path, icc_path) as its copy in the
@@ -147,16 +149,17 @@ class Signal:
 @dataclass
 class Placement:
     """Where the model sits (ThermoformInputs' units, scale, rotate_deg, offset_mm, up; the same defaults;
-    up None: the file's own convention, model_io.default_up)."""
+    up None: the file's own convention, model_io.default_up), and how an open, ragged base is cut (base_cut)."""
     units: str = default_of(ThermoformInputs, "units")
     scale: float = default_of(ThermoformInputs, "scale")
     rotate_deg: tuple = default_of(ThermoformInputs, "rotate_deg")
     offset_mm: tuple = default_of(ThermoformInputs, "offset_mm")
     up: str | None = default_of(ThermoformInputs, "up")
+    base_cut: str = default_of(ThermoformInputs, "base_cut")
 
     def as_dict(self) -> dict:
         return {"units": self.units, "scale": float(self.scale), "rotate_deg": [float(v) for v in self.rotate_deg],
-                "offset_mm": [float(v) for v in self.offset_mm], "up": self.up}
+                "offset_mm": [float(v) for v in self.offset_mm], "up": self.up, "base_cut": self.base_cut}
 
 
 
@@ -289,7 +292,8 @@ class Project:
             raise ValueError("no model file")
         mold = model_io.load_mold(path, texture=texture, units=placement.units, scale=placement.scale,
                                  rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
-                                 work_area_mm=float(self.setting("work_area_mm")), up=placement.up)
+                                 work_area_mm=float(self.setting("work_area_mm")), up=placement.up,
+                                 base_cut_setting=placement.base_cut)
         same_model = str(path) == self.model_path and texture == self.texture_path
         old_mold = self.mold
         self.model_path, self.texture_path, self.placement, self.mold = str(path), texture, placement, mold
@@ -423,7 +427,7 @@ class Project:
         kw = dict(self.thermoform_settings)
         kw.update(mold_path=self.model_path, texture_path=self.texture_path, units=self.placement.units,
                   scale=self.placement.scale, rotate_deg=tuple(self.placement.rotate_deg),
-                  offset_mm=tuple(self.placement.offset_mm), up=self.placement.up)
+                  offset_mm=tuple(self.placement.offset_mm), up=self.placement.up, base_cut=self.placement.base_cut)
         kw.update(overrides)
         return ThermoformInputs(**kw)
 
@@ -693,7 +697,7 @@ def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
     _text(model.get("original_texture"), "model.original_texture")
     start = Placement()
     placement = Placement(*(_checked(ThermoformInputs, "model", k, model.get(k, getattr(start, k)))
-                            for k in ("units", "scale", "rotate_deg", "offset_mm", "up")))
+                            for k in ("units", "scale", "rotate_deg", "offset_mm", "up", "base_cut")))
     if placement.up not in (None, *model_io.UP_AXES):   # (auto is a thermoforming run's choice, not a placement)
         raise ValueError(f"model.up: {shown(placement.up)} is not one of {', '.join(model_io.UP_AXES)}")
     model_path = str(inside(work, model["file"], "model.file"))
@@ -703,7 +707,7 @@ def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
             raise ProjectError(f"{path}: the model's {key} {shown(model[key])} is missing from the project")
     mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units, scale=placement.scale,
                               rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
-                              work_area_mm=work_area_mm, up=placement.up)
+                              work_area_mm=work_area_mm, up=placement.up, base_cut_setting=placement.base_cut)
     return {"model_path": model_path, "texture_path": texture_path, "placement": placement, "mold": mold}
 
 

@@ -69,6 +69,7 @@ def multi_immersion_inputs(dip: HydrographInputs, directions: list, film_model: 
     d = asdict(dip)
     return MultiImmersionInputs(model_path=dip.model_path, directions=[list(map(float, v)) for v in directions],
                                 texture_path=dip.texture_path, units=dip.units, scale=float(dip.scale), up=dip.up,
+                                base_cut=dip.base_cut,
                                 film_model=film_model, ink_thickness=dip.ink_thickness,
                                 film_settings={k: d[k] for k in MULTI_FILM_SETTINGS},
                                 full_settings={k: d[k] for k in MULTI_FULL_SETTINGS}, preview=dip.preview,

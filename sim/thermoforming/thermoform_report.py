@@ -27,6 +27,7 @@ def record_mold(rep: Report, mold) -> None:
     blank pattern ahead, UVs ignored) as warnings, all of them under mesh.mold_notes."""
     rep.update("mesh", {"mold_vertices": len(mold.vertices), "mold_faces": len(mold.faces),
                         "mold_capped_base_loops": int(mold.open_base_loops),
+                        "mold_base_cut_mm": mold.base_cut_mm,
                         "mold_extent_mm": (mold.vertices.max(0) - mold.vertices.min(0)),
                         "mold_notes": list(mold.notes)})
     if mold.genus != 0:

@@ -210,3 +210,17 @@ def test_vtk_viewport_undercut_on_the_mold(qtbot, window, tmp_path):
     window.thermo_panel.show_undercut.setChecked(False)
     assert with_undercut > before + 0.002, (before, with_undercut)
     assert reddish() == before
+
+
+def test_vtk_viewport_shows_the_base_cut_plane(window, tmp_path):
+    """A ragged scan cut on import: a translucent plane lies in its cap (z = 0)."""
+    from fabsim.app.gui.viewport import Viewport
+    from fabsim.app.workbench.project import Placement
+    from tests.app.gui.test_base_cut_gui import _ragged
+
+    assert isinstance(window.viewport, Viewport)
+    assert window.import_model(_ragged(tmp_path / "scan.stl"), None, Placement()), window.messages
+    a = window.viewport.cut_actor
+    assert a is not None and a.GetProperty().GetOpacity() < 1
+    lo, hi = np.reshape(a.GetBounds(), (3, 2)).T
+    assert abs(lo[2]) < 1e-9 and abs(hi[2]) < 1e-9 and hi[0] - lo[0] > 60.0

@@ -75,4 +75,4 @@ def test_vtk_viewport_vent_editing(xvfb_display, tmp_path):
                         str(HERE / "_display_cases.py")], env=env, capture_output=True, text=True, timeout=180,
                        cwd=HERE)
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
-    assert "6 passed" in r.stdout
+    assert "7 passed" in r.stdout
