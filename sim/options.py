@@ -114,10 +114,11 @@ def option(default=MISSING, *, default_factory=MISSING, **meta) -> Any:
     return dataclasses.field(default=default, default_factory=default_factory, metadata={METADATA_KEY: opt})
 
 
-def base_cut_option(group: str, cli: str | None = "--base-cut") -> Any:
+def base_cut_option(group: str, cli: str | None = "--base-cut", prefix: str = "") -> Any:
     """The field of every input that loads a mold: what to do with an open, ragged base
-    ('auto', 'off' or a height in mm, as text; sim/base_cut.py), one declaration for all."""
-    return option(base_cut.BASE_CUT_AUTO, help=base_cut.BASE_CUT_HELP, cli=cli, metavar="auto|off|MM",
+    ('auto', 'off' or a height in mm, as text; sim/base_cut.py), one declaration for all;
+    prefix: what the help says first (the scene it is for)."""
+    return option(base_cut.BASE_CUT_AUTO, help=prefix + base_cut.BASE_CUT_HELP, cli=cli, metavar="auto|off|MM",
                   parse=base_cut.parse_base_cut, group=group)
 
 

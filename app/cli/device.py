@@ -124,7 +124,7 @@ def add_device_command(sub) -> None:
                    help=f"{UP_HELP}, as for hydrograph: the model is checked standing so ({UP_DEFAULT_TEXT}; the "
                         "pose is measured in the model file's own frame)")
     c.add_argument("--base-cut", default=BASE_CUT_AUTO, metavar="auto|off|MM",
-                   help=BASE_CUT_HELP.replace("{default}", BASE_CUT_AUTO) + ", as for hydrograph")
+                   help=BASE_CUT_HELP.replace("{default}", BASE_CUT_AUTO).replace("%", "%%") + ", as for hydrograph")
     c.add_argument("--scan-units", default="mm", choices=["mm", "cm", "m", "in"], help="units of the scan (mm)")
     c.add_argument("--markers", help="markers JSON (the frame's pyramids in the film frame; default: the built-in "
                    "layout, see devices/PROTOCOL.md)")

@@ -107,7 +107,7 @@ class DropletInputs:
                                 cli="--scale", group=SCENES)
     model_up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up",
                                   group=SCENES, help="drop-on-model: " + UP_HELP + " ({default})")
-    model_base_cut: str = base_cut_option(SCENES)
+    model_base_cut: str = base_cut_option(SCENES, prefix="drop-on-model: ")
     seed: int = option(0, help="random placement of drops", cli="--seed", group=SCENES)
     preconditioner: str = option(
         "ic", choices=("ic", "jacobi"), cli="--preconditioner", group=NUMERICS,

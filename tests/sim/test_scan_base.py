@@ -172,3 +172,29 @@ def test_hydrograph_says_the_open_base_is_not_dipped(tmp_path):
     rep = Report("hydrograph", {})
     record_model_warnings(rep, model_io.load_mold(path, rotate_deg=(30.0, 0.0, 0.0), work_area_mm=1e9))
     assert any("open base" in w and "not dipped" in w for w in rep.data["warnings"]), rep.data["warnings"]
+
+
+def _cli(argv: list[str], capfd) -> tuple[int, str, str]:
+    from fabsim.app.cli.main import main
+
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code if isinstance(exc.code, int) else 2
+    out, err = capfd.readouterr()
+    return rc, out, err
+
+
+@pytest.mark.parametrize("command", ["thermoform", "hydrograph", "fit-material", "droplets", "device calibrate"])
+def test_every_mold_command_offers_base_cut(command, capfd):
+    rc, out, _ = _cli([*command.split(), "--help"], capfd)
+    assert rc == 0 and "--base-cut auto|off|MM" in out and "lowest 5 %" in " ".join(out.split())
+
+
+@pytest.mark.parametrize("value, problem", [("off", "--base-cut off"), ("flat", "--base-cut must be")])
+def test_cli_refuses_in_one_line(tmp_path, capfd, value, problem):
+    path, _, _ = _ragged_sphere(tmp_path / "bust.ply")
+    rc, _, err = _cli(["thermoform", str(path), "--base-cut", value, "--out", str(tmp_path / "out")], capfd)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and problem in lines[0], err
+    assert not (tmp_path / "out").exists()
