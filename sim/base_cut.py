@@ -28,6 +28,8 @@ BASE_BAND_FRACTION = 0.05
 # the auto cut lies this far above the highest point of the base's rim, so that
 # no sliver of the rim's faces survives under the plane's round-off
 BASE_CUT_MARGIN_MM = 0.1
+# corners this close to the cut plane are moved onto it (clip_above)
+CUT_SNAP_MM = 1e-4
 BASE_CUT_HELP = ("an open, ragged base (holes all in the lowest {:g} % of the height) is cut flat and capped: "
                  "auto: just above its rim (+{:g} mm); MM: at that height above the lowest point; off: refuse "
                  "a base that is not flat ({{default}})").format(100 * BASE_BAND_FRACTION, BASE_CUT_MARGIN_MM)
@@ -79,7 +81,8 @@ def cut_height(path, setting: str, rim_top_mm: float | None, height_mm: float) -
     return z
 
 
-def clip_above(corners: np.ndarray, attributes: np.ndarray, z_cut: float) -> tuple[np.ndarray, np.ndarray]:
+def clip_above(corners: np.ndarray, attributes: np.ndarray, z_cut: float,
+               snap_mm: float = CUT_SNAP_MM) -> tuple[np.ndarray, np.ndarray]:
     """The part of a triangle soup above the plane z = z_cut.
 
     corners     (m,3,3) float64 mm, each face's corner positions (winding kept)
@@ -90,7 +93,12 @@ def clip_above(corners: np.ndarray, attributes: np.ndarray, z_cut: float) -> tup
     winding of the face. A corner on the plane counts as below, so the cut
     outline is made of points exactly on it. A cut point is interpolated from the
     kept end of its edge, so both faces sharing that edge get the same point.
+    Corners within snap_mm of the plane are put on it first: a vertex just above it
+    would leave cut points a hair from each other, slivers the cap cannot triangulate.
     """
+    corners = corners.copy()
+    near = np.abs(corners[:, :, 2] - z_cut) < snap_mm
+    corners[:, :, 2][near] = z_cut
     above = corners[:, :, 2] > z_cut
     n_above = above.sum(axis=1)
     keep = ([corners[n_above == 3]], [attributes[n_above == 3]])

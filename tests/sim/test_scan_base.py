@@ -129,7 +129,7 @@ def test_clip_carries_linear_fields_exactly():
     rng = np.random.default_rng(1)
     corners = rng.uniform(-1, 1, (200, 3, 3))
     field = corners @ np.array([[1.0, 2.0], [-3.0, 0.5], [0.25, 4.0]])
-    kept, f2 = base_cut.clip_above(corners, field, 0.1)
+    kept, f2 = base_cut.clip_above(corners, field, 0.1, snap_mm=0.0)
     np.testing.assert_allclose(f2, kept @ np.array([[1.0, 2.0], [-3.0, 0.5], [0.25, 4.0]]), atol=1e-12)
     assert np.all(kept[:, :, 2] >= 0.1 - 1e-15)
     # the winding is the face's: every kept triangle's normal points as its face's does
