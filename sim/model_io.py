@@ -3,8 +3,10 @@ with its colour source (texture + UVs, vertex colours, or a 'top' projection).
 
 The simulation needs a real closed surface (signed distance field, vents,
 genus-0 check), so vertices are merged by position (OBJ/GLB split them along
-UV seams), degenerate faces are dropped, and an open base (as 3D scans have) is
-capped. Every way an input can be wrong raises `InputError(path, problem)`.
+UV seams), degenerate faces are dropped, an open base (as 3D scans have) is
+capped, a ragged one first cut flat (sim/base_cut.py), and small holes elsewhere
+are filled. The base is judged standing on the up axis, before the finer tilt.
+Every way an input can be wrong raises `InputError(path, problem)`.
 
 Units: mm after loading; z is up; the mold rests on the bed (min z = 0) with its
 xy bounding box centred on the work area's centre (0, 0) plus an offset.
