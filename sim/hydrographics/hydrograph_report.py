@@ -34,7 +34,8 @@ def record_model_warnings(rep: Report, mold) -> None:
     if mold.open_base_loops:
         area = float(model_io.face_areas(mold.vertices, mold.faces[mold.capped_faces]).sum())
         rep.warn(f"model: its open base ({mold.open_base_loops} loop(s), capped over {area:.0f} mm²) is not part of "
-                 "the model's surface: it is not dipped, and its coverage is left out")
+                 "the model's surface: it is not dipped for (no pattern is made for it, and it is left out of the "
+                 "coverage)")
 
 
 def auto_reason(rate: float, need_viscous: bool, limit: float, forced: bool) -> str:
