@@ -205,6 +205,7 @@ def record_pattern_sections(rep: Report, inp, mold, frame, grid, res, has: np.nd
     stretch_stats = _stretch_section(res)
     rep.set("stretch", stretch_stats)
     faces_hit = np.unique(res.face[landed])
+    faces_hit = faces_hit[~mold.capped_faces[faces_hit]]  # (a capped base is no surface to cover)
     rep.set("coverage", {"surface_area_mm2": surf_area,
                          "fraction": float(area_f[faces_hit].sum() / max(surf_area, 1e-300)) if len(faces_hit) else 0.0,
                          "definition": "area fraction of the model's faces that film pixels landed on"})

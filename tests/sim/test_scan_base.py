@@ -16,6 +16,8 @@ from scipy.spatial import cKDTree
 from fabsim.sim import base_cut, model_io
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.hydrograph_report import record_model_warnings
+from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.pipeline import hydrograph
 from fabsim.sim.report import Report
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform
@@ -172,6 +174,23 @@ def test_hydrograph_says_the_open_base_is_not_dipped(tmp_path):
     rep = Report("hydrograph", {})
     record_model_warnings(rep, model_io.load_mold(path, rotate_deg=(30.0, 0.0, 0.0), work_area_mm=1e9))
     assert any("open base" in w and "not dipped" in w for w in rep.data["warnings"]), rep.data["warnings"]
+
+
+def test_hydrograph_dips_a_ragged_scan_and_leaves_its_base_out(tmp_path):
+    """The whole pipeline on the ragged sphere, coarse Stokes: it runs, says the base is not
+    dipped for, and the coverage (of the surface without the cap) is a fraction."""
+    path, _, _ = _ragged_sphere(tmp_path / "bust.ply")
+    res = hydrograph(HydrographInputs(model_path=str(path), scale=0.5, film_model="stokes", dpi=10,
+                                      depth_step_mm=2.0, contour_edge_mm=2.0, preview=False))
+    rep = res.report.data
+    assert any("not dipped" in w for w in rep["warnings"]), rep["warnings"]
+    # the film lands on the cap too (it faces the water), but the cap is no surface to cover
+    hit = np.unique(res.landed_face[res.landed_face >= 0])
+    capped = res.mold.capped_faces
+    assert capped[hit].any()
+    area = model_io.face_areas(res.mold.vertices, res.mold.faces)
+    hit = hit[~capped[hit]]
+    assert rep["coverage"]["fraction"] == pytest.approx(area[hit].sum() / area[~capped].sum(), rel=1e-12)
 
 
 def _cli(argv: list[str], capfd) -> tuple[int, str, str]:
