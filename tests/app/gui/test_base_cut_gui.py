@@ -36,3 +36,18 @@ def test_a_ragged_scan_is_cut_and_the_plane_shown(window, tmp_path):
     panel.apply_placement()
     assert window.project.mold is mold and window.project.placement.base_cut == "auto"
     assert any("--base-cut off" in text for _, text in window.messages), window.messages
+
+
+def test_projects_store_the_base_cut_and_the_runs_get_it(window, tmp_path):
+    from fabsim.app.workbench.project import Placement, Project
+
+    p = Project()
+    p.load_model(_ragged(tmp_path / "scan.stl"), None, Placement(base_cut="2.5"))
+    assert p.mold.base_cut_mm == pytest.approx(2.5)
+    q = Project()
+    q.open(p.save(tmp_path / "cut.fabsim"))
+    assert q.placement.base_cut == "2.5" and q.mold.base_cut_mm == pytest.approx(2.5)
+    assert q.thermoform_inputs().base_cut == "2.5"
+    assert window.open_project(tmp_path / "cut.fabsim"), window.messages
+    assert window.import_panel.base_cut.currentText() == "2.5"
+    assert window._hydrograph_inputs().base_cut == "2.5"
