@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from PIL import Image
 from scipy.spatial import cKDTree
 
 from fabsim.sim import base_cut, model_io
@@ -85,6 +86,28 @@ def test_ragged_base_is_cut_just_above_its_rim_and_capped(tmp_path):
     np.testing.assert_array_equal(m.vertex_colors[above], np.asarray(f.visual.vertex_colors)[i[above], :3])
     # the cut outline's colours lie between their edge's ends' (interpolated, not made up)
     assert np.all(m.vertex_colors[~above].astype(int) <= np.asarray(f.visual.vertex_colors)[:, :3].max(axis=0))
+
+
+def test_the_cut_keeps_uvs(tmp_path):
+    """UVs linear in position stay that function of position through the cut (the cut
+    outline's are interpolated along its edges); the cap's corners have none (0)."""
+    s = trimesh.creation.icosphere(subdivisions=4, radius=R)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    c = v[f].mean(axis=1)
+    f = f[c[:, 2] + R > 0.55 * (1 + np.sin(7 * np.arctan2(c[:, 1], c[:, 0])))]
+    uv = np.c_[v[:, 0] / 80 + 0.5, v[:, 2] / 80 + 0.5]
+    lines = [f"v {a:.9f} {b:.9f} {z:.9f}" for a, b, z in v] + [f"vt {a:.9f} {b:.9f}" for a, b in uv]
+    lines += [f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {z + 1}/{z + 1}" for a, b, z in f]
+    (tmp_path / "scan.obj").write_text("\n".join(lines) + "\n")
+    Image.new("RGB", (8, 8), (200, 30, 30)).save(tmp_path / "tex.png")
+    m = model_io.load_mold(tmp_path / "scan.obj", texture=tmp_path / "tex.png")
+    assert m.base_cut_mm is not None and m.colour_source == "uv-texture"
+    surf = ~m.capped_faces
+    p = m.vertices[m.faces[surf]]   # placed: x centred, z from the cut; u, v of the file's x and z
+    x0 = 0.5 * (v[:, 0].min() + v[:, 0].max())
+    z0 = v[np.unique(f), 2].min() + m.base_cut_mm
+    np.testing.assert_allclose(m.corner_uv[surf][..., 0], (p[..., 0] + x0) / 80 + 0.5, atol=1e-7)
+    np.testing.assert_allclose(m.corner_uv[surf][..., 1], (p[..., 2] + z0) / 80 + 0.5, atol=1e-7)
 
 
 def test_ragged_base_thermoforms(tmp_path):
