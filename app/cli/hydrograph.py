@@ -12,6 +12,7 @@ from pathlib import Path
 
 from fabsim.app.cli.common import ProgressPrinter, add_common, finish
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
+from fabsim.sim.base_cut import parse_base_cut
 from fabsim.sim.errors import InputError
 from fabsim.sim.model_io import resolve_up, up_matrix
 from fabsim.sim.hydrographics.auto_directions import check_n, choose_directions, directions_info, REFINE_ROUNDS, SPIRAL_COUNT
@@ -165,7 +166,8 @@ def _auto_directions_from_args(args):
     printer = ProgressPrinter(args.quiet)
     choice = choose_directions(args.model, n, candidates=args.auto_candidates, units=args.units, scale=args.scale,
                                threads=args.threads, refine=args.auto_refine, settings=args.auto_settings,
-                               progress=lambda f, m: printer(f, f"auto directions: {m}"), **film)
+                               progress=lambda f, m: printer(f, f"auto directions: {m}"),
+                               base_cut=parse_base_cut(args.base_cut), **film)
     # the search works in the file's own frame; MultiImmersionInputs.directions are in the frame after --up
     to_up = up_matrix(resolve_up(args.model, args.up))
     return [(to_up @ d).tolist() for d in choice.directions], "auto", directions_info(choice)

@@ -56,6 +56,7 @@ from typing import Callable
 
 import numpy as np
 
+from fabsim.sim.base_cut import BASE_CUT_AUTO
 from fabsim.sim.errors import Cancelled, InputError
 from fabsim.sim import model_io
 from fabsim.sim.hydrographics.dip_stretch import dip_stretch, FAST_SETTINGS, load_reference, SEARCH_SETTINGS
@@ -411,9 +412,10 @@ class AutoChoice:
     report: dict = field(default_factory=dict)
 
 
-def printable_face_areas(model_path, units, scale) -> tuple:
-    """Face areas (mm²) of the model as dip_stretch indexes it; 0 on capped faces (never printed)."""
-    mold = load_reference(model_path, units, scale)
+def printable_face_areas(model_path, units, scale, base_cut: str = BASE_CUT_AUTO) -> tuple:
+    """Face areas (mm²) of the model as dip_stretch indexes it (base_cut: HydrographInputs');
+    0 on capped faces (never printed)."""
+    mold = load_reference(model_path, units, scale, base_cut)
     area = model_io.face_areas(mold.vertices, mold.faces)
     return np.where(mold.capped_faces, 0.0, area), mold
 
@@ -739,7 +741,7 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     n = check_n(n, len(cand))
     if not (isinstance(refine, (int, np.integer)) and refine >= 0):
         raise InputError(None, f"refine must be a whole number of rounds >= 0 (got {refine})")
-    area, _ = printable_face_areas(model_path, units, scale)
+    area, _ = printable_face_areas(model_path, units, scale, dip_overrides.get("base_cut", BASE_CUT_AUTO))
     check_normals(model_path, units, scale)   # the model's own faults once, not once per candidate
     workers = _resolve_workers(workers, threads)
     per_worker = max(1, (threads or os.cpu_count() or 1) // workers) if workers > 1 else threads
