@@ -558,9 +558,9 @@ class MainWindow(QMainWindow):
             self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
                               "model's up axis to z.")
             return False
-        path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
+        path, units, scale, cut = p.model_path, p.placement.units, float(p.placement.scale), p.placement.base_cut
         return self.start_pipeline("direction choice", lambda inputs, out, progress, cancel: direction_choice_run(
-            path, n, candidates, units, scale, out, progress, cancel))
+            path, n, candidates, units, scale, out, progress, cancel, base_cut=cut))
 
     def run_multi_immersion(self) -> bool:
         """The project's directions through sim/multi_immersion (segmentation, seam

@@ -33,6 +33,7 @@ import numpy as np
 
 from dataclasses import asdict
 
+from fabsim.sim.base_cut import BASE_CUT_AUTO
 from fabsim.sim.files import atomic_output_file
 from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
@@ -114,12 +115,12 @@ def drops_run(inputs: DropletInputs, out_dir, progress, cancel) -> tuple[dict, t
 
 
 def direction_choice_run(model_path: str, n: int, candidates: int, units: str, scale: float, out_dir,
-                         progress, cancel):
+                         progress, cancel, base_cut: str = BASE_CUT_AUTO):
     """n dipping directions and their order (sim/hydrographics/auto_directions), the
-    search single-threaded without refinement; writes the GUI's own report.json and
-    FACE_REGION_FILE atomically. Returns (report, the DirectionChoice of the search)."""
+    search single-threaded without refinement (base_cut: the placement's); writes the GUI's own
+    report.json and FACE_REGION_FILE atomically. Returns (report, the DirectionChoice of the search)."""
     choice = choose_directions(model_path, int(n), candidates=int(candidates), units=units, scale=scale,
-                               refine=0, workers=1, progress=progress, cancel=cancel)
+                               refine=0, workers=1, progress=progress, cancel=cancel, base_cut=base_cut)
     with atomic_output_dir(out_dir) as tmp:
         (tmp / "report.json").write_text(json.dumps(choice.report, indent=2, default=str))
         with open(tmp / FACE_REGION_FILE, "wb") as fh:
