@@ -70,7 +70,7 @@ def cut_height(path, setting: str, rim_top_mm: float | None, height_mm: float) -
         if z > band:
             raise InputError(path, f"the open base's rim reaches {rim_top_mm:.2f} mm above the lowest point: a cut "
                                    f"at {z:.2f} mm would remove more than the lowest {100 * BASE_BAND_FRACTION:g} % "
-                                   f"({band:.2f} mm) of the model; give --base-cut MM to cut anyway")
+                                   f"({band:.2f} mm) of the model; --base-cut {z:.2f} cuts there anyway")
         return z
     z = float(setting)
     if z >= height_mm:

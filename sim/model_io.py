@@ -851,11 +851,10 @@ def _boundary_parts(vertices: np.ndarray, boundary: np.ndarray) -> list[tuple[np
     g = sp.coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(nv, nv))
     _, vlabel = connected_components(g, directed=False)
     loop_of_edge = vlabel[boundary[:, 0]]
-    loops = []
-    for lid in np.unique(loop_of_edge):  # per hole, not per face: a handful at most
-        e = boundary[loop_of_edge == lid]
-        loops.append((e, vertices[np.unique(e)]))
-    return loops
+    # grouped by one sort: a noisy scan may have thousands of little holes
+    order = np.argsort(loop_of_edge, kind="stable")
+    starts = np.flatnonzero(np.diff(loop_of_edge[order])) + 1
+    return [(e, vertices[np.unique(e)]) for e in np.split(boundary[order], starts)]
 
 
 def _fill_side_holes(path: Path, vertices: np.ndarray, faces: np.ndarray, corner_uv, loops, remarks: _Remarks):
@@ -932,9 +931,13 @@ def _cut_ragged_base(path: Path, setting: str, mesh: tuple, largest: float, offs
     boundary = uedges[counts == 1]
     # (a scan's ragged rim may pinch at a vertex: it is cut away, so it is no reason to refuse)
     rims = [pts[:, 2] - zmin for _, pts in _boundary_parts(vertices, boundary)] if len(boundary) else []
-    low = [z.max() for z in rims if z.min() <= base_cut.BASE_BAND_FRACTION * height]
-    rim_top = max(low) if low else None
     setting = base_cut.parse_base_cut(setting)
+    if setting in (base_cut.BASE_CUT_AUTO, base_cut.BASE_CUT_OFF):
+        # the base: the holes reaching into the lowest band (cut_height refuses one rising past it)
+        low = [z.max() for z in rims if z.min() <= base_cut.BASE_BAND_FRACTION * height]
+    else:
+        low = [z.max() for z in rims if z.min() < float(setting)]  # every hole the given cut reaches into
+    rim_top = max(low) if low else None
     if rim_top is not None and rim_top <= BASE_TOLERANCE_MM and setting == base_cut.BASE_CUT_AUTO:
         rim_top = None  # flat enough: capped as it is
     if rim_top is not None and setting == base_cut.BASE_CUT_OFF:

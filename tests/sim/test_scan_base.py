@@ -132,9 +132,15 @@ def test_base_cut_setting_height_off_and_limits(tmp_path):
     # a rim reaching past the lowest 5 % (3 mm of 60) is not cut unasked
     deep, deep_rim, _ = _ragged_sphere(tmp_path / "deep.ply", top_mm=3.4)
     assert deep_rim > 3.0 - base_cut.BASE_CUT_MARGIN_MM
-    with pytest.raises(InputError, match=f"rim reaches {deep_rim:.2f} mm.*lowest 5 %") as ei:
+    z = deep_rim + base_cut.BASE_CUT_MARGIN_MM
+    with pytest.raises(InputError, match=f"rim reaches {deep_rim:.2f} mm.*lowest 5 %.*--base-cut {z:.2f} cuts") as ei:
         model_io.load_mold(deep)
     assert "deep.ply" in str(ei.value)
+    cut = model_io.load_mold(deep, base_cut_setting=f"{z:.2f}")
+    assert cut.base_cut_mm == pytest.approx(z, abs=0.006) and _closed(cut)
+    # the auto cut's own limit: a rim inside the band whose margin would pass it
+    with pytest.raises(InputError, match="rim reaches 2.95 mm.*at 3.05 mm would remove more than the lowest 5 %"):
+        base_cut.cut_height("x.ply", "auto", 2.95, 60.0)
     assert base_cut.parse_base_cut(" AUTO ") == "auto" and base_cut.parse_base_cut("1.50") == "1.5"
     for bad in ("-1", "0", "nan", "inf", "flat"):
         with pytest.raises(InputError, match="--base-cut"):
