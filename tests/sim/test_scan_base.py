@@ -246,3 +246,18 @@ def test_cli_refuses_in_one_line(tmp_path, capfd, value, problem):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and problem in lines[0], err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv,field", [
+    (["thermoform", "m.obj"], "base_cut"), (["hydrograph", "m.obj"], "base_cut"),
+    (["fit-material", "x.csv"], "base_cut"), (["droplets", "drop-on-model", "--model", "m.obj"], "model_base_cut"),
+    (["device", "calibrate", "scan.ply", "--model", "m.obj"], "base_cut")])
+def test_base_cut_parses_on_every_command(argv, field):
+    from fabsim.app.cli.main import build_parser
+
+    def parse(extra):
+        return getattr(build_parser().parse_args(argv + extra), field)
+
+    assert parse([]) == "auto"
+    assert base_cut.parse_base_cut(parse(["--base-cut", "2"])) == "2"
+    assert parse(["--base-cut", "off"]) == "off"
