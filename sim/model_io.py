@@ -46,6 +46,8 @@ BASE_TOLERANCE_MM = 0.5
 # diagonal squared (60 mm figure: about 80 mm², a 10 mm wide hole); a larger one is a
 # missing part of the model, not a scanner's missed spot, and is refused.
 HOLE_MAX_AREA_FRACTION = 0.01
+# more filled holes than this are reported in one warning (the largest named)
+FILLED_HOLES_LISTED = 5
 # decoding a texture: PIL's buffer, its RGB conversion and our copy, and the
 # float images the pattern samples from it
 DECODED_BYTES_PER_PIXEL = 40
@@ -864,22 +866,30 @@ def _fill_side_holes(path: Path, vertices: np.ndarray, faces: np.ndarray, corner
     loops: [(edges (j,2), points (i,3))]. Returns (patch faces (c,3), their corner UVs (c,3,2) or None):
     each patch corner takes a UV its vertex has in the surface around the hole."""
     diag2 = float(np.sum(np.ptp(vertices, axis=0) ** 2))
-    patches, too_big = [], []
+    patches, too_big, filled = [], [], []
     for edges, pts in loops:
         centre = pts.mean(axis=0)
         # the plane of the rim: its two main directions (a small hole is nearly flat)
         basis = np.linalg.svd(pts - centre, full_matrices=False)[2][:2]
         where = f"centred at ({centre[0]:.1f}, {centre[1]:.1f}, {centre[2]:.1f}) mm"
-        patch = _cap_base_loops(path, (vertices - centre) @ basis.T, [edges], f"the hole {where}",
-                                "seen across it")
+        used = np.unique(edges)  # (pts are these vertices, in this order)
+        patch = used[_cap_base_loops(path, (pts - centre) @ basis.T, [np.searchsorted(used, edges)],
+                                     f"the hole {where}", "seen across it")]
         area = float(face_areas(vertices, patch).sum())
         rim = float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).sum())
         if area > HOLE_MAX_AREA_FRACTION * diag2:
             too_big.append(f"{where}, {area:.1f} mm² ({_bbox_text(pts)})")
             continue
-        remarks.warn(f"filled a hole {where}: {area:.2f} mm², rim {rim:.1f} mm, {len(patch)} triangles; its "
-                     "surface is flat there, not the scanned one")
+        filled.append((area, f"a hole {where}: {area:.2f} mm², rim {rim:.1f} mm, {len(patch)} triangles"))
         patches.append(patch)
+    flat = "its surface is flat there, not the scanned one"
+    if len(filled) <= FILLED_HOLES_LISTED:
+        for _, text in filled:
+            remarks.warn(f"filled {text}; {flat}")
+    elif filled:  # a noisy scan's thousand pinholes: one warning, not a thousand
+        largest = max(filled)
+        remarks.warn(f"filled {len(filled)} holes, {sum(a for a, _ in filled):.1f} mm² in all, the largest "
+                     f"{largest[1]}; their surface is flat there, not the scanned one")
     if too_big:
         raise InputError(path, f"mesh is not closed: {len(too_big)} hole(s) not on the base too large to fill "
                                f"(over {100 * HOLE_MAX_AREA_FRACTION:g} % of the bounding-box diagonal squared, "
@@ -932,12 +942,17 @@ def _cut_ragged_base(path: Path, setting: str, mesh: tuple, largest: float, offs
     # (a scan's ragged rim may pinch at a vertex: it is cut away, so it is no reason to refuse)
     rims = [pts[:, 2] - zmin for _, pts in _boundary_parts(vertices, boundary)] if len(boundary) else []
     setting = base_cut.parse_base_cut(setting)
+    spans = [(float(z.min()), float(z.max())) for z in rims]
     if setting in (base_cut.BASE_CUT_AUTO, base_cut.BASE_CUT_OFF):
-        # the base: the holes reaching into the lowest band (cut_height refuses one rising past it)
-        low = [z.max() for z in rims if z.min() <= base_cut.BASE_BAND_FRACTION * height]
-    else:
-        low = [z.max() for z in rims if z.min() < float(setting)]  # every hole the given cut reaches into
-    rim_top = max(low) if low else None
+        # an open base: a rim coming down to the lowest point (cut_height refuses one rising past the band)
+        rim_top = max([hi for lo, hi in spans if lo <= BASE_TOLERANCE_MM], default=None)
+        while rim_top is not None:  # a hole the cut would open into the base joins it
+            reach = max(hi for lo, hi in spans if lo < rim_top + base_cut.BASE_CUT_MARGIN_MM)
+            if reach <= rim_top:
+                break
+            rim_top = reach
+    else:  # every hole the given cut reaches into
+        rim_top = max([hi for lo, hi in spans if lo < float(setting)], default=None)
     if rim_top is not None and rim_top <= BASE_TOLERANCE_MM and setting == base_cut.BASE_CUT_AUTO:
         rim_top = None  # flat enough: capped as it is
     if rim_top is not None and setting == base_cut.BASE_CUT_OFF:

@@ -261,3 +261,19 @@ def test_base_cut_parses_on_every_command(argv, field):
     assert parse([]) == "auto"
     assert base_cut.parse_base_cut(parse(["--base-cut", "2"])) == "2"
     assert parse(["--base-cut", "off"]) == "off"
+
+
+def test_many_pinholes_are_one_warning(tmp_path):
+    """A noisy scan's pinholes (here 8, one face each, far apart): filled, said once with the largest."""
+    s = trimesh.creation.icosphere(subdivisions=4, radius=R)
+    c = s.triangles_center
+    spots = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [1, 1, 1], [-1, -1, 1], [1, -1, 1.0]])
+    spots = R * spots / np.linalg.norm(spots, axis=1)[:, None]
+    drop = np.unique([np.argmin(np.linalg.norm(c - p, axis=1)) for p in spots])
+    keep = np.ones(len(c), bool)
+    keep[drop] = False
+    trimesh.Trimesh(s.vertices, s.faces[keep], process=False).export(tmp_path / "pinholes.stl")
+    m = model_io.load_mold(tmp_path / "pinholes.stl")
+    _closed(m)
+    assert len(m.warnings) == 1 and m.warnings[0].startswith(f"filled {len(drop)} holes, "), m.warnings
+    assert m.base_cut_mm is None
