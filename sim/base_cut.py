@@ -10,7 +10,7 @@ unchanged.
 
 Heights are in mm above the mold's lowest point, z up (the placed mold).
 The setting (`--base-cut`) is text: 'auto' (cut just above the rim when the
-holes are all in the lowest BASE_BAND_FRACTION of the height), 'off' (refuse
+rim is within the lowest BASE_BAND_FRACTION of the height), 'off' (refuse
 a base that is not flat), or a height in mm (cut there).
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ BASE_BAND_FRACTION = 0.05
 BASE_CUT_MARGIN_MM = 0.1
 # corners this close to the cut plane are moved onto it (clip_above)
 CUT_SNAP_MM = 1e-4
-BASE_CUT_HELP = ("an open, ragged base (holes all in the lowest {:g} % of the height) is cut flat and capped: "
+BASE_CUT_HELP = ("an open, ragged base (its rim within the lowest {:g} % of the height) is cut flat and capped: "
                  "auto: just above its rim (+{:g} mm); MM: at that height above the lowest point; off: refuse "
                  "a base that is not flat ({{default}})").format(100 * BASE_BAND_FRACTION, BASE_CUT_MARGIN_MM)
 
@@ -55,7 +55,7 @@ def cut_height(path, setting: str, rim_top_mm: float | None, height_mm: float) -
 
     setting     'auto', 'off' or a height in mm as text (parse_base_cut)
     rim_top_mm  the highest point of the base's holes above the lowest point, or
-                None when no hole reaches into the lowest BASE_BAND_FRACTION
+                None when there is no open base
     height_mm   the mold's height
     InputError when the cut would leave the base open or remove too much.
     """
