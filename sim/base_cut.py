@@ -68,9 +68,11 @@ def cut_height(path, setting: str, rim_top_mm: float | None, height_mm: float) -
         z = rim_top_mm + BASE_CUT_MARGIN_MM
         band = BASE_BAND_FRACTION * height_mm
         if z > band:
+            anyway = (f"--base-cut {z:.2f} cuts there anyway" if z < 0.5 * height_mm else
+                      "it is a hole, not a base: close the mesh")
             raise InputError(path, f"the open base's rim reaches {rim_top_mm:.2f} mm above the lowest point: a cut "
                                    f"at {z:.2f} mm would remove more than the lowest {100 * BASE_BAND_FRACTION:g} % "
-                                   f"({band:.2f} mm) of the model; --base-cut {z:.2f} cuts there anyway")
+                                   f"({band:.2f} mm) of the model; {anyway}")
         return z
     z = float(setting)
     if z >= height_mm:

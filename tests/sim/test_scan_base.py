@@ -277,3 +277,14 @@ def test_many_pinholes_are_one_warning(tmp_path):
     _closed(m)
     assert len(m.warnings) == 1 and m.warnings[0].startswith(f"filled {len(drop)} holes, "), m.warnings
     assert m.base_cut_mm is None
+
+
+def test_a_hole_down_the_side_to_the_bed_is_refused_as_a_hole(tmp_path):
+    """A cube missing a side face: its hole comes down to the bed, but no cut could close it."""
+    b = trimesh.creation.box(extents=[20, 20, 20])
+    side = np.flatnonzero(b.face_normals[:, 0] > 0.99)
+    keep = np.ones(len(b.faces), bool)
+    keep[side] = False
+    trimesh.Trimesh(b.vertices, b.faces[keep], process=False).export(tmp_path / "open_side.stl")
+    with pytest.raises(InputError, match="rim reaches 20.00 mm.*it is a hole, not a base: close the mesh"):
+        model_io.load_mold(tmp_path / "open_side.stl")
