@@ -1106,13 +1106,15 @@ def load_mold(
     # scan's base is its bottom as it stands, and a tilted dip keeps the same surface
     upright = _place(vertices, up, np.zeros(3), offset_mm)
     # (the work area is checked before topology: cheaper, and clearer first)
-    _check_work_area(path, _place(upright, "z", rotate_deg, offset_mm), work_area_mm, offset_mm)
+    _check_work_area(path, _place(vertices, up, rotate_deg, offset_mm), work_area_mm, offset_mm)
     uedges, counts = _check_manifold_edges(path, upright, faces)
     (upright, faces, corner_uv, vertex_colors, uedges, counts), cut_mm = _cut_ragged_base(
         path, base_cut_setting, (upright, faces, corner_uv, vertex_colors, uedges, counts), largest, offset_mm,
         remarks)
     faces, capped, corner_uv, n_base, uedges = _close_base(path, upright, faces, corner_uv, uedges, counts, remarks)
-    vertices = _place(upright, "z", rotate_deg, offset_mm)
+    # (uncut, the file's vertices are placed in one go, as before: not a round-off apart)
+    vertices = _place(vertices, up, rotate_deg, offset_mm) if cut_mm is None else _place(upright, "z", rotate_deg,
+                                                                                          offset_mm)
     faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)
     _warn_self_intersections(vertices, faces, uedges, remarks)
     chi = len(vertices) - len(uedges) + len(faces)
