@@ -558,9 +558,9 @@ class MainWindow(QMainWindow):
             self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
                               "model's up axis to z.")
             return False
-        path, units, scale = p.model_path, p.placement.units, float(p.placement.scale)
+        path, units, scale, cut = p.model_path, p.placement.units, float(p.placement.scale), p.placement.base_cut
         return self.start_pipeline("direction choice", lambda inputs, out, progress, cancel: direction_choice_run(
-            path, n, candidates, units, scale, out, progress, cancel))
+            path, n, candidates, units, scale, out, progress, cancel, base_cut=cut))
 
     def run_multi_immersion(self) -> bool:
         """The project's directions through sim/multi_immersion (segmentation, seam
@@ -744,7 +744,8 @@ class MainWindow(QMainWindow):
         """The single dip of the project's model with the Hydrographics panel's settings."""
         p, hp = self.project, self.hydro_panel
         return HydrographInputs(model_path=p.model_path, texture_path=p.texture_path, units=p.placement.units,
-                                scale=p.placement.scale, up=p.placement.up, dpi=hp.dpi.value(), pose=hp.pose(),
+                                scale=p.placement.scale, up=p.placement.up, base_cut=p.placement.base_cut,
+                                dpi=hp.dpi.value(), pose=hp.pose(),
                                 pose_file=hp.pose_file(), film_model=hp.model.currentText())
 
     def run_drops(self) -> bool:

@@ -33,6 +33,7 @@ import numpy as np
 
 from dataclasses import asdict
 
+from fabsim.sim.base_cut import BASE_CUT_AUTO
 from fabsim.sim.files import atomic_output_file
 from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
@@ -69,6 +70,7 @@ def multi_immersion_inputs(dip: HydrographInputs, directions: list, film_model: 
     d = asdict(dip)
     return MultiImmersionInputs(model_path=dip.model_path, directions=[list(map(float, v)) for v in directions],
                                 texture_path=dip.texture_path, units=dip.units, scale=float(dip.scale), up=dip.up,
+                                base_cut=dip.base_cut,
                                 film_model=film_model, ink_thickness=dip.ink_thickness,
                                 film_settings={k: d[k] for k in MULTI_FILM_SETTINGS},
                                 full_settings={k: d[k] for k in MULTI_FULL_SETTINGS}, preview=dip.preview,
@@ -113,12 +115,12 @@ def drops_run(inputs: DropletInputs, out_dir, progress, cancel) -> tuple[dict, t
 
 
 def direction_choice_run(model_path: str, n: int, candidates: int, units: str, scale: float, out_dir,
-                         progress, cancel):
+                         progress, cancel, base_cut: str = BASE_CUT_AUTO):
     """n dipping directions and their order (sim/hydrographics/auto_directions), the
-    search single-threaded without refinement; writes the GUI's own report.json and
-    FACE_REGION_FILE atomically. Returns (report, the DirectionChoice of the search)."""
+    search single-threaded without refinement (base_cut: the placement's); writes the GUI's own
+    report.json and FACE_REGION_FILE atomically. Returns (report, the DirectionChoice of the search)."""
     choice = choose_directions(model_path, int(n), candidates=int(candidates), units=units, scale=scale,
-                               refine=0, workers=1, progress=progress, cancel=cancel)
+                               refine=0, workers=1, progress=progress, cancel=cancel, base_cut=base_cut)
     with atomic_output_dir(out_dir) as tmp:
         (tmp / "report.json").write_text(json.dumps(choice.report, indent=2, default=str))
         with open(tmp / FACE_REGION_FILE, "wb") as fh:

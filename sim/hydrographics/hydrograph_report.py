@@ -31,6 +31,11 @@ def record_model_warnings(rep: Report, mold) -> None:
         rep.warn("the model has no texture or colours: the pattern will be blank")
     for note in mold.notes:
         rep.warn(f"model: {note}")
+    if mold.open_base_loops:
+        area = float(model_io.face_areas(mold.vertices, mold.faces[mold.capped_faces]).sum())
+        rep.warn(f"model: its open base ({mold.open_base_loops} loop(s), capped over {area:.0f} mm²) is not part of "
+                 "the model's surface: it is not dipped for (no pattern is made for it, and it is left out of the "
+                 "coverage)")
 
 
 def auto_reason(rate: float, need_viscous: bool, limit: float, forced: bool) -> str:
@@ -200,6 +205,7 @@ def record_pattern_sections(rep: Report, inp, mold, frame, grid, res, has: np.nd
     stretch_stats = _stretch_section(res)
     rep.set("stretch", stretch_stats)
     faces_hit = np.unique(res.face[landed])
+    faces_hit = faces_hit[~mold.capped_faces[faces_hit]]  # (a capped base is no surface to cover)
     rep.set("coverage", {"surface_area_mm2": surf_area,
                          "fraction": float(area_f[faces_hit].sum() / max(surf_area, 1e-300)) if len(faces_hit) else 0.0,
                          "definition": "area fraction of the model's faces that film pixels landed on"})
