@@ -16,6 +16,7 @@ from __future__ import annotations
 import re
 import warnings
 from dataclasses import dataclass, field
+from dataclasses import replace as dataclass_replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from fabsim import _core
-from fabsim.sim import resource_guard
+from fabsim.sim import physics_mesh, resource_guard
 from fabsim.sim.errors import InputError
 from fabsim.sim.resource_guard import IMAGE_MAX_PIXELS, image_pixels_ok
 
@@ -69,6 +70,10 @@ class MoldMesh:
     up             the file's axis turned to +z (UP_AXES)
     notes          what loading noticed (welded, capped, projected, ignored, blank)
     warnings       the notes that are warnings (a blank pattern ahead, UVs ignored)
+    triangles_in   the triangles of the closed full-resolution surface
+    physics_reason why the physics uses these triangles (simplified or not: physics_mesh)
+    full           the full-resolution MoldMesh colour is looked up on when this one is
+                   simplified for the physics, else None (full_resolution_site)
     """
 
     vertices: np.ndarray
@@ -87,6 +92,10 @@ class MoldMesh:
     colour_source: str = "none"  # 'uv-texture' | 'vertex-colors' | 'top-projection' | 'none'
     notes: list[str] = field(default_factory=list)      # every remark of the loading, in order
     warnings: list[str] = field(default_factory=list)   # those of `notes` the user should act on
+    triangles_in: int = 0
+    physics_reason: str = "not simplified"
+    full: MoldMesh | None = None
+    full_bvh: object = field(default=None, repr=False)  # the full mesh's MeshBVH, built at the first colour lookup
 
     @property
     def bounds(self) -> np.ndarray:
@@ -541,8 +550,11 @@ def _undirected_edges(faces: np.ndarray):
     Face-edge j of face f is row 3f+j, from corner j to corner j+1.
     """
     directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    und = np.sort(directed, axis=1)
-    unique, edge_id, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    und = np.sort(directed, axis=1).astype(np.int64)
+    # one int64 key per edge: np.unique on a 1-D array is several times faster than on rows (big scans)
+    n = int(und.max()) + 1 if len(und) else 1
+    keys, edge_id, counts = np.unique(und[:, 0] * n + und[:, 1], return_inverse=True, return_counts=True)
+    unique = np.stack([keys // n, keys % n], axis=1).astype(directed.dtype)
     return directed, unique, edge_id.reshape(-1), counts
 
 
@@ -904,7 +916,8 @@ def crossing_edges(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray) -
     for a, b in ((0, 1), (1, 0)):
         o = np.ascontiguousarray(vertices[edges[:, a]], dtype=np.float64)
         d = np.ascontiguousarray(vertices[edges[:, b]] - o)
-        t, f = (np.asarray(x) for x in bvh.first_ray_hits(o, d, eps))
+        # (t_max: only the edge itself is cast, which keeps a big scan's check to seconds)
+        t, f = (np.asarray(x) for x in bvh.first_ray_hits(o, d, eps, 1 - eps))
         hit = (f >= 0) & (t < 1 - eps)
         fv = faces[np.where(hit, f, 0)]
         touches = (fv == edges[:, :1]).any(axis=1) | (fv == edges[:, 1:]).any(axis=1)
@@ -947,6 +960,79 @@ def _colour_source(projection: str | None, corner_uv, tex_override, file_tex, ve
     return tex, proj, source_kind, vertex_colors
 
 
+def _simplified_closed(full: MoldMesh, target: int, largest: float):
+    """The full surface simplified to about `target` triangles, oriented outward:
+    (vertices, faces) or None when the collapse left it open, non-manifold, flat or of
+    another genus (a pinched high-valence vertex): the physics then keeps the full one."""
+    v, f = physics_mesh.simplified_surface(full.vertices, full.faces, target)
+    if not len(f):
+        return None
+    used = np.unique(f)
+    remap = np.full(len(v), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    v, f = v[used], remap[f]
+    _, uedges, _, counts = _undirected_edges(f)
+    if np.any(counts != 2):
+        return None
+    f, ok, labels, n_comp = _orient_consistently(f)
+    vol = _signed_volumes(v, f, labels, n_comp)
+    if not ok or np.any(np.abs(vol) <= 1e-9 * largest**3):
+        return None
+    f[vol[labels] < 0] = f[vol[labels] < 0][:, ::-1]
+    genus = int(round((2 * n_comp - (len(v) - len(uedges) + len(f))) / 2))
+    return (v, f) if genus == full.genus else None
+
+
+def _for_physics(full: MoldMesh, step_mm: float | None, largest: float, remarks: _Remarks) -> MoldMesh:
+    """The mold the physics runs on: `full` itself unless it is much finer than a
+    surface sampled every `step_mm` needs (physics_mesh.target_triangles), then its
+    simplification, which keeps `full` for colour lookups (MoldMesh.full). The reason
+    goes into physics_reason and the notes."""
+    n = len(full.faces)
+    if step_mm is None:
+        full.physics_reason = "full mesh used: simplification is off (--no-simplify)"
+        return full
+    area = float(np.sum(face_areas(full.vertices, full.faces)))
+    target = physics_mesh.target_triangles(area, step_mm)
+    edge = physics_mesh.EDGE_PER_STEP * step_mm
+    if not physics_mesh.needs_simplifying(n, target):
+        full.physics_reason = (f"full mesh used: {n} triangles are within {physics_mesh.SIMPLIFY_ABOVE:g} x the {target} "
+                               f"that {edge:g} mm edges give over its {area:.0f} mm² (half the physics' {step_mm:g} "
+                               "mm step)")
+        return full
+    simple = _simplified_closed(full, target, largest)
+    if simple is None:
+        full.physics_reason = f"full mesh used: simplifying {n} triangles to {target} did not keep it closed"
+        remarks.warn(full.physics_reason + " and manifold; the physics runs on all of them (slower)")
+        return full
+    v, f = simple
+    _, face, bary, _ = (np.asarray(a) for a in _full_bvh(full).closest_points(face_centroids(v, f)))
+    reason = (f"simplified from {n} to {len(f)} triangles for the physics: edges of about {edge:g} mm (half its "
+              f"{step_mm:g} mm step) over {area:.0f} mm²; colour is looked up on the full mesh")
+    remarks.note(reason)
+    vc = None
+    if full.vertex_colors is not None:
+        _, vface, vbary, _ = (np.asarray(a) for a in _full_bvh(full).closest_points(v))
+        rgb, _ = mold_colors_at(full, vface, vbary, v)
+        vc = np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
+    return dataclass_replace(full, vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f, dtype=np.int32),
+                             corner_uv=None, vertex_colors=vc, capped_faces=full.capped_faces[face.astype(np.int64)],
+                             physics_reason=reason, full=full, full_bvh=None)
+
+
+def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,3) the centroids of the faces, mm."""
+    return np.ascontiguousarray(vertices[faces].mean(axis=1))
+
+
+def _full_bvh(mold: MoldMesh):
+    """The closest-point tree of `mold`'s own triangles, built once."""
+    if mold.full_bvh is None:
+        mold.full_bvh = _core.MeshBVH(np.ascontiguousarray(mold.vertices, dtype=np.float64),
+                                      np.ascontiguousarray(mold.faces, dtype=np.int32))
+    return mold.full_bvh
+
+
 def load_mold(
     path: str | Path,
     texture: str | Path | None = None,
@@ -957,6 +1043,7 @@ def load_mold(
     offset_mm=(0.0, 0.0),
     work_area_mm: float = 110.0,
     up: str | None = None,
+    physics_step_mm: float | None = None,
 ) -> MoldMesh:
     """Read, validate, place and close a mold mesh.
 
@@ -973,6 +1060,9 @@ def load_mold(
     work_area_mm  side of the machine's square work area
     up            the file's axis that becomes +z ('z', '-z', 'y', '-y', 'x', '-x'),
                   turned before rotate_deg; None: the file's convention (default_up)
+    physics_step_mm  the step the physics samples the surface at (SDF voxel, film contour
+                  edge): a mesh far finer is simplified for the physics (physics_mesh),
+                  the full one kept for colour (MoldMesh.full); None: never simplified
     Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
     """
     path = Path(path)
@@ -995,12 +1085,11 @@ def load_mold(
     uedges, counts = _check_manifold_edges(path, vertices, faces)
     faces, capped, corner_uv, n_base, uedges = _close_base(path, vertices, faces, corner_uv, uedges, counts, remarks)
     faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)
-    _warn_self_intersections(vertices, faces, uedges, remarks)
     chi = len(vertices) - len(uedges) + len(faces)
     genus = int(round((2 * n_comp - chi) / 2))
     tex, proj, source_kind, vertex_colors = _colour_source(projection, corner_uv, tex_override, file_tex,
                                                            vertex_colors, remarks)
-    return MoldMesh(
+    mold = MoldMesh(
         vertices=np.ascontiguousarray(vertices, dtype=np.float64),
         faces=np.ascontiguousarray(faces, dtype=np.int32),
         corner_uv=None if corner_uv is None else np.ascontiguousarray(corner_uv, dtype=np.float64),
@@ -1017,7 +1106,12 @@ def load_mold(
         colour_source=source_kind,
         notes=remarks.notes,
         warnings=remarks.warnings,
+        triangles_in=len(faces),
     )
+    mold = _for_physics(mold, physics_step_mm, largest, remarks)
+    _warn_self_intersections(mold.vertices, mold.faces, uedges if mold.full is None else
+                             _undirected_edges(mold.faces)[1], remarks)
+    return mold
 
 
 # --------------------------------------------------------------------------- colour lookup
@@ -1048,6 +1142,18 @@ def sample_bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool 
     return top * (1 - fy) + bot * fy
 
 
+def full_resolution_site(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):
+    """Where surface points of `mold` lie on the mesh their colour comes from: on
+    mold.full (the closest point there) when `mold` was simplified for the physics,
+    else where they are. face (k,), bary (k,3), points (k,3) mm.
+    Returns (the MoldMesh to look colours up on, face (k,) int64, bary (k,3))."""
+    if mold.full is None or not len(face):
+        return mold, face, bary
+    _, f, b, _ = (np.asarray(a) for a in _full_bvh(mold.full).closest_points(
+        np.ascontiguousarray(points, dtype=np.float64)))
+    return mold.full, f.astype(np.int64), b
+
+
 def mold_colors_at(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):
     """Mold colour at surface points given by a closest-point query.
 
@@ -1063,6 +1169,7 @@ def mold_colors_at(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: n
     points = np.asarray(points, dtype=np.float64).reshape(k, 3)
     if k and (face.min() < 0 or face.max() >= len(mold.faces)):
         raise ValueError("face index out of range")
+    mold, face, bary = full_resolution_site(mold, face, bary, points)
     rgb = np.zeros((k, 3), dtype=np.float64)
     has = ~mold.capped_faces[face]
     if mold.projection == "top" and mold.texture is not None:

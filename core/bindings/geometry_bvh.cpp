@@ -1,6 +1,7 @@
 // Python bindings of the closest-point / signed-distance AABB tree
 // (geometry/closest_point_bvh.h).
 #include <cstdint>
+#include <limits>
 #include <tuple>
 
 #include <nanobind/eigen/dense.h>
@@ -75,7 +76,7 @@ void bind_mesh_bvh(nb::module_ &m) {
            "closed, consistently oriented mesh with outward normals. NaN for a\n"
            "non-finite query or an empty mesh.")
       .def("first_ray_hits",
-           [](const MeshBVH &bvh, nb::handle O_, nb::handle D_, double t_min) {
+           [](const MeshBVH &bvh, nb::handle O_, nb::handle D_, double t_min, double t_max) {
              const auto O = array_arg<double>(O_, "origins", {-1, 3});
              const auto D = array_arg<double>(D_, "directions", {(int64_t)O.shape(0), 3});
              Eigen::VectorXd t;
@@ -84,12 +85,14 @@ void bind_mesh_bvh(nb::module_ &m) {
                auto Om = as_points(O);
                auto Dm = as_points(D);
                nb::gil_scoped_release release;
-               geometry::first_ray_hits(bvh, Om, Dm, t_min, t, face);
+               geometry::first_ray_hits(bvh, Om, Dm, t_min, t_max, t, face);
              }
              return std::make_tuple(std::move(t), std::move(face));
            },
            nb::arg("origins"), nb::arg("directions"), nb::arg("t_min") = 0.0,
-           "First hits of the rays origins (k,3) [mm] + t directions (k,3), t > t_min.\n"
+           nb::arg("t_max") = std::numeric_limits<double>::infinity(),
+           "First hits of the rays origins (k,3) [mm] + t directions (k,3), t_min < t < t_max\n"
+           "(a finite t_max prunes the tree: segment queries are cheap).\n"
            "Returns (t (k,), face (k,) int32): inf / -1 where a ray meets nothing. Both\n"
            "sides of a face count; a face seen exactly edge-on is not hit.");
 }

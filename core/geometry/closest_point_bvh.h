@@ -111,10 +111,10 @@ void closest_points(const MeshBVH &bvh, const Eigen::Ref<const MeshBVH::RowMatX3
 // P (k,3) [mm] -> signed distance (k,) [mm], negative inside; NaN for a
 // non-finite query or an empty mesh.
 Eigen::VectorXd signed_distances(const MeshBVH &bvh, const Eigen::Ref<const MeshBVH::RowMatX3d> &P);
-// Rays O (k,3) [mm] + t D (k,3), t > t_min, on the OpenMP threads: the first
+// Rays O (k,3) [mm] + t D (k,3), t_min < t < t_max, on the OpenMP threads: the first
 // hit's t (k,) (inf: none) and face (k,) (-1: none); mesh_ray_cast.cpp.
 void first_ray_hits(const MeshBVH &bvh, const Eigen::Ref<const MeshBVH::RowMatX3d> &O,
-                    const Eigen::Ref<const MeshBVH::RowMatX3d> &D, double t_min, Eigen::VectorXd &t,
+                    const Eigen::Ref<const MeshBVH::RowMatX3d> &D, double t_min, double t_max, Eigen::VectorXd &t,
                     Eigen::VectorXi &face);
 
 }  // namespace geometry

@@ -84,16 +84,15 @@ double MeshBVH::first_ray_hit(const Vector3d &origin, const Vector3d &dir, doubl
 }
 
 void first_ray_hits(const MeshBVH &bvh, const Eigen::Ref<const MeshBVH::RowMatX3d> &O,
-                    const Eigen::Ref<const MeshBVH::RowMatX3d> &D, double t_min, Eigen::VectorXd &t,
+                    const Eigen::Ref<const MeshBVH::RowMatX3d> &D, double t_min, double t_max, Eigen::VectorXd &t,
                     Eigen::VectorXi &face) {
   const Eigen::Index k = O.rows();
   t.resize(k);
   face.resize(k);
-  constexpr double kInf = std::numeric_limits<double>::infinity();
 #pragma omp parallel for schedule(dynamic, 256)
   for (Eigen::Index i = 0; i < k; ++i) {
     int f;
-    t[i] = bvh.first_ray_hit(O.row(i).transpose(), D.row(i).transpose(), t_min, kInf, f);
+    t[i] = bvh.first_ray_hit(O.row(i).transpose(), D.row(i).transpose(), t_min, t_max, f);
     face[i] = f;
   }
 }

@@ -44,8 +44,12 @@ def pattern_colours(mold, res, grid: PixelGrid, colour_weight=None) -> tuple[np.
     if len(li):
         hc = ~mold.capped_faces[res.face[li]]
         if mold.colour_source == "uv-texture" and mold.projection is None:
-            c = np.asarray(_core.film_texture_colours(res.face[li].astype(np.int32), res.bary[li], mold.corner_uv,
-                                                      np.ascontiguousarray(mold.texture, dtype=np.uint8)))
+            # (a mold simplified for the physics takes its colour from the full mesh)
+            cmold, cface, cbary = model_io.full_resolution_site(mold, res.face[li], res.bary[li], res.point[li])
+            hc &= ~cmold.capped_faces[cface]
+            c = np.asarray(_core.film_texture_colours(cface.astype(np.int32), np.ascontiguousarray(cbary),
+                                                      cmold.corner_uv,
+                                                      np.ascontiguousarray(cmold.texture, dtype=np.uint8)))
         else:
             c, hc2 = model_io.mold_colors_at(mold, res.face[li], res.bary[li], res.point[li])
             hc &= hc2
