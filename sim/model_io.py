@@ -13,6 +13,7 @@ to +z: a quarter or half turn), then the finer rotation (tilt), then the offset.
 """
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -39,6 +40,10 @@ Y_UP_SUFFIXES = (".glb", ".gltf")
 UP_DEFAULT_TEXT = "z; glTF/GLB: y"
 UP_HELP = ("the model file's axis that points up (turned to +z before --rotate's finer tilt; Y-up modelling "
            "tools and scans: y)")
+SIMPLIFY_HELP = ("use the full mesh for the physics: by default a mesh far finer than the physics samples it "
+                 "(big scans) is simplified for it, the colour still looked up on the full mesh")
+FIT_HELP = ("scale the model to the largest size that fits the work area (thermoforming) or the film "
+            "(hydrographics), after --units and --scale")
 # A boundary loop is an "open base" when all its vertices are this close to the bed.
 BASE_TOLERANCE_MM = 0.5
 # decoding a texture: PIL's buffer, its RGB conversion and our copy, and the
@@ -47,6 +52,10 @@ DECODED_BYTES_PER_PIXEL = 40
 # a model larger than this is a unit mistake or a corrupt coordinate (1e308 would
 # overflow every area and volume computed from it)
 MAX_EXTENT_MM = 1e7
+# a model's largest extent in mm outside this range suggests other units (units_remark), and
+# the units that bring it into the second are suggested
+UNITS_PLAUSIBLE_MM = (1.0, 2000.0)
+UNITS_LIKELY_MM = (10.0, 1000.0)
 # The footprint must keep this far inside the work square in total (half per side).
 WORK_AREA_MARGIN_MM = 2.0
 
@@ -538,6 +547,13 @@ def _merge_by_position(vertices: np.ndarray, faces: np.ndarray):
     return vertices[first], inverse[faces], first
 
 
+def _used_mask(faces: np.ndarray, n: int) -> np.ndarray:
+    """(n,) bool: the vertices some face uses (a mask, not np.unique's sort: big scans)."""
+    mask = np.zeros(n, dtype=bool)
+    mask[faces.reshape(-1)] = True
+    return mask
+
+
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tri = vertices[faces]
     return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -703,7 +719,7 @@ def _raw_arrays(path: Path, mesh) -> tuple[np.ndarray, np.ndarray]:
     if raw_f.min() < 0 or raw_f.max() >= len(raw_v):
         raise InputError(path, "faces refer to vertices that do not exist")
     bad = ~np.isfinite(raw_v).all(axis=1)
-    if np.any(bad[np.unique(raw_f)]):
+    if np.any(bad & _used_mask(raw_f, len(raw_v))):
         raise InputError(path, f"{int(np.count_nonzero(bad))} vertices have NaN or infinite coordinates")
     return raw_v, raw_f
 
@@ -738,23 +754,25 @@ def _raw_colours(mesh, n_raw: int, remarks: _Remarks):
     return raw_uv, file_tex, raw_vc
 
 
-def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: float) -> tuple[np.ndarray, float]:
+def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: float,
+           small_ok: bool = False) -> tuple[np.ndarray, float]:
     """Vertices in mm (units, then scale) and the largest extent of the used ones;
-    InputError on a bad scale or a mesh too small to be a mold."""
+    InputError on a bad scale or a mesh too small to be a mold (small_ok: --fit sizes it)."""
     if not (np.isfinite(scale) and scale > 0):
         raise InputError(path, f"--scale must be a positive number (got {scale})")
     with np.errstate(over="ignore", invalid="ignore"):  # (an overflow is reported below, not warned about)
         raw_v = raw_v * (UNIT_SCALE_MM[units] * float(scale))
-        used_v = raw_v[np.unique(raw_f)]
+        used_v = raw_v[_used_mask(raw_f, len(raw_v))]
         largest = float(np.ptp(used_v, axis=0).max())
     if not largest <= MAX_EXTENT_MM:
         raise InputError(path, f"largest extent is {largest:.4g} mm, too large for any model (over "
                                f"{MAX_EXTENT_MM:g} mm): wrong --units or --scale, or a corrupt coordinate")
     if largest <= 0.0:
         raise InputError(path, "all vertices coincide: the mesh has no size")
-    if largest < 1.0:
-        hint = " the file looks like it is in metres; try --units m" if units != "m" else ""
-        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}")
+    if largest < 1.0 and not small_ok:
+        hint = (f" the file looks like it is in metres: --units m makes it {largest * 1000 / UNIT_SCALE_MM[units]:.4g} "
+                "mm" if units != "m" else "")
+        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}; or --fit")
     return raw_v, largest
 
 
@@ -776,7 +794,7 @@ def _weld(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, raw_uv, raw_vc, larg
         faces = faces[~degenerate]
         if corner_uv is not None:
             corner_uv = corner_uv[~degenerate]
-    used = np.unique(faces)
+    used = np.flatnonzero(_used_mask(faces, len(vertices)))
     remap = np.full(len(vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     vertices, faces, first = vertices[used], remap[faces], first[used]
@@ -797,23 +815,81 @@ def _place(vertices: np.ndarray, up: str, rotate_deg: np.ndarray, offset_mm: np.
     return vertices + shift
 
 
-def _check_work_area(path: Path, vertices: np.ndarray, work_area_mm: float, offset_mm: np.ndarray) -> None:
-    """InputError unless the footprint fits the work square less its margin."""
+def fit_scale(extent_xy, offset_xy, box_xy) -> float:
+    """The factor that scales a footprint of `extent_xy` (wx, wy) mm centred at `offset_xy`
+    to the largest one inside the box `box_xy` (bx, by) mm centred on (0, 0); 0 when the
+    offset leaves no room."""
+    room = 0.5 * np.asarray(box_xy, dtype=np.float64) - np.abs(np.asarray(offset_xy, dtype=np.float64))
+    ext = np.maximum(np.asarray(extent_xy, dtype=np.float64)[:2], 1e-300)
+    return float(max(0.0, np.min(2.0 * room / ext)))
+
+
+def scale_that_fits(scale: float, factor: float) -> str:
+    """'--scale S' for the user's `scale` times a fit `factor`, S rounded down to 3 digits
+    (so it does fit), or '' when nothing fits."""
+    s = scale * factor
+    if not s > 0:
+        return ""
+    digits = 10 ** (math.floor(math.log10(s)) - 2)
+    return f"--scale {math.floor(s / digits * (1 + 1e-9)) * digits:.4g}"
+
+
+def _fit(path: Path, vertices: np.ndarray, largest: float, fit_mm, offset_mm: np.ndarray, remarks: _Remarks):
+    """--fit: `vertices` scaled about the footprint centre (on the bed) to the largest footprint
+    in the box fit_mm (wx, wy) centred on the work area. Returns (vertices, largest extent)."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    k = fit_scale(hi - lo, offset_mm, fit_mm) * (1.0 - 1e-9)  # (round-off must not push it out again)
+    if not k > 0:
+        raise InputError(path, f"--fit: the offset {offset_mm[0]:g},{offset_mm[1]:g} mm leaves no room in "
+                               f"{fit_mm[0]:g} x {fit_mm[1]:g} mm")
+    centre = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0])
+    remarks.note(f"--fit scaled the model by {k:.4g}: largest extent {largest * k:.1f} mm, footprint "
+                 f"{(hi - lo)[0] * k:.1f} x {(hi - lo)[1] * k:.1f} mm in {fit_mm[0]:g} x {fit_mm[1]:g} mm")
+    return (vertices - centre) * k + centre, largest * k
+
+
+def units_remark(extent: float, units: str, scale: float, fit: bool, remarks: _Remarks) -> str:
+    """A warning (also returned, '' when none) when the file's largest extent `extent` (in its
+    `units`) suggests other units: under 1 mm (probably metres) or over 2000 mm (micrometres,
+    or a unit slip). Not when the user sized it with --scale (unless --fit sizes it anyway)."""
+    mm = extent * UNIT_SCALE_MM[units]
+    if (scale != 1.0 and not fit) or UNITS_PLAUSIBLE_MM[0] <= mm <= UNITS_PLAUSIBLE_MM[1]:
+        return ""
+    other = [f"--units {u} makes it {extent * f:.4g} mm" for u, f in UNIT_SCALE_MM.items()
+             if u != units and UNITS_LIKELY_MM[0] <= extent * f <= UNITS_LIKELY_MM[1]]
+    if mm > UNITS_PLAUSIBLE_MM[1]:
+        guess = "probably micrometres or a unit slip"
+        other.append(f"--scale 0.001 makes it {mm / 1000:.4g} mm")
+    else:
+        guess = "probably metres"
+    in_mm = f" ({mm:.4g} mm)" if units != "mm" else ""
+    text = (f"the file's largest extent is {extent:.4g} {units}{in_mm}: {guess}; "
+            + ("; ".join(other) if other else "check --units and --scale"))
+    remarks.warn(text)
+    return text
+
+
+def _check_work_area(path: Path, vertices: np.ndarray, work_area_mm: float, offset_mm: np.ndarray,
+                     scale: float = 1.0, unit_hint: str = "") -> None:
+    """InputError unless the footprint fits the work square less its margin; the message
+    gives the --scale that fits (and `unit_hint`, a units_remark)."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     ext = hi - lo
     usable = work_area_mm - WORK_AREA_MARGIN_MM
+    fits = scale_that_fits(scale, fit_scale(ext, offset_mm, (usable, usable)))
+    hint = (f": {fits} fits (or --fit)" if fits else "") + (f"; {unit_hint}" if unit_hint else "")
     if max(ext[0], ext[1]) > usable:
         raise InputError(
             path,
             f"mold footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the work area "
-            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm)",
+            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm){hint}",
         )
     half = usable / 2
     if lo[0] < -half or lo[1] < -half or hi[0] > half or hi[1] > half:
         raise InputError(
             path,
             f"mold footprint x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} mm leaves the work square "
-            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm)",
+            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm){hint}",
         )
 
 
@@ -967,7 +1043,7 @@ def _simplified_closed(full: MoldMesh, target: int, largest: float):
     v, f = physics_mesh.simplified_surface(full.vertices, full.faces, target)
     if not len(f):
         return None
-    used = np.unique(f)
+    used = np.flatnonzero(_used_mask(f, len(v)))
     remap = np.full(len(v), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     v, f = v[used], remap[f]
@@ -1044,6 +1120,7 @@ def load_mold(
     work_area_mm: float = 110.0,
     up: str | None = None,
     physics_step_mm: float | None = None,
+    fit_mm: tuple[float, float] | None = None,
 ) -> MoldMesh:
     """Read, validate, place and close a mold mesh.
 
@@ -1063,6 +1140,8 @@ def load_mold(
     physics_step_mm  the step the physics samples the surface at (SDF voxel, film contour
                   edge): a mesh far finer is simplified for the physics (physics_mesh),
                   the full one kept for colour (MoldMesh.full); None: never simplified
+    fit_mm        (wx, wy) mm: scale the model (after units and scale) to the largest
+                  footprint inside this box centred on the work-area centre (--fit); None: not
     Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
     """
     path = Path(path)
@@ -1076,12 +1155,15 @@ def load_mold(
     remarks = _Remarks()
     raw_v, raw_f = _raw_arrays(path, mesh)
     raw_uv, file_tex, raw_vc = _raw_colours(mesh, len(raw_v), remarks)
-    raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale)
+    raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale, small_ok=fit_mm is not None)
+    unit_hint = units_remark(largest / scale / UNIT_SCALE_MM[units], units, scale, fit_mm is not None, remarks)
     vertices, faces, corner_uv, vertex_colors, n_degenerate = _weld(path, raw_v, raw_f, raw_uv, raw_vc, largest,
                                                                     remarks)
     vertices = _place(vertices, up, rotate_deg, offset_mm)
+    if fit_mm is not None:
+        vertices, largest = _fit(path, vertices, largest, fit_mm, offset_mm, remarks)
     # (the work area is checked before topology: cheaper, and clearer first)
-    _check_work_area(path, vertices, work_area_mm, offset_mm)
+    _check_work_area(path, vertices, work_area_mm, offset_mm, scale, unit_hint)
     uedges, counts = _check_manifold_edges(path, vertices, faces)
     faces, capped, corner_uv, n_base, uedges = _close_base(path, vertices, faces, corner_uv, uedges, counts, remarks)
     faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)

@@ -160,6 +160,8 @@ def record_film_sections(rep: Report, inp, mold, frame, grid, slicer, passes: li
     res = passes[-1]
     tri = res.summ["tri_counts"]
     rep.set("mesh", {"model_vertices": len(mold.vertices), "model_faces": len(mold.faces),
+                     "triangles_in": int(mold.triangles_in), "triangles_physics": len(mold.faces),
+                     "triangles_reason": mold.physics_reason,
                      "film_triangles": {"min": int(min(tri)), "mean": float(np.mean(tri)), "max": int(max(tri))},
                      "pixels": {"rows": grid.rows, "cols": grid.cols, "pixel_mm": grid.px,
                                 "count": grid.rows * grid.cols}})

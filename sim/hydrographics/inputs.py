@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fabsim.sim import model_io, resource_guard
-from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
+from fabsim.sim.model_io import FIT_HELP, SIMPLIFY_HELP, UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.errors import InputError
 from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
@@ -70,6 +70,8 @@ class HydrographInputs:
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", cli="--scale", group=POSE)
     up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, cli="--up", group=POSE,
                             help=UP_HELP + "; with --directions, their frame (default {default})")
+    simplify: bool = option(True, help=SIMPLIFY_HELP, cli="--no-simplify", group=POSE)
+    fit: bool = option(False, help=FIT_HELP, cli="--fit", group=POSE)
     pose: tuple = option(
         (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), unit="°, mm", parse=comma_floats(6, "--pose"), cli="--pose",
         help="after --up, RX,RY,RZ,TX,TY,TZ: degrees about the model's bounding-box centre (x, then y, then z), then footprint "

@@ -147,16 +147,21 @@ def _place_by_matrix(mold, inp, matrix: np.ndarray) -> None:
                          "below the water: it must start above the film")
 
 
-def check_on_film(mold, frame: FilmFrame, travel_mm: float, where) -> None:
+def check_on_film(mold, frame: FilmFrame, travel_mm: float, where, scale: float = 1.0) -> None:
     """InputError (naming `where`) unless the posed model's footprint lies on the
     film, FILM_MARGIN_MM inside its frame, and the motor's travel takes it from
-    above the water to fully under."""
+    above the water to fully under. A footprint too large is told the --scale that
+    fits (the user's `scale` times the fit factor)."""
     lo, hi = mold.bounds
     ext = hi - lo
     fw, fh = (frame.width_mm, frame.height_mm)
     if ext[0] > fw - 2 * FILM_MARGIN_MM or ext[1] > fh - 2 * FILM_MARGIN_MM:
+        centre = 0.5 * (lo[:2] + hi[:2])
+        fits = model_io.scale_that_fits(scale, model_io.fit_scale(ext, centre, (fw - 2 * FILM_MARGIN_MM,
+                                                                                fh - 2 * FILM_MARGIN_MM)))
         raise InputError(where, f"object footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the film "
-                         f"({frame.describe()}, less {FILM_MARGIN_MM:g} mm margins)")
+                         f"({frame.describe()}, less {FILM_MARGIN_MM:g} mm margins)"
+                         + (f": {fits} fits (or --fit)" if fits else ""))
     corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
     if not np.all(frame.contains(corners, FILM_MARGIN_MM)):
         raise InputError(where, f"the pose puts the object's footprint x {lo[0]:.1f}..{hi[0]:.1f}, "
@@ -186,13 +191,18 @@ def pose_model(inp, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
         if up not in (None, "z"):
             raise InputError(inp.pose_file, f"the pose file's matrix places the model file's own frame: drop --up {up}")
         up = "z"
+    if inp.fit and matrix is not None:
+        raise InputError(inp.pose_file, "--fit cannot resize a model placed by a measured pose file's matrix")
+    film_box = (frame.width_mm - 2 * FILM_MARGIN_MM, frame.height_mm - 2 * FILM_MARGIN_MM)
     mold = model_io.load_mold(inp.model_path, texture=inp.texture_path, units=inp.units, scale=inp.scale,
-                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9, up=up)
+                             rotate_deg=(rx, ry, rz), offset_mm=(tx, ty), work_area_mm=1e9, up=up,
+                             physics_step_mm=inp.contour_edge_mm if inp.simplify else None,
+                             fit_mm=film_box if inp.fit else None)
     pose_info["up"] = mold.up
     if matrix is None:
         mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
     else:
         _place_by_matrix(mold, inp, matrix)
-    check_on_film(mold, frame, inp.travel_mm, inp.pose_file or inp.model_path)
+    check_on_film(mold, frame, inp.travel_mm, inp.pose_file or inp.model_path, inp.scale)
     pose_info["start_gap_mm"] = float(mold.bounds[0][2])
     return mold, pose_info

@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 from fabsim.sim import resource_guard
 from fabsim.sim.errors import InputError
-from fabsim.sim.model_io import UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
+from fabsim.sim.model_io import FIT_HELP, SIMPLIFY_HELP, UNIT_SCALE_MM, UP_AXES, UP_DEFAULT_TEXT, UP_HELP
 from fabsim.sim.options import (NON_NEGATIVE, POSITIVE, POSITIVE_OR_INF, at_least, between, comma_floats, format_value,
                                meta, option)
 
@@ -65,6 +65,8 @@ class ThermoformInputs:
     offset_mm: tuple[float, float] = option(
         (0.0, 0.0), unit="mm", help="DX,DY mm from the work-area centre ({default})", cli="--offset",
         metavar="OFFSET", parse=comma_floats(2, "--offset"), group=MOLD)
+    simplify: bool = option(True, help=SIMPLIFY_HELP, cli="--no-simplify", group=MOLD)
+    fit: bool = option(False, help=FIT_HELP, cli="--fit", group=MOLD)
     no_mold: bool = option(False, help="free inflation (bubble test), no mold", cli="--no-mold", group=MOLD)
     # sheet and machine
     sheet_shape: str = option("square", choices=("square", "circle"), help="clamp outline (circle: --no-mold only)",

@@ -97,7 +97,9 @@ def _load_inputs(inputs: ThermoformInputs, rep: Report):
         mold = model_io.load_mold(inputs.mold_path, texture=inputs.texture_path, projection=inputs.projection,
                                   units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
                                   offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm,
-                                  up=choice.up if choice is not None else inputs.up)
+                                  up=choice.up if choice is not None else inputs.up,
+                                  physics_step_mm=inputs.sdf_voxel_mm if inputs.simplify else None,
+                                  fit_mm=(inputs.work_area_mm - model_io.WORK_AREA_MARGIN_MM,) * 2 if inputs.fit else None)
         record_mold(rep, mold)
         rep.set("model", {"up": mold.up, **({"up_auto": choice.as_dict()} if choice is not None else {})})
     return mold

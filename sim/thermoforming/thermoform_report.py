@@ -28,7 +28,10 @@ def record_mold(rep: Report, mold) -> None:
     rep.update("mesh", {"mold_vertices": len(mold.vertices), "mold_faces": len(mold.faces),
                         "mold_capped_base_loops": int(mold.open_base_loops),
                         "mold_extent_mm": (mold.vertices.max(0) - mold.vertices.min(0)),
-                        "mold_notes": list(mold.notes)})
+                        "mold_notes": list(mold.notes),
+                        # a big scan is simplified for the physics (sim/physics_mesh.py): how far, and why
+                        "triangles_in": int(mold.triangles_in), "triangles_physics": len(mold.faces),
+                        "triangles_reason": mold.physics_reason})
     if mold.genus != 0:
         rep.warn(f"mold genus is {mold.genus}: the thesis' method assumes genus 0 (§4.7); the sheet "
                  "cannot pass through handles")
