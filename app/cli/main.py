@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_common(b)
     b.add_argument("--quick", action="store_true", help="a reduced sweep (a few minutes)")
     b.add_argument("--pipeline", action="append",
-                   choices=("thermoform", "droplets", "hydrographics", "multi_immersion"),
+                   choices=("thermoform", "droplets", "hydrographics", "multi_immersion", "big_scans"),
                    help="benchmark only this pipeline (repeatable; default: every pipeline)")
     b.add_argument("--case", action="append", choices=THERMOFORM_CASES,
                    help="thermoform only: run only this case (repeatable), e.g. real_molds")

@@ -29,7 +29,7 @@ from typing import Any
 from fabsim import __version__, _core
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import plain
-from fabsim.sim.bench import droplets, hydrographics, multi_immersion, thermoforming
+from fabsim.sim.bench import big_scans, droplets, hydrographics, multi_immersion, thermoforming
 from fabsim.sim.bench.tables import Progress, generic_markdown, plot_case
 
 # pipeline -> (bench module, section title), in the order of the issues
@@ -38,6 +38,7 @@ PIPELINES: dict[str, tuple[Any, str]] = {
     "droplets": (droplets, "Water drops"),
     "hydrographics": (hydrographics, "Hydrographic printing"),
     "multi_immersion": (multi_immersion, "Multi-immersion hydrographics"),
+    "big_scans": (big_scans, "Big scans: load time and peak memory"),
 }
 
 
