@@ -104,7 +104,9 @@ class MoldMesh:
     triangles_in: int = 0
     physics_reason: str = "not simplified"
     full: MoldMesh | None = None
-    full_bvh: object = field(default=None, repr=False)  # the full mesh's MeshBVH, built at the first colour lookup
+    # (this mesh's MeshBVH, built at the first colour lookup on it, and the translation (3,)
+    # move_mold applied since: a big scan's tree is not rebuilt for a move)
+    own_bvh: tuple | None = field(default=None, repr=False)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -605,6 +607,8 @@ def _orient_consistently(faces: np.ndarray):
         (np.r_[disagree, disagree].astype(np.int8) + 1, (np.r_[fa, fb], np.r_[fb, fa])), shape=(m, m)
     ).tocsr()
     n_comp, labels = connected_components(adj, directed=False)
+    if not np.any(disagree):  # already consistent (most files): no BFS, nothing to flip
+        return faces.copy(), True, labels, n_comp
     # one BFS for all components: a virtual node m links to one face of each
     roots = np.unique(labels, return_index=True)[1]
     link = sp.coo_matrix((np.ones(len(roots), np.int8), (np.full(len(roots), m), roots)), shape=(m + 1, m + 1))
@@ -1082,18 +1086,18 @@ def _for_physics(full: MoldMesh, step_mm: float | None, largest: float, remarks:
         remarks.warn(full.physics_reason + " and manifold; the physics runs on all of them (slower)")
         return full
     v, f = simple
-    _, face, bary, _ = (np.asarray(a) for a in _full_bvh(full).closest_points(face_centroids(v, f)))
+    _, face, bary = closest_on(full, face_centroids(v, f))
     reason = (f"simplified from {n} to {len(f)} triangles for the physics: edges of about {edge:g} mm (half its "
               f"{step_mm:g} mm step) over {area:.0f} mm²; colour is looked up on the full mesh")
     remarks.note(reason)
     vc = None
     if full.vertex_colors is not None:
-        _, vface, vbary, _ = (np.asarray(a) for a in _full_bvh(full).closest_points(v))
+        _, vface, vbary = closest_on(full, v)
         rgb, _ = mold_colors_at(full, vface, vbary, v)
         vc = np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
     return dataclass_replace(full, vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f, dtype=np.int32),
                              corner_uv=None, vertex_colors=vc, capped_faces=full.capped_faces[face.astype(np.int64)],
-                             physics_reason=reason, full=full, full_bvh=None)
+                             physics_reason=reason, full=full, own_bvh=None)
 
 
 def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -1101,12 +1105,15 @@ def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(vertices[faces].mean(axis=1))
 
 
-def _full_bvh(mold: MoldMesh):
-    """The closest-point tree of `mold`'s own triangles, built once."""
-    if mold.full_bvh is None:
-        mold.full_bvh = _core.MeshBVH(np.ascontiguousarray(mold.vertices, dtype=np.float64),
-                                      np.ascontiguousarray(mold.faces, dtype=np.int32))
-    return mold.full_bvh
+def closest_on(mold: MoldMesh, points: np.ndarray):
+    """Closest points on `mold`'s own triangles (its tree built once, kept across move_mold)
+    for points (k,3) mm. Returns (distance (k,) mm, face (k,) int64, bary (k,3))."""
+    if mold.own_bvh is None:
+        mold.own_bvh = (_core.MeshBVH(np.ascontiguousarray(mold.vertices, dtype=np.float64),
+                                      np.ascontiguousarray(mold.faces, dtype=np.int32)), np.zeros(3))
+    bvh, moved = mold.own_bvh
+    d, f, b, _ = (np.asarray(a) for a in bvh.closest_points(np.ascontiguousarray(points - moved, dtype=np.float64)))
+    return d, f.astype(np.int64), b
 
 
 def load_mold(
@@ -1224,6 +1231,17 @@ def sample_bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool 
     return top * (1 - fy) + bot * fy
 
 
+def move_mold(mold: MoldMesh, shift_mm) -> None:
+    """Translate `mold` by shift_mm (3,) in place, with the full-resolution mesh its colour
+    comes from (MoldMesh.full): the two must stay on top of each other."""
+    shift = np.asarray(shift_mm, dtype=np.float64).reshape(3)
+    mold.vertices = mold.vertices + shift
+    if mold.full is not None:
+        move_mold(mold.full, shift)
+    if mold.own_bvh is not None:
+        mold.own_bvh = (mold.own_bvh[0], mold.own_bvh[1] + shift)
+
+
 def full_resolution_site(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):
     """Where surface points of `mold` lie on the mesh their colour comes from: on
     mold.full (the closest point there) when `mold` was simplified for the physics,
@@ -1231,9 +1249,8 @@ def full_resolution_site(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, poi
     Returns (the MoldMesh to look colours up on, face (k,) int64, bary (k,3))."""
     if mold.full is None or not len(face):
         return mold, face, bary
-    _, f, b, _ = (np.asarray(a) for a in _full_bvh(mold.full).closest_points(
-        np.ascontiguousarray(points, dtype=np.float64)))
-    return mold.full, f.astype(np.int64), b
+    _, f, b = closest_on(mold.full, np.asarray(points, dtype=np.float64))
+    return mold.full, f, b
 
 
 def mold_colors_at(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):

@@ -272,8 +272,9 @@ def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True,
     settings.update(hydrograph_overrides)
     film_size = settings.get("film_size_mm", FILM_SIZES_MM["a4"])
     pose = dip_pose(model_vertices(model_path, units, scale), d, film_size)
+    # (simplify=False: every direction's faces must be the reference's)
     inp = HydrographInputs(model_path=str(model_path), units=units, scale=scale, up="z", pose=tuple(pose["pose"]),
-                           threads=threads, **settings)
+                           threads=threads, simplify=False, **settings)
     res = hydrograph(inp, progress, cancel)
     if not _same_triangles(res.mold.faces, ref.faces):
         raise InputError(model_path, "the mesh loads with different triangles in this pose (an open base capped "

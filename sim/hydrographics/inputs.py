@@ -50,7 +50,7 @@ UP_TOLERANCE = 1e-9
 SAME_DIRECTION_DEG = 1.0
 # HydrographInputs fields a multi-immersion run sets itself
 MULTI_IMMERSION_OWN_FIELDS = ("model_path", "texture_path", "units", "scale", "up", "pose", "pose_file", "threads",
-                              "preview")
+                              "preview", "simplify")
 
 POSE = "model and pose"
 FILM = "film and dipping (thesis §3.3, §3.6)"

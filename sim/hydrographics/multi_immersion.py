@@ -227,7 +227,8 @@ def _full_dip(inp: MultiImmersionInputs, i: int, dips: list, weights_i: np.ndarr
     # (the dip's pose turns the file's own frame: no --up on top of it)
     hin = HydrographInputs(model_path=inp.model_path, texture_path=inp.texture_path, units=inp.units,
                            scale=inp.scale, up="z", pose=tuple(dips[i].pose["pose"]), film_model=inp.film_model,
-                           ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads, **full)
+                           ink_thickness=inp.ink_thickness, preview=False, threads=inp.threads,
+                           simplify=False, **full)  # (the weights index the full mesh's faces)
 
     def colour_weight(face, bary):
         return np.einsum("kc,kc->k", np.asarray(bary), weights_i[F[np.asarray(face, dtype=np.int64)]])

@@ -141,7 +141,7 @@ def _place_by_matrix(mold, inp, matrix: np.ndarray) -> None:
     lo_t, hi_t = placed.min(axis=0), placed.max(axis=0)
     lo_m, hi_m = mold.vertices.min(axis=0), mold.vertices.max(axis=0)
     shift = np.r_[0.5 * (lo_t[:2] + hi_t[:2]) - 0.5 * (lo_m[:2] + hi_m[:2]), lo_t[2] - lo_m[2]]
-    mold.vertices = mold.vertices + shift
+    model_io.move_mold(mold, shift)
     if lo_t[2] < 0:
         raise InputError(inp.pose_file, f"the calibrated pose puts the object's lowest point {-lo_t[2]:.1f} mm "
                          "below the water: it must start above the film")
@@ -200,7 +200,7 @@ def pose_model(inp, frame: FilmFrame) -> tuple["model_io.MoldMesh", dict]:
                              fit_mm=film_box if inp.fit else None)
     pose_info["up"] = mold.up
     if matrix is None:
-        mold.vertices = mold.vertices + np.array([0.0, 0.0, tz])
+        model_io.move_mold(mold, (0.0, 0.0, tz))
     else:
         _place_by_matrix(mold, inp, matrix)
     check_on_film(mold, frame, inp.travel_mm, inp.pose_file or inp.model_path, inp.scale)

@@ -114,6 +114,7 @@ def _auto_up(inputs: ThermoformInputs):
     for axis in model_io.UP_AXES:
         try:
             mold = model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale, work_area_mm=1e9,
+                                      physics_step_mm=inputs.sdf_voxel_mm if inputs.simplify else None,
                                       up=axis)
         except InputError as exc:
             first = first or exc

@@ -137,3 +137,17 @@ def test_simplified_colour_equals_the_full_runs_lookup_for_fine_stripes(tmp_path
     # the simplified mesh's own vertex colours could not have given it
     own = np.einsum("kc,kcd->kd", bary, simple.vertex_colors[simple.faces].astype(float) / 255)
     assert np.abs(own - ref).max() > 0.3
+
+
+def test_moving_a_simplified_mold_moves_its_full_mesh(fine_sphere):
+    from fabsim.sim.model_io import move_mold
+
+    simple = load_mold(fine_sphere, physics_step_mm=2.0)
+    face = np.arange(len(simple.faces))
+    bary = np.full((len(face), 3), 1.0 / 3.0)
+    points = simple.vertices[simple.faces].mean(axis=1)
+    before, _ = mold_colors_at(simple, face, bary, points)
+    move_mold(simple, (3.0, -2.0, 40.0))   # (hydrograph's TZ above the water)
+    assert np.allclose(simple.full.vertices.min(axis=0), simple.vertices.min(axis=0), atol=0.5)
+    after, _ = mold_colors_at(simple, face, bary, points + [3.0, -2.0, 40.0])
+    assert np.abs(after - before).max() < 1e-9
