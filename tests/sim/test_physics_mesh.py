@@ -151,3 +151,33 @@ def test_moving_a_simplified_mold_moves_its_full_mesh(fine_sphere):
     assert np.allclose(simple.full.vertices.min(axis=0), simple.vertices.min(axis=0), atol=0.5)
     after, _ = mold_colors_at(simple, face, bary, points + [3.0, -2.0, 40.0])
     assert np.abs(after - before).max() < 1e-9
+
+
+def test_film_pattern_of_a_simplified_textured_model_is_the_full_models(tmp_path):
+    from types import SimpleNamespace
+
+    from PIL import Image
+
+    from fabsim.sim.hydrographics.film_colours import pattern_colours
+    from fabsim.sim.hydrographics.pixel_map import LANDED, PixelGrid
+
+    m = trimesh.creation.icosphere(subdivisions=6, radius=RADIUS)
+    uv = 0.5 + m.vertices[:, :2] / (2.2 * RADIUS)  # planar UVs
+    tex = np.zeros((64, 64, 3), np.uint8)
+    tex[:, ::2] = (255, 0, 0)       # one-texel stripes: only the full mesh's UVs place them right
+    tex[::3, :, 2] = 200
+    m.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(tex))
+    path = tmp_path / "textured.obj"
+    m.export(str(path))
+    simple, full = load_mold(path, physics_step_mm=2.0), load_mold(path)
+    assert simple.full is not None and simple.colour_source == full.colour_source == "uv-texture"
+    k = len(simple.faces)
+    grid = PixelGrid(1, k, 1.0, (0.0, 0.0))
+    bary = np.tile([0.6, 0.3, 0.1], (k, 1))
+    points = np.einsum("kc,kcd->kd", bary, simple.vertices[simple.faces])
+    res = SimpleNamespace(status=np.full(k, LANDED), face=np.arange(k), bary=bary, point=points)
+    _, ff, fb, _ = (np.asarray(a) for a in _core.MeshBVH(full.vertices, full.faces).closest_points(points))
+    ref = SimpleNamespace(status=np.full(k, LANDED), face=ff.astype(np.int64), bary=fb, point=points)
+    img, has = pattern_colours(simple, res, grid)
+    img_full, has_full = pattern_colours(full, ref, grid)
+    assert np.array_equal(img, img_full) and np.array_equal(has, has_full)
