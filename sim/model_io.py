@@ -775,8 +775,8 @@ def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: 
         raise InputError(path, "all vertices coincide: the mesh has no size")
     if largest < 1.0 and not small_ok:
         hint = (f" the file looks like it is in metres: --units m makes it {largest * 1000 / UNIT_SCALE_MM[units]:.4g} "
-                "mm" if units != "m" else "")
-        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}; or --fit")
+                "mm;" if units != "m" else "")
+        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint} or --fit scales it")
     return raw_v, largest
 
 
