@@ -77,3 +77,25 @@ def test_film_check_names_the_scale_that_fits(tmp_path):
         check_on_film(m, frame, 400.0, "model.stl", scale=1.0)
     k = (210.0 - 2 * FILM_MARGIN_MM) / 300.0
     assert f"--scale {np.floor(k * 1000) / 1000:.4g} fits" in str(e.value)
+
+
+def test_fit_and_no_simplify_are_options_of_both_commands():
+    from fabsim.app.cli.main import build_parser
+
+    for cmd in ("thermoform", "hydrograph"):
+        args = build_parser().parse_args([cmd, "m.obj", "--fit", "--no-simplify", "--out", "d"])
+        assert args.fit is True and args.simplify is False
+        args = build_parser().parse_args([cmd, "m.obj", "--out", "d"])
+        assert args.fit is False and args.simplify is True
+
+
+def test_hydrograph_fit_fills_the_film(tmp_path):
+    from fabsim.sim.hydrographics.inputs import HydrographInputs
+    from fabsim.sim.hydrographics.placement import pose_model
+
+    path = _box(tmp_path, (600.0, 200.0, 100.0))
+    frame = FilmFrame(width_mm=210.0, height_mm=297.0)
+    mold, _ = pose_model(HydrographInputs(model_path=path, fit=True), frame)
+    ext = np.ptp(mold.vertices, axis=0)
+    assert ext[0] == pytest.approx(210.0 - 2 * FILM_MARGIN_MM, rel=1e-6)
+    assert ext[1] == pytest.approx(ext[0] / 3, rel=1e-6)
