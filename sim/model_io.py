@@ -15,9 +15,11 @@ to +z: a quarter or half turn), then the finer rotation (tilt), then the offset.
 """
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from dataclasses import dataclass, field
+from dataclasses import replace as dataclass_replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +27,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from fabsim import _core
-from fabsim.sim import base_cut, resource_guard
+from fabsim.sim import base_cut, physics_mesh, resource_guard
 from fabsim.sim.errors import InputError
 from fabsim.sim.resource_guard import IMAGE_MAX_PIXELS, image_pixels_ok
 
@@ -40,6 +42,10 @@ Y_UP_SUFFIXES = (".glb", ".gltf")
 UP_DEFAULT_TEXT = "z; glTF/GLB: y"
 UP_HELP = ("the model file's axis that points up (turned to +z before --rotate's finer tilt; Y-up modelling "
            "tools and scans: y)")
+SIMPLIFY_HELP = ("use the full mesh for the physics: by default a mesh far finer than the physics samples it "
+                 "(big scans) is simplified for it, the colour still looked up on the full mesh")
+FIT_HELP = ("scale the model to the largest size that fits the work area (thermoforming) or the film "
+            "(hydrographics), after --units and --scale")
 # A boundary loop is an "open base" when all its vertices are this close to the bed.
 BASE_TOLERANCE_MM = 0.5
 # A hole elsewhere is filled when its patch is at most this part of the bounding-box
@@ -54,6 +60,10 @@ DECODED_BYTES_PER_PIXEL = 40
 # a model larger than this is a unit mistake or a corrupt coordinate (1e308 would
 # overflow every area and volume computed from it)
 MAX_EXTENT_MM = 1e7
+# a model's largest extent in mm outside this range suggests other units (units_remark), and
+# the units that bring it into the second are suggested
+UNITS_PLAUSIBLE_MM = (1.0, 2000.0)
+UNITS_LIKELY_MM = (10.0, 1000.0)
 # The footprint must keep this far inside the work square in total (half per side).
 WORK_AREA_MARGIN_MM = 2.0
 
@@ -77,6 +87,10 @@ class MoldMesh:
     up             the file's axis turned to +z (UP_AXES)
     notes          what loading noticed (welded, capped, projected, ignored, blank)
     warnings       the notes that are warnings (a blank pattern ahead, UVs ignored)
+    triangles_in   the triangles of the closed full-resolution surface
+    physics_reason why the physics uses these triangles (simplified or not: physics_mesh)
+    full           the full-resolution MoldMesh colour is looked up on when this one is
+                   simplified for the physics, else None (full_resolution_site)
     """
 
     vertices: np.ndarray
@@ -96,6 +110,12 @@ class MoldMesh:
     colour_source: str = "none"  # 'uv-texture' | 'vertex-colors' | 'top-projection' | 'none'
     notes: list[str] = field(default_factory=list)      # every remark of the loading, in order
     warnings: list[str] = field(default_factory=list)   # those of `notes` the user should act on
+    triangles_in: int = 0
+    physics_reason: str = "not simplified"
+    full: MoldMesh | None = None
+    # (this mesh's MeshBVH, built at the first colour lookup on it, and the translation (3,)
+    # move_mold applied since: a big scan's tree is not rebuilt for a move)
+    own_bvh: tuple | None = field(default=None, repr=False)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -538,6 +558,13 @@ def _merge_by_position(vertices: np.ndarray, faces: np.ndarray):
     return vertices[first], inverse[faces], first
 
 
+def _used_mask(faces: np.ndarray, n: int) -> np.ndarray:
+    """(n,) bool: the vertices some face uses (a mask, not np.unique's sort: big scans)."""
+    mask = np.zeros(n, dtype=bool)
+    mask[faces.reshape(-1)] = True
+    return mask
+
+
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tri = vertices[faces]
     return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -550,8 +577,11 @@ def _undirected_edges(faces: np.ndarray):
     Face-edge j of face f is row 3f+j, from corner j to corner j+1.
     """
     directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    und = np.sort(directed, axis=1)
-    unique, edge_id, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    und = np.sort(directed, axis=1).astype(np.int64)
+    # one int64 key per edge: np.unique on a 1-D array is several times faster than on rows (big scans)
+    n = int(und.max()) + 1 if len(und) else 1
+    keys, edge_id, counts = np.unique(und[:, 0] * n + und[:, 1], return_inverse=True, return_counts=True)
+    unique = np.stack([keys // n, keys % n], axis=1).astype(directed.dtype)
     return directed, unique, edge_id.reshape(-1), counts
 
 
@@ -586,6 +616,8 @@ def _orient_consistently(faces: np.ndarray):
         (np.r_[disagree, disagree].astype(np.int8) + 1, (np.r_[fa, fb], np.r_[fb, fa])), shape=(m, m)
     ).tocsr()
     n_comp, labels = connected_components(adj, directed=False)
+    if not np.any(disagree):  # already consistent (most files): no BFS, nothing to flip
+        return faces.copy(), True, labels, n_comp
     # one BFS for all components: a virtual node m links to one face of each
     roots = np.unique(labels, return_index=True)[1]
     link = sp.coo_matrix((np.ones(len(roots), np.int8), (np.full(len(roots), m), roots)), shape=(m + 1, m + 1))
@@ -703,7 +735,7 @@ def _raw_arrays(path: Path, mesh) -> tuple[np.ndarray, np.ndarray]:
     if raw_f.min() < 0 or raw_f.max() >= len(raw_v):
         raise InputError(path, "faces refer to vertices that do not exist")
     bad = ~np.isfinite(raw_v).all(axis=1)
-    if np.any(bad[np.unique(raw_f)]):
+    if np.any(bad & _used_mask(raw_f, len(raw_v))):
         raise InputError(path, f"{int(np.count_nonzero(bad))} vertices have NaN or infinite coordinates")
     return raw_v, raw_f
 
@@ -738,23 +770,25 @@ def _raw_colours(mesh, n_raw: int, remarks: _Remarks):
     return raw_uv, file_tex, raw_vc
 
 
-def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: float) -> tuple[np.ndarray, float]:
+def _to_mm(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, units: str, scale: float,
+           small_ok: bool = False) -> tuple[np.ndarray, float]:
     """Vertices in mm (units, then scale) and the largest extent of the used ones;
-    InputError on a bad scale or a mesh too small to be a mold."""
+    InputError on a bad scale or a mesh too small to be a mold (small_ok: --fit sizes it)."""
     if not (np.isfinite(scale) and scale > 0):
         raise InputError(path, f"--scale must be a positive number (got {scale})")
     with np.errstate(over="ignore", invalid="ignore"):  # (an overflow is reported below, not warned about)
         raw_v = raw_v * (UNIT_SCALE_MM[units] * float(scale))
-        used_v = raw_v[np.unique(raw_f)]
+        used_v = raw_v[_used_mask(raw_f, len(raw_v))]
         largest = float(np.ptp(used_v, axis=0).max())
     if not largest <= MAX_EXTENT_MM:
         raise InputError(path, f"largest extent is {largest:.4g} mm, too large for any model (over "
                                f"{MAX_EXTENT_MM:g} mm): wrong --units or --scale, or a corrupt coordinate")
     if largest <= 0.0:
         raise InputError(path, "all vertices coincide: the mesh has no size")
-    if largest < 1.0:
-        hint = " the file looks like it is in metres; try --units m" if units != "m" else ""
-        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint}")
+    if largest < 1.0 and not small_ok:
+        hint = (f" the file looks like it is in metres: --units m makes it {largest * 1000 / UNIT_SCALE_MM[units]:.4g} "
+                "mm;" if units != "m" else "")
+        raise InputError(path, f"largest extent is {largest:.4g} mm, too small for a mold;{hint} or --fit scales it")
     return raw_v, largest
 
 
@@ -776,7 +810,7 @@ def _weld(path: Path, raw_v: np.ndarray, raw_f: np.ndarray, raw_uv, raw_vc, larg
         faces = faces[~degenerate]
         if corner_uv is not None:
             corner_uv = corner_uv[~degenerate]
-    used = np.unique(faces)
+    used = np.flatnonzero(_used_mask(faces, len(vertices)))
     remap = np.full(len(vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     vertices, faces, first = vertices[used], remap[faces], first[used]
@@ -797,23 +831,81 @@ def _place(vertices: np.ndarray, up: str, rotate_deg: np.ndarray, offset_mm: np.
     return vertices + shift
 
 
-def _check_work_area(path: Path, vertices: np.ndarray, work_area_mm: float, offset_mm: np.ndarray) -> None:
-    """InputError unless the footprint fits the work square less its margin."""
+def fit_scale(extent_xy, offset_xy, box_xy) -> float:
+    """The factor that scales a footprint of `extent_xy` (wx, wy) mm centred at `offset_xy`
+    to the largest one inside the box `box_xy` (bx, by) mm centred on (0, 0); 0 when the
+    offset leaves no room."""
+    room = 0.5 * np.asarray(box_xy, dtype=np.float64) - np.abs(np.asarray(offset_xy, dtype=np.float64))
+    ext = np.maximum(np.asarray(extent_xy, dtype=np.float64)[:2], 1e-300)
+    return float(max(0.0, np.min(2.0 * room / ext)))
+
+
+def scale_that_fits(scale: float, factor: float) -> str:
+    """'--scale S' for the user's `scale` times a fit `factor`, S rounded down to 3 digits
+    (so it does fit), or '' when nothing fits."""
+    s = scale * factor
+    if not s > 0:
+        return ""
+    digits = 10 ** (math.floor(math.log10(s)) - 2)
+    return f"--scale {math.floor(s / digits * (1 + 1e-9)) * digits:.4g}"
+
+
+def _fit(path: Path, vertices: np.ndarray, largest: float, fit_mm, offset_mm: np.ndarray, remarks: _Remarks):
+    """--fit: `vertices` scaled about the footprint centre (on the bed) to the largest footprint
+    in the box fit_mm (wx, wy) centred on the work area. Returns (vertices, largest extent)."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    k = fit_scale(hi - lo, offset_mm, fit_mm) * (1.0 - 1e-9)  # (round-off must not push it out again)
+    if not k > 0:
+        raise InputError(path, f"--fit: the offset {offset_mm[0]:g},{offset_mm[1]:g} mm leaves no room in "
+                               f"{fit_mm[0]:g} x {fit_mm[1]:g} mm")
+    centre = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0])
+    remarks.note(f"--fit scaled the model by {k:.4g}: largest extent {largest * k:.1f} mm, footprint "
+                 f"{(hi - lo)[0] * k:.1f} x {(hi - lo)[1] * k:.1f} mm in {fit_mm[0]:g} x {fit_mm[1]:g} mm")
+    return (vertices - centre) * k + centre, largest * k, k
+
+
+def units_remark(extent: float, units: str, scale: float, fit: bool, remarks: _Remarks) -> str:
+    """A warning (also returned, '' when none) when the file's largest extent `extent` (in its
+    `units`) suggests other units: under 1 mm (probably metres) or over 2000 mm (micrometres,
+    or a unit slip). Not when the user sized it with --scale (unless --fit sizes it anyway)."""
+    mm = extent * UNIT_SCALE_MM[units]
+    if (scale != 1.0 and not fit) or UNITS_PLAUSIBLE_MM[0] <= mm <= UNITS_PLAUSIBLE_MM[1]:
+        return ""
+    other = [f"--units {u} makes it {extent * f:.4g} mm" for u, f in UNIT_SCALE_MM.items()
+             if u != units and UNITS_LIKELY_MM[0] <= extent * f <= UNITS_LIKELY_MM[1]]
+    if mm > UNITS_PLAUSIBLE_MM[1]:
+        guess = "probably micrometres or a unit slip"
+        other.append(f"--scale 0.001 makes it {mm / 1000:.4g} mm")
+    else:
+        guess = "probably metres"
+    in_mm = f" ({mm:.4g} mm)" if units != "mm" else ""
+    text = (f"the file's largest extent is {extent:.4g} {units}{in_mm}: {guess}; "
+            + ("; ".join(other) if other else "check --units and --scale"))
+    remarks.warn(text)
+    return text
+
+
+def _check_work_area(path: Path, vertices: np.ndarray, work_area_mm: float, offset_mm: np.ndarray,
+                     scale: float = 1.0, unit_hint: str = "") -> None:
+    """InputError unless the footprint fits the work square less its margin; the message
+    gives the --scale that fits (and `unit_hint`, a units_remark)."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     ext = hi - lo
     usable = work_area_mm - WORK_AREA_MARGIN_MM
+    fits = scale_that_fits(scale, fit_scale(ext, offset_mm, (usable, usable)))
+    hint = (f": {fits} fits (or --fit)" if fits else "") + (f"; {unit_hint}" if unit_hint else "")
     if max(ext[0], ext[1]) > usable:
         raise InputError(
             path,
             f"mold footprint {ext[0]:.1f} x {ext[1]:.1f} mm is larger than the work area "
-            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm)",
+            f"{work_area_mm:g} mm less a {WORK_AREA_MARGIN_MM:g} mm margin ({usable:g} mm){hint}",
         )
     half = usable / 2
     if lo[0] < -half or lo[1] < -half or hi[0] > half or hi[1] > half:
         raise InputError(
             path,
             f"mold footprint x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} mm leaves the work square "
-            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm)",
+            f"-{half:g}..{half:g} mm (work area {work_area_mm:g} mm, offset {offset_mm[0]:g},{offset_mm[1]:g} mm){hint}",
         )
 
 
@@ -1015,7 +1107,8 @@ def crossing_edges(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray) -
     for a, b in ((0, 1), (1, 0)):
         o = np.ascontiguousarray(vertices[edges[:, a]], dtype=np.float64)
         d = np.ascontiguousarray(vertices[edges[:, b]] - o)
-        t, f = (np.asarray(x) for x in bvh.first_ray_hits(o, d, eps))
+        # (t_max: only the edge itself is cast, which keeps a big scan's check to seconds)
+        t, f = (np.asarray(x) for x in bvh.first_ray_hits(o, d, eps, 1 - eps))
         hit = (f >= 0) & (t < 1 - eps)
         fv = faces[np.where(hit, f, 0)]
         touches = (fv == edges[:, :1]).any(axis=1) | (fv == edges[:, 1:]).any(axis=1)
@@ -1058,6 +1151,82 @@ def _colour_source(projection: str | None, corner_uv, tex_override, file_tex, ve
     return tex, proj, source_kind, vertex_colors
 
 
+def _simplified_closed(full: MoldMesh, target: int, largest: float):
+    """The full surface simplified to about `target` triangles, oriented outward:
+    (vertices, faces) or None when the collapse left it open, non-manifold, flat or of
+    another genus (a pinched high-valence vertex): the physics then keeps the full one."""
+    v, f = physics_mesh.simplified_surface(full.vertices, full.faces, target)
+    if not len(f):
+        return None
+    used = np.flatnonzero(_used_mask(f, len(v)))
+    remap = np.full(len(v), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    v, f = v[used], remap[f]
+    _, uedges, _, counts = _undirected_edges(f)
+    if np.any(counts != 2):
+        return None
+    f, ok, labels, n_comp = _orient_consistently(f)
+    vol = _signed_volumes(v, f, labels, n_comp)
+    if not ok or np.any(np.abs(vol) <= 1e-9 * largest**3):
+        return None
+    f[vol[labels] < 0] = f[vol[labels] < 0][:, ::-1]
+    genus = int(round((2 * n_comp - (len(v) - len(uedges) + len(f))) / 2))
+    return (v, f) if genus == full.genus else None
+
+
+def _for_physics(full: MoldMesh, step_mm: float | None, largest: float, remarks: _Remarks) -> MoldMesh:
+    """The mold the physics runs on: `full` itself unless it is much finer than a
+    surface sampled every `step_mm` needs (physics_mesh.target_triangles), then its
+    simplification, which keeps `full` for colour lookups (MoldMesh.full). The reason
+    goes into physics_reason and the notes."""
+    n = len(full.faces)
+    if step_mm is None:
+        full.physics_reason = "full mesh used: simplification is off (--no-simplify)"
+        return full
+    area = float(np.sum(face_areas(full.vertices, full.faces)))
+    target = physics_mesh.target_triangles(area, step_mm)
+    edge = physics_mesh.EDGE_PER_STEP * step_mm
+    if not physics_mesh.needs_simplifying(n, target):
+        full.physics_reason = (f"full mesh used: {n} triangles are within {physics_mesh.SIMPLIFY_ABOVE:g} x the {target} "
+                               f"that {edge:g} mm edges give over its {area:.0f} mm² (half the physics' {step_mm:g} "
+                               "mm step)")
+        return full
+    simple = _simplified_closed(full, target, largest)
+    if simple is None:
+        full.physics_reason = f"full mesh used: simplifying {n} triangles to {target} did not keep it closed"
+        remarks.warn(full.physics_reason + " and manifold; the physics runs on all of them (slower)")
+        return full
+    v, f = simple
+    _, face, bary = closest_on(full, face_centroids(v, f))
+    reason = (f"simplified from {n} to {len(f)} triangles for the physics: edges of about {edge:g} mm (half its "
+              f"{step_mm:g} mm step) over {area:.0f} mm²; colour is looked up on the full mesh")
+    remarks.note(reason)
+    vc = None
+    if full.vertex_colors is not None:
+        _, vface, vbary = closest_on(full, v)
+        rgb, _ = mold_colors_at(full, vface, vbary, v)
+        vc = np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8)
+    return dataclass_replace(full, vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f, dtype=np.int32),
+                             corner_uv=None, vertex_colors=vc, capped_faces=full.capped_faces[face.astype(np.int64)],
+                             physics_reason=reason, full=full, own_bvh=None)
+
+
+def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,3) the centroids of the faces, mm."""
+    return np.ascontiguousarray(vertices[faces].mean(axis=1))
+
+
+def closest_on(mold: MoldMesh, points: np.ndarray):
+    """Closest points on `mold`'s own triangles (its tree built once, kept across move_mold)
+    for points (k,3) mm. Returns (distance (k,) mm, face (k,) int64, bary (k,3))."""
+    if mold.own_bvh is None:
+        mold.own_bvh = (_core.MeshBVH(np.ascontiguousarray(mold.vertices, dtype=np.float64),
+                                      np.ascontiguousarray(mold.faces, dtype=np.int32)), np.zeros(3))
+    bvh, moved = mold.own_bvh
+    d, f, b, _ = (np.asarray(a) for a in bvh.closest_points(np.ascontiguousarray(points - moved, dtype=np.float64)))
+    return d, f.astype(np.int64), b
+
+
 def load_mold(
     path: str | Path,
     texture: str | Path | None = None,
@@ -1069,6 +1238,8 @@ def load_mold(
     work_area_mm: float = 110.0,
     up: str | None = None,
     base_cut_setting: str = base_cut.BASE_CUT_AUTO,
+    physics_step_mm: float | None = None,
+    fit_mm: tuple[float, float] | None = None,
 ) -> MoldMesh:
     """Read, validate, place and close a mold mesh.
 
@@ -1086,6 +1257,11 @@ def load_mold(
     up            the file's axis that becomes +z ('z', '-z', 'y', '-y', 'x', '-x'),
                   turned before rotate_deg; None: the file's convention (default_up)
     base_cut_setting  an open, ragged base: 'auto', 'off' or a height in mm (sim/base_cut.py)
+    physics_step_mm  the step the physics samples the surface at (SDF voxel, film contour
+                  edge): a mesh far finer is simplified for the physics (physics_mesh),
+                  the full one kept for colour (MoldMesh.full); None: never simplified
+    fit_mm        (wx, wy) mm: scale the model (after units and scale) to the largest
+                  footprint inside this box centred on the work-area centre (--fit); None: not
     Returns a MoldMesh (mm, z up, min z = 0). Raises InputError on bad input.
     """
     path = Path(path)
@@ -1099,29 +1275,32 @@ def load_mold(
     remarks = _Remarks()
     raw_v, raw_f = _raw_arrays(path, mesh)
     raw_uv, file_tex, raw_vc = _raw_colours(mesh, len(raw_v), remarks)
-    raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale)
+    raw_v, largest = _to_mm(path, raw_v, raw_f, units, scale, small_ok=fit_mm is not None)
+    unit_hint = units_remark(largest / scale / UNIT_SCALE_MM[units], units, scale, fit_mm is not None, remarks)
     vertices, faces, corner_uv, vertex_colors, n_degenerate = _weld(path, raw_v, raw_f, raw_uv, raw_vc, largest,
                                                                     remarks)
+    placed = _place(vertices, up, rotate_deg, offset_mm)
+    if fit_mm is not None:
+        placed, largest, k = _fit(path, placed, largest, fit_mm, offset_mm, remarks)
+        vertices = vertices * k  # (_place is scale-equivariant: the upright copy below is sized the same)
+    # (the work area is checked before topology: cheaper, and clearer first)
+    _check_work_area(path, placed, work_area_mm, offset_mm, scale, unit_hint)
     # the base is cut and closed standing upright (after --up, before the finer tilt): a
     # scan's base is its bottom as it stands, and a tilted dip keeps the same surface
     upright = _place(vertices, up, np.zeros(3), offset_mm)
-    # (the work area is checked before topology: cheaper, and clearer first)
-    _check_work_area(path, _place(vertices, up, rotate_deg, offset_mm), work_area_mm, offset_mm)
     uedges, counts = _check_manifold_edges(path, upright, faces)
     (upright, faces, corner_uv, vertex_colors, uedges, counts), cut_mm = _cut_ragged_base(
         path, base_cut_setting, (upright, faces, corner_uv, vertex_colors, uedges, counts), largest, offset_mm,
         remarks)
     faces, capped, corner_uv, n_base, uedges = _close_base(path, upright, faces, corner_uv, uedges, counts, remarks)
     # (uncut, the file's vertices are placed in one go, as before: not a round-off apart)
-    vertices = _place(vertices, up, rotate_deg, offset_mm) if cut_mm is None else _place(upright, "z", rotate_deg,
-                                                                                          offset_mm)
+    vertices = placed if cut_mm is None else _place(upright, "z", rotate_deg, offset_mm)
     faces, corner_uv, n_comp = _orient_outward(path, vertices, faces, corner_uv, largest)
-    _warn_self_intersections(vertices, faces, uedges, remarks)
     chi = len(vertices) - len(uedges) + len(faces)
     genus = int(round((2 * n_comp - chi) / 2))
     tex, proj, source_kind, vertex_colors = _colour_source(projection, corner_uv, tex_override, file_tex,
                                                            vertex_colors, remarks)
-    return MoldMesh(
+    mold = MoldMesh(
         vertices=np.ascontiguousarray(vertices, dtype=np.float64),
         faces=np.ascontiguousarray(faces, dtype=np.int32),
         corner_uv=None if corner_uv is None else np.ascontiguousarray(corner_uv, dtype=np.float64),
@@ -1139,7 +1318,12 @@ def load_mold(
         colour_source=source_kind,
         notes=remarks.notes,
         warnings=remarks.warnings,
+        triangles_in=len(faces),
     )
+    mold = _for_physics(mold, physics_step_mm, largest, remarks)
+    _warn_self_intersections(mold.vertices, mold.faces, uedges if mold.full is None else
+                             _undirected_edges(mold.faces)[1], remarks)
+    return mold
 
 
 # --------------------------------------------------------------------------- colour lookup
@@ -1170,6 +1354,28 @@ def sample_bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool 
     return top * (1 - fy) + bot * fy
 
 
+def move_mold(mold: MoldMesh, shift_mm) -> None:
+    """Translate `mold` by shift_mm (3,) in place, with the full-resolution mesh its colour
+    comes from (MoldMesh.full): the two must stay on top of each other."""
+    shift = np.asarray(shift_mm, dtype=np.float64).reshape(3)
+    mold.vertices = mold.vertices + shift
+    if mold.full is not None:
+        move_mold(mold.full, shift)
+    if mold.own_bvh is not None:
+        mold.own_bvh = (mold.own_bvh[0], mold.own_bvh[1] + shift)
+
+
+def full_resolution_site(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):
+    """Where surface points of `mold` lie on the mesh their colour comes from: on
+    mold.full (the closest point there) when `mold` was simplified for the physics,
+    else where they are. face (k,), bary (k,3), points (k,3) mm.
+    Returns (the MoldMesh to look colours up on, face (k,) int64, bary (k,3))."""
+    if mold.full is None or not len(face):
+        return mold, face, bary
+    _, f, b = closest_on(mold.full, np.asarray(points, dtype=np.float64))
+    return mold.full, f, b
+
+
 def mold_colors_at(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: np.ndarray):
     """Mold colour at surface points given by a closest-point query.
 
@@ -1185,6 +1391,7 @@ def mold_colors_at(mold: MoldMesh, face: np.ndarray, bary: np.ndarray, points: n
     points = np.asarray(points, dtype=np.float64).reshape(k, 3)
     if k and (face.min() < 0 or face.max() >= len(mold.faces)):
         raise ValueError("face index out of range")
+    mold, face, bary = full_resolution_site(mold, face, bary, points)
     rgb = np.zeros((k, 3), dtype=np.float64)
     has = ~mold.capped_faces[face]
     if mold.projection == "top" and mold.texture is not None:

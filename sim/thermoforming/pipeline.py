@@ -98,7 +98,9 @@ def _load_inputs(inputs: ThermoformInputs, rep: Report):
                                   units=inputs.units, scale=inputs.scale, rotate_deg=inputs.rotate_deg,
                                   offset_mm=inputs.offset_mm, work_area_mm=inputs.work_area_mm,
                                   up=choice.up if choice is not None else inputs.up,
-                                  base_cut_setting=inputs.base_cut)
+                                  base_cut_setting=inputs.base_cut,
+                                  physics_step_mm=inputs.sdf_voxel_mm if inputs.simplify else None,
+                                  fit_mm=(inputs.work_area_mm - model_io.WORK_AREA_MARGIN_MM,) * 2 if inputs.fit else None)
         record_mold(rep, mold)
         rep.set("model", {"up": mold.up, **({"up_auto": choice.as_dict()} if choice is not None else {})})
     return mold
@@ -113,6 +115,7 @@ def _auto_up(inputs: ThermoformInputs):
     for axis in model_io.UP_AXES:
         try:
             mold = model_io.load_mold(inputs.mold_path, units=inputs.units, scale=inputs.scale, work_area_mm=1e9,
+                                      physics_step_mm=inputs.sdf_voxel_mm if inputs.simplify else None,
                                       up=axis, base_cut_setting=inputs.base_cut)
         except InputError as exc:
             first = first or exc
