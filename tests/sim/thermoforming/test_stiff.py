@@ -44,6 +44,8 @@ def _check_report_finite(data: dict) -> None:
         for path, v in _leaves(data.get(sec, {}), sec):
             if path == "error.attached_gap_mm" and v is None and data["sheet"]["attached_fraction"] == 0:
                 continue  # documented: nothing attached, no gap statistics
+            if path == "mesh.mold_base_cut_mm" and v is None:
+                continue  # documented: null when no open base was cut
             if v is None or (isinstance(v, float) and not math.isfinite(v)):
                 bad.append(path)
     assert not bad, f"non-finite (NaN shows as None in the report) values: {bad[:10]}"
