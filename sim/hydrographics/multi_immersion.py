@@ -263,7 +263,11 @@ def _full_dips(inp: MultiImmersionInputs, dirs: np.ndarray, dips: list, seg: Seg
         if colours is None and res.mold.colour_source != "none":
             c, has = model_vertex_colours(res.mold)
             colours = np.where(has[:, None], c, 0.8)
-        info = full_run_info(res, res.report.finish(ok=True), time.perf_counter() - t1, list(cmyk8.shape[:2]), n_ink)
+        dip_report = res.report.finish(ok=True)
+        # converged or honest: a printed dip the single-dip checks find not ok makes the whole run not ok
+        for why in dip_report["not_ok"]:
+            rep.not_ok(f"dip {i + 1}: {why}")
+        info = full_run_info(res, dip_report, time.perf_counter() - t1, list(cmyk8.shape[:2]), n_ink)
         prints.append(DipPrint(k=i + 1, direction=dirs[i], pose=dips[i].pose, cmyk=cmyk8, rgb=rgb8,
                                dpi=res.inputs.dpi, info=info))
         del res

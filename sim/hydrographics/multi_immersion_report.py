@@ -136,7 +136,8 @@ def record_coverage_warnings(rep: Report, summ: dict) -> None:
 
 def full_run_info(res, report: dict, runtime_s: float, pattern_pixels: list, pixels_with_ink: int) -> dict:
     """What `directions[k].full` keeps of one full run's report."""
-    return {"film_model_used": res.film_model_used, "runtime_s": runtime_s,
+    return {"film_model_used": res.film_model_used, "runtime_s": runtime_s, "ok": report["ok"],
+            "not_ok": report["not_ok"],
             "coverage_fraction": report["coverage"]["fraction"], "stretch": report.get("stretch"),
             "ink": report.get("ink"), "pixels_with_ink": pixels_with_ink, "pattern_pixels": pattern_pixels,
             "warnings": report.get("warnings", []), "timings_s": report.get("timings_s"),

@@ -11,6 +11,7 @@ import pytest
 import trimesh
 
 from fabsim.app.cli.main import main as cli_main
+from fabsim.sim.hydrographics import viscous_sheet
 from fabsim.sim.hydrographics.dip_stretch import DipStretch, dip_stretch, load_reference
 from fabsim.sim.errors import InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
@@ -202,7 +203,11 @@ def test_box_run_outputs_and_report(box_run):
     for name in ("segmentation.ply", "report.json"):
         assert (out / name).is_file()
     data = json.loads((out / "report.json").read_text())
-    assert data["ok"] and data["pipeline"] == "hydrograph-multi"
+    assert data["pipeline"] == "hydrograph-multi"
+    # the diagonal dips stretch the Stokes film far beyond its validity: each printed dip says so,
+    # and so the whole run is not ok
+    assert data["ok"] is False and len(data["not_ok"]) == 2
+    assert all(m.startswith(f"dip {k}: --film-model stokes") for k, m in zip((1, 2), data["not_ok"]))
     seg = data["segmentation"]
     assert seg["worst_stretch_vs_best_single_dip"]["segmentation_max"] is not None
     assert seg["uncovered"]["area_fraction"] < 0.05
@@ -384,3 +389,16 @@ def test_bad_seam_width(box_path, capsys):
     rc = cli_main(["hydrograph", str(box_path), "--directions", "0,0,-1", "--seam-width", "-1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--seam-width" in err[0]
+
+
+def test_a_printed_dip_that_is_not_ok_makes_the_run_not_ok(box_path, monkeypatch):
+    """Converged or honest across dips: a full dip whose viscous Newton stops short (cut to one
+    iteration here) is not ok on its own, and the multi-immersion run says so, naming the dip."""
+    monkeypatch.setattr(viscous_sheet, "VISCOUS_NEWTON_MAX_ITER", 1)
+    res = multi_immersion(MultiImmersionInputs(model_path=str(box_path), directions=CHOSEN[:1], film_model="viscous",
+                                               full_settings=FULL))
+    data = res.report.finish(ok=True)
+    assert data["ok"] is False
+    assert any(m.startswith("dip 1: ") and "Newton solve stopped short" in m for m in data["not_ok"])
+    full = data["directions"][0]["full"]
+    assert full["ok"] is False and full["not_ok"]
