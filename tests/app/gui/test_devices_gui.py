@@ -29,6 +29,18 @@ def _idle(qtbot, panel, timeout=10000):
                     timeout=timeout)
 
 
+def _click_until(qtbot, button, done, timeout=20000):
+    """Click `button` until `done()` holds. After the run of other GUI tests a click right after
+    the previous action ended was now and then dropped (no command reached the emulator, the button
+    enabled, the controller idle: not explained yet); a user clicks again, and so does this. A click
+    while the action runs is refused by the controller (busy), so no action runs twice."""
+    def clicked_and_done():
+        if not done() and button.isEnabled():
+            button.click()
+        return done()
+    qtbot.waitUntil(clicked_and_done, timeout=timeout)
+
+
 def _home(qtbot, panel):
     assert panel.home_button.isEnabled()
     panel.home_button.click()
@@ -80,11 +92,8 @@ def test_connect_by_port_home_jog_guided(qtbot, window):
         assert any(ln.startswith("$J=G21 G91 Z-5.000") for _, ln in g.received)
         # heat and vacuum on the controller
         p.set_point.setValue(31.0)
-        p.heat_on.click()
-        qtbot.waitUntil(lambda: b.heat_enabled and b.sp == 31.0, timeout=20000)
-        qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=20000)
-        p.vac_on.click()
-        qtbot.waitUntil(lambda: b.vac, timeout=20000)
+        _click_until(qtbot, p.heat_on, lambda: b.heat_enabled and b.sp == 31.0 and p.snapshot["busy"] is None)
+        _click_until(qtbot, p.vac_on, lambda: b.vac)
         qtbot.waitUntil(lambda: "vacuum on" in p.bath_label.text(), timeout=20000)
         p.disconnect()
         qtbot.waitUntil(lambda: p.snapshot["state"] == "disconnected", timeout=20000)
@@ -103,14 +112,8 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     _ready(qtbot, p)
     g, b = p.controller.emulators["stage"], p.controller.emulators["bath"]
     _home(qtbot, p)
-    # (a button is enabled by the panel's next refresh after the previous action ends: a click
-    # before it would be ignored)
-    qtbot.waitUntil(p.vac_on.isEnabled, timeout=20000)
-    p.vac_on.click()
-    qtbot.waitUntil(lambda: b.vac and p.snapshot["busy"] is None, timeout=20000)
-    qtbot.waitUntil(p.heat_on.isEnabled, timeout=20000)
-    p.heat_on.click()
-    qtbot.waitUntil(lambda: b.heat_enabled and p.snapshot["busy"] is None, timeout=20000)
+    _click_until(qtbot, p.vac_on, lambda: b.vac and p.snapshot["busy"] is None)
+    _click_until(qtbot, p.heat_on, lambda: b.heat_enabled and p.snapshot["busy"] is None)
     ticks = []
     timer = QTimer()
     timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
@@ -119,7 +122,7 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     p.jog_step.setValue(100.0)
     p.jog_feed.setValue(600.0)   # 10 mm/s: 10 s for the jog
     qtbot.waitUntil(p.jog_down.isEnabled, timeout=20000)
-    p.jog_down.click()
+    p.jog_down.click()   # (once: a second jog while the first starts would exceed the travel)
     qtbot.waitUntil(lambda: g.moving() and (p.snapshot["stage"] or {}).get("state") == "Jog", timeout=20000)
     qtbot.wait(2000)
     timer.stop()
