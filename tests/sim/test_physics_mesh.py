@@ -16,7 +16,7 @@ from fabsim.sim import physics_mesh
 from fabsim.sim.bench.big_scans import scan_sphere
 from fabsim.sim.hydrographics.film_colours import pattern_colours
 from fabsim.sim.hydrographics.pixel_map import LANDED, PixelGrid
-from fabsim.sim.model_io import crossing_edges, load_mold, mold_colors_at, move_mold
+from fabsim.sim.model_io import crossing_edges, face_centroids, load_mold, mold_colors_at, move_mold
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh, mold_sdf_field
 
 RADIUS = 25.0
@@ -67,16 +67,16 @@ def test_simplified_mold_sdf_agrees_with_the_full_one_within_a_voxel(fine_sphere
     assert diff.max() < 0.25 * voxel  # in fact far closer: a smooth surface loses nothing at this step
 
 
-def _face_centroids(mold):
+def _every_face_at_its_centroid(mold):
     """(face, bary, points): every face of `mold` at its centroid, as mold_colors_at takes them."""
     face = np.arange(len(mold.faces))
-    return face, np.full((len(face), 3), 1.0 / 3.0), mold.vertices[mold.faces].mean(axis=1)
+    return face, np.full((len(face), 3), 1.0 / 3.0), face_centroids(mold.vertices, mold.faces)
 
 
 def test_simplified_mold_takes_its_colour_from_the_full_mesh(fine_sphere):
     simple = load_mold(fine_sphere, physics_step_mm=2.0)
     # points on the simplified surface: the centroids of its faces
-    face, bary, points = _face_centroids(simple)
+    face, bary, points = _every_face_at_its_centroid(simple)
     rgb, has = mold_colors_at(simple, face, bary, points)
     assert has.all()
     # reference: the colour field at the closest point of the full surface
@@ -150,7 +150,7 @@ def test_simplified_colour_equals_the_full_runs_lookup_for_fine_stripes(tmp_path
 
 def test_moving_a_simplified_mold_moves_its_full_mesh(fine_sphere):
     simple = load_mold(fine_sphere, physics_step_mm=2.0)
-    face, bary, points = _face_centroids(simple)
+    face, bary, points = _every_face_at_its_centroid(simple)
     before, _ = mold_colors_at(simple, face, bary, points)
     move_mold(simple, (3.0, -2.0, 40.0))   # (hydrograph's TZ above the water)
     assert np.allclose(simple.full.vertices.min(axis=0), simple.vertices.min(axis=0), atol=0.5)
