@@ -36,6 +36,9 @@ from typing import Callable
 from fabsim.devices.common import BoundedLog, DEVICE_LOG_KEEP, DeviceError, SerialLink, SimClock, StopRequested
 
 RX_BUFFER_SIZE = 128
+LINE_BUFFER_SIZE = 80      # protocol.h: a line keeps 79 characters after blanks and comments go
+ALARM_PAUSE_S = 0.5        # report.c: GRBL's main loop waits this long after printing ALARM:N
+CRITICAL_ALARMS = (1, 2)   # protocol.c: after these GRBL answers nothing, not even `?`, until 0x18
 
 # GRBL 1.1 doc/csv/error_codes_en_US.csv: code -> (short, description)
 ERROR_CODES = {
@@ -97,6 +100,19 @@ ALARM_CODES = {
          "distance after the first; check its wiring and the trigger distance."),
 }
 
+# What to do after each alarm (GRBL 1.1 interface.md, alarm_codes_en_US.csv)
+ALARM_ADVICE = {
+    1: "check the limit switch and what hit it, soft-reset, then re-home ($H): the position is lost",
+    2: "the target is outside the travel ($130-$132): soft-reset, then unlock ($X, the position is kept) "
+       "or re-home",
+    3: "re-home ($H): the reset stopped the motion abruptly and the position is lost",
+    4: "check the probe's wiring", 5: "check the probe's wiring and the travel",
+    6: "re-home ($H)", 7: "close the door, then re-home ($H)",
+    8: "check the limit switch's wiring, or increase the pull-off $27, then re-home",
+    9: "check the limit switch's wiring and $130-$132 (search distance), then re-home",
+    10: "check the second limit switch's wiring, then re-home",
+}
+
 # the settings fabsim reads (GRBL 1.1 $-settings)
 SETTING_NAMES = {
     0: "step pulse, us", 1: "step idle delay, ms", 2: "step port invert mask", 3: "direction port invert mask",
@@ -123,6 +139,8 @@ STATES = ("Idle", "Run", "Hold", "Jog", "Alarm", "Door", "Check", "Home", "Sleep
 
 _BANNER = re.compile(r"^Grbl (\d+\.\d+[a-z]?)\s*\['\$' for help\]\s*$")
 _SETTING = re.compile(r"^\$(\d+)=(-?\d+(?:\.\d*)?)$")
+_STARTUP = re.compile(r"^\$N(\d)=(.*)$")          # `$N` listing: the stored startup lines
+_STARTUP_RUN = re.compile(r"^>(.*):(ok|error:\d+)$")  # a startup line run after boot, and its answer
 _NUM = r"-?\d+(?:\.\d*)?"
 
 
@@ -134,6 +152,30 @@ def error_message(code: int) -> str:
 def alarm_message(code: int) -> str:
     short, desc = ALARM_CODES.get(code, ("Unknown alarm", "not in the GRBL 1.1 alarm table"))
     return f"ALARM:{code} {short}: {desc}"
+
+
+def alarm_advice(code: int) -> str:
+    """What the operator does next after ALARM:code."""
+    return ALARM_ADVICE.get(code, "soft-reset, check the machine, then re-home ($H)")
+
+
+def grbl_line(text: str) -> str:
+    """`text` as GRBL's protocol loop keeps it (protocol.c): blanks, control
+    characters, `/`, `(...)` and `;...` comments dropped, letters upper-cased.
+    More than LINE_BUFFER_SIZE - 1 characters of it overflow GRBL's buffer (error:11)."""
+    out, paren, semi = [], False, False
+    for c in text:
+        if paren:
+            paren = c != ")"
+        elif semi or c <= " " or c == "/":
+            continue
+        elif c == "(":
+            paren = True
+        elif c == ";":
+            semi = True
+        else:
+            out.append(c.upper())
+    return "".join(out)
 
 
 @dataclass
@@ -154,6 +196,11 @@ class GrblStatus:
         if self.mpos is not None:
             return self.mpos[2]
         return None if self.wpos is None else self.wpos[2]
+
+
+def move_line(z_mm: float, feed_mm_min: float) -> str:
+    """The line of a linear move to machine Z z_mm at feed_mm_min (G53: machine coordinates)."""
+    return f"G21 G90 G53 G1 Z{z_mm:.3f} F{feed_mm_min:.1f}"
 
 
 def parse_status(line: str, last_wco: tuple | None = None) -> GrblStatus:
@@ -243,6 +290,13 @@ class GrblStage:
         self._settings_buf: dict[int, float] = {}
         self._settings_lines = 0                     # `$n=` lines since `$$` was sent
         self._link: SerialLink | None = None
+        self.locked = False              # ALARM:1/2 seen, no banner since: GRBL answers nothing until 0x18
+        self._reset_to_continue = False  # and it said so: a reset now is taken
+        self._alarm_seq = 0
+        self._errors = 0                 # error:N answers so far
+        self.startup_lines: dict[int, str] = {}   # `$N` listing
+        self.connect_log: list[tuple[str, dict]] = []   # banner and messages before a job listened
+        self._listened = False
 
     # ---------------------------------------------------------------- connection
     def connect(self, banner_timeout_s: float = 3.0, banner_wait_s: float = 2.0) -> str:
@@ -253,8 +307,9 @@ class GrblStage:
                                 self._malformed, write_timeout_s=self.timeout_s)
         self.ser = self._link.open()
         if not self._wait(lambda: self._banner_seen > 0, banner_wait_s):
-            # no banner (already running, or opened without a DTR reset): ask for one
-            self._write(b"\x18", "0x18 (soft reset to get the banner)")
+            # no banner (already running, or opened without a DTR reset): a reset would
+            # abort a motion in progress, so ask for the state first
+            self._reset_if_safe()
             if not self._wait(lambda: self._banner_seen > 0, banner_timeout_s):
                 self._raise_lost()
                 raise DeviceError("timeout", f"{self._name()}: no GRBL welcome banner within "
@@ -266,6 +321,21 @@ class GrblStage:
         self.read_settings()
         self.query_status()
         return self.version or "?"
+
+    def _reset_if_safe(self) -> None:
+        """Soft-reset for the banner unless a status report shows motion (Run, Jog,
+        Home, Hold): then refuse (DeviceError 'busy'). No report: GRBL may be
+        locked by a limit alarm, which only a reset ends; nothing moves then."""
+        seq = self._status_seq
+        self._write(b"?", "? (before resetting for the banner)")
+        if self._wait(lambda: self._status_seq > seq, self.timeout_s) and self.status.state in (
+                "Run", "Jog", "Home", "Hold"):
+            raise DeviceError("busy", f"{self._name()}: the controller is already running (state "
+                              f"{self.status.state}, Z {self.status.z}) and printed no banner; fabsim would have "
+                              "to reset it to start, which aborts that motion: let it finish or stop it, then connect again")
+        why = (f"state {self.status.state}" if self._status_seq > seq else "no status report")
+        self._emit("reset_on_connect", {"why": f"no banner when the port opened ({why}): soft reset to read it"})
+        self._write(b"\x18", "0x18 (soft reset to get the banner)")
 
     def close(self) -> None:
         if self._link is not None:
@@ -282,9 +352,9 @@ class GrblStage:
     def _keep(self, log: BoundedLog, kind: str, data: dict) -> None:
         said = log.append(data.get("line"))
         if said == "forward":
-            self.on_event(kind, data)
+            self._emit(kind, data)
         elif said == "flood":
-            self.on_event("flood", {"what": kind, "logged": log.keep,
+            self._emit("flood", {"what": kind, "logged": log.keep,
                                     "note": f"more than {log.keep} {kind} lines: the rest are only counted"})
 
     def _noise(self) -> str:
@@ -297,10 +367,20 @@ class GrblStage:
         return {"messages": self.messages.total, "malformed": self.malformed.total, "stray_ok": self.stray_ok}
 
     def listen(self, on_event: Callable[[str, dict], None]) -> None:
-        """Send events to `on_event` from now on (a job's log), with bounds of its own."""
+        """Send events to `on_event` from now on (a job's log), with bounds of its own;
+        it first gets what the controller said while connecting (banner, messages)."""
         self.on_event = on_event
         self.messages.new_listener()
         self.malformed.new_listener()
+        if not self._listened:
+            for kind, data in self.connect_log:
+                on_event(kind, {**data, "during": "connect"})
+        self._listened = True
+
+    def _emit(self, kind: str, data: dict) -> None:
+        if not self._listened and len(self.connect_log) < DEVICE_LOG_KEEP:
+            self.connect_log.append((kind, data))
+        self.on_event(kind, data)
 
     def _handle_line(self, line: str, raw: bytes) -> None:
         """One printable line from the link (SerialLink): an answer, a status report, an alarm, ..."""
@@ -322,13 +402,14 @@ class GrblStage:
                     return
                 item = self._inflight.popleft()
                 item[2] = "ok" if line == "ok" else code
+                self._errors += line != "ok"
                 self._cv.notify_all()
             elif line.startswith("<"):
                 try:
                     s = parse_status(line, self._wco)
                 except ValueError as exc:
                     self._malformed(raw)
-                    self.on_event("malformed_status", {"line": line, "why": str(exc)})
+                    self._emit("malformed_status", {"line": line, "why": str(exc)})
                     return
                 self._wco = s.wco
                 self.status = s
@@ -343,25 +424,35 @@ class GrblStage:
                     self._malformed(raw)
                     return
                 self.alarm = code
-                self.on_event("alarm", {"code": code, "message": alarm_message(code)})
+                self._alarm_seq += 1
+                self.locked = self.locked or code in CRITICAL_ALARMS
+                self._emit("alarm", {"code": code, "message": alarm_message(code), "advice": alarm_advice(code)})
                 self._cv.notify_all()
             elif _BANNER.match(line):
                 self.version = _BANNER.match(line).group(1)
                 self._banner_seen += 1
+                self.locked = self._reset_to_continue = False
                 # a reset flushes GRBL's buffers: nothing in flight will be answered
                 for item in self._inflight:
                     item[2] = "reset"
                 self._inflight.clear()
-                self.on_event("banner", {"line": line})
+                self._emit("banner", {"line": line})
                 self._cv.notify_all()
             elif _SETTING.match(line):
                 m = _SETTING.match(line)
                 self._settings_buf[int(m.group(1))] = float(m.group(2))
                 self._settings_lines += 1
+            elif _STARTUP.match(line):
+                m = _STARTUP.match(line)
+                self.startup_lines[int(m.group(1))] = m.group(2)
             elif line.startswith("[") and line.endswith("]"):
+                if line == "[MSG:Reset to continue]":
+                    self._reset_to_continue = True
+                    self._cv.notify_all()
                 self._keep(self.messages, "message", {"line": line})
-            elif line.startswith(">") and line.endswith(":ok"):
-                pass  # startup-line echo
+            elif _STARTUP_RUN.match(line):
+                m = _STARTUP_RUN.match(line)
+                self._emit("startup_line", {"line": m.group(1), "answer": m.group(2)})
             else:
                 self._malformed(raw)
 
@@ -371,7 +462,7 @@ class GrblStage:
             for item in self._inflight:
                 item[2] = "lost"
             self._cv.notify_all()
-        self.on_event("port_lost", {"why": why})
+        self._emit("port_lost", {"why": why})
 
     def _raise_lost(self) -> None:
         if self.port_lost:
@@ -409,17 +500,24 @@ class GrblStage:
         DeviceError('error', ...) on error:N, ('port_lost'|'timeout'|'alarm')."""
         line = line.strip()
         self.check_in_step()
+        self._raise_locked()
         data = (line + "\n").encode("ascii")
-        if len(data) > RX_BUFFER_SIZE - 1:
-            raise ValueError(f"line longer than GRBL's {RX_BUFFER_SIZE}-byte buffer: {line}")
+        kept = len(grbl_line(line))
+        if kept > LINE_BUFFER_SIZE - 1 or len(data) > RX_BUFFER_SIZE - 1:
+            raise ValueError(f"line of {kept} characters (without blanks and comments): GRBL's line buffer holds "
+                             f"{LINE_BUFFER_SIZE - 1} (it would answer error:11): {line}")
         timeout = self.timeout_s if timeout_s is None else timeout_s
         limit = RX_BUFFER_SIZE - 1 if self.streaming == "count" else 0
-        room = lambda: sum(i[1] for i in self._inflight) + len(data) <= limit or not self._inflight  # noqa: E731
+        errors = self._errors
+        room = lambda: (sum(i[1] for i in self._inflight) + len(data) <= limit or not self._inflight  # noqa: E731
+                        or self.locked or self._errors > errors)
         if not self._wait(room, timeout):
             self._raise_lost()
+            self._raise_locked()
             raise DeviceError("timeout", f"{self._name()}: no answer within {timeout:g} s "
                               f"(waiting for buffer room to send '{line}'){self._noise()}")
         item = [line, len(data), None]
+        self._raise_locked()
         with self._cv:
             self._inflight.append(item)
         self._write(data, line)
@@ -428,11 +526,14 @@ class GrblStage:
         return self._result(item, timeout)
 
     def _result(self, item, timeout_s: float):
-        if not self._wait(lambda: item[2] is not None, timeout_s):
+        if not self._wait(lambda: item[2] is not None or self.locked, timeout_s):
             self._raise_lost()
+            self._raise_locked()
             raise DeviceError("timeout", f"{self._name()}: no answer to '{item[0]}' within {timeout_s:g} s"
                               f"{self._noise()}")
         r = item[2]
+        if r is None:
+            self._raise_locked()
         if r == "ok":
             return "ok"
         if r == "lost":
@@ -442,10 +543,48 @@ class GrblStage:
         raise DeviceError("error", f"{self._name()}: '{item[0]}' -> {error_message(r)}")
 
     def stream(self, lines, timeout_s: float | None = None) -> None:
-        """Stream G-code lines (character counting or send-response) and wait for every ok."""
-        items = [self.send(ln, wait=False, timeout_s=timeout_s) for ln in lines]
+        """Stream G-code lines (character counting or send-response) and wait for
+        every ok. On the first error:N nothing more is sent and a feed hold stops
+        what GRBL already took; DeviceError('error') names that line (1-based)."""
+        lines = list(lines)
+        timeout = self.timeout_s if timeout_s is None else timeout_s
+        items = []
+        for ln in lines:
+            if self._first_error(items) is not None:
+                break
+            items.append(self.send(ln, wait=False, timeout_s=timeout))
         for it in items:
-            self._result(it, self.timeout_s if timeout_s is None else timeout_s)
+            if self._first_error(items) is not None:
+                break
+            try:
+                self._result(it, timeout)
+            except DeviceError as exc:
+                if exc.kind != "error":
+                    raise
+        i = self._first_error(items)
+        if i is not None:
+            self.feed_hold()
+            raise DeviceError("error", f"{self._name()}: line {i + 1} of {len(lines)} '{items[i][0]}' -> "
+                              f"{error_message(items[i][2])}; stopped sending ({len(lines) - len(items)} lines "
+                              f"not sent) and held the motion (feed hold: resume with ~ or reset)")
+
+    @staticmethod
+    def _first_error(items) -> int | None:
+        return next((i for i, it in enumerate(items) if isinstance(it[2], int)), None)
+
+    def _raise_locked(self) -> None:
+        """After ALARM:1/2 GRBL answers nothing until a soft reset: say so now, not as a timeout."""
+        if self.locked:
+            raise DeviceError("alarm", self.alarm_text())
+
+    def alarm_text(self) -> str:
+        """The current alarm: code, meaning, what to do (and a closed switch, if the last report showed one)."""
+        if self.alarm is None:
+            return f"{self._name()}: controller in Alarm state: unlock ($X) or re-home ($H)"
+        pins = self.status.pins if self.status is not None else ""
+        switch = f"; the last status showed the {', '.join(pins)} limit switch closed" if pins else ""
+        lock = "; GRBL answers nothing until a soft reset" if self.locked else ""
+        return f"{self._name()}: {alarm_message(self.alarm)}{lock}; {alarm_advice(self.alarm)}{switch}"
 
     # ----------------------------------------------------------------- commands
     def read_settings(self) -> dict[int, float]:
@@ -504,12 +643,19 @@ class GrblStage:
         return out
 
     def query_status(self, timeout_s: float | None = None) -> GrblStatus:
+        """`?` and its report; DeviceError('alarm') at once while GRBL is locked by ALARM:1/2."""
+        self._raise_locked()
         seq = self._status_seq
         self.realtime(b"?", "?")
         timeout = self.timeout_s if timeout_s is None else timeout_s
-        if not self._wait(lambda: self._status_seq > seq, timeout):
+        # (GRBL holds a report back for the pause after an alarm line)
+        if not self._wait(lambda: self._status_seq > seq or self.locked,
+                          timeout + self.clock.wall(ALARM_PAUSE_S)):
             self._raise_lost()
+            self._raise_locked()
             raise DeviceError("timeout", f"{self._name()}: no status report within {timeout:g} s{self._noise()}")
+        if self._status_seq == seq:
+            self._raise_locked()
         return self.status
 
     def feed_hold(self) -> None:
@@ -521,15 +667,27 @@ class GrblStage:
     def jog_cancel(self) -> None:
         self.realtime(b"\x85", "0x85")
 
-    def soft_reset(self, timeout_s: float | None = None) -> None:
-        """0x18: GRBL aborts motion and buffers and prints its banner again."""
-        n = self._banner_seen
+    def soft_reset(self, timeout_s: float | None = None) -> int | None:
+        """0x18: GRBL aborts motion and buffers and prints its banner again.
+        After ALARM:1/2 it first waits for `[MSG:Reset to continue]` (a reset
+        during the alarm's pause is discarded). Waits for the banner `timeout_s`
+        plus GRBL's pause after an alarm line. Returns the code of an alarm the
+        reset raised (3: it interrupted motion, the position is lost), else None."""
+        timeout = (self.timeout_s if timeout_s is None else timeout_s) + self.clock.wall(ALARM_PAUSE_S)
+        if self.locked and not self._wait(lambda: self._reset_to_continue, timeout):
+            self._raise_lost()
+            raise DeviceError("timeout", f"{self._name()}: no [MSG:Reset to continue] after {alarm_message(self.alarm)}")
+        n, seq = self._banner_seen, self._alarm_seq
         self.realtime(b"\x18", "0x18")
-        if not self._wait(lambda: self._banner_seen > n, self.timeout_s if timeout_s is None else timeout_s):
+        if not self._wait(lambda: self._banner_seen > n, timeout + self.clock.wall(ALARM_PAUSE_S)):
             self._raise_lost()
             raise DeviceError("timeout", f"{self._name()}: no banner after soft reset{self._noise()}")
+        return self.alarm if self._alarm_seq > seq else None
 
     def unlock(self) -> None:
+        """$X; after ALARM:1/2 a soft reset first (GRBL takes nothing else then)."""
+        if self.locked:
+            self.soft_reset()
         self.send("$X")
         self.alarm = None
 
@@ -546,15 +704,17 @@ class GrblStage:
         return self.query_status()
 
     def jog(self, dz_mm: float, feed_mm_min: float) -> None:
+        """Relative jog (G91: the same in machine and work coordinates)."""
         self.send(f"$J=G21 G91 Z{dz_mm:.3f} F{feed_mm_min:.1f}")
 
     def move_z(self, z_mm: float, feed_mm_min: float, wait: bool = True):
-        """Absolute linear move `G90 G1 Z.. F..` in machine mm at feed mm/min."""
-        return self.send(f"G21 G90 G1 Z{z_mm:.3f} F{feed_mm_min:.1f}", wait=wait)
+        """Linear move to machine Z (mm, the frame `.z` reports) at feed mm/min:
+        G53, so a work offset (G92, G54) does not shift it."""
+        return self.send(move_line(z_mm, feed_mm_min), wait=wait)
 
     def _check_alarm(self, doing: str) -> None:
         if self.alarm is not None:
-            raise DeviceError("alarm", f"{self._name()}: {alarm_message(self.alarm)} (during {doing})")
+            raise DeviceError("alarm", f"{self.alarm_text()} (during {doing})")
 
     def wait_idle(self, timeout_sim_s: float, poll_s: float | None = None, stop: threading.Event | None = None,
                   on_status: Callable[[GrblStatus], None] | None = None, doing: str = "motion") -> GrblStatus:
@@ -571,7 +731,7 @@ class GrblStage:
                 on_status(s)
             self._check_alarm(doing)
             if s.state == "Alarm":
-                raise DeviceError("alarm", f"{self._name()}: controller in Alarm state during {doing}")
+                raise DeviceError("alarm", f"{self.alarm_text()} (during {doing})")
             if s.state == "Idle" and not self._inflight:
                 return s
             if s.state in ("Door",):
@@ -581,28 +741,38 @@ class GrblStage:
                                   f"{timeout_sim_s:.1f} s (state {s.state}, Z {s.z})")
             time.sleep(poll_s)
 
-    def stop_motion(self, settle_s: float = 0.5) -> list[str]:
-        """Safe stop: feed hold (decelerate without losing position), wait for
-        Hold:0 briefly, then soft reset (flush every queued move). Never raises;
-        returns what it did, for the log."""
+    def stop_motion(self) -> list[str]:
+        """Safe stop: feed hold (decelerate along the path, position kept), wait
+        by status for Hold:0 (or Idle) as long as braking from the current feed
+        at $122 takes, then soft reset (flush the planner): a reset after a
+        completed hold raises no ALARM:3. Locked by ALARM:1/2, only the reset
+        (GRBL takes nothing else). Never raises; returns what it did, for the log."""
         did = []
+        if not self.locked:
+            did += self._hold_and_wait()
         try:
-            self.feed_hold()
-            did.append("feed hold")
-            end = time.perf_counter() + settle_s
-            while time.perf_counter() < end:
-                try:
-                    s = self.query_status(timeout_s=min(0.3, self.timeout_s))
-                except DeviceError:
-                    break
-                if s.state in ("Idle", "Alarm") or (s.state == "Hold" and s.substate == 0):
-                    break
-                time.sleep(0.02)
-        except DeviceError as exc:
-            did.append(f"feed hold failed: {exc}")
-        try:
-            self.soft_reset(timeout_s=min(1.0, self.timeout_s))
-            did.append("soft reset")
+            code = self.soft_reset()
+            did.append("soft reset confirmed (banner)" + (f"; it raised {alarm_message(code)}; {alarm_advice(code)}"
+                                                         if code is not None else ""))
         except DeviceError as exc:
             did.append(f"soft reset failed: {exc}")
         return did
+
+    def _hold_and_wait(self) -> list[str]:
+        try:
+            self.feed_hold()
+            s = self.status
+            feed = s.feed_mm_min if s is not None and s.feed_mm_min is not None else self.settings.get(112, 0.0)
+            accel = self.settings.get(122, 0.0)
+            brake_s = (feed / 60.0) / accel if accel > 0 else 10.0
+            end = time.perf_counter() + self.clock.wall(1.5 * brake_s + 0.2) + self.timeout_s
+            while True:
+                s = self.query_status()
+                if s.state in ("Idle", "Alarm") or (s.state == "Hold" and s.substate == 0):
+                    return [f"feed hold ({s.state}{':0' if s.state == 'Hold' else ''} at Z {s.z})"]
+                if time.perf_counter() > end:
+                    return [f"feed hold not confirmed within {1.5 * brake_s + 0.2:.1f} s (state {s.state}, Z {s.z}): "
+                            "resetting anyway, the position may be lost"]
+                time.sleep(min(0.02, max(0.002, self.clock.wall(0.05))))
+        except DeviceError as exc:
+            return [f"feed hold failed: {exc}"]

@@ -30,15 +30,19 @@ import re
 from dataclasses import dataclass
 
 from fabsim.devices.common import PtyEmulator, SimClock
+from fabsim.devices.grbl import ALARM_PAUSE_S, CRITICAL_ALARMS, grbl_line, LINE_BUFFER_SIZE
 
+# GRBL 1.1h's generic defaults (defaults.h) for rates and accelerations; homing,
+# hard and soft limits on, and 400 mm of Z travel, as on the dipping machine
 DEFAULT_SETTINGS = {
     0: 10, 1: 25, 2: 0, 3: 0, 4: 0, 5: 0, 6: 0, 10: 1, 11: 0.010, 12: 0.002, 13: 0, 20: 1, 21: 1, 22: 1,
-    23: 0, 24: 100.0, 25: 600.0, 26: 250, 27: 1.0, 30: 1000, 31: 0, 32: 0,
-    100: 800.0, 101: 800.0, 102: 800.0, 110: 600.0, 111: 600.0, 112: 600.0,
-    120: 10.0, 121: 10.0, 122: 50.0, 130: 200.0, 131: 200.0, 132: 400.0,
+    23: 0, 24: 25.0, 25: 500.0, 26: 250, 27: 1.0, 30: 1000, 31: 0, 32: 0,
+    100: 800.0, 101: 800.0, 102: 800.0, 110: 500.0, 111: 500.0, 112: 500.0,
+    120: 10.0, 121: 10.0, 122: 10.0, 130: 200.0, 131: 200.0, 132: 400.0,
 }
 PLANNER_BLOCKS = 15
 RX_BUFFER = 128
+STARTUP_LINES = 2         # config.h N_STARTUP_LINE
 def banner(version: str = "1.1h") -> bytes:
     return b"\r\nGrbl " + version.encode("ascii") + b" ['$' for help]\r\n"
 
@@ -59,6 +63,9 @@ class Segment:
     def __post_init__(self):
         L = abs(self.z1 - self.z0)
         self.sgn = 1.0 if self.z1 >= self.z0 else -1.0
+        if self.a <= 0 or (self.v <= 0 and self.v0 <= 0):   # $122=0 (GRBL accepts it): the planner never speeds up
+            self.ta, self.tc, self.vp, self.duration, self.v0 = 0.0, 0.0, 0.0, math.inf, 0.0
+            return
         if self.v0 > 0:          # deceleration only
             self.ta, self.tc, self.vp = 0.0, 0.0, self.v0
             self.duration = self.v0 / self.a
@@ -80,6 +87,8 @@ class Segment:
             d = self.v0 * tt - 0.5 * self.a * tt * tt
             return self.z0 + self.sgn * d, max(0.0, self.v0 - self.a * tt)
         a, ta, tc, vp = self.a, self.ta, self.tc, self.vp
+        if vp <= 0:
+            return self.z0, 0.0
         if t < ta:
             d, v = 0.5 * a * t * t, a * t
         elif t < ta + tc:
@@ -130,6 +139,15 @@ class GrblEmulator(PtyEmulator):
         self._pending_ok_after_home = False
         self._pending_ok_after_dwell = False
         self._status_n = 0
+        self.critical = False            # locked after ALARM:1/2: deaf to all but 0x18
+        self.limit_pressed = False       # a switch held closed (trigger_limit), shown as Pn:Z
+        self.wco = 0.0                   # G92 work offset on Z, mm (cleared by a reset, as gc_init does)
+        self.startup = [""] * STARTUP_LINES   # $N0, $N1: run after boot and after homing
+        self._pause_until: float | None = None   # the 500 ms after an ALARM line
+        self._after_pause = None
+        self._status_pending = False
+        self._capture: list | None = None
+        self._wco_shown: float | None = None
 
     # ---------------------------------------------------------------- lifecycle
     def _on_start(self) -> None:
@@ -160,10 +178,18 @@ class GrblEmulator(PtyEmulator):
             self.realtime_when_hung = realtime
             self.events.append((self.clock.now(), "hang"))
 
-    def trigger_limit(self) -> None:
-        """A hard limit switch closes: immediate stop, ALARM:1."""
+    def trigger_limit(self, pressed: bool = True) -> None:
+        """A hard limit switch closes: with $21=1 and not already in Alarm, an
+        immediate stop and ALARM:1 (limits.c). `pressed`: it stays closed (Pn:Z)
+        until release_limit()."""
         with self._lock:
-            self._alarm(1, self.clock.now())
+            self.limit_pressed = pressed
+            if self.settings[21] and self.state != "Alarm":
+                self._alarm(1, self.clock.now())
+
+    def release_limit(self) -> None:
+        with self._lock:
+            self.limit_pressed = False
 
     # ---------------------------------------------------------------- queries
     def z_at(self, t: float) -> float:
@@ -184,10 +210,33 @@ class GrblEmulator(PtyEmulator):
                 self.planner and self.powered and not self.hold and self.state not in ("Alarm", "Off"))
 
     # ------------------------------------------------------------------ output
-    def _boot(self) -> None:
+    def _boot(self, t: float | None = None) -> None:
+        t = self.clock.now() if t is None else t
+        self.events.append((t, "boot"))
         self._out(self.banner)
         if self.state == "Alarm":
             self._line("[MSG:'$H'|'$X' to unlock]")
+        else:
+            self._run_startup(t)
+
+    def _run_startup(self, t: float) -> None:
+        """Each stored startup line, echoed as `>line:ok` or `>line:error:N` (report.c)."""
+        for text in self.startup:
+            if not text:
+                continue
+            out: list[str] = []
+            self._capture = out
+            try:
+                self._execute(text, t)
+            finally:
+                self._capture = None
+            self._line(f">{text}:{out[-1] if out else 'ok'}")
+
+    def _line(self, text: str) -> None:
+        if self._capture is not None:   # a startup line's answer goes into its echo
+            self._capture.append(text)
+            return
+        super()._line(text)
 
     # ------------------------------------------------------------------ motion
     def _cut(self, t: float) -> None:
@@ -206,6 +255,27 @@ class GrblEmulator(PtyEmulator):
         self.state = "Alarm"
         self.events.append((t, f"ALARM:{code}"))
         self._line(f"ALARM:{code}")
+        self._pause(t, self._lock_critical if code in CRITICAL_ALARMS else None)
+
+    def _pause(self, t: float, then) -> None:
+        """GRBL's main loop stops for ALARM_PAUSE_S after an alarm line; `then(t)` runs after."""
+        self._pause_until = t + ALARM_PAUSE_S
+        self._after_pause = then
+
+    def _lock_critical(self, t: float) -> None:
+        self.critical = True
+        self.events.append((t, "critical"))
+        self._line("[MSG:Reset to continue]")
+
+    def _end_pause(self, t: float) -> None:
+        if self._pause_until is None or t < self._pause_until:
+            return
+        then, self._pause_until, self._after_pause = self._after_pause, None, None
+        if then is not None:
+            then(t)
+        if self._status_pending and not self.critical:
+            self._status(t)
+        self._status_pending = False
 
     def _start_segment(self, t: float, z1: float, v: float, kind: str) -> None:
         a = float(self.settings[122])
@@ -231,6 +301,7 @@ class GrblEmulator(PtyEmulator):
                 if self._pending_ok_after_home:
                     self._pending_ok_after_home = False
                     self._line("ok")
+                self._run_startup(t)
             return
         if self.seg is not None:
             z, v = self.seg.state(t)
@@ -308,7 +379,9 @@ class GrblEmulator(PtyEmulator):
     def _realtime(self, b: int, t: float) -> bool:
         if b == 0x3F:  # ?
             self.received.append((t, "?"))
-            if self.answering:
+            if self._pause_until is not None:
+                self._status_pending = True    # answered after the pause, unless it ends locked
+            elif self.answering and not self.critical:
                 self._status(t)
             return True
         if b == 0x21:  # !
@@ -326,6 +399,12 @@ class GrblEmulator(PtyEmulator):
             return True
         if b == 0x18:
             self.received.append((t, "0x18"))
+            if self._pause_until is not None:
+                # a reset during a limit alarm's pause is cleared before the lock (protocol.c);
+                # otherwise it takes effect when the pause ends
+                if self._after_pause != self._lock_critical:
+                    self._after_pause = self._reboot
+                return True
             if self.answering or self.realtime_when_hung:
                 self._reset(t)
             return True
@@ -348,15 +427,24 @@ class GrblEmulator(PtyEmulator):
         self._rxbuf = b""
         self.events.append((t, "reset" + (" while moving" if moving else "")))
         self.answering = True     # a reset revives a hung main loop
+        self.critical = False
         if moving:
             self.alarm = 6 if homing else 3
             self.state = "Alarm"
+            self.events.append((t, f"ALARM:{self.alarm}"))
             self._line(f"ALARM:{self.alarm}")
-        elif self.state != "Alarm":
+            self._pause(t, self._reboot)
+            return
+        self._reboot(t)
+
+    def _reboot(self, t: float) -> None:
+        """main.c's re-initialisation: buffers and the parser's modal state
+        (G92 included) cleared, the banner, then the unlock message or the startup lines."""
+        self._rxbuf = b""
+        self._modal_abs, self._mm, self._feed, self.wco = True, True, None, 0.0
+        if self.state != "Alarm":
             self.state = "Idle"
-        self._out(self.banner)
-        if self.state == "Alarm":
-            self._line("[MSG:'$H'|'$X' to unlock]")
+        self._boot(t)
 
     def _status(self, t: float) -> None:
         z, v = (self.seg.state(t) if self.seg is not None else (self.z, 0.0))
@@ -364,21 +452,26 @@ class GrblEmulator(PtyEmulator):
         st = self.state + (f":{self.substate}" if self.state == "Hold" and self.substate is not None else "")
         parts = [st, f"MPos:0.000,0.000,{z:.3f}", f"Bf:{PLANNER_BLOCKS - len(self.planner)},"
                  f"{RX_BUFFER - len(self._rxbuf)}", f"FS:{v * 60:.0f},0"]
-        pins = ""
-        if self.settings[21] and z <= self.limit_low_mm + 1e-9:
-            pins += "Z"
-        if pins:
-            parts.append("Pn:" + pins)
-        if self._status_n % 10 == 1:
-            parts.append("WCO:0.000,0.000,0.000")
+        if self.limit_pressed or z <= self.limit_low_mm + 1e-9:
+            parts.append("Pn:Z")
+        # report.c: WCO every few reports, and at once after it changed
+        if self._status_n % 10 == 1 or self._wco_shown != self.wco:
+            self._wco_shown = self.wco
+            parts.append(f"WCO:0.000,0.000,{self.wco:.3f}")
         self._line("<" + "|".join(parts) + ">")
 
     # ------------------------------------------------------------------- lines
     def _execute(self, line: str, t: float) -> None:
         self.received.append((t, line))
-        s = line.strip().upper().replace(" ", "")
+        s = grbl_line(line)
+        if len(s) > LINE_BUFFER_SIZE - 1:
+            self._line("error:11")
+            return
         if not s:
             self._line("ok")
+            return
+        if s.startswith("$N"):
+            self._startup_line(s)
             return
         if s == "$$":
             for k in sorted(self.settings):
@@ -404,7 +497,8 @@ class GrblEmulator(PtyEmulator):
                 return
             seek = float(self.settings[25]) / 60.0
             self.state = "Home"
-            self._homing_until = t + abs(self.z) / seek + self.homing_s
+            # $25=0 (GRBL accepts it): the seek never reaches the switch
+            self._homing_until = t + abs(self.z) / seek + self.homing_s if seek > 0 else math.inf
             self.history.append(Segment(t, self.z, -float(self.settings[27]),
                                         seek, 1e6, kind="homing"))
             self._pending_ok_after_home = True
@@ -414,11 +508,14 @@ class GrblEmulator(PtyEmulator):
             if self.state not in ("Idle", "Alarm"):
                 self._line("error:8")
                 return
-            k = int(m.group(1))
+            k, v = int(m.group(1)), float(m.group(2))
             if k not in self.settings:
                 self._line("error:3")
                 return
-            self.settings[k] = float(m.group(2))
+            if v < 0 or (k == 0 and v < 3):   # settings.c: negative refused, step pulse >= 3 us
+                self._line("error:4" if v < 0 else "error:6")
+                return
+            self.settings[k] = v
             self._line("ok")
             return
         if s.startswith("$J="):
@@ -428,6 +525,23 @@ class GrblEmulator(PtyEmulator):
             self._line("error:3")
             return
         self._gcode(s, t, jog=False)
+
+    def _startup_line(self, s: str) -> None:
+        """`$N` lists the startup lines, `$Nn=line` stores one (system.c)."""
+        if s == "$N":
+            for i, text in enumerate(self.startup):
+                self._line(f"$N{i}={text}")
+            self._line("ok")
+            return
+        m = re.fullmatch(r"\$N(\d+)=(.*)", s)
+        if not m or int(m.group(1)) >= STARTUP_LINES:
+            self._line("error:3")
+            return
+        if self.state not in ("Idle", "Alarm"):
+            self._line("error:8")
+            return
+        self.startup[int(m.group(1))] = m.group(2)
+        self._line("ok")
 
     def _gcode(self, s: str, t: float, jog: bool) -> None:
         words = re.findall(r"([A-Z])(-?\d*\.?\d*)", s)
@@ -441,10 +555,17 @@ class GrblEmulator(PtyEmulator):
             self._line("error:9")
             return
         absolute, mm, motion, dwell, z, f = self._modal_abs, self._mm, None, None, None, None
+        machine, offset = False, None   # G53 (this block in machine coordinates), G92 / G92.1
         for a, b in words:
             v = float(b)
             if a == "G":
-                if v == 90:
+                if v == 53:
+                    machine = True
+                elif v == 92:
+                    offset = "set"
+                elif abs(v - 92.1) < 1e-6:
+                    offset = "clear"
+                elif v == 90:
                     absolute = True
                 elif v == 91:
                     absolute = False
@@ -478,6 +599,9 @@ class GrblEmulator(PtyEmulator):
             return
         if not jog:
             self._modal_abs, self._mm = absolute, mm
+        if offset is not None:
+            self._set_offset(offset, z, mm)
+            return
         if dwell is not None and not jog:
             p = [float(b) for a, b in words if a == "P"]
             if not p:
@@ -495,7 +619,10 @@ class GrblEmulator(PtyEmulator):
         scale = 1.0 if mm else 25.4
         base = self.planner[-1][1] if (self.planner and self.planner[-1][0] == "move") else (
             self.seg.z1 if self.seg is not None and self.seg.kind != "hold" else self.z)
-        target = z * scale if absolute else base + z * scale
+        if machine:
+            target = z * scale
+        else:
+            target = z * scale + self.wco if absolute else base + z * scale
         zmax = float(self.settings[112]) / 60.0
         if motion == 0:
             v = zmax
@@ -517,16 +644,31 @@ class GrblEmulator(PtyEmulator):
             if jog:
                 self._line("error:15")
                 return
+            # the line is never answered: the lock follows, and a reset flushes it
             self._alarm(2, t)
-            self._line("ok")
             return
         self._last_v = v
         self.planner.append(("move", target, v, "jog" if jog else "G1"))
         self._line("ok")
 
+    def _set_offset(self, how: str, z: float | None, mm: bool) -> None:
+        """G92 Z<v>: the current programmed position becomes work Z v; G92.1 clears it."""
+        if how == "clear":
+            self.wco = 0.0
+        elif z is None:
+            self._line("error:26")
+            return
+        else:
+            base = self.planner[-1][1] if (self.planner and self.planner[-1][0] == "move") else (
+                self.seg.z1 if self.seg is not None and self.seg.kind != "hold" else self.z)
+            self.wco = base - z * (1.0 if mm else 25.4)
+        self._line("ok")
+
     # -------------------------------------------------------------------- loop
     def _tick(self, t: float) -> None:
-        self._update(t)
+        self._end_pause(t)
+        if self._pause_until is None:
+            self._update(t)
 
     def _receive(self, data: bytes, t: float) -> None:
         for b in data:
@@ -542,6 +684,8 @@ class GrblEmulator(PtyEmulator):
 
     def _process_lines(self, t: float) -> None:
         while b"\n" in self._rxbuf and self.answering and self.powered:
+            if self._pause_until is not None or self.critical:
+                return      # an alarm's pause, or locked until reset: nothing is read
             if self._homing_until is not None or self._pending_ok_after_home:
                 return      # $H blocks the protocol loop until the cycle ends
             if len(self.planner) >= PLANNER_BLOCKS:

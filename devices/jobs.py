@@ -31,7 +31,7 @@ from fabsim.sim.options import NON_NEGATIVE, POSITIVE, Range, between, option, o
 
 from fabsim.devices.bath import BathController
 from fabsim.devices.common import DeviceError, SimClock, StopRequested
-from fabsim.devices.grbl import alarm_message, GrblStage, GrblStatus, HOMING_SETTINGS, MOTION_SETTINGS
+from fabsim.devices.grbl import GrblStage, GrblStatus, HOMING_SETTINGS, MOTION_SETTINGS, move_line
 
 
 def is_job_log(path: Path) -> bool:
@@ -205,6 +205,15 @@ class DipParams:
 
 
 
+def clamp_feed(feed_mm_min: float, max_mm_min: float, what: str) -> tuple[float, str | None]:
+    """GRBL runs a Z move at min(F, $112) without saying so: the feed a job
+    sends (mm/min), and a warning when it is lower than asked."""
+    if feed_mm_min <= max_mm_min:
+        return feed_mm_min, None
+    return max_mm_min, (f"{what} {feed_mm_min:g} mm/min is above the stage's max rate $112 = {max_mm_min:g} mm/min: "
+                        f"it runs at {max_mm_min:g} mm/min")
+
+
 def dip_params_from_report(path: str | Path, **overrides) -> DipParams:
     """DipParams from `fabsim hydrograph`'s report.json: speed (dip.speed_mm_s),
     depth (dip.depth_mm: first contact to fully under) and the start gap
@@ -288,7 +297,7 @@ class _Job:
             if self.stage is not None:
                 s = self.stage.query_status()
                 if s.state == "Alarm" or self.stage.alarm is not None:
-                    raise DeviceError("alarm", f"stage: {alarm_message(self.stage.alarm or 0) if self.stage.alarm else 'Alarm state'}")
+                    raise DeviceError("alarm", self.stage.alarm_text())
             if self.bath is not None:
                 st = self.bath.status()
                 if check_bath is not None:
@@ -325,8 +334,10 @@ class _Job:
             self.log.write("fault", kind=kind, step=self.step, message=message)
             safe = self._safe_stop()
             self.log.write("safe_stop", actions=safe)
-            if self.stage is not None and not self.stage.port_lost and any("failed" in a for a in safe
-                                                                            if a.startswith("stage")):
+            if any("raised ALARM" in a for a in safe):
+                message += "; the reset interrupted motion (ALARM:3): re-home before the next job"
+            if self.stage is not None and not self.stage.port_lost and any(
+                    "failed" in a or "not confirmed" in a for a in safe if a.startswith("stage")):
                 message += "; the stage did not confirm that it stopped: check the machine"
             if self.stage is not None and self.stage.port_lost:
                 message += ("; the stage's port is gone, so it could not be told to stop: check the machine "
@@ -379,12 +390,15 @@ class DipJob(_Job):
         if p.bottom_z < -travel or p.start_z_mm > 0:
             raise InputError(None, f"the dip goes from Z {p.start_z_mm:g} to {p.bottom_z:g} mm but the stage "
                              f"travels 0..-{travel:g} mm ($132)")
+        approach, w1 = clamp_feed(p.approach_feed_mm_min, vmax * 60, option_name(DipParams, "approach_feed_mm_min"))
+        lift, w2 = clamp_feed(p.raise_feed_mm_min, vmax * 60, option_name(DipParams, "raise_feed_mm_min"))
+        self.feeds = {"approach": approach, "dip": p.speed_mm_s * 60.0, "raise": lift}
         return {"start_z_mm": p.start_z_mm, "contact_z_mm": p.contact_z, "bottom_z_mm": p.bottom_z,
                 "dip_feed_mm_min": p.speed_mm_s * 60.0, "accel_mm_s2": a, "ramp_mm": ramp,
                 "dip_time_s": p.depth_mm / p.speed_mm_s,
-                "commands": [f"G21 G90 G1 Z{p.start_z_mm:.3f} F{p.approach_feed_mm_min:.1f}",
-                             f"G21 G90 G1 Z{p.bottom_z:.3f} F{p.speed_mm_s * 60.0:.1f}",
-                             f"G21 G90 G1 Z{p.start_z_mm:.3f} F{p.raise_feed_mm_min:.1f}"]}
+                "commands": [move_line(p.start_z_mm, approach), move_line(p.bottom_z, p.speed_mm_s * 60.0),
+                             move_line(p.start_z_mm, lift)],
+                "warnings": [w for w in (w1, w2) if w]}
 
     def preflight(self) -> None:
         self.plan()
@@ -402,7 +416,7 @@ class DipJob(_Job):
     def _move(self, z: float, feed: float, what: str) -> None:
         s = self.stage.query_status()
         dist = abs(z - (s.z or 0.0))
-        self.log.write("command", line=f"G21 G90 G1 Z{z:.3f} F{feed:.1f}", what=what)
+        self.log.write("command", line=move_line(z, feed), what=what)
         self.stage.move_z(z, feed)
         a = self.stage.setting(122)
         expect = dist / (feed / 60.0) + 2 * (feed / 60.0) / a
@@ -413,6 +427,8 @@ class DipJob(_Job):
         p = self.params
         plan = self.plan()
         self.log.write("plan", **plan)
+        for w in plan["warnings"]:
+            self.log.write("warning", message=w)
         if p.home:
             self._set_step("home")
             self.log.write("command", line="$H")
@@ -422,7 +438,7 @@ class DipJob(_Job):
             if self.stage.status and self.stage.status.state == "Alarm":
                 self.stage.unlock()
         self._set_step("go to start height", z_mm=p.start_z_mm)
-        self._move(p.start_z_mm, p.approach_feed_mm_min, "approach")
+        self._move(p.start_z_mm, self.feeds["approach"], "approach")
         if self.bath is not None:
             self._set_step("check bath temperature", target_c=p.bath_temp_c, tol_c=p.bath_tol_c)
             st = self.bath.status()
@@ -439,7 +455,7 @@ class DipJob(_Job):
         self._set_step("hold", seconds=p.hold_s)
         self._wait(p.hold_s, None)
         self._set_step("raise", z_mm=p.start_z_mm)
-        self._move(p.start_z_mm, p.raise_feed_mm_min, "raise")
+        self._move(p.start_z_mm, self.feeds["raise"], "raise")
 
 
 @dataclass
@@ -480,6 +496,7 @@ class ThermoformJob(_Job):
         params.validate()
         super().__init__(log_path, clock, stage, former, stop)
         self.params = params
+        self.feed, self.feed_warning = params.lower_feed_mm_min, None
 
     def preflight(self) -> None:
         p, st = self.params, self.stage
@@ -490,6 +507,7 @@ class ThermoformJob(_Job):
         for opt, z in (("--up-z", p.up_z_mm), ("--work-z", p.work_z_mm)):
             if not -travel <= z <= 0:
                 raise InputError(None, f"{opt} {z:g} mm is outside the stage's travel 0..-{travel:g} mm ($132)")
+        self.feed, self.feed_warning = clamp_feed(p.lower_feed_mm_min, st.setting(112), "--lower-feed")
 
     def _check_heater(self, st: dict) -> None:
         if st.get("FAULT", "NONE") != "NONE":
@@ -502,13 +520,15 @@ class ThermoformJob(_Job):
     def _steps(self) -> None:
         p, b = self.params, self.bath
         if self.stage is not None:
+            if self.feed_warning:
+                self.log.write("warning", message=self.feed_warning)
             if p.home:
                 self._set_step("home")
                 self.stage.home()
             self._set_step("clamp up", z_mm=p.up_z_mm)
-            self.log.write("command", line=f"G21 G90 G1 Z{p.up_z_mm:.3f} F{p.lower_feed_mm_min:.1f}")
-            self.stage.move_z(p.up_z_mm, p.lower_feed_mm_min)
-            self.stage.wait_idle(abs(p.work_z_mm - p.up_z_mm) * 60 / p.lower_feed_mm_min * 3 + 200, stop=self.stop,
+            self.log.write("command", line=move_line(p.up_z_mm, self.feed))
+            self.stage.move_z(p.up_z_mm, self.feed)
+            self.stage.wait_idle(abs(p.work_z_mm - p.up_z_mm) * 60 / self.feed * 3 + 200, stop=self.stop,
                                  on_status=self._log_status, doing="clamp up")
         self._set_step("heat", seconds=p.heat_s, set_point_c=p.heater_c)
         b.set_point(p.heater_c)
@@ -523,9 +543,9 @@ class ThermoformJob(_Job):
         b.heater(False)
         self._set_step("lower", z_mm=p.work_z_mm)
         if self.stage is not None:
-            self.log.write("command", line=f"G21 G90 G1 Z{p.work_z_mm:.3f} F{p.lower_feed_mm_min:.1f}")
-            self.stage.move_z(p.work_z_mm, p.lower_feed_mm_min)
-            t = abs(p.work_z_mm - p.up_z_mm) / (p.lower_feed_mm_min / 60.0)
+            self.log.write("command", line=move_line(p.work_z_mm, self.feed))
+            self.stage.move_z(p.work_z_mm, self.feed)
+            t = abs(p.work_z_mm - p.up_z_mm) / (self.feed / 60.0)
             self.stage.wait_idle(2 * t + 5, poll_s=max(0.01, self.clock.wall(0.25)), stop=self.stop,
                                  on_status=self._log_status, doing="lower")
         else:

@@ -12,7 +12,7 @@ def test_banner_settings_status(grbl):
     emu, st = grbl
     assert os.path.exists(emu.port) and emu.port.startswith("/dev/pts/")
     assert st.version == "1.1h"
-    assert st.settings[122] == 50.0 and st.settings[132] == 400.0 and st.settings[22] == 1
+    assert st.settings[122] == 10.0 and st.settings[132] == 400.0 and st.settings[22] == 1
     assert st.status.state == "Alarm"           # homing required at power-up
     assert any("'$H'|'$X' to unlock" in m for m in st.messages)
 
@@ -45,12 +45,12 @@ def test_locked_until_homed_then_home_move_and_errors(grbl, clock):
         st.send("G1 Z-5")
     with pytest.raises(DeviceError, match="error:3 Invalid statement"):
         st.send("$Q")
-    st.move_z(-31.0, 600.0)                      # 30 mm at 10 mm/s
+    st.move_z(-31.0, 480.0)                      # 30 mm at 8 mm/s
     s = st.wait_idle(30)
     assert s.z == pytest.approx(-31.0)
     seg = emu.history[-1]
-    assert (seg.z0, seg.z1, seg.v) == (-1.0, -31.0, 10.0)
-    assert seg.duration == pytest.approx(3.0 + 10.0 / 50.0)   # 3 s + one ramp time (a = 50 mm/s²)
+    assert (seg.z0, seg.z1, seg.v) == (-1.0, -31.0, 8.0)
+    assert seg.duration == pytest.approx(30 / 8 + 8.0 / 10.0)   # cruise + one ramp time (a = 10 mm/s²)
 
 
 def test_jog_and_travel_limits(grbl):
@@ -60,7 +60,7 @@ def test_jog_and_travel_limits(grbl):
     assert st.wait_idle(10).z == pytest.approx(-6.0)
     with pytest.raises(DeviceError, match="error:15 Travel exceeded"):
         st.jog(+50, 600)                         # above the home switch
-    st.move_z(-450, 600)                         # beyond $132: soft-limit alarm
+    st.move_z(-450, 600, wait=False)             # beyond $132: soft-limit alarm, never answered
     with pytest.raises(DeviceError, match="ALARM:2 Soft limit"):
         st.wait_idle(10)
     assert emu.state == "Alarm"
@@ -97,7 +97,7 @@ def test_feed_hold_resume_and_reset(grbl, clock):
     st.move_z(-100.0, 600.0)
     time.sleep(0.03)
     did = st.stop_motion()
-    assert did == ["feed hold", "soft reset"]
+    assert did[0].startswith("feed hold (Hold:0") and did[1] == "soft reset confirmed (banner)"
     assert emu.state == "Idle" and emu.alarm is None and not emu.moving()
 
 

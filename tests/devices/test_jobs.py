@@ -40,8 +40,8 @@ def test_dip_reproduces_simulated_depth_profile(grbl, bath, clock, tmp_path):
     r = DipJob(p, log, clock, st, bc).run()
     assert r.ok, r.message
     # the issued dip command: G1 at 300 mm/min to contact - depth - overtravel
-    cmds = [ln for _, ln in st.sent if ln.startswith("G21 G90 G1")]
-    assert cmds[1] == f"G21 G90 G1 Z{-80 - 6 - 42 - 2:.3f} F300.0"
+    cmds = [ln for _, ln in st.sent if ln.startswith("G21 G90 G53 G1")]
+    assert cmds[1] == f"G21 G90 G53 G1 Z{-80 - 6 - 42 - 2:.3f} F300.0"
     # the stage's simulated motion, as immersion depth after first contact,
     # against the simulation's d(t) = v_d t at its own time steps
     tc, seg = contact_time(emu, p.contact_z)
@@ -68,7 +68,7 @@ def test_dip_reproduces_simulated_depth_profile(grbl, bath, clock, tmp_path):
 def test_dip_checks_inputs_before_writing(grbl, clock, tmp_path):
     emu, st = grbl
     log = tmp_path / "x" / "dip.jsonl"
-    with pytest.raises(InputError, match="needs 0.25 mm to reach 5 mm/s"):
+    with pytest.raises(InputError, match="needs 1.25 mm to reach 5 mm/s"):
         DipJob(DipParams(depth_mm=30, start_gap_mm=0.1), log, clock, st).run()
     with pytest.raises(InputError, match="travels 0..-400 mm"):
         DipJob(DipParams(depth_mm=390, start_z_mm=-50), log, clock, st).run()
@@ -148,7 +148,8 @@ def test_fault_alarm_mid_dip(grbl, bath, clock, tmp_path):
 def test_stop_pressed_mid_dip(grbl, bath, clock, tmp_path):
     r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: job.stop.set())
     assert r.status == "stopped" and "stop pressed during dip" in r.message
-    assert r.safe_stop[:2] == ["stage: feed hold", "stage: soft reset"]
+    assert r.safe_stop[0].startswith("stage: feed hold (Hold:0") and r.safe_stop[1] == (
+        "stage: soft reset confirmed (banner)")
     assert not emu.moving() and emu.alarm is None            # held before the reset: position kept
     assert not bath[0].vac and not bath[0].heat_enabled
 
