@@ -12,6 +12,7 @@ BoundedLogs (the first DEVICE_LOG_KEEP of each go to on_event, then one
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Callable
@@ -22,17 +23,24 @@ ERRORS = {1: "unknown command", 2: "bad number", 3: "value out of range", 4: "se
           5: "line too long", 6: "over-temperature latched: send STOP first"}
 
 
+# events after which the controller's outputs are off (PROTOCOL.md §2): a job cannot go on
+FAULT_EVENTS = ("! WATCHDOG", "! OVERTEMP", "! SENSOR", "! BOOT")
+
+
 def parse_fields(text: str) -> dict:
-    """'T=29.84 SP=30.00 HEAT=1' -> {'T': 29.84, 'SP': 30.0, 'HEAT': 1.0}; strings stay strings."""
+    """'T=29.84 SP=30.00 HEAT=1' -> {'T': 29.84, 'SP': 30.0, 'HEAT': 1.0}; strings stay strings;
+    `nan`/`inf` (the firmware prints T=nan with no sensor reading) -> None."""
     out = {}
     for tok in text.split():
         k, sep, v = tok.partition("=")
         if not sep or not k:
             raise ValueError(f"bad field '{tok}'")
         try:
-            out[k] = float(v)
+            x = float(v)
         except ValueError:
             out[k] = v
+            continue
+        out[k] = x if math.isfinite(x) else None
     return out
 
 
@@ -56,6 +64,7 @@ class BathController:
         self._reply: str | None = None
         self._waiting = False
         self._link: SerialLink | None = None
+        self.fault_event: str | None = None   # the first FAULT_EVENTS line since the job started listening
 
     def _name(self) -> str:
         return self.port if isinstance(self.port, str) else "bath controller"
@@ -105,10 +114,20 @@ class BathController:
         self.on_event = on_event
         self.events.new_listener()
         self.malformed.new_listener()
+        self.fault_event = None
+
+    def check_events(self) -> None:
+        """DeviceError('bath') when the controller reported switching its outputs off
+        (watchdog, over-temperature, sensor fault, a reboot) since the job started."""
+        if self.fault_event is not None:
+            raise DeviceError("bath", f"{self._name()}: the controller reported '{self.fault_event}': its heater, "
+                              "timer and pump are off")
 
     def _handle(self, line: str, raw: bytes) -> None:
         """One printable line from the link (SerialLink): an event, the answer awaited, or malformed."""
         if line.startswith("!"):
+            if self.fault_event is None and line.startswith(FAULT_EVENTS):
+                self.fault_event = line
             self._keep(self.events, "bath_event", line)
             return
         if line.startswith("OK") or line.startswith("ERR "):
@@ -166,7 +185,7 @@ class BathController:
             st = parse_fields(reply[2:])
         except ValueError as exc:
             raise DeviceError("protocol", f"{self._name()}: bad status reply '{reply}' ({exc})") from None
-        if not isinstance(st.get("T"), float):
+        if "T" not in st or not (st["T"] is None or isinstance(st["T"], float)):
             raise DeviceError("protocol", f"{self._name()}: status without a temperature: '{reply}'")
         self.last_status = st
         return st

@@ -133,7 +133,8 @@ class BathEmulator(PtyEmulator):
                 self._line(f"OK ID fabsim-bath 1 ROLE={self.role}")
             elif cmd == "S?":
                 left = max(0.0, self.timer_end - t) if self.timer_end is not None else 0.0
-                self._line(f"OK S T={self.T:.2f} SP={self.sp:.2f} HEAT={int(self.heater_on)} "
+                temp = "nan" if self.fault == "SENSOR" else f"{self.T:.2f}"   # the firmware's print of NAN
+                self._line(f"OK S T={temp} SP={self.sp:.2f} HEAT={int(self.heater_on)} "
                            f"EN={int(self.heat_enabled)} VAC={int(self.vac)} TIMER={left:.1f} FAULT={self.fault}")
             elif cmd == "SP":
                 self.sp = num(0.0, self.p["max_sp"])

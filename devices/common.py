@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import errno
+import math
 import os
 import threading
 import time
@@ -44,6 +45,18 @@ class SimClock:
 
     def wall(self, sim_s: float) -> float:
         return sim_s / self.scale
+
+
+def json_ready(obj):
+    """`obj` (dicts, lists, tuples, numbers, ...) with every non-finite float as
+    None, so json.dumps writes null and never the invalid NaN/Infinity."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    return obj
 
 
 class DeviceError(FabsimError):

@@ -30,7 +30,7 @@ from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.options import NON_NEGATIVE, POSITIVE, Range, between, option, option_name, options, same_option
 
 from fabsim.devices.bath import BathController
-from fabsim.devices.common import DeviceError, SimClock, StopRequested
+from fabsim.devices.common import DeviceError, json_ready, SimClock, StopRequested
 from fabsim.devices.grbl import GrblStage, GrblStatus, HOMING_SETTINGS, MOTION_SETTINGS, move_line
 
 
@@ -85,7 +85,7 @@ class JobLog:
         rec = {"t_s": round(self.clock.now() - self.t0, 4),
                "wall": time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime()) + f".{int(time.time() * 1000) % 1000:03d}Z",
                "event": event}
-        rec.update(data)
+        rec.update(json_ready(data))
         with self._lock:
             if self.closed:
                 return
@@ -205,6 +205,11 @@ class DipParams:
 
 
 
+def temperature_text(t: float | None) -> str:
+    """A controller's reading for a message: None is no reading (T=nan on the wire)."""
+    return "no reading" if t is None else f"{t:.1f} °C"
+
+
 def clamp_feed(feed_mm_min: float, max_mm_min: float, what: str) -> tuple[float, str | None]:
     """GRBL runs a Z move at min(F, $112) without saying so: the feed a job
     sends (mm/min), and a warning when it is lower than asked."""
@@ -300,6 +305,7 @@ class _Job:
                     raise DeviceError("alarm", self.stage.alarm_text())
             if self.bath is not None:
                 st = self.bath.status()
+                self.bath.check_events()
                 if check_bath is not None:
                     check_bath(st)
             left = end - self.clock.now()
@@ -405,10 +411,10 @@ class DipJob(_Job):
 
     def _check_bath(self, st: dict) -> None:
         p = self.params
-        t = float(st["T"])
+        t = st["T"]
         if st.get("FAULT", "NONE") != "NONE":
-            raise DeviceError("temperature", f"bath controller fault {st['FAULT']} (T = {t:.1f} °C)")
-        if not math.isfinite(t):
+            raise DeviceError("temperature", f"bath controller fault {st['FAULT']} (T = {temperature_text(t)})")
+        if t is None:
             raise DeviceError("temperature", "the bath controller gives no temperature reading")
         if abs(t - p.bath_temp_c) > p.bath_tol_c:
             raise DeviceError("temperature", f"bath at {t:.1f} °C, outside {p.bath_temp_c:g} ± {p.bath_tol_c:g} °C")
@@ -511,8 +517,8 @@ class ThermoformJob(_Job):
 
     def _check_heater(self, st: dict) -> None:
         if st.get("FAULT", "NONE") != "NONE":
-            raise DeviceError("temperature", f"former controller fault {st['FAULT']} (T = {st['T']:.1f} °C)")
-        if not math.isfinite(float(st["T"])):
+            raise DeviceError("temperature", f"former controller fault {st['FAULT']} (T = {temperature_text(st['T'])})")
+        if st["T"] is None:
             raise DeviceError("temperature", "the former's controller gives no temperature reading")
         if float(st["T"]) > self.params.max_c:
             raise DeviceError("temperature", f"sheet heater at {st['T']:.1f} °C, above {self.params.max_c:g} °C")
@@ -537,8 +543,8 @@ class ThermoformJob(_Job):
         self._wait(p.heat_s, self._check_heater)
         st = b.status()
         self.log.write("former", **st)
-        if p.min_sheet_c > 0 and float(st["T"]) < p.min_sheet_c:
-            raise DeviceError("temperature", f"after {p.heat_s:g} s the heater reads {st['T']:.1f} °C, below "
+        if p.min_sheet_c > 0 and (st["T"] is None or st["T"] < p.min_sheet_c):
+            raise DeviceError("temperature", f"after {p.heat_s:g} s the heater reads {temperature_text(st['T'])}, below "
                               f"{p.min_sheet_c:g} °C")
         b.heater(False)
         self._set_step("lower", z_mm=p.work_z_mm)

@@ -18,7 +18,7 @@ from pathlib import Path
 from fabsim.devices import calibration as cal
 from fabsim.devices.bath import BathController
 from fabsim.devices.bath_emulator import BathEmulator
-from fabsim.devices.common import TIME_SCALE_RANGE, SimClock
+from fabsim.devices.common import json_ready, TIME_SCALE_RANGE, SimClock
 from fabsim.devices.grbl import GrblStage, HOMING_SETTINGS, MOTION_SETTINGS
 from fabsim.devices.grbl_emulator import GrblEmulator
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
@@ -251,7 +251,7 @@ def cmd_status(args) -> int:
                 "messages": list(s.stage.messages), "device_lines": s.stage.counts()}
         if s.bath is not None:
             info["bath"] = {"id": s.bath.ident, "role": s.bath.role, **s.bath.status()}
-        print(json.dumps(info, indent=2))
+        print(json.dumps(json_ready(info), indent=2, allow_nan=False))
     return 0
 
 

@@ -46,6 +46,9 @@ def guide_text(snap: dict) -> str:
         step = f" ({snap['job_step']})" if snap.get("job_step") else ""
         return f"Running: {snap['busy']}{step}. EMERGENCY STOP halts it."
     stage = snap.get("stage")
+    if stage is not None and stage.get("alarm") is not None:
+        reset = " (it soft-resets the controller first)" if stage.get("locked") else ""
+        return f"Stage alarm: {stage.get('alarm_text')}. Press Home{reset} once the cause is cleared."
     if stage is not None and not snap["homed"]:
         return "2. Home the stage ($H) before jogging or dipping."
     if stage is not None and stage.get("state") not in ("Idle", None):
@@ -272,14 +275,15 @@ class DevicePanel(QWidget):
         else:
             z = "?" if s.get("z_mm") is None else f"{s['z_mm']:.3f} mm"
             feed = "" if not s.get("feed_mm_min") else f", {s['feed_mm_min']:.0f} mm/min"
-            alarm = f", ALARM:{s['alarm']}" if s.get("alarm") else ""
+            alarm = f", ALARM:{s['alarm']}" if s.get("alarm") is not None else ""
             self.pos_label.setText(f"{s.get('state')}: Z {z}{feed}{alarm}")
         for label, b in ((self.bath_label, snap.get("bath")), (self.former_label, snap.get("former"))):
             if not b:
                 label.setText("–")
                 continue
             timer = f", timer {b['TIMER']:.0f} s" if b.get("TIMER") else ""
-            label.setText(f"T {b.get('T', float('nan')):.2f} °C (set {b.get('SP', 0):.1f}), heater "
+            temp = "no reading" if b.get("T") is None else f"{b['T']:.2f} °C"
+            label.setText(f"T {temp} (set {b.get('SP', 0):.1f}), heater "
                           f"{'on' if b.get('EN') else 'off'}, vacuum {'on' if b.get('VAC') else 'off'}{timer}"
                           + (f", FAULT {b['FAULT']}" if b.get("FAULT", "NONE") != "NONE" else ""))
         allowed = dict(snap["allowed"])

@@ -89,7 +89,7 @@ class DeviceController:
         return {
             "connect": self.state in ("disconnected", "lost") and self.busy is None,
             "disconnect": self.state in ("ready", "lost") and self.busy is None,
-            "home": live and self.stage is not None and st in ("Idle", "Alarm"),
+            "home": live and self.stage is not None and (st in ("Idle", "Alarm") or self.stage.locked),
             "jog": live and self.homed and idle,
             "dip": live and self.homed and idle,
             "heat": live and self.bath is not None,
@@ -101,9 +101,12 @@ class DeviceController:
     def snapshot(self) -> dict:
         s = self.stage_status
         stage = None if self.stage is None else {
-            "state": None if s is None else s.state + (f":{s.substate}" if s.substate is not None else ""),
+            # (locked by ALARM:1/2, GRBL sends no reports: the last one shows the state before it)
+            "state": "Alarm" if self.stage.locked else None if s is None else s.state + (
+                f":{s.substate}" if s.substate is not None else ""),
             "z_mm": None if s is None else s.z, "feed_mm_min": None if s is None else s.feed_mm_min,
-            "alarm": self.stage.alarm}
+            "alarm": self.stage.alarm, "locked": self.stage.locked,
+            "alarm_text": None if self.stage.alarm is None else self.stage.alarm_text()}
         return {"state": self.state, "homed": self.homed, "busy": self.busy,
                 "job_step": None if self.job is None else self.job.step,
                 "stage": stage, "bath": None if self.bath is None else self.bath_status,
@@ -254,6 +257,8 @@ class DeviceController:
 
     def home(self) -> bool:
         def go():
+            if self.stage.locked:   # after ALARM:1/2 GRBL takes nothing but a soft reset
+                self.stage.soft_reset()
             s = self.stage.home()
             self.stage_status = s
             self.homed = True
@@ -414,6 +419,11 @@ class DeviceController:
                 if exc.kind == "port_lost" or self._port_gone():
                     self._lost(str(exc))
                     return
+                if exc.kind == "alarm":   # locked by a limit alarm: silent by design, not a lost device
+                    self.homed = False
+                    self._missed = 0
+                    self._emit()
+                    continue
                 self._missed += 1
                 if self._missed >= MAX_MISSED_POLLS:
                     self._lost(f"no answer to {MAX_MISSED_POLLS} status polls in a row ({exc})")
@@ -428,7 +438,7 @@ class DeviceController:
         if kind == "alarm":
             self.homed = False
             after_stop = time.perf_counter() - self._estop_t < 3.0   # e.g. ALARM:3/6 of the stop's reset
-            self._say("warning" if after_stop else "error", f"stage: {data.get('message')}")
+            self._say("warning" if after_stop else "error", f"stage: {data.get('message')}; {data.get('advice')}")
         elif kind == "bath_event":
             self._say("warning", f"bath/vacuum controller: {data.get('line')}")
 

@@ -1,9 +1,11 @@
 """The bath / former controller driver against its emulator (devices/PROTOCOL.md)."""
+import json
 import time
 
 import pytest
 
-from fabsim.devices.common import DeviceError
+from fabsim.devices.bath import parse_fields
+from fabsim.devices.common import DeviceError, json_ready
 
 
 def test_identify_status_and_commands(bath):
@@ -82,3 +84,17 @@ def test_malformed_and_timeout_and_vanish(bath):
         for _ in range(20):
             ctl.status()
             time.sleep(0.01)
+
+
+def test_no_sensor_reading_is_none_never_nan(bath):
+    """The firmware prints T=nan with its sensor open: the driver gives None and
+    the status JSON carries null (json.dumps would write the invalid NaN)."""
+    emu, ctl = bath
+    emu.sensor_fault()
+    st = ctl.status()
+    assert st["T"] is None and st["FAULT"] == "SENSOR"
+    assert '"T": null' in json.dumps(json_ready(st), allow_nan=False)
+    assert parse_fields("T=inf SP=30") == {"T": None, "SP": 30.0}
+    assert "! SENSOR" in ctl.events and ctl.fault_event == "! SENSOR"
+    with pytest.raises(DeviceError, match="'! SENSOR'"):
+        ctl.check_events()

@@ -18,7 +18,9 @@ def test_dip_emulated(tmp_path):
     recs = [json.loads(x) for x in log.read_text().splitlines()]
     assert recs[-1]["event"] == "end" and recs[-1]["status"] == "done"
     plan = next(x for x in recs if x["event"] == "plan")
-    assert plan["dip_feed_mm_min"] == 300.0 and plan["commands"][1] == "G21 G90 G1 Z-127.000 F300.0"
+    assert plan["dip_feed_mm_min"] == 300.0 and plan["commands"][1] == "G21 G90 G53 G1 Z-127.000 F300.0"
+    warn = [x["message"] for x in recs if x["event"] == "warning"]
+    assert any("600 mm/min is above the stage's max rate $112 = 500" in w for w in warn)   # approach, raise clamped
 
 
 def test_thermoform_emulated(tmp_path):
@@ -30,7 +32,7 @@ def test_thermoform_emulated(tmp_path):
 
 def test_bad_input_one_line_nothing_written(tmp_path):
     for args, msg in ((("--emulate", "--depth", 20, "--speed", 12), "outside the dipping motor's 0-10 mm/s"),
-                      (("--emulate", "--depth", 20, "--gap", 0.1), "needs 0.25 mm to reach 5 mm/s"),
+                      (("--emulate", "--depth", 20, "--gap", 0.1), "needs 1.25 mm to reach 5 mm/s"),
                       (("--depth", 20), "give --port"),
                       (("--emulate",), "give --depth"),
                       (("--emulate", "--from-report", tmp_path / "none.json"), "report not found"),

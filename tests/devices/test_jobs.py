@@ -140,9 +140,29 @@ def test_fault_firmware_fully_hung_is_said(grbl, bath, clock, tmp_path):
 
 
 def test_fault_alarm_mid_dip(grbl, bath, clock, tmp_path):
+    """A hard limit mid-dip ends as an alarm with its advice, not a timeout; the
+    safe stop only resets (GRBL takes nothing else) and the reset is confirmed."""
     r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: grbl[0].trigger_limit())
-    assert r.fault_kind == "alarm" and "ALARM:1 Hard limit" in r.message
-    assert not emu.moving()
+    assert r.fault_kind == "alarm" and "ALARM:1 Hard limit" in r.message and "re-home" in r.message
+    assert r.safe_stop[0] == "stage: soft reset confirmed (banner)"
+    assert not emu.moving() and not emu.critical
+    assert any(x["event"] == "device" and x.get("kind") == "alarm" and x["code"] == 1 for x in recs)
+
+
+def test_bath_reboot_mid_wait_faults_the_job(grbl, bath, clock, tmp_path):
+    """A controller that rebooted (outputs off) mid-job stops the job and the stage."""
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path,
+                                      lambda job: bath[0].inject(b"! BOOT fabsim-bath 1 ROLE=BATH\r\n"),
+                                      when="wait activation")
+    assert r.fault_kind == "bath" and "'! BOOT fabsim-bath 1 ROLE=BATH'" in r.message
+    assert any("bath STOP" in a for a in r.safe_stop)
+    assert not any(s.v == 5.0 for s in emu.history)           # never dipped
+
+
+def test_connect_lines_are_in_the_job_log(grbl, bath, clock, tmp_path):
+    r, recs, emu = run_dip_with_fault(grbl, bath, clock, tmp_path, lambda job: job.stop.set())
+    early = [x for x in recs if x["event"] == "device" and x.get("during") == "connect"]
+    assert any(x["kind"] == "banner" for x in early)
 
 
 def test_stop_pressed_mid_dip(grbl, bath, clock, tmp_path):
