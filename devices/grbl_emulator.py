@@ -582,16 +582,11 @@ class GrblEmulator(PtyEmulator):
                     return
             elif a == "Z":
                 z = v
-            elif a in ("X", "Y"):
-                if v != 0 and not jog:
-                    pass
             elif a == "F":
                 f = v
             elif a == "P":
                 dwell = v if dwell else dwell
-            elif a == "N":
-                pass
-            else:
+            elif a not in ("X", "Y", "N"):   # (X, Y: other axes; N: a line number)
                 self._line("error:20")
                 return
         if jog and (motion is not None or dwell is not None):
@@ -617,12 +612,7 @@ class GrblEmulator(PtyEmulator):
             self._line("ok")
             return
         scale = 1.0 if mm else 25.4
-        base = self.planner[-1][1] if (self.planner and self.planner[-1][0] == "move") else (
-            self.seg.z1 if self.seg is not None and self.seg.kind != "hold" else self.z)
-        if machine:
-            target = z * scale
-        else:
-            target = z * scale + self.wco if absolute else base + z * scale
+        target = self._target(z * scale, absolute, machine)
         zmax = float(self.settings[112]) / 60.0
         if motion == 0:
             v = zmax
@@ -651,6 +641,18 @@ class GrblEmulator(PtyEmulator):
         self.planner.append(("move", target, v, "jog" if jog else "G1"))
         self._line("ok")
 
+    def _programmed_z(self) -> float:
+        """Machine Z at the end of what is queued (the parser's position)."""
+        if self.planner and self.planner[-1][0] == "move":
+            return self.planner[-1][1]
+        return self.seg.z1 if self.seg is not None and self.seg.kind != "hold" else self.z
+
+    def _target(self, z_mm: float, absolute: bool, machine: bool) -> float:
+        """A block's machine target: G53 machine Z, G90 work Z (+ the G92 offset), G91 a step."""
+        if machine:
+            return z_mm
+        return z_mm + self.wco if absolute else self._programmed_z() + z_mm
+
     def _set_offset(self, how: str, z: float | None, mm: bool) -> None:
         """G92 Z<v>: the current programmed position becomes work Z v; G92.1 clears it."""
         if how == "clear":
@@ -659,9 +661,7 @@ class GrblEmulator(PtyEmulator):
             self._line("error:26")
             return
         else:
-            base = self.planner[-1][1] if (self.planner and self.planner[-1][0] == "move") else (
-                self.seg.z1 if self.seg is not None and self.seg.kind != "hold" else self.z)
-            self.wco = base - z * (1.0 if mm else 25.4)
+            self.wco = self._programmed_z() - z * (1.0 if mm else 25.4)
         self._line("ok")
 
     # -------------------------------------------------------------------- loop

@@ -120,7 +120,7 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     timer.start(20)
     n0 = p.status_updates
     p.jog_step.setValue(100.0)
-    p.jog_feed.setValue(600.0)   # 10 mm/s: 10 s for the jog
+    p.jog_feed.setValue(500.0)   # 8.3 mm/s ($112): 12 s for the jog
     qtbot.waitUntil(p.jog_down.isEnabled, timeout=20000)
     p.jog_down.click()   # (once: a second jog while the first starts would exceed the travel)
     qtbot.waitUntil(lambda: g.moving() and (p.snapshot["stage"] or {}).get("state") == "Jog", timeout=20000)
@@ -143,14 +143,15 @@ def test_estop_during_a_move_stops_it(qtbot, window):
         time.sleep(0.002)
     latency = time.perf_counter() - t0
     print(f"e-stop latency (command to emulator idle): {latency * 1000:.0f} ms "
-          f"(feed hold decelerates 10 mm/s at $122 = 50 mm/s²: 200 ms)")
+          f"(feed hold decelerates 8.3 mm/s at $122 = 10 mm/s²: 830 ms)")
     assert not g.moving()
     assert g.z > -80.0, g.z   # far from the jog's target (-101)
     qtbot.waitUntil(lambda: not b.vac and not b.heat_enabled, timeout=20000)
     qtbot.waitUntil(lambda: any("EMERGENCY STOP:" in ln for ln in window.log_panel.toPlainText().splitlines()),
                     timeout=20000)
     rec = p.controller.estop_log[-1]
-    assert rec["actions"][:3] == ["stage: feed hold", "stage: feed hold", "stage: soft reset"]
+    assert rec["actions"][0] == "stage: feed hold" and rec["actions"][1].startswith("stage: feed hold (Idle")   # a held jog ends (GRBL 1.1)
+    assert rec["actions"][2] == "stage: soft reset confirmed (banner)"
     assert any("bath STOP" in a for a in rec["actions"])
     got = [x for _, x in g.received[n_rx:] if x in ("!", "0x18")]
     assert got[:1] == ["!"] and "0x18" in got
@@ -161,6 +162,28 @@ def test_estop_during_a_move_stops_it(qtbot, window):
     time.sleep(0.1)
     assert g.z == z and p.jog_down.isEnabled()
     assert not window.messages, window.messages
+
+
+def test_hard_limit_is_shown_as_an_alarm_with_advice(qtbot, window):
+    """ALARM:1 locks GRBL (no status reports until a reset): the panel shows the
+    alarm, its meaning and what to do, never a lost device or a timeout; Home
+    soft-resets first and homes."""
+    p = window.device_panel
+    assert p.emulate(time_scale=20.0)
+    _ready(qtbot, p)
+    g = p.controller.emulators["stage"]
+    _home(qtbot, p)
+    g.trigger_limit(pressed=False)
+    qtbot.waitUntil(lambda: (p.snapshot["stage"] or {}).get("alarm") == 1, timeout=20000)
+    qtbot.wait(1500)   # many polls while GRBL is silent
+    assert p.snapshot["state"] == "ready" and p.snapshot["stage"]["state"] == "Alarm"
+    assert "ALARM:1 Hard limit" in p.guide.text() and "re-home" in p.guide.text()
+    assert "ALARM:1" in p.pos_label.text()
+    assert not any("no answer" in t or "Lost" in t for _, t in window.messages), window.messages
+    window.messages.clear()
+    window.message_box.close()
+    _click_until(qtbot, p.home_button, lambda: p.snapshot["homed"] and p.snapshot["busy"] is None)
+    assert not g.critical and g.state == "Idle"
 
 
 def test_pulled_cable_gives_one_clear_message(qtbot, window):
