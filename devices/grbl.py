@@ -692,12 +692,15 @@ class GrblStage:
         self.alarm = None
 
     def home(self, timeout_s: float | None = None) -> GrblStatus:
-        """$H; waits for its ok (GRBL answers when the cycle is over)."""
+        """$H; waits for its ok (GRBL answers when the cycle is over). After
+        ALARM:1/2 a soft reset first: GRBL takes nothing else then."""
         if timeout_s is None:
             travel = self.setting(132)
             seek = self.setting(25) / 60.0
             # (capped: a $132 of 1e30 mm is "> 0" but no cycle takes more than an hour)
             timeout_s = self.timeout_s + min(3600.0, 3.0 * self.clock.wall(1.5 * travel / seek + 5.0))
+        if self.locked:
+            self.soft_reset()
         self.alarm = None
         self.send("$H", timeout_s=timeout_s)
         self._check_alarm("homing")

@@ -396,8 +396,8 @@ class DipJob(_Job):
         if p.bottom_z < -travel or p.start_z_mm > 0:
             raise InputError(None, f"the dip goes from Z {p.start_z_mm:g} to {p.bottom_z:g} mm but the stage "
                              f"travels 0..-{travel:g} mm ($132)")
-        approach, w1 = clamp_feed(p.approach_feed_mm_min, vmax * 60, option_name(DipParams, "approach_feed_mm_min"))
-        lift, w2 = clamp_feed(p.raise_feed_mm_min, vmax * 60, option_name(DipParams, "raise_feed_mm_min"))
+        approach, w1 = clamp_feed(p.approach_feed_mm_min, vmax * 60, "the approach feed")
+        lift, w2 = clamp_feed(p.raise_feed_mm_min, vmax * 60, "the raise feed")
         self.feeds = {"approach": approach, "dip": p.speed_mm_s * 60.0, "raise": lift}
         return {"start_z_mm": p.start_z_mm, "contact_z_mm": p.contact_z, "bottom_z_mm": p.bottom_z,
                 "dip_feed_mm_min": p.speed_mm_s * 60.0, "accel_mm_s2": a, "ramp_mm": ramp,

@@ -257,8 +257,6 @@ class DeviceController:
 
     def home(self) -> bool:
         def go():
-            if self.stage.locked:   # after ALARM:1/2 GRBL takes nothing but a soft reset
-                self.stage.soft_reset()
             s = self.stage.home()
             self.stage_status = s
             self.homed = True

@@ -237,7 +237,7 @@ def test_dip_from_the_hydrographics_report(qtbot, window, tmp_path):
     qtbot.waitUntil(lambda: p.snapshot["busy"] is None, timeout=20000)
     r = p.controller.last_job
     assert r is not None and r.ok, (r, window.messages)
-    cmds = [ln for _, ln in g.received if ln.startswith("G21G90G1") or ln.startswith("G21 G90 G1")]
+    cmds = [ln for _, ln in g.received if ln.replace(" ", "").startswith("G21G90G53G1")]
     assert any("Z-98.000F300.0" in c.replace(" ", "") for c in cmds), cmds   # -60 - 6 - 30 - 2 at 5 mm/s
     assert any(s.kind == "G1" and s.vp == pytest.approx(5.0) for s in g.history)
     assert g.z == pytest.approx(-60.0, abs=1e-3)
@@ -276,7 +276,7 @@ def test_estop_during_homing_needs_homing_again(qtbot, window):
                     timeout=20000)
     assert g.alarm == 6 and not p.controller.homed and not g.moving()
     assert p.home_button.isEnabled() and not p.jog_down.isEnabled() and not p.dip_button.isEnabled()
-    assert "Home the stage" in p.guide.text()
+    assert "ALARM:6 Homing fail" in p.guide.text() and "re-home" in p.guide.text()
     qtbot.wait(200)
     assert not window.messages, window.messages
     assert "ALARM:6" in window.log_panel.toPlainText()
