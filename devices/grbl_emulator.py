@@ -13,9 +13,15 @@ Motion is simulated on the shared clock: each block accelerates at $122 to
 min(F, $112) and decelerates to a stop at its end (no junction blending: one
 axis, so the profile of a single long move is exact); feed hold decelerates at
 $122 (Hold:1, then Hold:0), resume continues the block, a soft reset while
-moving stops at once and raises ALARM:3 (position lost), after a completed hold
-it does not. Homing ($22=1) seeks up at $25, sets MPos Z = -$27; soft limits
-($20=1) keep Z in [-$132, 0]; a hard limit switch sits at `limit_low_mm`.
+moving (or while a hold still decelerates) stops at once and raises ALARM:3
+(position lost), after a completed hold it does not. Homing ($22=1) seeks up at
+$25, sets MPos Z = -$27; soft limits ($20=1) keep Z in [-$132, 0]; a hard limit
+switch sits at `limit_low_mm`. As GRBL 1.1h (devices/PROTOCOL.md §1 lists each
+behaviour with its source): after any ALARM line nothing for ALARM_PAUSE_S;
+after ALARM:1/2 `[MSG:Reset to continue]` and nothing at all, not even `?`,
+until 0x18; error:11 beyond 79 kept characters; G53 and G92; `$N` startup lines;
+negative settings refused, $25=0 / $122=0 accepted (the motion never
+progresses). Defaults: GRBL's generic rates and accelerations.
 
 Faults for tests (`vanish`, `hang`, `inject`, `malformed_every`,
 `trigger_limit`, and `flood` from PtyEmulator: `[MSG:]` lines, stray `ok`s, an
@@ -140,6 +146,7 @@ class GrblEmulator(PtyEmulator):
         self._pending_ok_after_dwell = False
         self._status_n = 0
         self.critical = False            # locked after ALARM:1/2: deaf to all but 0x18
+        self._soft_limit_after_hold = False   # a soft-limit target while moving: ALARM:2 once stopped
         self.limit_pressed = False       # a switch held closed (trigger_limit), shown as Pn:Z
         self.wco = 0.0                   # G92 work offset on Z, mm (cleared by a reset, as gc_init does)
         self.startup = [""] * STARTUP_LINES   # $N0, $N1: run after boot and after homing
@@ -315,6 +322,10 @@ class GrblEmulator(PtyEmulator):
                 self.z = self.seg.z1 if self.seg.v0 == 0 and self.seg.t_end == math.inf else z
                 was_hold = self.seg.kind == "hold"
                 self.seg = None
+                if was_hold and self._soft_limit_after_hold:
+                    self._soft_limit_after_hold = False
+                    self._alarm(2, t)
+                    return
                 if was_hold:
                     self.substate = 0
                     if self.state == "Jog":
@@ -427,7 +438,7 @@ class GrblEmulator(PtyEmulator):
         self._rxbuf = b""
         self.events.append((t, "reset" + (" while moving" if moving else "")))
         self.answering = True     # a reset revives a hung main loop
-        self.critical = False
+        self.critical = self._soft_limit_after_hold = False
         if moving:
             self.alarm = 6 if homing else 3
             self.state = "Alarm"
@@ -525,6 +536,19 @@ class GrblEmulator(PtyEmulator):
             self._line("error:3")
             return
         self._gcode(s, t, jog=False)
+
+    def _soft_limit(self, t: float, jog: bool) -> None:
+        """A target outside [-$132, 0] with $20=1: a jog is refused (error:15); a
+        G-code line is never answered: ALARM:2 and the lock follow, and a reset
+        flushes it. While moving GRBL first holds (decelerates, position kept)
+        and raises the alarm once stopped (limits.c)."""
+        if jog:
+            self._line("error:15")
+        elif self.state == "Run" and self.seg is not None:
+            self._begin_hold(t)
+            self._soft_limit_after_hold = True
+        else:
+            self._alarm(2, t)
 
     def _startup_line(self, s: str) -> None:
         """`$N` lists the startup lines, `$Nn=line` stores one (system.c)."""
@@ -631,11 +655,7 @@ class GrblEmulator(PtyEmulator):
             self._line("error:4" if jog else "error:22")
             return
         if self.settings[20] and not (-float(self.settings[132]) - 1e-9 <= target <= 1e-9):
-            if jog:
-                self._line("error:15")
-                return
-            # the line is never answered: the lock follows, and a reset flushes it
-            self._alarm(2, t)
+            self._soft_limit(t, jog)
             return
         self._last_v = v
         self.planner.append(("move", target, v, "jog" if jog else "G1"))
@@ -684,8 +704,8 @@ class GrblEmulator(PtyEmulator):
 
     def _process_lines(self, t: float) -> None:
         while b"\n" in self._rxbuf and self.answering and self.powered:
-            if self._pause_until is not None or self.critical:
-                return      # an alarm's pause, or locked until reset: nothing is read
+            if self._pause_until is not None or self.critical or self._soft_limit_after_hold:
+                return      # an alarm's pause, locked until reset, or braking for a soft limit: nothing is read
             if self._homing_until is not None or self._pending_ok_after_home:
                 return      # $H blocks the protocol loop until the cycle ends
             if len(self.planner) >= PLANNER_BLOCKS:

@@ -62,6 +62,19 @@ def test_soft_limit_line_is_never_answered_and_locks(grbl):
     assert st.query_status().state == "Idle"
 
 
+def test_soft_limit_while_moving_brakes_first_and_keeps_the_position(grbl):
+    emu, st = grbl
+    moving_down(st, 300)
+    st.send("G53 G1 Z-450 F300", wait=False)               # queued beyond $132 while moving
+    with pytest.raises(DeviceError, match="ALARM:2 Soft limit"):
+        st.wait_idle(30)
+    assert settle(lambda: emu.critical)
+    hold = [s for s in emu.history if s.kind == "hold"]
+    assert len(hold) == 1 and emu.z == pytest.approx(hold[0].state(1e9)[0])   # stopped where the hold ended
+    t_alarm = next(t for t, e in emu.events if e == "ALARM:2")
+    assert t_alarm >= hold[0].t0 + hold[0].duration - 1e-9
+
+
 def test_reset_mid_motion_raises_alarm3_and_the_banner_comes_after_the_pause(grbl, clock):
     emu, st = grbl
     moving_down(st, 300)
