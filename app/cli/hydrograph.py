@@ -131,8 +131,10 @@ def _directions_from_args(args):
         return _auto_directions_from_args(args)
     if getattr(args, "directions", None) is None:
         return None
-    if placement_options(args):
-        raise InputError(None, f"--directions sets each dip's pose itself: drop {placement_options(args)}")
+    if args.offset is not None or args.pose_file or \
+            args.pose != format_value(default_of(HydrographInputs, "pose")):
+        raise InputError(None, "--directions sets each dip's position itself: drop --offset/--pose/--pose-file "
+                         "(--up and --rotate place the model the directions are relative to)")
     dirs, source = parse_directions(args.directions)
     return dirs, source, None
 
@@ -144,7 +146,7 @@ def cmd_multi_immersion(args: argparse.Namespace, directions: list, source: str,
         film_model=args.film_model or default_of(MultiImmersionInputs, "film_model"),
         film_settings=option_values(HydrographInputs, args, FILM_FIELDS),
         full_settings=option_values(HydrographInputs, args, FULL_FIELDS), directions_source=source,
-        directions_info=info)
+        directions_info=info, rotate_deg=tuple(pose_from_args(args)[:3]))
     out_dir = Path(args.out or "out/hydrograph")
     report = run_multi_immersion(inputs, out_dir, progress=ProgressPrinter(args.quiet))
     return finish(report, out_dir, args)

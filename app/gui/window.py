@@ -4,6 +4,7 @@ sides, log and progress at the bottom; every panel is a dock; layout, theme
 and recent files are remembered (QSettings)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -35,8 +36,9 @@ from fabsim.app.workbench.scrubber import face_fields, StepScrubber
 from fabsim.sim.thermoforming.undercut import undercut_map
 from fabsim.resources import RESOURCES_DIR
 from fabsim.sim.droplets.inputs import DropletInputs
-from fabsim.sim.errors import FabsimError
+from fabsim.sim.errors import FabsimError, InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.placement import placed_pose
 from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up
 from fabsim.sim.ply_io import read_ply_fields
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
@@ -573,11 +575,10 @@ class MainWindow(QMainWindow):
         if not p.directions:
             self.show_message("Multi-immersion", "Add dipping directions first (or Choose automatically).")
             return False
-        if not self._model_in_file_frame("Multi-immersion", "The dips are given in the model file's frame: set the "
-                                         "model's rotation to 0."):
-            return False
+        # the directions are relative to the placed model (up axis, then the Model panel's rotation)
         return self.start_pipeline("multi-immersion", multi_immersion_run, lambda: multi_immersion_inputs(
-            self._hydrograph_inputs(), p.directions, self.directions_panel.mi_model.currentText()))
+            self._hydrograph_inputs(), p.directions, self.directions_panel.mi_model.currentText(),
+            rotate_deg=tuple(float(a) for a in p.placement.rotate_deg)))
 
     def _model_in_file_frame(self, title: str, unrotated: str) -> bool:
         """A model is loaded and not rotated (the dips' directions are in the model file's
@@ -738,7 +739,20 @@ class MainWindow(QMainWindow):
         if p.model_path is None:
             self.show_message("Run hydrographics", "Load a model first.")
             return False
-        return self.start_pipeline("hydrographics", hydrographics_run, self._hydrograph_inputs)
+        return self.start_pipeline("hydrographics", hydrographics_run, self._single_dip_inputs)
+
+    def _single_dip_inputs(self) -> HydrographInputs:
+        """The single dip: the Hydrographics panel's pose on the model as the Model panel
+        places it (its rotation first). A calibration pose file places the file's own
+        vertices, so with a rotated model it is refused (InputError), not half applied."""
+        inp = self._hydrograph_inputs()
+        rot = tuple(float(a) for a in self.project.placement.rotate_deg)
+        if any(abs(a) > 1e-9 for a in rot):
+            if inp.pose_file:
+                raise InputError(inp.pose_file, "a calibration pose file places the model file itself: set the "
+                                 "Model panel's rotation to 0 to dip with it")
+            inp = dataclasses.replace(inp, pose=placed_pose(rot, inp.pose))
+        return inp
 
     def _hydrograph_inputs(self) -> HydrographInputs:
         """The single dip of the project's model with the Hydrographics panel's settings."""

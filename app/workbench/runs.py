@@ -62,14 +62,16 @@ MULTI_FULL_SETTINGS = ("stokes_stretch_limit", "youngs_modulus_mpa", "poisson", 
 
 
 def multi_immersion_inputs(dip: HydrographInputs, directions: list, film_model: str,
-                           source: str = "the GUI") -> MultiImmersionInputs:
+                           source: str = "the GUI", rotate_deg: tuple = (0.0, 0.0, 0.0)) -> MultiImmersionInputs:
     """The multi-immersion run of `directions` (model frame, dip order) with the single
     dip's settings `dip` (its model, placement, film and full-run settings; its pose is
-    each dip's own): the inputs `fabsim hydrograph --directions` builds from the same
-    options, so the run and its report are the command line's."""
+    each dip's own; rotate_deg the model's placement, as --rotate): the inputs `fabsim
+    hydrograph --directions` builds from the same options, so the run and its report are
+    the command line's."""
     d = asdict(dip)
     return MultiImmersionInputs(model_path=dip.model_path, directions=[list(map(float, v)) for v in directions],
                                 texture_path=dip.texture_path, units=dip.units, scale=float(dip.scale), up=dip.up,
+                                rotate_deg=tuple(rotate_deg),
                                 base_cut=dip.base_cut,
                                 film_model=film_model, ink_thickness=dip.ink_thickness,
                                 film_settings={k: d[k] for k in MULTI_FILM_SETTINGS},

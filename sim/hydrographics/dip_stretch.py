@@ -122,7 +122,8 @@ def _rotation_to_down(d: np.ndarray) -> np.ndarray:
     s = float(np.linalg.norm(axis))
     c = float(d @ down)
     if s < 1e-15:
-        return np.eye(3)  # d = -z (d = +z is rejected before)
+        # d = -z, or d = +z (a model placed upside down in its file): a half turn about x
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
     k = axis / s
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + s * kx + (1 - c) * (kx @ kx)
@@ -133,17 +134,19 @@ def _rz(deg: float) -> np.ndarray:
     return np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
 
 
-def dip_pose(vertices: np.ndarray, direction, film_size_mm=(210.0, 297.0), start_gap_mm: float = START_GAP_MM) -> dict:
+def dip_pose(vertices: np.ndarray, direction, film_size_mm=(210.0, 297.0), start_gap_mm: float = START_GAP_MM,
+             mount_up=None) -> dict:
     """The mount pose for one dip (see the module doc).
 
     vertices (n,3) mm, the model file's vertices after units/scale (model_vertices());
-    direction (3,) (validated here).
+    direction (3,) (validated here); mount_up (3,) the side the mount grips, file frame
+    (None: +z; multi-immersion passes the placed model's +z, see parse_direction).
     Returns {"matrix": 4x4 list (model -> film), "rx_ry_rz_deg": [3] (the --pose
     rotation about the bounding-box centre), "t_mm": [3] (the matrix' translation),
     "pose": [6] (the equivalent --pose RX,RY,RZ,TX,TY,TZ), "roll_deg": 0 or 90,
     "direction_model": [3]}.
     """
-    d = parse_direction(direction)
+    d = parse_direction(direction, mount_up=mount_up)
     r0 = _rotation_to_down(d)
     best = None
     for roll in (0.0, 90.0):
@@ -246,11 +249,12 @@ def face_stretch_from_run(res, capped: np.ndarray, tear_stretch: float = TEAR_ST
 
 
 def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True, threads=None,
-                progress=None, cancel=None, **hydrograph_overrides) -> DipStretch:
+                progress=None, cancel=None, mount_up=None, **hydrograph_overrides) -> DipStretch:
     """Simulate one dip in `direction` and return the film's stretch on the model.
 
     model_path  closed model file (OBJ, PLY, STL, OFF, GLB), units/scale as for `fabsim hydrograph`
-    direction   3 numbers, model frame (see the module doc); d_z must be < 0
+    direction   3 numbers, model frame (see the module doc); d·mount_up must be < 0
+    mount_up    the side the mount grips, file frame (None: +z; a placed model's +z, see dip_pose)
     fast        True: Stokes at FAST_SETTINGS (a second or so on a ~100 mm model);
                 False: HydrographInputs' defaults (dpi 300, 0.5 mm lattice and depth step)
     hydrograph_overrides  any HydrographInputs field (film_size_mm, film_model, dpi, ...), applied last;
@@ -259,7 +263,7 @@ def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True,
     Raises InputError (bad direction, model, or a pose that does not fit the film), SolverError, Cancelled.
     """
     t0 = time.perf_counter()
-    d = parse_direction(direction)
+    d = parse_direction(direction, mount_up=mount_up)
     for k in ("pose", "pose_file", "model_path", "units", "scale", "threads"):
         if k in hydrograph_overrides:
             raise InputError(None, f"dip_stretch sets '{k}' itself (got it in the overrides)")
@@ -275,7 +279,7 @@ def dip_stretch(model_path: str, direction, *, units="mm", scale=1.0, fast=True,
     settings = dict(FAST_SETTINGS) if fast else {"preview": False}
     settings.update(hydrograph_overrides)
     film_size = settings.get("film_size_mm", FILM_SIZES_MM["a4"])
-    pose = dip_pose(model_vertices(model_path, units, scale), d, film_size)
+    pose = dip_pose(model_vertices(model_path, units, scale), d, film_size, mount_up=mount_up)
     # (simplify=False: every direction's faces must be the reference's)
     inp = HydrographInputs(model_path=str(model_path), units=units, scale=scale, up="z", pose=tuple(pose["pose"]),
                            threads=threads, simplify=False, **settings)

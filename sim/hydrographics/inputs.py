@@ -30,6 +30,7 @@ from fabsim.sim.model_io import FIT_HELP, SIMPLIFY_HELP, UNIT_SCALE_MM, UP_AXES,
 from fabsim.sim.errors import InputError
 from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
+from fabsim.sim.hydrographics.region_labelling import MIN_REGION_AREA_MM2, SEAM_COST_MM
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM
 from fabsim.sim.options import POSITIVE, base_cut_option, between, comma_floats, format_value, option
 
@@ -236,10 +237,21 @@ class MultiImmersionInputs:
     scale: float = option(1.0, range=POSITIVE, help="extra uniform scale of the model", group=POSE)
     up: str | None = option(None, choices=tuple(UP_AXES), default_text=UP_DEFAULT_TEXT, group=POSE,
                             help=UP_HELP + "; the directions' frame")
+    # the CLI's --rotate (shared with the single dip) and the GUI's Model panel set it
+    rotate_deg: tuple = option((0.0, 0.0, 0.0), unit="°", group=POSE,
+                               help="after --up, RX,RY,RZ degrees (x, then y, then z): the placed model the "
+                                    "directions are relative to")
     base_cut: str = base_cut_option(POSE, cli=None)
     seam_width_mm: float = option(
         SEAM_WIDTH_MM, unit="mm", range=POSITIVE, cli="--seam-width", group=MULTI,
         help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region ({default})")
+    seam_cost_mm: float = option(
+        SEAM_COST_MM, unit="mm", range=between(0, math.inf), cli="--seam-cost", group=MULTI,
+        help="λ of the segmentation's energy: stretch-area (mm² of σ1 − 1) one mm of seam is worth; 0 = each "
+             "triangle's least-stretch dip, larger = fewer, rounder regions ({default})")
+    min_region_area_mm2: float = option(
+        MIN_REGION_AREA_MM2, unit="mm²", range=between(0, math.inf), cli="--min-region-area", group=MULTI,
+        help="regions smaller than this are merged into their best neighbour ({default})")
     # the GUI's preview runs the fast Stokes film
     film_model: str = option("viscous", choices=FILM_MODELS, group=FILM, preview="stokes",
                              help="the full runs' film model (§3.5.2: the viscous sheet)")
@@ -254,9 +266,12 @@ class MultiImmersionInputs:
     directions_info: dict | None = option(None, help="how they were chosen (a search's account), into the report")
 
     def file_directions(self, d: np.ndarray) -> np.ndarray:
-        """(k,3) directions given in the frame after --up, in the model file's own frame
-        (where the dips are computed: dip_stretch places the file's vertices)."""
-        return np.asarray(d, dtype=np.float64) @ model_io.up_matrix(model_io.resolve_up(self.model_path, self.up))
+        """(k,3) directions given in the placed model's frame (after --up and --rotate), in the
+        model file's own frame (where the dips are computed: dip_stretch places the file's
+        vertices). Placed = R·U·file, so a row direction goes back as d·R·U."""
+        to_placed = model_io.rotation_xyz(self.rotate_deg) @ model_io.up_matrix(model_io.resolve_up(self.model_path,
+                                                                                                      self.up))
+        return np.asarray(d, dtype=np.float64) @ to_placed
 
     def unit_directions(self) -> np.ndarray:
         """(k,3) unit directions; InputError on a bad, repeated or missing one."""
@@ -286,6 +301,12 @@ class MultiImmersionInputs:
             raise InputError(None, f"--seam-width must be a positive number of mm (got {self.seam_width_mm})")
         if self.film_model not in FILM_MODELS:
             raise InputError(None, f"--film-model must be one of {', '.join(FILM_MODELS)} (got '{self.film_model}')")
+        for name, v in (("--seam-cost", self.seam_cost_mm), ("--min-region-area", self.min_region_area_mm2)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InputError(None, f"{name} must be a finite number >= 0 (got {v})")
+        if len(self.rotate_deg) != 3 or not all(isinstance(a, (int, float)) and math.isfinite(a)
+                                                for a in self.rotate_deg):
+            raise InputError(None, f"--rotate must be 3 finite numbers RX,RY,RZ (got {self.rotate_deg})")
         for name, s in (("film", self.film_settings), ("fast", self.fast_settings), ("full", self.full_settings)):
             bad = sorted(set(s) & set(MULTI_IMMERSION_OWN_FIELDS))
             if bad:
@@ -356,10 +377,12 @@ def parse_directions(text: str) -> tuple[list, str]:
     return out, "--directions"
 
 
-def parse_direction(direction, where=None) -> np.ndarray:
+def parse_direction(direction, where=None, mount_up=None) -> np.ndarray:
     """A dipping direction (3 numbers) -> (3,) unit vector, or InputError.
 
-    where: the file or option to name in the error (None: an option)."""
+    where: the file or option to name in the error (None: an option).
+    mount_up: (3,) unit vector, the placed model's +z in the frame of `direction`
+    (None: +z itself); the mount grips that side, so d·mount_up must be < 0."""
     try:
         d = np.asarray(direction, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -370,7 +393,8 @@ def parse_direction(direction, where=None) -> np.ndarray:
     if n < 1e-12:
         raise InputError(where, f"dipping direction {format_direction(d)} is the zero vector: it gives no way into the water")
     d = d / n
-    if d[2] >= -UP_TOLERANCE:
+    up = np.array([0.0, 0.0, 1.0]) if mount_up is None else np.asarray(mount_up, dtype=np.float64)
+    if float(d @ up) >= -UP_TOLERANCE:
         raise InputError(where, f"dipping direction {format_direction(d)} points up out of the water (or sideways): the mount "
                          "holds the model from its +z side, so the direction of travel must have dz < 0 in the "
                          "model's frame")

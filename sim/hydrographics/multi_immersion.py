@@ -51,6 +51,9 @@ from fabsim.sim.hydrographics.multi_immersion_report import atlas_title, full_ru
 from fabsim.sim.hydrographics.inputs import HydrographInputs, MultiImmersionInputs
 from fabsim.sim.hydrographics.pipeline import hydrograph
 from fabsim.sim.hydrographics.pixel_map import LANDED
+from fabsim.sim.hydrographics.region_islands import merge_small_regions, region_report
+from fabsim.sim.hydrographics.region_labelling import (alpha_expansion, data_costs, face_adjacency,
+                                                       MIN_REGION_AREA_MM2, SEAM_COST_MM, seam_costs)
 from fabsim.sim.pattern_image import cmyk_to_rgb, rgb_to_cmyk
 from fabsim.sim.ply_io import write_ply
 from fabsim.sim.preview import render_mesh_preview
@@ -70,6 +73,8 @@ class Segmentation:
     stretch        (k,V) σ1 per direction (NaN: not reached)
     reached        (k,V) bool
     vertex_area    (V,) mm² (a third of the incident printable triangles' area)
+    labelling      the `regions` report (sim/hydrographics/region_islands.region_report of the
+                   graph-cut labelling and of the per-triangle least-stretch rule, the solver's account)
     """
 
     region: np.ndarray
@@ -77,6 +82,7 @@ class Segmentation:
     stretch: np.ndarray
     reached: np.ndarray
     vertex_area: np.ndarray
+    labelling: dict | None = None
 
     def summary(self) -> dict:
         """Coverage and worst stretch of the segmentation against each single dip."""
@@ -101,7 +107,7 @@ class Segmentation:
                             "segmentation_stretch_on_this_dips_surface": stats(seg_s, m)})
         best = min(range(k), key=lambda i: (singles[i]["stretch"]["max"] if singles[i]["stretch"]["max"] is not None
                                             else math.inf))
-        return {"worst_stretch": stats(seg_s, got),
+        return {"regions": self.labelling, "worst_stretch": stats(seg_s, got),
                 "reached_area_fraction": float(area[got].sum() / max(total, 1e-300)),
                 "region_area_fraction": [float(area[self.region == i].sum() / max(total, 1e-300)) for i in range(k)],
                 "region_vertices": [int(np.count_nonzero(self.region == i)) for i in range(k)],
@@ -126,18 +132,52 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray, printable: np.ndarray 
     return out
 
 
-def segment(dips: list[DipStretch], vertices: np.ndarray, faces: np.ndarray,
-            capped: np.ndarray | None = None) -> Segmentation:
-    """§3.5.1: each vertex and triangle to the direction of least σ1 among those reaching it."""
+def vertex_regions(face_region: np.ndarray, faces: np.ndarray, face_area: np.ndarray, stretch: np.ndarray,
+                   reached: np.ndarray) -> np.ndarray:
+    """(V,) each vertex's direction from its triangles': the label of the largest incident
+    area among the labels whose film reaches the vertex; where none of them does, the
+    vertex's least-stretch direction; -1 where no direction reaches it.
+
+    face_region (F,), faces (F,3), face_area (F,) mm², stretch (k,V) σ1, reached (k,V) bool."""
+    k, nv = stretch.shape
+    share = np.zeros((k, nv))
+    got = face_region >= 0
+    w = face_area[got] + 1e-12           # (a zero-area triangle still votes)
+    for c in range(3):
+        np.add.at(share, (face_region[got], faces[got, c]), w)
+    share = np.where(reached, share, 0.0)
+    least = np.argmin(np.where(reached, stretch, np.inf), axis=0)
+    region = np.where(share.max(axis=0) > 0, np.argmax(share, axis=0), least)
+    return np.where(reached.any(axis=0), region, -1)
+
+
+def segment(dips: list[DipStretch], vertices: np.ndarray, faces: np.ndarray, capped: np.ndarray | None = None,
+            seam_cost_mm: float = SEAM_COST_MM, min_region_area_mm2: float = MIN_REGION_AREA_MM2) -> Segmentation:
+    """§3.5.1 as a labelling (sim/hydrographics/region_labelling): each triangle to a dip
+    reaching it, least stretch against seam length (λ = seam_cost_mm), by alpha-expansion;
+    then regions under min_region_area_mm2 merged into their best neighbour; each vertex
+    to its triangles' direction (vertex_regions)."""
     S = np.stack([d.vertex_stretch for d in dips])
     reached = np.isfinite(S)
-    region = np.where(reached.any(axis=0), np.argmin(np.where(reached, S, np.inf), axis=0), -1)
     FS = np.stack([d.face_stretch for d in dips])
-    freached = np.isfinite(FS)
-    face_region = np.where(freached.any(axis=0), np.argmin(np.where(freached, FS, np.inf), axis=0), -1)
     printable = None if capped is None else ~capped
-    return Segmentation(region=region, face_region=face_region, stretch=S, reached=reached,
-                        vertex_area=vertex_areas(vertices, faces, printable))
+    area = model_io.face_areas(vertices, faces)
+    if printable is not None:
+        area = np.where(printable, area, 0.0)
+    pairs, length, concave = face_adjacency(vertices, faces)
+    seam = seam_costs(length, concave, seam_cost_mm)
+    data = data_costs(FS, area)
+    freached = np.isfinite(FS)
+    least = np.where(freached.any(axis=0), np.argmin(np.where(freached, FS, np.inf), axis=0), -1)
+    labels, account = alpha_expansion(data, pairs, seam, init=least)
+    labels, merged = merge_small_regions(labels, data, pairs, seam, area, min_region_area_mm2)
+    labelling = {**region_report(labels, pairs, length, area, FS, min_region_area_mm2),
+                 "islands_merged": merged, "seam_cost_mm": seam_cost_mm, "min_region_area_mm2": min_region_area_mm2,
+                 "alpha_expansion": account,
+                 "least_stretch_per_triangle": {key: v for key, v in region_report(
+                     least, pairs, length, area, FS, min_region_area_mm2).items() if key != "per_region"}}
+    return Segmentation(region=vertex_regions(labels, faces, area, S, reached), face_region=labels, stretch=S,
+                        reached=reached, vertex_area=vertex_areas(vertices, faces, printable), labelling=labelling)
 
 
 @dataclass
@@ -209,11 +249,14 @@ def _fast_dips(inp: MultiImmersionInputs, dirs: np.ndarray, progress: Progress, 
     """§3.5.1: one fast Stokes dip per direction (σ1 per model triangle and vertex)."""
     k = len(dirs)
     fast = {**inp.film_settings, **inp.fast_settings}
+    # the mount grips the placed model's top: its +z, in the file's frame
+    mount_up = inp.file_directions(np.array([[0.0, 0.0, 1.0]]))[0]
     dips = []
     for i, d in enumerate(dirs):
         if cancel and cancel():
             raise Cancelled("cancelled")
         dips.append(dip_stretch(inp.model_path, d, units=inp.units, scale=inp.scale, fast=True, threads=inp.threads,
+                                mount_up=mount_up,
                                 progress=_sub(progress, 0.25 * i / k, 0.25 * (i + 1) / k,
                                               f"dip {i + 1}/{k} (fast Stokes), "),
                                 cancel=cancel, base_cut=inp.base_cut, **fast))
@@ -284,7 +327,9 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
     dirs = inp.file_directions(inp.validate())
     rep = _start_report(inp)
     # the directions are in the frame after --up; the dips (and the report's per-dip directions) in the file's
-    rep.set("model", {"up": model_io.resolve_up(inp.model_path, inp.up), "directions_frame": "file"})
+    rep.set("model", {"up": model_io.resolve_up(inp.model_path, inp.up), "rotate_deg": list(inp.rotate_deg),
+                      "directions_frame": "file",
+                      "directions_given_in": "the placed model's frame (after --up, then --rotate)"})
     with rep.stage("load"):
         ref = load_reference(inp.model_path, inp.units, inp.scale, inp.base_cut)
     V, F, capped = ref.vertices, ref.faces, ref.capped_faces
@@ -296,7 +341,7 @@ def multi_immersion(inputs: MultiImmersionInputs, progress: Progress | None = No
         dips = _fast_dips(inp, dirs, progress, cancel)
     t_fast = time.perf_counter() - t0
     with rep.stage("segmentation"):
-        seg = segment(dips, V, F, capped)
+        seg = segment(dips, V, F, capped, inp.seam_cost_mm, inp.min_region_area_mm2)
     progress(0.27, "segmentation done")
     with rep.stage("seam_weights"):
         geo = GeodesicDistance(V, F, steiner_points_for(len(F)))

@@ -33,8 +33,11 @@ def record_method_operators(rep: Report, seam_width_mm: float) -> None:
     rep.operator("stokes_stretch_per_direction", True, "§3.5.1: a fast Stokes dip per direction (dip_stretch, "
                  "coarse settings), σ1 of the film->surface Jacobian per model triangle (eq 3.6), per vertex the "
                  "mean over incident triangles")
-    rep.operator("least_stretch_segmentation", True, "§3.5.1: each vertex/triangle to the direction of least σ1 "
-                 "among those whose film reaches it")
+    rep.operator("least_stretch_segmentation", True, "§3.5.1 as a labelling of the triangles: stretch-area "
+                 "a·(σ1 − 1) of the dip printing each (inf where its film does not land) plus --seam-cost × seam "
+                 "length (cheaper on concave creases), minimised by alpha-expansion (scipy max-flow); regions under "
+                 "--min-region-area merged into their best neighbour; each vertex to its triangles' direction "
+                 "(sim/hydrographics/region_labelling, region_islands)")
     rep.operator("seam_weights", True, f"eq 3.7: geodesic (Steiner-point Dijkstra) distance to each region's boundary, "
                  f"H = {seam_width_mm:g} mm, normalised over the directions")
 
@@ -111,8 +114,6 @@ def record_full_run_operators(rep: Report, prints: list, film_model: str, ink_th
     used = {p.info["film_model_used"] for p in prints}
     rep.operator("full_dip_per_direction", bool(prints), f"§3.5.2: each direction again with --film-model "
                  f"{film_model} (used: {', '.join(sorted(used)) or '-'})")
-    rep.operator("region_smoothing", False, "§3.5.1 assigns each vertex its least-stretch direction as is; the "
-                 "regions are not smoothed (ragged where two dips stretch alike; the seam band blends them)")
     if film_model != "stokes":
         rep.operator("ink_thickness", ink_thickness, "§3.3.4 per dip from its own weighted print" if
                      ink_thickness else "--no-ink-thickness: uniform film in the viscous passes")
@@ -126,6 +127,10 @@ def record_coverage_warnings(rep: Report, summ: dict) -> None:
     if summ["uncovered"]["area_fraction"] > 0.0:
         rep.warn(f"{100 * summ['uncovered']['area_fraction']:.1f} % of the surface ({summ['uncovered']['vertices']} "
                  "vertices) is reached by none of the directions: it stays uncoloured (black in segmentation.png)")
+    regions = summ.get("regions") or {}
+    if regions.get("islands"):
+        rep.warn(f"{regions['islands']} region(s) stay under --min-region-area "
+                 f"{regions['min_region_area_mm2']:g} mm²: no neighbouring dip reaches all of them")
     best = summ["best_single_dip"]
     if summ["worst_stretch"]["max"] is not None and best["worst_stretch"] is not None \
             and summ["worst_stretch"]["max"] >= best["worst_stretch"]:

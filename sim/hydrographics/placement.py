@@ -84,6 +84,15 @@ def euler_xyz(r: np.ndarray) -> tuple:
     return tuple(math.degrees(a) for a in (rx, ry, rz))
 
 
+def placed_pose(model_rotate_deg, pose) -> tuple:
+    """The single dip's --pose on a model already turned by `model_rotate_deg` (the
+    GUI's Model panel, after --up): RX,RY,RZ of R_pose·R_model, TX,TY,TZ as given.
+    Only the rotation composes: the pose re-centres the footprint and sets the height
+    after turning, so the turning centre does not matter."""
+    r = model_io.rotation_xyz(pose[:3]) @ model_io.rotation_xyz(model_rotate_deg)
+    return tuple(float(a) for a in euler_xyz(r)) + tuple(float(v) for v in pose[3:])
+
+
 def check_normals(path: str, units: str = "mm", scale: float = 1.0) -> None:
     """Eq 3.1 reads θ off the model's normals: a face without a normal (zero
     area) or an inconsistently or inward oriented mesh is an input error here
