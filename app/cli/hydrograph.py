@@ -131,10 +131,12 @@ def _directions_from_args(args):
         return _auto_directions_from_args(args)
     if getattr(args, "directions", None) is None:
         return None
-    if args.offset is not None or args.pose_file or \
-            args.pose != format_value(default_of(HydrographInputs, "pose")):
-        raise InputError(None, "--directions sets each dip's position itself: drop --offset/--pose/--pose-file "
-                         "(--up and --rotate place the model the directions are relative to)")
+    given = [name for name, on in (("--offset", args.offset is not None), ("--pose-file", bool(args.pose_file)),
+                                   ("--pose", args.pose != format_value(default_of(HydrographInputs, "pose"))))
+             if on]
+    if given:
+        raise InputError(None, f"--directions sets each dip's pose itself: drop {'/'.join(given)} (--up and "
+                         "--rotate place the model the directions are relative to)")
     dirs, source = parse_directions(args.directions)
     return dirs, source, None
 

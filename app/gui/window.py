@@ -739,9 +739,9 @@ class MainWindow(QMainWindow):
         if p.model_path is None:
             self.show_message("Run hydrographics", "Load a model first.")
             return False
-        return self.start_pipeline("hydrographics", hydrographics_run, self._single_dip_inputs)
+        return self.start_pipeline("hydrographics", hydrographics_run, self.single_dip_inputs)
 
-    def _single_dip_inputs(self) -> HydrographInputs:
+    def single_dip_inputs(self) -> HydrographInputs:
         """The single dip: the Hydrographics panel's pose on the model as the Model panel
         places it (its rotation first). A calibration pose file places the file's own
         vertices, so with a rotated model it is refused (InputError), not half applied."""

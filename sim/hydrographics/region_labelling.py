@@ -66,8 +66,8 @@ def face_adjacency(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     centroid = model_io.face_centroids(v, f)
     cosang = np.clip(np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]]), -1.0, 1.0)
-    # a valley: g's centre lies above f's plane (outward normals)
-    valley = np.einsum("ij,ij->i", centroid[pairs[:, 1]] - centroid[pairs[:, 0]], n[pairs[:, 0]]) > 0
+    # a valley: g's centre lies above f's plane (outward normals); coplanar pairs are no crease
+    valley = np.einsum("ij,ij->i", centroid[pairs[:, 1]] - centroid[pairs[:, 0]], n[pairs[:, 0]]) > 1e-9 * length
     concave = np.where(valley, np.arccos(cosang), 0.0)
     return pairs, length, concave
 

@@ -37,3 +37,28 @@ def test_multi_immersion_regions_and_pattern_thumbnails(qtbot, window):
     assert np.median(c[reg == 0, 0]) > np.median(c[reg == 1, 0])
     assert len(dp.thumb_labels) == 2 and all(not lab.pixmap().isNull() for lab in dp.thumb_labels)
     assert "dip 1" in dp.thumb_labels[0].toolTip() and "2 pattern(s)" in dp.mi_summary.text()
+
+
+def test_a_rotated_model_dips_as_placed(window, monkeypatch):
+    """The Model panel's rotation: multi-immersion's directions are relative to the placed
+    model (MultiImmersionInputs.rotate_deg), the single dip turns the model by it before
+    the Hydrographics panel's pose."""
+    from fabsim.app.workbench.project import Placement
+    from fabsim.resources import model_path
+    from fabsim.sim.model_io import rotation_xyz
+
+    started = []
+    monkeypatch.setattr(window, "start_pipeline", lambda kind, run, make=None: started.append((kind, make())) or True)
+    assert window.import_model(str(model_path("spot", "spot_triangulated.obj")), None,
+                               Placement(scale=60.0, up="y", rotate_deg=(0.0, 0.0, 30.0)))
+    window.add_direction([0.0, 0.0, -1.0])
+    window.add_direction([1.0, 0.0, -1.0])
+    assert window.run_multi_immersion() and not window.messages
+    kind, inp = started.pop()
+    assert kind == "multi-immersion" and tuple(inp.rotate_deg) == (0.0, 0.0, 30.0) and inp.up == "y"
+    inp.validate()
+    assert window.run_hydrographics()
+    kind, single = started.pop()
+    panel_pose = window.hydro_panel.pose()
+    want = rotation_xyz(panel_pose[:3]) @ rotation_xyz((0.0, 0.0, 30.0))
+    assert np.allclose(rotation_xyz(single.pose[:3]), want) and tuple(single.pose[3:]) == tuple(panel_pose[3:])

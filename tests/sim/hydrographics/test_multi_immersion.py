@@ -116,19 +116,25 @@ def _fake_dip(direction, vs, fs):
                       face_covered=np.isfinite(fs), runtime_s=0.0, report={})
 
 
-def test_segmentation_picks_the_least_stretch_direction():
+def test_segmentation_without_seam_cost_picks_the_least_stretch_direction():
+    # λ = 0 and no minimum area: the labelling is §3.5.1's per-triangle rule; each vertex
+    # takes one of its triangles' directions that reaches it
     v, f = _plane(nx=12, ny=6)
     rng = np.random.default_rng(3)
     S = rng.uniform(1.0, 3.0, (3, len(v)))
     S[1, :5] = np.nan                       # dip 1 never reaches the first vertices
     S[:, 7] = np.nan                        # nobody reaches vertex 7
     FS = rng.uniform(1.0, 3.0, (3, len(f)))
-    seg = segment([_fake_dip((0, 0, -1), S[i], FS[i]) for i in range(3)], v, f)
-    expect = np.argmin(np.where(np.isfinite(S), S, np.inf), axis=0)
-    ok = np.isfinite(S).any(axis=0)
-    assert np.array_equal(seg.region[ok], expect[ok]) and seg.region[7] == -1
-    assert np.all(seg.region[:5] != 1)
+    seg = segment([_fake_dip((0, 0, -1), S[i], FS[i]) for i in range(3)], v, f, seam_cost_mm=0.0,
+                  min_region_area_mm2=0.0)
     assert np.array_equal(seg.face_region, np.argmin(FS, axis=0))
+    ok = np.isfinite(S).any(axis=0)
+    assert seg.region[7] == -1 and np.all(seg.region[ok] >= 0)
+    assert np.all(seg.region[:5] != 1)
+    for j in np.flatnonzero(ok):
+        assert seg.region[j] in seg.face_region[np.any(f == j, axis=1)] or \
+            seg.region[j] == np.nanargmin(np.where(np.isfinite(S[:, j]), S[:, j], np.inf))
+    assert seg.labelling["least_stretch_per_triangle"]["regions"] == seg.labelling["regions"]
     summ = seg.summary()
     assert summ["uncovered"]["vertices"] == 1
     s_seg = S[seg.region[ok], np.flatnonzero(ok)]

@@ -75,14 +75,17 @@ def test_seam_width_far_below_and_far_above_the_model(box, seam):
 
 
 def test_more_dips_than_the_shape_needs(tmp_path):
-    """Six dips on a sphere: each vertex still takes one least-stretch region."""
+    """Six dips on a sphere: each vertex still takes one region, of a dip that reaches it,
+    and no region stays under the minimum area."""
     path = _mesh(tmp_path, "sphere.stl", trimesh.creation.icosphere(subdivisions=3, radius=20.0), max_edge=4.0)
     dirs = [(0, 0, -1), (1, 0, -1), (-1, 0, -1), (0, 1, -1), (0, -1, -1), (1, 1, -1)]
     res = multi_immersion(MultiImmersionInputs(model_path=path, directions=dirs, film_model="stokes",
                                                full_settings=FULL))
     got = _check(res, 6)
-    S = np.array([np.where(d.vertex_covered, d.vertex_stretch, np.inf) for d in res.dips])
-    assert np.all(res.segmentation.region[got] == np.argmin(S[:, got], axis=0))
+    seg = res.segmentation
+    assert np.all(seg.reached[seg.region[got], np.flatnonzero(got)])
+    assert seg.labelling["islands"] == 0 and seg.labelling["regions"] <= seg.labelling["least_stretch_per_triangle"][
+        "regions"]
 
 
 def test_thin_sharp_plate_tears_bounded(tmp_path):

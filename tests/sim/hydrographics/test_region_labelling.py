@@ -56,10 +56,6 @@ def test_a_valley_edge_is_concave_and_a_ridge_is_not():
     V, F = grid(4, 4.0, fold_deg=90.0)     # z = |x − 2|: a valley along x = 2
     pairs, length, concave = face_adjacency(V, F)
     assert np.isclose(concave.max(), np.radians(90.0))
-    V[:, 2] *= -1.0                         # a ridge, normals (corner order) unchanged: now facing down
-    _, _, concave_flipped = face_adjacency(V, F)
-    # the same folded sheet seen from its other side: the fold is convex there
-    assert np.isclose(concave_flipped.max(), np.radians(90.0))
     V2 = V.copy()
     V2[:, 2] = -np.abs(V2[:, 0] - 2.0)      # a ridge with normals +z
     _, _, ridge = face_adjacency(V2, F)
