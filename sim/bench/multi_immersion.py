@@ -20,6 +20,15 @@ Cases (bench.json schema in sim/bench/runner.py):
   buys and costs) and N = 3 searched at FAST_SETTINGS (what the coarser search
   settings cost in the choice).
 
+- ``segmentation_real_models``: Spot and Bob as users bring them (Y-up files,
+  `--up y`, 60 mm largest extent, standing upright), three dips
+  SEGMENTATION_DIRECTIONS (placed frame) at FAST_SETTINGS, segmented by §3.5.1's
+  per-triangle least-stretch rule (λ = 0, no minimum area) and by the graph-cut
+  labelling at the defaults (sim/hydrographics/region_labelling); run time = the
+  three fast dips + the segmentation, "error" = total seam length (mm); details:
+  regions, islands (count, area, next to unreached surface), area-weighted mean
+  and p95 σ1 of the printing dip.
+
 The cow: resources/models/spot turned from its file's y-up to z-up (the
 mount holds the model from +z: hung by its back, feet first), scaled to
 ~100 mm (SCALE).
@@ -35,12 +44,21 @@ import numpy as np
 from fabsim.resources import model_path
 from fabsim.sim.bench.tables import bench_setup, fmt_secs, generic_markdown, run_parts
 from fabsim.sim.hydrographics.auto_directions import area_quantile, auto_report, choose_directions, printable_face_areas, select, subset_stats
-from fabsim.sim.hydrographics.dip_stretch import dip_stretch
+from fabsim.sim import model_io
+from fabsim.sim.hydrographics.dip_stretch import dip_stretch, load_reference
+from fabsim.sim.hydrographics.inputs import MultiImmersionInputs
+from fabsim.sim.hydrographics.multi_immersion import segment
+from fabsim.sim.hydrographics.region_islands import region_report
+from fabsim.sim.hydrographics.region_labelling import face_adjacency, MIN_REGION_AREA_MM2, SEAM_COST_MM
 
 PIPELINE = "multi_immersion"
 Progress = Callable[[float, str], None]
 SCALE = 60.0                    # the cow file is ~1.7 units long: ~100 mm
 SWEEP_DIRECTION = (0.4, -0.3, -0.866)   # a generic tilted dip for the resolution sweep
+# segmentation_real_models: the bundled Y-up models stood upright at 60 mm, dipped from three sides
+SEGMENTATION_MODELS = {"spot": ("spot", "spot_triangulated.obj"), "bob": ("bob", "bob_tri.obj")}
+SEGMENTATION_SIZE_MM = 60.0
+SEGMENTATION_DIRECTIONS = ((1.0, 0.0, -1.0), (-1.0, 0.0, -1.0), (0.0, 1.0, -1.0))
 
 
 @dataclass
@@ -232,13 +250,65 @@ def _auto(cfg: BenchConfig, model: str, threads, progress) -> list[dict]:
     return pts
 
 
+def _printed_stretch(labels: np.ndarray, face_stretch: np.ndarray, area: np.ndarray) -> tuple[float, float]:
+    """Area-weighted mean and p95 of σ1 of the dip printing each triangle."""
+    got = labels >= 0
+    s, a = face_stretch[labels[got], np.flatnonzero(got)], area[got]
+    o = np.argsort(s)
+    return float(np.sum(a * s) / a.sum()), float(s[o][np.searchsorted(np.cumsum(a[o]) / a.sum(), 0.95)])
+
+
+def _segmentation(threads, progress) -> list[dict]:
+    """segmentation_real_models (module doc): both rules on the same three fast dips per model."""
+    pts = []
+    for n, (name, parts) in enumerate(SEGMENTATION_MODELS.items()):
+        path = str(model_path(*parts))
+        raw, _ = model_io.read_raw_mesh(path)
+        scale = SEGMENTATION_SIZE_MM / float(np.ptp(raw, axis=0).max())
+        inp = MultiImmersionInputs(model_path=path, directions=[list(d) for d in SEGMENTATION_DIRECTIONS], up="y",
+                                   scale=scale)
+        mount_up = inp.file_directions(np.array([[0.0, 0.0, 1.0]]))[0]
+        t0 = time.perf_counter()
+        dips = [dip_stretch(path, d, scale=scale, fast=True, threads=threads, mount_up=mount_up)
+                for d in inp.file_directions(inp.validate())]
+        t_dips = time.perf_counter() - t0
+        progress((n + 0.5) / len(SEGMENTATION_MODELS), f"{name}: three fast dips {t_dips:.1f} s")
+        ref = load_reference(path, "mm", scale)
+        area = np.where(ref.capped_faces, 0.0, model_io.face_areas(ref.vertices, ref.faces))
+        fs = np.stack([d.face_stretch for d in dips])
+        pairs, length, _ = face_adjacency(ref.vertices, ref.faces)
+        for label, lam, min_area in (("per-triangle least stretch (§3.5.1)", 0.0, 0.0),
+                                     (f"graph cut λ = {SEAM_COST_MM:g} mm, min {MIN_REGION_AREA_MM2:g} mm²",
+                                      SEAM_COST_MM, MIN_REGION_AREA_MM2)):
+            t1 = time.perf_counter()
+            seg = segment(dips, ref.vertices, ref.faces, ref.capped_faces, lam, min_area)
+            t_seg = time.perf_counter() - t1
+            # islands against the default minimum area in both rows (the per-triangle rule has none)
+            lab = {**seg.labelling, **region_report(seg.face_region, pairs, length, area, fs, MIN_REGION_AREA_MM2)}
+            mean, p95 = _printed_stretch(seg.face_region, fs, area)
+            det = {"regions": lab["regions"], "islands": lab["islands"], "island_area_mm2": lab["island_area_mm2"],
+                   "islands_next_to_unreached": lab["islands_next_to_unreached"],
+                   "islands_merged": lab["islands_merged"], "unreached_area_mm2": lab["unreached_area_mm2"],
+                   "mean_stretch": mean, "p95_stretch": p95, "faces": len(ref.faces), "threads": threads,
+                   "timings_s": {"fast_dips": t_dips, "segmentation": t_seg}}
+            pts.append(_point("segmentation_real_models", "Segmentation of three upright dips (60 mm, --up y): "
+                              "total seam length", f"{name}: {label}",
+                              {"model": name, "seam_cost_mm": lam, "min_region_area_mm2": min_area,
+                               "directions": [list(d) for d in SEGMENTATION_DIRECTIONS]},
+                              t_dips + t_seg, lab["seam_length_mm"], "total seam length (mm)",
+                              "the same dips' per-triangle rule (the other row)", det))
+        progress((n + 1) / len(SEGMENTATION_MODELS), f"{name}: segmented")
+    return pts
+
+
 def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | None = None,
         config: BenchConfig | None = None) -> list[dict]:
     """The multi-immersion points (bench.json schema, sim/bench/runner.py)."""
     progress, cfg, threads = bench_setup(quick, threads, progress, config, QUICK, FULL)
     model = cfg.model or str(upright_cow(Path(scene_dir) / "spot_upright.obj"))
     parts = [("dip stretch resolution", lambda p: _sweep(cfg, model, threads, p)),
-             ("auto directions", lambda p: _auto(cfg, model, threads, p))]
+             ("auto directions", lambda p: _auto(cfg, model, threads, p)),
+             ("segmentation of real models", lambda p: _segmentation(threads, p))]
     return run_parts(parts, progress, "multi-immersion done")
 
 
@@ -255,6 +325,17 @@ def markdown(points: list[dict]) -> str:
             out.append(f"| {p['label']} | {fmt_secs(p['runtime_s'])} | {d['mean_abs']:.3f} | {d['p95_abs']:.3f} | "
                        f"{d['max_abs']:.2f} | {100 * d['mean_relative']:.1f} % | {100 * d['coverage']:.1f} % "
                        f"({100 * d['coverage_reference']:.1f} %) |")
+    sg = [p for p in points if p["case"] == "segmentation_real_models"]
+    if sg:
+        out += ["", "Segmentation of three upright dips (islands: count / area / next to unreached surface):", "",
+                "| run | dips + segmentation (s) | regions | islands | seam (mm) | mean σ1 | p95 σ1 |",
+                "|---|---|---|---|---|---|---|"]
+        for p in sg:
+            d = p["details"]
+            out.append(f"| {p['label']} | {fmt_secs(d['timings_s']['fast_dips'])} + "
+                       f"{fmt_secs(d['timings_s']['segmentation'])} | {d['regions']} | {d['islands']} / "
+                       f"{d['island_area_mm2']:.0f} mm² / {d['islands_next_to_unreached']} | {p['error']:.0f} | "
+                       f"{d['mean_stretch']:.3f} | {d['p95_stretch']:.2f} |")
     au = [p for p in points if p["case"] == "auto_search"]
     if au:
         out += ["", "Automatic directions (coverage of the reachable surface; σ1 worst / p99 / mean):", "",

@@ -129,8 +129,10 @@ def record_coverage_warnings(rep: Report, summ: dict) -> None:
                  "vertices) is reached by none of the directions: it stays uncoloured (black in segmentation.png)")
     regions = summ.get("regions") or {}
     if regions.get("islands"):
-        rep.warn(f"{regions['islands']} region(s) stay under --min-region-area "
-                 f"{regions['min_region_area_mm2']:g} mm²: no neighbouring dip reaches all of them")
+        rep.warn(f"{regions['islands']} region(s) ({regions['island_area_mm2']:.1f} mm², "
+                 f"{regions['islands_next_to_unreached']} of them next to unreached surface) stay under "
+                 f"--min-region-area {regions['min_region_area_mm2']:g} mm²: only their own dip's film reaches "
+                 "all of them")
     best = summ["best_single_dip"]
     if summ["worst_stretch"]["max"] is not None and best["worst_stretch"] is not None \
             and summ["worst_stretch"]["max"] >= best["worst_stretch"]:

@@ -83,9 +83,10 @@ def merge_small_regions(labels: np.ndarray, data: np.ndarray, pairs: np.ndarray,
 
 def region_report(labels: np.ndarray, pairs: np.ndarray, length: np.ndarray, face_area: np.ndarray,
                   face_stretch: np.ndarray, min_area_mm2: float) -> dict:
-    """The figures of a labelling: regions, islands (under min_area_mm2), total seam
-    length (mm, shared edges between two different labels), per region its label K
-    (1-based), area and worst σ1, and the unreached area (mm², label -1).
+    """The figures of a labelling: regions, islands (under min_area_mm2: how many, their
+    area, how many border unreached surface), total seam length (mm, shared edges
+    between two different labels), per region its label K (1-based), area and worst
+    σ1, and the unreached area (mm², label -1).
 
     labels (F,), pairs (E,2), length (E,) mm, face_area (F,) mm², face_stretch (k,F)."""
     region = regions_of(labels, pairs)
@@ -98,9 +99,16 @@ def region_report(labels: np.ndarray, pairs: np.ndarray, length: np.ndarray, fac
     lab = np.zeros(n, dtype=np.int64)
     lab[region[got]] = labels[got]
     a, b = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    small = area < min_area_mm2
+    # islands bordering surface no dip reaches: the fringe of a hollow only one film gets into
+    ra, rb = region[pairs[:, 0]], region[pairs[:, 1]]
+    at_unreached = np.zeros(n, dtype=bool)
+    at_unreached[ra[(ra >= 0) & (rb < 0)]] = True
+    at_unreached[rb[(rb >= 0) & (ra < 0)]] = True
     per = [{"k": int(lab[r]) + 1, "area_mm2": float(area[r]),
             "worst_stretch": float(worst[r]) if np.isfinite(worst[r]) else None}
            for r in np.argsort(-area, kind="stable")]
-    return {"regions": n, "islands": int(np.count_nonzero(area < min_area_mm2)),
+    return {"regions": n, "islands": int(np.count_nonzero(small)), "island_area_mm2": float(area[small].sum()),
+            "islands_next_to_unreached": int(np.count_nonzero(small & at_unreached)),
             "seam_length_mm": float(length[(a != b) & (a >= 0) & (b >= 0)].sum()),
             "unreached_area_mm2": float(face_area[~got].sum()), "per_region": per}

@@ -142,8 +142,10 @@ def test_an_island_is_merged_into_its_neighbour_and_an_unreachable_one_stays():
     assert n == 1
     assert np.all(merged[island] == 0) and np.all(merged[locked] == 2)
     rep = region_report(merged, pairs, length, area, S, 50.0)
-    assert rep["regions"] == 2 and rep["islands"] == 1
+    assert rep["regions"] == 2 and rep["islands"] == 1 and np.isclose(rep["island_area_mm2"], 16.0)
+    assert rep["islands_next_to_unreached"] == 0 and rep["unreached_area_mm2"] == 0.0
     assert np.isclose(rep["seam_length_mm"], 16.0)
+    assert [r["k"] for r in rep["per_region"]] == [1, 3] and np.isclose(rep["per_region"][1]["area_mm2"], 16.0)
 
 
 def test_vertex_regions_follow_the_larger_incident_area():
