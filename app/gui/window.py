@@ -38,6 +38,7 @@ from fabsim.resources import RESOURCES_DIR
 from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.errors import FabsimError, InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
+from fabsim.sim.hydrographics.multi_immersion_report import regions_text
 from fabsim.sim.hydrographics.placement import placed_pose
 from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up
 from fabsim.sim.ply_io import read_ply_fields
@@ -622,7 +623,8 @@ class MainWindow(QMainWindow):
             txt = f"{len(files)} pattern(s), one per dip with a region"
             if region is not None:
                 txt += f"; {100 * float(np.mean(region < 0)):.1f} % of the faces no dip reaches (black)"
-            dp.mi_summary.setText(f"{txt}; results in {run.folder}")
+            regions = regions_text(((run.report or {}).get("segmentation") or {}).get("regions"))
+            dp.mi_summary.setText(f"{txt}; {regions + '; ' if regions else ''}results in {run.folder}")
         # the faces coloured by the result made for the current directions (the run's segmentation
         # before the choice's estimate), else as loaded
         shown = False

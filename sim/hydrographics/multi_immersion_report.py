@@ -151,6 +151,20 @@ def full_run_info(res, report: dict, runtime_s: float, pattern_pixels: list, pix
             "error": report.get("error"), "dpi": res.inputs.dpi}
 
 
+def regions_text(regions: dict | None) -> str:
+    """One line of the segmentation's figures (the report's `segmentation.regions`) for
+    segmentation.png and the GUI; '' for a report without them (an older run)."""
+    if not isinstance(regions, dict) or "regions" not in regions:
+        return ""
+    worst = [r.get("worst_stretch") for r in regions.get("per_region", []) if r.get("area_mm2", 0.0)
+             >= regions.get("min_region_area_mm2", 0.0)]
+    return (f"{regions['regions'] - regions['islands']} regions + {regions['islands']} islands "
+            f"({regions.get('island_area_mm2', 0.0):.0f} mm²), seam {regions['seam_length_mm']:.0f} mm "
+            f"(per-triangle rule: {regions['least_stretch_per_triangle']['regions']} regions, "
+            f"{regions['least_stretch_per_triangle']['seam_length_mm']:.0f} mm); worst σ1 per region "
+            f"{' / '.join(_num(w) for w in worst) or '-'}; unreached {regions['unreached_area_mm2']:.0f} mm²")
+
+
 def _num(v) -> str:
     return "-" if v is None else f"{v:.2f}"
 
@@ -165,4 +179,6 @@ def atlas_title(report: dict, n_dips: int, seam_width_mm: float, directions: lis
              f"{_num(cmp_['best_single_dip_p95'])}",
              f"reached {100 * summ['reached_area_fraction']:.1f} %, unreached "
              f"{100 * summ['uncovered']['area_fraction']:.1f} % (black); lighter = seam band"]
+    if regions_text(summ.get("regions")):
+        lines.append(regions_text(summ.get("regions")))
     return lines, [f"K={i + 1} {direction_text(d)}" for i, d in enumerate(directions)]

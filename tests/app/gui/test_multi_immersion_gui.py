@@ -37,6 +37,7 @@ def test_multi_immersion_regions_and_pattern_thumbnails(qtbot, window):
     assert np.median(c[reg == 0, 0]) > np.median(c[reg == 1, 0])
     assert len(dp.thumb_labels) == 2 and all(not lab.pixmap().isNull() for lab in dp.thumb_labels)
     assert "dip 1" in dp.thumb_labels[0].toolTip() and "2 pattern(s)" in dp.mi_summary.text()
+    assert "regions +" in dp.mi_summary.text() and "seam" in dp.mi_summary.text()
 
 
 def test_a_rotated_model_dips_as_placed(window, monkeypatch):
