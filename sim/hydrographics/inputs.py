@@ -265,13 +265,16 @@ class MultiImmersionInputs:
     directions_source: str | None = option(None, help="'--directions', a file name, or 'auto'")
     directions_info: dict | None = option(None, help="how they were chosen (a search's account), into the report")
 
+    def to_placed(self) -> np.ndarray:
+        """(3,3) R·U: the file's frame to the placed model's (--up, then --rotate)."""
+        return model_io.rotation_xyz(self.rotate_deg) @ model_io.up_matrix(model_io.resolve_up(self.model_path,
+                                                                                                 self.up))
+
     def file_directions(self, d: np.ndarray) -> np.ndarray:
         """(k,3) directions given in the placed model's frame (after --up and --rotate), in the
         model file's own frame (where the dips are computed: dip_stretch places the file's
         vertices). Placed = R·U·file, so a row direction goes back as d·R·U."""
-        to_placed = model_io.rotation_xyz(self.rotate_deg) @ model_io.up_matrix(model_io.resolve_up(self.model_path,
-                                                                                                      self.up))
-        return np.asarray(d, dtype=np.float64) @ to_placed
+        return np.asarray(d, dtype=np.float64) @ self.to_placed()
 
     def unit_directions(self) -> np.ndarray:
         """(k,3) unit directions; InputError on a bad, repeated or missing one."""

@@ -407,14 +407,16 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
         if res.inputs.preview:
             with rep.stage("preview"):
                 try:
-                    lines, labels = atlas_title(rep.data, k, res.inputs.seam_width_mm, [d.direction for d in res.dips])
+                    # the model as placed, the directions as given (relative to it)
+                    placed = res.vertices @ res.inputs.to_placed().T
+                    lines, labels = atlas_title(rep.data, k, res.inputs.seam_width_mm, res.inputs.unit_directions())
                     legend = [(REGION_COLOURS[i % len(REGION_COLOURS)], labels[i]) for i in range(k)]
                     legend.append((np.zeros(3), "unreached"))
-                    write_atlas(tmp / "segmentation.png", res.vertices, res.faces, region_colours(res), lines, legend)
+                    write_atlas(tmp / "segmentation.png", placed, res.faces, region_colours(res), lines, legend)
                     files.append("segmentation.png")
                     col = res.colours if res.colours is not None else np.full((len(res.vertices), 3), 0.8)
                     col = np.where((res.segmentation.region >= 0)[:, None], col, 0.0)
-                    render_mesh_preview(tmp / "preview.png", res.vertices, res.faces, col, size=(800, 600))
+                    render_mesh_preview(tmp / "preview.png", placed, res.faces, col, size=(800, 600))
                     files.append("preview.png")
                     # auto-directions hook (sim/hydrographics/auto_directions.py): the surface no candidate direction reaches
                     auto = (res.inputs.directions_info or {}).get("auto_directions")
