@@ -16,6 +16,8 @@ Direction convention (also in the README):
     top, which goes under last). A direction with d_z >= 0 would put the
     clamp side first or level with the part going in first: it "points up out
     of the water" and is rejected (InputError), as are zero / non-finite ones.
+    Multi-immersion of a placed model (--up, --rotate) passes `mount_up`, the
+    placed model's +z in the file's frame: the rule is then d·mount_up < 0.
   * The pose: the smallest rotation R that turns `direction` onto −z (the
     motor's travel), then, about the vertical, 0° or 90° — whichever leaves the
     footprint more room on the film — then the footprint centred on the film

@@ -153,16 +153,17 @@ def full_run_info(res, report: dict, runtime_s: float, pattern_pixels: list, pix
 
 def regions_text(regions: dict | None) -> str:
     """One line of the segmentation's figures (the report's `segmentation.regions`) for
-    segmentation.png and the GUI; '' for a report without them (an older run)."""
+    segmentation.png and the GUI; '' for a report without them (an older run). Plain
+    ASCII units: the atlas' font has no σ or ²."""
     if not isinstance(regions, dict) or "regions" not in regions:
         return ""
     worst = [r.get("worst_stretch") for r in regions.get("per_region", []) if r.get("area_mm2", 0.0)
              >= regions.get("min_region_area_mm2", 0.0)]
     return (f"{regions['regions'] - regions['islands']} regions + {regions['islands']} islands "
-            f"({regions.get('island_area_mm2', 0.0):.0f} mm²), seam {regions['seam_length_mm']:.0f} mm "
+            f"({regions.get('island_area_mm2', 0.0):.0f} mm^2), seam {regions['seam_length_mm']:.0f} mm "
             f"(per-triangle rule: {regions['least_stretch_per_triangle']['regions']} regions, "
-            f"{regions['least_stretch_per_triangle']['seam_length_mm']:.0f} mm); worst σ1 per region "
-            f"{' / '.join(_num(w) for w in worst) or '-'}; unreached {regions['unreached_area_mm2']:.0f} mm²")
+            f"{regions['least_stretch_per_triangle']['seam_length_mm']:.0f} mm); worst stretch per region "
+            f"{' / '.join(_num(w) for w in worst) or '-'}; unreached {regions['unreached_area_mm2']:.0f} mm^2")
 
 
 def _num(v) -> str:
