@@ -524,6 +524,11 @@ class DirectionsPanel(QWidget):
         self.mi_model.setToolTip(f"{option_tooltip(MultiImmersionInputs, 'film_model')}; preview: "
                                  f"{preview_preset(MultiImmersionInputs)['film_model']}")
         gf.addRow("Film model (preview)", self.mi_model)
+        # the segmentation's energy (sim/hydrographics/region_labelling): seam against stretch, islands merged
+        self.mi_seam_cost = option_spin(MultiImmersionInputs, "seam_cost_mm", 0.25, ceiling=1e3)
+        gf.addRow("Seam cost", self.mi_seam_cost)
+        self.mi_min_area = option_spin(MultiImmersionInputs, "min_region_area_mm2", 10.0, decimals=0, ceiling=1e5)
+        gf.addRow("Min region area", self.mi_min_area)
         self.mi_run = QPushButton("Segment and print every dip")
         self.mi_run.clicked.connect(lambda: self.w.run_multi_immersion())
         gf.addRow(self.mi_run)

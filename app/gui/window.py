@@ -577,9 +577,11 @@ class MainWindow(QMainWindow):
             self.show_message("Multi-immersion", "Add dipping directions first (or Choose automatically).")
             return False
         # the directions are relative to the placed model (up axis, then the Model panel's rotation)
+        dp = self.directions_panel
         return self.start_pipeline("multi-immersion", multi_immersion_run, lambda: multi_immersion_inputs(
-            self._hydrograph_inputs(), p.directions, self.directions_panel.mi_model.currentText(),
-            rotate_deg=tuple(float(a) for a in p.placement.rotate_deg)))
+            self._hydrograph_inputs(), p.directions, dp.mi_model.currentText(),
+            rotate_deg=tuple(float(a) for a in p.placement.rotate_deg), seam_cost_mm=dp.mi_seam_cost.value(),
+            min_region_area_mm2=dp.mi_min_area.value()))
 
     def _model_in_file_frame(self, title: str, unrotated: str) -> bool:
         """A model is loaded and not rotated (the dips' directions are in the model file's

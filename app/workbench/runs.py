@@ -46,6 +46,7 @@ from fabsim.sim.hydrographics.multi_immersion import multi_immersion, write_mult
 from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.pipeline import hydrograph, write_hydrograph_outputs
 from fabsim.sim.outputs import atomic_output_dir
+from fabsim.sim.options import default_of
 from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
 
@@ -62,16 +63,21 @@ MULTI_FULL_SETTINGS = ("stokes_stretch_limit", "youngs_modulus_mpa", "poisson", 
 
 
 def multi_immersion_inputs(dip: HydrographInputs, directions: list, film_model: str,
-                           source: str = "the GUI", rotate_deg: tuple = (0.0, 0.0, 0.0)) -> MultiImmersionInputs:
+                           source: str = "the GUI", rotate_deg: tuple = (0.0, 0.0, 0.0),
+                           seam_cost_mm: float = default_of(MultiImmersionInputs, "seam_cost_mm"),
+                           min_region_area_mm2: float = default_of(MultiImmersionInputs, "min_region_area_mm2"),
+                           ) -> MultiImmersionInputs:
     """The multi-immersion run of `directions` (model frame, dip order) with the single
     dip's settings `dip` (its model, placement, film and full-run settings; its pose is
-    each dip's own; rotate_deg the model's placement, as --rotate): the inputs `fabsim
+    each dip's own; rotate_deg the model's placement, as --rotate; the segmentation's
+    seam_cost_mm and min_region_area_mm2, as --seam-cost/--min-region-area): the inputs `fabsim
     hydrograph --directions` builds from the same options, so the run and its report are
     the command line's."""
     d = asdict(dip)
     return MultiImmersionInputs(model_path=dip.model_path, directions=[list(map(float, v)) for v in directions],
                                 texture_path=dip.texture_path, units=dip.units, scale=float(dip.scale), up=dip.up,
-                                rotate_deg=tuple(rotate_deg),
+                                rotate_deg=tuple(rotate_deg), seam_cost_mm=float(seam_cost_mm),
+                                min_region_area_mm2=float(min_region_area_mm2),
                                 base_cut=dip.base_cut,
                                 film_model=film_model, ink_thickness=dip.ink_thickness,
                                 film_settings={k: d[k] for k in MULTI_FILM_SETTINGS},

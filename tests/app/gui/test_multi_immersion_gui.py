@@ -57,6 +57,9 @@ def test_a_rotated_model_dips_as_placed(window, monkeypatch):
     assert window.run_multi_immersion() and not window.messages
     kind, inp = started.pop()
     assert kind == "multi-immersion" and tuple(inp.rotate_deg) == (0.0, 0.0, 30.0) and inp.up == "y"
+    assert inp.seam_cost_mm == 1.0 and inp.min_region_area_mm2 == 80.0       # the panel's defaults: the options'
+    window.directions_panel.mi_seam_cost.setValue(2.5)
+    assert window.run_multi_immersion() and started.pop()[1].seam_cost_mm == 2.5
     inp.validate()
     assert window.run_hydrographics()
     kind, single = started.pop()
