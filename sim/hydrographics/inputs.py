@@ -32,7 +32,7 @@ from fabsim.sim.files import read_input_text
 from fabsim.sim.hydrographics.film import FilmFrame
 from fabsim.sim.hydrographics.region_labelling import MIN_REGION_AREA_MM2, SEAM_COST_MM
 from fabsim.sim.hydrographics.seam_weights import SEAM_WIDTH_MM
-from fabsim.sim.options import POSITIVE, base_cut_option, between, comma_floats, format_value, option
+from fabsim.sim.options import at_least, POSITIVE, base_cut_option, between, comma_floats, format_value, option
 
 FILM_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0)}
 # the thesis' limit of the Stokes model (§3.3.5.2): local stretch rate σ1 - 1
@@ -246,11 +246,11 @@ class MultiImmersionInputs:
         SEAM_WIDTH_MM, unit="mm", range=POSITIVE, cli="--seam-width", group=MULTI,
         help="H of eq 3.7: the seam weight falls to 0 this geodesic distance (mm) outside a region ({default})")
     seam_cost_mm: float = option(
-        SEAM_COST_MM, unit="mm", range=between(0, math.inf), cli="--seam-cost", group=MULTI,
+        SEAM_COST_MM, unit="mm", range=at_least(0.0), cli="--seam-cost", group=MULTI,
         help="λ of the segmentation's energy: stretch-area (mm² of σ1 − 1) one mm of seam is worth; 0 = each "
              "triangle's least-stretch dip, larger = fewer, rounder regions ({default})")
     min_region_area_mm2: float = option(
-        MIN_REGION_AREA_MM2, unit="mm²", range=between(0, math.inf), cli="--min-region-area", group=MULTI,
+        MIN_REGION_AREA_MM2, unit="mm²", range=at_least(0.0), cli="--min-region-area", group=MULTI,
         help="regions smaller than this are merged into their best neighbour ({default})")
     # the GUI's preview runs the fast Stokes film
     film_model: str = option("viscous", choices=FILM_MODELS, group=FILM, preview="stokes",

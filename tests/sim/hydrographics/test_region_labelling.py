@@ -206,3 +206,15 @@ def test_the_command_line_takes_rotate_with_directions(tmp_path, monkeypatch):
     args = build_parser().parse_args(["hydrograph", "m.obj", "--directions", "0,0,-1", "--offset", "5,0"])
     with pytest.raises(InputError, match="--offset"):
         cli.cmd_hydrograph(args)
+
+
+@pytest.mark.parametrize("opt,value", [("--seam-cost", "-1"), ("--min-region-area", "nan")])
+def test_a_bad_segmentation_setting_is_one_line_and_writes_nothing(tmp_path, capsys, opt, value):
+    from fabsim.app.cli.main import main as cli_main
+
+    path = tmp_path / "m.obj"
+    path.write_text("v 0 0 0\nv 10 0 0\nv 0 10 0\nv 0 0 10\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    out = tmp_path / "out"
+    rc = cli_main(["hydrograph", str(path), "--directions", "0,0,-1", opt, value, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and opt in err[0] and not out.exists()
