@@ -14,7 +14,7 @@ from fabsim.app.cli.common import ProgressPrinter, add_common, finish
 from fabsim.app.cli.options import add_options, inputs_from_args, option_values
 from fabsim.sim.base_cut import parse_base_cut
 from fabsim.sim.errors import InputError
-from fabsim.sim.model_io import resolve_up, up_matrix
+from fabsim.sim.model_io import resolve_up, rotation_xyz, up_matrix
 from fabsim.sim.hydrographics.auto_directions import check_n, choose_directions, directions_info, REFINE_ROUNDS, SPIRAL_COUNT
 from fabsim.sim.hydrographics.inputs import FILM, HYDROGRAPH_GROUPS, HydrographInputs, MULTI, MultiImmersionInputs, parse_directions, POSE
 from fabsim.sim.hydrographics.multi_immersion import run_multi_immersion
@@ -93,14 +93,13 @@ def pose_from_args(args: argparse.Namespace) -> tuple:
     return rotate + offset + pose[3 + len(offset):]
 
 
-def placement_options(args: argparse.Namespace) -> str | None:
-    """The options that place the model on this command line ('--pose/--pose-file' or
-    '--rotate/--offset'), or None when it is not placed by hand."""
-    if args.rotate is not None or args.offset is not None:
-        return "--rotate/--offset"
-    if args.pose != format_value(default_of(HydrographInputs, "pose")) or args.pose_file:
-        return "--pose/--pose-file"
-    return None
+def dip_position_options(args: argparse.Namespace) -> list[str]:
+    """The options given that position the model for one dip (--offset, --pose-file,
+    --pose): multi-immersion positions each dip itself, so they are refused there;
+    --up and --rotate place the model its directions are relative to."""
+    return [name for name, on in (("--offset", args.offset is not None), ("--pose-file", bool(args.pose_file)),
+                                  ("--pose", args.pose != format_value(default_of(HydrographInputs, "pose"))))
+            if on]
 
 
 def hydrograph_inputs_from_args(args: argparse.Namespace) -> HydrographInputs:
@@ -131,9 +130,7 @@ def _directions_from_args(args):
         return _auto_directions_from_args(args)
     if getattr(args, "directions", None) is None:
         return None
-    given = [name for name, on in (("--offset", args.offset is not None), ("--pose-file", bool(args.pose_file)),
-                                   ("--pose", args.pose != format_value(default_of(HydrographInputs, "pose"))))
-             if on]
+    given = dip_position_options(args)
     if given:
         raise InputError(None, f"--directions sets each dip's pose itself: drop {'/'.join(given)} (--up and "
                          "--rotate place the model the directions are relative to)")
@@ -158,8 +155,10 @@ def _auto_directions_from_args(args):
     """`--auto-directions N`: (directions in dip order, 'auto', the search's account)."""
     if getattr(args, "directions", None) is not None:
         raise InputError(None, "give either --directions or --auto-directions N, not both")
-    if placement_options(args):
-        raise InputError(None, f"--auto-directions sets each dip's pose itself: drop {placement_options(args)}")
+    given = dip_position_options(args)
+    if given:
+        raise InputError(None, f"--auto-directions sets each dip's pose itself: drop {'/'.join(given)} (--up and "
+                         "--rotate place the model the directions are relative to)")
     n = check_n(args.auto_directions)
     if args.auto_candidates < 1:
         raise InputError(None, f"--auto-candidates must be >= 1 (got {args.auto_candidates})")
@@ -168,10 +167,10 @@ def _auto_directions_from_args(args):
     # the same film as cmd_multi_immersion's fast dips, so the search sees the dips the pipeline makes
     film = option_values(HydrographInputs, args, FILM_FIELDS)
     printer = ProgressPrinter(args.quiet)
+    # the search's candidates are relative to the placed model (--up, --rotate), as MultiImmersionInputs.directions
+    frame = rotation_xyz(pose_from_args(args)[:3]) @ up_matrix(resolve_up(args.model, args.up))
     choice = choose_directions(args.model, n, candidates=args.auto_candidates, units=args.units, scale=args.scale,
                                threads=args.threads, refine=args.auto_refine, settings=args.auto_settings,
                                progress=lambda f, m: printer(f, f"auto directions: {m}"),
-                               base_cut=parse_base_cut(args.base_cut), **film)
-    # the search works in the file's own frame; MultiImmersionInputs.directions are in the frame after --up
-    to_up = up_matrix(resolve_up(args.model, args.up))
-    return [(to_up @ d).tolist() for d in choice.directions], "auto", directions_info(choice)
+                               base_cut=parse_base_cut(args.base_cut), frame=frame, **film)
+    return [[float(v) for v in d] for d in choice.directions], "auto", directions_info(choice)

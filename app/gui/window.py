@@ -40,7 +40,7 @@ from fabsim.sim.errors import FabsimError, InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.multi_immersion_report import regions_text
 from fabsim.sim.hydrographics.placement import placed_pose
-from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up
+from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up, rotation_xyz, up_matrix
 from fabsim.sim.ply_io import read_ply_fields
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 from fabsim.sim.thermoforming.vents import read_vents_json, vented_mold, VentSizes
@@ -552,18 +552,16 @@ class MainWindow(QMainWindow):
         """n dipping directions and their order from sim/auto_directions.choose_directions
         (fast Stokes dips of the candidates, exact subset search), in the worker; the
         result replaces the project's directions (one undoable step) and colours each
-        face of the model by the dip that prints it."""
+        face of the model by the dip that prints it. The directions are relative to the
+        model as placed (up axis, then rotation), as multi-immersion takes them."""
         p = self.project
-        if not self._model_in_file_frame("Choose directions", "The automatic choice works in the model file's frame: "
-                                         "set the model's rotation to 0 (the dip directions turn the model themselves)."):
-            return False
-        if resolve_up(p.model_path, p.placement.up) != "z":
-            self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
-                              "model's up axis to z.")
+        if p.model_path is None or p.mold is None:
+            self.show_message("Choose directions", "Load a model first.")
             return False
         path, units, scale, cut = p.model_path, p.placement.units, float(p.placement.scale), p.placement.base_cut
+        frame = rotation_xyz(p.placement.rotate_deg) @ up_matrix(resolve_up(path, p.placement.up))
         return self.start_pipeline("direction choice", lambda inputs, out, progress, cancel: direction_choice_run(
-            path, n, candidates, units, scale, out, progress, cancel, base_cut=cut))
+            path, n, candidates, units, scale, out, progress, cancel, base_cut=cut, frame=frame))
 
     def run_multi_immersion(self) -> bool:
         """The project's directions through sim/multi_immersion (segmentation, seam
@@ -582,18 +580,6 @@ class MainWindow(QMainWindow):
             self._hydrograph_inputs(), p.directions, dp.mi_model.currentText(),
             rotate_deg=tuple(float(a) for a in p.placement.rotate_deg), seam_cost_mm=dp.mi_seam_cost.value(),
             min_region_area_mm2=dp.mi_min_area.value()))
-
-    def _model_in_file_frame(self, title: str, unrotated: str) -> bool:
-        """A model is loaded and not rotated (the dips' directions are in the model file's
-        frame); else False and the message (`unrotated` for a rotated one)."""
-        p = self.project
-        if p.model_path is None or p.mold is None:
-            self.show_message(title, "Load a model first.")
-            return False
-        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
-            self.show_message(title, unrotated)
-            return False
-        return True
 
     def _hydro_results_changed(self):
         """The hydrographics runs' results (a finished run, or a project opened): the

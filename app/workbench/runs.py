@@ -123,12 +123,13 @@ def drops_run(inputs: DropletInputs, out_dir, progress, cancel) -> tuple[dict, t
 
 
 def direction_choice_run(model_path: str, n: int, candidates: int, units: str, scale: float, out_dir,
-                         progress, cancel, base_cut: str = BASE_CUT_AUTO):
+                         progress, cancel, base_cut: str = BASE_CUT_AUTO, frame=None):
     """n dipping directions and their order (sim/hydrographics/auto_directions), the
-    search single-threaded without refinement (base_cut: the placement's); writes the GUI's own
-    report.json and FACE_REGION_FILE atomically. Returns (report, the DirectionChoice of the search)."""
+    search single-threaded without refinement (base_cut: the placement's; frame: the file's
+    frame to the placed model's, the directions' frame); writes the GUI's own report.json and
+    FACE_REGION_FILE atomically. Returns (report, the DirectionChoice of the search)."""
     choice = choose_directions(model_path, int(n), candidates=int(candidates), units=units, scale=scale,
-                               refine=0, workers=1, progress=progress, cancel=cancel, base_cut=base_cut)
+                               refine=0, workers=1, progress=progress, cancel=cancel, base_cut=base_cut, frame=frame)
     with atomic_output_dir(out_dir) as tmp:
         (tmp / "report.json").write_text(json.dumps(choice.report, indent=2, default=str))
         with open(tmp / FACE_REGION_FILE, "wb") as fh:

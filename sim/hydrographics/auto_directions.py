@@ -524,8 +524,11 @@ class _CandidateRuns:
     left out and listed in `skipped` with their reason, the others still count."""
 
     def __init__(self, model_path, units, scale, n_faces: int, dip_overrides: dict, threads, per_worker, pool,
-                 progress: Progress, cancel, budget: int):
+                 progress: Progress, cancel, budget: int, frame: np.ndarray | None = None):
         self.model_path, self.units, self.scale, self.F = model_path, units, scale, n_faces
+        # directions come in the placed model's frame; each dip turns the file's own
+        self.frame = np.eye(3) if frame is None else np.asarray(frame, dtype=np.float64)
+        self.mount_up = np.array([0.0, 0.0, 1.0]) @ self.frame
         self.dip_overrides, self.threads, self.per_worker, self.pool = dip_overrides, threads, per_worker, pool
         self.progress, self.cancel, self.budget = progress, cancel, budget
         self.rows_S: list[np.ndarray] = []
@@ -565,8 +568,9 @@ class _CandidateRuns:
                               f"direction {i + 1} ({lab}): {m}")
 
             try:
-                ds = dip_stretch(self.model_path, d, units=self.units, scale=self.scale, fast=True,
-                                 threads=self.threads, progress=prog, cancel=self.cancel, **self.dip_overrides)
+                ds = dip_stretch(self.model_path, np.asarray(d) @ self.frame, units=self.units, scale=self.scale,
+                                 fast=True, threads=self.threads, progress=prog, cancel=self.cancel,
+                                 mount_up=self.mount_up, **self.dip_overrides)
             except InputError as exc:
                 self.skip(d, lab, exc.one_line())
                 kept.append(False)
@@ -577,8 +581,9 @@ class _CandidateRuns:
 
     def _evaluate_in_pool(self, dirs, labs) -> list[bool]:
         kept = []
-        futures = [self.pool.submit(_dip_worker, self.model_path, d, self.units, self.scale, self.per_worker,
-                                    self.dip_overrides) for d in dirs]
+        futures = [self.pool.submit(_dip_worker, self.model_path, np.asarray(d) @ self.frame, self.units, self.scale,
+                                    self.per_worker, {**self.dip_overrides, "mount_up": self.mount_up})
+                   for d in dirs]
         try:
             for fut, d, lab in zip(futures, dirs, labs):   # in order: rows follow the candidates
                 while True:
@@ -712,7 +717,7 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
                       cancel: Callable[[], bool] | None = None, refine: int = REFINE_ROUNDS,
                       coverage_target: float = COVERAGE_TARGET, coverage_slack: float = COVERAGE_SLACK,
                       runner_ups: int = 5, workers: int | None = None, settings: str = "search",
-                      **dip_overrides) -> AutoChoice:
+                      frame: np.ndarray | None = None, **dip_overrides) -> AutoChoice:
     """Choose n dipping directions (and their order) for the model.
 
     model_path, units, scale: the model as for `fabsim hydrograph`.
@@ -729,6 +734,9 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     workers: processes for the candidate runs (None = 1: in this process, with
     live progress inside each run; > 1: a spawned process pool, which like any
     multiprocessing needs a script's top level under `if __name__ == "__main__"`).
+    frame: (3,3) the file's frame to the placed model's (MultiImmersionInputs.to_placed():
+    --up, then --rotate); the candidates and the chosen directions are then relative to
+    the placed model, each dip turns the file's own (None: the file's frame).
     Raises InputError for a bad n or a candidate the mount cannot dip in.
     """
     progress = progress or (lambda f, m: None)
@@ -748,7 +756,7 @@ def choose_directions(model_path, n, *, candidates: np.ndarray | int | None = No
     pool = _worker_pool(workers)
     # progress: the candidates, then each refinement round (at most 4 n runs each), then the search
     runs = _CandidateRuns(model_path, units, scale, len(area), dip_overrides, threads, per_worker, pool, progress,
-                          cancel, budget=len(cand) + refine * 4 * n)
+                          cancel, budget=len(cand) + refine * 4 * n, frame=frame)
 
     def search(labs):
         return _search_once(runs, labs, hand, area, n, coverage_target, coverage_slack, runner_ups)

@@ -40,6 +40,11 @@ def test_choose_directions_automatically_colours_the_regions(qtbot, window):
     window.undo_stack.undo()
     assert len(window.project.directions) == 1 and np.allclose(window.project.directions[0], [0, 0, -1])
     assert window.viewport.regions is None
-    # a rotated placement: the choice refuses with a message (it works in the file's frame)
+    # a rotated placement: the choice runs, its directions relative to the placed model
     assert window.change_placement(Placement(scale=60.0, rotate_deg=(0.0, 0.0, 30.0)))
-    assert not window.choose_directions_automatically(2, 0) and "rotation" in window.messages[-1][1]
+    assert window.choose_directions_automatically(2, 0)
+    qtbot.waitUntil(lambda: not window.is_running(), timeout=300000)
+    qtbot.wait(50)
+    assert not window.messages, window.messages
+    d = np.array(window.project.directions)
+    assert d.shape == (2, 3) and (d[:, 2] < 0).all()

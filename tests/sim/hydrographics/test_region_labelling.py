@@ -218,3 +218,20 @@ def test_a_bad_segmentation_setting_is_one_line_and_writes_nothing(tmp_path, cap
     rc = cli_main(["hydrograph", str(path), "--directions", "0,0,-1", opt, value, "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and opt in err[0] and not out.exists()
+
+
+def test_the_direction_search_works_relative_to_the_placed_model(tmp_path):
+    import trimesh
+
+    from fabsim.sim.hydrographics.auto_directions import choose_directions
+    from fabsim.sim.model_io import up_matrix
+
+    path = tmp_path / "box.stl"
+    trimesh.creation.box((30.0, 20.0, 25.0)).export(path)
+    frame = rotation_xyz((0.0, 0.0, 30.0)) @ up_matrix("y")
+    cand = np.array([[0.0, 0.0, -1.0], [0.6, 0.0, -0.8]])
+    choice = choose_directions(str(path), 2, candidates=cand, refine=0, frame=frame)
+    assert len(choice.directions) == 2 and (np.asarray(choice.directions)[:, 2] < 0).all()
+    for d, ds in zip(choice.directions, choice.dips):
+        # each dip turned the file's own frame: the placed direction pulled back
+        assert np.allclose(ds.direction, d @ frame)
