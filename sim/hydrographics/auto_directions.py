@@ -39,7 +39,8 @@ stretch the largest best_S(f) over the faces it covers. The search
   2. among those minimises the worst stretch, then (ties) maximises coverage,
      then minimises the area-weighted mean stretch.
 
-All angles/directions: unit vectors in the model frame (after --units/--scale),
+All angles/directions: unit vectors in the model frame (after --units/--scale,
+and with choose_directions' `frame` after --up and --rotate: the placed model),
 pointing the way the object travels into the water. Areas in mm².
 """
 from __future__ import annotations

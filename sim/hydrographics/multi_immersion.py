@@ -421,7 +421,7 @@ def write_multi_immersion_outputs(res: MultiImmersionResult, out_dir, progress: 
                     # auto-directions hook (sim/hydrographics/auto_directions.py): the surface no candidate direction reaches
                     auto = (res.inputs.directions_info or {}).get("auto_directions")
                     if auto:
-                        write_unreachable_map(tmp / "unreachable.png", res.vertices, res.faces, auto)
+                        write_unreachable_map(tmp / "unreachable.png", placed, res.faces, auto)
                         files.append("unreachable.png")
                 except Exception as exc:  # no OpenGL context: the run itself is fine
                     rep.warn(f"segmentation.png/preview.png not written: {' '.join(str(exc).split())[:200]}")
