@@ -77,6 +77,8 @@ class BenchConfig:
     fast_settings_point: bool = False        # also the largest N searched at FAST_SETTINGS (what SEARCH_ costs)
     shared_evaluation: bool = True           # quick: evaluate the candidates once for every N
     dip_overrides: dict = field(default_factory=dict)
+    # segmentation_real_models: ((name, model file), ...); None: the bundled SEGMENTATION_MODELS
+    segmentation_models: tuple | None = None
 
 
 QUICK = BenchConfig()
@@ -258,21 +260,22 @@ def _printed_stretch(labels: np.ndarray, face_stretch: np.ndarray, area: np.ndar
     return float(np.sum(a * s) / a.sum()), float(s[o][np.searchsorted(np.cumsum(a[o]) / a.sum(), 0.95)])
 
 
-def _segmentation(threads, progress) -> list[dict]:
+def _segmentation(cfg: BenchConfig, threads, progress) -> list[dict]:
     """segmentation_real_models (module doc): both rules on the same three fast dips per model."""
     pts = []
-    for n, (name, parts) in enumerate(SEGMENTATION_MODELS.items()):
-        path = str(model_path(*parts))
+    models = cfg.segmentation_models or tuple((name, str(model_path(*parts)))
+                                              for name, parts in SEGMENTATION_MODELS.items())
+    for n, (name, path) in enumerate(models):
         raw, _ = model_io.read_raw_mesh(path)
         scale = SEGMENTATION_SIZE_MM / float(np.ptp(raw, axis=0).max())
         inp = MultiImmersionInputs(model_path=path, directions=[list(d) for d in SEGMENTATION_DIRECTIONS], up="y",
                                    scale=scale)
         mount_up = inp.file_directions(np.array([[0.0, 0.0, 1.0]]))[0]
         t0 = time.perf_counter()
-        dips = [dip_stretch(path, d, scale=scale, fast=True, threads=threads, mount_up=mount_up)
+        dips = [dip_stretch(path, d, scale=scale, fast=True, threads=threads, mount_up=mount_up, **cfg.dip_overrides)
                 for d in inp.file_directions(inp.validate())]
         t_dips = time.perf_counter() - t0
-        progress((n + 0.5) / len(SEGMENTATION_MODELS), f"{name}: three fast dips {t_dips:.1f} s")
+        progress((n + 0.5) / len(models), f"{name}: three fast dips {t_dips:.1f} s")
         ref = load_reference(path, "mm", scale)
         area = np.where(ref.capped_faces, 0.0, model_io.face_areas(ref.vertices, ref.faces))
         fs = np.stack([d.face_stretch for d in dips])
@@ -297,7 +300,7 @@ def _segmentation(threads, progress) -> list[dict]:
                                "directions": [list(d) for d in SEGMENTATION_DIRECTIONS]},
                               t_dips + t_seg, lab["seam_length_mm"], "total seam length (mm)",
                               "the same dips' per-triangle rule (the other row)", det))
-        progress((n + 1) / len(SEGMENTATION_MODELS), f"{name}: segmented")
+        progress((n + 1) / len(models), f"{name}: segmented")
     return pts
 
 
@@ -308,7 +311,7 @@ def run(quick: bool, scene_dir: Path, threads: int | None, progress: Progress | 
     model = cfg.model or str(upright_cow(Path(scene_dir) / "spot_upright.obj"))
     parts = [("dip stretch resolution", lambda p: _sweep(cfg, model, threads, p)),
              ("auto directions", lambda p: _auto(cfg, model, threads, p)),
-             ("segmentation of real models", lambda p: _segmentation(threads, p))]
+             ("segmentation of real models", lambda p: _segmentation(cfg, threads, p))]
     return run_parts(parts, progress, "multi-immersion done")
 
 

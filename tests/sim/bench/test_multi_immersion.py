@@ -1,6 +1,7 @@
 """The multi-immersion bench module's contract (sim/bench/runner.py): point schema, the
-stretch sweep against its finest run, and the search points for N = 1, 2 with the
-hand choice and best single dip beside them, on a tiny config (a box)."""
+stretch sweep against its finest run, the search points for N = 1, 2 with the
+hand choice and best single dip beside them, and the segmentation's two rules, on a
+tiny config (a box)."""
 from __future__ import annotations
 
 import json
@@ -26,7 +27,8 @@ def test_tiny_bench(tmp_path):
     cfg = bm.BenchConfig(model=_box(tmp_path / "box.obj"), scale=1.0, sweep_levels=(("4 mm", 10, 4.0), ("2 mm", 10, 2.0)),
                          auto_ns=(1, 2), spiral_count=4, refine=0, shared_evaluation=True,
                          dip_overrides={"dpi": 10, "track_spacing_mm": 2.0, "depth_step_mm": 2.0,
-                                        "contour_edge_mm": 2.0})
+                                        "contour_edge_mm": 2.0},
+                         segmentation_models=(("box", _box(tmp_path / "box2.obj")),))
     seen = []
     pts = bm.run(True, tmp_path, 1, lambda f, m: seen.append(f), config=cfg)
     assert seen and max(seen) == 1.0
@@ -48,5 +50,9 @@ def test_tiny_bench(tmp_path):
         assert det["hand_choice"] is not None and det["best_single"]["worst_stretch"] >= 1.0
     # two dips must cover (within the declared slack) at least what the chosen single dip covers
     assert au[1]["details"]["coverage"] >= au[0]["details"]["coverage"] - au[1]["details"]["coverage_slack"]
+    sg = [p for p in pts if p["case"] == "segmentation_real_models"]
+    assert [p["parameters"]["seam_cost_mm"] for p in sg] == [0.0, 1.0]
+    assert sg[1]["error"] <= sg[0]["error"] and sg[1]["details"]["regions"] <= sg[0]["details"]["regions"]
     md = bm.markdown(pts)
+    assert "Segmentation of three upright dips" in md
     assert "Automatic directions" in md and "hand choice" in md and "mean abs Δσ1" in md
