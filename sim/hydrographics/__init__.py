@@ -13,6 +13,9 @@ multi-immersion (§3.5) and the automatic choice of dipping directions.
     pixel_map.py       the pixel map φ: film pixel -> point on the object (§3.3.6)
     examples.py        the thesis' accuracy set-ups (§3.6.1.3)
     dip_stretch.py     the film's stretch on the model for one direction (§3.5.1)
+    region_labelling.py  the segmentation as a labelling of the triangles: stretch against seams,
+                       alpha-expansion (§3.5.1, issue 21)
+    region_islands.py  its regions and islands, the minimum region area, the region figures
     seam_weights.py    seam weights across regions (§3.5.3, eq 3.7)
     multi_immersion.py several dips, each printing what it stretches least (§3.5)
     multi_immersion_report.py  its report: operators, per-direction account, warnings
