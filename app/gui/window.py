@@ -4,6 +4,7 @@ sides, log and progress at the bottom; every panel is a dock; layout, theme
 and recent files are remembered (QSettings)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -35,9 +36,11 @@ from fabsim.app.workbench.scrubber import face_fields, StepScrubber
 from fabsim.sim.thermoforming.undercut import undercut_map
 from fabsim.resources import RESOURCES_DIR
 from fabsim.sim.droplets.inputs import DropletInputs
-from fabsim.sim.errors import FabsimError
+from fabsim.sim.errors import FabsimError, InputError
 from fabsim.sim.hydrographics.inputs import HydrographInputs
-from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up
+from fabsim.sim.hydrographics.multi_immersion_report import regions_text
+from fabsim.sim.hydrographics.placement import placed_pose
+from fabsim.sim.model_io import MESH_SUFFIXES, resolve_up, rotation_xyz, up_matrix
 from fabsim.sim.ply_io import read_ply_fields
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh
 from fabsim.sim.thermoforming.vents import read_vents_json, vented_mold, VentSizes
@@ -549,18 +552,16 @@ class MainWindow(QMainWindow):
         """n dipping directions and their order from sim/auto_directions.choose_directions
         (fast Stokes dips of the candidates, exact subset search), in the worker; the
         result replaces the project's directions (one undoable step) and colours each
-        face of the model by the dip that prints it."""
+        face of the model by the dip that prints it. The directions are relative to the
+        model as placed (up axis, then rotation), as multi-immersion takes them."""
         p = self.project
-        if not self._model_in_file_frame("Choose directions", "The automatic choice works in the model file's frame: "
-                                         "set the model's rotation to 0 (the dip directions turn the model themselves)."):
-            return False
-        if resolve_up(p.model_path, p.placement.up) != "z":
-            self.show_message("Choose directions", "The automatic choice works in the model file's frame: set the "
-                              "model's up axis to z.")
+        if p.model_path is None or p.mold is None:
+            self.show_message("Choose directions", "Load a model first.")
             return False
         path, units, scale, cut = p.model_path, p.placement.units, float(p.placement.scale), p.placement.base_cut
+        frame = rotation_xyz(p.placement.rotate_deg) @ up_matrix(resolve_up(path, p.placement.up))
         return self.start_pipeline("direction choice", lambda inputs, out, progress, cancel: direction_choice_run(
-            path, n, candidates, units, scale, out, progress, cancel, base_cut=cut))
+            path, n, candidates, units, scale, out, progress, cancel, base_cut=cut, frame=frame))
 
     def run_multi_immersion(self) -> bool:
         """The project's directions through sim/multi_immersion (segmentation, seam
@@ -573,23 +574,12 @@ class MainWindow(QMainWindow):
         if not p.directions:
             self.show_message("Multi-immersion", "Add dipping directions first (or Choose automatically).")
             return False
-        if not self._model_in_file_frame("Multi-immersion", "The dips are given in the model file's frame: set the "
-                                         "model's rotation to 0."):
-            return False
+        # the directions are relative to the placed model (up axis, then the Model panel's rotation)
+        dp = self.directions_panel
         return self.start_pipeline("multi-immersion", multi_immersion_run, lambda: multi_immersion_inputs(
-            self._hydrograph_inputs(), p.directions, self.directions_panel.mi_model.currentText()))
-
-    def _model_in_file_frame(self, title: str, unrotated: str) -> bool:
-        """A model is loaded and not rotated (the dips' directions are in the model file's
-        frame); else False and the message (`unrotated` for a rotated one)."""
-        p = self.project
-        if p.model_path is None or p.mold is None:
-            self.show_message(title, "Load a model first.")
-            return False
-        if any(abs(float(a)) > 1e-9 for a in p.placement.rotate_deg):
-            self.show_message(title, unrotated)
-            return False
-        return True
+            self._hydrograph_inputs(), p.directions, dp.mi_model.currentText(),
+            rotate_deg=tuple(float(a) for a in p.placement.rotate_deg), seam_cost_mm=dp.mi_seam_cost.value(),
+            min_region_area_mm2=dp.mi_min_area.value()))
 
     def _hydro_results_changed(self):
         """The hydrographics runs' results (a finished run, or a project opened): the
@@ -621,7 +611,8 @@ class MainWindow(QMainWindow):
             txt = f"{len(files)} pattern(s), one per dip with a region"
             if region is not None:
                 txt += f"; {100 * float(np.mean(region < 0)):.1f} % of the faces no dip reaches (black)"
-            dp.mi_summary.setText(f"{txt}; results in {run.folder}")
+            regions = regions_text(((run.report or {}).get("segmentation") or {}).get("regions"))
+            dp.mi_summary.setText(f"{txt}; {regions + '; ' if regions else ''}results in {run.folder}")
         # the faces coloured by the result made for the current directions (the run's segmentation
         # before the choice's estimate), else as loaded
         shown = False
@@ -738,7 +729,20 @@ class MainWindow(QMainWindow):
         if p.model_path is None:
             self.show_message("Run hydrographics", "Load a model first.")
             return False
-        return self.start_pipeline("hydrographics", hydrographics_run, self._hydrograph_inputs)
+        return self.start_pipeline("hydrographics", hydrographics_run, self.single_dip_inputs)
+
+    def single_dip_inputs(self) -> HydrographInputs:
+        """The single dip: the Hydrographics panel's pose on the model as the Model panel
+        places it (its rotation first). A calibration pose file places the file's own
+        vertices, so with a rotated model it is refused (InputError), not half applied."""
+        inp = self._hydrograph_inputs()
+        rot = tuple(float(a) for a in self.project.placement.rotate_deg)
+        if any(abs(a) > 1e-9 for a in rot):
+            if inp.pose_file:
+                raise InputError(inp.pose_file, "a calibration pose file places the model file itself: set the "
+                                 "Model panel's rotation to 0 to dip with it")
+            inp = dataclasses.replace(inp, pose=placed_pose(rot, inp.pose))
+        return inp
 
     def _hydrograph_inputs(self) -> HydrographInputs:
         """The single dip of the project's model with the Hydrographics panel's settings."""
