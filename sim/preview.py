@@ -265,6 +265,32 @@ def render_mesh_preview(
     _render(path_png, [actor], np.stack([v.min(axis=0), v.max(axis=0)]), size)
 
 
+def render_textured_mesh(path_png: str | Path, vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray,
+                         texture_rgb: np.ndarray, size=(800, 600)) -> None:
+    """Render one mesh with a texture: vertices (n,3) mm, faces (m,3), corner_uv
+    (m,3,2) per face corner (v = 1 is image row 0), texture_rgb (H,W,3) uint8 (e.g.
+    a baked appearance). The corners are split so a UV seam keeps both sides' UVs."""
+    cc, dm, rc, io, ns = _vtk()
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    uv = np.asarray(corner_uv, dtype=np.float64)
+    if uv.shape != (len(f), 3, 2):
+        raise ValueError(f"corner_uv must be ({len(f)},3,2), got {uv.shape}")
+    poly = polydata(v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3))
+    tc = ns.numpy_to_vtk(np.ascontiguousarray(uv.reshape(-1, 2)), deep=True)
+    tc.SetName("uv")
+    poly.GetPointData().SetTCoords(tc)
+    mapper = rc.vtkPolyDataMapper()
+    mapper.SetInputData(poly)
+    mapper.ScalarVisibilityOff()
+    actor = rc.vtkActor()
+    actor.SetMapper(mapper)
+    actor.SetTexture(texture_of(texture_rgb))
+    actor.GetProperty().SetAmbient(0.35)
+    actor.GetProperty().SetDiffuse(0.75)
+    _render(path_png, [actor], np.stack([v.min(axis=0), v.max(axis=0)]), size)
+
+
 def face_coloured_actor(vertices: np.ndarray, faces: np.ndarray, face_rgb: np.ndarray, cull_back: bool = False):
     """A vtkActor of a triangle mesh coloured per face: face_rgb (m,3) uint8.
     cull_back: faces seen from behind are not drawn (a closed mold seen from

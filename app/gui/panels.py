@@ -14,7 +14,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog
 from fabsim.app.workbench.project import HYDRO_KEYS, HYDRO_PRESETS, hydro_preset_of, Placement
 from fabsim.app.gui.viewport import REGION_COLOURS
 from fabsim.app.gui.drops_live import DropsLive
-from fabsim.app.workbench.artist import delta_e_rgb
+from fabsim.sim.appearance_images import DELTA_E_MAP_MAX, delta_e_rgb, stats_line
 from fabsim.sim.droplets.inputs import DropletInputs
 from fabsim.sim.droplets.simulation import SCENE_DEFAULTS
 from fabsim.sim.hydrographics.auto_directions import SPIRAL_COUNT
@@ -796,43 +796,38 @@ class PatternPanel(QWidget):
 
 
 class ArtistPanel(QWidget):
-    """Target texture | predicted result | ΔE map, from the run folder's artist_*.png."""
+    """The run folder's side_by_side.png (target texture | predicted appearance |
+    ΔE00 map, per texel of the model's texture: sim/appearance_images.py), written by
+    thermoforming and hydrographics alike, with report.json's `appearance` figures."""
 
     def __init__(self, window):
         super().__init__()
         self.w = window
         lay = QVBoxLayout(self)
-        row = QHBoxLayout()
-        self.labels = {}
-        for key, title in (("target", "target"), ("predicted", "predicted"), ("delta_e", "ΔE*ab (0–20)")):
-            col = QVBoxLayout()
-            col.addWidget(QLabel(title))
-            im = QLabel("—")
-            im.setAlignment(Qt.AlignCenter)
-            im.setMinimumSize(120, 120)
-            col.addWidget(im, 1)
-            if key == "delta_e":
-                col.addLayout(self._delta_e_legend())
-            row.addLayout(col, 1)  # three equal columns
-            self.labels[key] = im
-        lay.addLayout(row, 1)
+        self.labels = {"side_by_side": QLabel("—")}
+        im = self.labels["side_by_side"]
+        im.setAlignment(Qt.AlignCenter)
+        im.setMinimumSize(240, 120)
+        lay.addWidget(im, 1)
+        lay.addLayout(self._delta_e_legend())
         self.stats_label = QLabel("")
+        self.stats_label.setWordWrap(True)
         lay.addWidget(self.stats_label)
         self.pixmaps = {}
         self.stats = None
 
     def _delta_e_legend(self):
-        """The ΔE map's colour scale (app/artist.delta_e_rgb: magma, black = no difference)."""
-        bar = np.ascontiguousarray(delta_e_rgb(np.repeat(np.linspace(0.0, 20.0, 100)[None, :], 8, axis=0)))
+        """The ΔE map's colour scale (sim/appearance_images.delta_e_rgb: magma, black = no difference)."""
+        bar = np.ascontiguousarray(delta_e_rgb(np.repeat(np.linspace(0.0, DELTA_E_MAP_MAX, 100)[None, :], 8, axis=0)))
         img = QImage(bar.data, bar.shape[1], bar.shape[0], 3 * bar.shape[1], QImage.Format_RGB888).copy()
         row = QHBoxLayout()
-        row.addWidget(QLabel("0"))
+        row.addWidget(QLabel("ΔE00 0"))
         self.legend = QLabel()
         self.legend.setPixmap(QPixmap.fromImage(img))
-        self.legend.setToolTip("CIE76 ΔE*ab: black no difference, about 2 just noticeable, over 5 clearly "
-                               "different; white: off the mold")
+        self.legend.setToolTip("CIEDE2000: black no difference, about 2 just noticeable, over 5 clearly "
+                               "different; blue: not reached; grey: off the model")
         row.addWidget(self.legend)
-        row.addWidget(QLabel("20"))
+        row.addWidget(QLabel(f"{DELTA_E_MAP_MAX:g}"))
         row.addStretch(1)
         return row
 
@@ -840,23 +835,16 @@ class ArtistPanel(QWidget):
         import json
 
         self.pixmaps, self.stats = {}, None
-        for key, im in self.labels.items():
-            f = None if folder is None else Path(folder) / f"artist_{key}.png"
-            if f is not None and f.is_file():
-                self.pixmaps[key] = QPixmap(str(f))
-            else:
-                im.setPixmap(QPixmap())
-                im.setText("—")
-        sf = None if folder is None else Path(folder) / "artist_delta_e.json"
-        if sf is not None and sf.is_file():
-            self.stats = json.loads(sf.read_text())
-            s = self.stats
-            if s.get("delta_e_mean") is not None:
-                self.stats_label.setText(f"ΔE mean {s['delta_e_mean']:.1f}, 95 % {s['delta_e_p95']:.1f}, max "
-                                         f"{s['delta_e_max']:.1f}; {100 * s['noticeable_fraction']:.0f} % of the "
-                                         f"pixels differ noticeably (ΔE > 5)")
+        f = None if folder is None else Path(folder) / "side_by_side.png"
+        if f is not None and f.is_file():
+            self.pixmaps["side_by_side"] = QPixmap(str(f))
         else:
-            self.stats_label.setText("")
+            self.labels["side_by_side"].setPixmap(QPixmap())
+            self.labels["side_by_side"].setText("—")
+        rf = None if folder is None else Path(folder) / "report.json"
+        app = json.loads(rf.read_text()).get("appearance") if rf is not None and rf.is_file() else None
+        self.stats = app
+        self.stats_label.setText(stats_line(app) if app else "")
         self._rescale()
 
     def _rescale(self):

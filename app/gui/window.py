@@ -608,6 +608,7 @@ class MainWindow(QMainWindow):
             rp = Path(p.hydro_results_dir) / "report.json"
             if rp.is_file():
                 self.device_panel.set_report(rp)  # the dip follows this run
+            self.artist_panel.show_folder(p.hydro_results_dir)  # its side_by_side.png, the last run's
         dp = self.directions_panel
         run, choice = p.multi, p.direction_choice
         dp.auto_summary.setText("" if choice is None else choice.summary)

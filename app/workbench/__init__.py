@@ -1,2 +1,2 @@
 """The desktop application's models, without Qt (testable without a screen): the project
-document, the device session, the calibration job, the artist's preview, the step scrubber."""
+document, the device session, the calibration job, the step scrubber."""

@@ -10,9 +10,7 @@ report.json), and the GUI's own files beside them (not listed in the report's
     thermoforming     air_pockets_faces.npz, step_positions.npz, web_faces.npz
                       (scrubber.py: the step scrubber, the air-pocket and web colour maps);
                       vents_input.json (RUN_VENTS_FILE: the vents file the run read,
-                      when it read one); artist_target.png, artist_predicted.png,
-                      artist_delta_e.png, artist_delta_e.json (artist.py, with a
-                      pattern)
+                      when it read one)
     hydrographics     none
     multi-immersion   face_region.npy (FACE_REGION_FILE: the dip that prints each face)
     drops             none
@@ -35,7 +33,6 @@ from dataclasses import asdict
 
 from fabsim.sim.base_cut import BASE_CUT_AUTO
 from fabsim.sim.files import atomic_output_file
-from fabsim.app.workbench.artist import ARTIST_FILES, artist_images, write_artist_images
 from fabsim.app.workbench.project import FACE_REGION_FILE, RUN_VENTS_FILE, MultiImmersionRun
 from fabsim.app.workbench.scrubber import AIR_FILE, STEPS_FILE, WEB_FILE, write_run_extras
 from fabsim.sim.droplets.inputs import DropletInputs
@@ -50,7 +47,7 @@ from fabsim.sim.thermoforming.inputs import ThermoformInputs
 from fabsim.sim.thermoforming.pipeline import thermoform, write_thermoform_outputs
 
 # the GUI's own files beside a run's outputs (the module doc), by job kind
-GUI_OWN_FILES = {"thermoforming": (AIR_FILE, STEPS_FILE, WEB_FILE, RUN_VENTS_FILE, *ARTIST_FILES), "hydrographics": (),
+GUI_OWN_FILES = {"thermoforming": (AIR_FILE, STEPS_FILE, WEB_FILE, RUN_VENTS_FILE), "hydrographics": (),
                  "multi-immersion": (FACE_REGION_FILE,), "drops": ()}
 
 # the single dip's settings a multi-immersion run takes, as `fabsim hydrograph --directions`
@@ -85,9 +82,6 @@ def thermoforming_run(inputs: ThermoformInputs, out_dir, progress, cancel) -> tu
     write_run_extras(result, out_dir)
     if inputs.vents_path:  # the project records the vents file this run read (its copy)
         shutil.copyfile(inputs.vents_path, Path(out_dir) / RUN_VENTS_FILE)
-    images = artist_images(result)
-    if images is not None:
-        write_artist_images(out_dir, images)
     return report, {"vents_file": inputs.vents_path}
 
 

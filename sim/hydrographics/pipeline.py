@@ -38,7 +38,7 @@ from fabsim import _core
 from fabsim.sim import model_io, pattern_image
 from fabsim.sim.errors import Cancelled
 from fabsim.sim.hydrographics.film import FilmFrame
-from fabsim.sim.hydrographics.film_colours import MM_PER_INCH, ink_thickness_field, model_vertex_colours, pattern_colours, pixel_grid
+from fabsim.sim.hydrographics.film_colours import MM_PER_INCH, ink_thickness_field, pattern_colours, pixel_grid
 from fabsim.sim.hydrographics.immersion import simulate_pass, stretch_limit_depth, stretch_rate
 from fabsim.sim.hydrographics.inputs import HydrographInputs
 from fabsim.sim.hydrographics.hydrograph_report import auto_reason, record_film_operators, record_film_sections, record_model_warnings, record_pattern_sections, record_setup_operators, record_warnings
@@ -46,7 +46,10 @@ from fabsim.sim.hydrographics.placement import pose_model
 from fabsim.sim.hydrographics.section import MeshSlicer
 from fabsim.sim.outputs import atomic_output_dir
 from fabsim.sim.report import Report
-from fabsim.sim.preview import render_mesh_preview
+from fabsim.sim.appearance_bake import bake_appearance, bake_notes
+from fabsim.sim.appearance_images import write_appearance_images
+from fabsim.sim.hydrographics.pixel_map import LANDED
+from fabsim.sim.preview import render_mesh_preview, render_textured_mesh
 
 Progress = Callable[[float, str], None]
 @dataclass
@@ -176,21 +179,6 @@ def hydrograph(inputs: HydrographInputs, progress: Progress | None = None,
                             steps=res.steps, passes=run.passes)
 
 
-def _vertex_mean(mold, face: np.ndarray, value: np.ndarray) -> np.ndarray:
-    """Per-vertex mean of values carried by points on faces `face` (NaN: none)."""
-    nv, nf = len(mold.vertices), len(mold.faces)
-    ok = (face >= 0) & np.isfinite(value)
-    s = np.bincount(face[ok], weights=value[ok], minlength=nf)
-    c = np.bincount(face[ok], minlength=nf).astype(np.float64)
-    vs = np.zeros(nv)
-    vc = np.zeros(nv)
-    for k in range(3):
-        np.add.at(vs, mold.faces[:, k], s)
-        np.add.at(vc, mold.faces[:, k], c)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(vc > 0, vs / vc, np.nan)
-
-
 def _reached_vertices(res: HydrographResult) -> np.ndarray:
     reached = np.zeros(len(res.mold.vertices), dtype=bool)
     faces_hit = np.unique(res.landed_face[res.landed_face >= 0])
@@ -198,17 +186,46 @@ def _reached_vertices(res: HydrographResult) -> np.ndarray:
     return reached
 
 
-def _preview_colours(res: HydrographResult) -> np.ndarray:
-    """The transferred pattern on the model: its texture where the film reached
-    it, faded by the film's area stretch A'/A (the ink spreads over a larger
-    area, §3.7), dark grey where no film arrived."""
-    rgb, has = model_vertex_colours(res.mold)
-    rgb = np.where(has[:, None], rgb, 0.8)
+def _carried_colours(res: HydrographResult) -> tuple[np.ndarray, np.ndarray]:
+    """The colour each landed film pixel leaves on the model: its pattern colour
+    faded by the film's area stretch A'/A there (the ink spreads over a larger area,
+    §3.7; per physics face, the mean over the tracking grid). Returns (points (k,3)
+    mm, rgb (k,3) in [0,1])."""
+    landed = (res.status == LANDED).reshape(-1)
+    pts = res.landed_point.reshape(-1, 3)[landed]
+    rgb = res.pattern_rgb[::-1].reshape(-1, 3)[landed].astype(np.float64) / 255.0  # image order -> core order
     p = res.passes[-1]
-    ratio = _vertex_mean(res.mold, p.grid_face.reshape(-1), p.area_ratio.reshape(-1))
-    ratio = np.where(np.isfinite(ratio), np.maximum(ratio, 1.0), 1.0)
-    faded = 1.0 - (1.0 - rgb) / ratio[:, None]
-    return np.where(_reached_vertices(res)[:, None], faded, np.array([0.35, 0.35, 0.38]))
+    gf, ar = p.grid_face.reshape(-1), p.area_ratio.reshape(-1)
+    ok = (gf >= 0) & np.isfinite(ar)
+    nf = len(res.mold.faces)
+    s = np.bincount(gf[ok], weights=ar[ok], minlength=nf)
+    c = np.bincount(gf[ok], minlength=nf)
+    ratio = np.where(c > 0, s / np.maximum(c, 1), 1.0)[res.landed_face.reshape(-1)[landed]]
+    return pts, 1.0 - (1.0 - rgb) / np.maximum(ratio, 1.0)[:, None]
+
+
+def _write_appearance(res: HydrographResult, tmp, files: list) -> None:
+    """The bake (report `appearance`), side_by_side.png, predicted_texture.png, and
+    preview.png from the baked texture when asked."""
+    rep = res.report
+    with rep.stage("appearance"):
+        pts, rgb = _carried_colours(res)
+        bake = bake_appearance(res.mold, pts, rgb)
+        rep.set("appearance", bake.stats)
+        for note in bake_notes(bake.stats):
+            rep.warn(note)
+        files += write_appearance_images(tmp, bake, f"hydrograph: {res.mold.source}")
+    if res.inputs.preview:
+        with rep.stage("preview"):
+            try:
+                tm = bake.texels
+                render_textured_mesh(tmp / "preview.png", tm.mold.vertices, tm.mold.faces, tm.corner_uv,
+                                     bake.predicted, size=(800, 600))
+                render_mesh_preview(tmp / "coverage.png", res.mold.vertices, res.mold.faces,
+                                    _coverage_colours(res), size=(800, 600))
+                files += ["preview.png", "coverage.png"]
+            except Exception as exc:  # no OpenGL context: the run itself is fine
+                rep.warn(f"preview.png/coverage.png not written: {' '.join(str(exc).split())[:200]}")
 
 
 def _coverage_colours(res: HydrographResult) -> np.ndarray:
@@ -248,16 +265,7 @@ def write_hydrograph_outputs(res: HydrographResult, out_dir, progress: Progress 
                                    "physical_size_mm": [res.shape[1] * res.pixel_mm, res.shape[0] * res.pixel_mm],
                                    "colour_conversion": "plain RGB -> CMYK (K = 1 - max(R,G,B)); no ICC profile",
                                    "stretch_png_dpi": sdpi})
-        if res.inputs.preview:
-            with rep.stage("preview"):
-                try:
-                    render_mesh_preview(tmp / "preview.png", res.mold.vertices, res.mold.faces,
-                                        _preview_colours(res), size=(800, 600))
-                    render_mesh_preview(tmp / "coverage.png", res.mold.vertices, res.mold.faces,
-                                        _coverage_colours(res), size=(800, 600))
-                    files += ["preview.png", "coverage.png"]
-                except Exception as exc:  # no OpenGL context: the run itself is fine
-                    rep.warn(f"preview.png/coverage.png not written: {' '.join(str(exc).split())[:200]}")
+        _write_appearance(res, tmp, files)
         rep.set("files", files + ["report.json"])
         data = rep.finish(ok=True)
         (tmp / "report.json").write_text(rep.to_json())

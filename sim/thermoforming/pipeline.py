@@ -21,6 +21,8 @@ import numpy as np
 
 from fabsim import _core
 
+from fabsim.sim.appearance_bake import bake_appearance, bake_notes
+from fabsim.sim.appearance_images import write_appearance_images
 from fabsim.sim import model_io, pattern_image, ply_io, preview, resource_guard
 from fabsim.sim.errors import InputError, SolverError
 from fabsim.sim.thermoforming.mold_sdf import mold_bvh, mold_sdf_field
@@ -361,6 +363,8 @@ def write_thermoform_outputs(result: ThermoformResult, out_dir: str | Path,
                     files += [f"pattern{suffix}.png", f"pattern_cmyk{suffix}.tif"]
             if result.mold is not None:
                 files += _write_vent_files(result, tmp, rep)
+        if result.pattern is not None and result.mold is not None:
+            files += _write_appearance(result, tmp)
         if inp.preview:
             progress(0.93, "rendering the preview")
             with rep.stage("preview"):
@@ -375,6 +379,21 @@ def write_thermoform_outputs(result: ThermoformResult, out_dir: str | Path,
         (tmp / "report.json").write_text(rep.to_json())
     progress(1.0, "done")
     return data
+
+
+def _write_appearance(result: ThermoformResult, tmp: Path) -> list[str]:
+    """The predicted appearance baked into the mold's texture space (report
+    `appearance`): each texel takes the colour of the nearest pattern pixel lying on
+    the mold (PatternResult.appearance_rgb at mold_point: all passes' ink spread
+    over the stretched area). Writes side_by_side.png, predicted_texture.png."""
+    pat, rep = result.pattern, result.report
+    with rep.stage("appearance"):
+        on = np.asarray(pat.on_mold, bool)
+        bake = bake_appearance(result.mold, pat.mold_point[on], pat.appearance_rgb[on].astype(np.float64) / 255.0)
+        rep.set("appearance", bake.stats)
+        for note in bake_notes(bake.stats):
+            rep.warn(note)
+        return write_appearance_images(tmp, bake, f"thermoform: {result.mold.source}")
 
 
 def _write_vent_files(result: ThermoformResult, tmp: Path, rep: Report) -> list[str]:

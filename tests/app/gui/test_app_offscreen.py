@@ -135,10 +135,11 @@ def test_thermoform_job_runs_to_the_end_with_progress(qtbot, window, tmp_path):
     window.plot_panel.slider.setValue(0)
     assert window.plot_panel.step_label.text().startswith("0: loading")
     assert "done" in window.thermo_panel.summary.text()
-    # the artist's preview: target | predicted | ΔE
+    # the artist's preview: side_by_side.png (target | predicted | ΔE00) and report.json's appearance
     ap = window.artist_panel
-    assert set(ap.pixmaps) == {"target", "predicted", "delta_e"} and ap.stats["pixels"] > 100
-    assert 0 <= ap.stats["delta_e_mean"] <= ap.stats["delta_e_max"] and "ΔE mean" in ap.stats_label.text()
+    assert set(ap.pixmaps) == {"side_by_side"} and ap.stats["texels_reached"] > 100
+    de = ap.stats["delta_e"]
+    assert 0 <= de["mean"] <= de["max"] and "dE00 mean" in ap.stats_label.text()
     # the pattern as a PDF page of exactly its physical size (pattern.png's DPI)
     import re
 

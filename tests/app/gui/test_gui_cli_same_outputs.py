@@ -63,7 +63,7 @@ def test_thermoforming_gui_and_cli_write_the_same_folder(qtbot, window, tmp_path
     _cli("thermoform", earth_dome(), "--scale", 30, "--max-area", 16, "--pressure-steps", 4, "--hold-steps", 2,
          "--dpi", 50, "--no-preview", "--out", tmp_path / "cli")
     gui = window.project.results_dir
-    assert {"air_pockets_faces.npz", "step_positions.npz", "artist_target.png"} <= _files(gui)  # the GUI's own
+    assert {"air_pockets_faces.npz", "step_positions.npz"} <= _files(gui)  # the GUI's own
     _same_folder(gui, tmp_path / "cli", "thermoforming")
 
 

@@ -1,5 +1,5 @@
-"""app/workbench is the GUI's Qt-free layer (the project, its runs, the scrubber, the
-artist's preview, the device and calibration jobs): every module of it imports in a
+"""app/workbench is the GUI's Qt-free layer (the project, its runs, the scrubber,
+the device and calibration jobs): every module of it imports in a
 Python where PySide6 cannot be imported (a meta-path finder refuses it), as on a
 machine without the GUI extra installed."""
 from __future__ import annotations
@@ -39,4 +39,4 @@ def test_every_workbench_module_imports_without_pyside6():
     assert r.returncode == 0, r.stderr[-3000:]
     names = r.stdout.split()
     # the modules the GUI's models live in (a listing that found nothing would prove nothing)
-    assert {"project", "runs", "scrubber", "artist", "device_control", "calibration_job"} <= set(names), names
+    assert {"project", "runs", "scrubber", "device_control", "calibration_job"} <= set(names), names
