@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 # the ΔE00 map's scale: magma from 0 (black, no difference) to DELTA_E_MAP_MAX and above
 DELTA_E_MAP_MAX = 20.0
@@ -18,7 +18,8 @@ DELTA_E_TICKS = (0, 2, 5, 10, 20)
 PANEL_MAX_PX = 1024
 OFF_MODEL_RGB = (200, 200, 200)   # no texel of the model there (the bake's background)
 NOT_REACHED_RGB = (120, 170, 230)  # on the model, but no colour arrived (ΔE map)
-BAND_PX, BAR_PX, GAP_PX = 22, 18, 8
+BAND_PX, BAR_PX, GAP_PX = 30, 22, 10
+FONT_PX = 18
 
 
 def delta_e_rgb(de: np.ndarray, vmax: float = DELTA_E_MAP_MAX) -> np.ndarray:
@@ -45,6 +46,11 @@ def _panel(rgb: np.ndarray) -> Image.Image:
     return im if k <= 1 else im.resize((max(1, round(im.width / k)), max(1, round(im.height / k))), Image.BOX)
 
 
+def _font():
+    """Pillow's own scalable font (no font file of ours)."""
+    return ImageFont.load_default(size=FONT_PX)
+
+
 def _colour_bar(draw: ImageDraw.ImageDraw, x: int, y: int, height: int) -> None:
     """A vertical ΔE00 scale at (x, y), 0 at the bottom, ticks DELTA_E_TICKS."""
     values = np.linspace(DELTA_E_MAP_MAX, 0.0, max(2, height))
@@ -54,7 +60,8 @@ def _colour_bar(draw: ImageDraw.ImageDraw, x: int, y: int, height: int) -> None:
     for tick in DELTA_E_TICKS:
         ty = y + int(round((1 - tick / DELTA_E_MAP_MAX) * (height - 1)))
         draw.line([(x + BAR_PX, ty), (x + BAR_PX + 4, ty)], fill=(0, 0, 0))
-        draw.text((x + BAR_PX + 6, ty - 6), f"{tick:g}" + ("+" if tick == DELTA_E_MAP_MAX else ""), fill=(0, 0, 0))
+        draw.text((x + BAR_PX + 6, ty - FONT_PX // 2), f"{tick:g}" + ("+" if tick == DELTA_E_MAP_MAX else ""),
+                  fill=(0, 0, 0), font=_font())
 
 
 def side_by_side(bake, title: str) -> Image.Image:
@@ -62,23 +69,24 @@ def side_by_side(bake, title: str) -> Image.Image:
     and the ΔE figures below."""
     panels = [_panel(bake.target), _panel(bake.predicted), _panel(delta_e_map(bake))]
     pw, ph = panels[0].size
-    legend_w = 120
+    legend_w = 160
     width = 3 * pw + 4 * GAP_PX + legend_w
     out = Image.new("RGB", (width, ph + 3 * BAND_PX), "white")
     d = ImageDraw.Draw(out)
-    d.text((GAP_PX, 4), title, fill=(0, 0, 0))
-    captions = ("target texture", "predicted appearance", "ΔE00 (CIEDE2000)")
+    font = _font()
+    d.text((GAP_PX, 5), title, fill=(0, 0, 0), font=font)
+    captions = ("target texture", "predicted appearance", "dE00 (CIEDE2000)")
     for n, (p, cap) in enumerate(zip(panels, captions)):
         x = GAP_PX + n * (pw + GAP_PX)
         out.paste(p, (x, 2 * BAND_PX))
-        d.text((x, BAND_PX + 4), cap.replace("Δ", "d") if n == 2 else cap, fill=(0, 0, 0))
+        d.text((x, BAND_PX + 5), cap, fill=(0, 0, 0), font=font)
     bx = GAP_PX + 3 * (pw + GAP_PX)
     _colour_bar(d, bx, 2 * BAND_PX, ph // 2)
     for k, (rgb, label) in enumerate(((NOT_REACHED_RGB, "not reached"), (OFF_MODEL_RGB, "off the model"))):
-        y = 2 * BAND_PX + ph // 2 + 16 + 18 * k
-        d.rectangle([bx, y, bx + 12, y + 12], fill=rgb, outline=(0, 0, 0))
-        d.text((bx + 16, y), label, fill=(0, 0, 0))
-    d.text((GAP_PX, 2 * BAND_PX + ph + 5), stats_line(bake.stats), fill=(0, 0, 0))
+        y = 2 * BAND_PX + ph // 2 + 20 + (FONT_PX + 8) * k
+        d.rectangle([bx, y, bx + FONT_PX, y + FONT_PX], fill=rgb, outline=(0, 0, 0))
+        d.text((bx + FONT_PX + 6, y), label, fill=(0, 0, 0), font=font)
+    d.text((GAP_PX, 2 * BAND_PX + ph + 5), stats_line(bake.stats), fill=(0, 0, 0), font=font)
     return out
 
 

@@ -143,7 +143,8 @@ def test_a_vertex_coloured_model_is_baked_into_a_face_atlas():
 def test_face_atlas_gives_every_face_its_own_cell_half():
     uv, side = face_atlas_uv(7, max_side=64)
     assert uv.shape == (7, 3, 2) and side % 4 == 0 and uv.min() >= 0 and uv.max() <= 1
-    areas = 0.5 * np.abs(np.cross(uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]))
+    e1, e2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     assert np.allclose(areas, areas[0]) and areas.sum() <= 1.0
 
 
