@@ -374,6 +374,10 @@ def test_hydrographics_panel_runs_the_pipeline(qtbot, window):
     _run_to_end(qtbot, window, window.run_current)
     assert window.pattern_panel.pixmap is not None and "pattern" in window.hydro_panel.summary.text()
     assert window.progress.value() == 1000
+    # the artist's preview shows the dip's side_by_side.png and its per-texel ΔE00 figures
+    ap = window.artist_panel
+    assert set(ap.pixmaps) == {"side_by_side"} and ap.stats["texels_reached"] > 100
+    assert "above 5" in ap.stats_label.text()
 
 
 def test_drops_panel_runs_a_scene(qtbot, window):
