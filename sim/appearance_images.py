@@ -69,7 +69,7 @@ def side_by_side(bake, title: str) -> Image.Image:
     and the ΔE figures below."""
     panels = [_panel(bake.target), _panel(bake.predicted), _panel(delta_e_map(bake))]
     pw, ph = panels[0].size
-    legend_w = 160
+    legend_w = 210
     width = 3 * pw + 4 * GAP_PX + legend_w
     out = Image.new("RGB", (width, ph + 3 * BAND_PX), "white")
     d = ImageDraw.Draw(out)

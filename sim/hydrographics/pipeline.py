@@ -186,21 +186,44 @@ def _reached_vertices(res: HydrographResult) -> np.ndarray:
     return reached
 
 
-def _carried_colours(res: HydrographResult) -> tuple[np.ndarray, np.ndarray]:
-    """The colour each landed film pixel leaves on the model: its pattern colour
-    faded by the film's area stretch A'/A there (the ink spreads over a larger area,
-    §3.7; per physics face, the mean over the tracking grid). Returns (points (k,3)
-    mm, rgb (k,3) in [0,1])."""
-    landed = (res.status == LANDED).reshape(-1)
-    pts = res.landed_point.reshape(-1, 3)[landed]
-    rgb = res.pattern_rgb[::-1].reshape(-1, 3)[landed].astype(np.float64) / 255.0  # image order -> core order
+def _vertex_area_ratio(res: HydrographResult) -> np.ndarray:
+    """(V,) the film's area stretch A'/A at the model's vertices: the mean over the
+    tracking grid nodes that landed on the faces around each vertex (1 where none)."""
     p = res.passes[-1]
     gf, ar = p.grid_face.reshape(-1), p.area_ratio.reshape(-1)
     ok = (gf >= 0) & np.isfinite(ar)
-    nf = len(res.mold.faces)
+    nf, nv = len(res.mold.faces), len(res.mold.vertices)
     s = np.bincount(gf[ok], weights=ar[ok], minlength=nf)
-    c = np.bincount(gf[ok], minlength=nf)
-    ratio = np.where(c > 0, s / np.maximum(c, 1), 1.0)[res.landed_face.reshape(-1)[landed]]
+    c = np.bincount(gf[ok], minlength=nf).astype(np.float64)
+    vs, vc = np.zeros(nv), np.zeros(nv)
+    for k in range(3):
+        np.add.at(vs, res.mold.faces[:, k], s)
+        np.add.at(vc, res.mold.faces[:, k], c)
+    return np.where(vc > 0, vs / np.maximum(vc, 1.0), 1.0)
+
+
+def _barycentrics(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(k,3) barycentrics of points p (k,3) on triangles tri (k,3,3), clipped to the triangle."""
+    e0, e1, d = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], p - tri[:, 0]
+    a, b, c = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    u, w = (d * e0).sum(1), (d * e1).sum(1)
+    det = np.where(np.abs(a * c - b * b) > 0, a * c - b * b, 1.0)
+    l1, l2 = np.clip((c * u - b * w) / det, 0, 1), np.clip((a * w - b * u) / det, 0, 1)
+    bary = np.stack([1.0 - l1 - l2, l1, l2], axis=1).clip(0.0, None)
+    return bary / bary.sum(axis=1, keepdims=True)
+
+
+def _carried_colours(res: HydrographResult) -> tuple[np.ndarray, np.ndarray]:
+    """The colour each landed film pixel leaves on the model: its pattern colour
+    faded by the film's area stretch A'/A there (the ink spreads over a larger area,
+    §3.7), A'/A interpolated from the model's vertices (_vertex_area_ratio) at the
+    landing point. Returns (points (k,3) mm, rgb (k,3) in [0,1])."""
+    landed = (res.status == LANDED).reshape(-1)
+    pts = res.landed_point.reshape(-1, 3)[landed]
+    rgb = res.pattern_rgb[::-1].reshape(-1, 3)[landed].astype(np.float64) / 255.0  # image order -> core order
+    corners = res.mold.faces[res.landed_face.reshape(-1)[landed]]
+    bary = _barycentrics(res.mold.vertices[corners], pts)
+    ratio = np.einsum("kc,kc->k", bary, _vertex_area_ratio(res)[corners])
     return pts, 1.0 - (1.0 - rgb) / np.maximum(ratio, 1.0)[:, None]
 
 
