@@ -159,3 +159,26 @@ def test_side_by_side_image_has_three_panels_and_the_predicted_texture(tmp_path)
         assert im.width > 3 * 64 and im.height > 48
     with Image.open(tmp_path / "predicted_texture.png") as im:
         assert im.size == (64, 48)
+
+
+def test_a_thermoforming_run_bakes_its_appearance_into_the_molds_texture_space(tmp_path):
+    """The earth dome (UV texture): the report's `appearance` and side_by_side.png; the
+    dome's top, where the sheet barely stretches, is printed close to the target."""
+    import json
+
+    from fabsim.resources import model_path
+    from fabsim.sim.thermoforming.inputs import ThermoformInputs
+    from fabsim.sim.thermoforming.pipeline import run_thermoform
+
+    inputs = ThermoformInputs(mold_path=str(model_path("earth", "earth_north_dome.obj")), scale=30.0,
+                              max_area_mm2=16.0, pressure_steps=4, hold_steps=2, dpi=50, preview=False)
+    run_thermoform(inputs, tmp_path / "out")
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    app = rep["appearance"]
+    assert {"side_by_side.png", "predicted_texture.png"} <= set(rep["files"])
+    assert app["uv_source"] == UV_SOURCE_MODEL and app["reached_fraction"] > 0.5
+    de = app["delta_e"]
+    assert de["samples"] == app["texels_reached"] and sum(de["histogram"]["counts"]) == de["samples"]
+    assert 0 <= de["share_above_5"] <= de["share_above_2"] <= 1 and de["median"] < de["p95"] <= de["max"]
+    with Image.open(tmp_path / "out" / "predicted_texture.png") as im:
+        assert list(im.size) == app["bake_texels"]
