@@ -35,9 +35,10 @@ from fabsim.sim.colour_difference import delta_e_srgb, delta_e_stats
 
 # the most texels baked: a larger texture is baked at a reduced resolution (and said so)
 MAX_TEXELS = 2048 * 2048
-# face atlas: the side of the atlas at most, and the texels along one square cell
+# face atlas: its side at most (above 2 million faces, cells of 2 texels make it larger),
+# and the texels along one square cell
 ATLAS_MAX_SIDE = 2048
-ATLAS_CELL_TEXELS = (4, 16)
+ATLAS_CELL_TEXELS = (2, 16)
 # a texel takes the colour of the nearest sample within this distance; beyond,
 # it is not reached. 1 mm is several landed pixels even where the film or sheet
 # is stretched 5x at 300 dpi, and thinner than the features of a 60 mm model

@@ -9,8 +9,6 @@ different: the report counts the share above JUST_NOTICEABLE and CLEARLY_DIFFERE
 from __future__ import annotations
 
 import numpy as np
-from colour.difference import delta_E_CIE2000
-from colour.models import XYZ_to_Lab, sRGB_to_XYZ
 
 JUST_NOTICEABLE_DELTA_E = 2.0
 CLEARLY_DIFFERENT_DELTA_E = 5.0
@@ -20,11 +18,16 @@ HISTOGRAM_EDGES = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, float("inf"))
 
 def srgb_to_lab(rgb01: np.ndarray) -> np.ndarray:
     """(…,3) sRGB in [0,1] (gamma-encoded) -> (…,3) CIELAB L* a* b* under D65."""
+    # colour-science takes ~1.2 s to import: only runs that bake pay for it, not every command
+    from colour.models import XYZ_to_Lab, sRGB_to_XYZ
+
     return XYZ_to_Lab(sRGB_to_XYZ(np.asarray(rgb01, dtype=np.float64)))
 
 
 def ciede2000(lab_a: np.ndarray, lab_b: np.ndarray) -> np.ndarray:
     """ΔE00 between CIELAB colours (…,3) and (…,3): (…) float64."""
+    from colour.difference import delta_E_CIE2000  # (lazily, as in srgb_to_lab)
+
     return np.asarray(delta_E_CIE2000(np.asarray(lab_a, dtype=np.float64), np.asarray(lab_b, dtype=np.float64)),
                       dtype=np.float64)
 

@@ -6,7 +6,8 @@ from PyInstaller.utils.hooks import collect_data_files, collect_dynamic_libs, co
 
 hidden = (collect_submodules("vtkmodules") + collect_submodules("fabsim") + ["pyqtgraph", "trimesh", "manifold3d",
           "triangle", "scipy.sparse.csgraph", "PIL.ImageCms", "networkx", "lxml.etree"])
-datas = collect_data_files("fabsim.resources") + collect_data_files("trimesh") + collect_data_files("pyqtgraph")
+datas = (collect_data_files("fabsim.resources") + collect_data_files("trimesh") + collect_data_files("pyqtgraph")
+         + collect_data_files("colour"))
 binaries = collect_dynamic_libs("fabsim") + collect_dynamic_libs("vtkmodules") + collect_dynamic_libs("manifold3d")
 
 a = Analysis(["fabsim_gui_entry.py"], pathex=[], binaries=binaries, datas=datas, hiddenimports=hidden,
