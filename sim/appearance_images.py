@@ -8,7 +8,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
 from PIL import Image, ImageDraw, ImageFont
 
 # the ΔE00 map's scale: magma from 0 (black, no difference) to DELTA_E_MAP_MAX and above
@@ -24,6 +23,8 @@ FONT_PX = 18
 
 def delta_e_rgb(de: np.ndarray, vmax: float = DELTA_E_MAP_MAX) -> np.ndarray:
     """ΔE values (H,W) as (H,W,3) uint8 colours (magma, 0..vmax); NaN white."""
+    from matplotlib import colormaps  # (lazily: the command line's start-up does not pay for matplotlib)
+
     d = np.asarray(de, dtype=np.float64)
     t = np.clip(np.nan_to_num(d, nan=0.0) / vmax, 0, 1)
     img = (colormaps["magma"](t)[..., :3] * 255).astype(np.uint8)

@@ -9,6 +9,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from fabsim.sim.appearance_images import stats_line
 
 
 EXIT_BAD_INPUT = 2
@@ -87,6 +88,8 @@ def finish(report: dict, out_dir: Path, args) -> int:
     if not args.quiet:
         t = report["timings_s"]["total"]
         sys.stderr.write(f"fabsim: {report['pipeline']} done in {t:.1f} s; results in {out_dir}\n")
+        if report.get("appearance"):  # the per-texel bake (side_by_side.png)
+            sys.stderr.write(f"fabsim: predicted appearance: {stats_line(report['appearance'])}\n")
         for w in report.get("warnings", []):
             sys.stderr.write(f"fabsim: warning: {w}\n")
     return 0
