@@ -27,6 +27,7 @@ nb::dict info_dict(const NewtonInfo &in) {
   d["iterations"] = in.iterations;
   d["linear_iterations"] = in.linear_iterations;
   d["line_search_backtracks"] = in.line_search_backtracks;
+  d["line_search_residual_judged"] = in.line_search_residual_judged;
   d["regularisations"] = in.regularisations;
   d["grad_norm_initial"] = in.grad_norm_initial;
   d["grad_norm"] = in.grad_norm;
@@ -131,6 +132,7 @@ void bind_quasistatic(nb::module_ &m) {
       .def_rw("rtol", &NewtonSettings::rtol)
       .def_rw("atol", &NewtonSettings::atol)
       .def_rw("stall_rtol", &NewtonSettings::stall_rtol)
+      .def_rw("residual_fallback_rtol", &NewtonSettings::residual_fallback_rtol)
       .def_rw("linear_solver", &NewtonSettings::linear_solver)
       .def_rw("cg_tolerance", &NewtonSettings::cg_tolerance)
       .def_rw("cg_max_iterations", &NewtonSettings::cg_max_iterations)
@@ -153,9 +155,14 @@ void bind_quasistatic(nb::module_ &m) {
          double ks, double nu, Arr<double, 1> vertex_area, Arr<double, 3> sdf_values, Arr<double, 1> sdf_origin,
          double sdf_h, Arr<double, 1> fric_lambda, Arr<double, 2> fric_normal, Arr<double, 2> fric_anchor,
          Arr<int, 2> hinges, Arr<double, 1> hinge_k, Arr<double, 1> pressure_weight,
-         const NewtonSettings &settings) {
+         const NewtonSettings &settings, Arr<double, 2> x_start) {
         Problem P = make_problem(x, faces, B, area0, fixed, ks, nu, vertex_area, sdf_values, sdf_origin, sdf_h,
                                  fric_lambda, fric_normal, fric_anchor, hinges, hinge_k, pressure_weight, settings);
+        if (x_start.size() > 0) {
+          if (x_start.shape(0) != (size_t)P.n || x_start.shape(1) != 3)
+            throw std::invalid_argument("sheet_equilibrium: x_start must be (n,3) or empty");
+          P.x0 = x_start.data();
+        }
         std::vector<double> xs(x.data(), x.data() + 3 * (size_t)P.n);
         NewtonInfo info;
         {
@@ -164,7 +171,7 @@ void bind_quasistatic(nb::module_ &m) {
         }
         return nb::make_tuple(numpy_n3(xs), info_dict(info));
       },
-      SHEET_PROBLEM_ARGS,
+      SHEET_PROBLEM_ARGS, nb::arg("x_start"),
       "Quasi-static equilibrium of the sheet for one load step (thesis §4.3.2).\n\n"
       "x (n,3) mm start positions (fixed vertices stay where they are); faces (m,3) int32;\n"
       "B (m,2,2) = Dm^-1 Fp^-1 per triangle; area0 (m,) rest areas mm^2; fixed (n,) bool;\n"
@@ -173,7 +180,10 @@ void bind_quasistatic(nb::module_ &m) {
       "friction_lambda (n,), friction_normal (n,3), friction_anchor (n,3): the lagged normal force,\n"
       "contact normal and step-start position for eq 4.9 (empty arrays: no friction);\n"
       "hinges (k,4), hinge_stiffness (k,) bending (empty: none); pressure_weight (m,) the load\n"
-      "weight w_t of each triangle's pressure, 0 or 1 (empty: all 1).\n"
+      "weight w_t of each triangle's pressure, 0 or 1 (empty: all 1); x_start (n,3) the load step's\n"
+      "start that the pressure's swept volumes are measured from (empty: x). Where loaded triangles\n"
+      "border unloaded ones the pressure force depends on it: a solve continued from a later iterate\n"
+      "passes the first start again, or it solves a different problem.\n"
       "Returns (x_new (n,3), info dict: converged, iterations, residuals, energy terms, timings).");
 
   m.def(

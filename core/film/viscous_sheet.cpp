@@ -22,6 +22,7 @@
 #include "film/viscous_sheet.h"
 
 #include <cmath>
+#include <limits>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -177,6 +178,8 @@ class ViscousStepProblem {
     E += 0.5 * (mass_w_.array() * (d - target_).array().square()).sum();
     return E;
   }
+  // the film keeps the energy's Armijo test to the end (residual_fallback_rtol off)
+  double trial_residual(const Eigen::VectorXd &) const { return std::numeric_limits<double>::quiet_NaN(); }
   // The update is below 1e-6 of the step's displacement: the rest is far
   // below anything the film mesh resolves (with strongly varying thickness
   // and PSD-projected compressed triangles Newton converges only linearly at

@@ -58,6 +58,9 @@ struct NewtonSettings {
   double rtol = 1e-6;          // on ||g||_inf relative to the first iteration's
   double atol = 1e-9;          // absolute floor on ||g||_inf, N
   double stall_rtol = 1e-3;    // a stalled line search counts as converged below this relative residual
+  // a line-search trial whose energy change is below this relative round-off is judged by its
+  // residual (solvers::NewtonOptions::residual_fallback_rtol); < 0: the energy alone decides
+  double residual_fallback_rtol = 1e-12;
   std::string linear_solver = "ldlt";  // "ldlt" | "cg" | "cg_ic"
   double cg_tolerance = 1e-1;  // loosest relative residual of an inexact Newton step (measured: 0.1 beats 0.01)
   int cg_max_iterations = 2000;

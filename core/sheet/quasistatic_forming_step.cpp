@@ -100,10 +100,11 @@ class StepSolver {
 // state is all 3n coordinates, the step lives on the free vertices.
 class LoadStep {
  public:
-  LoadStep(const Problem &P, NewtonInfo &info) : P_(P), info_(info), solver_(P, info) {
+  // x: the first iterate (the self-contact candidates are found around it)
+  LoadStep(const Problem &P, NewtonInfo &info, const std::vector<double> &x) : P_(P), info_(info), solver_(P, info) {
     build_pattern(P, A_);
     nf_ = int(A_.free_vtx.size());
-    sc_.begin(P.n, P.m, P.faces, P.fixed, P.x0, P.s.self_contact_dhat, P.s.self_contact_kappa);
+    sc_.begin(P.n, P.m, P.faces, P.fixed, x.data(), P.s.self_contact_dhat, P.s.self_contact_kappa);
   }
   const SelfContactTerm &self_contact() const { return sc_; }
   int free_vertices() const { return nf_; }
@@ -191,6 +192,11 @@ class LoadStep {
     for (int k = 0; k < nf_; ++k)
       for (int r = 0; r < 3; ++r) out[3 * A_.free_vtx[k] + r] += alpha * dx[3 * k + r];
   }
+  // the residual at a trial point (the line search's judge where the energy no longer resolves a step)
+  double trial_residual(const std::vector<double> &x) {
+    evaluate(x, false);
+    return gn_;
+  }
   double energy(const std::vector<double> &x) {
     const double e = sheet::evaluate(P_, x, nullptr, nullptr, elem_g_, elem_h_).energy;
     return sc_.on() ? e + sc_.add(x, nullptr, nullptr, 0) : e;
@@ -234,7 +240,7 @@ class LoadStep {
 
 NewtonInfo newton(const Problem &P, std::vector<double> &x) {
   NewtonInfo info;
-  LoadStep step(P, info);
+  LoadStep step(P, info, x);
   if (step.free_vertices() == 0) {
     info.converged = true;
     info.reason = "no free vertices";
@@ -244,6 +250,7 @@ NewtonInfo newton(const Problem &P, std::vector<double> &x) {
   opt.max_iterations = P.s.max_iterations;
   opt.stall_energy_rtol = 1e-14;
   opt.stall_alpha = 1e-3;
+  opt.residual_fallback_rtol = P.s.residual_fallback_rtol;
   const solvers::NewtonReport rep = solvers::newton_backtracking(step, x, opt);
   info.self_contact_max_active = step.self_contact().max_active;
   info.self_contact_min_distance = step.self_contact().min_distance;
@@ -254,6 +261,7 @@ NewtonInfo newton(const Problem &P, std::vector<double> &x) {
   info.time_self_contact_barrier = step.self_contact().time_barrier;
   info.iterations = rep.iterations;
   info.line_search_backtracks = rep.backtracks;
+  info.line_search_residual_judged = rep.residual_judged;
   info.grad_norm_initial = rep.residual_initial;
   info.grad_norm = rep.residual;
   info.residuals = rep.residuals;

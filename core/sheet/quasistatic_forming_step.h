@@ -27,6 +27,7 @@ struct NewtonInfo {
   int iterations = 0;
   int linear_iterations = 0;
   int line_search_backtracks = 0;
+  int line_search_residual_judged = 0;  // trials the energy could not resolve, judged by the residual
   int regularisations = 0;
   double grad_norm_initial = 0.0;
   double grad_norm = 0.0;

@@ -238,6 +238,9 @@ int thread_id() {
 // W (4 per pair), normals N (3 per pair)) as triplets on the free DOFs, filled
 // in parallel into slots counted beforehand. w_i = 0 (closest point on an
 // edge or a vertex) couples nothing.
+// sin²θ below which two edges count as nearly parallel (θ ~ 1.8°; IPC's ε_x is 1e-3 of |e1|²|e2|², the same angle)
+constexpr double kEdgeMollifierEps = 1e-3;
+
 void append_hessian(const std::vector<ContactPair> &pairs, const std::vector<int> &act, const std::vector<double> &W,
                     const std::vector<double> &N, const std::vector<double> &D2B, const std::vector<int> &free_id,
                     std::vector<Eigen::Triplet<double, int>> &H) {
@@ -376,21 +379,53 @@ double barrier(double d, double dhat, double kappa, double *db, double *d2b) {
   return -kappa * u * u * l;
 }
 
+// Edge-edge mollifier (IPC, Li et al. 2020 §4.3): the distance of two nearly
+// parallel edges is not smooth (its closest points jump along the edges), and
+// two sheet layers pressed flat onto each other in a web have many such pairs:
+// Newton stagnated there at a residual ~1e-4 N on the cat's webs. The pair's
+// barrier is scaled by m(s), s = sin²θ of the edges' angle, m = (2 - s/ε)(s/ε)
+// below ε and 1 above (C1); parallel edges then carry no barrier and the
+// point-triangle pairs of the same layers hold them apart. ds: ∂s/∂x (12).
+static double edge_mollifier(const ContactPair &c, const double *x, double ds[12], double *dm) {
+  const Vec3 a = at(x, c.v[1]) - at(x, c.v[0]), b = at(x, c.v[3]) - at(x, c.v[2]);
+  const double aa = a.squaredNorm(), bb = b.squaredNorm(), ab = a.dot(b);
+  *dm = 0.0;
+  if (!(aa > 0 && bb > 0)) return 1.0;
+  const double s = 1.0 - ab * ab / (aa * bb);
+  if (s >= kEdgeMollifierEps) return 1.0;
+  const double q = s / kEdgeMollifierEps;
+  *dm = 2.0 * (1.0 - q) / kEdgeMollifierEps;
+  const Vec3 da = -2.0 * ab / (aa * bb) * b + 2.0 * ab * ab / (aa * aa * bb) * a;
+  const Vec3 db = -2.0 * ab / (aa * bb) * a + 2.0 * ab * ab / (aa * bb * bb) * b;
+  for (int r = 0; r < 3; ++r) {
+    ds[r] = -da[r];
+    ds[3 + r] = da[r];
+    ds[6 + r] = -db[r];
+    ds[9 + r] = db[r];
+  }
+  return (2.0 - q) * q;
+}
+
 BarrierSum self_contact_barrier(const std::vector<ContactPair> &pairs, const double *x, double dhat, double kappa,
                                 std::vector<double> *g, std::vector<Eigen::Triplet<double, int>> *H,
                                 const std::vector<int> *free_id) {
   BarrierSum out;
   const int np = (int)pairs.size();
-  std::vector<double> dist(np);
+  std::vector<double> dist(np), moll(np, 1.0);
   double e = 0.0, dmin = std::numeric_limits<double>::infinity();
   int active = 0;
 #pragma omp parallel for reduction(+ : e, active) reduction(min : dmin) schedule(static)
   for (int k = 0; k < np; ++k) {
-    double w[4];
+    double w[4], ds[12], dm;
     const double d = pair_distance(pairs[k], x, w, nullptr);
     dist[k] = d;
     dmin = std::min(dmin, d);
-    if (d < dhat) { ++active; e += barrier(d, dhat, kappa); }
+    if (d < dhat) {
+      ++active;
+      if (pairs[k].kind == 1) moll[k] = edge_mollifier(pairs[k], x, ds, &dm);
+      // a pair at d <= 0 is a crossing whatever its angle: +inf stays +inf
+      e += d > 0 ? moll[k] * barrier(d, dhat, kappa) : barrier(d, dhat, kappa);
+    }
   }
   out.energy = e;
   out.active = active;
@@ -400,18 +435,29 @@ BarrierSum self_contact_barrier(const std::vector<ContactPair> &pairs, const dou
   for (int k = 0; k < np; ++k)
     if (dist[k] < dhat) act.push_back(k);
   const int na = (int)act.size();
-  std::vector<double> W(4 * (size_t)na), N(3 * (size_t)na), DB(na), D2B(na);
+  std::vector<double> W(4 * (size_t)na), N(3 * (size_t)na), DB(na), D2B(na), B(na), DM(na), DS(12 * (size_t)na);
 #pragma omp parallel for schedule(static)
   for (int a = 0; a < na; ++a) {
     Vec3 n;
     pair_distance(pairs[act[a]], x, &W[4 * a], &n);
-    barrier(dist[act[a]], dhat, kappa, &DB[a], &D2B[a]);
+    B[a] = barrier(dist[act[a]], dhat, kappa, &DB[a], &D2B[a]);
+    DM[a] = 0.0;
+    if (pairs[act[a]].kind == 1) edge_mollifier(pairs[act[a]], x, &DS[12 * (size_t)a], &DM[a]);
+    // the Gauss-Newton part of m b: m b'' (∇d)(∇d)ᵀ
+    DB[a] *= moll[act[a]];
+    D2B[a] *= moll[act[a]];
     for (int r = 0; r < 3; ++r) N[3 * a + r] = n[r];
   }
   if (g)
-    for (int a = 0; a < na; ++a)
+    for (int a = 0; a < na; ++a) {
+      const ContactPair &c = pairs[act[a]];
       for (int i = 0; i < 4; ++i)
-        for (int r = 0; r < 3; ++r) (*g)[3 * pairs[act[a]].v[i] + r] += DB[a] * W[4 * a + i] * N[3 * a + r];
+        for (int r = 0; r < 3; ++r) {
+          double gi = DB[a] * W[4 * a + i] * N[3 * a + r];
+          if (DM[a] != 0.0) gi += B[a] * DM[a] * DS[12 * (size_t)a + 3 * i + r];
+          (*g)[3 * c.v[i] + r] += gi;
+        }
+    }
   if (H) append_hessian(pairs, act, W, N, D2B, *free_id, *H);
   return out;
 }

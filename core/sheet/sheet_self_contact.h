@@ -13,6 +13,10 @@
 // between the closest points) is exact (envelope theorem). The Hessian kept is
 // the Gauss-Newton part b''(d) (w wᵀ) ⊗ (n nᵀ), PSD since b'' > 0 below d̂; the
 // dropped part b'(d) ∇²d is negative semi-definite (b' < 0, ∇²d ⪰ 0).
+// An edge-edge pair's barrier is scaled by a mollifier of the edges' angle,
+// m(sin²θ), 0 for parallel edges and 1 beyond ~1.8° (IPC §4.3): the distance of
+// nearly parallel edges is not smooth, and layers pressed flat onto each other
+// in a web have many of them; their point-triangle pairs hold such layers apart.
 //
 // Intersection-free steps: starting from d > 0, every Newton step is capped by
 // additive continuous collision detection (conservative advancement, Li et al.

@@ -23,6 +23,9 @@
 //   double initial_step(const Eigen::VectorXd &dx) const   α0 (1, or a cap)
 //   void step(const State &x, double a, const Eigen::VectorXd &dx, State &out) const
 //   double energy(const State &x)                  energy alone (line search)
+//   double trial_residual(const State &x)          residual at a trial point
+//                                                   (only with
+//                                                   residual_fallback_rtol >= 0)
 //   bool step_converged(double a, const Eigen::VectorXd &dx, const State &x)
 //                                                   after an update: stop? (the
 //                                                   problem may adapt itself,
@@ -63,6 +66,13 @@ struct NewtonOptions {
   // terms, no further progress possible); < 0: off (film).
   double stall_energy_rtol = -1;
   double stall_alpha = 1e-3;
+  // Near equilibrium the energy change of a Newton step, ~ gᵀH⁻¹g, falls below
+  // the round-off of the energy itself (a sum of large pressure and contact
+  // terms), and the Armijo test accepts or rejects by noise. A trial whose
+  // energy differs from E by no more than this relative tolerance, |E_t - E| <=
+  // tol (|E| + 1), is then judged by the residual instead: accepted if
+  // r(x_t) <= (1 - armijo α) r(x) (sheet: 1e-12, ~5000 ulps); < 0: off (film).
+  double residual_fallback_rtol = -1;
 };
 
 enum class NewtonStop {
@@ -79,6 +89,7 @@ struct NewtonReport {
   NewtonStop stop = NewtonStop::iteration_limit;
   int iterations = 0;          // index of the last finite evaluation (+1 after a step_converged update)
   int backtracks = 0;          // halvings of α over all line searches
+  int residual_judged = 0;     // trials the energy could not resolve, judged by their residual
   double residual_initial = 0;
   double residual = 0;         // of the last evaluation (also when not finite)
   double energy = 0;           // of the last finite evaluation
@@ -136,7 +147,17 @@ NewtonReport newton_backtracking(Problem &p, State &x, const NewtonOptions &o) {
       const double Et = p.energy(x_trial);
       const bool armijo = Et <= E + o.armijo * alpha * slope;
       const bool flat = o.flat_energy_rtol >= 0 && std::abs(Et - E) <= o.flat_energy_rtol * std::abs(E);
-      if ((!o.require_finite_trial || std::isfinite(Et)) && (armijo || flat)) {
+      const bool unresolved = o.residual_fallback_rtol >= 0 && std::isfinite(Et) &&
+                              std::abs(Et - E) <= o.residual_fallback_rtol * (std::abs(E) + 1.0);
+      if (unresolved) {
+        // the energy cannot tell this trial from x: its residual decides
+        const double rt = p.trial_residual(x_trial);
+        ++rep.residual_judged;
+        if (std::isfinite(rt) && rt <= (1.0 - o.armijo * alpha) * r) {
+          accepted = true;
+          break;
+        }
+      } else if ((!o.require_finite_trial || std::isfinite(Et)) && (armijo || flat)) {
         accepted = true;
         // a step the problem capped (motion bound, collision) is short by design, not a stall:
         // only a step the backtracking itself cut below stall_alpha of its start counts

@@ -140,6 +140,9 @@ class FormingSettings:
     stick_on_contact: bool = False
     newton_max_iterations: int = 50
     newton_rtol: float = 1e-6
+    # a line-search trial whose energy change is below the energy's round-off is
+    # judged by its residual (core: residual_fallback_rtol); off: the energy alone
+    residual_line_search: bool = True
     linear_solver: str = "cg"
     max_substep_depth: int = 4       # a step that does not converge is split in halves down to 2^-4 of it
     newton_continuations: int = 9     # Newton restarted from its last iterate while it still makes progress
@@ -306,12 +309,19 @@ class SheetFormer:
     # ---- one Newton solve ------------------------------------------------
     def _newton(self, x0: np.ndarray, fixed: np.ndarray, Fp: np.ndarray, pressure_mpa: float,
                 contact: bool, friction_data, pressure_weight: np.ndarray | None = None,
-                atol: float | None = None, linear_solver: str | None = None) -> tuple[np.ndarray, dict]:
+                atol: float | None = None, linear_solver: str | None = None,
+                start: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+        """One Newton solve from x0. start (n,3) mm: the load step's first start
+        (None: x0), its lagged data: the contact areas M of eq 4.8 and the
+        positions the pressure's swept volumes are measured from."""
+        start = x0 if start is None else start
         s = _core.NewtonSettings()
         s.max_iterations = self.settings.newton_max_iterations
         s.rtol = self.settings.newton_rtol
         s.atol = self.newton_atol if atol is None else atol
         s.linear_solver = linear_solver or self.settings.linear_solver
+        if not self.settings.residual_line_search:
+            s.residual_fallback_rtol = -1.0
         s.pressure = pressure_mpa
         if contact and self.sdf is not None:
             s.contact_stiffness = self.settings.contact_stiffness_n_mm3
@@ -336,13 +346,14 @@ class SheetFormer:
             vals, org, h = self.sdf.values, self.sdf.origin, float(self.sdf.h)
         else:
             vals, org, h = self._empty3, np.zeros(3), 1.0
-        M = self._contact_area(x0)
+        M = self._contact_area(start)
         x, info = _core.sheet_equilibrium(
             np.ascontiguousarray(x0), self.faces, B, self.area0, np.ascontiguousarray(fixed),
             self.material.ks, self.material.poisson, M, vals, np.asarray(org, dtype=np.float64), h,
             np.ascontiguousarray(lam, dtype=np.float64), np.ascontiguousarray(nrm, dtype=np.float64),
             np.ascontiguousarray(anchor, dtype=np.float64), self.hinges, self.hinge_k,
-            np.zeros(0) if pressure_weight is None else np.ascontiguousarray(pressure_weight, dtype=np.float64), s)
+            np.zeros(0) if pressure_weight is None else np.ascontiguousarray(pressure_weight, dtype=np.float64), s,
+            np.ascontiguousarray(start))
         for key in ("time_assemble_s", "time_solve_s", "time_line_search_s"):
             self.newton_times[key] = self.newton_times.get(key, 0.0) + float(info[key])
         if self.self_contact is not None and self.run is not None:
@@ -523,11 +534,15 @@ class SheetFormer:
         settings' linear solver and, if that does not converge, with the direct
         one (LDLᵀ) from the best iterate so far. Returns the best iterate (the
         smallest residual) and its solve info, measured against the first
-        start's residual."""
-        x, info = self._newton(guess, fixed, Fp, pressure_mpa, contact, friction, weight)
+        start's residual. Every round solves the problem of `guess`: where
+        loaded triangles border unloaded ones (folds, trapped air) the pressure
+        force depends on the start its swept volumes are measured from, and a
+        round restarted from its own start solved a new problem, its residual
+        jumping by 10^4 (the cat's step 68)."""
+        x, info = self._newton(guess, fixed, Fp, pressure_mpa, contact, friction, weight, start=guess)
         g0 = float(info["grad_norm_initial"])
         atol = max(self.newton_atol, self.settings.newton_rtol * g0)
-        x, info = self._continued(x, info, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight)
+        x, info = self._continued(x, info, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight, guess)
         if info["converged"] or self.settings.linear_solver == "ldlt" or not np.all(np.isfinite(x)):
             return x, info
         # Block-Jacobi CG gives inexact directions along a slack sheet's flat
@@ -538,15 +553,15 @@ class SheetFormer:
         if self.run is not None:
             self.run.direct_solver_retries += 1
         x2, more = self._newton(x, fixed, Fp, pressure_mpa, contact, friction, weight, atol=atol,
-                                linear_solver="ldlt")
+                                linear_solver="ldlt", start=guess)
         _add_counts(more, info, g0)
-        x2, more = self._continued(x2, more, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight,
+        x2, more = self._continued(x2, more, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight, guess,
                                    linear_solver="ldlt")
         if self.run is not None and more["converged"]:
             self.run.direct_solver_rescues += 1
         return (x2, more) if more["converged"] or more["grad_norm"] < info["grad_norm"] else (x, info)
 
-    def _continued(self, x, info, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight,
+    def _continued(self, x, info, g0, atol, fixed, Fp, pressure_mpa, contact, friction, weight, start,
                    linear_solver: str | None = None) -> tuple[np.ndarray, dict]:
         """A solve stopped at the iteration limit goes on from its last iterate
         (the same load and lagged data) while each round at least halves the
@@ -557,7 +572,7 @@ class SheetFormer:
                 break
             before = float(info["grad_norm"])
             x, more = self._newton(x, fixed, Fp, pressure_mpa, contact, friction, weight, atol=atol,
-                                   linear_solver=linear_solver)
+                                   linear_solver=linear_solver, start=start)
             info = _add_counts(more, info, g0)
             if np.all(np.isfinite(x)) and (info["converged"] or info["grad_norm"] < best[1]["grad_norm"]):
                 best = (x, info)

@@ -7,6 +7,8 @@
 - the Gauss-Newton Hessian: symmetric, PSD, and along a pure separation of a
   point from a triangle (where ∇²d vanishes) equal to the derivative of the
   gradient;
+- the edge-edge mollifier: nearly parallel edges (within ~1.8°) fade out of
+  the barrier, C1 in the angle, its derivative in the gradient;
 - the motion check (additive CCD): a point pushed through a triangle is
   stopped on its own side, a sliding move parallel to it is not.
 """
@@ -149,3 +151,49 @@ def test_motion_check_stops_a_point_before_it_passes_a_triangle():
     slide[3:, 0] += 0.8
     t, blocked = _core.self_contact_motion_bound(x, slide, f, NO_FIXED, 0.3)
     assert t == 1.0 and not blocked.any()
+
+
+def _turned(x, n_lower, degrees):
+    """The upper layer of a folded strip turned about the vertical through its centre."""
+    t = np.radians(degrees)
+    rot = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+    out = x.copy()
+    c = out[n_lower:].mean(axis=0)
+    out[n_lower:] = (out[n_lower:] - c) @ rot.T + c
+    return out
+
+
+@pytest.mark.parametrize("degrees", [0.6, 1.2])
+def test_gradient_of_nearly_parallel_edges_includes_the_mollifier(degrees):
+    # edges within ~1.8° of parallel: the edge-edge barrier is scaled by m(sin²θ),
+    # whose own derivative is part of the gradient
+    x, f = _folded_strip(0.45)
+    x = _turned(x, len(x) // 2, degrees)
+    dhat, kappa, eps = 0.8, 1.7, 1e-6
+    _, g, _, _, _, active = _core.self_contact_barrier(x, f, NO_FIXED, dhat, kappa)
+    assert active > 20
+    fd = np.zeros_like(x)
+    for i in range(len(x)):
+        for r in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, r] += eps
+            xm[i, r] -= eps
+            fd[i, r] = (_energy(xp, f, dhat, kappa) - _energy(xm, f, dhat, kappa)) / (2 * eps)
+    assert np.abs(g - fd).max() <= 1e-6 * np.abs(g).max() + 1e-8
+
+
+def test_parallel_edges_carry_no_barrier_and_turning_them_brings_it_back_smoothly():
+    # layers pressed flat onto each other: the barrier of their parallel edge
+    # pairs fades out (the point-triangle pairs keep the layers apart); the energy
+    # is continuous in the angle and rises as the edges turn out of parallel
+    x, f = _folded_strip(0.45)
+    n = len(x) // 2
+    dhat, kappa = 0.8, 1.7
+    angles = [0.0, 0.5, 1.0, 1.5, 1.8, 2.0, 3.0]
+    e = [_energy(_turned(x, n, a), f, dhat, kappa) for a in angles]
+    assert e[0] > 0  # the point-triangle pairs
+    assert e[-1] > 1.1 * e[0]  # the edge-edge pairs' full barrier once they are no longer parallel
+    assert all(b > a for a, b in zip(e, e[1:]))
+    # C1 at the mollifier's end (sin²θ = 1e-3, θ = 1.81°): no jump between 1.8° and 2°
+    e_lo, e_hi = (_energy(_turned(x, n, a), f, dhat, kappa) for a in (1.80, 1.82))
+    assert abs(e_hi - e_lo) < 0.01 * e[-1]

@@ -147,3 +147,28 @@ def test_the_chamber_walls_push_a_vertex_back_inside_the_frame(axis, sign):
     assert e == pytest.approx(0.5 * kM * (pen_axis ** 2 + pen_other ** 2), rel=1e-12)
     assert g[axis] == pytest.approx(sign * kM * pen_axis, rel=1e-12)  # the force -g points back inside
     assert g[2] == 0.0
+
+
+def _bubble_solve(pressure_pa: float, residual_line_search: bool) -> dict:
+    """A free bubble solved to a tolerance far below the energy's round-off."""
+    sheet = mesh_sheet("square", 40.0, 8.0, 30.0)
+    settings = FormingSettings(newton_rtol=1e-13, residual_line_search=residual_line_search,
+                               linear_solver="ldlt", newton_max_iterations=80, newton_continuations=0)
+    former = SheetFormer(sheet, SheetMaterial(1.0, 0.5, 1.0, 220.0, 1000.0), settings, None)
+    former.newton_atol = 1e-14
+    start = former.initial_state(0.0)
+    guess = former._inflation_guess(start.x, pressure_pa)
+    _, info = former._converged_solve(guess, former.boundary, start.Fp, pressure_pa * PA_TO_MPA, False, None, None)
+    return info
+
+
+def test_where_the_energy_no_longer_resolves_a_step_the_residual_judges_it():
+    # at 80 kPa Newton's last steps change the energy (~ -876 N mm) by less than
+    # its round-off: judged by the energy alone the line search stalls there; judged
+    # by the residual, Newton goes on to the tolerance, orders of magnitude lower
+    by_residual = _bubble_solve(80000.0, True)
+    by_energy = _bubble_solve(80000.0, False)
+    assert by_residual["reason"] == "residual below tolerance" and by_residual["line_search_residual_judged"] > 0
+    assert by_residual["grad_norm"] <= 1e-13 * by_residual["grad_norm_initial"]
+    assert by_energy["reason"] == "converged to round-off" and by_energy["line_search_residual_judged"] == 0
+    assert by_energy["grad_norm"] > 1e3 * by_residual["grad_norm"]
