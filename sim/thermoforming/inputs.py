@@ -96,9 +96,13 @@ class ThermoformInputs:
                                            group=CONTACT)
     sdf_voxel_mm: float = option(2.0, unit="mm", range=POSITIVE, help="SDF voxel size", cli="--sdf-voxel",
                                  group=CONTACT)
+    # tricubic by default: the thesis' trilinear field has a contact force that
+    # jumps across voxel faces, and Newton stalled where a vertex came to rest on
+    # such a crease (Bob's and Spot's vacuum steps, README "Converged or honest")
     sdf_interpolation: str = option(
-        "trilinear", choices=("trilinear", "tricubic"),
-        help="SDF interpolation (trilinear: the thesis; tricubic: Catmull-Rom, C1) ({default})",
+        "tricubic", choices=("trilinear", "tricubic"),
+        help="SDF interpolation (tricubic: Catmull-Rom, C1, the contact force continuous; trilinear: the "
+             "thesis, its force jumps across voxel faces) ({default})",
         cli="--sdf-interpolation", group=CONTACT)
     stick_on_contact: bool = option(False, help="rough (FDM) molds: stick at first contact, no sliding",
                                     cli="--stick-on-contact", group=CONTACT)

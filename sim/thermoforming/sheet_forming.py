@@ -201,6 +201,7 @@ class FormingRun:
     self_contact: SelfContactStats | None = None  # None: self-contact off
     direct_solver_retries: int = 0   # solves the iterative solver left unconverged, tried again with LDLᵀ
     direct_solver_rescues: int = 0   # of those, solves LDLᵀ brought to the tolerance
+    residual_judged_trials: int = 0  # line-search trials the energy could not resolve, judged by the residual
 
 
 def _add_counts(more: dict, before: dict, g0: float) -> dict:
@@ -356,6 +357,8 @@ class SheetFormer:
             np.ascontiguousarray(start))
         for key in ("time_assemble_s", "time_solve_s", "time_line_search_s"):
             self.newton_times[key] = self.newton_times.get(key, 0.0) + float(info[key])
+        if self.run is not None:
+            self.run.residual_judged_trials += int(info["line_search_residual_judged"])
         if self.self_contact is not None and self.run is not None:
             self.run.self_contact.add_newton(info)
         return np.asarray(x), dict(info)

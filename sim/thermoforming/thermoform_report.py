@@ -74,6 +74,8 @@ def record_forming(rep: Report, inputs: ThermoformInputs, run, newton_times: dic
         # solves the iterative solver left unconverged, tried again with LDLᵀ, and those it brought home
         "direct_solver_retries": int(run.direct_solver_retries),
         "direct_solver_rescues": int(run.direct_solver_rescues),
+        # line-search trials whose energy change was below the energy's round-off, judged by the residual
+        "line_search_residual_judged": int(run.residual_judged_trials),
         **{k: round(v, 4) for k, v in newton_times.items()},
     })
     rel = [s.residual_relative for s in run.steps]
@@ -153,7 +155,9 @@ def record_operators(rep: Report, inp: ThermoformInputs, material: SheetMaterial
             rep.operator(name, False, "free inflation: no mold in the scene")
     else:
         rep.operator("mold_contact", True, f"eq 4.8: SDF repulsion against the mold ({inp.sdf_voxel_mm} mm voxels, "
-                     f"{inp.sdf_interpolation}) and the bed (analytic plane)")
+                     f"{inp.sdf_interpolation}" + (": C1, a contact force without jumps for Newton" if
+                                                   inp.sdf_interpolation == "tricubic" else ": the thesis'") +
+                     ") and the bed (analytic plane)")
         if inp.stick_on_contact:
             rep.operator("friction", False, "--stick-on-contact: vertices stick at first contact, nothing slides")
         elif inp.friction <= 0:

@@ -177,6 +177,9 @@ def _vented_passes(former, inputs, mold, bvh, run1, z_end, vents, sizes, thr, pr
         run.yielded_ever = run.yielded_ever | r.yielded_ever
         run.max_fold_faces = max(run.max_fold_faces, r.max_fold_faces)
         run.max_plastic_residual = max(run.max_plastic_residual, r.max_plastic_residual)
+        run.direct_solver_retries += r.direct_solver_retries
+        run.direct_solver_rescues += r.direct_solver_rescues
+        run.residual_judged_trials += r.residual_judged_trials
     # every pass counts: the vents of the last pass were placed from the earlier passes' sheets
     run.unconverged = [{**u, "phase": (f"vented{i} " if i else "") + u["phase"]}
                        for i, r in enumerate(passes) for u in r.unconverged]

@@ -172,3 +172,23 @@ def test_where_the_energy_no_longer_resolves_a_step_the_residual_judges_it():
     assert by_residual["grad_norm"] <= 1e-13 * by_residual["grad_norm_initial"]
     assert by_energy["reason"] == "converged to round-off" and by_energy["line_search_residual_judged"] == 0
     assert by_energy["grad_norm"] > 1e3 * by_residual["grad_norm"]
+
+
+def test_a_continued_round_solves_the_same_problem_as_the_first():
+    # a free bubble with a patch of unloaded triangles (a fold, trapped air): on
+    # the patch's rim the pressure force depends on the start its swept volumes
+    # are measured from, so a round continued from its own start would solve a
+    # new problem; continued from the step's start it picks up where it stopped
+    sheet = mesh_sheet("square", 40.0, 8.0, 30.0)
+    former = SheetFormer(sheet, SheetMaterial(1.0, 0.5, 1.0, 220.0, 1000.0),
+                         FormingSettings(newton_max_iterations=3, linear_solver="ldlt"), None)
+    start = former.initial_state(0.0)
+    p = 2000.0 * PA_TO_MPA
+    guess = former._inflation_guess(start.x, 2000.0)
+    centres = sheet.rest_xy[sheet.faces].mean(axis=1)
+    weight = (np.abs(centres[:, 0] - 5.0) > 4.0).astype(np.float64)  # a strip of triangles unloaded
+    x1, first = former._newton(guess, former.boundary, start.Fp, p, False, None, weight)
+    _, same = former._newton(x1, former.boundary, start.Fp, p, False, None, weight, start=guess)
+    _, moved = former._newton(x1, former.boundary, start.Fp, p, False, None, weight)
+    assert same["grad_norm_initial"] == pytest.approx(first["grad_norm"], rel=1e-9)
+    assert moved["grad_norm_initial"] > 10.0 * first["grad_norm"]
