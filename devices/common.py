@@ -88,9 +88,10 @@ class BoundedLog:
         self._forwarded = 0
         self._flood_said = False
 
-    def new_listener(self) -> None:
-        """A new job log listens: it gets its own first `keep` items."""
-        self._forwarded, self._flood_said = 0, False
+    def new_listener(self, already: int = 0) -> None:
+        """A new job log listens: it gets its own first `keep` items, of which
+        `already` it was given another way (what was said while connecting)."""
+        self._forwarded, self._flood_said = min(max(already, 0), self.keep), False
 
     @property
     def dropped(self) -> int:

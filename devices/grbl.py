@@ -369,13 +369,15 @@ class GrblStage:
     def listen(self, on_event: Callable[[str, dict], None]) -> None:
         """Send events to `on_event` from now on (a job's log), with bounds of its own;
         it first gets what the controller said while connecting (banner, messages)."""
-        self.on_event = on_event
-        self.messages.new_listener()
-        self.malformed.new_listener()
-        if not self._listened:
-            for kind, data in self.connect_log:
+        with self._cv:  # the reader thread must not add to the connect log while it is replayed
+            self.on_event = on_event
+            replay = list(self.connect_log) if not self._listened else []
+            # the replayed lines count towards the job log's own bound on each kind
+            self.messages.new_listener(sum(kind == "message" for kind, _ in replay))
+            self.malformed.new_listener(sum(kind == "malformed" for kind, _ in replay))
+            for kind, data in replay:
                 on_event(kind, {**data, "during": "connect"})
-        self._listened = True
+            self._listened = True
 
     def _emit(self, kind: str, data: dict) -> None:
         if not self._listened and len(self.connect_log) < DEVICE_LOG_KEEP:

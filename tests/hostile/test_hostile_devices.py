@@ -233,7 +233,7 @@ def test_ok_ahead_of_the_settings_listing_does_not_end_it(stage):
     _until(lambda: st.stray_ok == 1)
     emu.answering = True
     reader.join(timeout=5)
-    assert got["settings"][122] == 50.0 and len(got["settings"]) >= 30
+    assert got["settings"][122] == 10.0 and len(got["settings"]) >= 30  # stock GRBL 1.1h: 10 mm/s²
     with pytest.raises(DeviceError, match="answers to nothing"):   # still: the answers were out of step
         st.check_in_step()
 
