@@ -36,9 +36,11 @@ demo: build
 	$(VENV)/bin/fabsim demo --out out/demo
 
 # The GUI tests (tests/app/gui) start a private Xvfb for the VTK viewport: install it when missing.
-XVFB_PKGS := xvfb libxcb-icccm4 libxcb-keysyms1
+# Qt's xcb platform needs libxcb-cursor0 besides icccm4 and keysyms1 to start at all.
+XVFB_PKGS := xvfb libxcb-icccm4 libxcb-keysyms1 libxcb-cursor0
 test: build
-	@command -v Xvfb >/dev/null 2>&1 || ! command -v apt-get >/dev/null 2>&1 || \
+	@{ command -v Xvfb && { ldconfig -p | grep -q libxcb-cursor.so.0; }; } >/dev/null 2>&1 || \
+	  ! command -v apt-get >/dev/null 2>&1 || \
 	  apt-get install -y -q $(XVFB_PKGS) >/dev/null 2>&1 || \
 	  { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q $(XVFB_PKGS) >/dev/null 2>&1; } || \
 	  echo "make test: could not install Xvfb; the GUI tests that need a display will skip"

@@ -142,6 +142,10 @@ class ImportPanel(QWidget):
         self.texture_edit.setPlaceholderText("(the model's own texture)")
         self.texture_edit.setToolTip(option_tooltip(ThermoformInputs, "texture_path"))
         form.addRow("Texture", path_row(self.texture_edit, self._browse_texture))
+        # a texture the user chose or typed since the field last showed the project's:
+        # it goes with the next model loaded; one left from the previous model does not
+        self.texture_chosen = False
+        self.texture_edit.textEdited.connect(self._texture_typed)
         self.units = QComboBox()
         self.units.addItems(list(meta(ThermoformInputs, "units").choices))
         self.units.setCurrentText(default_of(ThermoformInputs, "units"))
@@ -200,8 +204,9 @@ class ImportPanel(QWidget):
 
     def refresh(self):
         p = self.w.project
-        self.model_edit.setText(p.model_path or "")
-        self.texture_edit.setText(p.texture_path or "")
+        self.model_edit.setText(p.original_of(p.model_path) or "")   # an opened project's: the original
+        self.texture_edit.setText(p.original_of(p.texture_path) or "")
+        self.texture_chosen = False
         pl = p.placement
         self.units.setCurrentText(pl.units)
         self.scale.setValue(pl.scale)
@@ -213,6 +218,14 @@ class ImportPanel(QWidget):
             s.setValue(v)
         self.findings.setPlainText(mold_findings(p.mold, float(p.setting("work_area_mm"))))
 
+    def texture(self) -> str | None:
+        """The texture field's file to read (an opened project's copy of the original
+        it shows), None when empty (the model's own texture)."""
+        return self.w.project.copy_of(self.texture_edit.text().strip() or None)
+
+    def _texture_typed(self, _text: str) -> None:
+        self.texture_chosen = True
+
     def _browse_model(self):
         f, _ = QFileDialog.getOpenFileName(self, "Import model", "", MESH_FILTER)
         if f:
@@ -220,16 +233,28 @@ class ImportPanel(QWidget):
             self.load_clicked()
 
     def _browse_texture(self):
-        f, _ = QFileDialog.getOpenFileName(self, "Texture", "", IMAGE_FILTER)
+        """The file dialog opens in the model's folder (its texture is usually beside it)."""
+        model = Path(self.model_edit.text().strip())
+        start = str(model.parent) if model.parent.is_dir() and str(model) != "." else ""
+        f, _ = QFileDialog.getOpenFileName(self, "Texture", start, IMAGE_FILTER)
         if f:
             self.texture_edit.setText(f)
+            self.texture_chosen = True
 
     def load_clicked(self):
-        tex = self.texture_edit.text().strip() or None
-        self.w.import_model(self.model_edit.text().strip(), tex, self.placement())
+        """Load the Model field's file; another model than the loaded one takes the Texture
+        field only when the user chose it since (else its own texture, and the log says so)."""
+        p = self.w.project
+        model = p.copy_of(self.model_edit.text().strip())
+        tex = self.texture()
+        if model != p.model_path and tex is not None and not self.texture_chosen:
+            self.w.log(f"texture {p.original_of(tex)} was the previous model's: not used for {model} "
+                       "(it has its own texture; choose another with Texture …)")
+            tex = None
+        self.w.import_model(model, tex, self.placement())
 
     def apply_placement(self):
-        self.w.change_placement(self.placement())
+        self.w.change_placement(self.placement(), self.texture())
 
 
 SETTINGS = [  # (ThermoformInputs field, label, step, decimals, bound where its range is open); the

@@ -78,8 +78,9 @@ class SetSetting(QUndoCommand):
 
 
 class SetPlacement(QUndoCommand):
-    """Placement (units/scale/rotation/offset) reloads the model; a placement
-    the loader rejects raises in redo() before the stack records it."""
+    """Placement (units/scale/rotation/offset) and texture: both reload the model;
+    old / new: (Placement, texture path or None). A placement the loader rejects
+    raises in redo() before the stack records it."""
 
     def __init__(self, project, old, new, applied: bool = True):
         super().__init__("placement")
@@ -89,7 +90,10 @@ class SetPlacement(QUndoCommand):
         if self._skip:  # the window applied it already (and reported a rejected placement)
             self._skip = False
             return
-        self.p.set_placement(self.new)
+        self._apply(*self.new)
 
     def undo(self):
-        self.p.set_placement(self.old)
+        self._apply(*self.old)
+
+    def _apply(self, placement, texture) -> None:
+        self.p.load_model(self.p.model_path, texture, placement)

@@ -129,6 +129,17 @@ def _scrolled_vertically(widget):
     return sa
 
 
+def redo_keys() -> list[QKeySequence]:
+    """Redo's keys: the platform's, Ctrl+Shift+Z and Ctrl+Y, each once (the platform's
+    Redo is one of them on Linux: a key on two shortcuts of the window is ambiguous
+    and neither fires)."""
+    keys: list[QKeySequence] = []
+    for k in (*QKeySequence.keyBindings(QKeySequence.Redo), QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")):
+        if not k.isEmpty() and k not in keys:
+            keys.append(k)
+    return keys
+
+
 class MainWindow(QMainWindow):
     """The window composes the panels (each builds its own widgets), docks them, and
     owns what they share: the project, the undo stack, the worker of the one running
@@ -370,7 +381,7 @@ class MainWindow(QMainWindow):
         ua = self.undo_stack.createUndoAction(self, "&Undo")
         ua.setShortcut(QKeySequence.Undo)
         ra = self.undo_stack.createRedoAction(self, "&Redo")
-        ra.setShortcuts([QKeySequence.Redo, QKeySequence("Ctrl+Shift+Z")])
+        ra.setShortcuts(redo_keys())
         e.addAction(ua)
         e.addAction(ra)
         self.addAction(ua)
@@ -491,17 +502,23 @@ class MainWindow(QMainWindow):
         self.log(f"model loaded: {path}")
         return True
 
-    def change_placement(self, placement: Placement) -> bool:
+    def change_placement(self, placement: Placement, texture: str | None = "") -> bool:
+        """Place the model anew (one undoable step); texture: the texture file to
+        form it with, None for the model's own, "" (default) the current one."""
         if self.project.model_path is None or self._busy("Placement"):
             return False
-        old = self.project.placement
+        p = self.project
+        texture = p.texture_path if texture == "" else texture
+        old = (p.placement, p.texture_path)
         try:
-            self.project.set_placement(placement)
+            p.load_model(p.model_path, texture, placement)
         except FabsimError as exc:
             self.show_message("Cannot place the model", exc.one_line())
             self.import_panel.refresh()
             return False
-        self.undo_stack.push(undo.SetPlacement(self.project, old, placement, applied=True))
+        self.undo_stack.push(undo.SetPlacement(p, old, (placement, texture), applied=True))
+        if texture != old[1]:
+            self.log(f"texture: {p.original_of(texture) or 'the model’s own'}")
         return True
 
     def set_setting(self, name, value):
@@ -985,10 +1002,14 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ projects
     def _confirm_discard(self) -> bool:
+        """May the project be replaced (new, open, quit)? Unsaved changes ask: Save
+        (True once saved; a cancelled save dialog keeps the project), Discard, Cancel."""
         if not self.project.dirty or os.environ.get("FABSIM_GUI_NO_CONFIRM"):
             return True
-        r = QMessageBox.question(self, "Unsaved changes", "Discard the unsaved changes of this project?",
-                                 QMessageBox.Discard | QMessageBox.Cancel)
+        r = QMessageBox.question(self, "Unsaved changes", "Save the changes of this project before closing it?",
+                                 QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, QMessageBox.Save)
+        if r == QMessageBox.Save:
+            return self.save()
         return r == QMessageBox.Discard
 
     def new_project(self):

@@ -2,7 +2,8 @@
 
 VTK renders inside a Qt window only on a real X display or Xvfb, not under
 QT_QPA_PLATFORM=offscreen (see ../shared/STACK.md). Debian packages: xvfb,
-libxcb-icccm4, libxcb-keysyms1 (`make test` installs them when apt-get is there).
+libxcb-icccm4, libxcb-keysyms1, libxcb-cursor0 (Qt's xcb platform does not start
+without it; `make test` installs them when apt-get is there).
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def start_xvfb(size: str = "1600x1000x24", timeout_s: float = 10.0, exit_with_la
     Raises RuntimeError when Xvfb is missing or does not come up."""
     exe = shutil.which("Xvfb")
     if exe is None:
-        raise RuntimeError("Xvfb is not installed (Debian: apt-get install xvfb libxcb-icccm4 libxcb-keysyms1)")
+        raise RuntimeError("Xvfb is not installed (Debian: apt-get install xvfb libxcb-icccm4 libxcb-keysyms1 libxcb-cursor0)")
     for n in range(90, 190):
         if Path(f"/tmp/.X{n}-lock").exists() or Path(f"/tmp/.X11-unix/X{n}").exists():
             continue

@@ -270,6 +270,9 @@ class Project:
         self.direction_choice: DirectionChoice | None = None  # the last automatic choice of directions
         self.dirty = False
         self._workdir: Path | None = None     # where an opened project's assets live
+        # an opened project's unpacked copy of a file -> where the file was when it was chosen:
+        # the user sees, and a save records, the original; the runs read the copy
+        self.originals: dict[str, str] = {}
 
     # ------------------------------------------------------------------ edits
     def _touch(self) -> None:
@@ -294,7 +297,7 @@ class Project:
                                  rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
                                  work_area_mm=float(self.setting("work_area_mm")), up=placement.up,
                                  base_cut_setting=placement.base_cut)
-        same_model = str(path) == self.model_path and texture == self.texture_path
+        same_model = str(path) == self.model_path   # a texture alone moves no vertex: the vents stay
         old_mold = self.mold
         self.model_path, self.texture_path, self.placement, self.mold = str(path), texture, placement, mold
         if not same_model:
@@ -310,6 +313,18 @@ class Project:
 
     def set_placement(self, placement: Placement) -> None:
         self.load_model(self.model_path, self.texture_path, placement)
+
+    def original_of(self, path: str | None) -> str | None:
+        """Where `path` (the model or texture file) was when it was chosen: an opened
+        project's copy names its original, any other path itself; None stays None."""
+        return None if path is None else self.originals.get(str(path), str(path))
+
+    def copy_of(self, shown: str | None) -> str | None:
+        """The file to read for a path the user sees: this project's copy of an original
+        it holds (the original may be gone), else `shown` itself; None stays None."""
+        if shown is None:
+            return None
+        return next((copy for copy, orig in self.originals.items() if orig == shown), shown)
 
     def set_setting(self, name: str, value) -> None:
         if name not in {f.name for f in fields(ThermoformInputs)}:
@@ -442,8 +457,8 @@ class Project:
             hydro["original_pose_file"] = str(self.hydro_settings["pose_file"])
         model = None
         if self.model_path is not None:
-            model = {"file": model_file, "original_path": self.model_path, "texture": texture_file,
-                     "original_texture": self.texture_path, **self.placement.as_dict()}
+            model = {"file": model_file, "original_path": self.original_of(self.model_path), "texture": texture_file,
+                     "original_texture": self.original_of(self.texture_path), **self.placement.as_dict()}
         return {"format": FORMAT, "version": VERSION, "name": self.name, "workflow": self.workflow,
                 "model": model, "thermoform": {**_plain(self.thermoform_settings), **(setting_files or {})},
                 "vents": [{"position_mm": [float(c) for c in p]} for p in self.vents],
@@ -692,9 +707,9 @@ def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
     """model_path, texture_path (in `work`), placement and the loaded mold of the manifest's model."""
     model = _table(model, "model")
     if not model:
-        return {"model_path": None, "texture_path": None, "placement": Placement(), "mold": None}
-    _text(model.get("original_path"), "model.original_path")
-    _text(model.get("original_texture"), "model.original_texture")
+        return {"model_path": None, "texture_path": None, "placement": Placement(), "mold": None, "originals": {}}
+    original_model = _text(model.get("original_path"), "model.original_path")
+    original_texture = _text(model.get("original_texture"), "model.original_texture")
     start = Placement()
     placement = Placement(*(_checked(ThermoformInputs, "model", k, model.get(k, getattr(start, k)))
                             for k in ("units", "scale", "rotate_deg", "offset_mm", "up", "base_cut")))
@@ -708,7 +723,10 @@ def _read_model(model, work: Path, path: Path, work_area_mm: float) -> dict:
     mold = model_io.load_mold(model_path, texture=texture_path, units=placement.units, scale=placement.scale,
                               rotate_deg=placement.rotate_deg, offset_mm=placement.offset_mm,
                               work_area_mm=work_area_mm, up=placement.up, base_cut_setting=placement.base_cut)
-    return {"model_path": model_path, "texture_path": texture_path, "placement": placement, "mold": mold}
+    originals = {copy: orig for copy, orig in ((model_path, original_model), (texture_path, original_texture))
+                 if copy is not None and orig}
+    return {"model_path": model_path, "texture_path": texture_path, "placement": placement, "mold": mold,
+            "originals": originals}
 
 
 def _run_section(m: dict, key: str, work: Path) -> tuple[dict, Path | None]:

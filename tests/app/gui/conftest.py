@@ -29,7 +29,7 @@ def xvfb_display():
         return
     if not xvfb_available():
         pytest.skip("no X display and no Xvfb: VTK renders in a Qt window only on X/Xvfb "
-                    "(apt-get install xvfb libxcb-icccm4 libxcb-keysyms1; `make test` does this)")
+                    "(apt-get install xvfb libxcb-icccm4 libxcb-keysyms1 libxcb-cursor0; `make test` does this)")
     proc, display = start_xvfb()
     yield display
     stop_xvfb(proc)
