@@ -418,6 +418,7 @@ class MainWindow(QMainWindow):
             a.triggered.connect(lambda _=False, k=key: self.project.set_workflow(k))
             group.addAction(a)
             tb.addAction(a)
+            self.addAction(a)  # the window's: its key works with the toolbar hidden or its button in the overflow
             self.workflow_actions[key] = a
         self.workflow_actions["thermoforming"].setChecked(True)
 

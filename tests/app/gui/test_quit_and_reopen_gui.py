@@ -71,6 +71,7 @@ def test_a_cancelled_save_dialog_keeps_the_window(asking, monkeypatch):
     _answer_the_question([], QMessageBox.Save)
     asking.close()
     assert asking.isVisible() and asking.project.dirty
+    asking.project.dirty = False   # (pytest-qt closes the window before the fixtures end)
 
 
 def test_reopened_fields_show_the_original_files(window, qtbot, tmp_path):

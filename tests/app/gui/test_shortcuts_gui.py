@@ -1,6 +1,6 @@
 """The window's keyboard shortcuts (offscreen), pressed as a user does: each key is on
 one action only (a key on two is "ambiguous" to Qt and neither fires); Ctrl+Z undoes,
-Ctrl+Shift+Z and Ctrl+Y redo; Ctrl+1..3 switch the workflow."""
+Ctrl+Shift+Z and Ctrl+Y redo; Ctrl+1..3 switch the workflow, also with its toolbar hidden."""
 from __future__ import annotations
 
 import pytest
@@ -10,6 +10,7 @@ pytest.importorskip("pytestqt", reason="pytest-qt is not installed (pip install 
 
 from PySide6.QtCore import Qt  # noqa: E402
 from PySide6.QtGui import QAction  # noqa: E402
+from PySide6.QtWidgets import QApplication, QToolBar  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -49,6 +50,9 @@ def test_undo_redo_and_workflow_keys(shown, qtbot, qtlog):
     qtbot.keyClicks(friction.lineEdit(), "0.75")
     qtbot.keyClick(friction.lineEdit(), Qt.Key_Return)
     assert shown.project.setting("friction") == pytest.approx(0.75) and shown.undo_stack.count() == 1
+    # out of the text field (there Ctrl+Z is the field's own undo, as in every Qt text field)
+    qtbot.mouseClick(shown.log_panel.viewport(), Qt.LeftButton)
+    assert QApplication.focusWidget() is shown.log_panel
     _press(qtbot, shown, Qt.Key_Z, CTRL)
     assert shown.project.setting("friction") == pytest.approx(before) and friction.value() == pytest.approx(before)
     _press(qtbot, shown, Qt.Key_Z, CTRL | SHIFT)
@@ -56,6 +60,9 @@ def test_undo_redo_and_workflow_keys(shown, qtbot, qtlog):
     _press(qtbot, shown, Qt.Key_Z, CTRL)
     _press(qtbot, shown, Qt.Key_Y, CTRL)
     assert shown.project.setting("friction") == pytest.approx(0.75)
+    # with the workflow toolbar hidden too (its context menu; or its buttons in the overflow)
+    shown.findChild(QToolBar, "toolbar_workflow").toggleViewAction().trigger()
+    assert not shown.findChild(QToolBar, "toolbar_workflow").isVisible()
     for key, name, page in ((Qt.Key_2, "hydrographics", 1), (Qt.Key_3, "drops", 2), (Qt.Key_1, "thermoforming", 0)):
         _press(qtbot, shown, key, CTRL)
         assert shown.project.workflow == name and shown.workflow_stack.currentIndex() == page

@@ -46,14 +46,16 @@ def dialog(monkeypatch):
 
 
 def _browse_button(edit):
-    """The "…" button beside a path field (path_row)."""
-    row = edit.parentWidget().layout()
-    for i in range(row.count()):
-        item = row.itemAt(i)
-        lay = item.layout()
-        if lay is not None and lay.indexOf(edit) >= 0:
-            return next(lay.itemAt(j).widget() for j in range(lay.count())
-                        if isinstance(lay.itemAt(j).widget(), QPushButton))
+    """The "…" button beside a path field (path_row: the field and its button in one row)."""
+    def rows(lay):
+        yield lay
+        for i in range(lay.count()):
+            if lay.itemAt(i).layout() is not None:
+                yield from rows(lay.itemAt(i).layout())
+    for row in rows(edit.parentWidget().layout()):
+        if row.indexOf(edit) >= 0:
+            return next(row.itemAt(j).widget() for j in range(row.count())
+                        if isinstance(row.itemAt(j).widget(), QPushButton))
     raise AssertionError("no browse button beside the field")
 
 
