@@ -6,8 +6,10 @@ its own copies when the originals are gone."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import zipfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -31,47 +33,54 @@ def _answer_the_question(seen: list, button):
             QTimer.singleShot(20, click)
             return
         seen.append({b: box.button(b) is not None for b in (QMessageBox.Save, QMessageBox.Discard, QMessageBox.Cancel)})
-        box.button(button).click()
+        (box.button(button) or box.button(QMessageBox.Cancel)).click()   # (no such button: the test fails, not hangs)
     QTimer.singleShot(0, click)
 
 
-@pytest.fixture
-def asking(window, qtbot, monkeypatch):
-    """The window with the confirmation on (the tests' conftest turns it off) and an unsaved edit."""
-    monkeypatch.delenv("FABSIM_GUI_NO_CONFIRM", raising=False)
-    window.show()
-    qtbot.waitExposed(window)
-    window.set_setting("friction", 0.75)
-    assert window.project.dirty
-    return window
+@contextmanager
+def asking(window, qtbot):
+    """The window with the confirmation on (the tests' conftest turns it off) and an unsaved
+    edit; at the end (pass or fail) nothing unsaved, the confirmation off: pytest-qt closes
+    the window before any fixture's teardown, and a question then would wait for ever."""
+    os.environ.pop("FABSIM_GUI_NO_CONFIRM", None)
+    try:
+        window.show()
+        qtbot.waitExposed(window)
+        window.set_setting("friction", 0.75)
+        assert window.project.dirty
+        yield window
+    finally:
+        window.project.dirty = False
+        os.environ["FABSIM_GUI_NO_CONFIRM"] = "1"
 
 
-def test_quit_offers_save_and_saves(asking, qtbot, monkeypatch, tmp_path):
+def test_quit_offers_save_and_saves(window, qtbot, monkeypatch, tmp_path):
     from fabsim.app.gui import window as window_module
 
     target = tmp_path / "kept.fabsim"
     monkeypatch.setattr(window_module.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
     seen = []
-    _answer_the_question(seen, QMessageBox.Cancel)
-    asking.close()
-    assert seen == [{QMessageBox.Save: True, QMessageBox.Discard: True, QMessageBox.Cancel: True}]
-    assert asking.isVisible() and not target.exists()   # Cancel: still open, nothing written
-    _answer_the_question(seen, QMessageBox.Save)
-    asking.close()
-    assert not asking.isVisible()
+    with asking(window, qtbot):
+        _answer_the_question(seen, QMessageBox.Cancel)
+        window.close()
+        assert seen == [{QMessageBox.Save: True, QMessageBox.Discard: True, QMessageBox.Cancel: True}]
+        assert window.isVisible() and not target.exists()   # Cancel: still open, nothing written
+        _answer_the_question(seen, QMessageBox.Save)
+        window.close()
+        assert not window.isVisible()
     with zipfile.ZipFile(target) as z:
         m = json.loads(z.read("manifest.json"))
     assert m["thermoform"]["friction"] == pytest.approx(0.75)
 
 
-def test_a_cancelled_save_dialog_keeps_the_window(asking, monkeypatch):
+def test_a_cancelled_save_dialog_keeps_the_window(window, qtbot, monkeypatch):
     from fabsim.app.gui import window as window_module
 
     monkeypatch.setattr(window_module.QFileDialog, "getSaveFileName", lambda *a, **k: ("", ""))
-    _answer_the_question([], QMessageBox.Save)
-    asking.close()
-    assert asking.isVisible() and asking.project.dirty
-    asking.project.dirty = False   # (pytest-qt closes the window before the fixtures end)
+    with asking(window, qtbot):
+        _answer_the_question([], QMessageBox.Save)
+        window.close()
+        assert window.isVisible() and window.project.dirty
 
 
 def test_reopened_fields_show_the_original_files(window, qtbot, tmp_path):

@@ -1,7 +1,14 @@
 """The window's keyboard shortcuts (offscreen), pressed as a user does: each key is on
 one action only (a key on two is "ambiguous" to Qt and neither fires); Ctrl+Z undoes,
-Ctrl+Shift+Z and Ctrl+Y redo; Ctrl+1..3 switch the workflow, also with its toolbar hidden."""
+Ctrl+Shift+Z and Ctrl+Y redo; Ctrl+1..3 switch the workflow, also with its toolbar hidden.
+The same cases run again in a child pytest on Xvfb (Qt's xcb platform: its Redo key is
+Ctrl+Shift+Z alone, the offscreen platform's includes Ctrl+Y)."""
 from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -68,3 +75,14 @@ def test_undo_redo_and_workflow_keys(shown, qtbot, qtlog):
         assert shown.project.workflow == name and shown.workflow_stack.currentIndex() == page
         assert shown.workflow_actions[name].isChecked()
     assert not [r.message for r in qtlog.records if "Ambiguous" in r.message]
+
+
+@pytest.mark.skipif(os.environ.get("FABSIM_GUI_DISPLAY_CASES") == "1", reason="(this is the child)")
+def test_the_keys_on_an_x_display(xvfb_display, tmp_path):
+    here = Path(__file__).resolve().parent
+    env = {k: v for k, v in os.environ.items() if k not in ("QT_QPA_PLATFORM", "VTK_DEFAULT_OPENGL_WINDOW")}
+    env.update(DISPLAY=xvfb_display, FABSIM_GUI_STATE_DIR=str(tmp_path / "state"), FABSIM_GUI_DISPLAY_CASES="1")
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "--rootdir", str(here),
+                        __file__, "-k", "not x_display"], env=env, capture_output=True, text=True, timeout=300, cwd=here)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
+    assert "2 passed" in r.stdout, r.stdout[-2000:]
