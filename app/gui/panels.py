@@ -142,8 +142,8 @@ class ImportPanel(QWidget):
         self.texture_edit.setPlaceholderText("(the model's own texture)")
         self.texture_edit.setToolTip(option_tooltip(ThermoformInputs, "texture_path"))
         form.addRow("Texture", path_row(self.texture_edit, self._browse_texture))
-        # a texture the user chose or typed since the field last showed the project's:
-        # it goes with the next model loaded; one left from the previous model does not
+        # a texture the user chose or typed since the field last showed the project's goes
+        # with the next model loaded; the one left in the field from the previous model does not
         self.texture_chosen = False
         self.texture_edit.textEdited.connect(self._texture_typed)
         self.units = QComboBox()
@@ -247,7 +247,7 @@ class ImportPanel(QWidget):
         p = self.w.project
         model = p.copy_of(self.model_edit.text().strip())
         tex = self.texture()
-        if model != p.model_path and tex is not None and not self.texture_chosen:
+        if model != p.model_path and tex is not None and tex == p.texture_path and not self.texture_chosen:
             self.w.log(f"texture {p.original_of(tex)} was the previous model's: not used for {model} "
                        "(it has its own texture; choose another with Texture …)")
             tex = None
