@@ -177,6 +177,23 @@ def texture_of(image_rgb: np.ndarray):
     return tex
 
 
+def textured_actor(poly, uv: np.ndarray, image_rgb: np.ndarray):
+    """vtkActor of the polydata `poly` textured with image_rgb (H,W,3) uint8 at
+    its points' uv (n,2) (v = 1 is image row 0), with the previews' lighting."""
+    cc, dm, rc, io, ns = _vtk()
+    tc = ns.numpy_to_vtk(np.ascontiguousarray(uv, dtype=np.float64), deep=True)
+    tc.SetName("uv")
+    poly.GetPointData().SetTCoords(tc)
+    mapper = rc.vtkPolyDataMapper()
+    mapper.SetInputData(poly)
+    actor = rc.vtkActor()
+    actor.SetMapper(mapper)
+    actor.SetTexture(texture_of(image_rgb))
+    actor.GetProperty().SetAmbient(0.35)
+    actor.GetProperty().SetDiffuse(0.75)
+    return actor
+
+
 def render_preview(
     path_png: str | Path,
     mold,
@@ -207,18 +224,8 @@ def render_preview(
     n = vertex_normals(sv, sf)
     if n[:, 2].sum() < 0:  # lift towards the viewer (upwards), whatever the sheet's winding
         n = -n
-    sheet = polydata(sv + SHEET_LIFT_MM * n, sf)
-    tc = ns.numpy_to_vtk(np.ascontiguousarray(uv), deep=True)
-    tc.SetName("uv")
-    sheet.GetPointData().SetTCoords(tc)
-    sm = rc.vtkPolyDataMapper()
-    sm.SetInputData(sheet)
-    sm.SetResolveCoincidentTopologyToPolygonOffset()
-    sa = rc.vtkActor()
-    sa.SetMapper(sm)
-    sa.SetTexture(texture_of(sheet_texture))
-    sa.GetProperty().SetAmbient(0.35)
-    sa.GetProperty().SetDiffuse(0.75)
+    sa = textured_actor(polydata(sv + SHEET_LIFT_MM * n, sf), uv, sheet_texture)
+    sa.GetMapper().SetResolveCoincidentTopologyToPolygonOffset()
     actors = [sa]
     pts = [sv]
     if mold is not None:
@@ -277,17 +284,8 @@ def render_textured_mesh(path_png: str | Path, vertices: np.ndarray, faces: np.n
     if uv.shape != (len(f), 3, 2):
         raise ValueError(f"corner_uv must be ({len(f)},3,2), got {uv.shape}")
     poly = polydata(v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3))
-    tc = ns.numpy_to_vtk(np.ascontiguousarray(uv.reshape(-1, 2)), deep=True)
-    tc.SetName("uv")
-    poly.GetPointData().SetTCoords(tc)
-    mapper = rc.vtkPolyDataMapper()
-    mapper.SetInputData(poly)
-    mapper.ScalarVisibilityOff()
-    actor = rc.vtkActor()
-    actor.SetMapper(mapper)
-    actor.SetTexture(texture_of(texture_rgb))
-    actor.GetProperty().SetAmbient(0.35)
-    actor.GetProperty().SetDiffuse(0.75)
+    actor = textured_actor(poly, uv.reshape(-1, 2), texture_rgb)
+    actor.GetMapper().ScalarVisibilityOff()
     _render(path_png, [actor], np.stack([v.min(axis=0), v.max(axis=0)]), size)
 
 

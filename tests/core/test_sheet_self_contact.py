@@ -83,6 +83,18 @@ def _energy(x, f, dhat, kappa):
     return _core.self_contact_barrier(x, f, NO_FIXED, dhat, kappa)[0]
 
 
+def _energy_gradient_fd(x, f, dhat, kappa, eps):
+    """Central differences of the barrier energy, (n,3)."""
+    fd = np.zeros_like(x)
+    for i in range(len(x)):
+        for r in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, r] += eps
+            xm[i, r] -= eps
+            fd[i, r] = (_energy(xp, f, dhat, kappa) - _energy(xm, f, dhat, kappa)) / (2 * eps)
+    return fd
+
+
 def test_gradient_matches_finite_differences_on_a_folded_strip():
     x, f = _folded_strip(0.45)
     dhat, kappa = 0.8, 1.7
@@ -92,13 +104,7 @@ def test_gradient_matches_finite_differences_on_a_folded_strip():
     x = x + 0.02 * rng.standard_normal(x.shape)  # off the symmetric configuration
     _, g, _, _, _, _ = _core.self_contact_barrier(x, f, NO_FIXED, dhat, kappa)
     eps = 1e-6
-    fd = np.zeros_like(x)
-    for i in range(len(x)):
-        for r in range(3):
-            xp, xm = x.copy(), x.copy()
-            xp[i, r] += eps
-            xm[i, r] -= eps
-            fd[i, r] = (_energy(xp, f, dhat, kappa) - _energy(xm, f, dhat, kappa)) / (2 * eps)
+    fd = _energy_gradient_fd(x, f, dhat, kappa, eps)
     assert np.abs(g).max() > 0.1
     assert np.abs(g - fd).max() <= 1e-6 * np.abs(g).max() + 1e-8
 
@@ -172,13 +178,7 @@ def test_gradient_of_nearly_parallel_edges_includes_the_mollifier(degrees):
     dhat, kappa, eps = 0.8, 1.7, 1e-6
     _, g, _, _, _, active = _core.self_contact_barrier(x, f, NO_FIXED, dhat, kappa)
     assert active > 20
-    fd = np.zeros_like(x)
-    for i in range(len(x)):
-        for r in range(3):
-            xp, xm = x.copy(), x.copy()
-            xp[i, r] += eps
-            xm[i, r] -= eps
-            fd[i, r] = (_energy(xp, f, dhat, kappa) - _energy(xm, f, dhat, kappa)) / (2 * eps)
+    fd = _energy_gradient_fd(x, f, dhat, kappa, eps)
     assert np.abs(g - fd).max() <= 1e-6 * np.abs(g).max() + 1e-8
 
 
