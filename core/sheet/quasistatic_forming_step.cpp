@@ -192,9 +192,12 @@ class LoadStep {
     for (int k = 0; k < nf_; ++k)
       for (int r = 0; r < 3; ++r) out[3 * A_.free_vtx[k] + r] += alpha * dx[3 * k + r];
   }
-  // the residual at a trial point (the line search's judge where the energy no longer resolves a step)
+  // the residual at a trial point (the line search's judge where the energy no longer resolves a step);
+  // the place of the largest residual stays the iterate's, which the report names
   double trial_residual(const std::vector<double> &x) {
+    const int worst = info_.worst_vertex;
     evaluate(x, false);
+    info_.worst_vertex = worst;
     return gn_;
   }
   double energy(const std::vector<double> &x) {
